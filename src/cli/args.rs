@@ -1,0 +1,59 @@
+//! Argument groups shared by every subcommand, so that `--scenario`,
+//! `--driver`, `--seed`, `--out` and `--json` mean the same everywhere.
+
+use std::path::PathBuf;
+
+use clap::Args;
+
+use crate::drivers::PERSONA_NAMES;
+
+/// The two tasks of the paper, the default wherever scenarios are taken.
+pub const DEFAULT_SCENARIOS: [&str; 2] = ["t1-straight", "t2-curve"];
+
+/// `--scenario a,b`: scenario names or paths to scenario files.
+#[derive(Debug, Clone, Args)]
+pub struct ScenarioArgs {
+    /// Scenarios, comma-separated: names in assets/scenarios/ or paths to .toml files.
+    #[arg(long = "scenario", visible_alias = "scenarios", value_delimiter = ',', default_values_t = DEFAULT_SCENARIOS.map(String::from))]
+    pub scenarios: Vec<String>,
+}
+
+/// `--driver a,b`: persona names or paths to persona files.
+#[derive(Debug, Clone, Args)]
+pub struct DriverArgs {
+    /// Drivers, comma-separated: names in assets/drivers/ or paths to .toml files.
+    #[arg(long = "driver", visible_alias = "drivers", value_delimiter = ',', default_values_t = PERSONA_NAMES.map(String::from))]
+    pub drivers: Vec<String>,
+}
+
+/// `--seed N`: the root seed of everything random in a command.
+#[derive(Debug, Clone, Copy, Args)]
+pub struct SeedArgs {
+    /// Root seed; episode k of a run uses seed + k.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+}
+
+/// `--out DIR`: where a command writes its results (default: a folder under runs/).
+#[derive(Debug, Clone, Args)]
+pub struct OutArgs {
+    /// Output folder [default: runs/<command>].
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+impl OutArgs {
+    /// The chosen folder, or `runs/<default_name>`.
+    #[must_use]
+    pub fn dir(&self, default_name: &str) -> PathBuf {
+        self.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(default_name))
+    }
+}
+
+/// `--json`: print one JSON document on stdout instead of tables.
+#[derive(Debug, Clone, Copy, Args)]
+pub struct JsonArgs {
+    /// Print one JSON document on stdout instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}

@@ -1,0 +1,48 @@
+//! The `una` command line: argument definitions and one module per
+//! subcommand. This is the only layer that uses `anyhow` and prints.
+
+pub mod args;
+mod bench;
+mod sim;
+
+use std::path::PathBuf;
+
+use clap::{Parser, Subcommand};
+
+/// `una`: human–AI shared control of a car — simulate, record, train, evaluate.
+#[derive(Debug, Parser)]
+#[command(name = "una", version, about, long_about = None, propagate_version = true)]
+pub struct Cli {
+    /// Assets folder with scenarios/, drivers/, towns/, vehicles/ [default: $UNA_ASSETS, ./assets, the source tree's].
+    #[arg(long, global = true, value_name = "DIR")]
+    pub assets: Option<PathBuf>,
+
+    /// More log output on stderr (-v info, -vv debug).
+    #[arg(short, long, global = true, action = clap::ArgAction::Count)]
+    pub verbose: u8,
+
+    /// The subcommand.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Drive scenarios with scripted drivers and print what happened.
+    Sim(sim::SimArgs),
+    /// Measure speed: `una bench sim`.
+    Bench(bench::BenchArgs),
+}
+
+/// Runs the parsed command.
+///
+/// # Errors
+/// Any failure, as one chain of context that `main` prints on one line.
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    let assets = crate::config::Assets::locate(cli.assets.as_deref())?;
+    match cli.command {
+        Command::Sim(a) => sim::run(&assets, &a),
+        Command::Bench(a) => bench::run(&assets, &a),
+    }
+}

@@ -1,0 +1,203 @@
+//! Loading configs from `assets/`: scenarios, towns, vehicles and driver
+//! personas, each a TOML file. Every failure is a [`ConfigError`] that names
+//! the file and the problem on one line.
+//!
+//! A config is named either by a bare name (`t1-straight`, looked up as
+//! `assets/scenarios/t1-straight.toml`) or by a path to a `.toml` file.
+//! The assets folder is `--assets DIR`, else `$UNA_ASSETS`, else `./assets`,
+//! else the one in the source tree the binary was built from.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use serde::de::DeserializeOwned;
+
+use crate::drivers::Persona;
+use crate::sim::{Scenario, Task, Town, TownSpec, VehicleParams};
+
+/// Why a config could not be loaded.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("{path}: cannot read: {message}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        message: String,
+    },
+    /// The file is not valid TOML or does not match the schema.
+    #[error("{path}:{line}:{column}: {message}")]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// 1-based line of the problem.
+        line: usize,
+        /// 1-based column.
+        column: usize,
+        /// What is wrong.
+        message: String,
+    },
+    /// The file parses but its values are unusable.
+    #[error("{path}: {message}")]
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// No config of that name exists.
+    #[error("unknown {kind} '{name}' (no {path}; known: {known})")]
+    Unknown {
+        /// Scenario, driver, town or vehicle.
+        kind: &'static str,
+        /// The name asked for.
+        name: String,
+        /// Where it was looked for.
+        path: PathBuf,
+        /// The names that exist.
+        known: String,
+    },
+    /// No assets folder was found.
+    #[error("assets folder not found: {0} (pass --assets DIR or set UNA_ASSETS)")]
+    NoAssets(PathBuf),
+}
+
+/// Parses TOML text into `T`, reporting the line and column of any problem.
+///
+/// # Errors
+/// [`ConfigError::Parse`] naming `path`.
+pub fn parse_toml<T: DeserializeOwned>(path: &Path, text: &str) -> Result<T, ConfigError> {
+    toml::from_str(text).map_err(|e| {
+        let offset = e.span().map_or(0, |s| s.start).min(text.len());
+        let before = &text[..offset];
+        let line = before.matches('\n').count() + 1;
+        let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+        let message = e.message().replace('\n', " ").trim().to_owned();
+        ConfigError::Parse { path: path.to_owned(), line, column, message }
+    })
+}
+
+/// Reads and parses a TOML file.
+///
+/// # Errors
+/// [`ConfigError::Read`] or [`ConfigError::Parse`].
+pub fn load_toml<T: DeserializeOwned>(path: &Path) -> Result<T, ConfigError> {
+    let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Read { path: path.to_owned(), message: e.to_string() })?;
+    parse_toml(path, &text)
+}
+
+/// The assets folder.
+#[derive(Debug, Clone)]
+pub struct Assets {
+    root: PathBuf,
+}
+
+impl Assets {
+    /// Finds the assets folder (see the module docs for the order).
+    ///
+    /// # Errors
+    /// [`ConfigError::NoAssets`] when the chosen folder does not exist.
+    pub fn locate(explicit: Option<&Path>) -> Result<Self, ConfigError> {
+        let root = if let Some(p) = explicit {
+            p.to_owned()
+        } else if let Some(p) = std::env::var_os("UNA_ASSETS") {
+            PathBuf::from(p)
+        } else if Path::new("assets/scenarios").is_dir() {
+            PathBuf::from("assets")
+        } else {
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("assets")
+        };
+        if root.is_dir() { Ok(Self { root }) } else { Err(ConfigError::NoAssets(root)) }
+    }
+
+    /// The folder itself.
+    #[must_use]
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+
+    /// Names of the configs of one kind (`scenarios`, `drivers`, …), sorted.
+    #[must_use]
+    pub fn names(&self, folder: &str) -> Vec<String> {
+        let mut names: Vec<String> = std::fs::read_dir(self.root.join(folder))
+            .map(|rd| {
+                rd.filter_map(Result::ok)
+                    .filter_map(|e| {
+                        let p = e.path();
+                        (p.extension().is_some_and(|x| x == "toml")).then(|| p.file_stem().map(|s| s.to_string_lossy().into_owned()))?
+                    })
+                    .collect()
+            })
+            .unwrap_or_default();
+        names.sort();
+        names
+    }
+
+    /// Resolves a name or path to a file.
+    fn resolve(&self, kind: &'static str, folder: &str, name: &str) -> Result<PathBuf, ConfigError> {
+        let looks_like_path = name.ends_with(".toml") || name.contains('/') || name.contains(std::path::MAIN_SEPARATOR);
+        if looks_like_path {
+            return Ok(PathBuf::from(name));
+        }
+        let path = self.root.join(folder).join(format!("{name}.toml"));
+        if path.is_file() {
+            Ok(path)
+        } else {
+            Err(ConfigError::Unknown { kind, name: name.to_owned(), path, known: self.names(folder).join(", ") })
+        }
+    }
+
+    /// Loads a scenario file.
+    ///
+    /// # Errors
+    /// When the file is missing, malformed or invalid.
+    pub fn scenario(&self, name: &str) -> Result<(PathBuf, Scenario), ConfigError> {
+        let path = self.resolve("scenario", "scenarios", name)?;
+        let sc: Scenario = load_toml(&path)?;
+        Ok((path, sc))
+    }
+
+    /// Loads and builds a town.
+    ///
+    /// # Errors
+    /// When the file is missing, malformed or describes a broken road.
+    pub fn town(&self, name: &str) -> Result<Town, ConfigError> {
+        let path = self.resolve("town", "towns", name)?;
+        let spec: TownSpec = load_toml(&path)?;
+        Town::build(&spec).map_err(|e| ConfigError::Invalid { path, message: e.to_string() })
+    }
+
+    /// Loads vehicle parameters.
+    ///
+    /// # Errors
+    /// When the file is missing, malformed or physically meaningless.
+    pub fn vehicle(&self, name: &str) -> Result<VehicleParams, ConfigError> {
+        let path = self.resolve("vehicle", "vehicles", name)?;
+        let v: VehicleParams = load_toml(&path)?;
+        v.validate().map_err(|message| ConfigError::Invalid { path, message })?;
+        Ok(v)
+    }
+
+    /// Loads a driver persona.
+    ///
+    /// # Errors
+    /// When the file is missing, malformed or has unusable traits.
+    pub fn persona(&self, name: &str) -> Result<Persona, ConfigError> {
+        let path = self.resolve("driver", "drivers", name)?;
+        let p: Persona = load_toml(&path)?;
+        p.validate().map_err(|message| ConfigError::Invalid { path, message })?;
+        Ok(p)
+    }
+
+    /// Loads a scenario with its town and vehicle, ready to spawn episodes.
+    ///
+    /// # Errors
+    /// When any of the three files is missing, malformed or inconsistent.
+    pub fn task(&self, name: &str) -> Result<Arc<Task>, ConfigError> {
+        let (path, scenario) = self.scenario(name)?;
+        let town = Arc::new(self.town(&scenario.town)?);
+        let vehicle = self.vehicle(&scenario.vehicle)?;
+        Task::new(scenario, town, vehicle).map(Arc::new).map_err(|e| ConfigError::Invalid { path, message: e.to_string() })
+    }
+}

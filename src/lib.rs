@@ -1,0 +1,25 @@
+//! `una`: a lab for human–AI shared control of a car.
+//!
+//! A deterministic driving simulator with the paper's two driving tasks,
+//! scripted human drivers that stand in for people in headless runs, and the
+//! `una` command line. See the README for the commands and `SPEC.md`-derived
+//! docs in each module for the method.
+//!
+//! # Layers and dependency rules
+//!
+//! | module | what | may depend on |
+//! |---|---|---|
+//! | [`sim`] | vehicle dynamics, roads, traffic, scenarios, world | nalgebra, rand, serde — no GPU, GUI, filesystem or ML |
+//! | [`env`] | the `Env` trait, observation, reward, termination | `sim` |
+//! | [`drivers`] | scripted human personas, the `Policy` trait, rollouts | `env`, `sim` |
+//! | [`config`] | loading TOML configs from `assets/` | `sim`, `drivers`, the filesystem |
+//! | [`cli`] | the `una` subcommands | everything above; `anyhow` lives only here |
+//!
+//! Nothing below `cli` prints; library errors are `thiserror` enums that
+//! name the file or value at fault.
+
+pub mod cli;
+pub mod config;
+pub mod drivers;
+pub mod env;
+pub mod sim;

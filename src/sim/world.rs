@@ -1,0 +1,325 @@
+//! The world: the town, the ego car and the traffic, advanced by a fixed
+//! physics step. [`Task`] binds a [`Scenario`] to a town and spawns worlds
+//! from a seed.
+
+use std::sync::Arc;
+
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+
+use super::geometry::{OrientedBox, Pose2};
+use super::road::{LaneId, RoadProjection, Town};
+use super::scenario::Scenario;
+use super::traffic::{EgoOnRoad, Traffic, TrafficCar};
+use super::vehicle::{Controls, VehicleParams, VehicleState, step_vehicle};
+
+/// Why a scenario does not fit its town or vehicle.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum ScenarioError {
+    /// A road name is not in the town.
+    #[error("road '{road}' is not in town '{town}'")]
+    UnknownRoad {
+        /// Road name.
+        road: String,
+        /// Town name.
+        town: String,
+    },
+    /// A lane number is not on the road.
+    #[error("lane {lane} does not exist on road '{road}'")]
+    UnknownLane {
+        /// Road name.
+        road: String,
+        /// Lane number.
+        lane: i8,
+    },
+    /// A position is outside its road.
+    #[error("{what} s_m = {s_m} is outside road '{road}' (length {length_m:.1} m)")]
+    OutOfRoad {
+        /// Which position.
+        what: String,
+        /// Its arc length.
+        s_m: f64,
+        /// Road name.
+        road: String,
+        /// Road length.
+        length_m: f64,
+    },
+    /// A number is out of its range.
+    #[error("{0}")]
+    Invalid(String),
+}
+
+/// A scenario bound to its town and vehicle: everything needed to spawn
+/// episodes.
+#[derive(Debug, Clone)]
+pub struct Task {
+    /// The scenario as loaded.
+    pub scenario: Scenario,
+    /// The town.
+    pub town: Arc<Town>,
+    /// The ego vehicle's parameters.
+    pub vehicle: VehicleParams,
+    /// The lane the ego is meant to follow from start to target.
+    pub route: LaneId,
+    /// The route lane's arc length at the start (before jitter), m.
+    pub start_lane_s_m: f64,
+    /// The route lane's arc length at the target, m.
+    pub target_lane_s_m: f64,
+    /// Green start marker.
+    pub start_pose: Pose2,
+    /// Red target marker.
+    pub target_pose: Pose2,
+    traffic_lanes: Vec<(LaneId, f64)>,
+}
+
+fn check_s(town: &Town, road: usize, s_m: f64, what: &str) -> Result<(), ScenarioError> {
+    let r = &town.roads[road];
+    if !(s_m.is_finite() && (0.0..=r.length_m).contains(&s_m)) {
+        return Err(ScenarioError::OutOfRoad { what: what.into(), s_m, road: r.name.clone(), length_m: r.length_m });
+    }
+    Ok(())
+}
+
+fn lane_s_at(town: &Town, lane: LaneId, s_m: f64) -> f64 {
+    let road = &town.roads[lane.road];
+    let (seg, t) = road.segment_at_s(s_m, 0);
+    road.lane_s(lane.lane, seg, t).unwrap_or(0.0)
+}
+
+impl Task {
+    /// Binds a scenario to its town and vehicle.
+    ///
+    /// # Errors
+    /// When a road, lane or position of the scenario does not exist in the town,
+    /// or a number is out of range.
+    pub fn new(scenario: Scenario, town: Arc<Town>, vehicle: VehicleParams) -> Result<Self, ScenarioError> {
+        vehicle.validate().map_err(ScenarioError::Invalid)?;
+        let road_of = |name: &str| {
+            town.road_index(name).ok_or_else(|| ScenarioError::UnknownRoad { road: name.into(), town: town.name.clone() })
+        };
+        let lane_ok = |road: usize, lane: i8| {
+            if town.roads[road].lane_length_m(lane).is_some() {
+                Ok(())
+            } else {
+                Err(ScenarioError::UnknownLane { road: town.roads[road].name.clone(), lane })
+            }
+        };
+        if !(scenario.time_limit_s.is_finite() && scenario.time_limit_s > 0.0) {
+            return Err(ScenarioError::Invalid("time_limit_s must be positive".into()));
+        }
+        let rates = scenario.rates;
+        if rates.physics_hz == 0 || rates.control_hz == 0 || rates.physics_hz % rates.control_hz != 0 {
+            return Err(ScenarioError::Invalid("rates: physics_hz must be a positive multiple of control_hz".into()));
+        }
+        if !(scenario.target.radius_m.is_finite() && scenario.target.radius_m > 0.0) {
+            return Err(ScenarioError::Invalid("target.radius_m must be positive".into()));
+        }
+        let road = road_of(&scenario.start.road)?;
+        lane_ok(road, scenario.start.lane)?;
+        check_s(&town, road, scenario.start.s_m, "start")?;
+        check_s(&town, road, scenario.target.s_m, "target")?;
+        let route = LaneId { road, lane: scenario.start.lane };
+        let start_lane_s_m = lane_s_at(&town, route, scenario.start.s_m);
+        let target_lane_s_m = lane_s_at(&town, route, scenario.target.s_m);
+        let pose_on = |lane_s: f64| town.roads[road].lane_pose(route.lane, lane_s, 0).map(|(p, _)| p).unwrap_or_default();
+        let start_pose = pose_on(start_lane_s_m);
+        let target_pose = pose_on(target_lane_s_m);
+        let mut traffic_lanes = Vec::with_capacity(scenario.traffic.len());
+        for (i, t) in scenario.traffic.iter().enumerate() {
+            let r = match &t.road {
+                Some(name) => road_of(name)?,
+                None => road,
+            };
+            lane_ok(r, t.lane)?;
+            check_s(&town, r, t.s_m, &format!("traffic[{i}]"))?;
+            if !(t.length_m > 0.0 && t.width_m > 0.0) {
+                return Err(ScenarioError::Invalid(format!("traffic[{i}]: length_m and width_m must be positive")));
+            }
+            let lane = LaneId { road: r, lane: t.lane };
+            traffic_lanes.push((lane, lane_s_at(&town, lane, t.s_m)));
+        }
+        Ok(Self { scenario, town, vehicle, route, start_lane_s_m, target_lane_s_m, start_pose, target_pose, traffic_lanes })
+    }
+
+    /// Spawns a world with the start and traffic jitter drawn from `rng`.
+    pub fn spawn(&self, rng: &mut ChaCha8Rng) -> World {
+        let sc = &self.scenario;
+        let mut jitter = |half: f64| if half > 0.0 { rng.random_range(-half..=half) } else { 0.0 };
+        let ds = jitter(sc.start.jitter_s_m);
+        let dd = jitter(sc.start.jitter_d_m);
+        let dh = jitter(sc.start.jitter_heading_deg).to_radians();
+        let road = &self.town.roads[self.route.road];
+        let (lane_pose, _) = road.lane_pose(self.route.lane, self.start_lane_s_m + ds, 0).unwrap_or((self.start_pose, 0));
+        let (sin_y, cos_y) = lane_pose.yaw_rad.sin_cos();
+        let pose = Pose2 { x_m: lane_pose.x_m - dd * sin_y, y_m: lane_pose.y_m + dd * cos_y, yaw_rad: lane_pose.yaw_rad + dh };
+        let ego = VehicleState { pose, vx_mps: sc.start.speed_mps.max(0.0), ..VehicleState::default() };
+        let mut cars = Vec::with_capacity(sc.traffic.len());
+        for (spec, (lane, lane_s)) in sc.traffic.iter().zip(&self.traffic_lanes) {
+            let mut idm = sc.idm;
+            if let Some(v) = spec.desired_speed_mps {
+                idm.desired_speed_mps = v;
+            }
+            cars.push(TrafficCar {
+                lane: *lane,
+                lane_s_m: lane_s + jitter(spec.jitter_s_m),
+                speed_mps: spec.speed_mps.max(0.0),
+                idm,
+                length_m: spec.length_m,
+                width_m: spec.width_m,
+                leader: None,
+                segment_hint: 0,
+            });
+        }
+        let mut traffic = Traffic { cars };
+        traffic.assign_leaders(&self.town);
+        World::new(Arc::clone(&self.town), self.vehicle.clone(), ego, self.route.road, traffic, sc.rates.physics_dt_s())
+    }
+}
+
+/// A read-only picture of the world for renderers and recorders.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WorldSnapshot {
+    /// Simulated time, s.
+    pub time_s: f64,
+    /// The ego car.
+    pub ego: VehicleState,
+    /// Ego footprint half-extents (length, width), m.
+    pub ego_half_extents_m: (f64, f64),
+    /// Every traffic car's footprint.
+    pub traffic: Vec<OrientedBox>,
+}
+
+/// The simulated world.
+#[derive(Debug, Clone)]
+pub struct World {
+    /// The town.
+    pub town: Arc<Town>,
+    /// Ego vehicle parameters.
+    pub vehicle: VehicleParams,
+    /// Ego state.
+    pub ego: VehicleState,
+    /// Traffic.
+    pub traffic: Traffic,
+    /// Simulated time, s.
+    pub time_s: f64,
+    /// Distance the ego has driven, m.
+    pub odometer_m: f64,
+    /// The controls applied in the last physics step.
+    pub last_controls: Controls,
+    /// How the ego is projected onto its road each physics step.
+    pub projection: ProjectionMode,
+    physics_dt_s: f64,
+    ego_projection: RoadProjection,
+}
+
+/// How the ego's road projection is found each physics step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ProjectionMode {
+    /// From the last step's segment: amortised O(1).
+    #[default]
+    Hinted,
+    /// A full search over every segment (the benchmark's baseline).
+    BruteForce,
+}
+
+impl World {
+    /// A world with the ego on road `ego_road`.
+    #[must_use]
+    pub fn new(town: Arc<Town>, vehicle: VehicleParams, ego: VehicleState, ego_road: usize, traffic: Traffic, physics_dt_s: f64) -> Self {
+        let ego_projection = town.roads[ego_road].project_brute_force(ego_road, ego.pose.x_m, ego.pose.y_m);
+        Self {
+            town,
+            vehicle,
+            ego,
+            traffic,
+            time_s: 0.0,
+            odometer_m: 0.0,
+            last_controls: Controls::default(),
+            projection: ProjectionMode::Hinted,
+            physics_dt_s,
+            ego_projection,
+        }
+    }
+
+    /// The fixed physics step, s.
+    #[must_use]
+    pub fn physics_dt_s(&self) -> f64 {
+        self.physics_dt_s
+    }
+
+    /// Advances one physics step with `controls`.
+    pub fn step(&mut self, controls: &Controls) {
+        let dt = self.physics_dt_s;
+        let before = self.ego.pose;
+        step_vehicle(&self.vehicle, &mut self.ego, controls, dt);
+        self.last_controls = controls.sanitized();
+        self.odometer_m += (self.ego.pose.x_m - before.x_m).hypot(self.ego.pose.y_m - before.y_m);
+        let p = self.ego_projection;
+        let road = &self.town.roads[p.road];
+        let (x, y) = (self.ego.pose.x_m, self.ego.pose.y_m);
+        self.ego_projection = match self.projection {
+            ProjectionMode::Hinted => road.project_near(p.road, p.segment, x, y),
+            ProjectionMode::BruteForce => road.project_brute_force(p.road, x, y),
+        };
+        let ego_on_road = self.ego_on_road();
+        self.traffic.step(&self.town, Some(&ego_on_road), dt);
+        self.time_s += dt;
+    }
+
+    /// The ego's projection onto its road.
+    #[must_use]
+    pub fn ego_projection(&self) -> &RoadProjection {
+        &self.ego_projection
+    }
+
+    fn ego_on_road(&self) -> EgoOnRoad {
+        let p = &self.ego_projection;
+        let seg = &self.town.roads[p.road].segments[p.segment];
+        let road_yaw = seg.heading0_rad + seg.curvature_per_m * p.t_m;
+        let heading = self.ego.pose.yaw_rad - road_yaw;
+        EgoOnRoad {
+            road: p.road,
+            segment: p.segment,
+            t_m: p.t_m,
+            d_m: p.d_m,
+            speed_along_ref_mps: self.ego.vx_mps * heading.cos() - self.ego.vy_mps * heading.sin(),
+            half_length_m: 0.5 * self.vehicle.length_m,
+            half_width_m: 0.5 * self.vehicle.width_m,
+        }
+    }
+
+    /// The ego's footprint.
+    #[must_use]
+    pub fn ego_footprint(&self) -> OrientedBox {
+        OrientedBox { pose: self.ego.pose, half_length_m: 0.5 * self.vehicle.length_m, half_width_m: 0.5 * self.vehicle.width_m }
+    }
+
+    /// Whether the ego overlaps any traffic car.
+    pub fn ego_collides(&mut self) -> bool {
+        let ego = self.ego_footprint();
+        let reach = ego.bounding_radius_m() + 4.0;
+        let ego_pt = ego.pose.point();
+        for i in 0..self.traffic.cars.len() {
+            let car = self.traffic.footprint(&self.town, i);
+            if (car.pose.point() - ego_pt).norm() < reach && ego.overlaps(&car) {
+                return true;
+            }
+        }
+        false
+    }
+
+    /// Footprints of all traffic cars.
+    pub fn traffic_footprints(&mut self) -> Vec<OrientedBox> {
+        (0..self.traffic.cars.len()).map(|i| self.traffic.footprint(&self.town, i)).collect()
+    }
+
+    /// A read-only picture of the current state.
+    pub fn snapshot(&mut self) -> WorldSnapshot {
+        WorldSnapshot {
+            time_s: self.time_s,
+            ego: self.ego,
+            ego_half_extents_m: (0.5 * self.vehicle.length_m, 0.5 * self.vehicle.width_m),
+            traffic: self.traffic_footprints(),
+        }
+    }
+}
