@@ -194,24 +194,25 @@ impl ScriptedDriver {
         (-wheel / self.max_wheel_angle_rad).clamp(-1.0, 1.0)
     }
 
-    /// Speed the driver wants: preferred, lowered for the sharpest curve ahead.
+    /// Speed the driver wants now: the preferred speed, lowered so that the
+    /// car can brake comfortably to the speed each curve ahead allows
+    /// (`v² ≤ v_curve² + 2·b·distance`).
     fn wanted_speed(&self, view: &ObsView<'_>) -> f64 {
         let p = &self.persona;
-        let mut max_curv: f64 = 0.0;
-        let mut prev = (0.0, 0.0);
-        let mut prev_heading: Option<f64> = None;
-        for k in 0..LOOKAHEAD_M.len() {
-            let pt = view.lookahead(k);
-            let heading = (pt.1 - prev.1).atan2(pt.0 - prev.0);
-            if let Some(h) = prev_heading {
-                let ds = ((pt.0 - prev.0).powi(2) + (pt.1 - prev.1).powi(2)).sqrt().max(1.0);
-                max_curv = max_curv.max((crate::sim::wrap_angle(heading - h) / ds).abs());
+        let mut wanted = p.preferred_speed_mps;
+        for k in 1..LOOKAHEAD_M.len() - 1 {
+            let (a, b, c) = (view.lookahead(k - 1), view.lookahead(k), view.lookahead(k + 1));
+            let h1 = (b.1 - a.1).atan2(b.0 - a.0);
+            let h2 = (c.1 - b.1).atan2(c.0 - b.0);
+            let ds = 0.5 * (LOOKAHEAD_M[k + 1] - LOOKAHEAD_M[k - 1]);
+            let curvature = (crate::sim::wrap_angle(h2 - h1) / ds).abs();
+            if curvature > 1e-4 {
+                let v_curve2 = p.max_lateral_accel_mps2 / curvature;
+                let allowed = (v_curve2 + 2.0 * p.comfortable_decel_mps2 * LOOKAHEAD_M[k - 1]).sqrt();
+                wanted = wanted.min(allowed);
             }
-            prev_heading = Some(heading);
-            prev = pt;
         }
-        let curve_speed = if max_curv > 1e-4 { (p.max_lateral_accel_mps2 / max_curv).sqrt() } else { f64::INFINITY };
-        p.preferred_speed_mps.min(curve_speed)
+        wanted
     }
 
     fn longitudinal(&mut self, view: &ObsView<'_>, speed: f64) -> f64 {
@@ -224,7 +225,9 @@ impl ScriptedDriver {
                 + (speed * p.time_gap_s + speed * closing / (2.0 * (p.comfortable_accel_mps2 * p.comfortable_decel_mps2).sqrt())).max(0.0);
             (s_star / gap.max(0.5)).powi(2)
         });
-        let accel = p.comfortable_accel_mps2 * (free - interaction);
+        // On a free road the driver slows at most comfortably; a close car ahead may demand more.
+        let free_accel = (p.comfortable_accel_mps2 * free).max(-p.comfortable_decel_mps2);
+        let accel = free_accel - p.comfortable_accel_mps2 * interaction;
         // The integral term holds cruising speed against drag and rolling resistance.
         if interaction < 0.5 {
             self.speed_integral = (self.speed_integral + (v_des - speed) * self.dt_s).clamp(-5.0, 10.0);
