@@ -2,6 +2,8 @@
 //! committed in `tests/golden/sim.digest`. Re-bless after an intended change
 //! with `UNA_BLESS=1 cargo test --test determinism`.
 
+#![allow(clippy::expect_used, clippy::unwrap_used)] // test code: a failed expect is a failed test
+
 mod common;
 
 use una::drivers::run_episode;

@@ -1,5 +1,7 @@
 //! Sanity of the vehicle model against textbook behaviour.
 
+#![allow(clippy::expect_used, clippy::unwrap_used)] // test code: a failed expect is a failed test
+
 use una::sim::{Controls, VehicleParams, VehicleState, step_vehicle};
 
 const DT: f64 = 0.01;

@@ -1,5 +1,7 @@
 //! Reward signs and terminations in the real environment.
 
+#![allow(clippy::expect_used, clippy::unwrap_used)] // test code: a failed expect is a failed test
+
 mod common;
 
 use std::sync::Arc;

@@ -3,6 +3,8 @@
 //! The fast tier runs 60 seeded episodes per persona and task; the scale check
 //! (`cargo test --release --test personas -- --ignored`) runs 500.
 
+#![allow(clippy::expect_used, clippy::unwrap_used)] // test code: a failed expect is a failed test
+
 mod common;
 
 use std::collections::HashMap;

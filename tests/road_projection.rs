@@ -1,5 +1,7 @@
 //! The hinted (amortised O(1)) road projection agrees with a full search.
 
+#![allow(clippy::expect_used, clippy::unwrap_used)] // test code: a failed expect is a failed test
+
 mod common;
 
 use rand::{Rng, SeedableRng};

@@ -158,8 +158,13 @@ fn sim(assets: &Assets, b: &SimBenchArgs) -> anyhow::Result<()> {
         for r in &rows {
             println!(
                 "{:<12} {:>5} {:>14.0} {:>16.0} {:>7.2}x {:>18.0} {:>7.0}%",
-                r.scenario, r.traffic_cars, r.env_steps_per_s, r.baseline_brute_force_steps_per_s, r.speedup_vs_baseline,
-                r.physics_substeps_per_s, 100.0 * r.fraction_of_goal
+                r.scenario,
+                r.traffic_cars,
+                r.env_steps_per_s,
+                r.baseline_brute_force_steps_per_s,
+                r.speedup_vs_baseline,
+                r.physics_substeps_per_s,
+                100.0 * r.fraction_of_goal
             );
         }
     }

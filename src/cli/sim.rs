@@ -73,7 +73,8 @@ struct SimReport<'a> {
     summary: &'a [SummaryRow],
 }
 
-const TRACE_HEADER: &str = "scenario,driver,episode,seed,step,time_s,x_m,y_m,yaw_rad,speed_mps,lateral_offset_m,heading_error_rad,steer,longitudinal,reward";
+const TRACE_HEADER: &str =
+    "scenario,driver,episode,seed,step,time_s,x_m,y_m,yaw_rad,speed_mps,lateral_offset_m,heading_error_rad,steer,longitudinal,reward";
 
 /// Runs `una sim`.
 pub fn run(assets: &Assets, a: &SimArgs) -> anyhow::Result<()> {
@@ -115,7 +116,8 @@ pub fn run(assets: &Assets, a: &SimArgs) -> anyhow::Result<()> {
         let mut env = DrivingEnv::new(std::sync::Arc::clone(task));
         let rates = task.scenario.rates;
         for persona in &personas {
-            let mut driver = ScriptedDriver::new(persona.clone(), rates.control_dt_s(), task.vehicle.wheelbase_m(), task.vehicle.max_wheel_angle_rad());
+            let mut driver =
+                ScriptedDriver::new(persona.clone(), rates.control_dt_s(), task.vehicle.wheelbase_m(), task.vehicle.max_wheel_angle_rad());
             let first = rows.len();
             for k in 0..a.episodes {
                 let seed = a.seed.seed + u64::from(k);
@@ -126,8 +128,19 @@ pub fn run(assets: &Assets, a: &SimArgs) -> anyhow::Result<()> {
                         let _ = write!(
                             lines,
                             "{},{},{k},{seed},{},{:.2},{:.4},{:.4},{:.5},{:.4},{:.4},{:.5},{:.5},{:.5},{:.6}",
-                            task.scenario.name, persona.name, i.step, i.time_s, i.x_m, i.y_m, i.yaw_rad, i.speed_mps,
-                            i.lateral_offset_m, i.heading_error_rad, action[0], action[1], step.reward
+                            task.scenario.name,
+                            persona.name,
+                            i.step,
+                            i.time_s,
+                            i.x_m,
+                            i.y_m,
+                            i.yaw_rad,
+                            i.speed_mps,
+                            i.lateral_offset_m,
+                            i.heading_error_rad,
+                            action[0],
+                            action[1],
+                            step.reward
                         );
                         for v in i.terms.values() {
                             let _ = write!(lines, ",{v:.6}");
@@ -174,14 +187,26 @@ fn write_file(path: &Path, text: &str) -> anyhow::Result<()> {
 }
 
 fn episodes_csv(rows: &[EpisodeRow]) -> String {
-    let mut s = String::from("scenario,driver,episode,seed,outcome,steps,return,distance_m,mean_speed_mps,speed_std_mps,mean_lateral_offset_m,lateral_offset_std_m\n");
+    let mut s = String::from(
+        "scenario,driver,episode,seed,outcome,steps,return,distance_m,mean_speed_mps,speed_std_mps,mean_lateral_offset_m,lateral_offset_std_m\n",
+    );
     for r in rows {
         let e = &r.summary;
         let _ = writeln!(
             s,
             "{},{},{},{},{},{},{:.4},{:.3},{:.4},{:.4},{:.4},{:.4}",
-            r.scenario, r.driver, r.episode, e.seed, e.outcome, e.steps, e.episode_return, e.distance_m, e.mean_speed_mps, e.speed_std_mps,
-            e.mean_lateral_offset_m, e.lateral_offset_std_m
+            r.scenario,
+            r.driver,
+            r.episode,
+            e.seed,
+            e.outcome,
+            e.steps,
+            e.episode_return,
+            e.distance_m,
+            e.mean_speed_mps,
+            e.speed_std_mps,
+            e.mean_lateral_offset_m,
+            e.lateral_offset_std_m
         );
     }
     s
@@ -197,7 +222,15 @@ fn table(rows: &[EpisodeRow], summary: &[SummaryRow], out_dir: &Path) -> String 
         let _ = writeln!(
             s,
             "{:<12} {:<11} {:>3} {:>6} {:<10} {:>5} {:>8.1} {:>8.1}m {:>6.2}m/s",
-            r.scenario, r.driver, r.episode, e.seed, e.outcome.as_str(), e.steps, e.episode_return, e.distance_m, e.mean_speed_mps
+            r.scenario,
+            r.driver,
+            r.episode,
+            e.seed,
+            e.outcome.as_str(),
+            e.steps,
+            e.episode_return,
+            e.distance_m,
+            e.mean_speed_mps
         );
     }
     let _ = writeln!(s, "\n{:<12} {:<11} {:>8} {:>8} {:>10} {:>12}", "scenario", "driver", "success", "return", "speed", "lateral std");
@@ -205,7 +238,12 @@ fn table(rows: &[EpisodeRow], summary: &[SummaryRow], out_dir: &Path) -> String 
         let _ = writeln!(
             s,
             "{:<12} {:<11} {:>7.0}% {:>8.1} {:>6.2}m/s {:>10.3}m",
-            r.scenario, r.driver, 100.0 * r.success_rate, r.mean_return, r.mean_speed_mps, r.lateral_offset_std_m
+            r.scenario,
+            r.driver,
+            100.0 * r.success_rate,
+            r.mean_return,
+            r.mean_speed_mps,
+            r.lateral_offset_std_m
         );
     }
     let _ = writeln!(s, "\nwritten: {}/{{config.json,episodes.csv,summary.json}}", out_dir.display());

@@ -214,13 +214,11 @@ impl DrivingEnv {
         // Foresight: direction of travel against the direction to a point ahead on the lane.
         let road = &task.town.roads[task.route.road];
         let foresight_m = sc.reward.foresight_base_m + sc.reward.foresight_time_s * ego.speed_mps();
-        let foresight_angle = road
-            .lane_pose(task.route.lane, ls.lane_s_m + foresight_m, self.lookahead_hint)
-            .map_or(0.0, |(p, _)| {
-                let local = ego.pose.to_local(p.point());
-                let travel = if ego.vx_mps > 0.5 { ego.vy_mps.atan2(ego.vx_mps) } else { 0.0 };
-                wrap_angle(local.y.atan2(local.x) - travel)
-            });
+        let foresight_angle = road.lane_pose(task.route.lane, ls.lane_s_m + foresight_m, self.lookahead_hint).map_or(0.0, |(p, _)| {
+            let local = ego.pose.to_local(p.point());
+            let travel = if ego.vx_mps > 0.5 { ego.vy_mps.atan2(ego.vx_mps) } else { 0.0 };
+            wrap_angle(local.y.atan2(local.x) - travel)
+        });
         let inputs = RewardInputs {
             lateral_offset_m: ls.lateral_offset_m,
             speed_mps: ego.speed_mps(),

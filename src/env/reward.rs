@@ -115,9 +115,7 @@ pub fn compute(c: &RewardConfig, lane_half_width_m: f64, x: &RewardInputs) -> Re
     let speed_err = (x.speed_mps - c.reference_speed_mps) / c.speed_tolerance_mps.max(1e-6);
     let abrupt_excess = (d_steer.abs() - c.abrupt_threshold).max(0.0) / c.abrupt_threshold.max(1e-6);
     let yaw_excess = (x.yaw_rate_radps.abs() - c.yaw_rate_threshold_radps).max(0.0) / c.yaw_rate_threshold_radps.max(1e-6);
-    let reversed = x.steer * x.previous_steer < 0.0
-        && x.steer.abs() > c.counter_threshold
-        && x.previous_steer.abs() > c.counter_threshold;
+    let reversed = x.steer * x.previous_steer < 0.0 && x.steer.abs() > c.counter_threshold && x.previous_steer.abs() > c.counter_threshold;
     let departure = ((offset - c.departure_offset_m).max(0.0) / c.departure_scale_m.max(1e-6)).min(1.0);
     let start = if x.speed_mps < c.start_speed_mps { (x.accel_mps2 / c.start_accel_mps2.max(1e-6)).clamp(0.0, 1.0) } else { 0.0 };
     let flag = |b: bool| if b { 1.0 } else { 0.0 };

@@ -113,11 +113,7 @@ mod tests {
     use super::*;
 
     fn boxed(x: f64, y: f64, yaw: f64) -> OrientedBox {
-        OrientedBox {
-            pose: Pose2 { x_m: x, y_m: y, yaw_rad: yaw },
-            half_length_m: 2.3,
-            half_width_m: 0.9,
-        }
+        OrientedBox { pose: Pose2 { x_m: x, y_m: y, yaw_rad: yaw }, half_length_m: 2.3, half_width_m: 0.9 }
     }
 
     #[test]

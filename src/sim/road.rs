@@ -71,13 +71,7 @@ pub struct CrossSection {
 
 impl Default for CrossSection {
     fn default() -> Self {
-        Self {
-            lane_width_m: 3.5,
-            lanes_per_direction: 2,
-            kerb_width_m: 0.2,
-            kerb_height_m: 0.15,
-            pavement_width_m: 3.0,
-        }
+        Self { lane_width_m: 3.5, lanes_per_direction: 2, kerb_width_m: 0.2, kerb_height_m: 0.15, pavement_width_m: 3.0 }
     }
 }
 
@@ -171,11 +165,8 @@ pub struct Segment {
 impl Segment {
     fn new(x0_m: f64, y0_m: f64, heading0_rad: f64, length_m: f64, curvature_per_m: f64, s0_m: f64) -> Self {
         let (sin0, cos0) = heading0_rad.sin_cos();
-        let (centre_x_m, centre_y_m) = if curvature_per_m == 0.0 {
-            (0.0, 0.0)
-        } else {
-            (x0_m - sin0 / curvature_per_m, y0_m + cos0 / curvature_per_m)
-        };
+        let (centre_x_m, centre_y_m) =
+            if curvature_per_m == 0.0 { (0.0, 0.0) } else { (x0_m - sin0 / curvature_per_m, y0_m + cos0 / curvature_per_m) };
         Self { x0_m, y0_m, heading0_rad, length_m, curvature_per_m, s0_m, cos0, sin0, centre_x_m, centre_y_m }
     }
 
@@ -450,11 +441,7 @@ impl Road {
     }
 
     fn wrap_s(&self, s_m: f64, length_m: f64) -> f64 {
-        if self.closed {
-            s_m.rem_euclid(length_m)
-        } else {
-            s_m.clamp(0.0, length_m)
-        }
+        if self.closed { s_m.rem_euclid(length_m) } else { s_m.clamp(0.0, length_m) }
     }
 
     /// Converts a position on the reference line to the lane's own arc length,

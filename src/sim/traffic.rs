@@ -51,7 +51,8 @@ impl IdmParams {
         let interaction = match gap_m {
             Some(gap) => {
                 let s_star = self.min_gap_m
-                    + (v * self.time_headway_s + v * closing_mps / (2.0 * (self.max_accel_mps2 * self.comfortable_decel_mps2).sqrt())).max(0.0);
+                    + (v * self.time_headway_s + v * closing_mps / (2.0 * (self.max_accel_mps2 * self.comfortable_decel_mps2).sqrt()))
+                        .max(0.0);
                 let g = gap.max(0.1);
                 (s_star / g) * (s_star / g)
             }

@@ -127,7 +127,11 @@ impl VehicleParams {
                 return Err(format!("{name} must be a positive number, got {v}"));
             }
         }
-        for (name, v) in [("drag_area_m2", self.drag_area_m2), ("rolling_resistance", self.rolling_resistance), ("kinematic_below_mps", self.kinematic_below_mps)] {
+        for (name, v) in [
+            ("drag_area_m2", self.drag_area_m2),
+            ("rolling_resistance", self.rolling_resistance),
+            ("kinematic_below_mps", self.kinematic_below_mps),
+        ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(format!("{name} must be a non-negative number, got {v}"));
             }

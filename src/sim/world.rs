@@ -94,9 +94,8 @@ impl Task {
     /// or a number is out of range.
     pub fn new(scenario: Scenario, town: Arc<Town>, vehicle: VehicleParams) -> Result<Self, ScenarioError> {
         vehicle.validate().map_err(ScenarioError::Invalid)?;
-        let road_of = |name: &str| {
-            town.road_index(name).ok_or_else(|| ScenarioError::UnknownRoad { road: name.into(), town: town.name.clone() })
-        };
+        let road_of =
+            |name: &str| town.road_index(name).ok_or_else(|| ScenarioError::UnknownRoad { road: name.into(), town: town.name.clone() });
         let lane_ok = |road: usize, lane: i8| {
             if town.roads[road].lane_length_m(lane).is_some() {
                 Ok(())
@@ -108,7 +107,7 @@ impl Task {
             return Err(ScenarioError::Invalid("time_limit_s must be positive".into()));
         }
         let rates = scenario.rates;
-        if rates.physics_hz == 0 || rates.control_hz == 0 || rates.physics_hz % rates.control_hz != 0 {
+        if rates.physics_hz == 0 || rates.control_hz == 0 || !rates.physics_hz.is_multiple_of(rates.control_hz) {
             return Err(ScenarioError::Invalid("rates: physics_hz must be a positive multiple of control_hz".into()));
         }
         if !(scenario.target.radius_m.is_finite() && scenario.target.radius_m > 0.0) {

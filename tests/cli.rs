@@ -1,0 +1,143 @@
+//! The `una` binary: results, `--json`, `--help`, and clear one-line errors
+//! (never a panic) on bad input.
+
+#![allow(clippy::expect_used, clippy::unwrap_used)] // test code: a failed expect is a failed test
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn una(args: &[&str], cwd: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_una"))
+        .args(args)
+        .current_dir(cwd)
+        .env("UNA_ASSETS", Path::new(env!("CARGO_MANIFEST_DIR")).join("assets"))
+        .output()
+        .expect("run una")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// A failure: non-zero exit, exactly one line on stderr starting `error:`, no panic.
+fn assert_clean_error(o: &Output, needle: &str) {
+    let err = stderr(o);
+    assert!(!o.status.success(), "expected failure, got success: {err}");
+    assert!(!err.contains("panicked"), "panicked: {err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "not one line: {err:?}");
+    assert!(err.starts_with("error:"), "{err}");
+    assert!(err.contains(needle), "'{needle}' not in: {err}");
+}
+
+#[test]
+fn sim_prints_a_table_and_writes_config_episodes_and_trace() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let o = una(
+        &["sim", "--scenario", "t1-straight", "--driver", "steady,sporty", "--episodes", "2", "--seed", "3", "--trace", "trace.csv"],
+        dir.path(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("t1-straight") && out.contains("sporty") && out.contains("success"), "{out}");
+    let run = dir.path().join("runs/sim");
+    let config: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("config.json")).expect("config.json")).expect("json");
+    assert_eq!(config["seed"], 3);
+    assert_eq!(config["scenarios"][0]["name"], "t1-straight");
+    assert!(config["scenarios"][0]["reward"]["lane_keeping"].is_number());
+    let episodes = std::fs::read_to_string(run.join("episodes.csv")).expect("episodes.csv");
+    assert_eq!(episodes.lines().count(), 1 + 4);
+    let trace = std::fs::read_to_string(dir.path().join("trace.csv")).expect("trace");
+    let header = trace.lines().next().expect("header");
+    assert!(header.starts_with("scenario,driver,episode,seed,step") && header.contains("r_lane_departure"));
+    let cols = header.split(',').count();
+    assert!(trace.lines().skip(1).all(|l| l.split(',').count() == cols));
+    assert!(trace.lines().count() > 100);
+}
+
+#[test]
+fn sim_json_is_one_document_and_deterministic() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let run = || {
+        let o = una(&["sim", "--scenarios", "t2-curve", "--drivers", "novice", "--episodes", "2", "--json", "--out", "o"], dir.path());
+        assert!(o.status.success(), "{}", stderr(&o));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("stdout is one JSON document");
+        v
+    };
+    let (a, b) = (run(), run());
+    assert_eq!(a["episodes"], b["episodes"]);
+    assert_eq!(a["episodes"].as_array().map(Vec::len), Some(2));
+    assert!(a["summary"][0]["success_rate"].is_number());
+    assert!(dir.path().join("o/summary.json").is_file());
+}
+
+#[test]
+fn every_subcommand_has_help() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    for args in [&["--help"][..], &["sim", "--help"], &["bench", "--help"], &["bench", "sim", "--help"]] {
+        let o = una(args, dir.path());
+        assert!(o.status.success(), "{args:?}");
+        assert!(String::from_utf8_lossy(&o.stdout).contains("Usage"), "{args:?}");
+    }
+}
+
+#[test]
+fn unknown_scenario_or_driver_is_a_clear_error() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    assert_clean_error(&una(&["sim", "--scenario", "t9-nowhere"], dir.path()), "unknown scenario 't9-nowhere'");
+    assert_clean_error(&una(&["sim", "--driver", "steady,ghost"], dir.path()), "unknown driver 'ghost'");
+    let o = una(&["sim", "--scenario", "t9-nowhere"], dir.path());
+    assert!(stderr(&o).contains("t1-straight"), "the error lists the known scenarios");
+}
+
+#[test]
+fn a_missing_file_is_a_clear_error() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    assert_clean_error(&una(&["sim", "--scenario", "no/such/file.toml"], dir.path()), "no/such/file.toml: cannot read");
+    assert_clean_error(&una(&["sim", "--assets", "/no/such/assets"], dir.path()), "assets folder not found");
+}
+
+#[test]
+fn malformed_toml_names_the_file_line_and_column() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    std::fs::write(dir.path().join("broken.toml"), "name = \"x\"\ntask_index = 0\ntime_limit_s = [oops\n").expect("write");
+    assert_clean_error(&una(&["sim", "--scenario", "broken.toml"], dir.path()), "broken.toml:3:");
+    // Valid TOML, wrong schema: a misspelt key.
+    let shipped = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/drivers/steady.toml")).expect("read");
+    std::fs::write(dir.path().join("typo.toml"), shipped.replace("reaction_delay_s", "reaction_dealy_s")).expect("write");
+    assert_clean_error(&una(&["sim", "--driver", "./typo.toml"], dir.path()), "unknown field `reaction_dealy_s`");
+    // Parses, but a value is meaningless.
+    std::fs::write(dir.path().join("neg.toml"), shipped.replace("preferred_speed_mps = 11.0", "preferred_speed_mps = -3.0"))
+        .expect("write");
+    assert_clean_error(&una(&["sim", "--driver", "./neg.toml"], dir.path()), "preferred_speed_mps must be a positive number");
+}
+
+#[test]
+fn a_scenario_that_does_not_fit_its_town_is_a_clear_error() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let shipped = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/scenarios/t1-straight.toml")).expect("read");
+    std::fs::write(dir.path().join("bad-road.toml"), shipped.replace("road = \"block-a\"", "road = \"block-z\"")).expect("write");
+    assert_clean_error(&una(&["sim", "--scenario", "bad-road.toml"], dir.path()), "road 'block-z' is not in town 'town05'");
+    std::fs::write(dir.path().join("bad-lane.toml"), shipped.replacen("lane = -1", "lane = -5", 1)).expect("write");
+    assert_clean_error(&una(&["sim", "--scenario", "bad-lane.toml"], dir.path()), "lane -5 does not exist");
+}
+
+#[test]
+fn bad_numbers_and_unwritable_outputs_are_clear_errors() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    assert_clean_error(&una(&["sim", "--episodes", "0"], dir.path()), "--episodes must be at least 1");
+    std::fs::write(dir.path().join("file"), "").expect("write");
+    assert_clean_error(&una(&["sim", "--episodes", "1", "--out", "file/sub"], dir.path()), "cannot create the output folder");
+    let o = una(&["sim", "--seed", "minus-one"], dir.path());
+    assert!(!o.status.success() && !stderr(&o).contains("panicked"));
+}
+
+#[test]
+fn bench_sim_runs_briefly_and_reports_json() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let o = una(&["bench", "sim", "--scenario", "t1-straight", "--steps", "2000", "--repeats", "1", "--json"], dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    assert!(v[0]["env_steps_per_s"].as_f64().is_some_and(|x| x > 0.0));
+    assert!(v[0]["baseline_brute_force_steps_per_s"].as_f64().is_some_and(|x| x > 0.0));
+}
