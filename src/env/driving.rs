@@ -187,7 +187,7 @@ impl DrivingEnv {
         for car in self.world.traffic.cars.iter().filter(|c| c.lane == route) {
             let mut ahead = car.lane_s_m - ego_lane_s_m;
             if road.closed {
-                ahead = ahead.rem_euclid(total);
+                ahead = crate::sim::road::wrap_length(ahead, total);
             }
             let gap = ahead - 0.5 * (car.length_m + self.task.vehicle.length_m);
             if ahead > 0.0 && gap < best.0 {

@@ -78,7 +78,7 @@ impl OrientedBox {
     /// Radius of the circle that encloses the box (for a cheap broad phase).
     #[must_use]
     pub fn bounding_radius_m(&self) -> f64 {
-        self.half_length_m.hypot(self.half_width_m)
+        (self.half_length_m * self.half_length_m + self.half_width_m * self.half_width_m).sqrt()
     }
 
     /// Separating-axis test: true when the two boxes overlap (touching counts).

@@ -135,6 +135,21 @@ pub enum RoadError {
     BadCrossSection(String),
 }
 
+/// Wraps an arc length onto a ring of the given length, `[0, length)`.
+/// Cheap for the common case of a value at most one lap out of range.
+#[must_use]
+pub fn wrap_length(s_m: f64, length_m: f64) -> f64 {
+    if s_m < 0.0 {
+        let w = s_m + length_m;
+        if w >= 0.0 { w } else { s_m.rem_euclid(length_m) }
+    } else if s_m >= length_m {
+        let w = s_m - length_m;
+        if w < length_m { w } else { s_m.rem_euclid(length_m) }
+    } else {
+        s_m
+    }
+}
+
 /// A hinted projection farther than this from the reference line is not
 /// trusted (the point may be nearer another part of the road) and the full
 /// search decides.
@@ -160,6 +175,8 @@ pub struct Segment {
     sin0: f64,
     centre_x_m: f64,
     centre_y_m: f64,
+    /// Angle of the start point seen from the arc's centre.
+    phi_start_rad: f64,
 }
 
 impl Segment {
@@ -167,7 +184,8 @@ impl Segment {
         let (sin0, cos0) = heading0_rad.sin_cos();
         let (centre_x_m, centre_y_m) =
             if curvature_per_m == 0.0 { (0.0, 0.0) } else { (x0_m - sin0 / curvature_per_m, y0_m + cos0 / curvature_per_m) };
-        Self { x0_m, y0_m, heading0_rad, length_m, curvature_per_m, s0_m, cos0, sin0, centre_x_m, centre_y_m }
+        let phi_start_rad = (y0_m - centre_y_m).atan2(x0_m - centre_x_m);
+        Self { x0_m, y0_m, heading0_rad, length_m, curvature_per_m, s0_m, cos0, sin0, centre_x_m, centre_y_m, phi_start_rad }
     }
 
     /// Pose on the reference line at local arc length `t` (0..=length).
@@ -220,10 +238,10 @@ impl Segment {
             let vx = px - self.centre_x_m;
             let vy = py - self.centre_y_m;
             let r = 1.0 / k.abs();
-            let dist_c = vx.hypot(vy);
+            let dist_c = (vx * vx + vy * vy).sqrt();
             // Angle of the point around the centre, relative to the start,
             // in the segment's turning direction.
-            let phi_start = (self.y0_m - self.centre_y_m).atan2(self.x0_m - self.centre_x_m);
+            let phi_start = self.phi_start_rad;
             let phi = vy.atan2(vx);
             let span = self.length_m * k.abs();
             let rel = wrap_angle(k.signum() * (phi - phi_start) - 0.5 * span) + 0.5 * span;
@@ -441,7 +459,7 @@ impl Road {
     }
 
     fn wrap_s(&self, s_m: f64, length_m: f64) -> f64 {
-        if self.closed { s_m.rem_euclid(length_m) } else { s_m.clamp(0.0, length_m) }
+        if self.closed { wrap_length(s_m, length_m) } else { s_m.clamp(0.0, length_m) }
     }
 
     /// Converts a position on the reference line to the lane's own arc length,

@@ -9,7 +9,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::geometry::{OrientedBox, Pose2};
-use super::road::{LaneId, Town};
+use super::road::{LaneId, Town, wrap_length};
 
 /// Intelligent Driver Model parameters.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -81,6 +81,8 @@ pub struct TrafficCar {
     pub leader: Option<usize>,
     /// Segment hint for pose look-ups.
     pub segment_hint: usize,
+    /// Length of its lane, m (cached at spawn).
+    pub lane_length_m: f64,
 }
 
 /// Where the ego car is, as seen by the traffic.
@@ -118,6 +120,7 @@ impl Traffic {
             let Some(total) = town.roads.get(me.lane.road).and_then(|r| r.lane_length_m(me.lane.lane)) else {
                 continue;
             };
+            self.cars[i].lane_length_m = total;
             let closed = town.roads[me.lane.road].closed;
             let mut best: Option<(usize, f64)> = None;
             for (j, other) in self.cars.iter().enumerate() {
@@ -126,7 +129,7 @@ impl Traffic {
                 }
                 let mut ahead = other.lane_s_m - me.lane_s_m;
                 if closed {
-                    ahead = ahead.rem_euclid(total);
+                    ahead = wrap_length(ahead, total);
                 }
                 if ahead > 0.0 && best.is_none_or(|(_, b)| ahead < b) {
                     best = Some((j, ahead));
@@ -142,11 +145,11 @@ impl Traffic {
         for i in 0..self.cars.len() {
             let me = self.cars[i];
             let road = &town.roads[me.lane.road];
-            let total = road.lane_length_m(me.lane.lane).unwrap_or(road.length_m);
+            let total = me.lane_length_m;
             let gap_to = |s_ahead: f64, len_ahead: f64| {
                 let mut ahead = s_ahead - me.lane_s_m;
                 if road.closed {
-                    ahead = ahead.rem_euclid(total);
+                    ahead = wrap_length(ahead, total);
                 }
                 ahead - 0.5 * (len_ahead + me.length_m)
             };
@@ -176,7 +179,7 @@ impl Traffic {
             car.lane_s_m += 0.5 * (car.speed_mps + v_new) * dt_s;
             car.speed_mps = v_new;
             if road.closed {
-                car.lane_s_m = car.lane_s_m.rem_euclid(total);
+                car.lane_s_m = wrap_length(car.lane_s_m, total);
             } else if car.lane_s_m >= total {
                 // An open road ends: the car waits there.
                 car.lane_s_m = total;

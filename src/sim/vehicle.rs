@@ -204,7 +204,7 @@ impl VehicleState {
     /// Speed over ground, m/s.
     #[must_use]
     pub fn speed_mps(&self) -> f64 {
-        self.vx_mps.hypot(self.vy_mps)
+        (self.vx_mps * self.vx_mps + self.vy_mps * self.vy_mps).sqrt()
     }
 }
 

@@ -49,6 +49,10 @@ pub enum ScenarioError {
     Invalid(String),
 }
 
+/// Lane-position distance beyond which a traffic car is not checked for a
+/// collision with the ego, m (far more than two car lengths).
+pub const COLLISION_BROAD_PHASE_M: f64 = 15.0;
+
 /// A scenario bound to its town and vehicle: everything needed to spawn
 /// episodes.
 #[derive(Debug, Clone)]
@@ -167,6 +171,7 @@ impl Task {
                 width_m: spec.width_m,
                 leader: None,
                 segment_hint: 0,
+                lane_length_m: 0.0,
             });
         }
         let mut traffic = Traffic { cars };
@@ -252,7 +257,8 @@ impl World {
         let before = self.ego.pose;
         step_vehicle(&self.vehicle, &mut self.ego, controls, dt);
         self.last_controls = controls.sanitized();
-        self.odometer_m += (self.ego.pose.x_m - before.x_m).hypot(self.ego.pose.y_m - before.y_m);
+        let (dx, dy) = (self.ego.pose.x_m - before.x_m, self.ego.pose.y_m - before.y_m);
+        self.odometer_m += (dx * dx + dy * dy).sqrt();
         let p = self.ego_projection;
         let road = &self.town.roads[p.road];
         let (x, y) = (self.ego.pose.x_m, self.ego.pose.y_m);
@@ -294,11 +300,29 @@ impl World {
     }
 
     /// Whether the ego overlaps any traffic car.
+    ///
+    /// Broad phase: a car on the ego's road whose lane position is more than
+    /// [`COLLISION_BROAD_PHASE_M`] from the ego's along that lane cannot touch
+    /// it, and its pose is not computed.
     pub fn ego_collides(&mut self) -> bool {
         let ego = self.ego_footprint();
         let reach = ego.bounding_radius_m() + 4.0;
         let ego_pt = ego.pose.point();
+        let p = self.ego_projection;
         for i in 0..self.traffic.cars.len() {
+            let car = &self.traffic.cars[i];
+            if car.lane.road == p.road {
+                let road = &self.town.roads[p.road];
+                if let Some(ego_s) = road.lane_s(car.lane.lane, p.segment, p.t_m) {
+                    let mut ds = (car.lane_s_m - ego_s).abs();
+                    if road.closed {
+                        ds = ds.min(car.lane_length_m - ds);
+                    }
+                    if ds > COLLISION_BROAD_PHASE_M {
+                        continue;
+                    }
+                }
+            }
             let car = self.traffic.footprint(&self.town, i);
             if (car.pose.point() - ego_pt).norm() < reach && ego.overlaps(&car) {
                 return true;
