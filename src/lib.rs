@@ -20,6 +20,8 @@
 
 pub mod cli;
 pub mod config;
+pub mod dataset;
 pub mod drivers;
 pub mod env;
+pub mod session;
 pub mod sim;

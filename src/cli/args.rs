@@ -21,9 +21,25 @@ pub struct ScenarioArgs {
 /// `--driver a,b`: persona names or paths to persona files.
 #[derive(Debug, Clone, Args)]
 pub struct DriverArgs {
-    /// Drivers, comma-separated: names in assets/drivers/ or paths to .toml files.
+    /// Drivers, comma-separated: names in assets/drivers/, `all`, or paths to .toml files.
     #[arg(long = "driver", visible_alias = "drivers", value_delimiter = ',', default_values_t = PERSONA_NAMES.map(String::from))]
     pub drivers: Vec<String>,
+}
+
+impl DriverArgs {
+    /// The names asked for, with `all` expanded to the five personas.
+    #[must_use]
+    pub fn names(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        for d in &self.drivers {
+            if d == "all" {
+                out.extend(PERSONA_NAMES.iter().map(|s| (*s).to_owned()));
+            } else {
+                out.push(d.clone());
+            }
+        }
+        out
+    }
 }
 
 /// `--seed N`: the root seed of everything random in a command.

@@ -3,6 +3,8 @@
 
 pub mod args;
 mod bench;
+mod dataset;
+mod record;
 mod sim;
 
 use std::path::PathBuf;
@@ -31,7 +33,11 @@ pub struct Cli {
 pub enum Command {
     /// Drive scenarios with scripted drivers and print what happened.
     Sim(sim::SimArgs),
-    /// Measure speed: `una bench sim`.
+    /// Record demonstrations into a dataset (`--headless`: the scripted drivers).
+    Record(record::RecordArgs),
+    /// Inspect datasets: `info`, `validate`, `stats`.
+    Dataset(dataset::DatasetArgs),
+    /// Measure speed: `una bench sim`, `una bench record`.
     Bench(bench::BenchArgs),
 }
 
@@ -43,6 +49,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     let assets = crate::config::Assets::locate(cli.assets.as_deref())?;
     match cli.command {
         Command::Sim(a) => sim::run(&assets, &a),
+        Command::Record(a) => record::run(&assets, &a),
+        Command::Dataset(a) => dataset::run(&a),
         Command::Bench(a) => bench::run(&assets, &a),
     }
 }

@@ -80,7 +80,7 @@ const TRACE_HEADER: &str =
 pub fn run(assets: &Assets, a: &SimArgs) -> anyhow::Result<()> {
     anyhow::ensure!(a.episodes > 0, "--episodes must be at least 1");
     let tasks = a.scenarios.scenarios.iter().map(|s| assets.task(s)).collect::<Result<Vec<_>, _>>()?;
-    let personas = a.drivers.drivers.iter().map(|d| assets.persona(d)).collect::<Result<Vec<_>, _>>()?;
+    let personas = a.drivers.names().iter().map(|d| assets.persona(d)).collect::<Result<Vec<_>, _>>()?;
     let out_dir = a.out.dir("sim");
     std::fs::create_dir_all(&out_dir).with_context(|| format!("{}: cannot create the output folder", out_dir.display()))?;
     let config = SimConfig {

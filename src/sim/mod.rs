@@ -2,6 +2,7 @@
 //! scenarios. No GPU, GUI, filesystem or ML code lives here; everything is
 //! plain data in, plain data out, advanced by a fixed time step.
 
+pub mod digest;
 pub mod geometry;
 pub mod road;
 pub mod scenario;

@@ -144,6 +144,18 @@ impl Task {
         Ok(Self { scenario, town, vehicle, route, start_lane_s_m, target_lane_s_m, start_pose, target_pose, traffic_lanes })
     }
 
+    /// A fingerprint of everything that defines the task: the scenario, the
+    /// town's roads and the vehicle. Datasets store it so that episodes of a
+    /// changed scenario are not mixed with older ones under the same name.
+    #[must_use]
+    pub fn fingerprint(&self) -> u64 {
+        let mut h = super::digest::Fnv1a::new();
+        h.write(format!("{:?}", self.scenario).as_bytes());
+        h.write(format!("{:?}", self.vehicle).as_bytes());
+        h.write(format!("{:?}{:?}", self.town.cross_section, self.town.roads).as_bytes());
+        h.finish()
+    }
+
     /// Spawns a world with the start and traffic jitter drawn from `rng`.
     pub fn spawn(&self, rng: &mut ChaCha8Rng) -> World {
         let sc = &self.scenario;

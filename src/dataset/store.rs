@@ -1,0 +1,513 @@
+//! The dataset on disk: opening (with crash recovery), committing and
+//! removing episodes atomically, reading and validating.
+//!
+//! Crash safety rests on three rules. (1) Every file is written to a `.tmp`
+//! sibling, synced, renamed into place, and its folder synced, so a reader
+//! never sees half a file. (2) `meta/episodes.jsonl` is the commit point: an
+//! episode exists once its line is there, and its Parquet file is in place
+//! before that line is written. (3) The episode being recorded lives in
+//! `.journal/`; opening a dataset turns a journal left by a crash into a
+//! finished episode (marked `truncated`, outcome `interrupted`, unless its
+//! end record made it) or deletes it when it holds no frame or its episode
+//! was already committed. Everything else (`info.json` totals, stats) is
+//! derived and repaired on open.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+
+use super::journal::{self, JournalBegin};
+use super::parquet_io::{DecodedEpisode, EpisodeIndices, decode_parquet, encode_parquet};
+use super::schema::{CODEBASE_VERSION, DatasetSpec, EpisodeMeta, FORMAT_NAME, FORMAT_VERSION, Frame, Info, TaskRecord, episode_path};
+use super::stats::episode_stats;
+
+/// Why a dataset could not be opened, written or trusted.
+#[derive(Debug, thiserror::Error)]
+pub enum DatasetError {
+    /// An I/O operation failed.
+    #[error("{path}: {message}")]
+    Io {
+        /// The file or folder.
+        path: PathBuf,
+        /// The OS error.
+        message: String,
+    },
+    /// The folder has no `meta/info.json`.
+    #[error("{0}: not a dataset (no meta/info.json)")]
+    NotADataset(PathBuf),
+    /// A file is not what it should be.
+    #[error("{path}: corrupt: {message}")]
+    Corrupt {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// The dataset was written by a newer format.
+    #[error("{path}: format {found} is newer than this build reads ({supported}); upgrade una")]
+    NewerVersion {
+        /// The file.
+        path: PathBuf,
+        /// Version found.
+        found: String,
+        /// Version supported.
+        supported: String,
+    },
+    /// The dataset's features or scenarios differ from what is being added.
+    #[error("{path}: does not match: {message}")]
+    Mismatch {
+        /// The file.
+        path: PathBuf,
+        /// What differs.
+        message: String,
+    },
+    /// Another process holds the dataset.
+    #[error("{0}: the dataset is in use by another process")]
+    Locked(PathBuf),
+    /// The recorder was used out of order or its writer stopped.
+    #[error("recorder: {0}")]
+    Recorder(String),
+}
+
+fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> DatasetError + '_ {
+    move |e| DatasetError::Io { path: path.to_owned(), message: e.to_string() }
+}
+
+fn corrupt(path: &Path, message: impl Into<String>) -> DatasetError {
+    DatasetError::Corrupt { path: path.to_owned(), message: message.into() }
+}
+
+/// Syncs a folder so that a rename inside it survives power loss.
+fn sync_dir(dir: &Path) -> Result<(), DatasetError> {
+    File::open(dir).and_then(|d| d.sync_all()).map_err(io_err(dir))
+}
+
+/// Writes a file atomically: temporary sibling, sync, rename, sync the folder.
+///
+/// # Errors
+/// [`DatasetError::Io`] naming the file.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), DatasetError> {
+    let dir = path.parent().unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir).map_err(io_err(dir))?;
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".tmp");
+    let tmp = PathBuf::from(tmp);
+    {
+        let mut f = File::create(&tmp).map_err(io_err(&tmp))?;
+        f.write_all(bytes).map_err(io_err(&tmp))?;
+        f.sync_all().map_err(io_err(&tmp))?;
+    }
+    std::fs::rename(&tmp, path).map_err(io_err(path))?;
+    sync_dir(dir)
+}
+
+fn read_jsonl<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Vec<T>, DatasetError> {
+    let text = match std::fs::read_to_string(path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(e) => return Err(io_err(path)(e)),
+    };
+    text.lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+        .map(|(i, l)| serde_json::from_str(l).map_err(|e| corrupt(path, format!("line {}: {e}", i + 1))))
+        .collect()
+}
+
+fn jsonl<T: serde::Serialize>(items: &[T]) -> Vec<u8> {
+    let mut out = Vec::new();
+    for it in items {
+        if let Ok(line) = serde_json::to_vec(it) {
+            out.extend_from_slice(&line);
+            out.push(b'\n');
+        }
+    }
+    out
+}
+
+/// What opening a dataset did to recover from an earlier crash.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Recovery {
+    /// Episodes rebuilt from journals.
+    pub recovered: Vec<u64>,
+    /// Journals deleted (empty, or already committed).
+    pub discarded_journals: usize,
+    /// Leftover temporary or orphan files removed.
+    pub removed_files: usize,
+}
+
+/// An open dataset. Holds the dataset's lock while it lives.
+#[derive(Debug)]
+pub struct Store {
+    root: PathBuf,
+    info: Info,
+    episodes: Vec<EpisodeMeta>,
+    stats: Vec<serde_json::Value>,
+    tasks: Vec<TaskRecord>,
+    recovery: Recovery,
+    _lock: File,
+}
+
+/// Folder of the journals.
+pub const JOURNAL_DIR: &str = ".journal";
+
+impl Store {
+    fn lock(root: &Path) -> Result<File, DatasetError> {
+        let path = root.join(".lock");
+        let f = File::options().create(true).truncate(false).write(true).open(&path).map_err(io_err(&path))?;
+        match f.try_lock() {
+            Ok(()) => Ok(f),
+            Err(std::fs::TryLockError::WouldBlock) => Err(DatasetError::Locked(root.to_owned())),
+            Err(std::fs::TryLockError::Error(e)) => Err(io_err(&path)(e)),
+        }
+    }
+
+    /// Opens an existing dataset, recovering any episode a crash interrupted.
+    ///
+    /// # Errors
+    /// When the folder is not a dataset, a meta file is corrupt, the format is
+    /// newer than this build, or another process holds it.
+    pub fn open(root: &Path) -> Result<Self, DatasetError> {
+        let info_path = root.join("meta/info.json");
+        if !info_path.is_file() {
+            return Err(DatasetError::NotADataset(root.to_owned()));
+        }
+        let lock = Self::lock(root)?;
+        let text = std::fs::read_to_string(&info_path).map_err(io_err(&info_path))?;
+        let value: serde_json::Value = serde_json::from_str(&text).map_err(|e| corrupt(&info_path, e.to_string()))?;
+        check_version(&info_path, &value)?;
+        let info: Info = serde_json::from_value(value).map_err(|e| corrupt(&info_path, e.to_string()))?;
+        let episodes: Vec<EpisodeMeta> = read_jsonl(&root.join("meta/episodes.jsonl"))?;
+        let stats: Vec<serde_json::Value> = read_jsonl(&root.join("meta/episodes_stats.jsonl"))?;
+        let tasks: Vec<TaskRecord> = read_jsonl(&root.join("meta/tasks.jsonl"))?;
+        for (i, e) in episodes.iter().enumerate() {
+            if e.episode_index != i as u64 {
+                return Err(corrupt(&root.join("meta/episodes.jsonl"), format!("line {} has episode_index {}", i + 1, e.episode_index)));
+            }
+        }
+        let mut store = Self { root: root.to_owned(), info, episodes, stats, tasks, recovery: Recovery::default(), _lock: lock };
+        store.clean_leftovers()?;
+        store.recover_journals()?;
+        store.repair_derived()?;
+        Ok(store)
+    }
+
+    /// Opens the dataset at `root` for appending, creating it if the folder
+    /// has none, and checks that its features match `spec`.
+    ///
+    /// # Errors
+    /// As [`Store::open`], plus [`DatasetError::Mismatch`] when the existing
+    /// dataset was recorded with another observation, rate or scenario.
+    pub fn create_or_open(root: &Path, spec: &DatasetSpec) -> Result<Self, DatasetError> {
+        if !root.join("meta/info.json").is_file() {
+            std::fs::create_dir_all(root.join("meta")).map_err(io_err(root))?;
+            let lock = Self::lock(root)?;
+            let info = spec.new_info();
+            let bytes = serde_json::to_vec_pretty(&info).map_err(|e| corrupt(root, e.to_string()))?;
+            write_atomic(&root.join("meta/info.json"), &bytes)?;
+            drop(lock);
+        }
+        let mut store = Self::open(root)?;
+        store.check_compatible(spec)?;
+        store.add_scenarios(spec);
+        Ok(store)
+    }
+
+    fn check_compatible(&self, spec: &DatasetSpec) -> Result<(), DatasetError> {
+        let path = self.root.join("meta/info.json");
+        let mismatch = |message: String| DatasetError::Mismatch { path: path.clone(), message };
+        let hash = format!("{:016x}", spec.observation_layout_hash);
+        if self.info.una.observation_layout_hash != hash {
+            return Err(mismatch(format!("observation layout {} here, {hash} being recorded", self.info.una.observation_layout_hash)));
+        }
+        if self.info.fps != spec.fps || self.info.una.physics_hz != spec.physics_hz {
+            return Err(mismatch(format!(
+                "rates {}/{} Hz here, {}/{} Hz being recorded",
+                self.info.fps, self.info.una.physics_hz, spec.fps, spec.physics_hz
+            )));
+        }
+        if self.info.features != spec.features() {
+            return Err(mismatch("the features (columns, shapes or names) differ".into()));
+        }
+        for (name, entry) in &spec.scenarios {
+            if let Some(have) = self.info.una.scenarios.get(name)
+                && have != entry
+            {
+                return Err(mismatch(format!(
+                    "scenario '{name}' was recorded as task {} with fingerprint {}, now task {} with {}",
+                    have.task_index, have.fingerprint, entry.task_index, entry.fingerprint
+                )));
+            }
+            if let Some((other, _)) = self.info.una.scenarios.iter().find(|(n, e)| *n != name && e.task_index == entry.task_index) {
+                return Err(mismatch(format!("task index {} is '{other}' here, '{name}' being recorded", entry.task_index)));
+            }
+        }
+        Ok(())
+    }
+
+    fn add_scenarios(&mut self, spec: &DatasetSpec) {
+        for (name, entry) in &spec.scenarios {
+            self.info.una.scenarios.entry(name.clone()).or_insert_with(|| entry.clone());
+        }
+    }
+
+    /// The dataset's folder.
+    #[must_use]
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+
+    /// `meta/info.json`.
+    #[must_use]
+    pub fn info(&self) -> &Info {
+        &self.info
+    }
+
+    /// `meta/episodes.jsonl`.
+    #[must_use]
+    pub fn episodes(&self) -> &[EpisodeMeta] {
+        &self.episodes
+    }
+
+    /// What opening recovered.
+    #[must_use]
+    pub fn recovery(&self) -> &Recovery {
+        &self.recovery
+    }
+
+    /// Total frames of the committed episodes.
+    #[must_use]
+    pub fn total_frames(&self) -> u64 {
+        self.episodes.iter().map(|e| e.length).sum()
+    }
+
+    /// Path of the journal for an episode index.
+    #[must_use]
+    pub fn journal_path(&self, episode_index: u64) -> PathBuf {
+        self.root.join(JOURNAL_DIR).join(format!("episode_{episode_index:06}.journal"))
+    }
+
+    /// Reads one episode's Parquet file.
+    ///
+    /// # Errors
+    /// When the index is out of range or the file is missing or corrupt.
+    pub fn read_episode(&self, episode_index: u64) -> Result<DecodedEpisode, DatasetError> {
+        let path = self.root.join(episode_path(episode_index));
+        if episode_index >= self.episodes.len() as u64 {
+            return Err(corrupt(&path, format!("no episode {episode_index} (the dataset has {})", self.episodes.len())));
+        }
+        read_parquet(&path)
+    }
+
+    /// Commits a finished episode: Parquet file, stats, info, then the
+    /// episode line (the commit point). Returns its record.
+    ///
+    /// # Errors
+    /// On I/O failure or when the frames cannot be encoded; nothing is
+    /// committed then.
+    pub fn commit_episode(
+        &mut self,
+        begin: &JournalBegin,
+        frames: &[Frame],
+        outcome: &str,
+        recovered: bool,
+    ) -> Result<EpisodeMeta, DatasetError> {
+        let index = self.episodes.len() as u64;
+        let scenario = &begin.start.scenario;
+        let task_index = self.info.una.scenarios.get(scenario).map(|s| s.task_index).ok_or_else(|| DatasetError::Mismatch {
+            path: self.root.join("meta/info.json"),
+            message: format!("scenario '{scenario}' is not registered in this dataset"),
+        })?;
+        let ix = EpisodeIndices { episode_index: index, first_index: self.total_frames(), task_index };
+        let path = self.root.join(episode_path(index));
+        let bytes = encode_parquet(frames, ix).map_err(|m| corrupt(&path, m))?;
+        write_atomic(&path, &bytes)?;
+        let meta = EpisodeMeta {
+            episode_index: index,
+            tasks: vec![scenario.clone()],
+            length: frames.len() as u64,
+            driver: begin.start.driver.clone(),
+            scenario: scenario.clone(),
+            task_index,
+            seed: begin.start.seed,
+            outcome: outcome.to_owned(),
+            success: outcome == "success",
+            kind: begin.start.kind,
+            start_time: begin.start_time.clone(),
+            duration_s: frames.len() as f64 / f64::from(self.info.fps.max(1)),
+            recovered,
+        };
+        self.stats.truncate(self.episodes.len());
+        self.stats.push(episode_stats(index, frames, ix));
+        let mut episodes = self.episodes.clone();
+        episodes.push(meta.clone());
+        self.write_meta(&episodes)?;
+        self.episodes = episodes;
+        Ok(meta)
+    }
+
+    /// Removes the last episode (to re-record it). Returns its record.
+    ///
+    /// # Errors
+    /// On I/O failure.
+    pub fn remove_last(&mut self) -> Result<Option<EpisodeMeta>, DatasetError> {
+        let Some(last) = self.episodes.last().cloned() else { return Ok(None) };
+        let mut episodes = self.episodes.clone();
+        episodes.pop();
+        self.stats.truncate(episodes.len());
+        self.write_meta(&episodes)?;
+        self.episodes = episodes;
+        let path = self.root.join(episode_path(last.episode_index));
+        match std::fs::remove_file(&path) {
+            Ok(()) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => return Err(io_err(&path)(e)),
+        }
+        Ok(Some(last))
+    }
+
+    /// Writes stats, tasks, info, then episodes (the commit point).
+    fn write_meta(&mut self, episodes: &[EpisodeMeta]) -> Result<(), DatasetError> {
+        let meta = self.root.join("meta");
+        let total_frames: u64 = episodes.iter().map(|e| e.length).sum();
+        let n = episodes.len() as u64;
+        let mut drivers: Vec<String> = episodes.iter().map(|e| e.driver.clone()).collect();
+        drivers.sort();
+        drivers.dedup();
+        self.tasks = self.info.una.scenarios.iter().map(|(name, e)| TaskRecord { task_index: e.task_index, task: name.clone() }).collect();
+        self.tasks.sort_by_key(|t| t.task_index);
+        self.info.total_episodes = n;
+        self.info.total_frames = total_frames;
+        self.info.total_tasks = self.tasks.len() as u64;
+        self.info.total_chunks = n.div_ceil(self.info.chunks_size.max(1));
+        self.info.splits = BTreeMap::from([("train".to_owned(), format!("0:{n}"))]);
+        self.info.una.drivers = drivers;
+        write_atomic(&meta.join("episodes_stats.jsonl"), &jsonl(&self.stats[..episodes.len().min(self.stats.len())]))?;
+        write_atomic(&meta.join("tasks.jsonl"), &jsonl(&self.tasks))?;
+        let info = serde_json::to_vec_pretty(&self.info).map_err(|e| corrupt(&meta, e.to_string()))?;
+        write_atomic(&meta.join("info.json"), &info)?;
+        write_atomic(&meta.join("episodes.jsonl"), &jsonl(episodes))
+    }
+
+    /// Removes `.tmp` files and Parquet files of uncommitted episodes.
+    fn clean_leftovers(&mut self) -> Result<(), DatasetError> {
+        let n = self.episodes.len() as u64;
+        let mut dirs = vec![self.root.join("meta")];
+        if let Ok(rd) = std::fs::read_dir(self.root.join("data")) {
+            dirs.extend(rd.filter_map(Result::ok).map(|e| e.path()).filter(|p| p.is_dir()));
+        }
+        for dir in dirs {
+            let Ok(rd) = std::fs::read_dir(&dir) else { continue };
+            for entry in rd.filter_map(Result::ok) {
+                let p = entry.path();
+                let name = p.file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+                let orphan = name
+                    .strip_prefix("episode_")
+                    .and_then(|s| s.strip_suffix(".parquet"))
+                    .and_then(|s| s.parse::<u64>().ok())
+                    .is_some_and(|i| i >= n);
+                if name.ends_with(".tmp") || orphan {
+                    std::fs::remove_file(&p).map_err(io_err(&p))?;
+                    self.recovery.removed_files += 1;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn recover_journals(&mut self) -> Result<(), DatasetError> {
+        let dir = self.root.join(JOURNAL_DIR);
+        let Ok(rd) = std::fs::read_dir(&dir) else { return Ok(()) };
+        let mut paths: Vec<PathBuf> =
+            rd.filter_map(Result::ok).map(|e| e.path()).filter(|p| p.extension().is_some_and(|x| x == "journal")).collect();
+        paths.sort();
+        for path in paths {
+            let bytes = std::fs::read(&path).map_err(io_err(&path))?;
+            let c = journal::decode(&bytes);
+            let committed = c.begin.as_ref().is_some_and(|b| {
+                self.episodes.iter().any(|e| e.episode_index == b.episode_index && e.start_time == b.start_time && e.seed == b.start.seed)
+            });
+            match c.begin {
+                Some(begin) if !committed && !c.frames.is_empty() => {
+                    let mut frames = c.frames;
+                    let (outcome, recovered) = match c.end {
+                        Some(end) => (end.outcome, false),
+                        None => ("interrupted".to_owned(), true),
+                    };
+                    if let Some(last) = frames.last_mut()
+                        && !last.terminated
+                    {
+                        last.truncated = true;
+                    }
+                    let meta = self.commit_episode(&begin, &frames, &outcome, recovered)?;
+                    self.recovery.recovered.push(meta.episode_index);
+                }
+                _ => self.recovery.discarded_journals += 1,
+            }
+            std::fs::remove_file(&path).map_err(io_err(&path))?;
+        }
+        sync_dir(&dir)
+    }
+
+    /// Recomputes whatever derived meta a crash may have left stale.
+    fn repair_derived(&mut self) -> Result<(), DatasetError> {
+        let n = self.episodes.len();
+        let mut stale = self.info.total_episodes != n as u64 || self.info.total_frames != self.total_frames() || self.stats.len() != n;
+        if self.stats.len() < n {
+            for i in self.stats.len()..n {
+                let e = self.read_episode(i as u64)?;
+                let first = e.index.first().copied().unwrap_or(0);
+                let ix =
+                    EpisodeIndices { episode_index: i as u64, first_index: first.max(0) as u64, task_index: self.episodes[i].task_index };
+                self.stats.push(episode_stats(i as u64, &e.frames, ix));
+            }
+            stale = true;
+        }
+        if stale {
+            let episodes = self.episodes.clone();
+            self.write_meta(&episodes)?;
+        }
+        Ok(())
+    }
+}
+
+fn check_version(path: &Path, info: &serde_json::Value) -> Result<(), DatasetError> {
+    let cv = info.get("codebase_version").and_then(|v| v.as_str()).unwrap_or("");
+    if cv != CODEBASE_VERSION {
+        return Err(corrupt(path, format!("codebase_version '{cv}', expected '{CODEBASE_VERSION}'")));
+    }
+    let una = info.get("una").ok_or_else(|| corrupt(path, "no 'una' block: not written by una"))?;
+    let format = una.get("format").and_then(|v| v.as_str()).unwrap_or("");
+    if format != FORMAT_NAME {
+        return Err(corrupt(path, format!("format '{format}', expected '{FORMAT_NAME}'")));
+    }
+    let version = una.get("format_version").and_then(|v| v.as_str()).unwrap_or("");
+    let major = version
+        .split('.')
+        .next()
+        .and_then(|m| m.parse::<u32>().ok())
+        .ok_or_else(|| corrupt(path, format!("format_version '{version}'")))?;
+    if major > FORMAT_VERSION.0 {
+        return Err(DatasetError::NewerVersion {
+            path: path.to_owned(),
+            found: version.to_owned(),
+            supported: format!("{}.{}", FORMAT_VERSION.0, FORMAT_VERSION.1),
+        });
+    }
+    Ok(())
+}
+
+/// Reads and decodes a Parquet episode file, checking its schema.
+///
+/// # Errors
+/// [`DatasetError::Io`] or [`DatasetError::Corrupt`] naming the file.
+pub fn read_parquet(path: &Path) -> Result<DecodedEpisode, DatasetError> {
+    let bytes = std::fs::read(path).map_err(io_err(path))?;
+    // The Parquet reader may panic on some malformed inputs; contain that to
+    // a typed error naming the file.
+    let decoded = std::panic::catch_unwind(|| decode_parquet(bytes::Bytes::from(bytes)))
+        .map_err(|_| corrupt(path, "the Parquet reader failed on this file"))?
+        .map_err(|m| corrupt(path, m))?;
+    Ok(decoded)
+}

@@ -1,0 +1,162 @@
+//! Driving sessions: the loops that connect a driver, the environment and
+//! the recorder. Headless recording with scripted drivers lives here; the
+//! interactive app's live loop and the online-correction loop build on the
+//! same pieces ([`dataset_spec`], [`frame_for_step`]).
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use crate::dataset::{DatasetError, DatasetSpec, EpisodeKind, EpisodeStart, Frame, Recorder, ScenarioEntry};
+use crate::drivers::Policy;
+use crate::env::DrivingInfo;
+use crate::env::observation::OBS_FIELDS;
+use crate::env::{DrivingEnv, Env, Outcome, Step, observation_layout_hash};
+use crate::sim::{Task, World};
+
+/// The dataset spec for recording the given tasks.
+///
+/// # Errors
+/// When the tasks run at different rates or share a task index (they cannot
+/// share one dataset).
+pub fn dataset_spec(tasks: &[Arc<Task>]) -> Result<DatasetSpec, String> {
+    let first = tasks.first().ok_or("no scenario to record")?;
+    let rates = first.scenario.rates;
+    let mut scenarios = BTreeMap::new();
+    for t in tasks {
+        if t.scenario.rates != rates {
+            return Err(format!("scenario '{}' runs at other rates than '{}'", t.scenario.name, first.scenario.name));
+        }
+        let entry = ScenarioEntry { task_index: u64::from(t.scenario.task_index), fingerprint: format!("{:016x}", t.fingerprint()) };
+        if let Some((other, _)) =
+            scenarios.iter().find(|(n, e): &(&String, &ScenarioEntry)| **n != t.scenario.name && e.task_index == entry.task_index)
+        {
+            return Err(format!("scenarios '{other}' and '{}' share task_index {}", t.scenario.name, entry.task_index));
+        }
+        scenarios.insert(t.scenario.name.clone(), entry);
+    }
+    Ok(DatasetSpec {
+        fps: rates.control_hz,
+        physics_hz: rates.physics_hz,
+        observation_names: OBS_FIELDS.iter().map(|f| f.name.to_owned()).collect(),
+        observation_layout_hash: observation_layout_hash(),
+        scenarios,
+    })
+}
+
+/// What the world looked like when the observation was taken: the vehicle
+/// state and traffic poses recorded with a frame.
+#[must_use]
+pub fn world_pose(world: &mut World) -> ([f64; 7], Vec<[f64; 3]>) {
+    let e = world.ego;
+    let vehicle = [e.pose.x_m, e.pose.y_m, e.pose.yaw_rad, e.vx_mps, e.vy_mps, e.yaw_rate_radps, e.wheel_angle_rad];
+    let traffic = world.traffic_footprints().iter().map(|b| [b.pose.x_m, b.pose.y_m, b.pose.yaw_rad]).collect();
+    (vehicle, traffic)
+}
+
+/// Who produced an action, for the frame's human/AI columns.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ActionSources {
+    /// The human's action, if a human acted.
+    pub human: Option<[f32; 2]>,
+    /// The AI's action, if an AI acted.
+    pub ai: Option<[f32; 2]>,
+    /// The human was in control.
+    pub intervention: bool,
+    /// Raw device values, if a device was read.
+    pub raw_input: Option<[f32; 4]>,
+}
+
+/// Builds the frame of control step `k` from the observation it acted on,
+/// the world pose at that observation and the step's result.
+#[must_use]
+pub fn frame_for_step(
+    k: u32,
+    dt_s: f64,
+    obs: Vec<f32>,
+    pose: ([f64; 7], Vec<[f64; 3]>),
+    step: &Step<DrivingInfo>,
+    src: ActionSources,
+) -> Frame {
+    Frame {
+        timestamp_s: (f64::from(k) * dt_s) as f32,
+        observation: obs,
+        action: step.info.applied_action,
+        action_human: src.human,
+        action_ai: src.ai,
+        intervention: src.intervention,
+        reward: step.reward,
+        terminated: step.terminated,
+        truncated: step.truncated,
+        vehicle: pose.0,
+        traffic: pose.1,
+        raw_input: src.raw_input,
+    }
+}
+
+/// A scripted driver's "device": its action as steering and pedal values.
+#[must_use]
+pub fn scripted_raw_input(action: [f32; 2]) -> [f32; 4] {
+    [action[0], action[1].max(0.0), (-action[1]).max(0.0), 0.0]
+}
+
+/// What a recorded episode came to.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RecordedEpisode {
+    /// Its index in the dataset.
+    pub episode_index: u64,
+    /// How it ended.
+    pub outcome: Outcome,
+    /// Frames recorded.
+    pub frames: u32,
+    /// Sum of rewards.
+    pub episode_return: f64,
+}
+
+/// Records one demonstration: the driver drives alone (`intervention` on
+/// every frame). `pace` slows the loop to that many simulated seconds per
+/// wall-clock second (1.0 = real time); `None` runs flat out.
+///
+/// # Errors
+/// When the recorder refuses a frame or has stopped.
+pub fn record_demonstration(
+    env: &mut DrivingEnv,
+    driver: &mut dyn Policy,
+    driver_name: &str,
+    recorder: &mut Recorder,
+    seed: u64,
+    pace: Option<f64>,
+) -> Result<RecordedEpisode, DatasetError> {
+    let scenario = env.task().scenario.name.clone();
+    let dt = env.task().scenario.rates.control_dt_s();
+    let start = EpisodeStart { driver: driver_name.to_owned(), scenario, seed, kind: EpisodeKind::Demonstration };
+    let episode_index = recorder.begin_episode(start)?;
+    let mut obs = env.reset(seed);
+    driver.reset(seed);
+    let t0 = Instant::now();
+    let mut ret = 0.0;
+    let mut k = 0u32;
+    loop {
+        let pose = world_pose(env.world_mut());
+        let action = driver.act(&obs);
+        let step = env.step(&action);
+        ret += step.reward;
+        let src = ActionSources { human: Some(action), ai: None, intervention: true, raw_input: Some(scripted_raw_input(action)) };
+        let done = step.terminated || step.truncated;
+        let next_obs = step.obs.clone();
+        recorder.push(frame_for_step(k, dt, obs, pose, &step, src))?;
+        k += 1;
+        if let Some(speed) = pace.filter(|s| *s > 0.0) {
+            let due = Duration::from_secs_f64(f64::from(k) * dt / speed);
+            if let Some(wait) = due.checked_sub(t0.elapsed()) {
+                std::thread::sleep(wait);
+            }
+        }
+        if done {
+            let outcome = step.info.outcome.unwrap_or(Outcome::Timeout);
+            recorder.end_episode(outcome.as_str())?;
+            return Ok(RecordedEpisode { episode_index, outcome, frames: k, episode_return: ret });
+        }
+        obs = next_obs;
+    }
+}

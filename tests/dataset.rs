@@ -1,0 +1,362 @@
+//! Datasets: round trips, crash recovery, corrupt inputs, re-record and
+//! discard, and a Python (pyarrow) reader.
+
+#![allow(clippy::expect_used, clippy::unwrap_used)] // test code: a failed expect is a failed test
+
+mod common;
+
+use std::path::Path;
+use std::sync::Arc;
+
+use una::dataset::parquet_io::{EpisodeIndices, encode_parquet};
+use una::dataset::schema::episode_path;
+use una::dataset::{DatasetError, EpisodeKind, EpisodeStart, Frame, Recorder, RecorderEvent, Store};
+use una::drivers::Policy;
+use una::env::{DrivingEnv, Env};
+use una::session::{ActionSources, dataset_spec, frame_for_step, record_demonstration, world_pose};
+
+fn tasks() -> Vec<Arc<una::sim::Task>> {
+    vec![common::task("t1-straight"), common::task("t2-curve")]
+}
+
+fn start(driver: &str, scenario: &str, seed: u64) -> EpisodeStart {
+    EpisodeStart { driver: driver.into(), scenario: scenario.into(), seed, kind: EpisodeKind::Demonstration }
+}
+
+/// Drives one episode by hand and returns the frames it pushed, with every
+/// optional column both present and absent somewhere.
+fn drive_and_push(rec: &mut Recorder, scenario: &str, seed: u64, max_frames: usize) -> Vec<Frame> {
+    let task = common::task(scenario);
+    let mut env = DrivingEnv::new(Arc::clone(&task));
+    let mut driver = common::driver(&task, "steady");
+    let dt = task.scenario.rates.control_dt_s();
+    rec.begin_episode(start("steady", scenario, seed)).unwrap();
+    let mut obs = env.reset(seed);
+    driver.reset(seed);
+    let mut pushed = Vec::new();
+    for k in 0..max_frames {
+        let pose = world_pose(env.world_mut());
+        let a = driver.act(&obs);
+        let step = env.step(&a);
+        let src = ActionSources {
+            human: Some(a),
+            ai: k.is_multiple_of(3).then_some([0.1 * k as f32 % 1.0, -0.5]),
+            intervention: k.is_multiple_of(2),
+            raw_input: (k % 4 != 1).then_some([a[0], 0.5, 0.25, 1.0]),
+        };
+        let next = step.obs.clone();
+        let mut frame = frame_for_step(k as u32, dt, obs, pose, &step, src);
+        if k + 1 == max_frames {
+            frame.truncated = true;
+        }
+        let done = frame.terminated || frame.truncated;
+        pushed.push(frame.clone());
+        rec.push(frame).unwrap();
+        if done {
+            break;
+        }
+        obs = next;
+    }
+    rec.end_episode("timeout").unwrap();
+    pushed
+}
+
+#[test]
+fn round_trip_is_bit_identical_for_every_column() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = dataset_spec(&tasks()).unwrap();
+    let mut rec = Recorder::open(dir.path(), &spec).unwrap();
+    let a = drive_and_push(&mut rec, "t1-straight", 1, 150);
+    let b = drive_and_push(&mut rec, "t2-curve", 2, 90);
+    let events = rec.finish().unwrap();
+    assert_eq!(events.iter().filter(|e| matches!(e, RecorderEvent::Saved(_))).count(), 2);
+    let store = Store::open(dir.path()).unwrap();
+    assert_eq!(store.episodes().len(), 2);
+    for (i, pushed) in [a, b].iter().enumerate() {
+        let d = store.read_episode(i as u64).unwrap();
+        assert_eq!(d.frames.len(), pushed.len());
+        for (k, (got, want)) in d.frames.iter().zip(pushed).enumerate() {
+            // Compare bit patterns so that -0.0 and NaN payloads would count too.
+            let bits32 = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            let bits64 = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits32(&got.observation), bits32(&want.observation), "frame {k}");
+            assert_eq!(bits32(&got.action), bits32(&want.action));
+            assert_eq!(got.action_human.map(|a| bits32(&a)), want.action_human.map(|a| bits32(&a)));
+            assert_eq!(got.action_ai.map(|a| bits32(&a)), want.action_ai.map(|a| bits32(&a)));
+            assert_eq!(got.raw_input.map(|a| bits32(&a)), want.raw_input.map(|a| bits32(&a)));
+            assert_eq!(got.reward.to_bits(), want.reward.to_bits());
+            assert_eq!(got.timestamp_s.to_bits(), want.timestamp_s.to_bits());
+            assert_eq!(bits64(&got.vehicle), bits64(&want.vehicle));
+            assert_eq!(got.traffic.len(), want.traffic.len());
+            for (p, q) in got.traffic.iter().zip(&want.traffic) {
+                assert_eq!(bits64(p), bits64(q));
+            }
+            assert_eq!((got.intervention, got.terminated, got.truncated), (want.intervention, want.terminated, want.truncated));
+            assert_eq!(got, want);
+        }
+        let first = if i == 0 { 0 } else { store.episodes()[0].length as i64 };
+        assert_eq!(d.index, (first..first + pushed.len() as i64).collect::<Vec<_>>());
+        assert_eq!(d.frame_index, (0..pushed.len() as i64).collect::<Vec<_>>());
+        assert!(d.episode_index.iter().all(|e| *e == i as i64));
+        assert!(d.task_index.iter().all(|t| *t == i as i64), "t1 is task 0, t2 task 1");
+    }
+    store.validate().unwrap();
+    assert_eq!(store.info().total_frames, store.episodes().iter().map(|e| e.length).sum::<u64>());
+}
+
+#[test]
+fn python_pyarrow_reads_the_dataset() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = dataset_spec(&tasks()).unwrap();
+    let mut rec = Recorder::open(dir.path(), &spec).unwrap();
+    let task = common::task("t2-curve");
+    let mut env = DrivingEnv::new(Arc::clone(&task));
+    for (i, persona) in ["steady", "novice"].iter().enumerate() {
+        let mut driver = common::driver(&task, persona);
+        record_demonstration(&mut env, &mut driver, persona, &mut rec, 10 + i as u64, None).unwrap();
+    }
+    rec.finish().unwrap();
+    let store = Store::open(dir.path()).unwrap();
+    let first = store.read_episode(1).unwrap();
+    let probe = first.frames[3].observation[0];
+    let vehicle_x = first.frames[3].vehicle[0];
+    drop(store);
+    // scripts/test sets UNA_PYTHON to its private environment with pyarrow.
+    let default_venv = std::env::var("HOME").map(|h| format!("{h}/.cache/una/venv/bin/python")).unwrap_or_default();
+    let python =
+        std::env::var("UNA_PYTHON").unwrap_or_else(|_| if Path::new(&default_venv).is_file() { default_venv } else { "python3".into() });
+    let script = r#"
+import json, sys, pathlib
+import pyarrow.parquet as pq, pyarrow.dataset as ds
+root = pathlib.Path(sys.argv[1])
+info = json.loads((root / "meta/info.json").read_text())
+episodes = [json.loads(l) for l in (root / "meta/episodes.jsonl").read_text().splitlines() if l]
+tasks = [json.loads(l) for l in (root / "meta/tasks.jsonl").read_text().splitlines() if l]
+assert info["codebase_version"] == "v2.1" and info["total_episodes"] == len(episodes) == 2
+table = ds.dataset(root / "data", format="parquet").to_table()
+assert table.num_rows == info["total_frames"] == sum(e["length"] for e in episodes), (table.num_rows, info["total_frames"])
+for e in episodes:
+    t = pq.read_table(root / info["data_path"].format(episode_chunk=e["episode_index"] // info["chunks_size"], episode_index=e["episode_index"]))
+    assert t.num_rows == e["length"]
+    assert set(t.column("episode_index").to_pylist()) == {e["episode_index"]}
+    assert t.column("task_index")[0].as_py() == e["task_index"] == [x["task_index"] for x in tasks if x["task"] == e["scenario"]][0]
+    assert t.column("truncated")[-1].as_py() or t.column("terminated")[-1].as_py()
+t = pq.read_table(root / "data/chunk-000/episode_000001.parquet")
+row = t.slice(3, 1).to_pylist()[0]
+assert len(row["observation.state"]) == info["features"]["observation.state"]["shape"][0] == 24
+assert row["action.ai"] is None and len(row["action.human"]) == 2 and row["intervention"] is True
+print(json.dumps({"obs0": row["observation.state"][0], "x": row["vehicle.state"][0], "traffic": len(row["traffic.pose"])}))
+"#;
+    let out = std::process::Command::new(&python).arg("-c").arg(script).arg(dir.path()).output();
+    let out = out.unwrap_or_else(|e| panic!("cannot run {python}: {e} (scripts/test installs a Python with pyarrow)"));
+    assert!(out.status.success(), "{python} failed (scripts/test installs pyarrow): {}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["obs0"].as_f64().unwrap() as f32, probe);
+    assert_eq!(v["x"].as_f64().unwrap(), vehicle_x);
+    assert_eq!(v["traffic"], task.scenario.traffic.len());
+}
+
+#[test]
+fn an_interrupted_episode_is_recovered_as_truncated_and_an_empty_one_is_dropped() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = dataset_spec(&tasks()).unwrap();
+    {
+        let mut rec = Recorder::open(dir.path(), &spec).unwrap();
+        drive_and_push(&mut rec, "t1-straight", 1, 40);
+        rec.begin_episode(start("steady", "t1-straight", 2)).unwrap();
+        let task = common::task("t1-straight");
+        let mut env = DrivingEnv::new(task);
+        let obs = env.reset(2);
+        let pose = world_pose(env.world_mut());
+        let step = env.step(&[0.0, 0.5]);
+        let src = ActionSources { human: Some([0.0, 0.5]), ai: None, intervention: true, raw_input: None };
+        for k in 0..25 {
+            rec.push(frame_for_step(k, 0.05, obs.clone(), pose.clone(), &step, src)).unwrap();
+        }
+        // Dropped without ending the episode: as if the process died after a flush.
+    }
+    let store = Store::open(dir.path()).unwrap();
+    assert_eq!(store.recovery().recovered, vec![1]);
+    let e = &store.episodes()[1];
+    assert_eq!((e.outcome.as_str(), e.recovered, e.length), ("interrupted", true, 25));
+    let d = store.read_episode(1).unwrap();
+    assert!(d.frames.last().unwrap().truncated);
+    store.validate().unwrap();
+    drop(store);
+
+    // An episode begun but without a frame leaves nothing behind.
+    {
+        let mut rec = Recorder::open(dir.path(), &spec).unwrap();
+        rec.begin_episode(start("steady", "t2-curve", 3)).unwrap();
+    }
+    let store = Store::open(dir.path()).unwrap();
+    assert_eq!(store.episodes().len(), 2);
+    assert_eq!(store.recovery().discarded_journals, 1);
+    store.validate().unwrap();
+}
+
+#[test]
+fn discard_and_rerecord_keep_indices_and_meta_consistent() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = dataset_spec(&tasks()).unwrap();
+    let mut rec = Recorder::open(dir.path(), &spec).unwrap();
+    drive_and_push(&mut rec, "t1-straight", 1, 30);
+    drive_and_push(&mut rec, "t1-straight", 2, 31);
+    // Start a third, throw it away.
+    rec.begin_episode(start("steady", "t1-straight", 3)).unwrap();
+    assert_eq!(rec.next_index(), 2);
+    rec.discard_episode().unwrap();
+    assert_eq!(rec.next_index(), 2);
+    // Re-record the second.
+    assert_eq!(rec.rerecord_last().unwrap(), 1);
+    drive_and_push(&mut rec, "t2-curve", 9, 33);
+    drive_and_push(&mut rec, "t1-straight", 4, 34);
+    let events = rec.finish().unwrap();
+    assert!(events.iter().any(|e| matches!(e, RecorderEvent::Removed(m) if m.seed == 2)));
+    let store = Store::open(dir.path()).unwrap();
+    let seeds: Vec<u64> = store.episodes().iter().map(|e| e.seed).collect();
+    assert_eq!(seeds, vec![1, 9, 4]);
+    let lengths: Vec<u64> = store.episodes().iter().map(|e| e.length).collect();
+    assert_eq!(lengths, vec![30, 33, 34]);
+    assert_eq!(store.info().total_frames, 97);
+    assert_eq!(store.info().total_episodes, 3);
+    let stats = std::fs::read_to_string(dir.path().join("meta/episodes_stats.jsonl")).unwrap();
+    assert_eq!(stats.lines().count(), 3);
+    assert!(!dir.path().join(episode_path(3)).exists());
+    store.validate().unwrap();
+    // Nothing is left to re-record on an empty dataset.
+    let empty = tempfile::tempdir().unwrap();
+    let mut rec = Recorder::open(empty.path(), &spec).unwrap();
+    assert!(matches!(rec.rerecord_last(), Err(DatasetError::Recorder(_))));
+}
+
+#[test]
+fn appending_checks_features_and_a_second_writer_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = dataset_spec(&tasks()).unwrap();
+    let mut rec = Recorder::open(dir.path(), &spec).unwrap();
+    assert!(matches!(Recorder::open(dir.path(), &spec), Err(DatasetError::Locked(_))));
+    drive_and_push(&mut rec, "t1-straight", 1, 20);
+    rec.finish().unwrap();
+    // Same spec: appends.
+    let mut rec = Recorder::open(dir.path(), &spec).unwrap();
+    assert_eq!(rec.next_index(), 1);
+    drive_and_push(&mut rec, "t2-curve", 1, 20);
+    rec.finish().unwrap();
+    // Another observation layout, another rate, a changed scenario: refused.
+    let mut other = spec.clone();
+    other.observation_layout_hash ^= 1;
+    assert!(matches!(Recorder::open(dir.path(), &other), Err(DatasetError::Mismatch { .. })));
+    let mut other = spec.clone();
+    other.fps = 10;
+    assert!(matches!(Recorder::open(dir.path(), &other), Err(DatasetError::Mismatch { .. })));
+    let mut other = spec.clone();
+    other.scenarios.get_mut("t1-straight").unwrap().fingerprint = "0000000000000000".into();
+    let err = Recorder::open(dir.path(), &other).unwrap_err();
+    assert!(err.to_string().contains("t1-straight"), "{err}");
+    // A frame with NaN never enters the dataset.
+    let mut rec = Recorder::open(dir.path(), &spec).unwrap();
+    rec.begin_episode(start("steady", "t1-straight", 5)).unwrap();
+    let bad = Frame { observation: vec![f32::NAN; 24], truncated: true, ..Frame::default() };
+    let err = rec.push(bad).unwrap_err();
+    assert!(err.to_string().contains("observation.state"), "{err}");
+    rec.discard_episode().unwrap();
+    rec.finish().unwrap();
+    Store::open(dir.path()).unwrap().validate().unwrap();
+}
+
+fn small_dataset(dir: &Path) {
+    let spec = dataset_spec(&tasks()).unwrap();
+    let mut rec = Recorder::open(dir, &spec).unwrap();
+    drive_and_push(&mut rec, "t1-straight", 1, 60);
+    drive_and_push(&mut rec, "t2-curve", 2, 60);
+    rec.finish().unwrap();
+}
+
+fn validate(dir: &Path) -> Result<una::dataset::ValidationReport, DatasetError> {
+    Store::open(dir)?.validate()
+}
+
+#[test]
+fn corrupt_inputs_are_typed_errors_naming_the_file() {
+    // Truncated Parquet.
+    let dir = tempfile::tempdir().unwrap();
+    small_dataset(dir.path());
+    let p = dir.path().join(episode_path(1));
+    let bytes = std::fs::read(&p).unwrap();
+    std::fs::write(&p, &bytes[..bytes.len() / 2]).unwrap();
+    let err = validate(dir.path()).unwrap_err();
+    assert!(matches!(err, DatasetError::Corrupt { .. }) && err.to_string().contains("episode_000001.parquet"), "{err}");
+
+    // Garbage bytes.
+    std::fs::write(&p, b"PAR1 this is not parquet at all PAR1").unwrap();
+    let err = validate(dir.path()).unwrap_err();
+    assert!(err.to_string().contains("episode_000001.parquet"), "{err}");
+
+    // A file that decodes but holds NaN, or the wrong rows.
+    let frames = vec![Frame { observation: vec![f32::NAN; 24], truncated: true, ..Frame::default() }];
+    let ix = EpisodeIndices { episode_index: 1, first_index: 60, task_index: 1 };
+    std::fs::write(&p, encode_parquet(&frames, ix).unwrap()).unwrap();
+    let err = validate(dir.path()).unwrap_err();
+    assert!(err.to_string().contains("episode_000001.parquet"), "{err}");
+
+    // A missing episode file.
+    std::fs::remove_file(&p).unwrap();
+    let err = validate(dir.path()).unwrap_err();
+    assert!(matches!(err, DatasetError::Io { .. }) && err.to_string().contains("episode_000001.parquet"), "{err}");
+
+    // Missing meta.
+    let dir = tempfile::tempdir().unwrap();
+    small_dataset(dir.path());
+    std::fs::remove_file(dir.path().join("meta/info.json")).unwrap();
+    assert!(matches!(Store::open(dir.path()), Err(DatasetError::NotADataset(_))));
+
+    // A newer major version.
+    let dir = tempfile::tempdir().unwrap();
+    small_dataset(dir.path());
+    let info_path = dir.path().join("meta/info.json");
+    let text = std::fs::read_to_string(&info_path).unwrap();
+    std::fs::write(&info_path, text.replace("\"format_version\": \"1.0\"", "\"format_version\": \"2.0\"")).unwrap();
+    let err = Store::open(dir.path()).unwrap_err();
+    assert!(matches!(err, DatasetError::NewerVersion { .. }) && err.to_string().contains("info.json"), "{err}");
+    // Garbage meta.
+    std::fs::write(&info_path, "{ not json").unwrap();
+    assert!(matches!(Store::open(dir.path()), Err(DatasetError::Corrupt { .. })));
+
+    // A malformed line in episodes.jsonl.
+    let dir = tempfile::tempdir().unwrap();
+    small_dataset(dir.path());
+    let ep = dir.path().join("meta/episodes.jsonl");
+    let text = std::fs::read_to_string(&ep).unwrap();
+    std::fs::write(&ep, text.replacen("\"length\"", "\"lenght\"", 1)).unwrap();
+    let err = Store::open(dir.path()).unwrap_err();
+    assert!(err.to_string().contains("episodes.jsonl") && err.to_string().contains("line 1"), "{err}");
+
+    // Mismatched features in info.json are refused where data would be mixed in.
+    let dir = tempfile::tempdir().unwrap();
+    small_dataset(dir.path());
+    let info_path = dir.path().join("meta/info.json");
+    let text = std::fs::read_to_string(&info_path).unwrap();
+    std::fs::write(&info_path, text.replacen("\"speed\"", "\"velocity\"", 1)).unwrap();
+    let spec = dataset_spec(&tasks()).unwrap();
+    let err = Recorder::open(dir.path(), &spec).unwrap_err();
+    assert!(matches!(err, DatasetError::Mismatch { .. }), "{err}");
+}
+
+#[test]
+fn a_crash_between_commit_steps_is_repaired_on_open() {
+    let dir = tempfile::tempdir().unwrap();
+    small_dataset(dir.path());
+    // As if the process died after writing the next Parquet file but before
+    // committing its line, with temporary files lying around.
+    let orphan = dir.path().join(episode_path(2));
+    std::fs::copy(dir.path().join(episode_path(1)), &orphan).unwrap();
+    std::fs::write(dir.path().join("meta/info.json.tmp"), "half").unwrap();
+    // And stale derived meta: stats lost.
+    std::fs::write(dir.path().join("meta/episodes_stats.jsonl"), "").unwrap();
+    let store = Store::open(dir.path()).unwrap();
+    assert!(!orphan.exists() && !dir.path().join("meta/info.json.tmp").exists());
+    assert_eq!(store.recovery().removed_files, 2);
+    assert_eq!(std::fs::read_to_string(dir.path().join("meta/episodes_stats.jsonl")).unwrap().lines().count(), 2);
+    store.validate().unwrap();
+}
