@@ -1,8 +1,8 @@
 //! `una`: a lab for human–AI shared control of a car.
 //!
 //! A deterministic driving simulator with the paper's two driving tasks,
-//! scripted human drivers that stand in for people in headless runs, and the
-//! `una` command line. See the README for the commands and `SPEC.md`-derived
+//! scripted human drivers that stand in for people in headless runs,
+//! crash-safe datasets of driving episodes, and the `una` command line. See the README for the commands and `SPEC.md`-derived
 //! docs in each module for the method.
 //!
 //! # Layers and dependency rules
@@ -12,6 +12,8 @@
 //! | [`sim`] | vehicle dynamics, roads, traffic, scenarios, world | nalgebra, rand, serde — no GPU, GUI, filesystem or ML |
 //! | [`env`] | the `Env` trait, observation, reward, termination | `sim` |
 //! | [`drivers`] | scripted human personas, the `Policy` trait, rollouts | `env`, `sim` |
+//! | [`dataset`] | LeRobot-format datasets: schema, Parquet, journal, recorder, validation | parquet/arrow, the filesystem |
+//! | [`session`] | driving loops joining drivers, the environment and the recorder | `env`, `drivers`, `dataset` |
 //! | [`config`] | loading TOML configs from `assets/` | `sim`, `drivers`, the filesystem |
 //! | [`cli`] | the `una` subcommands | everything above; `anyhow` lives only here |
 //!

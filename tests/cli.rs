@@ -141,3 +141,62 @@ fn bench_sim_runs_briefly_and_reports_json() {
     assert!(v[0]["env_steps_per_s"].as_f64().is_some_and(|x| x > 0.0));
     assert!(v[0]["baseline_brute_force_steps_per_s"].as_f64().is_some_and(|x| x > 0.0));
 }
+
+#[test]
+fn record_then_inspect_a_dataset() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let o = una(
+        &[
+            "record",
+            "--headless",
+            "--drivers",
+            "steady,sporty",
+            "--scenario",
+            "t1-straight",
+            "--episodes",
+            "2",
+            "--seed",
+            "7",
+            "--out",
+            "demos",
+        ],
+        dir.path(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(out.lines().filter(|l| l.starts_with("saved episode")).count(), 4, "{out}");
+    let v = una(&["dataset", "validate", "demos", "--json"], dir.path());
+    assert!(v.status.success(), "{}", stderr(&v));
+    let report: serde_json::Value = serde_json::from_slice(&v.stdout).expect("json");
+    assert_eq!(report["report"]["episodes"], 4);
+    let s = una(&["dataset", "stats", "demos", "--json"], dir.path());
+    let rows: serde_json::Value = serde_json::from_slice(&s.stdout).expect("json");
+    assert_eq!(rows.as_array().map(Vec::len), Some(2));
+    assert!(rows[0]["mean_speed_mps"].as_f64().is_some_and(|v| v > 5.0));
+    assert_eq!(rows[0]["intervention_share"], 1.0);
+    let i = una(&["dataset", "info", "demos"], dir.path());
+    assert!(String::from_utf8_lossy(&i.stdout).contains("observation.state"));
+    // Appending more with the same command continues the indices.
+    let o = una(
+        &["record", "--headless", "--drivers", "all", "--scenario", "t2-curve", "--episodes", "1", "--out", "demos", "--json"],
+        dir.path(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let doc: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    assert_eq!(doc["saved"][0]["episode_index"], 4);
+    assert_eq!(doc["saved"].as_array().map(Vec::len), Some(5));
+    let log = std::fs::read_to_string(dir.path().join("demos/meta/recordings.jsonl")).expect("recording log");
+    assert_eq!(log.lines().count(), 2, "each invocation logs its config");
+}
+
+#[test]
+fn dataset_errors_are_one_line_and_name_the_file() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    assert_clean_error(&una(&["dataset", "validate", "nowhere"], dir.path()), "nowhere: not a dataset");
+    let o = una(&["record", "--headless", "--drivers", "steady", "--scenario", "t1-straight", "--episodes", "1", "--out", "d"], dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let file = dir.path().join("d/data/chunk-000/episode_000000.parquet");
+    std::fs::write(&file, b"garbage").expect("write");
+    assert_clean_error(&una(&["dataset", "validate", "d"], dir.path()), "episode_000000.parquet: corrupt");
+    assert_clean_error(&una(&["record", "--drivers", "steady"], dir.path()), "pass --headless");
+}

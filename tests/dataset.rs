@@ -360,3 +360,51 @@ fn a_crash_between_commit_steps_is_repaired_on_open() {
     assert_eq!(std::fs::read_to_string(dir.path().join("meta/episodes_stats.jsonl")).unwrap().lines().count(), 2);
     store.validate().unwrap();
 }
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for entry in std::fs::read_dir(from).unwrap() {
+        let entry = entry.unwrap();
+        let target = to.join(entry.file_name());
+        if entry.file_type().unwrap().is_dir() {
+            copy_dir(&entry.path(), &target);
+        } else {
+            std::fs::copy(entry.path(), target).unwrap();
+        }
+    }
+}
+
+#[test]
+fn the_shipped_sample_validates_and_is_reproduced_by_its_recording_command() {
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/demos-sample");
+    let dir = tempfile::tempdir().unwrap();
+    copy_dir(&shipped, dir.path());
+    let store = Store::open(dir.path()).unwrap();
+    let report = store.validate().unwrap();
+    assert_eq!(report.episodes, 10);
+    assert_eq!(store.info().una.drivers.len(), 5);
+    assert_eq!(store.info().una.scenarios.len(), 2);
+    // Re-record with the command of data/README.md, in its order.
+    let fresh = tempfile::tempdir().unwrap();
+    let spec = dataset_spec(&tasks()).unwrap();
+    let mut rec = Recorder::open(fresh.path(), &spec).unwrap();
+    for task in tasks() {
+        let mut env = DrivingEnv::new(Arc::clone(&task));
+        for persona in una::drivers::PERSONA_NAMES {
+            let mut driver = common::driver(&task, persona);
+            record_demonstration(&mut env, &mut driver, persona, &mut rec, 7, None).unwrap();
+        }
+    }
+    rec.finish().unwrap();
+    let again = Store::open(fresh.path()).unwrap();
+    assert_eq!(
+        again.info().una.scenarios,
+        store.info().una.scenarios,
+        "scenario fingerprints changed: regenerate data/demos-sample (data/README.md)"
+    );
+    for e in store.episodes() {
+        let a = store.read_episode(e.episode_index).unwrap();
+        let b = again.read_episode(e.episode_index).unwrap();
+        assert!(a == b, "episode {} differs from a fresh recording: regenerate data/demos-sample (data/README.md)", e.episode_index);
+    }
+}

@@ -30,6 +30,20 @@ pub struct BenchArgs {
 enum BenchWhat {
     /// Environment control steps per second on one core, with traffic.
     Sim(SimBenchArgs),
+    /// Per-frame cost of the dataset recorder in the control loop.
+    Record(RecordBenchArgs),
+}
+
+#[derive(Debug, Clone, Args)]
+struct RecordBenchArgs {
+    /// Frames recorded (in episodes of the steady driver on t1-straight).
+    #[arg(long, default_value_t = 50_000)]
+    frames: usize,
+    /// Scratch folder for the datasets written [default: a folder under runs/].
+    #[arg(long)]
+    out: Option<std::path::PathBuf>,
+    #[command(flatten)]
+    json: JsonArgs,
 }
 
 #[derive(Debug, Clone, Args)]
@@ -68,6 +82,7 @@ const GOAL_STEPS_PER_S: f64 = 500_000.0;
 pub fn run(assets: &Assets, a: &BenchArgs) -> anyhow::Result<()> {
     match &a.what {
         BenchWhat::Sim(b) => sim(assets, b),
+        BenchWhat::Record(b) => record(assets, b),
     }
 }
 
@@ -167,6 +182,152 @@ fn sim(assets: &Assets, b: &SimBenchArgs) -> anyhow::Result<()> {
                 100.0 * r.fraction_of_goal
             );
         }
+    }
+    Ok(())
+}
+
+#[derive(Debug, Serialize)]
+struct Latency {
+    mean_us: f64,
+    p50_us: f64,
+    p99_us: f64,
+    max_us: f64,
+}
+
+fn latency(mut ns: Vec<u64>) -> Latency {
+    ns.sort_unstable();
+    let n = ns.len().max(1);
+    let at = |q: f64| ns.get(((n as f64 - 1.0) * q) as usize).copied().unwrap_or(0) as f64 / 1000.0;
+    Latency { mean_us: ns.iter().sum::<u64>() as f64 / n as f64 / 1000.0, p50_us: at(0.5), p99_us: at(0.99), max_us: at(1.0) }
+}
+
+#[derive(Debug, Serialize)]
+struct RecordBenchReport {
+    frames: usize,
+    episodes: usize,
+    recorder_push: Latency,
+    baseline_synchronous_journal_write: Latency,
+    env_step: Latency,
+    push_vs_env_step: f64,
+    push_vs_synchronous: f64,
+    goal_mean_us: f64,
+    goal_max_us: f64,
+}
+
+/// Episodes of real frames (steady driver, t1-straight), with the time each env step took.
+fn bench_frames(task: &Arc<Task>, frames: usize) -> (Vec<Vec<crate::dataset::Frame>>, Vec<u64>) {
+    use crate::drivers::{Policy, ScriptedDriver};
+    use crate::session::{ActionSources, frame_for_step, scripted_raw_input, world_pose};
+    let mut env = DrivingEnv::new(Arc::clone(task));
+    let p = crate::drivers::Persona::default();
+    let dt = task.scenario.rates.control_dt_s();
+    let mut driver = ScriptedDriver::new(p, dt, task.vehicle.wheelbase_m(), task.vehicle.max_wheel_angle_rad());
+    let mut episodes = Vec::new();
+    let mut step_ns = Vec::with_capacity(frames);
+    let mut total = 0;
+    let mut seed = 1;
+    while total < frames {
+        let mut obs = env.reset(seed);
+        driver.reset(seed);
+        let mut ep = Vec::new();
+        for k in 0.. {
+            let pose = world_pose(env.world_mut());
+            let a = driver.act(&obs);
+            let t = Instant::now();
+            let step = env.step(&a);
+            step_ns.push(t.elapsed().as_nanos() as u64);
+            let src = ActionSources { human: Some(a), ai: None, intervention: true, raw_input: Some(scripted_raw_input(a)) };
+            let done = step.terminated || step.truncated || total + ep.len() + 1 >= frames;
+            let next = step.obs.clone();
+            let mut f = frame_for_step(k, dt, obs, pose, &step, src);
+            f.truncated |= done && !f.terminated;
+            ep.push(f);
+            if done {
+                break;
+            }
+            obs = next;
+        }
+        total += ep.len();
+        episodes.push(ep);
+        seed += 1;
+    }
+    (episodes, step_ns)
+}
+
+fn record(assets: &Assets, b: &RecordBenchArgs) -> anyhow::Result<()> {
+    use std::io::Write as _;
+
+    use crate::dataset::{EpisodeKind, EpisodeStart, Recorder};
+    anyhow::ensure!(b.frames > 0, "--frames must be at least 1");
+    let task = assets.task("t1-straight")?;
+    let spec = crate::session::dataset_spec(std::slice::from_ref(&task)).map_err(anyhow::Error::msg)?;
+    let scratch = b.out.clone().unwrap_or_else(|| std::path::PathBuf::from("runs/bench-record"));
+    let _ = std::fs::remove_dir_all(&scratch);
+    std::fs::create_dir_all(&scratch)?;
+    let (episodes, step_ns) = bench_frames(&task, b.frames);
+
+    // The recorder: hand-off to the writer thread.
+    let mut rec = Recorder::open(&scratch.join("dataset"), &spec)?;
+    let mut push_ns = Vec::with_capacity(b.frames);
+    for (i, ep) in episodes.iter().enumerate() {
+        let start = EpisodeStart {
+            driver: "steady".into(),
+            scenario: task.scenario.name.clone(),
+            seed: i as u64,
+            kind: EpisodeKind::Demonstration,
+        };
+        rec.begin_episode(start)?;
+        for f in ep {
+            let f = f.clone();
+            let t = Instant::now();
+            rec.push(f)?;
+            push_ns.push(t.elapsed().as_nanos() as u64);
+        }
+        rec.end_episode("success")?;
+    }
+    rec.finish()?;
+
+    // Baseline: the naive recorder, encoding and writing each frame to the
+    // journal file from the control loop itself (no sync).
+    let mut file = std::io::BufWriter::with_capacity(1 << 16, std::fs::File::create(scratch.join("sync.journal"))?);
+    let mut sync_ns = Vec::with_capacity(b.frames);
+    let (mut buf, mut scratch_buf) = (Vec::new(), Vec::new());
+    for ep in &episodes {
+        for f in ep {
+            let t = Instant::now();
+            buf.clear();
+            crate::dataset::journal::encode_frame(&mut buf, &mut scratch_buf, f);
+            file.write_all(&buf)?;
+            file.flush()?;
+            sync_ns.push(t.elapsed().as_nanos() as u64);
+        }
+    }
+    let report = RecordBenchReport {
+        frames: push_ns.len(),
+        episodes: episodes.len(),
+        push_vs_env_step: latency(push_ns.clone()).mean_us / latency(step_ns.clone()).mean_us.max(1e-9),
+        push_vs_synchronous: latency(push_ns.clone()).mean_us / latency(sync_ns.clone()).mean_us.max(1e-9),
+        recorder_push: latency(push_ns),
+        baseline_synchronous_journal_write: latency(sync_ns),
+        env_step: latency(step_ns),
+        goal_mean_us: 5.0,
+        goal_max_us: 1000.0,
+    };
+    if b.json.json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        println!("{:<34} {:>9} {:>9} {:>9} {:>10}", "per frame (µs)", "mean", "p50", "p99", "max");
+        for (name, l) in [
+            ("recorder push (writer thread)", &report.recorder_push),
+            ("baseline: synchronous write", &report.baseline_synchronous_journal_write),
+            ("env step (for scale)", &report.env_step),
+        ] {
+            println!("{name:<34} {:>9.3} {:>9.3} {:>9.3} {:>10.1}", l.mean_us, l.p50_us, l.p99_us, l.max_us);
+        }
+        println!(
+            "{} frames in {} episodes; push = {:.2}× an env step, {:.2}× the synchronous write; goal: mean < 5 µs, max < 1000 µs",
+            report.frames, report.episodes, report.push_vs_env_step, report.push_vs_synchronous
+        );
     }
     Ok(())
 }
