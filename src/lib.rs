@@ -27,3 +27,4 @@ pub mod drivers;
 pub mod env;
 pub mod session;
 pub mod sim;
+pub mod train;

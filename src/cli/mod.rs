@@ -6,6 +6,7 @@ mod bench;
 mod dataset;
 mod record;
 mod sim;
+mod train;
 
 use std::path::PathBuf;
 
@@ -37,6 +38,8 @@ pub enum Command {
     Record(record::RecordArgs),
     /// Inspect datasets: `info`, `validate`, `stats`.
     Dataset(dataset::DatasetArgs),
+    /// Train an agent (SAC; `--env pendulum` for the known-answer check).
+    Train(train::TrainArgs),
     /// Measure speed: `una bench sim`, `una bench record`.
     Bench(bench::BenchArgs),
 }
@@ -51,6 +54,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Sim(a) => sim::run(&assets, &a),
         Command::Record(a) => record::run(&assets, &a),
         Command::Dataset(a) => dataset::run(&a),
+        Command::Train(a) => train::run(&assets, &a),
         Command::Bench(a) => bench::run(&assets, &a),
     }
 }

@@ -6,12 +6,14 @@
 
 pub mod driving;
 pub mod observation;
+pub mod pendulum;
 pub mod reward;
 
 use serde::{Deserialize, Serialize};
 
 pub use driving::{DrivingEnv, DrivingInfo};
 pub use observation::{OBS_DIM, ObsView, observation_layout_hash};
+pub use pendulum::Pendulum;
 pub use reward::RewardTerms;
 
 /// The result of one environment step.

@@ -1,0 +1,148 @@
+//! Networks: the tanh-squashed Gaussian actor and the twin critics, both
+//! 2×256 ReLU MLPs by default (the paper's Section VII).
+
+use burn::module::{Module, Param};
+use burn::nn::{Linear, LinearConfig};
+use burn::tensor::activation::relu;
+use burn::tensor::{Device, Tensor};
+
+/// Log-std bounds of the actor (SPEC.md).
+pub const LOG_STD_MIN: f32 = -5.0;
+/// Upper log-std bound.
+pub const LOG_STD_MAX: f32 = 2.0;
+
+/// Two hidden ReLU layers.
+#[derive(Module, Debug)]
+pub struct Trunk {
+    l1: Linear,
+    l2: Linear,
+}
+
+impl Trunk {
+    /// A trunk from `input` to `hidden` features.
+    #[must_use]
+    pub fn new(input: usize, hidden: usize, device: &Device) -> Self {
+        Self { l1: LinearConfig::new(input, hidden).init(device), l2: LinearConfig::new(hidden, hidden).init(device) }
+    }
+
+    /// Forward.
+    #[must_use]
+    pub fn forward(&self, x: Tensor<2>) -> Tensor<2> {
+        relu(self.l2.forward(relu(self.l1.forward(x))))
+    }
+
+    fn polyak(&self, online: &Self, tau: f32) -> Self {
+        Self { l1: polyak_linear(&self.l1, &online.l1, tau), l2: polyak_linear(&self.l2, &online.l2, tau) }
+    }
+}
+
+/// `target ← (1 − τ)·target + τ·online`, keeping the target's parameter ids.
+fn polyak_linear(target: &Linear, online: &Linear, tau: f32) -> Linear {
+    let mix = |t: Tensor<2>, o: Tensor<2>| t.mul_scalar(1.0 - tau).add(o.mul_scalar(tau)).detach();
+    let weight = Param::initialized(target.weight.id, mix(target.weight.val(), online.weight.val()));
+    let bias = match (&target.bias, &online.bias) {
+        (Some(t), Some(o)) => {
+            let v = t.val().mul_scalar(1.0 - tau).add(o.val().mul_scalar(tau)).detach();
+            Some(Param::initialized(t.id, v))
+        }
+        _ => None,
+    };
+    Linear { weight, bias }
+}
+
+/// The Gaussian actor: mean and log-std heads on a shared trunk.
+#[derive(Module, Debug)]
+pub struct GaussianActor {
+    trunk: Trunk,
+    mean: Linear,
+    log_std: Linear,
+}
+
+impl GaussianActor {
+    /// An actor from `obs_dim` to `act_dim`.
+    #[must_use]
+    pub fn new(obs_dim: usize, act_dim: usize, hidden: usize, device: &Device) -> Self {
+        Self {
+            trunk: Trunk::new(obs_dim, hidden, device),
+            mean: LinearConfig::new(hidden, act_dim).init(device),
+            log_std: LinearConfig::new(hidden, act_dim).init(device),
+        }
+    }
+
+    /// Pre-squash mean and clamped log-std, each `[batch, act_dim]`.
+    #[must_use]
+    pub fn forward(&self, obs: Tensor<2>) -> (Tensor<2>, Tensor<2>) {
+        let h = self.trunk.forward(obs);
+        (self.mean.forward(h.clone()), self.log_std.forward(h).clamp(LOG_STD_MIN, LOG_STD_MAX))
+    }
+}
+
+/// One Q-network on `[obs, action]`.
+#[derive(Module, Debug)]
+pub struct Critic {
+    trunk: Trunk,
+    out: Linear,
+}
+
+impl Critic {
+    /// A critic for the given sizes.
+    #[must_use]
+    pub fn new(obs_dim: usize, act_dim: usize, hidden: usize, device: &Device) -> Self {
+        Self { trunk: Trunk::new(obs_dim + act_dim, hidden, device), out: LinearConfig::new(hidden, 1).init(device) }
+    }
+
+    /// `Q(s, a)`, `[batch, 1]`.
+    #[must_use]
+    pub fn forward(&self, obs_action: Tensor<2>) -> Tensor<2> {
+        self.out.forward(self.trunk.forward(obs_action))
+    }
+
+    fn polyak(&self, online: &Self, tau: f32) -> Self {
+        Self { trunk: self.trunk.polyak(&online.trunk, tau), out: polyak_linear(&self.out, &online.out, tau) }
+    }
+}
+
+/// The twin critics, optimised together.
+#[derive(Module, Debug)]
+pub struct TwinCritic {
+    /// First critic.
+    pub q1: Critic,
+    /// Second critic.
+    pub q2: Critic,
+}
+
+impl TwinCritic {
+    /// Twin critics for the given sizes.
+    #[must_use]
+    pub fn new(obs_dim: usize, act_dim: usize, hidden: usize, device: &Device) -> Self {
+        Self { q1: Critic::new(obs_dim, act_dim, hidden, device), q2: Critic::new(obs_dim, act_dim, hidden, device) }
+    }
+
+    /// Both Q-values for `[obs, action]`.
+    #[must_use]
+    pub fn forward(&self, obs: Tensor<2>, action: Tensor<2>) -> (Tensor<2>, Tensor<2>) {
+        let x = Tensor::cat(vec![obs, action], 1);
+        (self.q1.forward(x.clone()), self.q2.forward(x))
+    }
+
+    /// Polyak-averages `online` into this target.
+    #[must_use]
+    pub fn polyak(&self, online: &Self, tau: f32) -> Self {
+        Self { q1: self.q1.polyak(&online.q1, tau), q2: self.q2.polyak(&online.q2, tau) }
+    }
+}
+
+/// A learnable log-temperature.
+#[derive(Module, Debug)]
+pub struct Temperature {
+    /// `log α`.
+    pub log_alpha: Param<Tensor<1>>,
+}
+
+impl Temperature {
+    /// `α = initial`.
+    #[must_use]
+    pub fn new(initial: f32, device: &Device) -> Self {
+        Self { log_alpha: Param::from_tensor(Tensor::<1>::from_floats([initial.ln()], device)) }
+    }
+}

@@ -1,0 +1,139 @@
+//! The replay buffer: a preallocated ring of transitions with seeded uniform
+//! sampling. Only `terminated` (a terminal state) is stored as "done":
+//! a time-limit truncation still bootstraps in the TD target.
+
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+
+/// A sampled mini-batch, flat row-major.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Batch {
+    /// Rows.
+    pub size: usize,
+    /// `[size, obs_dim]`.
+    pub obs: Vec<f32>,
+    /// `[size, act_dim]`.
+    pub action: Vec<f32>,
+    /// `[size]`.
+    pub reward: Vec<f32>,
+    /// `[size, obs_dim]`.
+    pub next_obs: Vec<f32>,
+    /// `[size]`: 1.0 where the transition ended in a terminal state.
+    pub terminated: Vec<f32>,
+}
+
+/// A ring of `(s, a, r, s', terminated)`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReplayBuffer {
+    obs_dim: usize,
+    act_dim: usize,
+    capacity: usize,
+    len: usize,
+    next: usize,
+    obs: Vec<f32>,
+    action: Vec<f32>,
+    reward: Vec<f32>,
+    next_obs: Vec<f32>,
+    terminated: Vec<f32>,
+}
+
+impl ReplayBuffer {
+    /// An empty buffer holding up to `capacity` transitions (allocated now).
+    #[must_use]
+    pub fn new(obs_dim: usize, act_dim: usize, capacity: usize) -> Self {
+        let capacity = capacity.max(1);
+        Self {
+            obs_dim,
+            act_dim,
+            capacity,
+            len: 0,
+            next: 0,
+            obs: vec![0.0; capacity * obs_dim],
+            action: vec![0.0; capacity * act_dim],
+            reward: vec![0.0; capacity],
+            next_obs: vec![0.0; capacity * obs_dim],
+            terminated: vec![0.0; capacity],
+        }
+    }
+
+    /// Transitions stored.
+    #[must_use]
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Whether nothing is stored.
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Capacity.
+    #[must_use]
+    pub fn capacity(&self) -> usize {
+        self.capacity
+    }
+
+    /// Stores a transition, overwriting the oldest when full.
+    pub fn push(&mut self, obs: &[f32], action: &[f32], reward: f32, next_obs: &[f32], terminated: bool) {
+        let i = self.next;
+        let (o, a) = (self.obs_dim, self.act_dim);
+        self.obs[i * o..(i + 1) * o].copy_from_slice(&obs[..o]);
+        self.action[i * a..(i + 1) * a].copy_from_slice(&action[..a]);
+        self.reward[i] = reward;
+        self.next_obs[i * o..(i + 1) * o].copy_from_slice(&next_obs[..o]);
+        self.terminated[i] = if terminated { 1.0 } else { 0.0 };
+        self.next = (i + 1) % self.capacity;
+        self.len = (self.len + 1).min(self.capacity);
+    }
+
+    /// Samples `size` transitions uniformly (with replacement) into `out`.
+    pub fn sample_into(&self, size: usize, rng: &mut ChaCha8Rng, out: &mut Batch) {
+        let (o, a) = (self.obs_dim, self.act_dim);
+        out.size = size;
+        out.obs.clear();
+        out.action.clear();
+        out.reward.clear();
+        out.next_obs.clear();
+        out.terminated.clear();
+        if self.len == 0 {
+            out.size = 0;
+            return;
+        }
+        for _ in 0..size {
+            let i = rng.random_range(0..self.len);
+            out.obs.extend_from_slice(&self.obs[i * o..(i + 1) * o]);
+            out.action.extend_from_slice(&self.action[i * a..(i + 1) * a]);
+            out.reward.push(self.reward[i]);
+            out.next_obs.extend_from_slice(&self.next_obs[i * o..(i + 1) * o]);
+            out.terminated.push(self.terminated[i]);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use rand::SeedableRng;
+
+    use super::*;
+
+    #[test]
+    fn ring_overwrites_the_oldest_and_sampling_is_seeded() {
+        let mut b = ReplayBuffer::new(2, 1, 3);
+        for k in 0..5 {
+            let v = k as f32;
+            b.push(&[v, v], &[v], v, &[v + 1.0, v + 1.0], k == 4);
+        }
+        assert_eq!(b.len(), 3);
+        let mut out = Batch::default();
+        let mut r1 = ChaCha8Rng::seed_from_u64(1);
+        b.sample_into(64, &mut r1, &mut out);
+        assert!(out.reward.iter().all(|r| *r >= 2.0), "transitions 0 and 1 were overwritten");
+        assert_eq!(out.obs.len(), 128);
+        let term: f32 = out.terminated.iter().zip(&out.reward).filter(|(_, r)| **r == 4.0).map(|(t, _)| *t).sum();
+        assert!(term > 0.0);
+        let mut again = Batch::default();
+        b.sample_into(64, &mut ChaCha8Rng::seed_from_u64(1), &mut again);
+        assert_eq!(out, again);
+    }
+}
