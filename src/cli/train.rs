@@ -85,7 +85,13 @@ pub fn run(assets: &Assets, a: &TrainArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn run_with<E: Env + Clone>(cfg: TrainConfig, env: E, out: &Path, device: &burn::tensor::Device, quiet: bool) -> anyhow::Result<Option<EvalRecord>>
+fn run_with<E: Env + Clone>(
+    cfg: TrainConfig,
+    env: E,
+    out: &Path,
+    device: &burn::tensor::Device,
+    quiet: bool,
+) -> anyhow::Result<Option<EvalRecord>>
 where
     E::Info: EpisodeInfo,
 {

@@ -90,7 +90,12 @@ pub struct Sac {
 
 impl std::fmt::Debug for Sac {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Sac").field("cfg", &self.cfg).field("obs_dim", &self.obs_dim).field("act_dim", &self.act_dim).field("updates", &self.updates).finish_non_exhaustive()
+        f.debug_struct("Sac")
+            .field("cfg", &self.cfg)
+            .field("obs_dim", &self.obs_dim)
+            .field("act_dim", &self.act_dim)
+            .field("updates", &self.updates)
+            .finish_non_exhaustive()
     }
 }
 
@@ -188,6 +193,13 @@ impl Sac {
         u.tanh().detach().into_data().try_to_vec::<f32>().unwrap_or_else(|_| vec![0.0; self.act_dim])
     }
 
+    /// `min(Q1, Q2)(s, a)` for one state and action.
+    pub fn q_value(&self, obs: &[f32], action: &[f32]) -> f64 {
+        let (q1, q2) = self.critic.forward(self.matrix(obs, 1, self.obs_dim), self.matrix(action, 1, self.act_dim));
+        let v = q1.min_pair(q2).detach().into_data().try_to_vec::<f32>().unwrap_or_default();
+        f64::from(v.first().copied().unwrap_or(f32::NAN))
+    }
+
     fn alpha(&self) -> f32 {
         let v = self.temperature.log_alpha.val().detach().exp().into_data().try_to_vec::<f32>().unwrap_or_default();
         v.first().copied().unwrap_or(1.0)
@@ -265,6 +277,12 @@ impl Sac {
         self.critic = critic;
         self.actor = actor;
         self.temperature = temperature;
-        Ok(UpdateStats { critic_loss: critic_loss_v, actor_loss: actor_loss_v, alpha_loss: alpha_loss_v, alpha: f64::from(self.alpha()), entropy: -logp_mean })
+        Ok(UpdateStats {
+            critic_loss: critic_loss_v,
+            actor_loss: actor_loss_v,
+            alpha_loss: alpha_loss_v,
+            alpha: f64::from(self.alpha()),
+            entropy: -logp_mean,
+        })
     }
 }

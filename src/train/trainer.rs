@@ -168,7 +168,9 @@ impl Metrics {
     fn evaluation(&mut self, r: &EvalRecord) -> Result<(), TrainError> {
         let p = self.dir.join("eval.csv");
         let rate = r.success_rate.map_or(String::new(), |s| format!("{s:.4}"));
-        writeln!(self.eval, "{},{:.6},{:.6},{rate}", r.step, r.mean_return, r.std_return).and_then(|()| self.eval.flush()).map_err(io_err(&p))?;
+        writeln!(self.eval, "{},{:.6},{:.6},{rate}", r.step, r.mean_return, r.std_return)
+            .and_then(|()| self.eval.flush())
+            .map_err(io_err(&p))?;
         let line = serde_json::to_string(&serde_json::json!({ "kind": "eval", "record": r })).unwrap_or_default();
         writeln!(self.jsonl, "{line}").and_then(|()| self.jsonl.flush()).map_err(io_err(&self.dir.join("metrics.jsonl")))
     }
