@@ -200,3 +200,27 @@ fn dataset_errors_are_one_line_and_name_the_file() {
     assert_clean_error(&una(&["dataset", "validate", "d"], dir.path()), "episode_000000.parquet: corrupt");
     assert_clean_error(&una(&["record", "--drivers", "steady"], dir.path()), "pass --headless");
 }
+
+#[test]
+fn train_writes_its_run_folder_refuses_to_overwrite_and_resumes() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let base =
+        ["train", "--env", "pendulum", "--learning-starts", "200", "--eval-every", "0", "--eval-episodes", "1", "--out", "run", "--json"];
+    let o = una(&[&base[..], &["--steps", "220"]].concat(), dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let doc: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    assert!(doc["final_eval"]["mean_return"].is_number());
+    for f in
+        ["config.json", "metrics.csv", "eval.csv", "metrics.jsonl", "checkpoint/meta.json", "checkpoint/actor.bpk", "checkpoint/replay.bin"]
+    {
+        assert!(dir.path().join("run").join(f).is_file(), "{f}");
+    }
+    let config: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("run/config.json")).expect("config")).expect("json");
+    assert_eq!(config["sac"]["batch_size"], 256);
+    assert_clean_error(&una(&[&base[..], &["--steps", "240"]].concat(), dir.path()), "pass --resume");
+    let o = una(&[&base[..], &["--steps", "240", "--resume"]].concat(), dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_clean_error(&una(&["train", "--env", "pendulum", "--device", "tpu", "--steps", "1"], dir.path()), "unknown device 'tpu'");
+    assert_clean_error(&una(&["train", "--scenario", "nowhere", "--steps", "1", "--out", "x"], dir.path()), "unknown scenario");
+}

@@ -17,14 +17,15 @@ fn small_sac() -> SacConfig {
 }
 
 fn config(steps: u64, seed: u64, sac: SacConfig) -> TrainConfig {
-    TrainConfig { env: "pendulum".into(), method: "sac".into(), steps, seed, eval_every: 0, eval_episodes: 3, sac }
+    TrainConfig { env: "pendulum".into(), method: "sac".into(), steps, seed, eval_every: 0, eval_episodes: 3, checkpoint_every: 0, sac }
 }
 
 #[test]
 fn the_same_seed_trains_identically_and_another_seed_does_not() {
     let run = |seed: u64| {
         let dir = tempfile::tempdir().unwrap();
-        let mut t = Trainer::new(config(600, seed, small_sac()), Pendulum::new(), Some(dir.path()), &training_device()).unwrap();
+        let mut t =
+            Trainer::new(config(600, seed, small_sac()), Pendulum::new(), "pendulum-v1", Some(dir.path()), &training_device()).unwrap();
         let last = train(&mut t, |_, _| {}).unwrap().unwrap();
         let metrics = std::fs::read_to_string(dir.path().join("metrics.csv")).unwrap();
         // steps/s is wall-clock: drop that column before comparing.
@@ -90,7 +91,7 @@ fn pendulum_eval(steps: u64, seed: u64) -> f64 {
     let sac = SacConfig { learning_starts: 1000, ..SacConfig::default() };
     let mut cfg = config(steps, seed, sac);
     cfg.eval_episodes = 10;
-    let mut t = Trainer::new(cfg, Pendulum::new(), None, &training_device()).unwrap();
+    let mut t = Trainer::new(cfg, Pendulum::new(), "pendulum-v1", None, &training_device()).unwrap();
     train(&mut t, |_, _| {}).unwrap().unwrap().mean_return
 }
 
@@ -117,4 +118,114 @@ fn sac_reaches_minus_200_on_pendulum_within_20k_steps_for_3_seeds() {
 fn pendulum_has_the_dimensions_of_pendulum_v1() {
     let p = Pendulum::new();
     assert_eq!((p.observation_dim(), p.action_dim()), (3, 1));
+}
+
+/// Metrics rows without the wall-clock steps/s column.
+fn metrics_rows(dir: &std::path::Path) -> Vec<String> {
+    let text = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    text.lines().map(|l| l.rsplit_once(',').map_or(l, |(a, _)| a).to_owned()).collect()
+}
+
+#[test]
+fn training_in_two_halves_with_a_resume_matches_one_go() {
+    // 700 steps: the half (350) falls in the middle of an episode.
+    let device = training_device();
+    let mut cfg = config(700, 9, small_sac());
+    cfg.eval_every = 175;
+    let whole = tempfile::tempdir().unwrap();
+    let mut t = Trainer::new(cfg.clone(), Pendulum::new(), "pendulum-v1", Some(whole.path()), &device).unwrap();
+    let a = train(&mut t, |_, _| {}).unwrap().unwrap();
+
+    let halves = tempfile::tempdir().unwrap();
+    let mut first = cfg.clone();
+    first.steps = 350;
+    let mut t = Trainer::new(first, Pendulum::new(), "pendulum-v1", Some(halves.path()), &device).unwrap();
+    train(&mut t, |_, _| {}).unwrap();
+    assert_eq!(t.last_checkpoint(), Some(350));
+    drop(t);
+    let mut t = Trainer::resume(cfg.clone(), Pendulum::new(), "pendulum-v1", halves.path(), &device).unwrap();
+    assert_eq!(t.steps_done(), 350);
+    let b = train(&mut t, |_, _| {}).unwrap().unwrap();
+    assert_eq!(a.mean_return.to_bits(), b.mean_return.to_bits());
+    assert_eq!(metrics_rows(whole.path()), metrics_rows(halves.path()));
+    assert_eq!(
+        std::fs::read_to_string(whole.path().join("eval.csv")).unwrap(),
+        std::fs::read_to_string(halves.path().join("eval.csv")).unwrap()
+    );
+}
+
+#[test]
+fn a_checkpoint_is_refused_by_a_mismatching_run() {
+    let device = training_device();
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(250, 3, small_sac());
+    let mut t = Trainer::new(cfg.clone(), Pendulum::new(), "pendulum-v1", Some(dir.path()), &device).unwrap();
+    train(&mut t, |_, _| {}).unwrap();
+    drop(t);
+    let err = |r: Result<Trainer<Pendulum>, una::train::trainer::TrainError>| r.err().map(|e| e.to_string()).unwrap_or_default();
+    let e = err(Trainer::resume(cfg.clone(), Pendulum::new(), "driving:t1", dir.path(), &device));
+    assert!(e.contains("does not match") && e.contains("environment"), "{e}");
+    let mut other = cfg.clone();
+    other.seed = 4;
+    assert!(err(Trainer::resume(other, Pendulum::new(), "pendulum-v1", dir.path(), &device)).contains("configuration differs"));
+    let mut other = cfg.clone();
+    other.sac.hidden = 64;
+    assert!(err(Trainer::resume(other, Pendulum::new(), "pendulum-v1", dir.path(), &device)).contains("does not match"));
+    let empty = tempfile::tempdir().unwrap();
+    assert!(err(Trainer::resume(cfg.clone(), Pendulum::new(), "pendulum-v1", empty.path(), &device)).contains("no checkpoint"));
+    // A newer format is refused.
+    let meta = dir.path().join("checkpoint/meta.json");
+    let text = std::fs::read_to_string(&meta).unwrap();
+    std::fs::write(&meta, text.replace("\"format_version\": \"1.0\"", "\"format_version\": \"7.0\"")).unwrap();
+    assert!(err(Trainer::resume(cfg, Pendulum::new(), "pendulum-v1", dir.path(), &device)).contains("newer"));
+}
+
+/// Pendulum whose reward turns NaN from step `from` of the run on.
+#[derive(Clone)]
+struct NanAfter {
+    inner: Pendulum,
+    steps: u64,
+    from: u64,
+}
+
+impl Env for NanAfter {
+    type Info = ();
+    fn observation_dim(&self) -> usize {
+        3
+    }
+    fn action_dim(&self) -> usize {
+        1
+    }
+    fn reset(&mut self, seed: u64) -> Vec<f32> {
+        self.inner.reset(seed)
+    }
+    fn step(&mut self, action: &[f32]) -> una::env::Step<()> {
+        self.steps += 1;
+        let mut s = self.inner.step(action);
+        if self.steps >= self.from {
+            s.reward = f64::NAN;
+        }
+        s
+    }
+}
+
+#[test]
+fn a_diverging_run_stops_with_a_clear_error_and_keeps_its_last_good_checkpoint() {
+    let device = training_device();
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = config(1000, 2, small_sac());
+    cfg.checkpoint_every = 100;
+    let env = NanAfter { inner: Pendulum::new(), steps: 0, from: 450 };
+    let mut t = Trainer::new(cfg.clone(), env, "nan", Some(dir.path()), &device).unwrap();
+    let err = train(&mut t, |_, _| {}).unwrap_err();
+    let msg = err.to_string();
+    assert!(msg.contains("critic") && msg.contains("NaN"), "{msg}");
+    let kept = t.last_checkpoint().unwrap();
+    assert!((400..=t.steps_done()).contains(&kept) && kept.is_multiple_of(100), "checkpoint at {kept}, stopped at {}", t.steps_done());
+    let meta = una::train::checkpoint::read_meta(&dir.path().join("checkpoint")).unwrap();
+    assert_eq!(meta.step, kept);
+    // The kept checkpoint resumes.
+    let env = NanAfter { inner: Pendulum::new(), steps: 0, from: u64::MAX };
+    let t = Trainer::resume(cfg, env, "nan", dir.path(), &device).unwrap();
+    assert_eq!(t.steps_done(), kept);
 }

@@ -6,7 +6,7 @@ use clap::Args;
 
 use super::args::{JsonArgs, OutArgs, ScenarioArgs, SeedArgs};
 use crate::config::Assets;
-use crate::env::{DrivingEnv, Env, Pendulum};
+use crate::env::{DrivingEnv, Env, Pendulum, observation_layout_hash};
 use crate::train::SacConfig;
 use crate::train::device::parse_device;
 use crate::train::trainer::{EpisodeInfo, EvalRecord, TrainConfig, Trainer, train};
@@ -34,6 +34,12 @@ pub struct TrainArgs {
     /// Evaluation episodes (fixed seeds).
     #[arg(long, default_value_t = 10)]
     eval_episodes: u32,
+    /// Write a checkpoint every this many steps (and always at the end).
+    #[arg(long, default_value_t = 5_000)]
+    checkpoint_every: u64,
+    /// Continue the run in --out from its last checkpoint, up to --steps.
+    #[arg(long)]
+    resume: bool,
     /// Random-action steps before learning starts [default: the SAC config's].
     #[arg(long)]
     learning_starts: Option<usize>,
@@ -67,14 +73,16 @@ pub fn run(assets: &Assets, a: &TrainArgs) -> anyhow::Result<()> {
         seed: a.seed.seed,
         eval_every: a.eval_every,
         eval_episodes: a.eval_episodes,
+        checkpoint_every: a.checkpoint_every,
         sac,
     };
     let out = a.out.dir(&format!("{}-{}-s{}", a.method, env_name, a.seed.seed));
     let last = if a.env == "pendulum" {
-        run_with(cfg, Pendulum::new(), &out, &device, a.json.json)?
+        run_with(cfg, Pendulum::new(), "pendulum-v1", &out, &device, a)?
     } else {
         let task = assets.task(&env_name)?;
-        run_with(cfg, DrivingEnv::new(task), &out, &device, a.json.json)?
+        let fingerprint = format!("driving:{}:obs-{:016x}:task-{:016x}", task.scenario.name, observation_layout_hash(), task.fingerprint());
+        run_with(cfg, DrivingEnv::new(task), &fingerprint, &out, &device, a)?
     };
     if a.json.json {
         println!("{}", serde_json::to_string(&serde_json::json!({ "out": out, "final_eval": last }))?);
@@ -88,22 +96,34 @@ pub fn run(assets: &Assets, a: &TrainArgs) -> anyhow::Result<()> {
 fn run_with<E: Env + Clone>(
     cfg: TrainConfig,
     env: E,
+    fingerprint: &str,
     out: &Path,
     device: &burn::tensor::Device,
-    quiet: bool,
+    a: &TrainArgs,
 ) -> anyhow::Result<Option<EvalRecord>>
 where
     E::Info: EpisodeInfo,
 {
     let steps = cfg.steps;
-    let mut trainer = Trainer::new(cfg, env, Some(out), device)?;
+    let quiet = a.json.json;
+    let mut trainer = if a.resume {
+        Trainer::resume(cfg, env, fingerprint, out, device)?
+    } else {
+        anyhow::ensure!(
+            !out.join("checkpoint").exists(),
+            "{}: a run is already there; pass --resume to continue it or choose another --out",
+            out.display()
+        );
+        Trainer::new(cfg, env, fingerprint, Some(out), device)?
+    };
     let bar = if quiet { indicatif::ProgressBar::hidden() } else { indicatif::ProgressBar::new(steps) };
     bar.set_style(
         indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} steps  {per_sec}  eta {eta}  {msg}")
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     let mut recent: std::collections::VecDeque<f64> = std::collections::VecDeque::new();
-    let last = train(&mut trainer, |step, r| {
+    bar.set_position(trainer.steps_done());
+    let result = train(&mut trainer, |step, r| {
         if let Some(e) = &r.episode {
             recent.push_back(e.episode_return);
             if recent.len() > 10 {
@@ -116,7 +136,15 @@ where
             bar.println(format!("step {step}: eval return {:.1} ± {:.1}", e.mean_return, e.std_return));
         }
         bar.set_position(step);
-    })?;
+    });
     bar.finish_and_clear();
-    Ok(last)
+    match result {
+        Ok(last) => Ok(last),
+        Err(e) => {
+            let kept = trainer
+                .last_checkpoint()
+                .map_or("no checkpoint was written".to_owned(), |s| format!("the last good checkpoint (step {s}) is kept"));
+            Err(anyhow::anyhow!("{e}; {kept}"))
+        }
+    }
 }

@@ -1,6 +1,7 @@
 //! Learning: SAC and its building blocks on burn. This is the only layer
 //! that uses burn; the device is chosen in [`device`].
 
+pub mod checkpoint;
 pub mod device;
 pub mod nets;
 pub mod replay;

@@ -87,6 +87,67 @@ impl ReplayBuffer {
         self.len = (self.len + 1).min(self.capacity);
     }
 
+    /// Serialises the buffer (little-endian; magic `UNARPLY1`).
+    #[must_use]
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let mut out = Vec::with_capacity(48 + 4 * (self.obs.len() * 2 + self.action.len() + 2 * self.capacity));
+        out.extend_from_slice(b"UNARPLY1");
+        for v in [self.obs_dim, self.act_dim, self.capacity, self.len, self.next] {
+            out.extend_from_slice(&(v as u64).to_le_bytes());
+        }
+        for arr in [&self.obs, &self.action, &self.reward, &self.next_obs, &self.terminated] {
+            for v in arr.iter() {
+                out.extend_from_slice(&v.to_le_bytes());
+            }
+        }
+        out
+    }
+
+    /// Reads what [`ReplayBuffer::to_bytes`] wrote.
+    ///
+    /// # Errors
+    /// When the bytes are not a replay buffer (or are truncated).
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self, String> {
+        if bytes.get(..8) != Some(b"UNARPLY1".as_slice()) {
+            return Err("not a replay buffer".into());
+        }
+        let word = |i: usize| -> Result<usize, String> {
+            let b = bytes.get(8 + 8 * i..16 + 8 * i).ok_or("truncated header")?;
+            let v = u64::from_le_bytes(b.try_into().map_err(|_| "truncated header")?);
+            usize::try_from(v).map_err(|_| "bad header".to_owned())
+        };
+        let (obs_dim, act_dim, capacity, len, next) = (word(0)?, word(1)?, word(2)?, word(3)?, word(4)?);
+        if len > capacity || next >= capacity.max(1) {
+            return Err("inconsistent header".into());
+        }
+        let sizes = [capacity * obs_dim, capacity * act_dim, capacity, capacity * obs_dim, capacity];
+        let mut at = 48;
+        let mut arrays = Vec::with_capacity(5);
+        for n in sizes {
+            let end = at + 4 * n;
+            let raw = bytes.get(at..end).ok_or("truncated data")?;
+            arrays.push(raw.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect::<Vec<f32>>());
+            at = end;
+        }
+        if at != bytes.len() {
+            return Err("trailing bytes".into());
+        }
+        let mut it = arrays.into_iter();
+        let mut take = || it.next().unwrap_or_default();
+        Ok(Self {
+            obs_dim,
+            act_dim,
+            capacity,
+            len,
+            next,
+            obs: take(),
+            action: take(),
+            reward: take(),
+            next_obs: take(),
+            terminated: take(),
+        })
+    }
+
     /// Samples `size` transitions uniformly (with replacement) into `out`.
     pub fn sample_into(&self, size: usize, rng: &mut ChaCha8Rng, out: &mut Batch) {
         let (o, a) = (self.obs_dim, self.act_dim);
@@ -116,6 +177,19 @@ mod tests {
     use rand::SeedableRng;
 
     use super::*;
+
+    #[test]
+    fn serialises_exactly_and_refuses_garbage() {
+        let mut b = ReplayBuffer::new(3, 2, 5);
+        for k in 0..7 {
+            let v = k as f32 * 0.37;
+            b.push(&[v, -v, v], &[v, 1.0], -v, &[v; 3], k % 3 == 0);
+        }
+        let bytes = b.to_bytes();
+        assert_eq!(ReplayBuffer::from_bytes(&bytes).unwrap(), b);
+        assert!(ReplayBuffer::from_bytes(&bytes[..bytes.len() - 1]).is_err());
+        assert!(ReplayBuffer::from_bytes(b"garbage").is_err());
+    }
 
     #[test]
     fn ring_overwrites_the_oldest_and_sampling_is_seeded() {

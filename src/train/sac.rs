@@ -57,7 +57,7 @@ impl Default for SacConfig {
 }
 
 /// Losses and temperature of one update.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct UpdateStats {
     /// Twin critic loss (sum of both MSEs).
     pub critic_loss: f64,
@@ -69,6 +69,15 @@ pub struct UpdateStats {
     pub alpha: f64,
     /// Policy entropy estimate `−E[log π]`.
     pub entropy: f64,
+}
+
+/// The agent's state besides its networks and optimisers.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SacState {
+    /// The agent's RNG (exploration noise).
+    pub rng: ChaCha8Rng,
+    /// Updates done.
+    pub updates: u64,
 }
 
 /// A SAC agent.
@@ -191,6 +200,44 @@ impl Sac {
         let (mean, log_std) = self.actor.forward(x);
         let u = if deterministic { mean } else { mean.add(log_std.exp().mul(self.normal(1))) };
         u.tanh().detach().into_data().try_to_vec::<f32>().unwrap_or_else(|_| vec![0.0; self.act_dim])
+    }
+
+    /// Writes every learnable piece (networks, target networks, temperature,
+    /// optimiser states) into `dir`, and returns the agent's small state
+    /// (RNG, counters) for the checkpoint's metadata.
+    ///
+    /// # Errors
+    /// When a file cannot be written.
+    pub fn save(&self, dir: &std::path::Path) -> Result<SacState, String> {
+        let err = |what: &str, e: &dyn std::fmt::Display| format!("{}: {e}", dir.join(what).display());
+        self.actor.clone().save_file(dir.join("actor.bpk")).map_err(|e| err("actor.bpk", &e))?;
+        self.critic.clone().save_file(dir.join("critic.bpk")).map_err(|e| err("critic.bpk", &e))?;
+        self.critic_target.clone().save_file(dir.join("critic_target.bpk")).map_err(|e| err("critic_target.bpk", &e))?;
+        self.temperature.clone().save_file(dir.join("temperature.bpk")).map_err(|e| err("temperature.bpk", &e))?;
+        self.actor_opt.save(dir.join("actor_opt.bpk")).map_err(|e| err("actor_opt.bpk", &e))?;
+        self.critic_opt.save(dir.join("critic_opt.bpk")).map_err(|e| err("critic_opt.bpk", &e))?;
+        self.temperature_opt.save(dir.join("temperature_opt.bpk")).map_err(|e| err("temperature_opt.bpk", &e))?;
+        Ok(SacState { rng: self.rng.clone(), updates: self.updates })
+    }
+
+    /// Loads what [`Sac::save`] wrote into this (freshly built) agent.
+    ///
+    /// # Errors
+    /// When a file is missing or does not fit the networks.
+    pub fn load(&mut self, dir: &std::path::Path, state: SacState) -> Result<(), String> {
+        let err = |what: &str, e: &dyn std::fmt::Display| format!("{}: {e}", dir.join(what).display());
+        self.actor = self.actor.clone().try_load_file(dir.join("actor.bpk")).map_err(|e| err("actor.bpk", &e))?;
+        self.critic = self.critic.clone().try_load_file(dir.join("critic.bpk")).map_err(|e| err("critic.bpk", &e))?;
+        self.critic_target =
+            self.critic_target.clone().try_load_file(dir.join("critic_target.bpk")).map_err(|e| err("critic_target.bpk", &e))?.no_grad();
+        self.temperature = self.temperature.clone().try_load_file(dir.join("temperature.bpk")).map_err(|e| err("temperature.bpk", &e))?;
+        let adam = AdamConfig::new().with_epsilon(1e-8);
+        self.actor_opt = adam.init().load(dir.join("actor_opt.bpk")).map_err(|e| err("actor_opt.bpk", &e))?;
+        self.critic_opt = adam.init().load(dir.join("critic_opt.bpk")).map_err(|e| err("critic_opt.bpk", &e))?;
+        self.temperature_opt = adam.init().load(dir.join("temperature_opt.bpk")).map_err(|e| err("temperature_opt.bpk", &e))?;
+        self.rng = state.rng;
+        self.updates = state.updates;
+        Ok(())
     }
 
     /// `min(Q1, Q2)(s, a)` for one state and action.

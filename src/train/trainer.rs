@@ -49,8 +49,15 @@ pub struct TrainConfig {
     pub eval_every: u64,
     /// Deterministic evaluation episodes.
     pub eval_episodes: u32,
+    /// Write a checkpoint every this many steps (and always at the end).
+    #[serde(default = "default_checkpoint_every")]
+    pub checkpoint_every: u64,
     /// SAC hyper-parameters.
     pub sac: SacConfig,
+}
+
+fn default_checkpoint_every() -> u64 {
+    5_000
 }
 
 /// Why training stopped early.
@@ -63,6 +70,14 @@ pub enum TrainError {
         step: u64,
         /// The failing update.
         source: UpdateError,
+    },
+    /// A checkpoint could not be written, read, or does not fit this run.
+    #[error("checkpoint {path}: {message}")]
+    Checkpoint {
+        /// The checkpoint folder.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
     },
     /// A metrics file could not be written.
     #[error("{path}: {message}")]
@@ -100,7 +115,7 @@ pub struct EpisodeRecord {
 }
 
 /// One evaluation.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct EvalRecord {
     /// Environment steps so far.
     pub step: u64,
@@ -121,7 +136,26 @@ pub struct StepReport {
     pub eval: Option<EvalRecord>,
 }
 
-struct Metrics {
+/// The rows of a metrics file whose step (first CSV field, or the JSON
+/// record's `step`) is at most `step`, header excluded.
+fn keep_rows_up_to(path: &Path, step: u64, has_header: bool) -> String {
+    let Ok(text) = std::fs::read_to_string(path) else { return String::new() };
+    let mut out = String::new();
+    for line in text.lines().skip(usize::from(has_header)) {
+        let row_step = if has_header {
+            line.split(',').next().and_then(|v| v.parse::<u64>().ok())
+        } else {
+            serde_json::from_str::<serde_json::Value>(line).ok().and_then(|v| v["record"]["step"].as_u64())
+        };
+        if row_step.is_some_and(|s| s <= step) {
+            out.push_str(line);
+            out.push('\n');
+        }
+    }
+    out
+}
+
+pub(super) struct Metrics {
     dir: PathBuf,
     csv: std::io::BufWriter<std::fs::File>,
     jsonl: std::io::BufWriter<std::fs::File>,
@@ -133,14 +167,21 @@ fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> TrainError + '_ {
 }
 
 impl Metrics {
-    fn create(dir: &Path) -> Result<Self, TrainError> {
+    /// Opens the metrics files; when `resume_at` is given, keeps the rows up
+    /// to that step (written before the checkpoint) and appends after them.
+    fn create(dir: &Path, resume_at: Option<u64>) -> Result<Self, TrainError> {
         std::fs::create_dir_all(dir).map_err(io_err(dir))?;
         let open = |name: &str, header: Option<&str>| -> Result<std::io::BufWriter<std::fs::File>, TrainError> {
             let p = dir.join(name);
+            let kept = match resume_at {
+                Some(step) => keep_rows_up_to(&p, step, header.is_some()),
+                None => String::new(),
+            };
             let mut w = std::io::BufWriter::new(std::fs::File::create(&p).map_err(io_err(&p))?);
             if let Some(h) = header {
                 writeln!(w, "{h}").map_err(io_err(&p))?;
             }
+            w.write_all(kept.as_bytes()).map_err(io_err(&p))?;
             Ok(w)
         };
         Ok(Self {
@@ -181,40 +222,58 @@ pub struct Trainer<E: Env + Clone>
 where
     E::Info: EpisodeInfo,
 {
-    cfg: TrainConfig,
-    env: E,
-    eval_env: E,
-    agent: Sac,
-    replay: ReplayBuffer,
-    batch: Batch,
-    rng: ChaCha8Rng,
-    obs: Vec<f32>,
-    step: u64,
-    episode: u64,
-    episode_return: f64,
-    episode_len: u32,
-    episode_stats: (UpdateStats, u32),
-    started: Instant,
-    metrics: Option<Metrics>,
-    last_eval: Option<EvalRecord>,
+    pub(super) cfg: TrainConfig,
+    pub(super) env_fingerprint: String,
+    pub(super) env: E,
+    pub(super) eval_env: E,
+    pub(super) agent: Sac,
+    pub(super) replay: ReplayBuffer,
+    pub(super) batch: Batch,
+    pub(super) rng: ChaCha8Rng,
+    pub(super) obs: Vec<f32>,
+    pub(super) step: u64,
+    pub(super) episode: u64,
+    pub(super) episode_return: f64,
+    pub(super) episode_len: u32,
+    /// The actions of the episode in progress, flat: a checkpoint replays
+    /// them on a reset environment to restore its state exactly.
+    pub(super) episode_actions: Vec<f32>,
+    pub(super) episode_stats: (UpdateStats, u32),
+    pub(super) started: Instant,
+    pub(super) out: Option<PathBuf>,
+    pub(super) metrics: Option<Metrics>,
+    pub(super) last_eval: Option<EvalRecord>,
+    pub(super) last_checkpoint: Option<u64>,
+}
+
+/// The seed of training episode `k` of a run.
+pub(super) fn episode_seed(run_seed: u64, episode: u64) -> u64 {
+    run_seed.wrapping_mul(1_000_003).wrapping_add(episode)
 }
 
 impl<E: Env + Clone> Trainer<E>
 where
     E::Info: EpisodeInfo,
 {
-    /// A run on `env`; with `out`, writes `config.json` there first and
-    /// metrics as it goes.
+    /// A fresh run on `env`. `env_fingerprint` identifies the environment
+    /// (observation layout, task) for checkpoints. With `out`, writes
+    /// `config.json` there first, then metrics and checkpoints as it goes.
     ///
     /// # Errors
     /// When the run folder or its files cannot be written.
-    pub fn new(cfg: TrainConfig, env: E, out: Option<&Path>, device: &burn::tensor::Device) -> Result<Self, TrainError> {
+    pub fn new(
+        cfg: TrainConfig,
+        env: E,
+        env_fingerprint: &str,
+        out: Option<&Path>,
+        device: &burn::tensor::Device,
+    ) -> Result<Self, TrainError> {
         let metrics = match out {
             Some(dir) => {
                 std::fs::create_dir_all(dir).map_err(io_err(dir))?;
                 let p = dir.join("config.json");
                 std::fs::write(&p, serde_json::to_string_pretty(&cfg).unwrap_or_default()).map_err(io_err(&p))?;
-                Some(Metrics::create(dir)?)
+                Some(Metrics::create(dir, None)?)
             }
             None => None,
         };
@@ -225,9 +284,10 @@ where
         rng.set_stream(3);
         let mut env = env;
         let eval_env = env.clone();
-        let obs = env.reset(cfg.seed.wrapping_mul(1_000_003));
+        let obs = env.reset(episode_seed(cfg.seed, 0));
         Ok(Self {
             cfg,
+            env_fingerprint: env_fingerprint.to_owned(),
             env,
             eval_env,
             agent,
@@ -239,11 +299,58 @@ where
             episode: 0,
             episode_return: 0.0,
             episode_len: 0,
+            episode_actions: Vec::new(),
             episode_stats: (UpdateStats::default(), 0),
             started: Instant::now(),
+            out: out.map(Path::to_owned),
             metrics,
             last_eval: None,
+            last_checkpoint: None,
         })
+    }
+
+    /// Continues the run whose checkpoint is in `out/checkpoint`, to
+    /// `cfg.steps` steps. Everything else in `cfg` must match the run.
+    ///
+    /// # Errors
+    /// [`TrainError::Checkpoint`] when there is no checkpoint, it is corrupt,
+    /// or it belongs to another environment, method or configuration.
+    pub fn resume(cfg: TrainConfig, env: E, env_fingerprint: &str, out: &Path, device: &burn::tensor::Device) -> Result<Self, TrainError> {
+        let (o, a) = (env.observation_dim(), env.action_dim());
+        let mut env = env;
+        let eval_env = env.clone();
+        let agent = Sac::new(o, a, cfg.sac.clone(), cfg.seed, device);
+        let mut t = Self {
+            env_fingerprint: env_fingerprint.to_owned(),
+            obs: env.reset(episode_seed(cfg.seed, 0)),
+            env,
+            eval_env,
+            agent,
+            replay: ReplayBuffer::new(o, a, 1),
+            batch: Batch::default(),
+            rng: ChaCha8Rng::seed_from_u64(0),
+            step: 0,
+            episode: 0,
+            episode_return: 0.0,
+            episode_len: 0,
+            episode_actions: Vec::new(),
+            episode_stats: (UpdateStats::default(), 0),
+            started: Instant::now(),
+            out: Some(out.to_owned()),
+            metrics: None,
+            last_eval: None,
+            last_checkpoint: None,
+            cfg,
+        };
+        let step = super::checkpoint::load(&mut t, out)?;
+        t.metrics = Some(Metrics::create(out, Some(step))?);
+        Ok(t)
+    }
+
+    /// The step of the last checkpoint written or loaded.
+    #[must_use]
+    pub fn last_checkpoint(&self) -> Option<u64> {
+        self.last_checkpoint
     }
 
     /// Environment steps taken.
@@ -276,6 +383,7 @@ where
         };
         let s = self.env.step(&action);
         self.replay.push(&self.obs, &action, s.reward as f32, &s.obs, s.terminated);
+        self.episode_actions.extend_from_slice(&action);
         self.step += 1;
         self.episode_return += s.reward;
         self.episode_len += 1;
@@ -315,7 +423,8 @@ where
             self.episode_return = 0.0;
             self.episode_len = 0;
             self.episode_stats = (UpdateStats::default(), 0);
-            self.obs = self.env.reset(self.cfg.seed.wrapping_mul(1_000_003).wrapping_add(self.episode));
+            self.episode_actions.clear();
+            self.obs = self.env.reset(episode_seed(self.cfg.seed, self.episode));
         } else {
             self.obs = s.obs;
         }
@@ -328,7 +437,24 @@ where
             self.last_eval = Some(e);
             report.eval = Some(e);
         }
+        let checkpoint_due = self.cfg.checkpoint_every > 0 && self.step.is_multiple_of(self.cfg.checkpoint_every);
+        if self.out.is_some() && (checkpoint_due || self.step == self.cfg.steps) {
+            self.save_checkpoint()?;
+        }
         Ok(report)
+    }
+
+    /// Writes a checkpoint of everything into `out/checkpoint` (atomically:
+    /// the previous one stays valid until the new one is complete).
+    ///
+    /// # Errors
+    /// When the run has no folder or the files cannot be written.
+    pub fn save_checkpoint(&mut self) -> Result<(), TrainError> {
+        let out =
+            self.out.clone().ok_or_else(|| TrainError::Checkpoint { path: PathBuf::from("."), message: "the run has no folder".into() })?;
+        super::checkpoint::save(self, &out)?;
+        self.last_checkpoint = Some(self.step);
+        Ok(())
     }
 
     /// Runs the deterministic policy for the configured number of evaluation

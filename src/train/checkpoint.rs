@@ -1,0 +1,191 @@
+//! Checkpoints of a training run: everything needed to continue it exactly.
+//!
+//! `out/checkpoint/` holds the agent's networks, target networks, temperature
+//! and optimiser states (burnpack files), the replay buffer (`replay.bin`),
+//! and `meta.json`: format version, environment fingerprint (observation
+//! layout and task), dimensions, method, the full config, counters, RNG
+//! states, and the actions of the episode in progress — replayed on a reset
+//! environment at resume, which restores its state exactly because the
+//! environments are deterministic. A new checkpoint is written to
+//! `checkpoint.tmp/` and swapped in by renames, so a crash leaves the last
+//! complete one (as `checkpoint/` or `checkpoint.old/`).
+
+use std::path::{Path, PathBuf};
+
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use super::replay::ReplayBuffer;
+use super::sac::{SacState, UpdateStats};
+use super::trainer::{EpisodeInfo, EvalRecord, TrainConfig, TrainError, Trainer, episode_seed};
+use crate::env::Env;
+
+/// Name of this format.
+pub const CHECKPOINT_FORMAT: &str = "una-checkpoint";
+/// This build's checkpoint version; a newer major version is refused.
+pub const CHECKPOINT_VERSION: (u32, u32) = (1, 0);
+
+/// `meta.json` of a checkpoint.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct CheckpointMeta {
+    /// [`CHECKPOINT_FORMAT`].
+    pub format: String,
+    /// `major.minor`.
+    pub format_version: String,
+    /// The environment's fingerprint (observation layout, task).
+    pub env_fingerprint: String,
+    /// Observation length.
+    pub obs_dim: usize,
+    /// Action length.
+    pub act_dim: usize,
+    /// The run's configuration.
+    pub config: TrainConfig,
+    /// Environment steps done.
+    pub step: u64,
+    /// Episodes finished.
+    pub episode: u64,
+    /// Return of the episode in progress.
+    pub episode_return: f64,
+    /// Steps of the episode in progress.
+    pub episode_len: u32,
+    /// Its actions so far, flat.
+    pub episode_actions: Vec<f32>,
+    /// Loss sums of the episode in progress, and their count.
+    pub episode_stats: (UpdateStats, u32),
+    /// The trainer's RNG (exploration before learning, sampling).
+    pub trainer_rng: ChaCha8Rng,
+    /// The agent's RNG and counters.
+    pub agent: SacState,
+    /// The last evaluation.
+    pub last_eval: Option<EvalRecord>,
+}
+
+fn ck_err(path: &Path, message: impl Into<String>) -> TrainError {
+    TrainError::Checkpoint { path: path.to_owned(), message: message.into() }
+}
+
+/// Writes the trainer's checkpoint into `out/checkpoint`.
+pub(super) fn save<E: Env + Clone>(t: &Trainer<E>, out: &Path) -> Result<(), TrainError>
+where
+    E::Info: EpisodeInfo,
+{
+    let tmp = out.join("checkpoint.tmp");
+    let final_dir = out.join("checkpoint");
+    let old = out.join("checkpoint.old");
+    let _ = std::fs::remove_dir_all(&tmp);
+    std::fs::create_dir_all(&tmp).map_err(|e| ck_err(&tmp, e.to_string()))?;
+    let agent = t.agent.save(&tmp).map_err(|m| ck_err(&tmp, m))?;
+    let replay = tmp.join("replay.bin");
+    std::fs::write(&replay, t.replay.to_bytes()).map_err(|e| ck_err(&replay, e.to_string()))?;
+    let meta = CheckpointMeta {
+        format: CHECKPOINT_FORMAT.into(),
+        format_version: format!("{}.{}", CHECKPOINT_VERSION.0, CHECKPOINT_VERSION.1),
+        env_fingerprint: t.env_fingerprint.clone(),
+        obs_dim: t.env.observation_dim(),
+        act_dim: t.env.action_dim(),
+        config: t.cfg.clone(),
+        step: t.step,
+        episode: t.episode,
+        episode_return: t.episode_return,
+        episode_len: t.episode_len,
+        episode_actions: t.episode_actions.clone(),
+        episode_stats: t.episode_stats,
+        trainer_rng: t.rng.clone(),
+        agent,
+        last_eval: t.last_eval,
+    };
+    let meta_path = tmp.join("meta.json");
+    let json = serde_json::to_vec_pretty(&meta).map_err(|e| ck_err(&meta_path, e.to_string()))?;
+    crate::dataset::store::write_atomic(&meta_path, &json).map_err(|e| ck_err(&meta_path, e.to_string()))?;
+    let _ = std::fs::remove_dir_all(&old);
+    if final_dir.exists() {
+        std::fs::rename(&final_dir, &old).map_err(|e| ck_err(&final_dir, e.to_string()))?;
+    }
+    std::fs::rename(&tmp, &final_dir).map_err(|e| ck_err(&final_dir, e.to_string()))?;
+    let _ = std::fs::remove_dir_all(&old);
+    Ok(())
+}
+
+/// The checkpoint folder to load: `checkpoint/`, else `checkpoint.old/`.
+fn locate(out: &Path) -> Result<PathBuf, TrainError> {
+    for name in ["checkpoint", "checkpoint.old"] {
+        let p = out.join(name);
+        if p.join("meta.json").is_file() {
+            return Ok(p);
+        }
+    }
+    Err(ck_err(&out.join("checkpoint"), "no checkpoint to resume from"))
+}
+
+/// Reads a checkpoint's metadata, checking its format version.
+///
+/// # Errors
+/// When it is missing, corrupt or newer than this build.
+pub fn read_meta(dir: &Path) -> Result<CheckpointMeta, TrainError> {
+    let p = dir.join("meta.json");
+    let text = std::fs::read_to_string(&p).map_err(|e| ck_err(&p, e.to_string()))?;
+    let value: serde_json::Value = serde_json::from_str(&text).map_err(|e| ck_err(&p, format!("corrupt: {e}")))?;
+    if value["format"].as_str() != Some(CHECKPOINT_FORMAT) {
+        return Err(ck_err(&p, "not a una checkpoint"));
+    }
+    let version = value["format_version"].as_str().unwrap_or("");
+    let major = version
+        .split('.')
+        .next()
+        .and_then(|m| m.parse::<u32>().ok())
+        .ok_or_else(|| ck_err(&p, format!("bad format_version '{version}'")))?;
+    if major > CHECKPOINT_VERSION.0 {
+        return Err(ck_err(
+            &p,
+            format!("format {version} is newer than this build reads ({}.{})", CHECKPOINT_VERSION.0, CHECKPOINT_VERSION.1),
+        ));
+    }
+    serde_json::from_value(value).map_err(|e| ck_err(&p, format!("corrupt: {e}")))
+}
+
+/// Loads the checkpoint of `out` into a freshly built trainer; returns its step.
+pub(super) fn load<E: Env + Clone>(t: &mut Trainer<E>, out: &Path) -> Result<u64, TrainError>
+where
+    E::Info: EpisodeInfo,
+{
+    let dir = locate(out)?;
+    let meta = read_meta(&dir)?;
+    let mismatch = |what: String| ck_err(&dir, format!("does not match this run: {what}"));
+    if meta.env_fingerprint != t.env_fingerprint {
+        return Err(mismatch(format!("environment {} here, {} in the checkpoint", t.env_fingerprint, meta.env_fingerprint)));
+    }
+    if (meta.obs_dim, meta.act_dim) != (t.env.observation_dim(), t.env.action_dim()) {
+        return Err(mismatch(format!("dimensions {}/{} in the checkpoint", meta.obs_dim, meta.act_dim)));
+    }
+    let mut same = meta.config.clone();
+    same.steps = t.cfg.steps;
+    if same != t.cfg {
+        return Err(mismatch(format!(
+            "the configuration differs (checkpoint: method {}, seed {}, env {})",
+            meta.config.method, meta.config.seed, meta.config.env
+        )));
+    }
+    if meta.step > t.cfg.steps {
+        return Err(mismatch(format!("the checkpoint is at step {}, beyond --steps {}", meta.step, t.cfg.steps)));
+    }
+    t.agent.load(&dir, meta.agent.clone()).map_err(|m| ck_err(&dir, m))?;
+    let replay_path = dir.join("replay.bin");
+    let bytes = std::fs::read(&replay_path).map_err(|e| ck_err(&replay_path, e.to_string()))?;
+    t.replay = ReplayBuffer::from_bytes(&bytes).map_err(|m| ck_err(&replay_path, m))?;
+    t.rng = meta.trainer_rng;
+    t.step = meta.step;
+    t.episode = meta.episode;
+    t.episode_return = meta.episode_return;
+    t.episode_len = meta.episode_len;
+    t.episode_stats = meta.episode_stats;
+    t.last_eval = meta.last_eval;
+    // Restore the environment mid-episode by replaying the episode's actions.
+    let a = t.env.action_dim().max(1);
+    t.obs = t.env.reset(episode_seed(t.cfg.seed, t.episode));
+    for action in meta.episode_actions.chunks(a) {
+        t.obs = t.env.step(action).obs;
+    }
+    t.episode_actions = meta.episode_actions;
+    t.last_checkpoint = Some(meta.step);
+    Ok(meta.step)
+}
