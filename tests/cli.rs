@@ -224,3 +224,26 @@ fn train_writes_its_run_folder_refuses_to_overwrite_and_resumes() {
     assert_clean_error(&una(&["train", "--env", "pendulum", "--device", "tpu", "--steps", "1"], dir.path()), "unknown device 'tpu'");
     assert_clean_error(&una(&["train", "--scenario", "nowhere", "--steps", "1", "--out", "x"], dir.path()), "unknown scenario");
 }
+
+#[test]
+fn fit_human_on_the_shipped_sample_saves_a_model_with_per_driver_errors() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let sample = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/demos-sample");
+    // Work on a copy: opening a dataset takes its lock.
+    let copy = dir.path().join("demos");
+    std::fs::create_dir_all(copy.join("meta")).expect("mkdir");
+    for sub in ["meta", "data/chunk-000"] {
+        std::fs::create_dir_all(copy.join(sub)).expect("mkdir");
+        for e in std::fs::read_dir(sample.join(sub)).expect("read") {
+            let e = e.expect("entry");
+            std::fs::copy(e.path(), copy.join(sub).join(e.file_name())).expect("copy");
+        }
+    }
+    let o = una(&["fit-human", "--demos", "demos", "--max-epochs", "3", "--out", "human", "--json"], dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let doc: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    assert_eq!(doc["meta"]["validation_loss_per_driver"].as_object().map(serde_json::Map::len), Some(5));
+    assert!(dir.path().join("human/model.bpk").is_file() && dir.path().join("human/meta.json").is_file());
+    assert_clean_error(&una(&["fit-human", "--demos", "nowhere"], dir.path()), "not a dataset");
+    assert_clean_error(&una(&["fit-human", "--demos", "demos", "--drivers", "ghost", "--out", "h2"], dir.path()), "no human frames");
+}

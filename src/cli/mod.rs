@@ -4,6 +4,7 @@
 pub mod args;
 mod bench;
 mod dataset;
+mod fit_human;
 mod record;
 mod sim;
 mod train;
@@ -40,6 +41,8 @@ pub enum Command {
     Dataset(dataset::DatasetArgs),
     /// Train an agent (SAC; `--env pendulum` for the known-answer check).
     Train(train::TrainArgs),
+    /// Fit the human model on demonstrations.
+    FitHuman(fit_human::FitHumanArgs),
     /// Measure speed: `una bench sim`, `una bench record`.
     Bench(bench::BenchArgs),
 }
@@ -55,6 +58,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Record(a) => record::run(&assets, &a),
         Command::Dataset(a) => dataset::run(&a),
         Command::Train(a) => train::run(&assets, &a),
+        Command::FitHuman(a) => fit_human::run(&a),
         Command::Bench(a) => bench::run(&assets, &a),
     }
 }

@@ -3,6 +3,7 @@
 
 pub mod checkpoint;
 pub mod device;
+pub mod human;
 pub mod nets;
 pub mod replay;
 pub mod sac;

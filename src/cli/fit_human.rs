@@ -1,0 +1,71 @@
+//! `una fit-human`: fit the human model on demonstrations.
+
+use std::path::PathBuf;
+
+use clap::Args;
+
+use super::args::{JsonArgs, OutArgs, SeedArgs};
+use crate::env::observation_layout_hash;
+use crate::train::device::parse_device;
+use crate::train::human::{HumanFitConfig, HumanModel, read_demonstrations};
+
+/// Arguments of `una fit-human`.
+#[derive(Debug, Clone, Args)]
+pub struct FitHumanArgs {
+    /// The demonstrations dataset.
+    #[arg(long, value_name = "DIR")]
+    demos: PathBuf,
+    /// Drivers to fit on, comma-separated [default: every driver in the dataset].
+    #[arg(long = "drivers", visible_alias = "driver", value_delimiter = ',')]
+    drivers: Vec<String>,
+    #[command(flatten)]
+    seed: SeedArgs,
+    /// Most epochs (early stopping usually ends sooner).
+    #[arg(long, default_value_t = 60)]
+    max_epochs: usize,
+    /// Compute device.
+    #[arg(long, default_value = "cpu")]
+    device: String,
+    #[command(flatten)]
+    out: OutArgs,
+    #[command(flatten)]
+    json: JsonArgs,
+}
+
+/// Runs `una fit-human`.
+pub fn run(a: &FitHumanArgs) -> anyhow::Result<()> {
+    let device = parse_device(&a.device).map_err(anyhow::Error::msg)?;
+    let here = format!("{:016x}", observation_layout_hash());
+    let demos = read_demonstrations(&a.demos, &a.drivers, HumanFitConfig::default().validation_every)?;
+    anyhow::ensure!(
+        demos.observation_layout_hash == here,
+        "{}: recorded with observation layout {}, this build uses {here}",
+        a.demos.display(),
+        demos.observation_layout_hash
+    );
+    let cfg = HumanFitConfig { seed: a.seed.seed, max_epochs: a.max_epochs, ..HumanFitConfig::default() };
+    let out = a.out.dir("human");
+    let mut model = HumanModel::new(demos.obs_dim, &demos.observation_names, &here, cfg, &device);
+    let quiet = a.json.json;
+    model.fit(&demos, |epoch, train, val| {
+        if !quiet {
+            eprintln!("epoch {epoch:>3}: train {train:.5}  validation {val:.5}");
+        }
+    })?;
+    model.save(&out)?;
+    if quiet {
+        println!("{}", serde_json::to_string(&serde_json::json!({ "out": out, "meta": model.meta }))?);
+    } else {
+        println!(
+            "{} training and {} validation frames of {} driver(s); validation error (mean squared action error):",
+            demos.train.len(),
+            demos.validation.len(),
+            demos.drivers.len()
+        );
+        for (driver, loss) in &model.meta.validation_loss_per_driver {
+            println!("  {driver:<11} {loss:.5}");
+        }
+        println!("  {:<11} {:.5}\nsaved to {}", "all", model.meta.validation_loss, out.display());
+    }
+    Ok(())
+}

@@ -1,0 +1,453 @@
+//! The human model π_φ (SPEC.md "Human model", Eq. 45–47): an MLP of the
+//! actor's shape whose output `tanh(mean)` is the human's action, fitted by
+//! minimising `E‖a_h − π_φ(s)‖²` on demonstrations, and updated
+//! incrementally with new frames (online corrections).
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use burn::module::Module;
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::tensor::{Device, Tensor, TensorData};
+use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use super::nets::GaussianActor;
+use crate::dataset::{DatasetError, Store};
+use crate::drivers::Policy;
+
+/// Name of the model format.
+pub const HUMAN_MODEL_FORMAT: &str = "una-human-model";
+/// This build's version; a newer major version is refused.
+pub const HUMAN_MODEL_VERSION: (u32, u32) = (1, 0);
+
+/// Fitting hyper-parameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct HumanFitConfig {
+    /// Hidden units per layer (two layers), as the actor.
+    pub hidden: usize,
+    /// Adam learning rate.
+    pub learning_rate: f64,
+    /// Mini-batch size.
+    pub batch_size: usize,
+    /// Most epochs over the training split.
+    pub max_epochs: usize,
+    /// Stop after this many epochs without a better validation loss.
+    pub patience: usize,
+    /// Every this-many-th episode goes to the validation split.
+    pub validation_every: usize,
+    /// Seed of the initialisation and the shuffles.
+    pub seed: u64,
+    /// Observation entries the model does not see (set to 0). By default the
+    /// previous longitudinal action: a model that may copy the last pedal
+    /// value learns to (pedal inputs are smooth), and then its own throttle
+    /// feeds back into itself and the speed runs away — the causal confusion
+    /// of imitation (de Haan et al. 2019). Measured on `t1-straight`: with it
+    /// visible the fitted model succeeded in 11 of 20 episodes, masked in 20
+    /// of 20; masking the previous steering as well made lateral control
+    /// worse (1 of 20), since it stands for the driver's steering state.
+    pub masked_inputs: Vec<String>,
+}
+
+impl Default for HumanFitConfig {
+    fn default() -> Self {
+        Self {
+            hidden: 256,
+            learning_rate: 1e-3,
+            batch_size: 256,
+            max_epochs: 60,
+            patience: 8,
+            validation_every: 5,
+            seed: 1,
+            masked_inputs: vec!["previous_longitudinal".into()],
+        }
+    }
+}
+
+/// Frames for fitting: observations and the human's actions, flat.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct HumanFrames {
+    /// `[n, obs_dim]`.
+    pub obs: Vec<f32>,
+    /// `[n, 2]`.
+    pub action: Vec<f32>,
+    /// Driver of each frame (index into the driver list).
+    pub driver: Vec<usize>,
+}
+
+impl HumanFrames {
+    /// Frames held.
+    #[must_use]
+    pub fn len(&self) -> usize {
+        self.driver.len()
+    }
+
+    /// Whether none are held.
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.driver.is_empty()
+    }
+
+    fn push_from(&mut self, other: &Self, i: usize, obs_dim: usize) {
+        self.obs.extend_from_slice(&other.obs[i * obs_dim..(i + 1) * obs_dim]);
+        self.action.extend_from_slice(&other.action[2 * i..2 * i + 2]);
+        self.driver.push(other.driver[i]);
+    }
+}
+
+/// Demonstrations read from a dataset, split by episode.
+#[derive(Debug, Clone, Default)]
+pub struct Demonstrations {
+    /// Observation length.
+    pub obs_dim: usize,
+    /// The dataset's observation-layout hash (hex).
+    pub observation_layout_hash: String,
+    /// Names of the observation entries.
+    pub observation_names: Vec<String>,
+    /// Drivers, in index order.
+    pub drivers: Vec<String>,
+    /// Training frames.
+    pub train: HumanFrames,
+    /// Validation frames.
+    pub validation: HumanFrames,
+}
+
+/// Reads the human frames (`action.human`, where the human was in control)
+/// of the given drivers (all when empty), putting every
+/// `validation_every`-th episode of each driver into the validation split.
+///
+/// # Errors
+/// When the dataset cannot be opened or read, or holds no matching frame.
+pub fn read_demonstrations(path: &Path, drivers: &[String], validation_every: usize) -> Result<Demonstrations, DatasetError> {
+    let store = Store::open(path)?;
+    let obs_dim = store
+        .info()
+        .features
+        .get("observation.state")
+        .and_then(|f| f.shape.first().copied())
+        .and_then(|d| usize::try_from(d).ok())
+        .unwrap_or(0);
+    let observation_names = store.info().features.get("observation.state").and_then(|f| f.names.clone()).unwrap_or_default();
+    let mut out = Demonstrations {
+        obs_dim,
+        observation_layout_hash: store.info().una.observation_layout_hash.clone(),
+        observation_names,
+        ..Demonstrations::default()
+    };
+    let mut per_driver: BTreeMap<String, usize> = BTreeMap::new();
+    for e in store.episodes() {
+        if !drivers.is_empty() && !drivers.contains(&e.driver) {
+            continue;
+        }
+        let driver = match out.drivers.iter().position(|d| *d == e.driver) {
+            Some(i) => i,
+            None => {
+                out.drivers.push(e.driver.clone());
+                out.drivers.len() - 1
+            }
+        };
+        let count = per_driver.entry(e.driver.clone()).or_insert(0);
+        let split =
+            if validation_every > 0 && *count % validation_every == validation_every - 1 { &mut out.validation } else { &mut out.train };
+        *count += 1;
+        let d = store.read_episode(e.episode_index)?;
+        for f in d.frames.iter().filter(|f| f.intervention) {
+            let Some(a) = f.action_human else { continue };
+            split.obs.extend_from_slice(&f.observation);
+            split.action.extend_from_slice(&a);
+            split.driver.push(driver);
+        }
+    }
+    if out.train.is_empty() {
+        return Err(DatasetError::Mismatch { path: path.to_owned(), message: "no human frames for the chosen drivers".into() });
+    }
+    Ok(out)
+}
+
+/// `meta.json` of a saved human model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HumanModelMeta {
+    /// [`HUMAN_MODEL_FORMAT`].
+    pub format: String,
+    /// `major.minor`.
+    pub format_version: String,
+    /// Observation-layout hash (hex) of the data it was fitted on.
+    pub observation_layout_hash: String,
+    /// Observation length.
+    pub obs_dim: usize,
+    /// Indices of the observation entries set to 0 before the network.
+    pub masked_indices: Vec<usize>,
+    /// Action length (2).
+    pub act_dim: usize,
+    /// Drivers it was fitted on.
+    pub drivers: Vec<String>,
+    /// The fitting configuration.
+    pub config: HumanFitConfig,
+    /// Final validation loss (mean squared action error).
+    pub validation_loss: f64,
+    /// Validation loss per driver.
+    pub validation_loss_per_driver: BTreeMap<String, f64>,
+    /// Frames it was trained on, including later updates.
+    pub frames_seen: u64,
+}
+
+/// Why a human model could not be fitted, saved or loaded.
+#[derive(Debug, thiserror::Error)]
+pub enum HumanModelError {
+    /// A file problem.
+    #[error("{path}: {message}")]
+    File {
+        /// The file.
+        path: std::path::PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// A loss became NaN or infinite.
+    #[error("the human-model loss became {0}")]
+    NonFinite(f64),
+}
+
+/// The learned human.
+pub struct HumanModel {
+    net: GaussianActor,
+    input_mask: Tensor<2>,
+    opt: ModuleOptimizer,
+    device: Device,
+    obs_dim: usize,
+    /// The model's metadata.
+    pub meta: HumanModelMeta,
+    rng: ChaCha8Rng,
+}
+
+impl std::fmt::Debug for HumanModel {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("HumanModel").field("meta", &self.meta).finish_non_exhaustive()
+    }
+}
+
+fn matrix(v: &[f32], rows: usize, cols: usize, device: &Device) -> Tensor<2> {
+    Tensor::from_data(TensorData::new(v.to_vec(), [rows, cols]), device)
+}
+
+impl HumanModel {
+    /// A model initialised from a fresh actor (Eq. 46's default reference
+    /// policy). `observation_names` resolve [`HumanFitConfig::masked_inputs`].
+    #[must_use]
+    pub fn new(obs_dim: usize, observation_names: &[String], observation_layout_hash: &str, cfg: HumanFitConfig, device: &Device) -> Self {
+        let masked_indices: Vec<usize> =
+            observation_names.iter().enumerate().filter(|(_, n)| cfg.masked_inputs.contains(n)).map(|(i, _)| i).collect();
+        Self::with_mask(obs_dim, masked_indices, observation_layout_hash, cfg, device)
+    }
+
+    fn with_mask(obs_dim: usize, masked_indices: Vec<usize>, observation_layout_hash: &str, cfg: HumanFitConfig, device: &Device) -> Self {
+        let mask: Vec<f32> = (0..obs_dim).map(|i| if masked_indices.contains(&i) { 0.0 } else { 1.0 }).collect();
+        let input_mask = matrix(&mask, 1, obs_dim, device);
+        device.seed(cfg.seed);
+        let net = GaussianActor::new(obs_dim, 2, cfg.hidden, device);
+        let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+        rng.set_stream(5);
+        Self {
+            net,
+            input_mask,
+            opt: AdamConfig::new().with_epsilon(1e-8).init(),
+            device: device.clone(),
+            obs_dim,
+            meta: HumanModelMeta {
+                format: HUMAN_MODEL_FORMAT.into(),
+                format_version: format!("{}.{}", HUMAN_MODEL_VERSION.0, HUMAN_MODEL_VERSION.1),
+                observation_layout_hash: observation_layout_hash.to_owned(),
+                obs_dim,
+                masked_indices,
+                act_dim: 2,
+                drivers: Vec::new(),
+                config: cfg,
+                validation_loss: f64::NAN,
+                validation_loss_per_driver: BTreeMap::new(),
+                frames_seen: 0,
+            },
+            rng,
+        }
+    }
+
+    fn input(&self, obs: &[f32], rows: usize) -> Tensor<2> {
+        matrix(obs, rows, self.obs_dim, &self.device).mul(self.input_mask.clone())
+    }
+
+    /// The model's actions for a batch of observations, `[rows, 2]` flat.
+    #[must_use]
+    pub fn predict(&self, obs: &[f32], rows: usize) -> Vec<f32> {
+        let (mean, _) = self.net.forward(self.input(obs, rows));
+        mean.tanh().detach().into_data().try_to_vec::<f32>().unwrap_or_else(|_| vec![0.0; 2 * rows])
+    }
+
+    /// Mean squared action error on `frames`, overall and per driver index.
+    #[must_use]
+    pub fn evaluate(&self, frames: &HumanFrames) -> (f64, BTreeMap<usize, f64>) {
+        let mut sums: BTreeMap<usize, (f64, usize)> = BTreeMap::new();
+        let n = frames.len();
+        let chunk = 4096;
+        let mut start = 0;
+        while start < n {
+            let rows = chunk.min(n - start);
+            let pred = self.predict(&frames.obs[start * self.obs_dim..(start + rows) * self.obs_dim], rows);
+            for r in 0..rows {
+                let i = start + r;
+                let e: f64 = (0..2).map(|k| f64::from(pred[2 * r + k] - frames.action[2 * i + k]).powi(2)).sum();
+                let s = sums.entry(frames.driver[i]).or_insert((0.0, 0));
+                s.0 += e / 2.0;
+                s.1 += 1;
+            }
+            start += rows;
+        }
+        let total: f64 = sums.values().map(|s| s.0).sum();
+        let count: usize = sums.values().map(|s| s.1).sum();
+        (total / count.max(1) as f64, sums.into_iter().map(|(d, (s, c))| (d, s / c.max(1) as f64)).collect())
+    }
+
+    /// `steps` gradient steps of Eq. 47 on mini-batches drawn from `frames`.
+    /// This is the incremental update the online-correction loop calls.
+    ///
+    /// # Errors
+    /// [`HumanModelError::NonFinite`] when the loss diverges (the model is
+    /// then left as before that step).
+    pub fn update(&mut self, frames: &HumanFrames, steps: usize) -> Result<f64, HumanModelError> {
+        let b = self.meta.config.batch_size.min(frames.len()).max(1);
+        let mut last = 0.0;
+        let (mut obs, mut act) = (Vec::with_capacity(b * self.obs_dim), Vec::with_capacity(2 * b));
+        for _ in 0..steps {
+            obs.clear();
+            act.clear();
+            for _ in 0..b {
+                let i = self.rng.random_range(0..frames.len());
+                obs.extend_from_slice(&frames.obs[i * self.obs_dim..(i + 1) * self.obs_dim]);
+                act.extend_from_slice(&frames.action[2 * i..2 * i + 2]);
+            }
+            last = self.gradient_step(&obs, &act, b)?;
+        }
+        self.meta.frames_seen += (steps * b) as u64;
+        Ok(last)
+    }
+
+    fn gradient_step(&mut self, obs: &[f32], act: &[f32], rows: usize) -> Result<f64, HumanModelError> {
+        let (mean, _) = self.net.forward(self.input(obs, rows));
+        let loss = mean.tanh().sub(matrix(act, rows, 2, &self.device)).square().mean();
+        let v = f64::from(loss.clone().detach().into_data().try_to_vec::<f32>().ok().and_then(|v| v.first().copied()).unwrap_or(f32::NAN));
+        if !v.is_finite() {
+            return Err(HumanModelError::NonFinite(v));
+        }
+        let grads = GradientsParams::from_grads(loss.backward(), &self.net);
+        self.net = self.opt.step(self.meta.config.learning_rate, self.net.clone(), grads);
+        Ok(v)
+    }
+
+    /// Fits on demonstrations with early stopping on the validation loss;
+    /// keeps the best epoch's weights. Reports `(epoch, train, validation)`
+    /// after every epoch.
+    ///
+    /// # Errors
+    /// When the loss diverges.
+    pub fn fit(&mut self, demos: &Demonstrations, mut progress: impl FnMut(usize, f64, f64)) -> Result<(), HumanModelError> {
+        let cfg = self.meta.config.clone();
+        let val = if demos.validation.is_empty() { &demos.train } else { &demos.validation };
+        let mut order: Vec<usize> = (0..demos.train.len()).collect();
+        let mut best = (f64::INFINITY, self.net.clone(), 0usize);
+        let b = cfg.batch_size.max(1);
+        let (mut obs, mut act) = (Vec::new(), Vec::new());
+        for epoch in 0..cfg.max_epochs {
+            order.shuffle(&mut self.rng);
+            let mut train_loss = 0.0;
+            let mut batches = 0;
+            for chunk in order.chunks(b) {
+                obs.clear();
+                act.clear();
+                for &i in chunk {
+                    obs.extend_from_slice(&demos.train.obs[i * self.obs_dim..(i + 1) * self.obs_dim]);
+                    act.extend_from_slice(&demos.train.action[2 * i..2 * i + 2]);
+                }
+                train_loss += self.gradient_step(&obs, &act, chunk.len())?;
+                batches += 1;
+            }
+            self.meta.frames_seen += demos.train.len() as u64;
+            let (v, _) = self.evaluate(val);
+            progress(epoch, train_loss / f64::from(batches.max(1)), v);
+            if v < best.0 {
+                best = (v, self.net.clone(), epoch);
+            } else if epoch - best.2 >= cfg.patience {
+                break;
+            }
+        }
+        self.net = best.1;
+        let (v, per) = self.evaluate(val);
+        self.meta.validation_loss = v;
+        self.meta.validation_loss_per_driver =
+            per.into_iter().map(|(d, l)| (demos.drivers.get(d).cloned().unwrap_or_default(), l)).collect();
+        self.meta.drivers.clone_from(&demos.drivers);
+        Ok(())
+    }
+
+    /// Saves `model.bpk` and `meta.json` into `dir`.
+    ///
+    /// # Errors
+    /// When the files cannot be written.
+    pub fn save(&self, dir: &Path) -> Result<(), HumanModelError> {
+        let err = |p: &Path, m: String| HumanModelError::File { path: p.to_owned(), message: m };
+        std::fs::create_dir_all(dir).map_err(|e| err(dir, e.to_string()))?;
+        let model = dir.join("model.bpk");
+        self.net.clone().save_file(&model).map_err(|e| err(&model, e.to_string()))?;
+        let meta = dir.join("meta.json");
+        let json = serde_json::to_vec_pretty(&self.meta).map_err(|e| err(&meta, e.to_string()))?;
+        crate::dataset::store::write_atomic(&meta, &json).map_err(|e| err(&meta, e.to_string()))
+    }
+
+    /// Loads a saved model, refusing one fitted on another observation layout.
+    ///
+    /// # Errors
+    /// When files are missing or corrupt, the version is newer, or the layout differs.
+    pub fn load(dir: &Path, observation_layout_hash: &str, device: &Device) -> Result<Self, HumanModelError> {
+        let meta_path = dir.join("meta.json");
+        let err = |p: &Path, m: String| HumanModelError::File { path: p.to_owned(), message: m };
+        let text = std::fs::read_to_string(&meta_path).map_err(|e| err(&meta_path, e.to_string()))?;
+        let meta: HumanModelMeta = serde_json::from_str(&text).map_err(|e| err(&meta_path, format!("corrupt: {e}")))?;
+        if meta.format != HUMAN_MODEL_FORMAT {
+            return Err(err(&meta_path, "not a una human model".into()));
+        }
+        let major = meta.format_version.split('.').next().and_then(|m| m.parse::<u32>().ok()).unwrap_or(u32::MAX);
+        if major > HUMAN_MODEL_VERSION.0 {
+            return Err(err(&meta_path, format!("format {} is newer than this build reads", meta.format_version)));
+        }
+        if meta.observation_layout_hash != observation_layout_hash {
+            return Err(err(
+                &meta_path,
+                format!("fitted on observation layout {}, this build uses {observation_layout_hash}", meta.observation_layout_hash),
+            ));
+        }
+        let mut m = Self::with_mask(meta.obs_dim, meta.masked_indices.clone(), observation_layout_hash, meta.config.clone(), device);
+        let model = dir.join("model.bpk");
+        m.net = m.net.clone().try_load_file(&model).map_err(|e| err(&model, e.to_string()))?;
+        m.meta = meta;
+        Ok(m)
+    }
+}
+
+/// A human model as a driver.
+impl Policy for HumanModel {
+    fn reset(&mut self, _seed: u64) {}
+
+    fn act(&mut self, obs: &[f32]) -> [f32; 2] {
+        let a = self.predict(obs, 1);
+        [a.first().copied().unwrap_or(0.0), a.get(1).copied().unwrap_or(0.0)]
+    }
+}
+
+impl HumanFrames {
+    /// Appends frames (e.g. the intervention frames of a correction episode).
+    pub fn extend(&mut self, other: &Self) {
+        let obs_dim = if other.is_empty() { 0 } else { other.obs.len() / other.len() };
+        for i in 0..other.len() {
+            self.push_from(other, i, obs_dim);
+        }
+    }
+}
