@@ -14,6 +14,7 @@
 //! | [`drivers`] | scripted human personas, the `Policy` trait, rollouts | `env`, `sim` |
 //! | [`dataset`] | LeRobot-format datasets: schema, Parquet, journal, recorder, validation | parquet/arrow, the filesystem |
 //! | [`session`] | driving loops joining drivers, the environment and the recorder | `env`, `drivers`, `dataset` |
+//! | [`train`] | SAC, replay, trainer, checkpoints, the human model | burn (only here), `env`, `drivers`, `dataset` |
 //! | [`config`] | loading TOML configs from `assets/` | `sim`, `drivers`, the filesystem |
 //! | [`cli`] | the `una` subcommands | everything above; `anyhow` lives only here |
 //!

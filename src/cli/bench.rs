@@ -32,6 +32,24 @@ enum BenchWhat {
     Sim(SimBenchArgs),
     /// Per-frame cost of the dataset recorder in the control loop.
     Record(RecordBenchArgs),
+    /// SAC gradient updates per second at the paper's sizes, and the whole
+    /// training loop in environment steps per second.
+    Update(UpdateBenchArgs),
+}
+
+#[derive(Debug, Clone, Args)]
+struct UpdateBenchArgs {
+    /// Updates timed (after 20 of warm-up).
+    #[arg(long, default_value_t = 300)]
+    updates: usize,
+    /// Environment steps of the training-loop measurement (0 skips it).
+    #[arg(long, default_value_t = 1_500)]
+    loop_steps: u64,
+    /// Python interpreter for the PyTorch comparison (run when it can import torch).
+    #[arg(long, default_value = "python3")]
+    python: String,
+    #[command(flatten)]
+    json: JsonArgs,
 }
 
 #[derive(Debug, Clone, Args)]
@@ -83,6 +101,7 @@ pub fn run(assets: &Assets, a: &BenchArgs) -> anyhow::Result<()> {
     match &a.what {
         BenchWhat::Sim(b) => sim(assets, b),
         BenchWhat::Record(b) => record(assets, b),
+        BenchWhat::Update(b) => update(assets, b),
     }
 }
 
@@ -328,6 +347,112 @@ fn record(assets: &Assets, b: &RecordBenchArgs) -> anyhow::Result<()> {
             "{} frames in {} episodes; push = {:.2}× an env step, {:.2}× the synchronous write; goal: mean < 5 µs, max < 1000 µs",
             report.frames, report.episodes, report.push_vs_env_step, report.push_vs_synchronous
         );
+    }
+    Ok(())
+}
+
+#[derive(Debug, Serialize)]
+struct UpdateBenchReport {
+    batch_size: usize,
+    hidden: usize,
+    obs_dim: usize,
+    updates_per_s: f64,
+    torch_updates_per_s: Option<f64>,
+    ratio_vs_torch: Option<f64>,
+    torch_note: String,
+    training_loop_env_steps_per_s: Option<f64>,
+}
+
+fn update(assets: &Assets, b: &UpdateBenchArgs) -> anyhow::Result<()> {
+    use crate::train::device::training_device;
+    use crate::train::{Batch, Sac, SacConfig};
+    use rand::{Rng, SeedableRng};
+    anyhow::ensure!(b.updates > 0, "--updates must be at least 1");
+    let device = training_device();
+    let (obs_dim, act_dim) = (crate::env::OBS_DIM, 2);
+    let cfg = SacConfig::default();
+    let mut sac = Sac::new(obs_dim, act_dim, cfg.clone(), 1, &device);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let n = cfg.batch_size;
+    let mut rand_vec = |len: usize| -> Vec<f32> { (0..len).map(|_| rng.random_range(-1.0..1.0)).collect() };
+    let batch = Batch {
+        size: n,
+        obs: rand_vec(n * obs_dim),
+        action: rand_vec(n * act_dim),
+        reward: rand_vec(n),
+        next_obs: rand_vec(n * obs_dim),
+        terminated: vec![0.0; n],
+    };
+    for _ in 0..20 {
+        sac.update(&batch)?;
+    }
+    let start = Instant::now();
+    for _ in 0..b.updates {
+        sac.update(&batch)?;
+    }
+    let updates_per_s = b.updates as f64 / start.elapsed().as_secs_f64();
+
+    // PyTorch, the same update, in the same run.
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("bench/sac_update_torch.py");
+    let (torch, note) = match std::process::Command::new(&b.python).arg(&script).arg(b.updates.to_string()).arg("2").output() {
+        Ok(o) if o.status.success() => {
+            let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_default();
+            (v["updates_per_s"].as_f64(), "PyTorch, 2 threads".to_owned())
+        }
+        Ok(o) => (None, format!("PyTorch comparison skipped: {}", String::from_utf8_lossy(&o.stderr).lines().last().unwrap_or("failed"))),
+        Err(e) => (None, format!("PyTorch comparison skipped: cannot run {}: {e}", b.python)),
+    };
+
+    // The whole loop: acting, environment, one update per step.
+    let loop_rate = if b.loop_steps > 0 {
+        use crate::train::trainer::{TrainConfig, Trainer, train};
+        let task = assets.task("t1-straight")?;
+        let learning_starts = 256usize;
+        let tc = TrainConfig {
+            env: "t1-straight".into(),
+            method: "sac".into(),
+            steps: b.loop_steps + learning_starts as u64,
+            seed: 1,
+            eval_every: 0,
+            eval_episodes: 1,
+            checkpoint_every: 0,
+            sac: SacConfig { learning_starts, ..SacConfig::default() },
+        };
+        let mut t = Trainer::new(tc, DrivingEnv::new(task), "bench", None, &device)?;
+        let mut t0 = None;
+        train(&mut t, |step, _| {
+            if step == learning_starts as u64 {
+                t0 = Some(Instant::now());
+            }
+        })?;
+        t0.map(|t0| b.loop_steps as f64 / t0.elapsed().as_secs_f64())
+    } else {
+        None
+    };
+    let report = UpdateBenchReport {
+        batch_size: cfg.batch_size,
+        hidden: cfg.hidden,
+        obs_dim,
+        updates_per_s,
+        torch_updates_per_s: torch,
+        ratio_vs_torch: torch.map(|t| updates_per_s / t),
+        torch_note: note,
+        training_loop_env_steps_per_s: loop_rate,
+    };
+    if b.json.json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        println!(
+            "SAC update (batch {}, 2x{} ReLU, obs {}): {:.1} updates/s (burn flex)",
+            report.batch_size, report.hidden, report.obs_dim, report.updates_per_s
+        );
+        match (report.torch_updates_per_s, report.ratio_vs_torch) {
+            (Some(t), Some(r)) => println!("{}: {t:.1} updates/s; ratio burn/torch {r:.2}", report.torch_note),
+            _ => println!("{}", report.torch_note),
+        }
+        if let Some(l) = report.training_loop_env_steps_per_s {
+            println!("training loop (t1-straight, 1 update per step): {l:.1} env steps/s");
+        }
     }
     Ok(())
 }
