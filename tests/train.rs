@@ -52,6 +52,7 @@ fn a_nan_in_the_batch_is_a_clear_error() {
         reward: vec![1.0, f32::NAN],
         next_obs: vec![0.0; 6],
         terminated: vec![0.0, 0.0],
+        extra: Vec::new(),
     };
     let err = sac.update(&batch).unwrap_err();
     assert!(matches!(err, UpdateError::NonFinite { what: "critic", .. }), "{err}");
@@ -74,6 +75,7 @@ fn terminated_stops_bootstrapping_but_truncated_does_not() {
             reward: vec![1.0; 8],
             next_obs: vec![0.1; 24],
             terminated: vec![terminated; 8],
+            extra: Vec::new(),
         };
         let mut loss = 0.0;
         for _ in 0..600 {

@@ -382,6 +382,7 @@ fn update(assets: &Assets, b: &UpdateBenchArgs) -> anyhow::Result<()> {
         reward: rand_vec(n),
         next_obs: rand_vec(n * obs_dim),
         terminated: vec![0.0; n],
+        extra: Vec::new(),
     };
     for _ in 0..20 {
         sac.update(&batch)?;

@@ -20,13 +20,18 @@ pub struct Batch {
     pub next_obs: Vec<f32>,
     /// `[size]`: 1.0 where the transition ended in a terminal state.
     pub terminated: Vec<f32>,
+    /// `[size, extra_dim]`: the optional per-step fields (empty when the
+    /// buffer has none).
+    pub extra: Vec<f32>,
 }
 
-/// A ring of `(s, a, r, s', terminated)`.
+/// A ring of `(s, a, r, s', terminated)` plus `extra_dim` optional floats
+/// per step (a method's human action, uncertainty values, …).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ReplayBuffer {
     obs_dim: usize,
     act_dim: usize,
+    extra_dim: usize,
     capacity: usize,
     len: usize,
     next: usize,
@@ -35,16 +40,24 @@ pub struct ReplayBuffer {
     reward: Vec<f32>,
     next_obs: Vec<f32>,
     terminated: Vec<f32>,
+    extra: Vec<f32>,
 }
 
 impl ReplayBuffer {
     /// An empty buffer holding up to `capacity` transitions (allocated now).
     #[must_use]
     pub fn new(obs_dim: usize, act_dim: usize, capacity: usize) -> Self {
+        Self::with_extra(obs_dim, act_dim, 0, capacity)
+    }
+
+    /// An empty buffer with `extra_dim` extra floats per transition.
+    #[must_use]
+    pub fn with_extra(obs_dim: usize, act_dim: usize, extra_dim: usize, capacity: usize) -> Self {
         let capacity = capacity.max(1);
         Self {
             obs_dim,
             act_dim,
+            extra_dim,
             capacity,
             len: 0,
             next: 0,
@@ -53,7 +66,14 @@ impl ReplayBuffer {
             reward: vec![0.0; capacity],
             next_obs: vec![0.0; capacity * obs_dim],
             terminated: vec![0.0; capacity],
+            extra: vec![0.0; capacity * extra_dim],
         }
+    }
+
+    /// Extra floats per transition.
+    #[must_use]
+    pub fn extra_dim(&self) -> usize {
+        self.extra_dim
     }
 
     /// Transitions stored.
@@ -74,9 +94,18 @@ impl ReplayBuffer {
         self.capacity
     }
 
-    /// Stores a transition, overwriting the oldest when full.
+    /// Stores a transition, overwriting the oldest when full (extra fields 0).
     pub fn push(&mut self, obs: &[f32], action: &[f32], reward: f32, next_obs: &[f32], terminated: bool) {
+        self.push_with_extra(obs, action, reward, next_obs, terminated, &[]);
+    }
+
+    /// Stores a transition with its extra fields (missing entries are 0).
+    pub fn push_with_extra(&mut self, obs: &[f32], action: &[f32], reward: f32, next_obs: &[f32], terminated: bool, extra: &[f32]) {
         let i = self.next;
+        let e = self.extra_dim;
+        for k in 0..e {
+            self.extra[i * e + k] = extra.get(k).copied().unwrap_or(0.0);
+        }
         let (o, a) = (self.obs_dim, self.act_dim);
         self.obs[i * o..(i + 1) * o].copy_from_slice(&obs[..o]);
         self.action[i * a..(i + 1) * a].copy_from_slice(&action[..a]);
@@ -87,15 +116,15 @@ impl ReplayBuffer {
         self.len = (self.len + 1).min(self.capacity);
     }
 
-    /// Serialises the buffer (little-endian; magic `UNARPLY1`).
+    /// Serialises the buffer (little-endian; magic `UNARPLY2`).
     #[must_use]
     pub fn to_bytes(&self) -> Vec<u8> {
-        let mut out = Vec::with_capacity(48 + 4 * (self.obs.len() * 2 + self.action.len() + 2 * self.capacity));
-        out.extend_from_slice(b"UNARPLY1");
-        for v in [self.obs_dim, self.act_dim, self.capacity, self.len, self.next] {
+        let mut out = Vec::with_capacity(56 + 4 * (self.obs.len() * 2 + self.action.len() + 2 * self.capacity + self.extra.len()));
+        out.extend_from_slice(b"UNARPLY2");
+        for v in [self.obs_dim, self.act_dim, self.capacity, self.len, self.next, self.extra_dim] {
             out.extend_from_slice(&(v as u64).to_le_bytes());
         }
-        for arr in [&self.obs, &self.action, &self.reward, &self.next_obs, &self.terminated] {
+        for arr in [&self.obs, &self.action, &self.reward, &self.next_obs, &self.terminated, &self.extra] {
             for v in arr.iter() {
                 out.extend_from_slice(&v.to_le_bytes());
             }
@@ -108,7 +137,7 @@ impl ReplayBuffer {
     /// # Errors
     /// When the bytes are not a replay buffer (or are truncated).
     pub fn from_bytes(bytes: &[u8]) -> Result<Self, String> {
-        if bytes.get(..8) != Some(b"UNARPLY1".as_slice()) {
+        if bytes.get(..8) != Some(b"UNARPLY2".as_slice()) {
             return Err("not a replay buffer".into());
         }
         let word = |i: usize| -> Result<usize, String> {
@@ -116,13 +145,13 @@ impl ReplayBuffer {
             let v = u64::from_le_bytes(b.try_into().map_err(|_| "truncated header")?);
             usize::try_from(v).map_err(|_| "bad header".to_owned())
         };
-        let (obs_dim, act_dim, capacity, len, next) = (word(0)?, word(1)?, word(2)?, word(3)?, word(4)?);
+        let (obs_dim, act_dim, capacity, len, next, extra_dim) = (word(0)?, word(1)?, word(2)?, word(3)?, word(4)?, word(5)?);
         if len > capacity || next >= capacity.max(1) {
             return Err("inconsistent header".into());
         }
-        let sizes = [capacity * obs_dim, capacity * act_dim, capacity, capacity * obs_dim, capacity];
-        let mut at = 48;
-        let mut arrays = Vec::with_capacity(5);
+        let sizes = [capacity * obs_dim, capacity * act_dim, capacity, capacity * obs_dim, capacity, capacity * extra_dim];
+        let mut at = 56;
+        let mut arrays = Vec::with_capacity(6);
         for n in sizes {
             let end = at + 4 * n;
             let raw = bytes.get(at..end).ok_or("truncated data")?;
@@ -137,6 +166,7 @@ impl ReplayBuffer {
         Ok(Self {
             obs_dim,
             act_dim,
+            extra_dim,
             capacity,
             len,
             next,
@@ -145,6 +175,7 @@ impl ReplayBuffer {
             reward: take(),
             next_obs: take(),
             terminated: take(),
+            extra: take(),
         })
     }
 
@@ -157,6 +188,8 @@ impl ReplayBuffer {
         out.reward.clear();
         out.next_obs.clear();
         out.terminated.clear();
+        out.extra.clear();
+        let e = self.extra_dim;
         if self.len == 0 {
             out.size = 0;
             return;
@@ -168,6 +201,7 @@ impl ReplayBuffer {
             out.reward.push(self.reward[i]);
             out.next_obs.extend_from_slice(&self.next_obs[i * o..(i + 1) * o]);
             out.terminated.push(self.terminated[i]);
+            out.extra.extend_from_slice(&self.extra[i * e..(i + 1) * e]);
         }
     }
 }
@@ -180,11 +214,15 @@ mod tests {
 
     #[test]
     fn serialises_exactly_and_refuses_garbage() {
-        let mut b = ReplayBuffer::new(3, 2, 5);
+        let mut b = ReplayBuffer::with_extra(3, 2, 2, 5);
         for k in 0..7 {
             let v = k as f32 * 0.37;
-            b.push(&[v, -v, v], &[v, 1.0], -v, &[v; 3], k % 3 == 0);
+            b.push_with_extra(&[v, -v, v], &[v, 1.0], -v, &[v; 3], k % 3 == 0, &[v * 2.0, 7.0]);
         }
+        let mut out = Batch::default();
+        b.sample_into(20, &mut ChaCha8Rng::seed_from_u64(3), &mut out);
+        assert_eq!(out.extra.len(), 40);
+        assert!(out.extra.chunks(2).zip(&out.reward).all(|(e, r)| e[0] == -2.0 * r && e[1] == 7.0), "extras travel with their transition");
         let bytes = b.to_bytes();
         assert_eq!(ReplayBuffer::from_bytes(&bytes).unwrap(), b);
         assert!(ReplayBuffer::from_bytes(&bytes[..bytes.len() - 1]).is_err());
