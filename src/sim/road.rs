@@ -437,7 +437,7 @@ impl Road {
         }
     }
 
-    /// Reference pose at reference arc length `s` (wrapped on a ring, clamped
+    /// The segment and local arc length at reference arc length `s` (wrapped on a ring, clamped
     /// on an open road), with the segment found from a hint.
     #[must_use]
     pub fn segment_at_s(&self, s_m: f64, hint: usize) -> (usize, f64) {
