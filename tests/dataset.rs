@@ -408,3 +408,28 @@ fn the_shipped_sample_validates_and_is_reproduced_by_its_recording_command() {
         assert!(a == b, "episode {} differs from a fresh recording: regenerate data/demos-sample (data/README.md)", e.episode_index);
     }
 }
+
+#[test]
+fn issue_crash_in_the_first_episode_of_a_new_dataset_is_recovered() {
+    // Regression: a new dataset's info.json did not list its scenarios until
+    // the first commit, so recovering a first episode cut by a crash failed.
+    let dir = tempfile::tempdir().unwrap();
+    let spec = dataset_spec(&tasks()).unwrap();
+    {
+        let mut rec = Recorder::open(dir.path(), &spec).unwrap();
+        rec.begin_episode(start("steady", "t2-curve", 1)).unwrap();
+        let task = common::task("t2-curve");
+        let mut env = DrivingEnv::new(task);
+        let obs = env.reset(1);
+        let pose = world_pose(env.world_mut());
+        let step = env.step(&[0.0, 0.5]);
+        let src = ActionSources { human: Some([0.0, 0.5]), ai: None, intervention: true, raw_input: None };
+        for k in 0..5 {
+            rec.push(frame_for_step(k, 0.05, obs.clone(), pose.clone(), &step, src)).unwrap();
+        }
+    }
+    let store = Store::open(dir.path()).unwrap();
+    assert_eq!(store.recovery().recovered, vec![0]);
+    assert_eq!(store.episodes()[0].scenario, "t2-curve");
+    store.validate().unwrap();
+}

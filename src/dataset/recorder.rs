@@ -13,7 +13,7 @@ use super::schema::{DatasetSpec, EpisodeMeta, EpisodeStart, Frame, rfc3339_utc};
 use super::store::{DatasetError, Store};
 
 /// The journal is flushed and synced at least this often while recording.
-pub const JOURNAL_FLUSH_INTERVAL: Duration = Duration::from_millis(500);
+pub const JOURNAL_FLUSH_INTERVAL: Duration = Duration::from_millis(200);
 
 /// What the writer thread reports back.
 #[derive(Debug)]

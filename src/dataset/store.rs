@@ -210,7 +210,12 @@ impl Store {
         }
         let mut store = Self::open(root)?;
         store.check_compatible(spec)?;
-        store.add_scenarios(spec);
+        if store.add_scenarios(spec) {
+            // On disk before any journal exists: recovering an episode of a
+            // scenario needs it registered.
+            let episodes = store.episodes.clone();
+            store.write_meta(&episodes)?;
+        }
         Ok(store)
     }
 
@@ -246,10 +251,16 @@ impl Store {
         Ok(())
     }
 
-    fn add_scenarios(&mut self, spec: &DatasetSpec) {
+    /// Registers the spec's scenarios; true when one was new.
+    fn add_scenarios(&mut self, spec: &DatasetSpec) -> bool {
+        let mut added = false;
         for (name, entry) in &spec.scenarios {
-            self.info.una.scenarios.entry(name.clone()).or_insert_with(|| entry.clone());
+            if !self.info.una.scenarios.contains_key(name) {
+                self.info.una.scenarios.insert(name.clone(), entry.clone());
+                added = true;
+            }
         }
+        added
     }
 
     /// The dataset's folder.
