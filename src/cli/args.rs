@@ -73,3 +73,21 @@ pub struct JsonArgs {
     #[arg(long)]
     pub json: bool,
 }
+
+/// `--device NAME`: where tensors are computed.
+#[derive(Debug, Clone, Args)]
+pub struct DeviceArgs {
+    /// Compute device (this build: cpu).
+    #[arg(long, default_value = "cpu")]
+    pub device: String,
+}
+
+impl DeviceArgs {
+    /// The device.
+    ///
+    /// # Errors
+    /// When the name is not a device this build supports.
+    pub fn device(&self) -> anyhow::Result<burn::tensor::Device> {
+        crate::train::device::parse_device(&self.device).map_err(anyhow::Error::msg)
+    }
+}

@@ -4,9 +4,8 @@ use std::path::PathBuf;
 
 use clap::Args;
 
-use super::args::{JsonArgs, OutArgs, SeedArgs};
+use super::args::{DeviceArgs, JsonArgs, OutArgs, SeedArgs};
 use crate::env::observation_layout_hash;
-use crate::train::device::parse_device;
 use crate::train::human::{HumanFitConfig, HumanModel, read_demonstrations};
 
 /// Arguments of `una fit-human`.
@@ -23,9 +22,8 @@ pub struct FitHumanArgs {
     /// Most epochs (early stopping usually ends sooner).
     #[arg(long, default_value_t = 60)]
     max_epochs: usize,
-    /// Compute device.
-    #[arg(long, default_value = "cpu")]
-    device: String,
+    #[command(flatten)]
+    device: DeviceArgs,
     #[command(flatten)]
     out: OutArgs,
     #[command(flatten)]
@@ -34,7 +32,7 @@ pub struct FitHumanArgs {
 
 /// Runs `una fit-human`.
 pub fn run(a: &FitHumanArgs) -> anyhow::Result<()> {
-    let device = parse_device(&a.device).map_err(anyhow::Error::msg)?;
+    let device = a.device.device()?;
     let here = format!("{:016x}", observation_layout_hash());
     let demos = read_demonstrations(&a.demos, &a.drivers, HumanFitConfig::default().validation_every)?;
     anyhow::ensure!(

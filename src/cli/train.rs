@@ -4,11 +4,10 @@ use std::path::Path;
 
 use clap::Args;
 
-use super::args::{JsonArgs, OutArgs, ScenarioArgs, SeedArgs};
+use super::args::{DeviceArgs, JsonArgs, OutArgs, ScenarioArgs, SeedArgs};
 use crate::config::Assets;
 use crate::env::{DrivingEnv, Env, Pendulum, observation_layout_hash};
 use crate::train::SacConfig;
-use crate::train::device::parse_device;
 use crate::train::trainer::{EpisodeInfo, EvalRecord, TrainConfig, Trainer, train};
 
 /// Arguments of `una train`.
@@ -43,9 +42,8 @@ pub struct TrainArgs {
     /// Random-action steps before learning starts [default: the SAC config's].
     #[arg(long)]
     learning_starts: Option<usize>,
-    /// Compute device.
-    #[arg(long, default_value = "cpu")]
-    device: String,
+    #[command(flatten)]
+    device: DeviceArgs,
     #[command(flatten)]
     out: OutArgs,
     #[command(flatten)]
@@ -55,7 +53,7 @@ pub struct TrainArgs {
 /// Runs `una train`.
 pub fn run(assets: &Assets, a: &TrainArgs) -> anyhow::Result<()> {
     anyhow::ensure!(a.steps > 0, "--steps must be at least 1");
-    let device = parse_device(&a.device).map_err(anyhow::Error::msg)?;
+    let device = a.device.device()?;
     let mut sac = SacConfig::default();
     if let Some(n) = a.learning_starts {
         sac.learning_starts = n;

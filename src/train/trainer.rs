@@ -277,15 +277,31 @@ where
             }
             None => None,
         };
+        let capacity = cfg.sac.replay_capacity;
+        let mut t = Self::fresh(cfg, env, env_fingerprint, out, device, capacity);
+        t.metrics = metrics;
+        Ok(t)
+    }
+
+    /// A run at step 0 without metrics files; `replay_capacity` sizes the
+    /// buffer (a resumed run replaces it with the checkpoint's).
+    fn fresh(
+        cfg: TrainConfig,
+        env: E,
+        env_fingerprint: &str,
+        out: Option<&Path>,
+        device: &burn::tensor::Device,
+        replay_capacity: usize,
+    ) -> Self {
         let (o, a) = (env.observation_dim(), env.action_dim());
         let agent = Sac::new(o, a, cfg.sac.clone(), cfg.seed, device);
-        let replay = ReplayBuffer::new(o, a, cfg.sac.replay_capacity);
+        let replay = ReplayBuffer::new(o, a, replay_capacity);
         let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
         rng.set_stream(3);
         let mut env = env;
         let eval_env = env.clone();
         let obs = env.reset(episode_seed(cfg.seed, 0));
-        Ok(Self {
+        Self {
             cfg,
             env_fingerprint: env_fingerprint.to_owned(),
             env,
@@ -303,10 +319,10 @@ where
             episode_stats: (UpdateStats::default(), 0),
             started: Instant::now(),
             out: out.map(Path::to_owned),
-            metrics,
+            metrics: None,
             last_eval: None,
             last_checkpoint: None,
-        })
+        }
     }
 
     /// Continues the run whose checkpoint is in `out/checkpoint`, to
@@ -316,32 +332,7 @@ where
     /// [`TrainError::Checkpoint`] when there is no checkpoint, it is corrupt,
     /// or it belongs to another environment, method or configuration.
     pub fn resume(cfg: TrainConfig, env: E, env_fingerprint: &str, out: &Path, device: &burn::tensor::Device) -> Result<Self, TrainError> {
-        let (o, a) = (env.observation_dim(), env.action_dim());
-        let mut env = env;
-        let eval_env = env.clone();
-        let agent = Sac::new(o, a, cfg.sac.clone(), cfg.seed, device);
-        let mut t = Self {
-            env_fingerprint: env_fingerprint.to_owned(),
-            obs: env.reset(episode_seed(cfg.seed, 0)),
-            env,
-            eval_env,
-            agent,
-            replay: ReplayBuffer::new(o, a, 1),
-            batch: Batch::default(),
-            rng: ChaCha8Rng::seed_from_u64(0),
-            step: 0,
-            episode: 0,
-            episode_return: 0.0,
-            episode_len: 0,
-            episode_actions: Vec::new(),
-            episode_stats: (UpdateStats::default(), 0),
-            started: Instant::now(),
-            out: Some(out.to_owned()),
-            metrics: None,
-            last_eval: None,
-            last_checkpoint: None,
-            cfg,
-        };
+        let mut t = Self::fresh(cfg, env, env_fingerprint, Some(out), device, 1);
         let step = super::checkpoint::load(&mut t, out)?;
         t.metrics = Some(Metrics::create(out, Some(step))?);
         Ok(t)
