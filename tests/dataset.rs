@@ -61,6 +61,20 @@ fn drive_and_push(rec: &mut Recorder, scenario: &str, seed: u64, max_frames: usi
     pushed
 }
 
+/// Begins an episode and pushes `frames` copies of its first frame, leaving
+/// it open (the caller drops the recorder, as a crash would).
+fn begin_unfinished(rec: &mut Recorder, scenario: &str, seed: u64, frames: u32) {
+    rec.begin_episode(start("steady", scenario, seed)).unwrap();
+    let mut env = DrivingEnv::new(common::task(scenario));
+    let obs = env.reset(seed);
+    let pose = world_pose(env.world_mut());
+    let step = env.step(&[0.0, 0.5]);
+    let src = ActionSources { human: Some([0.0, 0.5]), ai: None, intervention: true, raw_input: None };
+    for k in 0..frames {
+        rec.push(frame_for_step(k, 0.05, obs.clone(), pose.clone(), &step, src)).unwrap();
+    }
+}
+
 #[test]
 fn round_trip_is_bit_identical_for_every_column() {
     let dir = tempfile::tempdir().unwrap();
@@ -163,16 +177,7 @@ fn an_interrupted_episode_is_recovered_as_truncated_and_an_empty_one_is_dropped(
     {
         let mut rec = Recorder::open(dir.path(), &spec).unwrap();
         drive_and_push(&mut rec, "t1-straight", 1, 40);
-        rec.begin_episode(start("steady", "t1-straight", 2)).unwrap();
-        let task = common::task("t1-straight");
-        let mut env = DrivingEnv::new(task);
-        let obs = env.reset(2);
-        let pose = world_pose(env.world_mut());
-        let step = env.step(&[0.0, 0.5]);
-        let src = ActionSources { human: Some([0.0, 0.5]), ai: None, intervention: true, raw_input: None };
-        for k in 0..25 {
-            rec.push(frame_for_step(k, 0.05, obs.clone(), pose.clone(), &step, src)).unwrap();
-        }
+        begin_unfinished(&mut rec, "t1-straight", 2, 25);
         // Dropped without ending the episode: as if the process died after a flush.
     }
     let store = Store::open(dir.path()).unwrap();
@@ -417,16 +422,7 @@ fn issue_crash_in_the_first_episode_of_a_new_dataset_is_recovered() {
     let spec = dataset_spec(&tasks()).unwrap();
     {
         let mut rec = Recorder::open(dir.path(), &spec).unwrap();
-        rec.begin_episode(start("steady", "t2-curve", 1)).unwrap();
-        let task = common::task("t2-curve");
-        let mut env = DrivingEnv::new(task);
-        let obs = env.reset(1);
-        let pose = world_pose(env.world_mut());
-        let step = env.step(&[0.0, 0.5]);
-        let src = ActionSources { human: Some([0.0, 0.5]), ai: None, intervention: true, raw_input: None };
-        for k in 0..5 {
-            rec.push(frame_for_step(k, 0.05, obs.clone(), pose.clone(), &step, src)).unwrap();
-        }
+        begin_unfinished(&mut rec, "t2-curve", 1, 5);
     }
     let store = Store::open(dir.path()).unwrap();
     assert_eq!(store.recovery().recovered, vec![0]);
