@@ -26,6 +26,7 @@ pub mod config;
 pub mod dataset;
 pub mod drivers;
 pub mod env;
+pub mod eval;
 pub mod session;
 pub mod sim;
 pub mod train;

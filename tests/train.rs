@@ -9,15 +9,19 @@
 
 use una::env::{Env, Pendulum};
 use una::train::device::training_device;
-use una::train::trainer::{TrainConfig, Trainer, train};
-use una::train::{Batch, Sac, SacConfig, UpdateError};
+use una::train::trainer::{RunParts, TrainConfig, Trainer, train};
+use una::train::{Agent, Batch, Method, SacConfig, UpdateError};
 
 fn small_sac() -> SacConfig {
     SacConfig { hidden: 32, batch_size: 32, learning_starts: 100, replay_capacity: 10_000, ..SacConfig::default() }
 }
 
 fn config(steps: u64, seed: u64, sac: SacConfig) -> TrainConfig {
-    TrainConfig { env: "pendulum".into(), method: "sac".into(), steps, seed, eval_every: 0, eval_episodes: 3, checkpoint_every: 0, sac }
+    let mut c = TrainConfig::new("pendulum", Method::Sac, steps, seed);
+    c.eval_episodes = 3;
+    c.checkpoint_every = 0;
+    c.sac = sac;
+    c
 }
 
 #[test]
@@ -25,7 +29,7 @@ fn the_same_seed_trains_identically_and_another_seed_does_not() {
     let run = |seed: u64| {
         let dir = tempfile::tempdir().unwrap();
         let mut t =
-            Trainer::new(config(600, seed, small_sac()), Pendulum::new(), "pendulum-v1", Some(dir.path()), &training_device()).unwrap();
+            Trainer::new(config(600, seed, small_sac()), Pendulum::new(), "pendulum-v1", Some(dir.path()), &training_device(), RunParts::default()).unwrap();
         let last = train(&mut t, |_, _| {}).unwrap().unwrap();
         let metrics = std::fs::read_to_string(dir.path().join("metrics.csv")).unwrap();
         // steps/s is wall-clock: drop that column before comparing.
@@ -44,7 +48,7 @@ fn the_same_seed_trains_identically_and_another_seed_does_not() {
 
 #[test]
 fn a_nan_in_the_batch_is_a_clear_error() {
-    let mut sac = Sac::new(3, 1, small_sac(), 1, &training_device());
+    let mut sac = Agent::new(3, 1, small_sac(), 1, &training_device());
     let mut batch = Batch {
         size: 2,
         obs: vec![0.0; 6],
@@ -54,11 +58,11 @@ fn a_nan_in_the_batch_is_a_clear_error() {
         terminated: vec![0.0, 0.0],
         extra: Vec::new(),
     };
-    let err = sac.update(&batch).unwrap_err();
+    let err = sac.update(&batch, None).unwrap_err();
     assert!(matches!(err, UpdateError::NonFinite { what: "critic", .. }), "{err}");
     assert!(err.to_string().contains("critic"));
     batch.reward[1] = 1.0;
-    assert!(sac.update(&batch).is_ok(), "the agent is intact after a refused update");
+    assert!(sac.update(&batch, None).is_ok(), "the agent is intact after a refused update");
 }
 
 #[test]
@@ -67,7 +71,7 @@ fn terminated_stops_bootstrapping_but_truncated_does_not() {
     // bootstrapping Q grows toward 1/(1−γ); without, it stays near 1.
     let learn = |terminated: f32| {
         let cfg = SacConfig { hidden: 16, batch_size: 8, learning_rate: 3e-3, initial_alpha: 1e-3, ..small_sac() };
-        let mut sac = Sac::new(3, 1, cfg, 2, &training_device());
+        let mut sac = Agent::new(3, 1, cfg, 2, &training_device());
         let batch = Batch {
             size: 8,
             obs: vec![0.1; 24],
@@ -79,7 +83,7 @@ fn terminated_stops_bootstrapping_but_truncated_does_not() {
         };
         let mut loss = 0.0;
         for _ in 0..600 {
-            loss = sac.update(&batch).unwrap().critic_loss;
+            loss = sac.update(&batch, None).unwrap().critic_loss;
         }
         (sac.q_value(&[0.1, 0.1, 0.1], &[0.0]), loss)
     };
@@ -93,7 +97,7 @@ fn pendulum_eval(steps: u64, seed: u64) -> f64 {
     let sac = SacConfig { learning_starts: 1000, ..SacConfig::default() };
     let mut cfg = config(steps, seed, sac);
     cfg.eval_episodes = 10;
-    let mut t = Trainer::new(cfg, Pendulum::new(), "pendulum-v1", None, &training_device()).unwrap();
+    let mut t = Trainer::new(cfg, Pendulum::new(), "pendulum-v1", None, &training_device(), RunParts::default()).unwrap();
     train(&mut t, |_, _| {}).unwrap().unwrap().mean_return
 }
 
@@ -135,17 +139,17 @@ fn training_in_two_halves_with_a_resume_matches_one_go() {
     let mut cfg = config(700, 9, small_sac());
     cfg.eval_every = 175;
     let whole = tempfile::tempdir().unwrap();
-    let mut t = Trainer::new(cfg.clone(), Pendulum::new(), "pendulum-v1", Some(whole.path()), &device).unwrap();
+    let mut t = Trainer::new(cfg.clone(), Pendulum::new(), "pendulum-v1", Some(whole.path()), &device, RunParts::default()).unwrap();
     let a = train(&mut t, |_, _| {}).unwrap().unwrap();
 
     let halves = tempfile::tempdir().unwrap();
     let mut first = cfg.clone();
     first.steps = 350;
-    let mut t = Trainer::new(first, Pendulum::new(), "pendulum-v1", Some(halves.path()), &device).unwrap();
+    let mut t = Trainer::new(first, Pendulum::new(), "pendulum-v1", Some(halves.path()), &device, RunParts::default()).unwrap();
     train(&mut t, |_, _| {}).unwrap();
     assert_eq!(t.last_checkpoint(), Some(350));
     drop(t);
-    let mut t = Trainer::resume(cfg.clone(), Pendulum::new(), "pendulum-v1", halves.path(), &device).unwrap();
+    let mut t = Trainer::resume(cfg.clone(), Pendulum::new(), "pendulum-v1", halves.path(), &device, RunParts::default()).unwrap();
     assert_eq!(t.steps_done(), 350);
     let b = train(&mut t, |_, _| {}).unwrap().unwrap();
     assert_eq!(a.mean_return.to_bits(), b.mean_return.to_bits());
@@ -161,25 +165,25 @@ fn a_checkpoint_is_refused_by_a_mismatching_run() {
     let device = training_device();
     let dir = tempfile::tempdir().unwrap();
     let cfg = config(250, 3, small_sac());
-    let mut t = Trainer::new(cfg.clone(), Pendulum::new(), "pendulum-v1", Some(dir.path()), &device).unwrap();
+    let mut t = Trainer::new(cfg.clone(), Pendulum::new(), "pendulum-v1", Some(dir.path()), &device, RunParts::default()).unwrap();
     train(&mut t, |_, _| {}).unwrap();
     drop(t);
     let err = |r: Result<Trainer<Pendulum>, una::train::trainer::TrainError>| r.err().map(|e| e.to_string()).unwrap_or_default();
-    let e = err(Trainer::resume(cfg.clone(), Pendulum::new(), "driving:t1", dir.path(), &device));
+    let e = err(Trainer::resume(cfg.clone(), Pendulum::new(), "driving:t1", dir.path(), &device, RunParts::default()));
     assert!(e.contains("does not match") && e.contains("environment"), "{e}");
     let mut other = cfg.clone();
     other.seed = 4;
-    assert!(err(Trainer::resume(other, Pendulum::new(), "pendulum-v1", dir.path(), &device)).contains("configuration differs"));
+    assert!(err(Trainer::resume(other, Pendulum::new(), "pendulum-v1", dir.path(), &device, RunParts::default())).contains("configuration differs"));
     let mut other = cfg.clone();
     other.sac.hidden = 64;
-    assert!(err(Trainer::resume(other, Pendulum::new(), "pendulum-v1", dir.path(), &device)).contains("does not match"));
+    assert!(err(Trainer::resume(other, Pendulum::new(), "pendulum-v1", dir.path(), &device, RunParts::default())).contains("does not match"));
     let empty = tempfile::tempdir().unwrap();
-    assert!(err(Trainer::resume(cfg.clone(), Pendulum::new(), "pendulum-v1", empty.path(), &device)).contains("no checkpoint"));
+    assert!(err(Trainer::resume(cfg.clone(), Pendulum::new(), "pendulum-v1", empty.path(), &device, RunParts::default())).contains("no checkpoint"));
     // A newer format is refused.
     let meta = dir.path().join("checkpoint/meta.json");
     let text = std::fs::read_to_string(&meta).unwrap();
-    std::fs::write(&meta, text.replace("\"format_version\": \"1.0\"", "\"format_version\": \"7.0\"")).unwrap();
-    assert!(err(Trainer::resume(cfg, Pendulum::new(), "pendulum-v1", dir.path(), &device)).contains("newer"));
+    std::fs::write(&meta, text.replace("\"format_version\": \"2.0\"", "\"format_version\": \"7.0\"")).unwrap();
+    assert!(err(Trainer::resume(cfg, Pendulum::new(), "pendulum-v1", dir.path(), &device, RunParts::default())).contains("newer"));
 }
 
 /// Pendulum whose reward turns NaN from step `from` of the run on.
@@ -218,7 +222,7 @@ fn a_diverging_run_stops_with_a_clear_error_and_keeps_its_last_good_checkpoint()
     let mut cfg = config(1000, 2, small_sac());
     cfg.checkpoint_every = 100;
     let env = NanAfter { inner: Pendulum::new(), steps: 0, from: 450 };
-    let mut t = Trainer::new(cfg.clone(), env, "nan", Some(dir.path()), &device).unwrap();
+    let mut t = Trainer::new(cfg.clone(), env, "nan", Some(dir.path()), &device, RunParts::default()).unwrap();
     let err = train(&mut t, |_, _| {}).unwrap_err();
     let msg = err.to_string();
     assert!(msg.contains("critic") && msg.contains("NaN"), "{msg}");
@@ -228,6 +232,6 @@ fn a_diverging_run_stops_with_a_clear_error_and_keeps_its_last_good_checkpoint()
     assert_eq!(meta.step, kept);
     // The kept checkpoint resumes.
     let env = NanAfter { inner: Pendulum::new(), steps: 0, from: u64::MAX };
-    let t = Trainer::resume(cfg, env, "nan", dir.path(), &device).unwrap();
+    let t = Trainer::resume(cfg, env, "nan", dir.path(), &device, RunParts::default()).unwrap();
     assert_eq!(t.steps_done(), kept);
 }

@@ -365,13 +365,13 @@ struct UpdateBenchReport {
 
 fn update(assets: &Assets, b: &UpdateBenchArgs) -> anyhow::Result<()> {
     use crate::train::device::training_device;
-    use crate::train::{Batch, Sac, SacConfig};
+    use crate::train::{Agent, Batch, SacConfig};
     use rand::{Rng, SeedableRng};
     anyhow::ensure!(b.updates > 0, "--updates must be at least 1");
     let device = training_device();
     let (obs_dim, act_dim) = (crate::env::OBS_DIM, 2);
     let cfg = SacConfig::default();
-    let mut sac = Sac::new(obs_dim, act_dim, cfg.clone(), 1, &device);
+    let mut sac = Agent::new(obs_dim, act_dim, cfg.clone(), 1, &device);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
     let n = cfg.batch_size;
     let mut rand_vec = |len: usize| -> Vec<f32> { (0..len).map(|_| rng.random_range(-1.0..1.0)).collect() };
@@ -385,11 +385,11 @@ fn update(assets: &Assets, b: &UpdateBenchArgs) -> anyhow::Result<()> {
         extra: Vec::new(),
     };
     for _ in 0..20 {
-        sac.update(&batch)?;
+        sac.update(&batch, None)?;
     }
     let start = Instant::now();
     for _ in 0..b.updates {
-        sac.update(&batch)?;
+        sac.update(&batch, None)?;
     }
     let updates_per_s = b.updates as f64 / start.elapsed().as_secs_f64();
 
@@ -406,20 +406,14 @@ fn update(assets: &Assets, b: &UpdateBenchArgs) -> anyhow::Result<()> {
 
     // The whole loop: acting, environment, one update per step.
     let loop_rate = if b.loop_steps > 0 {
-        use crate::train::trainer::{TrainConfig, Trainer, train};
+        use crate::train::trainer::{RunParts, TrainConfig, Trainer, train};
         let task = assets.task("t1-straight")?;
         let learning_starts = 256usize;
-        let tc = TrainConfig {
-            env: "t1-straight".into(),
-            method: "sac".into(),
-            steps: b.loop_steps + learning_starts as u64,
-            seed: 1,
-            eval_every: 0,
-            eval_episodes: 1,
-            checkpoint_every: 0,
-            sac: SacConfig { learning_starts, ..SacConfig::default() },
-        };
-        let mut t = Trainer::new(tc, DrivingEnv::new(task), "bench", None, &device)?;
+        let mut tc = TrainConfig::new("t1-straight", crate::train::Method::Sac, b.loop_steps + learning_starts as u64, 1);
+        tc.eval_episodes = 1;
+        tc.checkpoint_every = 0;
+        tc.sac = SacConfig { learning_starts, ..SacConfig::default() };
+        let mut t = Trainer::new(tc, DrivingEnv::new(task), "bench", None, &device, RunParts::default())?;
         let mut t0 = None;
         train(&mut t, |step, _| {
             if step == learning_starts as u64 {

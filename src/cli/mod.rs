@@ -4,7 +4,9 @@
 pub mod args;
 mod bench;
 mod dataset;
+mod eval;
 mod fit_human;
+mod pipeline;
 mod record;
 mod sim;
 mod train;
@@ -39,8 +41,12 @@ pub enum Command {
     Record(record::RecordArgs),
     /// Inspect datasets: `info`, `validate`, `stats`.
     Dataset(dataset::DatasetArgs),
-    /// Train an agent (SAC; `--env pendulum` for the known-answer check).
+    /// Train an agent of any method (`--env pendulum` for the known-answer check).
     Train(train::TrainArgs),
+    /// Evaluate a trained run with the paper's protocol.
+    Eval(eval::EvalArgs),
+    /// The whole study headless: record, fit the human, train una-sac and sac, evaluate.
+    Pipeline(pipeline::PipelineArgs),
     /// Fit the human model on demonstrations.
     FitHuman(fit_human::FitHumanArgs),
     /// Measure speed: `una bench sim`, `una bench record`.
@@ -58,6 +64,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Record(a) => record::run(&assets, &a),
         Command::Dataset(a) => dataset::run(&a),
         Command::Train(a) => train::run(&assets, &a),
+        Command::Eval(a) => eval::run(&assets, &a),
+        Command::Pipeline(a) => pipeline::run(&assets, &a),
         Command::FitHuman(a) => fit_human::run(&a),
         Command::Bench(a) => bench::run(&assets, &a),
     }

@@ -1,14 +1,18 @@
-//! `una train`: train an agent.
+//! `una train`: train an agent of any method.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use clap::Args;
 
 use super::args::{DeviceArgs, JsonArgs, OutArgs, ScenarioArgs, SeedArgs};
 use crate::config::Assets;
+use crate::drivers::{ScriptedCorrector, ScriptedDriver};
 use crate::env::{DrivingEnv, Env, Pendulum, observation_layout_hash};
-use crate::train::SacConfig;
-use crate::train::trainer::{EpisodeInfo, EvalRecord, TrainConfig, Trainer, train};
+use crate::session::corrections::DrivingCorrections;
+use crate::train::checkpoint::corrections_in_checkpoint;
+use crate::train::human::{HumanModel, read_demonstrations};
+use crate::train::trainer::{EpisodeInfo, EvalRecord, RunParts, TrainConfig, TrainHuman, Trainer, train};
+use crate::train::{Method, Uncertainty};
 
 /// Arguments of `una train`.
 #[derive(Debug, Clone, Args)]
@@ -17,8 +21,8 @@ pub struct TrainArgs {
     /// (Gymnasium's Pendulum-v1, the known-answer check).
     #[arg(long, default_value = "driving", value_parser = ["driving", "pendulum"])]
     env: String,
-    /// The method.
-    #[arg(long, default_value = "sac", value_parser = ["sac"])]
+    /// The method: una-sac, una-k1, ula-sac, hil-sac, rpl-sac or sac.
+    #[arg(long, default_value = "sac", value_parser = ["sac", "una-sac", "una-k1", "ula-sac", "hil-sac", "rpl-sac"])]
     method: String,
     #[command(flatten)]
     scenarios: ScenarioArgs,
@@ -27,6 +31,24 @@ pub struct TrainArgs {
     steps: u64,
     #[command(flatten)]
     seed: SeedArgs,
+    /// The fitted human model (a folder from `una fit-human`); needed by every method but sac.
+    #[arg(long, value_name = "DIR")]
+    human: Option<PathBuf>,
+    /// Demonstrations the human model's online updates sample from (with --corrections).
+    #[arg(long, value_name = "DIR")]
+    demos: Option<PathBuf>,
+    /// Online corrections: `scripted:<persona>` (e.g. scripted:steady), or `none`.
+    #[arg(long, default_value = "none")]
+    corrections: String,
+    /// Most takeover frames over the run (the correction budget) [default: unlimited].
+    #[arg(long)]
+    correction_budget: Option<u64>,
+    /// The return-variance estimator of methods with σ_h.
+    #[arg(long, default_value = "moment", value_parser = ["moment", "ensemble", "double-q", "variance-td"])]
+    uncertainty: String,
+    /// Mixture components of una-sac's actor.
+    #[arg(long, default_value_t = 3)]
+    components: usize,
     /// Evaluate the deterministic policy every this many steps (0: at the end only).
     #[arg(long, default_value_t = 5_000)]
     eval_every: u64,
@@ -39,7 +61,7 @@ pub struct TrainArgs {
     /// Continue the run in --out from its last checkpoint, up to --steps.
     #[arg(long)]
     resume: bool,
-    /// Random-action steps before learning starts [default: the SAC config's].
+    /// Steps before learning starts [default: the SAC config's].
     #[arg(long)]
     learning_starts: Option<usize>,
     #[command(flatten)]
@@ -50,37 +72,92 @@ pub struct TrainArgs {
     json: JsonArgs,
 }
 
+/// Builds the run's configuration from the arguments.
+fn config(a: &TrainArgs, env_name: &str) -> anyhow::Result<TrainConfig> {
+    let method = Method::parse(&a.method).map_err(anyhow::Error::msg)?;
+    let mut cfg = TrainConfig::new(env_name, method, a.steps, a.seed.seed);
+    cfg.eval_every = a.eval_every;
+    cfg.eval_episodes = a.eval_episodes;
+    cfg.checkpoint_every = a.checkpoint_every;
+    if let Some(n) = a.learning_starts {
+        cfg.sac.learning_starts = n;
+    }
+    cfg.shared.uncertainty = Uncertainty::parse(&a.uncertainty).map_err(anyhow::Error::msg)?;
+    anyhow::ensure!(a.components >= 1, "--components must be at least 1");
+    cfg.shared.components = a.components;
+    cfg.human_model.clone_from(&a.human);
+    cfg.demos.clone_from(&a.demos);
+    cfg.corrections.corrector = (a.corrections != "none").then(|| a.corrections.clone());
+    cfg.corrections.budget_frames = a.correction_budget;
+    Ok(cfg)
+}
+
+/// The human model, demonstrations and corrections hook of a driving run.
+///
+/// # Errors
+/// When the human model or demonstrations cannot be read, or the corrector is unknown.
+pub fn driving_parts(
+    assets: &Assets,
+    cfg: &TrainConfig,
+    out: &Path,
+    resume: bool,
+    device: &burn::tensor::Device,
+) -> anyhow::Result<RunParts<DrivingEnv>> {
+    let mut parts = RunParts::default();
+    if !cfg.method.has_human() {
+        anyhow::ensure!(cfg.corrections.corrector.is_none(), "sac has no human: --corrections needs another method");
+        return Ok(parts);
+    }
+    let path = cfg.human_model.as_deref().ok_or_else(|| anyhow::anyhow!("method {} needs --human MODEL_DIR", cfg.method))?;
+    let model = HumanModel::load(path, &format!("{:016x}", observation_layout_hash()), device)?;
+    parts.human = Some(TrainHuman::Model(model));
+    let Some(spec) = cfg.corrections.corrector.as_deref() else { return Ok(parts) };
+    let persona_name = spec
+        .strip_prefix("scripted:")
+        .ok_or_else(|| anyhow::anyhow!("--corrections '{spec}': expected scripted:<persona> or none"))?;
+    let persona = assets.persona(persona_name)?;
+    let task = assets.task(&cfg.env)?;
+    let driver = ScriptedDriver::new(persona, task.scenario.rates.control_dt_s(), task.vehicle.wheelbase_m(), task.vehicle.max_wheel_angle_rad());
+    let corrector = ScriptedCorrector::new(Box::new(driver), cfg.corrections.envelope.clone());
+    let keep = if resume { Some(corrections_in_checkpoint(out)?) } else { None };
+    let root = out.join("corrections");
+    if !resume {
+        anyhow::ensure!(!root.exists(), "{}: a corrections dataset is already there; pass --resume or choose another --out", root.display());
+    }
+    let hook = DrivingCorrections::open(&root, &task, Box::new(corrector), spec, keep)?;
+    parts.corrections = Some(Box::new(hook));
+    if let Some(demos) = &cfg.demos {
+        parts.demos = read_demonstrations(demos, &[], 0)?.train;
+    }
+    Ok(parts)
+}
+
 /// Runs `una train`.
 pub fn run(assets: &Assets, a: &TrainArgs) -> anyhow::Result<()> {
     anyhow::ensure!(a.steps > 0, "--steps must be at least 1");
     let device = a.device.device()?;
-    let mut sac = SacConfig::default();
-    if let Some(n) = a.learning_starts {
-        sac.learning_starts = n;
-    }
     let env_name = if a.env == "pendulum" {
         "pendulum".to_owned()
     } else {
         anyhow::ensure!(a.scenarios.scenarios.len() == 1, "train takes one --scenario");
         a.scenarios.scenarios[0].clone()
     };
-    let cfg = TrainConfig {
-        env: env_name.clone(),
-        method: a.method.clone(),
-        steps: a.steps,
-        seed: a.seed.seed,
-        eval_every: a.eval_every,
-        eval_episodes: a.eval_episodes,
-        checkpoint_every: a.checkpoint_every,
-        sac,
-    };
+    let cfg = config(a, &env_name)?;
     let out = a.out.dir(&format!("{}-{}-s{}", a.method, env_name, a.seed.seed));
+    if !a.resume {
+        anyhow::ensure!(
+            !out.join("checkpoint").exists(),
+            "{}: a run is already there; pass --resume to continue it or choose another --out",
+            out.display()
+        );
+    }
     let last = if a.env == "pendulum" {
-        run_with(cfg, Pendulum::new(), "pendulum-v1", &out, &device, a)?
+        anyhow::ensure!(cfg.method == Method::Sac, "on pendulum only sac trains from the command line (there is no human model)");
+        run_with(cfg, Pendulum::new(), "pendulum-v1", &out, &device, a.resume, a.json.json, RunParts::default())?
     } else {
         let task = assets.task(&env_name)?;
-        let fingerprint = format!("driving:{}:obs-{:016x}:task-{:016x}", task.scenario.name, observation_layout_hash(), task.fingerprint());
-        run_with(cfg, DrivingEnv::new(task), &fingerprint, &out, &device, a)?
+        let parts = driving_parts(assets, &cfg, &out, a.resume, &device)?;
+        run_with(cfg, DrivingEnv::new(task.clone()), &driving_fingerprint(&task), &out, &device, a.resume, a.json.json, parts)?
     };
     if a.json.json {
         println!("{}", serde_json::to_string(&serde_json::json!({ "out": out, "final_eval": last }))?);
@@ -91,29 +168,34 @@ pub fn run(assets: &Assets, a: &TrainArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn run_with<E: Env + Clone>(
+/// The environment fingerprint of a driving task in checkpoints.
+#[must_use]
+pub fn driving_fingerprint(task: &crate::sim::Task) -> String {
+    format!("driving:{}:obs-{:016x}:task-{:016x}", task.scenario.name, observation_layout_hash(), task.fingerprint())
+}
+
+/// Trains (or resumes) a run with a progress bar unless `quiet`.
+///
+/// # Errors
+/// When the run cannot start or training fails; the message says which
+/// checkpoint is kept.
+#[allow(clippy::too_many_arguments)] // the pieces of one run, each needed
+pub fn run_with<E: Env + Clone>(
     cfg: TrainConfig,
     env: E,
     fingerprint: &str,
     out: &Path,
     device: &burn::tensor::Device,
-    a: &TrainArgs,
+    resume: bool,
+    quiet: bool,
+    parts: RunParts<E>,
 ) -> anyhow::Result<Option<EvalRecord>>
 where
     E::Info: EpisodeInfo,
 {
     let steps = cfg.steps;
-    let quiet = a.json.json;
-    let mut trainer = if a.resume {
-        Trainer::resume(cfg, env, fingerprint, out, device)?
-    } else {
-        anyhow::ensure!(
-            !out.join("checkpoint").exists(),
-            "{}: a run is already there; pass --resume to continue it or choose another --out",
-            out.display()
-        );
-        Trainer::new(cfg, env, fingerprint, Some(out), device)?
-    };
+    let mut trainer =
+        if resume { Trainer::resume(cfg, env, fingerprint, out, device, parts)? } else { Trainer::new(cfg, env, fingerprint, Some(out), device, parts)? };
     let bar = if quiet { indicatif::ProgressBar::hidden() } else { indicatif::ProgressBar::new(steps) };
     bar.set_style(
         indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} steps  {per_sec}  eta {eta}  {msg}")

@@ -146,7 +146,7 @@ pub struct Store {
     stats: Vec<serde_json::Value>,
     tasks: Vec<TaskRecord>,
     recovery: Recovery,
-    _lock: File,
+    _lock: Option<File>,
 }
 
 /// Folder of the journals.
@@ -169,11 +169,34 @@ impl Store {
     /// When the folder is not a dataset, a meta file is corrupt, the format is
     /// newer than this build, or another process holds it.
     pub fn open(root: &Path) -> Result<Self, DatasetError> {
+        if !root.join("meta/info.json").is_file() {
+            return Err(DatasetError::NotADataset(root.to_owned()));
+        }
+        let mut store = Self::read_meta(root, Some(Self::lock(root)?))?;
+        store.clean_leftovers()?;
+        store.recover_journals()?;
+        store.repair_derived()?;
+        Ok(store)
+    }
+
+    /// Opens an existing dataset for reading only: no lock, no recovery.
+    /// It sees the committed episodes (`meta/episodes.jsonl` is the commit
+    /// point and every file is replaced atomically), so it can read a
+    /// dataset another process is recording into; an episode in progress or
+    /// interrupted is not among them.
+    ///
+    /// # Errors
+    /// When the folder is not a dataset, a meta file is corrupt or the format
+    /// is newer than this build.
+    pub fn open_read(root: &Path) -> Result<Self, DatasetError> {
+        Self::read_meta(root, None)
+    }
+
+    fn read_meta(root: &Path, lock: Option<File>) -> Result<Self, DatasetError> {
         let info_path = root.join("meta/info.json");
         if !info_path.is_file() {
             return Err(DatasetError::NotADataset(root.to_owned()));
         }
-        let lock = Self::lock(root)?;
         let text = std::fs::read_to_string(&info_path).map_err(io_err(&info_path))?;
         let value: serde_json::Value = serde_json::from_str(&text).map_err(|e| corrupt(&info_path, e.to_string()))?;
         check_version(&info_path, &value)?;
@@ -186,11 +209,7 @@ impl Store {
                 return Err(corrupt(&root.join("meta/episodes.jsonl"), format!("line {} has episode_index {}", i + 1, e.episode_index)));
             }
         }
-        let mut store = Self { root: root.to_owned(), info, episodes, stats, tasks, recovery: Recovery::default(), _lock: lock };
-        store.clean_leftovers()?;
-        store.recover_journals()?;
-        store.repair_derived()?;
-        Ok(store)
+        Ok(Self { root: root.to_owned(), info, episodes, stats, tasks, recovery: Recovery::default(), _lock: lock })
     }
 
     /// Opens the dataset at `root` for appending, creating it if the folder

@@ -8,10 +8,14 @@
 //! noise on both controls, and occasional lapses of attention during which
 //! the controls are held. It sees only the observation vector, so a persona,
 //! a learned human model and a live wheel are interchangeable [`Policy`]s.
+//! A [`Corrector`] is a driver who may take over from shared control
+//! (online corrections).
 
+mod corrector;
 mod persona;
 mod rollout;
 
+pub use corrector::{ComfortEnvelope, Corrector, ScriptedCorrector};
 pub use persona::{Persona, ScriptedDriver};
 pub use rollout::{EpisodeSummary, run_episode};
 

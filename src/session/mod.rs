@@ -3,6 +3,8 @@
 //! interactive app's live loop and the online-correction loop build on the
 //! same pieces ([`dataset_spec`], [`frame_for_step`]).
 
+pub mod corrections;
+
 use std::collections::BTreeMap;
 use std::sync::Arc;
 use std::time::{Duration, Instant};

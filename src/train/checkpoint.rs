@@ -1,12 +1,16 @@
 //! Checkpoints of a training run: everything needed to continue it exactly.
 //!
-//! `out/checkpoint/` holds the agent's networks, target networks, temperature
-//! and optimiser states (burnpack files), the replay buffer (`replay.bin`),
-//! and `meta.json`: format version, environment fingerprint (observation
+//! `out/checkpoint/` holds the agent's networks, target networks, variance
+//! estimator, temperatures and optimiser states (burnpack files), the replay
+//! buffer (`replay.bin`), the run's copy of the human model with its
+//! optimiser state (`human/`), and `meta.json`: format version, environment fingerprint (observation
 //! layout and task), dimensions, method, the full config, counters, RNG
 //! states, and the actions of the episode in progress — replayed on a reset
 //! environment at resume, which restores its state exactly because the
-//! environments are deterministic. A new checkpoint is written to
+//! environments are deterministic. The corrections gathered so far are the
+//! first `correction_episodes` episodes of the run's `corrections/`
+//! dataset: a resume drops any recorded after the checkpoint, re-records the
+//! episode in progress, and rebuilds `D_H` from them. A new checkpoint is written to
 //! `checkpoint.tmp/` and swapped in by renames, so a crash leaves the last
 //! complete one (as `checkpoint/` or `checkpoint.old/`).
 
@@ -15,15 +19,17 @@ use std::path::{Path, PathBuf};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use super::agent::{Agent, AgentState};
+use super::human::{HumanFrames, HumanModel};
 use super::replay::ReplayBuffer;
-use super::sac::{SacState, UpdateStats};
-use super::trainer::{EpisodeInfo, EvalRecord, TrainConfig, TrainError, Trainer, episode_seed};
-use crate::env::Env;
+use super::trainer::{EpisodeInfo, EpisodeSums, EvalRecord, TrainConfig, TrainError, TrainHuman, Trainer, episode_seed};
+use crate::env::{Env, observation_layout_hash};
+use crate::session::corrections::SharedStep;
 
 /// Name of this format.
 pub const CHECKPOINT_FORMAT: &str = "una-checkpoint";
 /// This build's checkpoint version; a newer major version is refused.
-pub const CHECKPOINT_VERSION: (u32, u32) = (1, 0);
+pub const CHECKPOINT_VERSION: (u32, u32) = (2, 0);
 
 /// `meta.json` of a checkpoint.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -50,12 +56,19 @@ pub struct CheckpointMeta {
     pub episode_len: u32,
     /// Its actions so far, flat.
     pub episode_actions: Vec<f32>,
-    /// Loss sums of the episode in progress, and their count.
-    pub episode_stats: (UpdateStats, u32),
+    /// Sums over the episode in progress.
+    pub episode_sums: EpisodeSums,
     /// The trainer's RNG (exploration before learning, sampling).
     pub trainer_rng: ChaCha8Rng,
-    /// The agent's RNG and counters.
-    pub agent: SacState,
+    /// The agent's RNGs, counters and σ_h scale.
+    pub agent: AgentState,
+    /// Correction episodes committed.
+    pub correction_episodes: u64,
+    /// Takeover frames so far.
+    pub interventions_total: u64,
+    /// The human model's last loss.
+    #[serde(deserialize_with = "super::sac::f64_or_nan")]
+    pub human_loss: f64,
     /// The last evaluation.
     pub last_eval: Option<EvalRecord>,
 }
@@ -65,7 +78,7 @@ fn ck_err(path: &Path, message: impl Into<String>) -> TrainError {
 }
 
 /// Writes the trainer's checkpoint into `out/checkpoint`.
-pub(super) fn save<E: Env + Clone>(t: &Trainer<E>, out: &Path) -> Result<(), TrainError>
+pub(super) fn save<E: Env + Clone>(t: &mut Trainer<E>, out: &Path) -> Result<(), TrainError>
 where
     E::Info: EpisodeInfo,
 {
@@ -75,6 +88,13 @@ where
     let _ = std::fs::remove_dir_all(&tmp);
     std::fs::create_dir_all(&tmp).map_err(|e| ck_err(&tmp, e.to_string()))?;
     let agent = t.agent.save(&tmp).map_err(|m| ck_err(&tmp, m))?;
+    if let Some(TrainHuman::Model(m)) = &t.human {
+        m.save_training_state(&tmp.join("human")).map_err(|e| ck_err(&tmp, e.to_string()))?;
+    }
+    let correction_episodes = match t.corrections.as_mut() {
+        Some(c) => c.committed().map_err(|e| ck_err(&tmp, format!("corrections: {e}")))?,
+        None => 0,
+    };
     let replay = tmp.join("replay.bin");
     std::fs::write(&replay, t.replay.to_bytes()).map_err(|e| ck_err(&replay, e.to_string()))?;
     let meta = CheckpointMeta {
@@ -89,9 +109,12 @@ where
         episode_return: t.episode_return,
         episode_len: t.episode_len,
         episode_actions: t.episode_actions.clone(),
-        episode_stats: t.episode_stats,
+        episode_sums: t.sums.clone(),
         trainer_rng: t.rng.clone(),
         agent,
+        correction_episodes,
+        interventions_total: t.interventions_total,
+        human_loss: t.human_loss,
         last_eval: t.last_eval,
     };
     let meta_path = tmp.join("meta.json");
@@ -144,7 +167,7 @@ pub fn read_meta(dir: &Path) -> Result<CheckpointMeta, TrainError> {
 }
 
 /// Loads the checkpoint of `out` into a freshly built trainer; returns its step.
-pub(super) fn load<E: Env + Clone>(t: &mut Trainer<E>, out: &Path) -> Result<u64, TrainError>
+pub(super) fn load<E: Env + Clone>(t: &mut Trainer<E>, out: &Path, device: &burn::tensor::Device) -> Result<u64, TrainError>
 where
     E::Info: EpisodeInfo,
 {
@@ -172,20 +195,85 @@ where
     let replay_path = dir.join("replay.bin");
     let bytes = std::fs::read(&replay_path).map_err(|e| ck_err(&replay_path, e.to_string()))?;
     t.replay = ReplayBuffer::from_bytes(&bytes).map_err(|m| ck_err(&replay_path, m))?;
+    if let Some(TrainHuman::Model(_)) = &t.human {
+        let h = HumanModel::load_training_state(&dir.join("human"), &format!("{:016x}", observation_layout_hash()), device)
+            .map_err(|e| ck_err(&dir, e.to_string()))?;
+        t.human = Some(TrainHuman::Model(h));
+    }
+    if let Some(c) = t.corrections.as_ref() {
+        let frames = crate::session::corrections::DrivingCorrections::read_interventions(c.root(), meta.correction_episodes)
+            .map_err(|e| ck_err(&dir, format!("corrections: {e}")))?;
+        let obs_dim = t.env.observation_dim();
+        let mut new = HumanFrames::default();
+        for f in &frames {
+            new.obs.extend_from_slice(&f.obs[..obs_dim.min(f.obs.len())]);
+            new.action.extend_from_slice(&f.action);
+            new.driver.push(usize::MAX);
+        }
+        t.human_frames.extend(&new);
+    }
     t.rng = meta.trainer_rng;
     t.step = meta.step;
     t.episode = meta.episode;
     t.episode_return = meta.episode_return;
     t.episode_len = meta.episode_len;
-    t.episode_stats = meta.episode_stats;
+    t.sums = meta.episode_sums;
+    t.correction_episodes = meta.correction_episodes;
+    t.interventions_total = meta.interventions_total;
+    t.human_loss = meta.human_loss;
     t.last_eval = meta.last_eval;
-    // Restore the environment mid-episode by replaying the episode's actions.
+    // Restore the environment (and the corrector, and the recording of the
+    // episode) mid-episode by replaying the episode's actions.
     let a = t.env.action_dim().max(1);
-    t.obs = t.env.reset(episode_seed(t.cfg.seed, t.episode));
-    for action in meta.episode_actions.chunks(a) {
-        t.obs = t.env.step(action).obs;
+    let seed = episode_seed(t.cfg.seed, t.episode);
+    t.obs = t.env.reset(seed);
+    if let Some(c) = t.corrections.as_mut() {
+        c.begin(&mut t.env, seed).map_err(|e| ck_err(&dir, format!("corrections: {e}")))?;
     }
+    for (i, action) in meta.episode_actions.chunks(a).enumerate() {
+        if let Some(c) = t.corrections.as_mut() {
+            let _ = c.correct(&mut t.env, &t.obs, action);
+        }
+        let s = t.env.step(action);
+        if let Some(c) = t.corrections.as_mut() {
+            let (human, ai, intervention, takeover) = t.sums.steps.get(i).copied().unwrap_or_default();
+            let who = SharedStep { human: t.human.is_some().then_some(human), ai, intervention, takeover };
+            c.record(t.obs.clone(), &s, who).map_err(|e| ck_err(&dir, format!("corrections: {e}")))?;
+        }
+        t.obs = s.obs;
+    }
+    t.human_action = t.human.as_ref().map(|h| super::agent::HumanSource::actions(h, &t.obs, 1));
     t.episode_actions = meta.episode_actions;
     t.last_checkpoint = Some(meta.step);
     Ok(meta.step)
+}
+
+/// How many correction episodes the checkpoint of the run in `out` knows
+/// (open the run's corrections dataset keeping that many before resuming).
+///
+/// # Errors
+/// When there is no readable checkpoint.
+pub fn corrections_in_checkpoint(out: &Path) -> Result<u64, TrainError> {
+    let dir = locate(out)?;
+    Ok(read_meta(&dir)?.correction_episodes)
+}
+
+/// The trained agent of the run in `out` (for evaluation), with the run's
+/// metadata. `env_fingerprint` must match the run's environment.
+///
+/// # Errors
+/// When there is no readable checkpoint or it is for another environment.
+pub fn load_agent(out: &Path, env_fingerprint: &str, device: &burn::tensor::Device) -> Result<(Agent, CheckpointMeta), TrainError> {
+    let dir = locate(out)?;
+    let meta = read_meta(&dir)?;
+    if meta.env_fingerprint != env_fingerprint {
+        return Err(ck_err(
+            &dir,
+            format!("was trained on {}, not on {env_fingerprint} (another scenario, observation layout or task)", meta.env_fingerprint),
+        ));
+    }
+    let c = &meta.config;
+    let mut agent = Agent::with_method(c.method, meta.obs_dim, meta.act_dim, c.sac.clone(), c.shared.clone(), c.seed, device);
+    agent.load(&dir, meta.agent.clone()).map_err(|m| ck_err(&dir, m))?;
+    Ok((agent, meta))
 }

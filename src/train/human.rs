@@ -116,13 +116,14 @@ pub struct Demonstrations {
 }
 
 /// Reads the human frames (`action.human`, where the human was in control)
-/// of the given drivers (all when empty), putting every
+/// of the given drivers (all when empty) from the committed episodes of
+/// a dataset (read without a lock), putting every
 /// `validation_every`-th episode of each driver into the validation split.
 ///
 /// # Errors
 /// When the dataset cannot be opened or read, or holds no matching frame.
 pub fn read_demonstrations(path: &Path, drivers: &[String], validation_every: usize) -> Result<Demonstrations, DatasetError> {
-    let store = Store::open(path)?;
+    let store = Store::open_read(path)?;
     let obs_dim = store
         .info()
         .features
@@ -428,6 +429,51 @@ impl HumanModel {
         let model = dir.join("model.bpk");
         m.net = m.net.clone().try_load_file(&model).map_err(|e| err(&model, e.to_string()))?;
         m.meta = meta;
+        Ok(m)
+    }
+}
+
+impl super::agent::HumanSource for HumanModel {
+    fn actions(&self, obs: &[f32], rows: usize) -> Vec<f32> {
+        self.predict(obs, rows)
+    }
+}
+
+/// The optimiser and RNG of a human model inside a training checkpoint.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct HumanTrainingState {
+    rng: ChaCha8Rng,
+}
+
+impl HumanModel {
+    /// Saves the model with its optimiser state and RNG (a training run's
+    /// copy inside a checkpoint), so that further updates continue exactly.
+    ///
+    /// # Errors
+    /// When the files cannot be written.
+    pub fn save_training_state(&self, dir: &Path) -> Result<(), HumanModelError> {
+        self.save(dir)?;
+        let err = |p: &Path, m: String| HumanModelError::File { path: p.to_owned(), message: m };
+        let opt = dir.join("opt.bpk");
+        self.opt.save(&opt).map_err(|e| err(&opt, e.to_string()))?;
+        let state = dir.join("state.json");
+        let json = serde_json::to_vec(&HumanTrainingState { rng: self.rng.clone() }).map_err(|e| err(&state, e.to_string()))?;
+        crate::dataset::store::write_atomic(&state, &json).map_err(|e| err(&state, e.to_string()))
+    }
+
+    /// Loads what [`HumanModel::save_training_state`] wrote.
+    ///
+    /// # Errors
+    /// As [`HumanModel::load`], and when the optimiser state or RNG is missing.
+    pub fn load_training_state(dir: &Path, observation_layout_hash: &str, device: &Device) -> Result<Self, HumanModelError> {
+        let mut m = Self::load(dir, observation_layout_hash, device)?;
+        let err = |p: &Path, m: String| HumanModelError::File { path: p.to_owned(), message: m };
+        let opt = dir.join("opt.bpk");
+        m.opt = AdamConfig::new().with_epsilon(1e-8).init().load(&opt).map_err(|e| err(&opt, e.to_string()))?;
+        let state = dir.join("state.json");
+        let text = std::fs::read_to_string(&state).map_err(|e| err(&state, e.to_string()))?;
+        let s: HumanTrainingState = serde_json::from_str(&text).map_err(|e| err(&state, format!("corrupt: {e}")))?;
+        m.rng = s.rng;
         Ok(m)
     }
 }

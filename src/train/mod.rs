@@ -1,13 +1,28 @@
-//! Learning: SAC and its building blocks on burn. This is the only layer
-//! that uses burn; the device is chosen in [`device`].
+//! Learning: every method of the paper on burn. This is the only layer that
+//! uses burn; the device is chosen in [`device`].
+//!
+//! - [`mixture`]: the densities of shared control (mixture, human Gaussian,
+//!   their product, σ_h) on tensors;
+//! - [`nets`]: actor, critics, temperatures;
+//! - [`method`]: the methods and their settings;
+//! - [`agent`]: one agent for every method (acting and updates);
+//! - [`replay`], [`trainer`], [`checkpoint`]: the training run;
+//! - [`rollout`]: one evaluation episode (training-time evaluation, `una eval`);
+//! - [`human`]: the learned human model π_φ.
 
+pub mod agent;
 pub mod checkpoint;
 pub mod device;
 pub mod human;
+pub mod method;
+pub mod mixture;
 pub mod nets;
 pub mod replay;
+pub mod rollout;
 pub mod sac;
 pub mod trainer;
 
+pub use agent::{ActOptions, Acted, Agent, HumanSource};
+pub use method::{METHODS, Method, SharedControlConfig, Uncertainty};
 pub use replay::{Batch, ReplayBuffer};
-pub use sac::{Sac, SacConfig, UpdateError, UpdateStats};
+pub use sac::{SacConfig, UpdateError, UpdateStats};

@@ -77,6 +77,56 @@ impl GaussianActor {
     }
 }
 
+/// The AI's actor: a Gaussian mixture of `K` components on one trunk
+/// (SPEC.md "AI policy", Eq. 26–27). With `K = 1` it has no weight head and
+/// is exactly SAC's Gaussian actor (same parameters, same initialisation).
+#[derive(Module, Debug)]
+pub struct MixtureActor {
+    trunk: Trunk,
+    mean: Linear,
+    log_std: Linear,
+    logits: Option<Linear>,
+    components: usize,
+    act_dim: usize,
+}
+
+impl MixtureActor {
+    /// An actor from `input` features to `components` Gaussians over `act_dim` actions.
+    #[must_use]
+    pub fn new(input: usize, act_dim: usize, components: usize, hidden: usize, device: &Device) -> Self {
+        let k = components.max(1);
+        Self {
+            trunk: Trunk::new(input, hidden, device),
+            mean: LinearConfig::new(hidden, k * act_dim).init(device),
+            log_std: LinearConfig::new(hidden, k * act_dim).init(device),
+            logits: (k > 1).then(|| LinearConfig::new(hidden, k).init(device)),
+            components: k,
+            act_dim,
+        }
+    }
+
+    /// Components `K`.
+    #[must_use]
+    pub fn components(&self) -> usize {
+        self.components
+    }
+
+    /// The mixture for a batch of inputs; log-stds clamped to `[−5, 2]`.
+    #[must_use]
+    pub fn forward(&self, x: Tensor<2>) -> super::mixture::Mixture {
+        let b = x.dims()[0];
+        let (k, d) = (self.components, self.act_dim);
+        let h = self.trunk.forward(x);
+        let mean = self.mean.forward(h.clone()).reshape([b, k, d]);
+        let log_std = self.log_std.forward(h.clone()).clamp(LOG_STD_MIN, LOG_STD_MAX).reshape([b, k, d]);
+        let log_w = match &self.logits {
+            Some(l) => burn::tensor::activation::log_softmax(l.forward(h), 1),
+            None => Tensor::zeros([b, 1], &mean.device()),
+        };
+        super::mixture::Mixture { log_w, mean, log_std }
+    }
+}
+
 /// One Q-network on `[obs, action]`.
 #[derive(Module, Debug)]
 pub struct Critic {
@@ -97,7 +147,9 @@ impl Critic {
         self.out.forward(self.trunk.forward(obs_action))
     }
 
-    fn polyak(&self, online: &Self, tau: f32) -> Self {
+    /// Polyak-averages `online` into this target.
+    #[must_use]
+    pub fn polyak(&self, online: &Self, tau: f32) -> Self {
         Self { trunk: self.trunk.polyak(&online.trunk, tau), out: polyak_linear(&self.out, &online.out, tau) }
     }
 }
@@ -132,17 +184,18 @@ impl TwinCritic {
     }
 }
 
-/// A learnable log-temperature.
+/// Learnable log-temperatures, one per mixture component (SAC: one).
 #[derive(Module, Debug)]
 pub struct Temperature {
-    /// `log α`.
+    /// `log α_k`, `[K]`.
     pub log_alpha: Param<Tensor<1>>,
 }
 
 impl Temperature {
-    /// `α = initial`.
+    /// `α_k = initial` for `components` components.
     #[must_use]
-    pub fn new(initial: f32, device: &Device) -> Self {
-        Self { log_alpha: Param::from_tensor(Tensor::<1>::from_floats([initial.ln()], device)) }
+    pub fn new(initial: f32, components: usize, device: &Device) -> Self {
+        let v = vec![initial.ln(); components.max(1)];
+        Self { log_alpha: Param::from_tensor(Tensor::<1>::from_floats(v.as_slice(), device)) }
     }
 }

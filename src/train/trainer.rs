@@ -2,6 +2,18 @@
 //! call, so that an interactive app can drive it from a worker thread; the
 //! blocking [`train`] loop is built on it. Metrics go to `metrics.csv`,
 //! `metrics.jsonl` and `eval.csv` in the run folder.
+//!
+//! A run of a method with a human holds the human ([`TrainHuman`]): the
+//! learned model's copy (saved in the run folder and its checkpoints; the
+//! fitted model it started from is never modified), or a synthetic source.
+//! With corrections ([`CorrectionHook`]), each step the corrector may take
+//! over; whole episodes go to `corrections/` and after each episode with a
+//! takeover the copy takes gradient steps on Eq. 47 with samples from the
+//! demonstrations plus every intervention frame so far.
+//!
+//! Before `learning_starts`, `sac` acts uniformly at random; methods with a
+//! human act with their (untrained) shared-control rule, so that the first
+//! data already shows the human's driving.
 
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
@@ -11,14 +23,25 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use super::agent::{ActOptions, Agent, HumanSource};
+use super::human::{HumanFrames, HumanModel};
+use super::method::{Method, SharedControlConfig};
 use super::replay::{Batch, ReplayBuffer};
-use super::sac::{Sac, SacConfig, UpdateError, UpdateStats};
+use super::rollout::{Driver, RolloutOptions, rollout};
+use super::sac::{SacConfig, UpdateError, UpdateStats};
+use crate::drivers::{ComfortEnvelope, Policy};
 use crate::env::{DrivingInfo, Env, Outcome};
+use crate::session::corrections::{CorrectionHook, SharedStep};
 
-/// Per-episode information a trainer reports: whether it was a success.
+/// Per-episode information a trainer reports: success and distance.
 pub trait EpisodeInfo {
     /// `Some(true)` on a successful last step, `None` where the task has no notion of success.
     fn success(&self) -> Option<bool>;
+
+    /// Distance driven so far, where the task has one, m.
+    fn distance_m(&self) -> Option<f64> {
+        None
+    }
 }
 
 impl EpisodeInfo for () {
@@ -31,6 +54,30 @@ impl EpisodeInfo for DrivingInfo {
     fn success(&self) -> Option<bool> {
         Some(self.outcome == Some(Outcome::Success))
     }
+
+    fn distance_m(&self) -> Option<f64> {
+        Some(self.distance_m)
+    }
+}
+
+/// Online-correction settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CorrectionConfig {
+    /// The corrector: `scripted:<persona>` (headless), or none.
+    pub corrector: Option<String>,
+    /// Most takeover frames over the run (the correction budget); `None` = unlimited.
+    pub budget_frames: Option<u64>,
+    /// Gradient steps of the human model after each episode with a takeover.
+    pub human_updates: usize,
+    /// When a scripted corrector takes over.
+    pub envelope: ComfortEnvelope,
+}
+
+impl Default for CorrectionConfig {
+    fn default() -> Self {
+        Self { corrector: None, budget_frames: None, human_updates: 50, envelope: ComfortEnvelope::default() }
+    }
 }
 
 /// The whole configuration of a training run, saved as `config.json`.
@@ -40,7 +87,7 @@ pub struct TrainConfig {
     /// `pendulum` or a scenario name.
     pub env: String,
     /// The method.
-    pub method: String,
+    pub method: Method,
     /// Environment steps.
     pub steps: u64,
     /// Root seed.
@@ -54,6 +101,93 @@ pub struct TrainConfig {
     pub checkpoint_every: u64,
     /// SAC hyper-parameters.
     pub sac: SacConfig,
+    /// Shared-control settings (methods with a human).
+    #[serde(default)]
+    pub shared: SharedControlConfig,
+    /// The fitted human model the run starts from (a folder), if any.
+    #[serde(default)]
+    pub human_model: Option<PathBuf>,
+    /// The demonstrations the human model's online updates sample from.
+    #[serde(default)]
+    pub demos: Option<PathBuf>,
+    /// Online corrections.
+    #[serde(default)]
+    pub corrections: CorrectionConfig,
+}
+
+impl TrainConfig {
+    /// A configuration with the defaults for everything but these.
+    #[must_use]
+    pub fn new(env: &str, method: Method, steps: u64, seed: u64) -> Self {
+        Self {
+            env: env.to_owned(),
+            method,
+            steps,
+            seed,
+            eval_every: 0,
+            eval_episodes: 10,
+            checkpoint_every: default_checkpoint_every(),
+            sac: SacConfig::default(),
+            shared: SharedControlConfig::default(),
+            human_model: None,
+            demos: None,
+            corrections: CorrectionConfig::default(),
+        }
+    }
+}
+
+/// The human of a training run.
+pub enum TrainHuman {
+    /// The run's copy of the learned human model (it learns from corrections).
+    Model(HumanModel),
+    /// A fixed source of actions (synthetic humans in known-answer tests).
+    Source(Box<dyn HumanSource + Send>),
+}
+
+impl std::fmt::Debug for TrainHuman {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Model(m) => f.debug_tuple("Model").field(&m.meta.drivers).finish(),
+            Self::Source(_) => f.write_str("Source"),
+        }
+    }
+}
+
+impl HumanSource for TrainHuman {
+    fn actions(&self, obs: &[f32], rows: usize) -> Vec<f32> {
+        match self {
+            Self::Model(m) => m.predict(obs, rows),
+            Self::Source(s) => s.actions(obs, rows),
+        }
+    }
+}
+
+/// A [`HumanSource`] as a [`Policy`] (for evaluation rollouts).
+struct SourcePolicy<'a>(&'a dyn HumanSource);
+
+impl Policy for SourcePolicy<'_> {
+    fn reset(&mut self, _seed: u64) {}
+
+    fn act(&mut self, obs: &[f32]) -> [f32; 2] {
+        let a = self.0.actions(obs, 1);
+        [a.first().copied().unwrap_or(0.0), a.get(1).copied().unwrap_or(0.0)]
+    }
+}
+
+/// What a run is given besides its configuration and environment.
+pub struct RunParts<E: Env> {
+    /// The human (methods with a human).
+    pub human: Option<TrainHuman>,
+    /// `D_H`: the demonstrations online updates sample from.
+    pub demos: HumanFrames,
+    /// The corrections hook.
+    pub corrections: Option<Box<dyn CorrectionHook<E>>>,
+}
+
+impl<E: Env> Default for RunParts<E> {
+    fn default() -> Self {
+        Self { human: None, demos: HumanFrames::default(), corrections: None }
+    }
 }
 
 fn default_checkpoint_every() -> u64 {
@@ -79,6 +213,12 @@ pub enum TrainError {
         /// What is wrong.
         message: String,
     },
+    /// The run cannot start as configured.
+    #[error("{0}")]
+    Setup(String),
+    /// Recording a correction episode or updating the human model failed.
+    #[error("online corrections: {0}")]
+    Corrections(String),
     /// A metrics file could not be written.
     #[error("{path}: {message}")]
     Io {
@@ -90,27 +230,43 @@ pub enum TrainError {
 }
 
 /// One finished training episode.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EpisodeRecord {
     /// Environment steps so far.
     pub step: u64,
     /// Episode number.
     pub episode: u64,
-    /// Sum of rewards.
+    /// Sum of rewards (unshaped).
     pub episode_return: f64,
     /// Steps in the episode.
     pub length: u32,
     /// Success, where the task has it.
     pub success: Option<bool>,
-    /// Mean losses over the episode's updates.
-    pub critic_loss: f64,
-    /// Actor loss.
-    pub actor_loss: f64,
-    /// Entropy estimate.
-    pub entropy: f64,
-    /// Temperature.
-    pub alpha: f64,
-    /// Environment steps per second since the run started.
+    /// Distance driven, where the task has it, m.
+    pub distance_m: Option<f64>,
+    /// Mean losses and statistics over the episode's updates.
+    pub updates: UpdateStats,
+    /// Share of the episode's steps where the corrector took over.
+    pub intervention_rate: f64,
+    /// Takeover frames over the run so far.
+    pub interventions_total: u64,
+    /// Mean σ_h over the episode's steps (NaN without σ_h).
+    pub sigma_h: f64,
+    /// Share of the steps with σ_h at its lower clamp.
+    pub sigma_h_at_min: f64,
+    /// Share at its upper clamp.
+    pub sigma_h_at_max: f64,
+    /// Mean `V_ai` over the steps.
+    pub v_ai: f64,
+    /// Mean `V_h` over the steps.
+    pub v_h: f64,
+    /// Mean ULA `λ` over steps and dimensions (NaN for other methods).
+    pub lambda: f64,
+    /// Mean fused weights `w̃` over the steps (UNA).
+    pub fused_weights: Vec<f64>,
+    /// The human model's last Eq. 47 loss (NaN before any update).
+    pub human_loss: f64,
+    /// Environment steps per second since the run started (or resumed).
     pub steps_per_s: f64,
 }
 
@@ -128,13 +284,90 @@ pub struct EvalRecord {
 }
 
 /// What one call of [`Trainer::step`] did.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct StepReport {
     /// The episode that ended with this step.
     pub episode: Option<EpisodeRecord>,
     /// The evaluation run after this step.
     pub eval: Option<EvalRecord>,
 }
+
+/// Sums over the steps and updates of the episode in progress.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct EpisodeSums {
+    /// Summed update statistics and their count.
+    pub updates: UpdateStats,
+    /// Updates summed.
+    pub update_count: u32,
+    /// Takeover steps.
+    pub interventions: u32,
+    /// Σ σ_h, its count, clamp counts.
+    pub sigma: (f64, u32, u32, u32),
+    /// Σ V_ai, Σ V_h.
+    pub variances: (f64, f64),
+    /// Σ λ and its count.
+    pub lambda: (f64, u32),
+    /// Σ w̃ per component and the count.
+    pub fused: (Vec<f64>, u32),
+    /// Per step of the episode: the human's action, the AI's, whether a
+    /// takeover happened (to restore the corrections recording on resume).
+    pub steps: Vec<([f32; 2], [f32; 2], bool, Option<[f32; 2]>)>,
+}
+
+fn add_stats(acc: &mut UpdateStats, u: &UpdateStats) {
+    acc.critic_loss += u.critic_loss;
+    acc.actor_loss += u.actor_loss;
+    acc.alpha_loss += u.alpha_loss;
+    acc.entropy += u.entropy;
+    acc.variance_loss += u.variance_loss;
+    acc.sigma_h += u.sigma_h;
+    acc.sigma_h_at_min += u.sigma_h_at_min;
+    acc.sigma_h_at_max += u.sigma_h_at_max;
+    acc.v_ai += u.v_ai;
+    acc.v_h += u.v_h;
+    acc.alpha = u.alpha;
+    acc.alphas.clone_from(&u.alphas);
+    if acc.weights.len() != u.weights.len() {
+        acc.weights = vec![0.0; u.weights.len()];
+    }
+    for (a, w) in acc.weights.iter_mut().zip(&u.weights) {
+        *a += w;
+    }
+}
+
+fn mean_stats(acc: &UpdateStats, n: u32) -> UpdateStats {
+    let nf = f64::from(n.max(1));
+    UpdateStats {
+        critic_loss: acc.critic_loss / nf,
+        actor_loss: acc.actor_loss / nf,
+        alpha_loss: acc.alpha_loss / nf,
+        alpha: acc.alpha,
+        entropy: acc.entropy / nf,
+        variance_loss: acc.variance_loss / nf,
+        alphas: acc.alphas.clone(),
+        weights: acc.weights.iter().map(|w| w / nf).collect(),
+        sigma_h: acc.sigma_h / nf,
+        sigma_h_at_min: acc.sigma_h_at_min / nf,
+        sigma_h_at_max: acc.sigma_h_at_max / nf,
+        v_ai: acc.v_ai / nf,
+        v_h: acc.v_h / nf,
+    }
+}
+
+fn ratio(sum: f64, n: u32) -> f64 {
+    if n == 0 { f64::NAN } else { sum / f64::from(n) }
+}
+
+fn join(v: &[f64]) -> String {
+    v.iter().map(|x| format!("{x:.5}")).collect::<Vec<_>>().join(";")
+}
+
+fn opt_num(x: f64) -> String {
+    if x.is_finite() { format!("{x:.6}") } else { String::new() }
+}
+
+/// The header of `metrics.csv`.
+pub const METRICS_HEADER: &str = "step,episode,return,length,success,distance_m,critic_loss,actor_loss,variance_loss,entropy,alpha,alphas,weights,fused_weights,sigma_h,sigma_h_at_min,sigma_h_at_max,v_ai,v_h,lambda,intervention_rate,interventions_total,human_loss,steps_per_s";
 
 /// The rows of a metrics file whose step (first CSV field, or the JSON
 /// record's `step`) is at most `step`, header excluded.
@@ -186,7 +419,7 @@ impl Metrics {
         };
         Ok(Self {
             dir: dir.to_owned(),
-            csv: open("metrics.csv", Some("step,episode,return,length,success,critic_loss,actor_loss,entropy,alpha,steps_per_s"))?,
+            csv: open("metrics.csv", Some(METRICS_HEADER))?,
             jsonl: open("metrics.jsonl", None)?,
             eval: open("eval.csv", Some("step,mean_return,std_return,success_rate"))?,
         })
@@ -195,10 +428,34 @@ impl Metrics {
     fn episode(&mut self, r: &EpisodeRecord) -> Result<(), TrainError> {
         let p = self.dir.join("metrics.csv");
         let success = r.success.map_or(String::new(), |s| u8::from(s).to_string());
+        let u = &r.updates;
         writeln!(
             self.csv,
-            "{},{},{:.6},{},{},{:.6},{:.6},{:.6},{:.6},{:.1}",
-            r.step, r.episode, r.episode_return, r.length, success, r.critic_loss, r.actor_loss, r.entropy, r.alpha, r.steps_per_s
+            "{},{},{:.6},{},{},{},{:.6},{:.6},{:.6},{:.6},{:.6},{},{},{},{},{},{},{},{},{},{:.4},{},{},{:.1}",
+            r.step,
+            r.episode,
+            r.episode_return,
+            r.length,
+            success,
+            r.distance_m.map_or(String::new(), |d| format!("{d:.2}")),
+            u.critic_loss,
+            u.actor_loss,
+            u.variance_loss,
+            u.entropy,
+            u.alpha,
+            join(&u.alphas),
+            join(&u.weights),
+            join(&r.fused_weights),
+            opt_num(r.sigma_h),
+            opt_num(r.sigma_h_at_min),
+            opt_num(r.sigma_h_at_max),
+            opt_num(r.v_ai),
+            opt_num(r.v_h),
+            opt_num(r.lambda),
+            r.intervention_rate,
+            r.interventions_total,
+            opt_num(r.human_loss),
+            r.steps_per_s
         )
         .and_then(|()| self.csv.flush())
         .map_err(io_err(&p))?;
@@ -217,7 +474,7 @@ impl Metrics {
     }
 }
 
-/// A steppable SAC training run on an environment.
+/// A steppable training run of any method on an environment.
 pub struct Trainer<E: Env + Clone>
 where
     E::Info: EpisodeInfo,
@@ -226,11 +483,20 @@ where
     pub(super) env_fingerprint: String,
     pub(super) env: E,
     pub(super) eval_env: E,
-    pub(super) agent: Sac,
+    pub(super) agent: Agent,
+    pub(super) human: Option<TrainHuman>,
+    /// `D_H`: demonstrations plus every intervention frame so far.
+    pub(super) human_frames: HumanFrames,
+    pub(super) human_loss: f64,
+    pub(super) corrections: Option<Box<dyn CorrectionHook<E>>>,
+    pub(super) correction_episodes: u64,
+    pub(super) interventions_total: u64,
     pub(super) replay: ReplayBuffer,
     pub(super) batch: Batch,
     pub(super) rng: ChaCha8Rng,
     pub(super) obs: Vec<f32>,
+    /// The human's action at `obs`.
+    pub(super) human_action: Option<Vec<f32>>,
     pub(super) step: u64,
     pub(super) episode: u64,
     pub(super) episode_return: f64,
@@ -238,8 +504,8 @@ where
     /// The actions of the episode in progress, flat: a checkpoint replays
     /// them on a reset environment to restore its state exactly.
     pub(super) episode_actions: Vec<f32>,
-    pub(super) episode_stats: (UpdateStats, u32),
-    pub(super) started: Instant,
+    pub(super) sums: EpisodeSums,
+    pub(super) started: (Instant, u64),
     pub(super) out: Option<PathBuf>,
     pub(super) metrics: Option<Metrics>,
     pub(super) last_eval: Option<EvalRecord>,
@@ -251,35 +517,52 @@ pub(super) fn episode_seed(run_seed: u64, episode: u64) -> u64 {
     run_seed.wrapping_mul(1_000_003).wrapping_add(episode)
 }
 
+/// Extra replay fields per step: `a_h`, `a_ai`, σ_h, V_ai, V_h, intervention.
+fn extra_dim(act_dim: usize) -> usize {
+    2 * act_dim + 4
+}
+
+fn as2(v: &[f32]) -> [f32; 2] {
+    [v.first().copied().unwrap_or(0.0), v.get(1).copied().unwrap_or(0.0)]
+}
+
 impl<E: Env + Clone> Trainer<E>
 where
     E::Info: EpisodeInfo,
 {
     /// A fresh run on `env`. `env_fingerprint` identifies the environment
     /// (observation layout, task) for checkpoints. With `out`, writes
-    /// `config.json` there first, then metrics and checkpoints as it goes.
+    /// `config.json` there first (and the run's copy of the human model in
+    /// `human/`), then metrics and checkpoints as it goes.
     ///
     /// # Errors
-    /// When the run folder or its files cannot be written.
+    /// When the run folder or its files cannot be written, or a method with
+    /// a human is given none.
     pub fn new(
         cfg: TrainConfig,
         env: E,
         env_fingerprint: &str,
         out: Option<&Path>,
         device: &burn::tensor::Device,
+        parts: RunParts<E>,
     ) -> Result<Self, TrainError> {
         let metrics = match out {
             Some(dir) => {
                 std::fs::create_dir_all(dir).map_err(io_err(dir))?;
                 let p = dir.join("config.json");
                 std::fs::write(&p, serde_json::to_string_pretty(&cfg).unwrap_or_default()).map_err(io_err(&p))?;
+                if let Some(TrainHuman::Model(m)) = &parts.human {
+                    let h = dir.join("human");
+                    m.save(&h).map_err(|e| TrainError::Io { path: h.clone(), message: e.to_string() })?;
+                }
                 Some(Metrics::create(dir, None)?)
             }
             None => None,
         };
         let capacity = cfg.sac.replay_capacity;
-        let mut t = Self::fresh(cfg, env, env_fingerprint, out, device, capacity);
+        let mut t = Self::fresh(cfg, env, env_fingerprint, out, device, capacity, parts)?;
         t.metrics = metrics;
+        t.begin_episode()?;
         Ok(t)
     }
 
@@ -292,49 +575,73 @@ where
         out: Option<&Path>,
         device: &burn::tensor::Device,
         replay_capacity: usize,
-    ) -> Self {
+        parts: RunParts<E>,
+    ) -> Result<Self, TrainError> {
+        if cfg.method.has_human() && parts.human.is_none() {
+            return Err(TrainError::Setup(format!("method {} needs a human model (--human)", cfg.method)));
+        }
         let (o, a) = (env.observation_dim(), env.action_dim());
-        let agent = Sac::new(o, a, cfg.sac.clone(), cfg.seed, device);
-        let replay = ReplayBuffer::new(o, a, replay_capacity);
+        let agent = Agent::with_method(cfg.method, o, a, cfg.sac.clone(), cfg.shared.clone(), cfg.seed, device);
+        let replay = ReplayBuffer::with_extra(agent.state_dim(), a, extra_dim(a), replay_capacity);
         let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
         rng.set_stream(3);
         let mut env = env;
         let eval_env = env.clone();
         let obs = env.reset(episode_seed(cfg.seed, 0));
-        Self {
+        let human = if cfg.method.has_human() { parts.human } else { None };
+        let human_action = human.as_ref().map(|h| h.actions(&obs, 1));
+        Ok(Self {
             cfg,
             env_fingerprint: env_fingerprint.to_owned(),
             env,
             eval_env,
             agent,
+            human,
+            human_frames: parts.demos,
+            human_loss: f64::NAN,
+            corrections: parts.corrections,
+            correction_episodes: 0,
+            interventions_total: 0,
             replay,
             batch: Batch::default(),
             rng,
             obs,
+            human_action,
             step: 0,
             episode: 0,
             episode_return: 0.0,
             episode_len: 0,
             episode_actions: Vec::new(),
-            episode_stats: (UpdateStats::default(), 0),
-            started: Instant::now(),
+            sums: EpisodeSums::default(),
+            started: (Instant::now(), 0),
             out: out.map(Path::to_owned),
             metrics: None,
             last_eval: None,
             last_checkpoint: None,
-        }
+        })
     }
 
     /// Continues the run whose checkpoint is in `out/checkpoint`, to
-    /// `cfg.steps` steps. Everything else in `cfg` must match the run.
+    /// `cfg.steps` steps. Everything else in `cfg` must match the run. The
+    /// checkpoint's copy of the human model replaces the one in `parts`;
+    /// the corrections hook must have been opened keeping the checkpoint's
+    /// episodes ([`corrections_in_checkpoint`]).
     ///
     /// # Errors
     /// [`TrainError::Checkpoint`] when there is no checkpoint, it is corrupt,
     /// or it belongs to another environment, method or configuration.
-    pub fn resume(cfg: TrainConfig, env: E, env_fingerprint: &str, out: &Path, device: &burn::tensor::Device) -> Result<Self, TrainError> {
-        let mut t = Self::fresh(cfg, env, env_fingerprint, Some(out), device, 1);
-        let step = super::checkpoint::load(&mut t, out)?;
+    pub fn resume(
+        cfg: TrainConfig,
+        env: E,
+        env_fingerprint: &str,
+        out: &Path,
+        device: &burn::tensor::Device,
+        parts: RunParts<E>,
+    ) -> Result<Self, TrainError> {
+        let mut t = Self::fresh(cfg, env, env_fingerprint, Some(out), device, 1, parts)?;
+        let step = super::checkpoint::load(&mut t, out, device)?;
         t.metrics = Some(Metrics::create(out, Some(step))?);
+        t.started = (Instant::now(), step);
         Ok(t)
     }
 
@@ -350,9 +657,27 @@ where
         self.step
     }
 
+    /// The configuration.
+    #[must_use]
+    pub fn config(&self) -> &TrainConfig {
+        &self.cfg
+    }
+
+    /// Gradient updates done.
+    #[must_use]
+    pub fn updates_done(&self) -> u64 {
+        self.agent.updates()
+    }
+
     /// The agent.
-    pub fn agent_mut(&mut self) -> &mut Sac {
+    pub fn agent_mut(&mut self) -> &mut Agent {
         &mut self.agent
+    }
+
+    /// The run's human.
+    #[must_use]
+    pub fn human(&self) -> Option<&TrainHuman> {
+        self.human.as_ref()
     }
 
     /// The last evaluation.
@@ -361,19 +686,73 @@ where
         self.last_eval
     }
 
+    fn begin_episode(&mut self) -> Result<(), TrainError> {
+        let seed = episode_seed(self.cfg.seed, self.episode);
+        if let Some(c) = self.corrections.as_mut() {
+            c.begin(&mut self.env, seed).map_err(|e| TrainError::Corrections(e.to_string()))?;
+        }
+        Ok(())
+    }
+
+    fn budget_left(&self) -> bool {
+        self.cfg.corrections.budget_frames.is_none_or(|b| self.interventions_total < b)
+    }
+
     /// One environment step and its updates (and an evaluation when due).
     ///
     /// # Errors
-    /// [`TrainError::NonFinite`] when an update diverges; metrics I/O errors.
+    /// [`TrainError::NonFinite`] when an update diverges; metrics,
+    /// corrections and checkpoint I/O errors.
     pub fn step(&mut self) -> Result<StepReport, TrainError> {
         let a_dim = self.env.action_dim();
-        let action: Vec<f32> = if (self.step as usize) < self.cfg.sac.learning_starts {
-            (0..a_dim).map(|_| self.rng.random_range(-1.0..=1.0)).collect()
+        let warm = (self.step as usize) < self.cfg.sac.learning_starts;
+        let a_h = self.human_action.clone();
+        let acted = if warm && !self.cfg.method.has_human() {
+            let a: Vec<f32> = (0..a_dim).map(|_| self.rng.random_range(-1.0..=1.0)).collect();
+            super::agent::Acted { action: a.clone(), replay_action: a.clone(), ai_action: a, ..super::agent::Acted::default() }
         } else {
-            self.agent.act(&self.obs, false)
+            self.agent.act(&self.obs, a_h.as_deref(), ActOptions::default())
         };
+        let mut action = acted.action.clone();
+        let mut stored = acted.replay_action.clone();
+        let mut takeover = None;
+        if self.budget_left() {
+            if let Some(c) = self.corrections.as_mut() {
+                takeover = c.correct(&mut self.env, &self.obs, &action);
+            }
+        }
+        if let Some(t) = takeover {
+            action = t[..a_dim.min(2)].to_vec();
+            stored = if self.cfg.method == Method::RplSac {
+                let h = a_h.as_deref().unwrap_or(&[]);
+                (0..a_dim).map(|j| (action[j] - h.get(j).copied().unwrap_or(0.0)).clamp(-1.0, 1.0)).collect()
+            } else {
+                action.clone()
+            };
+            self.interventions_total += 1;
+            self.sums.interventions += 1;
+        }
         let s = self.env.step(&action);
-        self.replay.push(&self.obs, &action, s.reward as f32, &s.obs, s.terminated);
+        let who = SharedStep {
+            human: a_h.as_deref().map(as2),
+            ai: as2(&acted.ai_action),
+            intervention: takeover.is_some(),
+            takeover,
+        };
+        if let Some(c) = self.corrections.as_mut() {
+            c.record(self.obs.clone(), &s, who).map_err(|e| TrainError::Corrections(e.to_string()))?;
+        }
+        self.sums.steps.push((who.human.unwrap_or_default(), who.ai, who.intervention, takeover));
+        let next_h = self.human.as_ref().map(|h| h.actions(&s.obs, 1));
+        let state = self.agent.state(&self.obs, a_h.as_deref());
+        let next_state = self.agent.state(&s.obs, next_h.as_deref());
+        let reward = self.agent.training_reward(s.reward as f32, &stored);
+        let mut extra: Vec<f32> = Vec::with_capacity(extra_dim(a_dim));
+        extra.extend((0..a_dim).map(|j| a_h.as_deref().and_then(|h| h.get(j).copied()).unwrap_or(f32::NAN)));
+        extra.extend((0..a_dim).map(|j| acted.ai_action.get(j).copied().unwrap_or(f32::NAN)));
+        extra.extend([acted.sigma_h, acted.v_ai, acted.v_h, f32::from(u8::from(takeover.is_some()))]);
+        self.replay.push_with_extra(&state, &stored, reward, &next_state, s.terminated, &extra);
+        self.note_acted(&acted);
         self.episode_actions.extend_from_slice(&action);
         self.step += 1;
         self.episode_return += s.reward;
@@ -381,43 +760,21 @@ where
         if (self.step as usize) >= self.cfg.sac.learning_starts {
             for _ in 0..self.cfg.sac.updates_per_step {
                 self.replay.sample_into(self.cfg.sac.batch_size, &mut self.rng, &mut self.batch);
-                let u = self.agent.update(&self.batch).map_err(|source| TrainError::NonFinite { step: self.step, source })?;
-                let (acc, n) = &mut self.episode_stats;
-                acc.critic_loss += u.critic_loss;
-                acc.actor_loss += u.actor_loss;
-                acc.entropy += u.entropy;
-                acc.alpha = u.alpha;
-                *n += 1;
+                let human = self.human.as_ref().map(|h| h as &dyn HumanSource);
+                let u = self.agent.update(&self.batch, human).map_err(|source| TrainError::NonFinite { step: self.step, source })?;
+                add_stats(&mut self.sums.updates, &u);
+                self.sums.update_count += 1;
             }
         }
         let mut report = StepReport { episode: None, eval: None };
         if s.terminated || s.truncated {
-            let (acc, n) = self.episode_stats;
-            let nf = f64::from(n.max(1));
-            let rec = EpisodeRecord {
-                step: self.step,
-                episode: self.episode,
-                episode_return: self.episode_return,
-                length: self.episode_len,
-                success: s.info.success(),
-                critic_loss: acc.critic_loss / nf,
-                actor_loss: acc.actor_loss / nf,
-                entropy: acc.entropy / nf,
-                alpha: acc.alpha,
-                steps_per_s: self.step as f64 / self.started.elapsed().as_secs_f64().max(1e-9),
-            };
-            if let Some(m) = self.metrics.as_mut() {
-                m.episode(&rec)?;
-            }
-            report.episode = Some(rec);
-            self.episode += 1;
-            self.episode_return = 0.0;
-            self.episode_len = 0;
-            self.episode_stats = (UpdateStats::default(), 0);
-            self.episode_actions.clear();
+            report.episode = Some(self.end_episode(&s)?);
             self.obs = self.env.reset(episode_seed(self.cfg.seed, self.episode));
+            self.human_action = self.human.as_ref().map(|h| h.actions(&self.obs, 1));
+            self.begin_episode()?;
         } else {
             self.obs = s.obs;
+            self.human_action = next_h;
         }
         let due = self.step == self.cfg.steps || (self.cfg.eval_every > 0 && self.step.is_multiple_of(self.cfg.eval_every));
         if due {
@@ -435,6 +792,85 @@ where
         Ok(report)
     }
 
+    fn note_acted(&mut self, acted: &super::agent::Acted) {
+        let sums = &mut self.sums;
+        if acted.sigma_h.is_finite() {
+            let var = acted.sigma_h * acted.sigma_h;
+            let (lo, hi) = super::mixture::at_clamp(var, &self.cfg.shared.sigma_h);
+            sums.sigma.0 += f64::from(acted.sigma_h);
+            sums.sigma.1 += 1;
+            sums.sigma.2 += u32::from(lo);
+            sums.sigma.3 += u32::from(hi);
+            sums.variances.0 += f64::from(acted.v_ai);
+            sums.variances.1 += f64::from(acted.v_h);
+        }
+        if !acted.lambda.is_empty() {
+            sums.lambda.0 += acted.lambda.iter().map(|l| f64::from(*l)).sum::<f64>() / acted.lambda.len() as f64;
+            sums.lambda.1 += 1;
+        }
+        if !acted.fused_weights.is_empty() {
+            if sums.fused.0.len() != acted.fused_weights.len() {
+                sums.fused.0 = vec![0.0; acted.fused_weights.len()];
+            }
+            for (a, w) in sums.fused.0.iter_mut().zip(&acted.fused_weights) {
+                *a += f64::from(*w);
+            }
+            sums.fused.1 += 1;
+        }
+    }
+
+    fn end_episode(&mut self, s: &crate::env::Step<E::Info>) -> Result<EpisodeRecord, TrainError> {
+        if let Some(c) = self.corrections.as_mut() {
+            let frames = c.end(s).map_err(|e| TrainError::Corrections(e.to_string()))?;
+            self.correction_episodes += 1;
+            if !frames.is_empty() {
+                let obs_dim = self.env.observation_dim();
+                let mut new = HumanFrames::default();
+                for f in &frames {
+                    new.obs.extend_from_slice(&f.obs[..obs_dim]);
+                    new.action.extend_from_slice(&f.action);
+                    new.driver.push(usize::MAX);
+                }
+                self.human_frames.extend(&new);
+                if let Some(TrainHuman::Model(m)) = self.human.as_mut() {
+                    self.human_loss = m
+                        .update(&self.human_frames, self.cfg.corrections.human_updates)
+                        .map_err(|e| TrainError::Corrections(format!("human-model update: {e}")))?;
+                }
+            }
+        }
+        let sums = std::mem::take(&mut self.sums);
+        let n = sums.sigma.1;
+        let rec = EpisodeRecord {
+            step: self.step,
+            episode: self.episode,
+            episode_return: self.episode_return,
+            length: self.episode_len,
+            success: s.info.success(),
+            distance_m: s.info.distance_m(),
+            updates: mean_stats(&sums.updates, sums.update_count),
+            intervention_rate: f64::from(sums.interventions) / f64::from(self.episode_len.max(1)),
+            interventions_total: self.interventions_total,
+            sigma_h: ratio(sums.sigma.0, n),
+            sigma_h_at_min: ratio(f64::from(sums.sigma.2), n),
+            sigma_h_at_max: ratio(f64::from(sums.sigma.3), n),
+            v_ai: ratio(sums.variances.0, n),
+            v_h: ratio(sums.variances.1, n),
+            lambda: ratio(sums.lambda.0, sums.lambda.1),
+            fused_weights: sums.fused.0.iter().map(|w| w / f64::from(sums.fused.1.max(1))).collect(),
+            human_loss: self.human_loss,
+            steps_per_s: (self.step - self.started.1) as f64 / self.started.0.elapsed().as_secs_f64().max(1e-9),
+        };
+        if let Some(m) = self.metrics.as_mut() {
+            m.episode(&rec)?;
+        }
+        self.episode += 1;
+        self.episode_return = 0.0;
+        self.episode_len = 0;
+        self.episode_actions.clear();
+        Ok(rec)
+    }
+
     /// Writes a checkpoint of everything into `out/checkpoint` (atomically:
     /// the previous one stays valid until the new one is complete).
     ///
@@ -448,7 +884,8 @@ where
         Ok(())
     }
 
-    /// Runs the deterministic policy for the configured number of evaluation
+    /// Runs the method's deterministic shared-control policy with the run's
+    /// (current, frozen) human for the configured number of evaluation
     /// episodes, on fixed seeds (the same for every method and run).
     pub fn evaluate(&mut self) -> EvalRecord {
         let n = self.cfg.eval_episodes.max(1);
@@ -456,22 +893,19 @@ where
         let mut successes = 0u32;
         let mut has_success = false;
         for k in 0..n {
-            let mut obs = self.eval_env.reset(EVAL_SEED_BASE + u64::from(k));
-            let mut ret = 0.0;
-            loop {
-                let a = self.agent.act(&obs, true);
-                let s = self.eval_env.step(&a);
-                ret += s.reward;
-                if s.terminated || s.truncated {
-                    if let Some(ok) = s.info.success() {
-                        has_success = true;
-                        successes += u32::from(ok);
-                    }
-                    break;
+            let seed = EVAL_SEED_BASE + u64::from(k);
+            let r = match self.human.as_ref() {
+                Some(h) => {
+                    let mut p = SourcePolicy(h);
+                    rollout(&mut self.eval_env, Driver::Shared(&mut self.agent, Some(&mut p)), seed, RolloutOptions::default())
                 }
-                obs = s.obs;
+                None => rollout(&mut self.eval_env, Driver::Shared(&mut self.agent, None), seed, RolloutOptions::default()),
+            };
+            if let Some(ok) = r.success {
+                has_success = true;
+                successes += u32::from(ok);
             }
-            returns.push(ret);
+            returns.push(r.episode_return);
         }
         let nf = f64::from(n);
         let mean = returns.iter().sum::<f64>() / nf;

@@ -1,0 +1,116 @@
+//! `una eval`: the paper's evaluation protocol on a trained run.
+
+use std::path::PathBuf;
+
+use clap::Args;
+
+use super::args::{DeviceArgs, JsonArgs, SeedArgs};
+use crate::config::Assets;
+use crate::drivers::{Policy, ScriptedDriver};
+use crate::env::{DrivingEnv, Pendulum, observation_layout_hash};
+use crate::eval::{EvalSpec, Noise, Row, evaluate, table, write_steps};
+use crate::train::checkpoint::load_agent;
+use crate::train::human::HumanModel;
+
+/// Arguments of `una eval`.
+#[derive(Debug, Clone, Args)]
+pub struct EvalArgs {
+    /// The run folder (from `una train`).
+    #[arg(long, value_name = "DIR")]
+    run: PathBuf,
+    /// Test episodes per row and noise setting.
+    #[arg(long, default_value_t = 50)]
+    episodes: u32,
+    /// Noise settings, comma-separated: none, hn, an, han.
+    #[arg(long, value_delimiter = ',', default_values_t = ["none".to_owned(), "hn".to_owned(), "an".to_owned(), "han".to_owned()])]
+    noise: Vec<String>,
+    /// Noise standard deviation.
+    #[arg(long, default_value_t = 0.05)]
+    noise_std: f32,
+    /// The human: a fitted human model [default: the one the run started from].
+    #[arg(long, value_name = "DIR", conflicts_with = "driver")]
+    human: Option<PathBuf>,
+    /// A scripted persona as the human instead of a model.
+    #[arg(long)]
+    driver: Option<String>,
+    /// Sample actions instead of the deterministic ones.
+    #[arg(long)]
+    stochastic: bool,
+    /// Where to write eval.json, eval.md and steps.csv [default: RUN/eval].
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    #[command(flatten)]
+    seed: SeedArgs,
+    #[command(flatten)]
+    device: DeviceArgs,
+    #[command(flatten)]
+    json: JsonArgs,
+}
+
+/// Runs `una eval`. The seed of the first test episode is `--seed` (1000
+/// when left at its default of 1, so that test episodes never coincide with
+/// training episodes).
+pub fn run(assets: &Assets, a: &EvalArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(a.episodes > 0, "--episodes must be at least 1");
+    let device = a.device.device()?;
+    let noises = a.noise.iter().map(|n| Noise::parse(n)).collect::<Result<Vec<_>, _>>().map_err(anyhow::Error::msg)?;
+    let cfg_path = a.run.join("config.json");
+    let cfg_text = std::fs::read_to_string(&cfg_path).map_err(|e| anyhow::anyhow!("{}: {e} (is this a run folder?)", cfg_path.display()))?;
+    let cfg: crate::train::trainer::TrainConfig =
+        serde_json::from_str(&cfg_text).map_err(|e| anyhow::anyhow!("{}: not a run configuration: {e}", cfg_path.display()))?;
+    let spec = EvalSpec { episodes: a.episodes, seed: if a.seed.seed == 1 { 1000 } else { a.seed.seed }, noise_std: a.noise_std, stochastic: a.stochastic };
+    let rows = if cfg.env == "pendulum" {
+        let (mut agent, _) = load_agent(&a.run, "pendulum-v1", &device)?;
+        let mut env = Pendulum::new();
+        noises.iter().flat_map(|n| evaluate(&mut env, &mut agent, None, cfg.method.as_str(), *n, &spec)).collect::<Vec<Row>>()
+    } else {
+        let task = assets.task(&cfg.env)?;
+        let (mut agent, _) = load_agent(&a.run, &super::train::driving_fingerprint(&task), &device)?;
+        let mut human: Option<Box<dyn Policy>> = match (&a.driver, a.human.as_ref().or(cfg.human_model.as_ref())) {
+            (Some(name), _) => {
+                let p = assets.persona(name)?;
+                let dt = task.scenario.rates.control_dt_s();
+                Some(Box::new(ScriptedDriver::new(p, dt, task.vehicle.wheelbase_m(), task.vehicle.max_wheel_angle_rad())))
+            }
+            (None, Some(path)) => Some(Box::new(HumanModel::load(path, &format!("{:016x}", observation_layout_hash()), &device)?)),
+            (None, None) => None,
+        };
+        anyhow::ensure!(
+            human.is_some() || !cfg.method.has_human(),
+            "method {} needs a human: pass --human MODEL_DIR or --driver PERSONA",
+            cfg.method
+        );
+        let mut env = DrivingEnv::new(task);
+        let mut rows = Vec::new();
+        for n in &noises {
+            let h: Option<&mut dyn Policy> = match human.as_mut() {
+                Some(b) => Some(b.as_mut()),
+                None => None,
+            };
+            rows.extend(evaluate(&mut env, &mut agent, h, cfg.method.as_str(), *n, &spec));
+        }
+        rows
+    };
+    let out = a.out.clone().unwrap_or_else(|| a.run.join("eval"));
+    std::fs::create_dir_all(&out).map_err(|e| anyhow::anyhow!("{}: {e}", out.display()))?;
+    let report = serde_json::json!({
+        "run": a.run,
+        "method": cfg.method,
+        "env": cfg.env,
+        "spec": spec,
+        "human": a.driver.as_ref().map(|d| format!("persona:{d}")).or_else(|| a.human.as_ref().or(cfg.human_model.as_ref()).map(|p| p.display().to_string())),
+        "rows": rows,
+    });
+    let json_path = out.join("eval.json");
+    crate::dataset::store::write_atomic(&json_path, serde_json::to_string_pretty(&report)?.as_bytes())?;
+    let md = table(&rows);
+    crate::dataset::store::write_atomic(&out.join("eval.md"), md.as_bytes())?;
+    write_steps(&out.join("steps.csv"), &rows).map_err(|e| anyhow::anyhow!("{}: {e}", out.join("steps.csv").display()))?;
+    if a.json.json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        print!("{md}");
+        println!("written to {}", out.display());
+    }
+    Ok(())
+}

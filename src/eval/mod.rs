@@ -1,0 +1,244 @@
+//! The paper's evaluation protocol (SPEC.md "Evaluation protocol", Section
+//! VII-D): the same seeded test episodes for every method, deterministic
+//! actions, corrections off, a frozen human, the four noise settings (none,
+//! HN on the human's action, AN on the AI's output, HAN both), and the
+//! human-only and AI-only reference rows next to each method.
+//!
+//! Depends on `train` (the agent and its rollout), `env` and `drivers`.
+
+use std::io::Write as _;
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::drivers::Policy;
+use crate::env::Env;
+use crate::train::Agent;
+use crate::train::rollout::{Driver, RolloutOptions, RolloutResult, rollout};
+use crate::train::trainer::EpisodeInfo;
+
+/// A noise setting.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Noise {
+    /// No noise.
+    None,
+    /// Noise on the human's action.
+    Hn,
+    /// Noise on the AI's output.
+    An,
+    /// Both.
+    Han,
+}
+
+impl Noise {
+    /// Parses `none`, `hn`, `an` or `han`.
+    ///
+    /// # Errors
+    /// On any other name.
+    pub fn parse(name: &str) -> Result<Self, String> {
+        match name.trim().to_ascii_lowercase().as_str() {
+            "none" => Ok(Self::None),
+            "hn" => Ok(Self::Hn),
+            "an" => Ok(Self::An),
+            "han" => Ok(Self::Han),
+            other => Err(format!("unknown noise setting '{other}' (one of none, hn, an, han)")),
+        }
+    }
+
+    /// The name in tables.
+    #[must_use]
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::None => "none",
+            Self::Hn => "HN",
+            Self::An => "AN",
+            Self::Han => "HAN",
+        }
+    }
+
+    fn human(self) -> bool {
+        matches!(self, Self::Hn | Self::Han)
+    }
+
+    fn ai(self) -> bool {
+        matches!(self, Self::An | Self::Han)
+    }
+}
+
+/// How to evaluate.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvalSpec {
+    /// Test episodes per row and setting.
+    pub episodes: u32,
+    /// Seed of the first episode (`seed + k` for episode `k`).
+    pub seed: u64,
+    /// Noise standard deviation (5% of the action's maximum magnitude).
+    pub noise_std: f32,
+    /// Sample actions instead of the deterministic ones.
+    pub stochastic: bool,
+}
+
+impl Default for EvalSpec {
+    fn default() -> Self {
+        Self { episodes: 50, seed: 1000, noise_std: 0.05, stochastic: false }
+    }
+}
+
+/// One row of the table.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Row {
+    /// The method, `human-only` or `ai-only`.
+    pub row: String,
+    /// The noise setting.
+    pub noise: Noise,
+    /// Episodes.
+    pub episodes: u32,
+    /// Share of episodes ending within 5 m of the target.
+    pub success_rate: Option<f64>,
+    /// Mean return.
+    pub return_mean: f64,
+    /// Std of the return.
+    pub return_std: f64,
+    /// Mean driving distance, m.
+    pub distance_mean_m: Option<f64>,
+    /// Mean length of the successful episodes, steps.
+    pub survival_steps: Option<f64>,
+    /// Mean smoothness.
+    pub smoothness: f64,
+    /// Mean σ_h over all steps (methods with σ_h).
+    pub sigma_h: Option<f64>,
+    /// Mean `S_human`.
+    pub s_human: Option<f64>,
+    /// Mean `S_ai`.
+    pub s_ai: Option<f64>,
+    /// The episodes.
+    #[serde(skip)]
+    pub results: Vec<RolloutResult>,
+}
+
+fn finite_mean(v: impl Iterator<Item = f64>) -> Option<f64> {
+    let (s, n) = v.filter(|x| x.is_finite()).fold((0.0, 0u32), |(s, n), x| (s + x, n + 1));
+    (n > 0).then(|| s / f64::from(n))
+}
+
+impl Row {
+    /// Summarises episodes.
+    #[must_use]
+    pub fn from_results(row: &str, noise: Noise, results: Vec<RolloutResult>) -> Self {
+        let n = results.len().max(1) as f64;
+        let return_mean = results.iter().map(|r| r.episode_return).sum::<f64>() / n;
+        let return_std = (results.iter().map(|r| (r.episode_return - return_mean).powi(2)).sum::<f64>() / n).sqrt();
+        let has_success = results.iter().any(|r| r.success.is_some());
+        let success_rate = has_success.then(|| results.iter().filter(|r| r.success == Some(true)).count() as f64 / n);
+        let steps = results.iter().flat_map(|r| r.log.iter());
+        Self {
+            row: row.to_owned(),
+            noise,
+            episodes: results.len() as u32,
+            success_rate,
+            return_mean,
+            return_std,
+            distance_mean_m: finite_mean(results.iter().filter_map(|r| r.distance_m)),
+            survival_steps: finite_mean(results.iter().filter(|r| r.success == Some(true)).map(|r| f64::from(r.steps))),
+            smoothness: results.iter().map(|r| r.smoothness).sum::<f64>() / n,
+            sigma_h: finite_mean(steps.clone().map(|s| f64::from(s.sigma_h))),
+            s_human: finite_mean(steps.clone().map(|s| f64::from(s.s_human))),
+            s_ai: finite_mean(steps.map(|s| f64::from(s.s_ai))),
+            results,
+        }
+    }
+}
+
+/// Runs `spec.episodes` episodes of each row (the method, human-only where
+/// there is a human, AI-only) under `noise`.
+pub fn evaluate<E: Env>(
+    env: &mut E,
+    agent: &mut Agent,
+    mut human: Option<&mut dyn Policy>,
+    method_name: &str,
+    noise: Noise,
+    spec: &EvalSpec,
+) -> Vec<Row>
+where
+    E::Info: EpisodeInfo,
+{
+    let opts = RolloutOptions {
+        stochastic: spec.stochastic,
+        human_noise: if noise.human() { spec.noise_std } else { 0.0 },
+        ai_noise: if noise.ai() { spec.noise_std } else { 0.0 },
+        keep_steps: true,
+    };
+    let uses_human = agent.method().has_human();
+    let mut rows = Vec::new();
+    let mut shared = Vec::new();
+    let mut ai = Vec::new();
+    let mut alone = Vec::new();
+    for k in 0..spec.episodes {
+        let seed = spec.seed + u64::from(k);
+        let h = if uses_human { human.as_deref_mut() } else { None };
+        shared.push(rollout(env, Driver::Shared(agent, h), seed, opts));
+        let h = if uses_human { human.as_deref_mut() } else { None };
+        ai.push(rollout(env, Driver::Ai(agent, h), seed, opts));
+        if let Some(h) = human.as_deref_mut() {
+            alone.push(rollout(env, Driver::Human(h), seed, opts));
+        }
+    }
+    rows.push(Row::from_results(method_name, noise, shared));
+    if human.is_some() {
+        rows.push(Row::from_results("human-only", noise, alone));
+    }
+    rows.push(Row::from_results("ai-only", noise, ai));
+    rows
+}
+
+fn pct(x: Option<f64>) -> String {
+    x.map_or("–".into(), |v| format!("{:.0}%", 100.0 * v))
+}
+
+fn num(x: Option<f64>, digits: usize) -> String {
+    x.map_or("–".into(), |v| format!("{v:.digits$}"))
+}
+
+/// The rows as a Markdown table.
+#[must_use]
+pub fn table(rows: &[Row]) -> String {
+    let mut s = String::from(
+        "| row | noise | success | return | distance m | survival steps | smoothness | σ_h | S-Human | S-AI |\n|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for r in rows {
+        s.push_str(&format!(
+            "| {} | {} | {} | {:.1} ± {:.1} | {} | {} | {:.3} | {} | {} | {} |\n",
+            r.row,
+            r.noise.as_str(),
+            pct(r.success_rate),
+            r.return_mean,
+            r.return_std,
+            num(r.distance_mean_m, 1),
+            num(r.survival_steps, 0),
+            r.smoothness,
+            num(r.sigma_h, 3),
+            num(r.s_human, 3),
+            num(r.s_ai, 3),
+        ));
+    }
+    s
+}
+
+/// Writes the per-step log of every row (`row,noise,episode,step,v_ai,v_h,sigma_h,s_human,s_ai`).
+///
+/// # Errors
+/// When the file cannot be written.
+pub fn write_steps(path: &Path, rows: &[Row]) -> std::io::Result<()> {
+    let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
+    writeln!(w, "row,noise,episode,step,v_ai,v_h,sigma_h,s_human,s_ai")?;
+    let f = |x: f32| if x.is_finite() { format!("{x:.6}") } else { String::new() };
+    for r in rows {
+        for (e, res) in r.results.iter().enumerate() {
+            for (t, s) in res.log.iter().enumerate() {
+                writeln!(w, "{},{},{e},{t},{},{},{},{},{}", r.row, r.noise.as_str(), f(s.v_ai), f(s.v_h), f(s.sigma_h), f(s.s_human), f(s.s_ai))?;
+            }
+        }
+    }
+    w.flush()
+}

@@ -1,0 +1,990 @@
+//! One agent for every method of the paper, all in the same SAC skeleton
+//! (SPEC.md "Baselines"): twin critics with Polyak targets, a tanh-squashed
+//! (mixture) actor, per-component temperatures, and — for the methods that
+//! share control — the human's action, a return-variance estimator and σ_h.
+//!
+//! What differs between methods is the *executed-action rule* (how the
+//! AI's and the human's actions become the action that drives), which is
+//! used both when acting and at `s'` in the TD target, and the actor loss:
+//! - `sac`: `a = tanh(u)`, `u ~ π_ai`.
+//! - `una-sac` / `una-k1`: `u ~ π_NA`, the product of the AI's mixture and
+//!   the human's Gaussian (Eq. 24–29, 39–41); per-component actor losses on
+//!   `log π_NA` (Eq. 30–33) and the mixture-weight loss `J_w`.
+//! - `ula-sac`: `a = λ ⊙ a_h + (1 − λ) ⊙ a_ai`, `λ_j = σ_ai,j² / (σ_ai,j² + σ_h²)`.
+//! - `hil-sac`: the feasible candidate closest to `a_h` (Reddy et al. 2018);
+//!   actor and critics see `(s, a_h)`.
+//! - `rpl-sac`: `a = clip(a_h + δ)`, the actor outputs the residual `δ`
+//!   and sees `(s, a_h)`; replay stores `δ` as the action.
+//!
+//! The human's action at `s'` is recomputed at update time from the current
+//! human model for `una-*` and `ula-sac` (its state is the raw
+//! observation). For `hil-sac` and `rpl-sac` `a_h` is part of the stored
+//! state, taken when the transition was collected.
+
+use burn::module::{Module, Param};
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::tensor::{Device, Tensor, TensorData};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+
+use super::method::{Method, SharedControlConfig, Uncertainty};
+use super::mixture::{
+    HumanGaussian, LOG_SQRT_2PI, Mixture, arbitration_log_prob, at_clamp, atanh_clipped, human_variance, tanh_correction,
+};
+use super::nets::{Critic, MixtureActor, Temperature, TwinCritic};
+use super::replay::Batch;
+use super::sac::{SacConfig, UpdateError, UpdateStats};
+
+/// A source of the human's action for a batch of raw observations (the
+/// learned human model, or a synthetic controller in known-answer tests).
+pub trait HumanSource {
+    /// `[rows, act_dim]` actions in `[-1, 1]`, flat.
+    fn actions(&self, obs: &[f32], rows: usize) -> Vec<f32>;
+}
+
+/// How to act.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ActOptions {
+    /// The method's deterministic action (evaluation) instead of a sample.
+    pub deterministic: bool,
+    /// Std of the zero-mean Gaussian AI-side noise (AN), where SPEC.md's
+    /// evaluation protocol puts it for each method; 0 = none.
+    pub ai_noise: f32,
+    /// The trained actor alone (the AI-only reference row): `tanh(μ)` of
+    /// its heaviest component (a sample of it unless `deterministic`).
+    pub ai_only: bool,
+}
+
+/// What one act produced.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Acted {
+    /// The action that drives.
+    pub action: Vec<f32>,
+    /// The action the replay buffer stores (the residual `δ` for `rpl-sac`).
+    pub replay_action: Vec<f32>,
+    /// The AI's own action `a_ai`.
+    pub ai_action: Vec<f32>,
+    /// `σ_h` (NaN where the method has none).
+    pub sigma_h: f32,
+    /// `V_ai = Var(s, a_ai)` (NaN where unused).
+    pub v_ai: f32,
+    /// `V_h = Var(s, a_h)` (NaN where unused).
+    pub v_h: f32,
+    /// ULA's `λ` per action dimension (empty for other methods).
+    pub lambda: Vec<f32>,
+    /// Mixture weights `w` (UNA).
+    pub weights: Vec<f32>,
+    /// Fused weights `w̃` (UNA).
+    pub fused_weights: Vec<f32>,
+}
+
+/// The agent's state besides its networks and optimisers.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AgentState {
+    /// The agent's RNG (exploration noise, minibatch draws of the policy).
+    pub rng: ChaCha8Rng,
+    /// The RNG of evaluation noise.
+    pub noise_rng: ChaCha8Rng,
+    /// Updates done.
+    pub updates: u64,
+    /// `V̄_h`, the running mean of `V_h` over update batches.
+    pub variance_scale: Option<f64>,
+}
+
+/// The networks of the return-variance estimator.
+#[derive(Module, Debug)]
+pub struct VarianceNets {
+    /// The moment network `M` or the variance network `V_σ`.
+    pub net: Option<Critic>,
+    /// The critics of the ensemble estimator.
+    pub ensemble: Vec<Critic>,
+}
+
+/// An agent of any method.
+pub struct Agent {
+    cfg: SacConfig,
+    shared: SharedControlConfig,
+    method: Method,
+    device: Device,
+    obs_dim: usize,
+    act_dim: usize,
+    state_dim: usize,
+    actor: MixtureActor,
+    critic: TwinCritic,
+    critic_target: TwinCritic,
+    variance: VarianceNets,
+    variance_target: Option<Critic>,
+    temperature: Temperature,
+    actor_opt: ModuleOptimizer,
+    critic_opt: ModuleOptimizer,
+    temperature_opt: ModuleOptimizer,
+    variance_opt: ModuleOptimizer,
+    rng: ChaCha8Rng,
+    noise_rng: ChaCha8Rng,
+    updates: u64,
+    variance_scale: Option<f64>,
+}
+
+impl std::fmt::Debug for Agent {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Agent")
+            .field("method", &self.method)
+            .field("obs_dim", &self.obs_dim)
+            .field("act_dim", &self.act_dim)
+            .field("updates", &self.updates)
+            .finish_non_exhaustive()
+    }
+}
+
+/// `log N(u; μ, σ)` summed over actions minus the tanh correction, from the
+/// standard-normal draw `eps` (`(u − μ)/σ = eps`). `[batch, 1]`.
+fn squashed_log_prob(eps: Tensor<2>, log_std: Tensor<2>, action: Tensor<2>) -> Tensor<2> {
+    let gauss = eps.square().mul_scalar(-0.5).sub(log_std).sub_scalar(LOG_SQRT_2PI);
+    gauss.sum_dim(1).sub(tanh_correction(action))
+}
+
+fn scalar<const D: usize>(t: &Tensor<D>) -> f64 {
+    let v = t.clone().detach().into_data().try_to_vec::<f32>().unwrap_or_default();
+    f64::from(v.first().copied().unwrap_or(f32::NAN))
+}
+
+fn to_vec<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+    t.detach().into_data().try_to_vec::<f32>().unwrap_or_default()
+}
+
+fn mean_of(v: &[f32]) -> f64 {
+    if v.is_empty() { f64::NAN } else { v.iter().map(|x| f64::from(*x)).sum::<f64>() / v.len() as f64 }
+}
+
+fn check(what: &'static str, value: f64, update: u64) -> Result<(), UpdateError> {
+    if value.is_finite() { Ok(()) } else { Err(UpdateError::NonFinite { what, value, update }) }
+}
+
+/// Rows `[B, K, d]` → the component chosen per row by a one-hot `[B, K, 1]`.
+fn pick(t: Tensor<3>, one_hot: Tensor<3>) -> Tensor<2> {
+    let [b, _, d] = t.dims();
+    t.mul(one_hot).sum_dim(1).reshape([b, d])
+}
+
+/// Component `k` of `[B, K, d]` as `[B, d]`.
+fn component(t: &Tensor<3>, k: usize) -> Tensor<2> {
+    let [b, _, d] = t.dims();
+    t.clone().slice([0..b, k..k + 1, 0..d]).reshape([b, d])
+}
+
+impl Agent {
+    /// A SAC agent (no human); `seed` fixes the initialisation and every
+    /// random draw.
+    #[must_use]
+    pub fn new(obs_dim: usize, act_dim: usize, cfg: SacConfig, seed: u64, device: &Device) -> Self {
+        Self::with_method(Method::Sac, obs_dim, act_dim, cfg, SharedControlConfig::default(), seed, device)
+    }
+
+    /// An agent of `method` for raw observations of `obs_dim` entries.
+    #[must_use]
+    pub fn with_method(
+        method: Method,
+        obs_dim: usize,
+        act_dim: usize,
+        cfg: SacConfig,
+        shared: SharedControlConfig,
+        seed: u64,
+        device: &Device,
+    ) -> Self {
+        device.seed(seed);
+        let state_dim = if method.augments_state() { obs_dim + act_dim } else { obs_dim };
+        let k = method.components(&shared);
+        let actor = MixtureActor::new(state_dim, act_dim, k, cfg.hidden, device);
+        let critic = TwinCritic::new(state_dim, act_dim, cfg.hidden, device);
+        let critic_target = critic.clone().fork(device).no_grad();
+        let variance = if method.uses_uncertainty() {
+            match shared.uncertainty {
+                Uncertainty::Moment | Uncertainty::VarianceTd => {
+                    VarianceNets { net: Some(Critic::new(state_dim, act_dim, cfg.hidden, device)), ensemble: Vec::new() }
+                }
+                Uncertainty::Ensemble => VarianceNets {
+                    net: None,
+                    ensemble: (0..shared.ensemble_size.max(2)).map(|_| Critic::new(state_dim, act_dim, cfg.hidden, device)).collect(),
+                },
+                Uncertainty::DoubleQ => VarianceNets { net: None, ensemble: Vec::new() },
+            }
+        } else {
+            VarianceNets { net: None, ensemble: Vec::new() }
+        };
+        let variance_target = variance.net.as_ref().map(|n| n.clone().fork(device).no_grad());
+        let temperature = Temperature::new(cfg.initial_alpha, k, device);
+        let adam = AdamConfig::new().with_epsilon(1e-8);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        rng.set_stream(11);
+        let mut noise_rng = ChaCha8Rng::seed_from_u64(seed);
+        noise_rng.set_stream(13);
+        Self {
+            cfg,
+            shared,
+            method,
+            device: device.clone(),
+            obs_dim,
+            act_dim,
+            state_dim,
+            actor,
+            critic,
+            critic_target,
+            variance,
+            variance_target,
+            temperature,
+            actor_opt: adam.init(),
+            critic_opt: adam.init(),
+            temperature_opt: adam.init(),
+            variance_opt: adam.init(),
+            rng,
+            noise_rng,
+            updates: 0,
+            variance_scale: None,
+        }
+    }
+
+    /// The SAC configuration.
+    #[must_use]
+    pub fn config(&self) -> &SacConfig {
+        &self.cfg
+    }
+
+    /// The method.
+    #[must_use]
+    pub fn method(&self) -> Method {
+        self.method
+    }
+
+    /// Updates done.
+    #[must_use]
+    pub fn updates(&self) -> u64 {
+        self.updates
+    }
+
+    /// Length of the state the actor sees (`obs`, or `obs ++ a_h`).
+    #[must_use]
+    pub fn state_dim(&self) -> usize {
+        self.state_dim
+    }
+
+    /// `V̄_h`, the scale of σ_h (None before the first update).
+    #[must_use]
+    pub fn variance_scale(&self) -> Option<f64> {
+        self.variance_scale
+    }
+
+    /// Reseeds the RNG of evaluation noise (AN), so that every evaluation
+    /// episode sees the same noise for every method.
+    pub fn seed_noise(&mut self, seed: u64) {
+        self.noise_rng = ChaCha8Rng::seed_from_u64(seed);
+        self.noise_rng.set_stream(13);
+    }
+
+    /// The actor's input for `obs` and the human's action `a_h`.
+    #[must_use]
+    pub fn state(&self, obs: &[f32], human: Option<&[f32]>) -> Vec<f32> {
+        let mut s = obs[..self.obs_dim.min(obs.len())].to_vec();
+        if self.method.augments_state() {
+            let h = human.unwrap_or(&[]);
+            s.extend((0..self.act_dim).map(|j| h.get(j).copied().unwrap_or(0.0)));
+        }
+        s
+    }
+
+    /// The reward the agent trains on (RPL-SAC penalises its residual).
+    #[must_use]
+    pub fn training_reward(&self, reward: f32, replay_action: &[f32]) -> f32 {
+        if self.method == Method::RplSac {
+            reward - self.shared.residual_penalty * replay_action.iter().map(|d| d * d).sum::<f32>()
+        } else {
+            reward
+        }
+    }
+
+    fn target_entropy(&self) -> f32 {
+        self.cfg.target_entropy.unwrap_or(-(self.act_dim as f32))
+    }
+
+    fn normal_vec(rng: &mut ChaCha8Rng, n: usize) -> Vec<f32> {
+        (0..n).map(|_| StandardNormal.sample(rng)).collect()
+    }
+
+    fn normal(&mut self, rows: usize) -> Tensor<2> {
+        let v = Self::normal_vec(&mut self.rng, rows * self.act_dim);
+        Tensor::from_data(TensorData::new(v, [rows, self.act_dim]), &self.device)
+    }
+
+    fn normal3(&mut self, rows: usize, k: usize) -> Tensor<3> {
+        let v = Self::normal_vec(&mut self.rng, rows * k * self.act_dim);
+        Tensor::from_data(TensorData::new(v, [rows, k, self.act_dim]), &self.device)
+    }
+
+    fn matrix(&self, v: &[f32], rows: usize, cols: usize) -> Tensor<2> {
+        Tensor::from_data(TensorData::new(v.to_vec(), [rows, cols]), &self.device)
+    }
+
+    fn one_hot(&self, choice: &[usize], k: usize) -> Tensor<3> {
+        let mut v = vec![0.0f32; choice.len() * k];
+        for (r, c) in choice.iter().enumerate() {
+            v[r * k + c] = 1.0;
+        }
+        Tensor::from_data(TensorData::new(v, [choice.len(), k, 1]), &self.device)
+    }
+
+    /// Draws a component per row from log-weights `[B, K]`.
+    fn draw_components(&mut self, log_w: Tensor<2>) -> Vec<usize> {
+        let [b, k] = log_w.dims();
+        let w = to_vec(log_w.exp());
+        (0..b)
+            .map(|r| {
+                let x: f32 = self.rng.random();
+                let mut acc = 0.0;
+                for c in 0..k {
+                    acc += w[r * k + c];
+                    if x < acc {
+                        return c;
+                    }
+                }
+                k - 1
+            })
+            .collect()
+    }
+
+    fn argmax_rows(log_w: Tensor<2>) -> Vec<usize> {
+        let [b, k] = log_w.dims();
+        let w = to_vec(log_w);
+        (0..b)
+            .map(|r| {
+                let row = &w[r * k..(r + 1) * k];
+                row.iter().enumerate().fold(0, |best, (c, v)| if *v > row[best] { c } else { best })
+            })
+            .collect()
+    }
+
+    /// `α_k`.
+    #[must_use]
+    pub fn alphas(&self) -> Vec<f32> {
+        to_vec(self.temperature.log_alpha.val().exp())
+    }
+
+    /// `Var(s, a)` of the configured estimator, `[N, 1]`, no gradient.
+    fn variance_of(&self, state: Tensor<2>, action: Tensor<2>) -> Tensor<2> {
+        let x = Tensor::cat(vec![state, action], 1);
+        match self.shared.uncertainty {
+            Uncertainty::Moment => {
+                let q = self.critic.q1.forward(x.clone()).add(self.critic.q2.forward(x.clone())).mul_scalar(0.5);
+                match &self.variance.net {
+                    Some(m) => m.forward(x).sub(q.square()).clamp_min(0.0).detach(),
+                    None => q.zeros_like(),
+                }
+            }
+            Uncertainty::DoubleQ => self.critic.q1.forward(x.clone()).sub(self.critic.q2.forward(x)).square().mul_scalar(0.5).detach(),
+            Uncertainty::Ensemble => {
+                let qs: Vec<Tensor<2>> = self.variance.ensemble.iter().map(|c| c.forward(x.clone())).collect();
+                if qs.is_empty() {
+                    return Tensor::zeros([x.dims()[0], 1], &self.device);
+                }
+                Tensor::cat(qs, 1).var_bias(1).detach()
+            }
+            Uncertainty::VarianceTd => match &self.variance.net {
+                Some(v) => burn::tensor::activation::softplus(v.forward(x), 1.0).detach(),
+                None => Tensor::zeros([x.dims()[0], 1], &self.device),
+            },
+        }
+    }
+
+    /// The human's Gaussian at states whose AI actions are `a_ai` and human
+    /// actions `a_h` (both `[N, d]`): `(π_h, V_ai, V_h)`.
+    fn human_gaussian(&self, state: &Tensor<2>, a_ai: Tensor<2>, a_h: Tensor<2>) -> (HumanGaussian, Tensor<2>, Tensor<2>) {
+        let n = state.dims()[0];
+        let v = self.variance_of(Tensor::cat(vec![state.clone(), state.clone()], 0), Tensor::cat(vec![a_ai, a_h.clone()], 0));
+        let v_ai = v.clone().slice([0..n, 0..1]);
+        let v_h = v.slice([n..2 * n, 0..1]);
+        let var = human_variance(v_h.clone(), v_ai.clone(), self.variance_scale, &self.shared.sigma_h);
+        (HumanGaussian { u_h: atanh_clipped(a_h), var }, v_ai, v_h)
+    }
+
+    /// A sample of the AI's mixture per row, `[N, d]` (pre-squash), or the
+    /// mean of its heaviest component when `deterministic`.
+    fn ai_sample(&mut self, m: &Mixture, deterministic: bool) -> Tensor<2> {
+        let [b, k, _] = m.mean.dims();
+        let choice = if deterministic { Self::argmax_rows(m.log_w.clone()) } else { self.draw_components(m.log_w.clone()) };
+        let oh = self.one_hot(&choice, k);
+        let mean = pick(m.mean.clone(), oh.clone());
+        if deterministic {
+            return mean;
+        }
+        let std = pick(m.log_std.clone().exp(), oh);
+        mean.add(std.mul(self.normal(b)))
+    }
+
+    fn noise(&mut self, rows: usize, cols: usize, std: f32) -> Tensor<2> {
+        let v: Vec<f32> = Self::normal_vec(&mut self.noise_rng, rows * cols).into_iter().map(|x| x * std).collect();
+        Tensor::from_data(TensorData::new(v, [rows, cols]), &self.device)
+    }
+
+    /// The action for one observation, with the human's action `a_h`
+    /// (`None` for `sac`; methods with a human treat `None` as a zero action).
+    pub fn act(&mut self, obs: &[f32], human: Option<&[f32]>, opts: ActOptions) -> Acted {
+        let d = self.act_dim;
+        let h: Vec<f32> = (0..d).map(|j| human.and_then(|h| h.get(j).copied()).unwrap_or(0.0)).collect();
+        let state = self.matrix(&self.state(obs, Some(&h)), 1, self.state_dim);
+        let mut m = self.actor.forward(state.clone());
+        let mut out = Acted { sigma_h: f32::NAN, v_ai: f32::NAN, v_h: f32::NAN, ..Acted::default() };
+        let an = opts.ai_noise > 0.0;
+        if opts.ai_only {
+            let mut a = self.ai_sample(&m, opts.deterministic).tanh();
+            if an {
+                a = a.add(self.noise(1, d, opts.ai_noise)).clamp(-1.0, 1.0);
+            }
+            out.action = to_vec(a);
+            out.ai_action.clone_from(&out.action);
+            out.replay_action.clone_from(&out.action);
+            return out;
+        }
+        match self.method {
+            Method::Sac | Method::RplSac | Method::UlaSac => {
+                let u = if opts.deterministic {
+                    component(&m.mean, 0)
+                } else {
+                    component(&m.mean, 0).add(component(&m.log_std, 0).exp().mul(self.normal(1)))
+                };
+                let mut a = u.tanh();
+                if an {
+                    a = a.add(self.noise(1, d, opts.ai_noise)).clamp(-1.0, 1.0);
+                }
+                let a_ai = to_vec(a.clone());
+                out.ai_action.clone_from(&a_ai);
+                match self.method {
+                    Method::Sac => {
+                        out.action.clone_from(&a_ai);
+                        out.replay_action = a_ai;
+                    }
+                    Method::RplSac => {
+                        out.action = a_ai.iter().zip(&h).map(|(delta, ah)| (ah + delta).clamp(-1.0, 1.0)).collect();
+                        out.replay_action = a_ai;
+                    }
+                    _ => {
+                        let (hg, v_ai, v_h) = self.human_gaussian(&state, a, self.matrix(&h, 1, d));
+                        let var_h = to_vec(hg.var)[0];
+                        let var_ai = to_vec(component(&m.log_std, 0).mul_scalar(2.0).exp());
+                        out.lambda = var_ai.iter().map(|v| v / (v + var_h)).collect();
+                        out.action = (0..d).map(|j| out.lambda[j] * h[j] + (1.0 - out.lambda[j]) * a_ai[j]).collect();
+                        out.replay_action.clone_from(&out.action);
+                        out.sigma_h = var_h.sqrt();
+                        out.v_ai = to_vec(v_ai)[0];
+                        out.v_h = to_vec(v_h)[0];
+                    }
+                }
+            }
+            Method::UnaSac | Method::UnaK1 => {
+                let [_, k, _] = m.mean.dims();
+                if an {
+                    // AN on the component means, in action space.
+                    let n = self.noise(k, d, opts.ai_noise).reshape([1, k, d]);
+                    m.mean = atanh_clipped(m.mean.clone().tanh().add(n).reshape([k, d])).reshape([1, k, d]);
+                }
+                let mut a_ai = self.ai_sample(&m, opts.deterministic).tanh();
+                if an {
+                    a_ai = a_ai.add(self.noise(1, d, opts.ai_noise)).clamp(-1.0, 1.0);
+                }
+                out.ai_action = to_vec(a_ai.clone());
+                let (hg, v_ai, v_h) = self.human_gaussian(&state, a_ai, self.matrix(&h, 1, d));
+                let fused = m.fuse(&hg);
+                let choice = if opts.deterministic {
+                    Self::argmax_rows(fused.log_w.clone())
+                } else {
+                    self.draw_components(fused.log_w.clone())
+                };
+                let oh = self.one_hot(&choice, k);
+                let mean = pick(fused.mean.clone(), oh.clone());
+                let u = if opts.deterministic { mean } else { mean.add(pick(fused.var.clone().sqrt(), oh).mul(self.normal(1))) };
+                out.action = to_vec(u.tanh());
+                out.replay_action.clone_from(&out.action);
+                out.sigma_h = to_vec(hg.var)[0].sqrt();
+                out.v_ai = to_vec(v_ai)[0];
+                out.v_h = to_vec(v_h)[0];
+                out.weights = to_vec(m.log_w.exp());
+                out.fused_weights = to_vec(fused.log_w.exp());
+            }
+            Method::HilSac => {
+                let mut local;
+                let det = opts.deterministic;
+                // Fixed-seed candidates when deterministic (SPEC.md evaluation).
+                let rng: &mut ChaCha8Rng = if det {
+                    local = ChaCha8Rng::seed_from_u64(0x4849_4c);
+                    &mut local
+                } else {
+                    &mut self.rng
+                };
+                let np = self.shared.hil_policy_samples;
+                let nu = self.shared.hil_uniform_samples;
+                let eps = Self::normal_vec(rng, np * d);
+                let uni: Vec<f32> = (0..nu * d).map(|_| rng.random_range(-1.0f32..=1.0)).collect();
+                let mean = component(&m.mean, 0).repeat_dim(0, np);
+                let std = component(&m.log_std, 0).exp().repeat_dim(0, np);
+                let mut from_pi = mean.add(std.mul(self.matrix(&eps, np, d))).tanh();
+                if an {
+                    from_pi = from_pi.add(self.noise(np, d, opts.ai_noise)).clamp(-1.0, 1.0);
+                }
+                out.ai_action = to_vec(from_pi.clone().slice([0..1, 0..d]));
+                let cands = Tensor::cat(vec![from_pi, self.matrix(&uni, nu, d), self.matrix(&h, 1, d)], 0);
+                let n = np + nu + 1;
+                let (q1, q2) = self.critic.forward(state.repeat_dim(0, n), cands.clone());
+                let q = to_vec(q1.min_pair(q2));
+                let c = to_vec(cands);
+                let idx = hil_select(&q, &c, &h, self.shared.hil_tolerance);
+                out.action = c[idx * d..(idx + 1) * d].to_vec();
+                out.replay_action.clone_from(&out.action);
+            }
+        }
+        out
+    }
+
+    /// The executed-action rule at `s'` for a batch and its entropy cost
+    /// `c' = α·log π(a'|s')`: `(a', c')`, both detached. `human_next` is
+    /// the human's action at `s'` (`[B, d]`) for `una-*` and `ula-sac`.
+    fn next_action(&mut self, next: &Tensor<2>, human_next: Option<Tensor<2>>, stats: &mut UpdateStats) -> (Tensor<2>, Tensor<2>) {
+        let b = next.dims()[0];
+        let d = self.act_dim;
+        let m = self.actor.forward(next.clone());
+        let alphas = self.temperature.log_alpha.val().exp().detach();
+        match self.method {
+            Method::Sac | Method::RplSac | Method::UlaSac | Method::HilSac => {
+                let eps = self.normal(b);
+                let (mean, log_std) = (component(&m.mean, 0), component(&m.log_std, 0));
+                let a_ai = mean.add(log_std.clone().exp().mul(eps.clone())).tanh();
+                let logp = squashed_log_prob(eps, log_std.clone(), a_ai.clone());
+                let cost = logp.mul(alphas.reshape([1, 1])).detach();
+                let a = match (self.method, human_next) {
+                    (Method::UlaSac, Some(a_h)) => {
+                        let (hg, v_ai, v_h) = self.human_gaussian(next, a_ai.clone(), a_h.clone());
+                        note_sigma(stats, &hg.var, &v_ai, &v_h, &self.shared.sigma_h);
+                        let var_ai = log_std.mul_scalar(2.0).exp();
+                        let lambda = var_ai.clone().div(var_ai.add(hg.var));
+                        lambda.clone().mul(a_h).add(lambda.neg().add_scalar(1.0).mul(a_ai))
+                    }
+                    (Method::HilSac, _) => self.hil_batch(next, a_ai),
+                    _ => a_ai,
+                };
+                (a.detach(), cost)
+            }
+            Method::UnaSac | Method::UnaK1 => {
+                let [_, k, _] = m.mean.dims();
+                let a_h = human_next.unwrap_or_else(|| Tensor::zeros([b, d], &self.device));
+                let a_ai = self.ai_sample(&m, false).tanh();
+                let (hg, v_ai, v_h) = self.human_gaussian(next, a_ai, a_h);
+                note_sigma(stats, &hg.var, &v_ai, &v_h, &self.shared.sigma_h);
+                let fused = m.fuse(&hg);
+                let choice = self.draw_components(fused.log_w.clone());
+                let oh = self.one_hot(&choice, k);
+                let u = pick(fused.mean.clone(), oh.clone()).add(pick(fused.var.clone().sqrt(), oh).mul(self.normal(b)));
+                let a = u.clone().tanh();
+                let logp = arbitration_log_prob(&m, &hg, fused.log_norm.clone(), u).sub(tanh_correction(a.clone()));
+                // α(s') = Σ_k w_k α_k, w detached.
+                let alpha = m.log_w.exp().mul(alphas.reshape([1, k])).sum_dim(1);
+                (a.detach(), logp.mul(alpha).detach())
+            }
+        }
+    }
+
+    /// HIL's selection rule for a batch whose states end in `a_h`, with
+    /// the actor's samples `a_pi` (`[B, d]`) as the first of the policy
+    /// candidates. `[B, d]`, detached.
+    fn hil_batch(&mut self, state: &Tensor<2>, a_pi: Tensor<2>) -> Tensor<2> {
+        let [b, s] = state.dims();
+        let d = self.act_dim;
+        let np = self.shared.hil_policy_samples.max(1);
+        let nu = self.shared.hil_uniform_samples;
+        let m = self.actor.forward(state.clone());
+        let (mean, std) = (component(&m.mean, 0), component(&m.log_std, 0).exp());
+        let a_h = state.clone().slice([0..b, s - d..s]);
+        let mut cands = vec![a_pi];
+        for _ in 1..np {
+            cands.push(mean.clone().add(std.clone().mul(self.normal(b))).tanh());
+        }
+        for _ in 0..nu {
+            let v: Vec<f32> = (0..b * d).map(|_| self.rng.random_range(-1.0f32..=1.0)).collect();
+            cands.push(self.matrix(&v, b, d));
+        }
+        cands.push(a_h.clone());
+        let n = cands.len();
+        let all = Tensor::cat(cands, 0);
+        let (q1, q2) = self.critic.forward(state.clone().repeat_dim(0, n), all.clone());
+        let q = to_vec(q1.min_pair(q2));
+        let c = to_vec(all);
+        let h = to_vec(a_h);
+        let mut chosen = Vec::with_capacity(b * d);
+        for r in 0..b {
+            let qr: Vec<f32> = (0..n).map(|j| q[j * b + r]).collect();
+            let cr: Vec<f32> = (0..n).flat_map(|j| c[(j * b + r) * d..(j * b + r + 1) * d].to_vec()).collect();
+            let idx = hil_select(&qr, &cr, &h[r * d..(r + 1) * d], self.shared.hil_tolerance);
+            chosen.extend_from_slice(&cr[idx * d..(idx + 1) * d]);
+        }
+        self.matrix(&chosen, b, d)
+    }
+
+    /// One gradient update on `batch`: critics, the variance estimator,
+    /// actor, temperatures, targets. `human` gives `a_h` at `s` and `s'`
+    /// for `una-*` and `ula-sac` (stop-gradient).
+    ///
+    /// # Errors
+    /// [`UpdateError::NonFinite`] when a loss is NaN or infinite; the
+    /// networks are then left as they were before this update.
+    pub fn update(&mut self, batch: &Batch, human: Option<&dyn HumanSource>) -> Result<UpdateStats, UpdateError> {
+        let b = batch.size;
+        let (sd, d) = (self.state_dim, self.act_dim);
+        let obs = self.matrix(&batch.obs, b, sd);
+        let action = self.matrix(&batch.action, b, d);
+        let reward = self.matrix(&batch.reward, b, 1);
+        let next_obs = self.matrix(&batch.next_obs, b, sd);
+        let not_done = self.matrix(&batch.terminated, b, 1).neg().add_scalar(1.0);
+        self.updates += 1;
+        let mut stats = UpdateStats::default();
+        let gamma = self.cfg.gamma;
+
+        // The human's action at s and s' (una-*, ula-sac).
+        let (human_now, human_next) = match (self.method.uses_uncertainty(), human) {
+            (true, Some(h)) => {
+                let mut both = batch.obs.clone();
+                both.extend_from_slice(&batch.next_obs);
+                let a = h.actions(&both, 2 * b);
+                (Some(self.matrix(&a[..b * d], b, d)), Some(self.matrix(&a[b * d..], b, d)))
+            }
+            (true, None) => (Some(Tensor::zeros([b, d], &self.device)), Some(Tensor::zeros([b, d], &self.device))),
+            _ => (None, None),
+        };
+
+        // Critic target (Eq. 34): y = r + γ(1 − term)(min Q̄(s', a') − c').
+        let (a_next, cost_next) = self.next_action(&next_obs, human_next, &mut stats);
+        let (tq1, tq2) = self.critic_target.forward(next_obs.clone(), a_next.clone());
+        let q_next = tq1.min_pair(tq2);
+        let soft = q_next.clone().sub(cost_next.clone());
+        let y = reward.clone().add(not_done.clone().mul(soft.clone()).mul_scalar(gamma)).detach();
+        let (q1, q2) = self.critic.forward(obs.clone(), action.clone());
+        let q_hat = q1.clone().add(q2.clone()).mul_scalar(0.5).detach();
+        let critic_loss = q1.sub(y.clone()).square().mean().add(q2.sub(y.clone()).square().mean());
+        stats.critic_loss = scalar(&critic_loss);
+        check("critic", stats.critic_loss, self.updates)?;
+
+        // The variance estimator (its gradient touches nothing else).
+        let x = Tensor::cat(vec![obs.clone(), action.clone()], 1);
+        let variance_loss = match self.shared.uncertainty {
+            _ if !self.method.uses_uncertainty() => None,
+            Uncertainty::Moment => self.variance.net.as_ref().zip(self.variance_target.as_ref()).map(|(m, mt)| {
+                // Eq. 18 made consistent with Q (SPEC.md):
+                // y_M = r² + 2γ(1−t)·r·(Q̄' − c') + γ²(1−t)·(M̄' − 2c'Q̄' + c'²).
+                let m_next = mt.forward(Tensor::cat(vec![next_obs.clone(), a_next.clone()], 1));
+                let second = m_next.sub(cost_next.clone().mul(q_next.clone()).mul_scalar(2.0)).add(cost_next.clone().square());
+                let y_m = reward
+                    .clone()
+                    .square()
+                    .add(not_done.clone().mul(reward.clone()).mul(soft.clone()).mul_scalar(2.0 * gamma))
+                    .add(not_done.clone().mul(second).mul_scalar(gamma * gamma))
+                    .detach();
+                m.forward(x.clone()).sub(y_m).square().mean()
+            }),
+            Uncertainty::VarianceTd => self.variance.net.as_ref().zip(self.variance_target.as_ref()).map(|(v, vt)| {
+                let delta = y.clone().sub(q_hat.clone());
+                let v_next = burn::tensor::activation::softplus(vt.forward(Tensor::cat(vec![next_obs.clone(), a_next.clone()], 1)), 1.0);
+                let target = delta.square().add(not_done.clone().mul(v_next).mul_scalar(gamma * gamma)).detach();
+                burn::tensor::activation::softplus(v.forward(x.clone()), 1.0).sub(target).square().mean()
+            }),
+            Uncertainty::Ensemble => {
+                let losses: Vec<Tensor<1>> = self.variance.ensemble.iter().map(|c| c.forward(x.clone()).sub(y.clone()).square().mean()).collect();
+                losses.into_iter().reduce(Tensor::add)
+            }
+            Uncertainty::DoubleQ => None,
+        };
+        if let Some(l) = &variance_loss {
+            stats.variance_loss = scalar(l);
+            check("variance", stats.variance_loss, self.updates)?;
+        }
+
+        let grads = GradientsParams::from_grads(critic_loss.backward(), &self.critic);
+        let critic = self.critic_opt.step(self.cfg.learning_rate, self.critic.clone(), grads);
+        let variance = match variance_loss {
+            Some(l) => {
+                let grads = GradientsParams::from_grads(l.backward(), &self.variance);
+                Some(self.variance_opt.step(self.cfg.learning_rate, self.variance.clone(), grads))
+            }
+            None => None,
+        };
+
+        // Actor and temperatures.
+        let alphas = self.temperature.log_alpha.val().exp().detach();
+        let (actor_loss, temp_factor) = if self.method.is_una() {
+            self.una_actor_loss(&obs, &critic, human_now.unwrap_or_else(|| Tensor::zeros([b, d], &self.device)), &alphas, &mut stats)
+        } else {
+            let eps = self.normal(b);
+            let m = self.actor.forward(obs.clone());
+            let (mean, log_std) = (component(&m.mean, 0), component(&m.log_std, 0));
+            let act = mean.add(log_std.clone().exp().mul(eps.clone())).tanh();
+            let logp = squashed_log_prob(eps, log_std, act.clone());
+            let (aq1, aq2) = critic.forward(obs.clone(), act);
+            let alpha = alphas.clone().reshape([1, 1]);
+            let loss = logp.clone().mul(alpha).sub(aq1.min_pair(aq2)).mean();
+            let logp_mean = scalar(&logp.mean());
+            stats.entropy = -logp_mean;
+            if let (Some(hn), true) = (human_now, self.method == Method::UlaSac) {
+                // σ_h statistics at s (ULA trains with the plain SAC loss).
+                let m_det = Mixture { log_w: m.log_w.detach(), mean: m.mean.detach(), log_std: m.log_std.detach() };
+                let a_ai = component(&m_det.mean, 0).tanh();
+                let (_, _, v_h) = self.human_gaussian(&obs, a_ai, hn);
+                self.note_scale(&v_h);
+            }
+            (loss, vec![-(logp_mean as f32 + self.target_entropy())])
+        };
+        stats.actor_loss = scalar(&actor_loss);
+        check("actor", stats.actor_loss, self.updates)?;
+        let mut grads = actor_loss.backward();
+        let actor_grads = GradientsParams::from_module(&mut grads, &self.actor);
+        let actor = self.actor_opt.step(self.cfg.learning_rate, self.actor.clone(), actor_grads);
+
+        // Temperatures: L(log α_k) = −log α_k · sg(log π_k + H_target).
+        let factor = Tensor::<1>::from_floats(temp_factor.as_slice(), &self.device);
+        let alpha_loss = self.temperature.log_alpha.val().mul(factor).sum();
+        stats.alpha_loss = scalar(&alpha_loss);
+        check("temperature", stats.alpha_loss, self.updates)?;
+        let grads = GradientsParams::from_grads(alpha_loss.backward(), &self.temperature);
+        let mut temperature = self.temperature_opt.step(self.cfg.learning_rate, self.temperature.clone(), grads);
+        // Keep log α in [−10, 2] (SPEC.md).
+        let clamped = temperature.log_alpha.val().clamp(-10.0, 2.0).detach().require_grad();
+        temperature.log_alpha = Param::initialized(temperature.log_alpha.id, clamped);
+
+        self.critic_target = self.critic_target.polyak(&critic, self.cfg.tau);
+        self.critic = critic;
+        if let Some(v) = variance {
+            if let (Some(t), Some(n)) = (&self.variance_target, &v.net) {
+                self.variance_target = Some(t.polyak(n, self.cfg.tau));
+            }
+            self.variance = v;
+        }
+        self.actor = actor;
+        self.temperature = temperature;
+        let alphas = self.alphas();
+        stats.alpha = mean_of(&alphas);
+        stats.alphas = alphas.iter().map(|a| f64::from(*a)).collect();
+        Ok(stats)
+    }
+
+    fn note_scale(&mut self, v_h: &Tensor<2>) {
+        let m = scalar(&v_h.clone().mean());
+        if m.is_finite() {
+            let rate = self.shared.sigma_h.variance_ema;
+            self.variance_scale = Some(match self.variance_scale {
+                Some(s) => (1.0 - rate) * s + rate * m,
+                None => m,
+            });
+        }
+    }
+
+    /// UNA's actor loss at the batch states `obs` (see [`una_actor_objective`]);
+    /// σ_h at `s` from the AI's own detached sample, which also updates `V̄_h`.
+    fn una_actor_loss(
+        &mut self,
+        obs: &Tensor<2>,
+        critic: &TwinCritic,
+        a_h: Tensor<2>,
+        alphas: &Tensor<1>,
+        stats: &mut UpdateStats,
+    ) -> (Tensor<1>, Vec<f32>) {
+        let b = obs.dims()[0];
+        let m = self.actor.forward(obs.clone());
+        let k = m.mean.dims()[1];
+        let m_det = Mixture { log_w: m.log_w.clone().detach(), mean: m.mean.clone().detach(), log_std: m.log_std.clone().detach() };
+        let a_ai = self.ai_sample(&m_det, false).tanh();
+        let (hg, v_ai, v_h) = self.human_gaussian(obs, a_ai, a_h);
+        note_sigma(stats, &hg.var, &v_ai, &v_h, &self.shared.sigma_h);
+        self.note_scale(&v_h);
+        let eps = self.normal3(b, k);
+        let states = obs.clone().repeat_dim(0, k);
+        let q_of = |acts: Tensor<2>| {
+            let (q1, q2) = critic.forward(states.clone(), acts);
+            q1.min_pair(q2)
+        };
+        let o = una_actor_objective(&m, &hg, eps, &to_vec(alphas.clone()), self.target_entropy(), q_of);
+        stats.entropy = -o.own_log_prob;
+        if k > 1 {
+            stats.weights = to_vec(m.log_w.detach().exp().mean_dim(0)).into_iter().map(f64::from).collect();
+        }
+        (o.loss, o.temperature_factors)
+    }
+
+    /// `min(Q1, Q2)(s, a)` for one state and action.
+    pub fn q_value(&self, state: &[f32], action: &[f32]) -> f64 {
+        let (q1, q2) = self.critic.forward(self.matrix(state, 1, self.state_dim), self.matrix(action, 1, self.act_dim));
+        scalar(&q1.min_pair(q2))
+    }
+
+    /// `Var(s, a)` of the configured estimator for one state and action.
+    pub fn variance(&self, state: &[f32], action: &[f32]) -> f64 {
+        scalar(&self.variance_of(self.matrix(state, 1, self.state_dim), self.matrix(action, 1, self.act_dim)))
+    }
+
+    /// Writes every learnable piece (networks, target networks,
+    /// temperatures, optimiser states) into `dir`, and returns the agent's
+    /// small state for the checkpoint's metadata.
+    ///
+    /// # Errors
+    /// When a file cannot be written.
+    pub fn save(&self, dir: &std::path::Path) -> Result<AgentState, String> {
+        let err = |what: &str, e: &dyn std::fmt::Display| format!("{}: {e}", dir.join(what).display());
+        self.actor.clone().save_file(dir.join("actor.bpk")).map_err(|e| err("actor.bpk", &e))?;
+        self.critic.clone().save_file(dir.join("critic.bpk")).map_err(|e| err("critic.bpk", &e))?;
+        self.critic_target.clone().save_file(dir.join("critic_target.bpk")).map_err(|e| err("critic_target.bpk", &e))?;
+        self.temperature.clone().save_file(dir.join("temperature.bpk")).map_err(|e| err("temperature.bpk", &e))?;
+        self.variance.clone().save_file(dir.join("variance.bpk")).map_err(|e| err("variance.bpk", &e))?;
+        if let Some(t) = &self.variance_target {
+            t.clone().save_file(dir.join("variance_target.bpk")).map_err(|e| err("variance_target.bpk", &e))?;
+        }
+        self.actor_opt.save(dir.join("actor_opt.bpk")).map_err(|e| err("actor_opt.bpk", &e))?;
+        self.critic_opt.save(dir.join("critic_opt.bpk")).map_err(|e| err("critic_opt.bpk", &e))?;
+        self.temperature_opt.save(dir.join("temperature_opt.bpk")).map_err(|e| err("temperature_opt.bpk", &e))?;
+        self.variance_opt.save(dir.join("variance_opt.bpk")).map_err(|e| err("variance_opt.bpk", &e))?;
+        Ok(AgentState { rng: self.rng.clone(), noise_rng: self.noise_rng.clone(), updates: self.updates, variance_scale: self.variance_scale })
+    }
+
+    /// Loads what [`Agent::save`] wrote into this (freshly built) agent.
+    ///
+    /// # Errors
+    /// When a file is missing or does not fit the networks.
+    pub fn load(&mut self, dir: &std::path::Path, state: AgentState) -> Result<(), String> {
+        let err = |what: &str, e: &dyn std::fmt::Display| format!("{}: {e}", dir.join(what).display());
+        self.actor = self.actor.clone().try_load_file(dir.join("actor.bpk")).map_err(|e| err("actor.bpk", &e))?;
+        self.critic = self.critic.clone().try_load_file(dir.join("critic.bpk")).map_err(|e| err("critic.bpk", &e))?;
+        self.critic_target =
+            self.critic_target.clone().try_load_file(dir.join("critic_target.bpk")).map_err(|e| err("critic_target.bpk", &e))?.no_grad();
+        self.temperature = self.temperature.clone().try_load_file(dir.join("temperature.bpk")).map_err(|e| err("temperature.bpk", &e))?;
+        self.variance = self.variance.clone().try_load_file(dir.join("variance.bpk")).map_err(|e| err("variance.bpk", &e))?;
+        if let Some(t) = &self.variance_target {
+            self.variance_target =
+                Some(t.clone().try_load_file(dir.join("variance_target.bpk")).map_err(|e| err("variance_target.bpk", &e))?.no_grad());
+        }
+        let adam = AdamConfig::new().with_epsilon(1e-8);
+        self.actor_opt = adam.init().load(dir.join("actor_opt.bpk")).map_err(|e| err("actor_opt.bpk", &e))?;
+        self.critic_opt = adam.init().load(dir.join("critic_opt.bpk")).map_err(|e| err("critic_opt.bpk", &e))?;
+        self.temperature_opt = adam.init().load(dir.join("temperature_opt.bpk")).map_err(|e| err("temperature_opt.bpk", &e))?;
+        self.variance_opt = adam.init().load(dir.join("variance_opt.bpk")).map_err(|e| err("variance_opt.bpk", &e))?;
+        self.rng = state.rng;
+        self.noise_rng = state.noise_rng;
+        self.updates = state.updates;
+        self.variance_scale = state.variance_scale;
+        Ok(())
+    }
+}
+
+/// What [`una_actor_objective`] computes.
+#[derive(Debug, Clone)]
+pub struct UnaObjective {
+    /// `Σ_k mean_s J_k + mean_s J_w`.
+    pub loss: Tensor<1>,
+    /// Per component, `−(mean log π_k(a_k) + H_target)` (the temperature losses' factors).
+    pub temperature_factors: Vec<f32>,
+    /// Mean over components of `mean log π_k(a_k)`.
+    pub own_log_prob: f64,
+    /// `mean_s J_k` per component.
+    pub per_component: Vec<f64>,
+    /// `mean_s α_k·log π_h(sg(u_k)|s)` per component: the human's term of
+    /// `J_k`, which carries no gradient (Eq. 31).
+    pub human_terms: Vec<f64>,
+}
+
+/// UNA-SAC's actor loss (Eq. 30–33 as SPEC.md writes them), on the AI's
+/// mixture `m` (with gradient), the human's Gaussian `hg` (constant) and
+/// standard-normal draws `eps` (`[B, K, d]`):
+/// - per component, `J_k = α_k·log π_NA(a_k|s) − Q_min(s, a_k)` on the
+///   reparameterised sample `a_k = tanh(μ_k + σ_k ⊙ ε_k)` of AI component
+///   `k`, with the mixture weights held fixed (`J_k` trains the component);
+/// - the weight loss `J_w = Σ_k w_k · sg(J_k)`, the exact expectation over
+///   the discrete component, which alone trains the weight logits.
+///
+/// `q_of` maps the stacked actions `[K·B, d]` (component-major) to
+/// `Q_min` `[K·B, 1]`.
+pub fn una_actor_objective(
+    m: &Mixture,
+    hg: &HumanGaussian,
+    eps: Tensor<3>,
+    alphas: &[f32],
+    target_entropy: f32,
+    q_of: impl Fn(Tensor<2>) -> Tensor<2>,
+) -> UnaObjective {
+    let [b, k, _] = m.mean.dims();
+    let hg = HumanGaussian { u_h: hg.u_h.clone().detach(), var: hg.var.clone().detach() };
+    let m_k = Mixture { log_w: m.log_w.clone().detach(), mean: m.mean.clone(), log_std: m.log_std.clone() };
+    let log_norm = m_k.fuse(&hg).log_norm;
+    let u_all = m.component_samples(eps.clone());
+    let a_all = u_all.clone().tanh();
+    let acts: Vec<Tensor<2>> = (0..k).map(|c| component(&a_all, c)).collect();
+    let q = q_of(Tensor::cat(acts.clone(), 0));
+    let mut total: Option<Tensor<1>> = None;
+    let mut per_k = Vec::with_capacity(k);
+    let mut factors = Vec::with_capacity(k);
+    let mut own_sum = 0.0;
+    let mut per_component = Vec::with_capacity(k);
+    let mut human_terms = Vec::with_capacity(k);
+    for c in 0..k {
+        let a = acts[c].clone();
+        let lp = arbitration_log_prob(&m_k, &hg, log_norm.clone(), component(&u_all, c)).sub(tanh_correction(a.clone()));
+        let j = lp.mul_scalar(alphas.get(c).copied().unwrap_or(1.0)).sub(q.clone().slice([c * b..(c + 1) * b, 0..1]));
+        per_k.push(j.clone().detach());
+        let lc = j.mean();
+        per_component.push(scalar(&lc));
+        let alpha_c = f64::from(alphas.get(c).copied().unwrap_or(1.0));
+        human_terms.push(alpha_c * scalar(&hg.log_prob(component(&u_all, c).detach()).mean()));
+        total = Some(match total {
+            Some(t) => t.add(lc),
+            None => lc,
+        });
+        let own = squashed_log_prob(component(&eps, c), component(&m.log_std, c), a).detach();
+        let own_mean = scalar(&own.mean());
+        own_sum += own_mean;
+        factors.push(-(own_mean as f32 + target_entropy));
+    }
+    let mut loss = total.unwrap_or_else(|| Tensor::zeros([1], &m.mean.device()));
+    if k > 1 {
+        let j_w = m.log_w.clone().exp().mul(Tensor::cat(per_k, 1)).sum_dim(1).mean();
+        loss = loss.add(j_w);
+    }
+    UnaObjective { loss, temperature_factors: factors, own_log_prob: own_sum / k as f64, per_component, human_terms }
+}
+
+/// Adds σ_h, V_ai, V_h and the clamp shares of a batch to `stats`.
+fn note_sigma(stats: &mut UpdateStats, var: &Tensor<2>, v_ai: &Tensor<2>, v_h: &Tensor<2>, cfg: &super::mixture::SigmaHConfig) {
+    let v = to_vec(var.clone());
+    let n = v.len().max(1) as f64;
+    stats.sigma_h = v.iter().map(|x| f64::from(x.sqrt())).sum::<f64>() / n;
+    let (mut lo, mut hi) = (0usize, 0usize);
+    for x in &v {
+        let (l, h) = at_clamp(*x, cfg);
+        lo += usize::from(l);
+        hi += usize::from(h);
+    }
+    stats.sigma_h_at_min = lo as f64 / n;
+    stats.sigma_h_at_max = hi as f64 / n;
+    stats.v_ai = mean_of(&to_vec(v_ai.clone()));
+    stats.v_h = mean_of(&to_vec(v_h.clone()));
+}
+
+/// HIL-SAC's rule: with `Q' = Q − min Q` over the candidates, the feasible
+/// set is `{a : Q'(a) ≥ (1 − α_tol)·max Q'}`; returns the index of the
+/// feasible candidate closest (L2) to `a_h`. `q` per candidate, `cands`
+/// flat `[n, d]`.
+#[must_use]
+pub fn hil_select(q: &[f32], cands: &[f32], a_h: &[f32], tolerance: f32) -> usize {
+    let d = a_h.len().max(1);
+    let min = q.iter().copied().fold(f32::INFINITY, f32::min);
+    let max = q.iter().map(|v| v - min).fold(0.0f32, f32::max);
+    let mut best = (0, f32::INFINITY);
+    for (i, qi) in q.iter().enumerate() {
+        if qi - min >= (1.0 - tolerance) * max {
+            let dist: f32 = (0..d).map(|j| (cands[i * d + j] - a_h[j]).powi(2)).sum();
+            if dist < best.1 {
+                best = (i, dist);
+            }
+        }
+    }
+    best.0
+}

@@ -1,0 +1,170 @@
+//! The methods of the paper and their settings (SPEC.md "Baselines"):
+//! which actor, which arbitration, which uncertainty estimator.
+
+use serde::{Deserialize, Serialize};
+
+use super::mixture::SigmaHConfig;
+
+/// A training method (`una train --method …`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    /// Soft Actor-Critic alone, no human.
+    #[default]
+    Sac,
+    /// UNA-SAC: Gaussian-mixture actor, nonlinear arbitration with the human.
+    UnaSac,
+    /// UNA-SAC with one component (the paper's "UNA K=1").
+    UnaK1,
+    /// Linear arbitration with the same uncertainty and σ_h (Eq. 44).
+    UlaSac,
+    /// Value-guided shared autonomy (Reddy et al. 2018).
+    HilSac,
+    /// Residual policy learning on the human's action (Schaff & Walter 2020).
+    RplSac,
+}
+
+/// Every method, in the paper's order.
+pub const METHODS: [Method; 6] = [Method::UnaSac, Method::UnaK1, Method::UlaSac, Method::HilSac, Method::RplSac, Method::Sac];
+
+impl Method {
+    /// The name on the command line and in files.
+    #[must_use]
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Sac => "sac",
+            Self::UnaSac => "una-sac",
+            Self::UnaK1 => "una-k1",
+            Self::UlaSac => "ula-sac",
+            Self::HilSac => "hil-sac",
+            Self::RplSac => "rpl-sac",
+        }
+    }
+
+    /// Parses a method name.
+    ///
+    /// # Errors
+    /// When the name is not a method; the message lists them.
+    pub fn parse(name: &str) -> Result<Self, String> {
+        METHODS.into_iter().find(|m| m.as_str() == name).ok_or_else(|| {
+            let names: Vec<&str> = METHODS.iter().map(|m| m.as_str()).collect();
+            format!("unknown method '{name}' (one of {})", names.join(", "))
+        })
+    }
+
+    /// Whether the method shares control with a human.
+    #[must_use]
+    pub fn has_human(self) -> bool {
+        self != Self::Sac
+    }
+
+    /// Whether it computes σ_h from a return-variance estimator.
+    #[must_use]
+    pub fn uses_uncertainty(self) -> bool {
+        matches!(self, Self::UnaSac | Self::UnaK1 | Self::UlaSac)
+    }
+
+    /// Whether its actor (and critics) see `(s, a_h)`.
+    #[must_use]
+    pub fn augments_state(self) -> bool {
+        matches!(self, Self::HilSac | Self::RplSac)
+    }
+
+    /// Whether it arbitrates by the product of densities.
+    #[must_use]
+    pub fn is_una(self) -> bool {
+        matches!(self, Self::UnaSac | Self::UnaK1)
+    }
+
+    /// Mixture components of its actor.
+    #[must_use]
+    pub fn components(self, cfg: &SharedControlConfig) -> usize {
+        if self == Self::UnaSac { cfg.components.max(1) } else { 1 }
+    }
+}
+
+impl std::fmt::Display for Method {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// The return-variance estimator (`--uncertainty`, SPEC.md "Critics and the
+/// moment network").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Uncertainty {
+    /// `M − Q̂²` from a second-moment network (Eq. 16–19).
+    #[default]
+    Moment,
+    /// Variance across an ensemble of critics.
+    Ensemble,
+    /// `(Q1 − Q2)² / 2`.
+    DoubleQ,
+    /// A network trained on the squared TD error (Sherstan et al. 2018).
+    VarianceTd,
+}
+
+impl Uncertainty {
+    /// Parses an estimator name.
+    ///
+    /// # Errors
+    /// When the name is not an estimator.
+    pub fn parse(name: &str) -> Result<Self, String> {
+        match name {
+            "moment" => Ok(Self::Moment),
+            "ensemble" => Ok(Self::Ensemble),
+            "double-q" => Ok(Self::DoubleQ),
+            "variance-td" => Ok(Self::VarianceTd),
+            _ => Err(format!("unknown uncertainty estimator '{name}' (one of moment, ensemble, double-q, variance-td)")),
+        }
+    }
+
+    /// The name on the command line.
+    #[must_use]
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Moment => "moment",
+            Self::Ensemble => "ensemble",
+            Self::DoubleQ => "double-q",
+            Self::VarianceTd => "variance-td",
+        }
+    }
+}
+
+/// The settings of shared control, for every method that has a human.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SharedControlConfig {
+    /// Mixture components `K` of UNA-SAC's actor.
+    pub components: usize,
+    /// The return-variance estimator.
+    pub uncertainty: Uncertainty,
+    /// Critics in the `ensemble` estimator.
+    pub ensemble_size: usize,
+    /// The human variance σ_h.
+    pub sigma_h: SigmaHConfig,
+    /// HIL-SAC: candidate actions sampled from the actor.
+    pub hil_policy_samples: usize,
+    /// HIL-SAC: candidate actions uniform in the action box.
+    pub hil_uniform_samples: usize,
+    /// HIL-SAC: the value tolerance `α_tol` of the feasible set.
+    pub hil_tolerance: f32,
+    /// RPL-SAC: the residual penalty `λ_res` in `r − λ_res‖δ‖²`.
+    pub residual_penalty: f32,
+}
+
+impl Default for SharedControlConfig {
+    fn default() -> Self {
+        Self {
+            components: 3,
+            uncertainty: Uncertainty::Moment,
+            ensemble_size: 5,
+            sigma_h: SigmaHConfig::default(),
+            hil_policy_samples: 16,
+            hil_uniform_samples: 16,
+            hil_tolerance: 0.3,
+            residual_penalty: 0.1,
+        }
+    }
+}

@@ -1,0 +1,159 @@
+//! Every method of the paper trains on `t1-straight` against a learned human
+//! without NaN, and its checkpoint resumes; UNA-SAC with scripted online
+//! corrections resumes exactly (the run's copy of the human model and the
+//! corrections dataset included), and never touches the fitted model it
+//! started from.
+
+#![allow(clippy::expect_used, clippy::unwrap_used)] // test code: a failed expect is a failed test
+
+mod common;
+
+use std::path::{Path, PathBuf};
+
+use una::dataset::Store;
+use una::drivers::{ComfortEnvelope, ScriptedCorrector};
+use una::env::{DrivingEnv, observation_layout_hash};
+use una::session::corrections::DrivingCorrections;
+use una::train::device::training_device;
+use una::train::human::{HumanFitConfig, HumanModel, read_demonstrations};
+use una::train::trainer::{RunParts, TrainConfig, TrainHuman, Trainer, train};
+use una::train::{METHODS, Method, SacConfig};
+
+fn sample_demos() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/demos-sample")
+}
+
+fn hash() -> String {
+    format!("{:016x}", observation_layout_hash())
+}
+
+/// A small human model fitted on the shipped sample demonstrations.
+fn fitted_human(dir: &Path) -> PathBuf {
+    let demos = read_demonstrations(&sample_demos(), &[], 5).unwrap();
+    let cfg = HumanFitConfig { hidden: 64, max_epochs: 15, ..HumanFitConfig::default() };
+    let mut m = HumanModel::new(demos.obs_dim, &demos.observation_names, &hash(), cfg, &training_device());
+    m.fit(&demos, |_, _, _| {}).unwrap();
+    let out = dir.join("human");
+    m.save(&out).unwrap();
+    out
+}
+
+fn config(method: Method, steps: u64, human: &Path) -> TrainConfig {
+    let mut c = TrainConfig::new("t1-straight", method, steps, 5);
+    c.sac = SacConfig { hidden: 64, batch_size: 64, learning_starts: 200, replay_capacity: 5_000, ..SacConfig::default() };
+    c.eval_episodes = 1;
+    c.checkpoint_every = 0;
+    if method.has_human() {
+        c.human_model = Some(human.to_owned());
+    }
+    c
+}
+
+fn fingerprint() -> String {
+    format!("driving-test:{:016x}", observation_layout_hash())
+}
+
+fn parts(cfg: &TrainConfig, run: &Path, resume: bool) -> RunParts<DrivingEnv> {
+    let mut p = RunParts::default();
+    if let Some(h) = &cfg.human_model {
+        p.human = Some(TrainHuman::Model(HumanModel::load(h, &hash(), &training_device()).unwrap()));
+    }
+    if cfg.corrections.corrector.is_some() {
+        let task = common::task("t1-straight");
+        let corrector = ScriptedCorrector::new(Box::new(common::driver(&task, "steady")), ComfortEnvelope::default());
+        let keep = resume.then(|| una::train::checkpoint::corrections_in_checkpoint(run).unwrap());
+        let hook = DrivingCorrections::open(&run.join("corrections"), &task, Box::new(corrector), "scripted:steady", keep).unwrap();
+        p.corrections = Some(Box::new(hook));
+        p.demos = read_demonstrations(&sample_demos(), &[], 0).unwrap().train;
+    }
+    p
+}
+
+fn run(cfg: &TrainConfig, dir: &Path, resume: bool) -> Trainer<DrivingEnv> {
+    let env = DrivingEnv::new(common::task("t1-straight"));
+    let p = parts(cfg, dir, resume);
+    let mut t = if resume {
+        Trainer::resume(cfg.clone(), env, &fingerprint(), dir, &training_device(), p).unwrap()
+    } else {
+        Trainer::new(cfg.clone(), env, &fingerprint(), Some(dir), &training_device(), p).unwrap()
+    };
+    train(&mut t, |_, _| {}).unwrap_or_else(|e| panic!("{}: {e}", cfg.method));
+    t
+}
+
+/// metrics.csv without the wall-clock column.
+fn metrics_rows(dir: &Path) -> Vec<String> {
+    let text = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    text.lines().map(|l| l.rsplit_once(',').map_or(l, |(a, _)| a).to_owned()).collect()
+}
+
+fn column(dir: &Path, name: &str) -> Vec<String> {
+    let text = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let i = header.iter().position(|h| *h == name).unwrap();
+    lines.map(|l| l.split(',').nth(i).unwrap_or("").to_owned()).collect()
+}
+
+#[test]
+fn every_method_trains_on_t1_without_nan_and_its_checkpoint_resumes() {
+    let tmp = tempfile::tempdir().unwrap();
+    let human = fitted_human(tmp.path());
+    for method in METHODS {
+        let dir = tmp.path().join(method.as_str());
+        let cfg = config(method, 500, &human);
+        let t = run(&cfg, &dir, false);
+        assert_eq!(t.steps_done(), 500);
+        assert!(t.updates_done() > 0, "{method} updated");
+        assert!(t.last_eval().is_some_and(|e| e.mean_return.is_finite()), "{method}: evaluated");
+        drop(t);
+        for l in &column(&dir, "critic_loss") {
+            assert!(l.parse::<f64>().unwrap().is_finite(), "{method}: critic loss {l}");
+        }
+        if method.uses_uncertainty() {
+            let sigma = column(&dir, "sigma_h");
+            assert!(sigma.iter().all(|s| s.parse::<f64>().is_ok_and(|v| v > 0.0)), "{method}: σ_h logged: {sigma:?}");
+        }
+        let mut longer = cfg.clone();
+        longer.steps = 650;
+        let t = run(&longer, &dir, true);
+        assert_eq!(t.steps_done(), 650, "{method} resumed to the end");
+    }
+}
+
+#[test]
+fn una_sac_with_corrections_resumes_exactly_and_keeps_the_fitted_model() {
+    let tmp = tempfile::tempdir().unwrap();
+    let human = fitted_human(tmp.path());
+    let original = std::fs::read(human.join("model.bpk")).unwrap();
+    let mut cfg = config(Method::UnaSac, 800, &human);
+    cfg.corrections.corrector = Some("scripted:steady".into());
+    cfg.corrections.human_updates = 5;
+    cfg.eval_every = 400;
+
+    let whole = tmp.path().join("whole");
+    let t = run(&cfg, &whole, false);
+    assert!(t.human().is_some());
+    drop(t);
+
+    let halves = tmp.path().join("halves");
+    let mut first = cfg.clone();
+    first.steps = 400;
+    drop(run(&first, &halves, false));
+    drop(run(&cfg, &halves, true));
+
+    assert_eq!(metrics_rows(&whole), metrics_rows(&halves));
+    assert_eq!(std::fs::read_to_string(whole.join("eval.csv")).unwrap(), std::fs::read_to_string(halves.join("eval.csv")).unwrap());
+    // Corrections happened, were recorded, and updated the run's copy.
+    let rates: Vec<f64> = column(&whole, "intervention_rate").iter().map(|r| r.parse().unwrap()).collect();
+    assert!(rates.iter().any(|r| *r > 0.0), "the corrector took over at some point: {rates:?}");
+    assert!(column(&whole, "human_loss").iter().any(|l| l.parse::<f64>().is_ok_and(f64::is_finite)), "the human model learned");
+    let a = Store::open(&whole.join("corrections")).unwrap();
+    let b = Store::open(&halves.join("corrections")).unwrap();
+    assert_eq!(a.episodes().len(), b.episodes().len());
+    assert_eq!(a.total_frames(), b.total_frames());
+    let frames = a.read_episode(0).unwrap().frames;
+    assert!(frames.iter().any(|f| f.intervention) || a.episodes().len() > 1);
+    assert_eq!(std::fs::read(human.join("model.bpk")).unwrap(), original, "the fitted model is never modified");
+    assert_ne!(std::fs::read(whole.join("checkpoint/human/model.bpk")).unwrap(), original, "the run's copy learned");
+}
