@@ -2,7 +2,9 @@
 //!
 //! A deterministic driving simulator with the paper's two driving tasks,
 //! scripted human drivers that stand in for people in headless runs,
-//! crash-safe datasets of driving episodes, and the `una` command line. See the README for the commands and `SPEC.md`-derived
+//! crash-safe datasets of driving episodes, UNA-SAC and the paper's baselines
+//! trained against a learned human with online corrections, the paper's
+//! evaluation protocol, and the `una` command line. See the README for the commands and `SPEC.md`-derived
 //! docs in each module for the method.
 //!
 //! # Layers and dependency rules
@@ -13,8 +15,9 @@
 //! | [`env`] | the `Env` trait, observation, reward, termination | `sim` |
 //! | [`drivers`] | scripted human personas, the `Policy` trait, rollouts | `env`, `sim` |
 //! | [`dataset`] | LeRobot-format datasets: schema, Parquet, journal, recorder, validation | parquet/arrow, the filesystem |
-//! | [`session`] | driving loops joining drivers, the environment and the recorder | `env`, `drivers`, `dataset` |
-//! | [`train`] | SAC, replay, trainer, checkpoints, the human model | burn (only here), `env`, `drivers`, `dataset` |
+//! | [`session`] | driving loops joining drivers, the environment and the recorder; the online-correction hook | `env`, `drivers`, `dataset` |
+//! | [`train`] | every method (UNA-SAC, baselines), replay, trainer, checkpoints, the human model | burn (only here), `env`, `drivers`, `dataset`, `session` |
+//! | [`eval`] | the paper's evaluation protocol | `train`, `env`, `drivers` |
 //! | [`config`] | loading TOML configs from `assets/` | `sim`, `drivers`, the filesystem |
 //! | [`cli`] | the `una` subcommands | everything above; `anyhow` lives only here |
 //!

@@ -56,7 +56,7 @@ fn fingerprint() -> String {
 fn parts(cfg: &TrainConfig, run: &Path, resume: bool) -> RunParts<DrivingEnv> {
     let mut p = RunParts::default();
     if let Some(h) = &cfg.human_model {
-        p.human = Some(TrainHuman::Model(HumanModel::load(h, &hash(), &training_device()).unwrap()));
+        p.human = Some(TrainHuman::Model(Box::new(HumanModel::load(h, &hash(), &training_device()).unwrap())));
     }
     if cfg.corrections.corrector.is_some() {
         let task = common::task("t1-straight");

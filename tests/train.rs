@@ -28,8 +28,15 @@ fn config(steps: u64, seed: u64, sac: SacConfig) -> TrainConfig {
 fn the_same_seed_trains_identically_and_another_seed_does_not() {
     let run = |seed: u64| {
         let dir = tempfile::tempdir().unwrap();
-        let mut t =
-            Trainer::new(config(600, seed, small_sac()), Pendulum::new(), "pendulum-v1", Some(dir.path()), &training_device(), RunParts::default()).unwrap();
+        let mut t = Trainer::new(
+            config(600, seed, small_sac()),
+            Pendulum::new(),
+            "pendulum-v1",
+            Some(dir.path()),
+            &training_device(),
+            RunParts::default(),
+        )
+        .unwrap();
         let last = train(&mut t, |_, _| {}).unwrap().unwrap();
         let metrics = std::fs::read_to_string(dir.path().join("metrics.csv")).unwrap();
         // steps/s is wall-clock: drop that column before comparing.
@@ -173,12 +180,20 @@ fn a_checkpoint_is_refused_by_a_mismatching_run() {
     assert!(e.contains("does not match") && e.contains("environment"), "{e}");
     let mut other = cfg.clone();
     other.seed = 4;
-    assert!(err(Trainer::resume(other, Pendulum::new(), "pendulum-v1", dir.path(), &device, RunParts::default())).contains("configuration differs"));
+    assert!(
+        err(Trainer::resume(other, Pendulum::new(), "pendulum-v1", dir.path(), &device, RunParts::default()))
+            .contains("configuration differs")
+    );
     let mut other = cfg.clone();
     other.sac.hidden = 64;
-    assert!(err(Trainer::resume(other, Pendulum::new(), "pendulum-v1", dir.path(), &device, RunParts::default())).contains("does not match"));
+    assert!(
+        err(Trainer::resume(other, Pendulum::new(), "pendulum-v1", dir.path(), &device, RunParts::default())).contains("does not match")
+    );
     let empty = tempfile::tempdir().unwrap();
-    assert!(err(Trainer::resume(cfg.clone(), Pendulum::new(), "pendulum-v1", empty.path(), &device, RunParts::default())).contains("no checkpoint"));
+    assert!(
+        err(Trainer::resume(cfg.clone(), Pendulum::new(), "pendulum-v1", empty.path(), &device, RunParts::default()))
+            .contains("no checkpoint")
+    );
     // A newer format is refused.
     let meta = dir.path().join("checkpoint/meta.json");
     let text = std::fs::read_to_string(&meta).unwrap();

@@ -56,7 +56,7 @@ fn tensors(w: &[f64], mu: &[f64], var: &[f64], u_h: &[f64], var_h: f64, k: usize
 /// variance of `N_k p_h / Z_k`, per dimension (the grid is a product of
 /// 1-D grids; with diagonal covariances each dimension factorises, but the
 /// integral below is over the full d-dimensional grid).
-fn brute_force(w: &[f64], mu: &[f64], var: &[f64], u_h: &[f64], var_h: f64, k: usize, d: usize) -> (Vec<f64>, Vec<Vec<f64>>, Vec<Vec<f64>>, f64) {
+fn brute_force(w: &[f64], mu: &[f64], var: &[f64], u_h: &[f64], var_h: f64, k: usize, d: usize) -> BruteForce {
     let (lo, hi) = (-7.0, 7.0);
     let n: usize = if d == 1 { 14_000 } else { 700 };
     let h = (hi - lo) / n as f64;
@@ -92,6 +92,9 @@ fn brute_force(w: &[f64], mu: &[f64], var: &[f64], u_h: &[f64], var_h: f64, k: u
     let vars = (0..k).map(|c| (0..d).map(|j| m2[c][j] / z[c] - means[c][j].powi(2)).collect()).collect();
     (z, means, vars, mixture_mass)
 }
+
+/// Per component `Z_k`, fused means and variances `[k][d]`, and the mixture's mass.
+type BruteForce = (Vec<f64>, Vec<Vec<f64>>, Vec<Vec<f64>>, f64);
 
 fn check_fusion(k: usize, d: usize, seed: u64) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -184,9 +187,9 @@ fn objective(p: &[f64], k: usize, d: usize, with_grad: bool) -> (f64, Vec<f64>, 
     let device = training_device();
     let param = Tensor::<1>::from_data(TensorData::new(p.iter().map(|x| *x as f32).collect::<Vec<_>>(), [p.len()]), &device);
     let param = if with_grad { param.require_grad() } else { param };
-    let mean = param.clone().slice([0..k * d]).reshape([1, k, d]);
-    let log_std = param.clone().slice([k * d..2 * k * d]).reshape([1, k, d]);
-    let logits = param.clone().slice([2 * k * d..2 * k * d + k]).reshape([1, k]);
+    let mean = param.clone().narrow(0, 0, k * d).reshape([1, k, d]);
+    let log_std = param.clone().narrow(0, k * d, k * d).reshape([1, k, d]);
+    let logits = param.clone().narrow(0, 2 * k * d, k).reshape([1, k]);
     let m = Mixture { log_w: burn::tensor::activation::log_softmax(logits, 1), mean, log_std };
     let hg = HumanGaussian { u_h: t2(&[0.3, -0.4], 1, d), var: t2(&[0.25], 1, 1) };
     let eps = Tensor::<3>::from_data(TensorData::new(vec![0.5f32, -0.3, 1.1, 0.2, -0.7, 0.9], [1, k, d]), &device);
@@ -264,8 +267,7 @@ fn an_actor_update_leaves_the_human_model_untouched() {
     let mut agent = Agent::with_method(Method::UnaSac, 4, 2, small(), SharedControlConfig::default(), 1, &device);
     let mut rng = ChaCha8Rng::seed_from_u64(2);
     let mut v = |n: usize| -> Vec<f32> { (0..n).map(|_| rng.random_range(-1.0..1.0)).collect() };
-    let batch =
-        Batch { size: 16, obs: v(64), action: v(32), reward: v(16), next_obs: v(64), terminated: vec![0.0; 16], extra: Vec::new() };
+    let batch = Batch { size: 16, obs: v(64), action: v(32), reward: v(16), next_obs: v(64), terminated: vec![0.0; 16], extra: Vec::new() };
     for _ in 0..5 {
         agent.update(&batch, Some(&human)).unwrap();
     }

@@ -35,6 +35,8 @@ enum BenchWhat {
     /// SAC gradient updates per second at the paper's sizes, and the whole
     /// training loop in environment steps per second.
     Update(UpdateBenchArgs),
+    /// Training cost per environment step of every method, relative to sac.
+    Methods(super::bench_methods::MethodsBenchArgs),
 }
 
 #[derive(Debug, Clone, Args)]
@@ -102,6 +104,7 @@ pub fn run(assets: &Assets, a: &BenchArgs) -> anyhow::Result<()> {
         BenchWhat::Sim(b) => sim(assets, b),
         BenchWhat::Record(b) => record(assets, b),
         BenchWhat::Update(b) => update(assets, b),
+        BenchWhat::Methods(b) => super::bench_methods::run(b),
     }
 }
 

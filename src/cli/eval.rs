@@ -55,10 +55,16 @@ pub fn run(assets: &Assets, a: &EvalArgs) -> anyhow::Result<()> {
     let device = a.device.device()?;
     let noises = a.noise.iter().map(|n| Noise::parse(n)).collect::<Result<Vec<_>, _>>().map_err(anyhow::Error::msg)?;
     let cfg_path = a.run.join("config.json");
-    let cfg_text = std::fs::read_to_string(&cfg_path).map_err(|e| anyhow::anyhow!("{}: {e} (is this a run folder?)", cfg_path.display()))?;
+    let cfg_text =
+        std::fs::read_to_string(&cfg_path).map_err(|e| anyhow::anyhow!("{}: {e} (is this a run folder?)", cfg_path.display()))?;
     let cfg: crate::train::trainer::TrainConfig =
         serde_json::from_str(&cfg_text).map_err(|e| anyhow::anyhow!("{}: not a run configuration: {e}", cfg_path.display()))?;
-    let spec = EvalSpec { episodes: a.episodes, seed: if a.seed.seed == 1 { 1000 } else { a.seed.seed }, noise_std: a.noise_std, stochastic: a.stochastic };
+    let spec = EvalSpec {
+        episodes: a.episodes,
+        seed: if a.seed.seed == 1 { 1000 } else { a.seed.seed },
+        noise_std: a.noise_std,
+        stochastic: a.stochastic,
+    };
     let rows = if cfg.env == "pendulum" {
         let (mut agent, _) = load_agent(&a.run, "pendulum-v1", &device)?;
         let mut env = Pendulum::new();

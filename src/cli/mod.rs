@@ -3,6 +3,7 @@
 
 pub mod args;
 mod bench;
+mod bench_methods;
 mod dataset;
 mod eval;
 mod fit_human;
@@ -49,7 +50,7 @@ pub enum Command {
     Pipeline(pipeline::PipelineArgs),
     /// Fit the human model on demonstrations.
     FitHuman(fit_human::FitHumanArgs),
-    /// Measure speed: `una bench sim`, `una bench record`.
+    /// Measure speed: `una bench sim`, `record`, `update`, `methods`.
     Bench(bench::BenchArgs),
 }
 

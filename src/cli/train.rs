@@ -110,19 +110,23 @@ pub fn driving_parts(
     }
     let path = cfg.human_model.as_deref().ok_or_else(|| anyhow::anyhow!("method {} needs --human MODEL_DIR", cfg.method))?;
     let model = HumanModel::load(path, &format!("{:016x}", observation_layout_hash()), device)?;
-    parts.human = Some(TrainHuman::Model(model));
+    parts.human = Some(TrainHuman::Model(Box::new(model)));
     let Some(spec) = cfg.corrections.corrector.as_deref() else { return Ok(parts) };
-    let persona_name = spec
-        .strip_prefix("scripted:")
-        .ok_or_else(|| anyhow::anyhow!("--corrections '{spec}': expected scripted:<persona> or none"))?;
+    let persona_name =
+        spec.strip_prefix("scripted:").ok_or_else(|| anyhow::anyhow!("--corrections '{spec}': expected scripted:<persona> or none"))?;
     let persona = assets.persona(persona_name)?;
     let task = assets.task(&cfg.env)?;
-    let driver = ScriptedDriver::new(persona, task.scenario.rates.control_dt_s(), task.vehicle.wheelbase_m(), task.vehicle.max_wheel_angle_rad());
+    let driver =
+        ScriptedDriver::new(persona, task.scenario.rates.control_dt_s(), task.vehicle.wheelbase_m(), task.vehicle.max_wheel_angle_rad());
     let corrector = ScriptedCorrector::new(Box::new(driver), cfg.corrections.envelope.clone());
     let keep = if resume { Some(corrections_in_checkpoint(out)?) } else { None };
     let root = out.join("corrections");
     if !resume {
-        anyhow::ensure!(!root.exists(), "{}: a corrections dataset is already there; pass --resume or choose another --out", root.display());
+        anyhow::ensure!(
+            !root.exists(),
+            "{}: a corrections dataset is already there; pass --resume or choose another --out",
+            root.display()
+        );
     }
     let hook = DrivingCorrections::open(&root, &task, Box::new(corrector), spec, keep)?;
     parts.corrections = Some(Box::new(hook));
@@ -194,8 +198,11 @@ where
     E::Info: EpisodeInfo,
 {
     let steps = cfg.steps;
-    let mut trainer =
-        if resume { Trainer::resume(cfg, env, fingerprint, out, device, parts)? } else { Trainer::new(cfg, env, fingerprint, Some(out), device, parts)? };
+    let mut trainer = if resume {
+        Trainer::resume(cfg, env, fingerprint, out, device, parts)?
+    } else {
+        Trainer::new(cfg, env, fingerprint, Some(out), device, parts)?
+    };
     let bar = if quiet { indicatif::ProgressBar::hidden() } else { indicatif::ProgressBar::new(steps) };
     bar.set_style(
         indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} steps  {per_sec}  eta {eta}  {msg}")

@@ -236,7 +236,17 @@ pub fn write_steps(path: &Path, rows: &[Row]) -> std::io::Result<()> {
     for r in rows {
         for (e, res) in r.results.iter().enumerate() {
             for (t, s) in res.log.iter().enumerate() {
-                writeln!(w, "{},{},{e},{t},{},{},{},{},{}", r.row, r.noise.as_str(), f(s.v_ai), f(s.v_h), f(s.sigma_h), f(s.s_human), f(s.s_ai))?;
+                writeln!(
+                    w,
+                    "{},{},{e},{t},{},{},{},{},{}",
+                    r.row,
+                    r.noise.as_str(),
+                    f(s.v_ai),
+                    f(s.v_h),
+                    f(s.sigma_h),
+                    f(s.s_human),
+                    f(s.s_ai)
+                )?;
             }
         }
     }

@@ -26,7 +26,7 @@ pub struct InterventionFrame {
 }
 
 /// Who acted in a shared-control step, as the hook records it.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct SharedStep {
     /// The human's (model's) action `a_h`, if any.
     pub human: Option<[f32; 2]>,

@@ -493,11 +493,8 @@ impl Agent {
                 out.ai_action = to_vec(a_ai.clone());
                 let (hg, v_ai, v_h) = self.human_gaussian(&state, a_ai, self.matrix(&h, 1, d));
                 let fused = m.fuse(&hg);
-                let choice = if opts.deterministic {
-                    Self::argmax_rows(fused.log_w.clone())
-                } else {
-                    self.draw_components(fused.log_w.clone())
-                };
+                let choice =
+                    if opts.deterministic { Self::argmax_rows(fused.log_w.clone()) } else { self.draw_components(fused.log_w.clone()) };
                 let oh = self.one_hot(&choice, k);
                 let mean = pick(fused.mean.clone(), oh.clone());
                 let u = if opts.deterministic { mean } else { mean.add(pick(fused.var.clone().sqrt(), oh).mul(self.normal(1))) };
@@ -514,7 +511,7 @@ impl Agent {
                 let det = opts.deterministic;
                 // Fixed-seed candidates when deterministic (SPEC.md evaluation).
                 let rng: &mut ChaCha8Rng = if det {
-                    local = ChaCha8Rng::seed_from_u64(0x4849_4c);
+                    local = ChaCha8Rng::seed_from_u64(0x0048_494C);
                     &mut local
                 } else {
                     &mut self.rng
@@ -693,7 +690,8 @@ impl Agent {
                 burn::tensor::activation::softplus(v.forward(x.clone()), 1.0).sub(target).square().mean()
             }),
             Uncertainty::Ensemble => {
-                let losses: Vec<Tensor<1>> = self.variance.ensemble.iter().map(|c| c.forward(x.clone()).sub(y.clone()).square().mean()).collect();
+                let losses: Vec<Tensor<1>> =
+                    self.variance.ensemble.iter().map(|c| c.forward(x.clone()).sub(y.clone()).square().mean()).collect();
                 losses.into_iter().reduce(Tensor::add)
             }
             Uncertainty::DoubleQ => None,
@@ -844,7 +842,12 @@ impl Agent {
         self.critic_opt.save(dir.join("critic_opt.bpk")).map_err(|e| err("critic_opt.bpk", &e))?;
         self.temperature_opt.save(dir.join("temperature_opt.bpk")).map_err(|e| err("temperature_opt.bpk", &e))?;
         self.variance_opt.save(dir.join("variance_opt.bpk")).map_err(|e| err("variance_opt.bpk", &e))?;
-        Ok(AgentState { rng: self.rng.clone(), noise_rng: self.noise_rng.clone(), updates: self.updates, variance_scale: self.variance_scale })
+        Ok(AgentState {
+            rng: self.rng.clone(),
+            noise_rng: self.noise_rng.clone(),
+            updates: self.updates,
+            variance_scale: self.variance_scale,
+        })
     }
 
     /// Loads what [`Agent::save`] wrote into this (freshly built) agent.
@@ -925,8 +928,8 @@ pub fn una_actor_objective(
     let mut own_sum = 0.0;
     let mut per_component = Vec::with_capacity(k);
     let mut human_terms = Vec::with_capacity(k);
-    for c in 0..k {
-        let a = acts[c].clone();
+    for (c, a) in acts.iter().enumerate() {
+        let a = a.clone();
         let lp = arbitration_log_prob(&m_k, &hg, log_norm.clone(), component(&u_all, c)).sub(tanh_correction(a.clone()));
         let j = lp.mul_scalar(alphas.get(c).copied().unwrap_or(1.0)).sub(q.clone().slice([c * b..(c + 1) * b, 0..1]));
         per_k.push(j.clone().detach());

@@ -24,7 +24,6 @@ use super::human::{HumanFrames, HumanModel};
 use super::replay::ReplayBuffer;
 use super::trainer::{EpisodeInfo, EpisodeSums, EvalRecord, TrainConfig, TrainError, TrainHuman, Trainer, episode_seed};
 use crate::env::{Env, observation_layout_hash};
-use crate::session::corrections::SharedStep;
 
 /// Name of this format.
 pub const CHECKPOINT_FORMAT: &str = "una-checkpoint";
@@ -198,7 +197,7 @@ where
     if let Some(TrainHuman::Model(_)) = &t.human {
         let h = HumanModel::load_training_state(&dir.join("human"), &format!("{:016x}", observation_layout_hash()), device)
             .map_err(|e| ck_err(&dir, e.to_string()))?;
-        t.human = Some(TrainHuman::Model(h));
+        t.human = Some(TrainHuman::Model(Box::new(h)));
     }
     if let Some(c) = t.corrections.as_ref() {
         let frames = crate::session::corrections::DrivingCorrections::read_interventions(c.root(), meta.correction_episodes)
@@ -236,8 +235,7 @@ where
         }
         let s = t.env.step(action);
         if let Some(c) = t.corrections.as_mut() {
-            let (human, ai, intervention, takeover) = t.sums.steps.get(i).copied().unwrap_or_default();
-            let who = SharedStep { human: t.human.is_some().then_some(human), ai, intervention, takeover };
+            let who = t.sums.steps.get(i).copied().unwrap_or_default();
             c.record(t.obs.clone(), &s, who).map_err(|e| ck_err(&dir, format!("corrections: {e}")))?;
         }
         t.obs = s.obs;

@@ -92,9 +92,8 @@ pub fn smoothness(actions: &[f32], act_dim: usize) -> f64 {
     }
     let mut sum = 0.0;
     for t in 1..n - 1 {
-        let s: f64 = (0..d)
-            .map(|j| f64::from(actions[(t + 1) * d + j] - 2.0 * actions[t * d + j] + actions[(t - 1) * d + j]).powi(2))
-            .sum();
+        let s: f64 =
+            (0..d).map(|j| f64::from(actions[(t + 1) * d + j] - 2.0 * actions[t * d + j] + actions[(t - 1) * d + j]).powi(2)).sum();
         sum += s.sqrt();
     }
     1.0 / (1.0 + sum / (n - 2) as f64)

@@ -139,7 +139,7 @@ impl TrainConfig {
 /// The human of a training run.
 pub enum TrainHuman {
     /// The run's copy of the learned human model (it learns from corrections).
-    Model(HumanModel),
+    Model(Box<HumanModel>),
     /// A fixed source of actions (synthetic humans in known-answer tests).
     Source(Box<dyn HumanSource + Send>),
 }
@@ -311,7 +311,7 @@ pub struct EpisodeSums {
     pub fused: (Vec<f64>, u32),
     /// Per step of the episode: the human's action, the AI's, whether a
     /// takeover happened (to restore the corrections recording on resume).
-    pub steps: Vec<([f32; 2], [f32; 2], bool, Option<[f32; 2]>)>,
+    pub steps: Vec<SharedStep>,
 }
 
 fn add_stats(acc: &mut UpdateStats, u: &UpdateStats) {
@@ -716,10 +716,8 @@ where
         let mut action = acted.action.clone();
         let mut stored = acted.replay_action.clone();
         let mut takeover = None;
-        if self.budget_left() {
-            if let Some(c) = self.corrections.as_mut() {
-                takeover = c.correct(&mut self.env, &self.obs, &action);
-            }
+        if let (true, Some(c)) = (self.budget_left(), self.corrections.as_mut()) {
+            takeover = c.correct(&mut self.env, &self.obs, &action);
         }
         if let Some(t) = takeover {
             action = t[..a_dim.min(2)].to_vec();
@@ -733,16 +731,11 @@ where
             self.sums.interventions += 1;
         }
         let s = self.env.step(&action);
-        let who = SharedStep {
-            human: a_h.as_deref().map(as2),
-            ai: as2(&acted.ai_action),
-            intervention: takeover.is_some(),
-            takeover,
-        };
+        let who = SharedStep { human: a_h.as_deref().map(as2), ai: as2(&acted.ai_action), intervention: takeover.is_some(), takeover };
         if let Some(c) = self.corrections.as_mut() {
             c.record(self.obs.clone(), &s, who).map_err(|e| TrainError::Corrections(e.to_string()))?;
         }
-        self.sums.steps.push((who.human.unwrap_or_default(), who.ai, who.intervention, takeover));
+        self.sums.steps.push(who);
         let next_h = self.human.as_ref().map(|h| h.actions(&s.obs, 1));
         let state = self.agent.state(&self.obs, a_h.as_deref());
         let next_state = self.agent.state(&s.obs, next_h.as_deref());
