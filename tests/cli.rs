@@ -247,3 +247,95 @@ fn fit_human_on_the_shipped_sample_saves_a_model_with_per_driver_errors() {
     assert_clean_error(&una(&["fit-human", "--demos", "nowhere"], dir.path()), "not a dataset");
     assert_clean_error(&una(&["fit-human", "--demos", "demos", "--drivers", "ghost", "--out", "h2"], dir.path()), "no human frames");
 }
+
+#[test]
+fn una_sac_trains_with_corrections_and_evaluates_with_the_reference_rows() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let sample = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/demos-sample");
+    let sample = sample.to_str().expect("utf-8 path");
+    let o = una(&["fit-human", "--demos", sample, "--max-epochs", "3", "--out", "human"], dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let train = [
+        "train",
+        "--method",
+        "una-sac",
+        "--scenario",
+        "t1-straight",
+        "--human",
+        "human",
+        "--demos",
+        sample,
+        "--corrections",
+        "scripted:steady",
+        "--steps",
+        "260",
+        "--learning-starts",
+        "200",
+        "--eval-every",
+        "0",
+        "--eval-episodes",
+        "1",
+        "--out",
+        "una",
+    ];
+    let o = una(&train, dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    for f in [
+        "config.json",
+        "metrics.csv",
+        "human/model.bpk",
+        "corrections/meta/info.json",
+        "checkpoint/human/model.bpk",
+        "checkpoint/variance.bpk",
+    ] {
+        assert!(dir.path().join("una").join(f).is_file(), "{f}");
+    }
+    let o = una(&["eval", "--run", "una", "--episodes", "2", "--noise", "none,hn", "--json"], dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let doc: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    let rows: Vec<(String, String)> = doc["rows"]
+        .as_array()
+        .expect("rows")
+        .iter()
+        .map(|r| (r["row"].as_str().unwrap_or("").to_owned(), r["noise"].as_str().unwrap_or("").to_owned()))
+        .collect();
+    let want: Vec<(String, String)> =
+        ["none", "hn"].iter().flat_map(|n| ["una-sac", "human-only", "ai-only"].map(|r| (r.to_owned(), (*n).to_owned()))).collect();
+    assert_eq!(rows, want);
+    assert!(doc["rows"][0]["success_rate"].is_number() && doc["rows"][0]["sigma_h"].is_number());
+    for f in ["eval.json", "eval.md", "steps.csv"] {
+        assert!(dir.path().join("una/eval").join(f).is_file(), "{f}");
+    }
+    let steps = std::fs::read_to_string(dir.path().join("una/eval/steps.csv")).expect("steps.csv");
+    assert!(steps.starts_with("row,noise,episode,step,v_ai,v_h,sigma_h,s_human,s_ai") && steps.lines().count() > 10);
+
+    assert_clean_error(
+        &una(&["train", "--method", "una-sac", "--scenario", "t1-straight", "--steps", "10", "--out", "x"], dir.path()),
+        "needs --human",
+    );
+    let bad = [
+        "train",
+        "--method",
+        "ula-sac",
+        "--scenario",
+        "t1-straight",
+        "--human",
+        "human",
+        "--corrections",
+        "wheel",
+        "--steps",
+        "10",
+        "--out",
+        "y",
+    ];
+    assert_clean_error(&una(&bad, dir.path()), "expected scripted:<persona>");
+    assert_clean_error(&una(&["eval", "--run", "nowhere"], dir.path()), "is this a run folder");
+    assert_clean_error(&una(&["eval", "--run", "una", "--noise", "loud"], dir.path()), "unknown noise setting");
+    assert_clean_error(
+        &una(
+            &["train", "--method", "una-sac", "--scenario", "t1-straight", "--human", "nowhere", "--steps", "10", "--out", "z"],
+            dir.path(),
+        ),
+        "nowhere",
+    );
+}

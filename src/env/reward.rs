@@ -119,12 +119,14 @@ pub fn compute(c: &RewardConfig, lane_half_width_m: f64, x: &RewardInputs) -> Re
     let departure = ((offset - c.departure_offset_m).max(0.0) / c.departure_scale_m.max(1e-6)).min(1.0);
     let start = if x.speed_mps < c.start_speed_mps { (x.accel_mps2 / c.start_accel_mps2.max(1e-6)).clamp(0.0, 1.0) } else { 0.0 };
     let flag = |b: bool| if b { 1.0 } else { 0.0 };
+    // The driving-quality terms pay in proportion to speed below the full speed.
+    let gate = if c.quality_full_speed_mps > 0.0 { (x.speed_mps / c.quality_full_speed_mps).clamp(0.0, 1.0) } else { 1.0 };
     RewardTerms {
-        lane_keeping: c.lane_keeping * (1.0 - (offset / lane_half_width_m.max(1e-6)).min(1.0)),
+        lane_keeping: gate * c.lane_keeping * (1.0 - (offset / lane_half_width_m.max(1e-6)).min(1.0)),
         speed_stability: c.speed_stability * (-speed_err * speed_err).exp(),
-        directional_consistency: c.directional_consistency * x.heading_error_rad.cos(),
-        trajectory_foresight: c.trajectory_foresight * x.foresight_angle_rad.cos(),
-        steering_smoothness: c.steering_smoothness * (-(d_steer / c.smoothness_scale.max(1e-6)).powi(2)).exp(),
+        directional_consistency: gate * c.directional_consistency * x.heading_error_rad.cos(),
+        trajectory_foresight: gate * c.trajectory_foresight * x.foresight_angle_rad.cos(),
+        steering_smoothness: gate * c.steering_smoothness * (-(d_steer / c.smoothness_scale.max(1e-6)).powi(2)).exp(),
         start_acceleration: c.start_acceleration * start,
         abrupt_steering: -c.abrupt_steering * abrupt_excess,
         counter_steering: -c.counter_steering * flag(reversed),
@@ -169,5 +171,17 @@ mod tests {
             assert!(compute(&c, 1.75, &case).total() < good, "{case:?}");
         }
         assert!(compute(&c, 1.75, &RewardInputs { success: true, ..base() }).total() > good + 40.0);
+    }
+
+    #[test]
+    fn standing_still_earns_almost_nothing_so_stalling_never_pays() {
+        let c = RewardConfig::default();
+        let still = compute(&c, 1.75, &RewardInputs { speed_mps: 0.0, ..base() }).total();
+        let driving = compute(&c, 1.75, &base()).total();
+        assert!(still.abs() < 0.01, "standing still pays {still} per step");
+        // A whole time limit of crawling at half speed earns less than a
+        // quick successful drive (t1: ~200 m at 11 m/s ≈ 370 steps).
+        let crawl = compute(&c, 1.75, &RewardInputs { speed_mps: 5.5, ..base() }).total();
+        assert!(900.0 * crawl < 370.0 * driving + c.success, "crawl {crawl}, drive {driving}");
     }
 }

@@ -185,6 +185,12 @@ pub struct RewardConfig {
     pub reference_speed_mps: f64,
     /// Speed tolerance, m/s.
     pub speed_tolerance_mps: f64,
+    /// Lane keeping, directional consistency, trajectory foresight and
+    /// steering smoothness pay in full at this speed and above, and in
+    /// proportion to the speed below it (m/s). Without this gate a car that
+    /// stands still collects them every step until the time limit, more
+    /// than driving to the target earns, and agents learn to stall.
+    pub quality_full_speed_mps: f64,
     /// Directional consistency: `w·cos(heading error)`.
     pub directional_consistency: f64,
     /// Trajectory foresight: `w·cos(angle between the velocity and the look-ahead point)`.
@@ -236,6 +242,7 @@ impl Default for RewardConfig {
             lane_keeping: 0.3,
             speed_stability: 0.3,
             reference_speed_mps: 11.0,
+            quality_full_speed_mps: 11.0,
             speed_tolerance_mps: 4.0,
             directional_consistency: 0.2,
             trajectory_foresight: 0.2,

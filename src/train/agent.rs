@@ -108,6 +108,12 @@ pub struct Agent {
     shared: SharedControlConfig,
     method: Method,
     device: Device,
+    /// The device without autodiff: every pass that needs no gradient
+    /// (acting, targets' inputs, σ_h, the human model) runs there on
+    /// `valid()` copies of the networks, so no autodiff graph is recorded
+    /// (untracked autodiff operations are still held until the next
+    /// backward pass — unbounded during evaluation).
+    plain: Device,
     obs_dim: usize,
     act_dim: usize,
     state_dim: usize,
@@ -225,6 +231,7 @@ impl Agent {
             shared,
             method,
             device: device.clone(),
+            plain: device.clone().inner(),
             obs_dim,
             act_dim,
             state_dim,
@@ -312,8 +319,13 @@ impl Agent {
     }
 
     fn normal(&mut self, rows: usize) -> Tensor<2> {
+        let dev = self.device.clone();
+        self.normal_on(&dev, rows)
+    }
+
+    fn normal_on(&mut self, dev: &Device, rows: usize) -> Tensor<2> {
         let v = Self::normal_vec(&mut self.rng, rows * self.act_dim);
-        Tensor::from_data(TensorData::new(v, [rows, self.act_dim]), &self.device)
+        Tensor::from_data(TensorData::new(v, [rows, self.act_dim]), dev)
     }
 
     fn normal3(&mut self, rows: usize, k: usize) -> Tensor<3> {
@@ -325,12 +337,16 @@ impl Agent {
         Tensor::from_data(TensorData::new(v.to_vec(), [rows, cols]), &self.device)
     }
 
-    fn one_hot(&self, choice: &[usize], k: usize) -> Tensor<3> {
+    fn plain_matrix(&self, v: &[f32], rows: usize, cols: usize) -> Tensor<2> {
+        Tensor::from_data(TensorData::new(v.to_vec(), [rows, cols]), &self.plain)
+    }
+
+    fn one_hot(choice: &[usize], k: usize, dev: &Device) -> Tensor<3> {
         let mut v = vec![0.0f32; choice.len() * k];
         for (r, c) in choice.iter().enumerate() {
             v[r * k + c] = 1.0;
         }
-        Tensor::from_data(TensorData::new(v, [choice.len(), k, 1]), &self.device)
+        Tensor::from_data(TensorData::new(v, [choice.len(), k, 1]), dev)
     }
 
     /// Draws a component per row from log-weights `[B, K]`.
@@ -369,28 +385,33 @@ impl Agent {
         to_vec(self.temperature.log_alpha.val().exp())
     }
 
-    /// `Var(s, a)` of the configured estimator, `[N, 1]`, no gradient.
+    /// `Var(s, a)` of the configured estimator, `[N, 1]`, on the plain
+    /// device (no autodiff).
     fn variance_of(&self, state: Tensor<2>, action: Tensor<2>) -> Tensor<2> {
-        let x = Tensor::cat(vec![state, action], 1);
+        let x = Tensor::cat(vec![state.inner(), action.inner()], 1);
         match self.shared.uncertainty {
             Uncertainty::Moment => {
-                let q = self.critic.q1.forward(x.clone()).add(self.critic.q2.forward(x.clone())).mul_scalar(0.5);
+                let critic = self.critic.valid();
+                let q = critic.q1.forward(x.clone()).add(critic.q2.forward(x.clone())).mul_scalar(0.5);
                 match &self.variance.net {
-                    Some(m) => m.forward(x).sub(q.square()).clamp_min(0.0).detach(),
+                    Some(m) => m.valid().forward(x).sub(q.square()).clamp_min(0.0).detach(),
                     None => q.zeros_like(),
                 }
             }
-            Uncertainty::DoubleQ => self.critic.q1.forward(x.clone()).sub(self.critic.q2.forward(x)).square().mul_scalar(0.5).detach(),
+            Uncertainty::DoubleQ => {
+                let critic = self.critic.valid();
+                critic.q1.forward(x.clone()).sub(critic.q2.forward(x)).square().mul_scalar(0.5).detach()
+            }
             Uncertainty::Ensemble => {
-                let qs: Vec<Tensor<2>> = self.variance.ensemble.iter().map(|c| c.forward(x.clone())).collect();
+                let qs: Vec<Tensor<2>> = self.variance.ensemble.iter().map(|c| c.valid().forward(x.clone())).collect();
                 if qs.is_empty() {
-                    return Tensor::zeros([x.dims()[0], 1], &self.device);
+                    return Tensor::zeros([x.dims()[0], 1], &self.plain);
                 }
                 Tensor::cat(qs, 1).var_bias(1).detach()
             }
             Uncertainty::VarianceTd => match &self.variance.net {
-                Some(v) => burn::tensor::activation::softplus(v.forward(x), 1.0).detach(),
-                None => Tensor::zeros([x.dims()[0], 1], &self.device),
+                Some(v) => burn::tensor::activation::softplus(v.valid().forward(x), 1.0).detach(),
+                None => Tensor::zeros([x.dims()[0], 1], &self.plain),
             },
         }
     }
@@ -403,26 +424,27 @@ impl Agent {
         let v_ai = v.clone().slice([0..n, 0..1]);
         let v_h = v.slice([n..2 * n, 0..1]);
         let var = human_variance(v_h.clone(), v_ai.clone(), self.variance_scale, &self.shared.sigma_h);
-        (HumanGaussian { u_h: atanh_clipped(a_h), var }, v_ai, v_h)
+        (HumanGaussian { u_h: atanh_clipped(a_h.inner()), var }, v_ai, v_h)
     }
 
     /// A sample of the AI's mixture per row, `[N, d]` (pre-squash), or the
     /// mean of its heaviest component when `deterministic`.
     fn ai_sample(&mut self, m: &Mixture, deterministic: bool) -> Tensor<2> {
         let [b, k, _] = m.mean.dims();
+        let dev = m.mean.device();
         let choice = if deterministic { Self::argmax_rows(m.log_w.clone()) } else { self.draw_components(m.log_w.clone()) };
-        let oh = self.one_hot(&choice, k);
+        let oh = Self::one_hot(&choice, k, &dev);
         let mean = pick(m.mean.clone(), oh.clone());
         if deterministic {
             return mean;
         }
         let std = pick(m.log_std.clone().exp(), oh);
-        mean.add(std.mul(self.normal(b)))
+        mean.add(std.mul(self.normal_on(&dev, b)))
     }
 
     fn noise(&mut self, rows: usize, cols: usize, std: f32) -> Tensor<2> {
         let v: Vec<f32> = Self::normal_vec(&mut self.noise_rng, rows * cols).into_iter().map(|x| x * std).collect();
-        Tensor::from_data(TensorData::new(v, [rows, cols]), &self.device)
+        Tensor::from_data(TensorData::new(v, [rows, cols]), &self.plain)
     }
 
     /// The action for one observation, with the human's action `a_h`
@@ -430,8 +452,9 @@ impl Agent {
     pub fn act(&mut self, obs: &[f32], human: Option<&[f32]>, opts: ActOptions) -> Acted {
         let d = self.act_dim;
         let h: Vec<f32> = (0..d).map(|j| human.and_then(|h| h.get(j).copied()).unwrap_or(0.0)).collect();
-        let state = self.matrix(&self.state(obs, Some(&h)), 1, self.state_dim);
-        let mut m = self.actor.forward(state.clone());
+        let state = self.plain_matrix(&self.state(obs, Some(&h)), 1, self.state_dim);
+        let plain = self.plain.clone();
+        let mut m = self.actor.valid().forward(state.clone());
         let mut out = Acted { sigma_h: f32::NAN, v_ai: f32::NAN, v_h: f32::NAN, ..Acted::default() };
         let an = opts.ai_noise > 0.0;
         if opts.ai_only {
@@ -449,7 +472,7 @@ impl Agent {
                 let u = if opts.deterministic {
                     component(&m.mean, 0)
                 } else {
-                    component(&m.mean, 0).add(component(&m.log_std, 0).exp().mul(self.normal(1)))
+                    component(&m.mean, 0).add(component(&m.log_std, 0).exp().mul(self.normal_on(&plain, 1)))
                 };
                 let mut a = u.tanh();
                 if an {
@@ -467,7 +490,7 @@ impl Agent {
                         out.replay_action = a_ai;
                     }
                     _ => {
-                        let (hg, v_ai, v_h) = self.human_gaussian(&state, a, self.matrix(&h, 1, d));
+                        let (hg, v_ai, v_h) = self.human_gaussian(&state, a, self.plain_matrix(&h, 1, d));
                         let var_h = to_vec(hg.var)[0];
                         let var_ai = to_vec(component(&m.log_std, 0).mul_scalar(2.0).exp());
                         out.lambda = var_ai.iter().map(|v| v / (v + var_h)).collect();
@@ -491,13 +514,13 @@ impl Agent {
                     a_ai = a_ai.add(self.noise(1, d, opts.ai_noise)).clamp(-1.0, 1.0);
                 }
                 out.ai_action = to_vec(a_ai.clone());
-                let (hg, v_ai, v_h) = self.human_gaussian(&state, a_ai, self.matrix(&h, 1, d));
+                let (hg, v_ai, v_h) = self.human_gaussian(&state, a_ai, self.plain_matrix(&h, 1, d));
                 let fused = m.fuse(&hg);
                 let choice =
                     if opts.deterministic { Self::argmax_rows(fused.log_w.clone()) } else { self.draw_components(fused.log_w.clone()) };
-                let oh = self.one_hot(&choice, k);
+                let oh = Self::one_hot(&choice, k, &plain);
                 let mean = pick(fused.mean.clone(), oh.clone());
-                let u = if opts.deterministic { mean } else { mean.add(pick(fused.var.clone().sqrt(), oh).mul(self.normal(1))) };
+                let u = if opts.deterministic { mean } else { mean.add(pick(fused.var.clone().sqrt(), oh).mul(self.normal_on(&plain, 1))) };
                 out.action = to_vec(u.tanh());
                 out.replay_action.clone_from(&out.action);
                 out.sigma_h = to_vec(hg.var)[0].sqrt();
@@ -522,14 +545,14 @@ impl Agent {
                 let uni: Vec<f32> = (0..nu * d).map(|_| rng.random_range(-1.0f32..=1.0)).collect();
                 let mean = component(&m.mean, 0).repeat_dim(0, np);
                 let std = component(&m.log_std, 0).exp().repeat_dim(0, np);
-                let mut from_pi = mean.add(std.mul(self.matrix(&eps, np, d))).tanh();
+                let mut from_pi = mean.add(std.mul(self.plain_matrix(&eps, np, d))).tanh();
                 if an {
                     from_pi = from_pi.add(self.noise(np, d, opts.ai_noise)).clamp(-1.0, 1.0);
                 }
                 out.ai_action = to_vec(from_pi.clone().slice([0..1, 0..d]));
-                let cands = Tensor::cat(vec![from_pi, self.matrix(&uni, nu, d), self.matrix(&h, 1, d)], 0);
+                let cands = Tensor::cat(vec![from_pi, self.plain_matrix(&uni, nu, d), self.plain_matrix(&h, 1, d)], 0);
                 let n = np + nu + 1;
-                let (q1, q2) = self.critic.forward(state.repeat_dim(0, n), cands.clone());
+                let (q1, q2) = self.critic.valid().forward(state.repeat_dim(0, n), cands.clone());
                 let q = to_vec(q1.min_pair(q2));
                 let c = to_vec(cands);
                 let idx = hil_select(&q, &c, &h, self.shared.hil_tolerance);
@@ -541,16 +564,19 @@ impl Agent {
     }
 
     /// The executed-action rule at `s'` for a batch and its entropy cost
-    /// `c' = α·log π(a'|s')`: `(a', c')`, both detached. `human_next` is
+    /// `c' = α·log π(a'|s')`: `(a', c')`, both constants on the plain device. `human_next` is
     /// the human's action at `s'` (`[B, d]`) for `una-*` and `ula-sac`.
     fn next_action(&mut self, next: &Tensor<2>, human_next: Option<Tensor<2>>, stats: &mut UpdateStats) -> (Tensor<2>, Tensor<2>) {
         let b = next.dims()[0];
         let d = self.act_dim;
-        let m = self.actor.forward(next.clone());
-        let alphas = self.temperature.log_alpha.val().exp().detach();
+        let plain = self.plain.clone();
+        let next = &next.clone().inner();
+        let human_next = human_next.map(Tensor::inner);
+        let m = self.actor.valid().forward(next.clone());
+        let alphas = self.temperature.log_alpha.val().inner().exp();
         match self.method {
             Method::Sac | Method::RplSac | Method::UlaSac | Method::HilSac => {
-                let eps = self.normal(b);
+                let eps = self.normal_on(&plain, b);
                 let (mean, log_std) = (component(&m.mean, 0), component(&m.log_std, 0));
                 let a_ai = mean.add(log_std.clone().exp().mul(eps.clone())).tanh();
                 let logp = squashed_log_prob(eps, log_std.clone(), a_ai.clone());
@@ -570,14 +596,14 @@ impl Agent {
             }
             Method::UnaSac | Method::UnaK1 => {
                 let [_, k, _] = m.mean.dims();
-                let a_h = human_next.unwrap_or_else(|| Tensor::zeros([b, d], &self.device));
+                let a_h = human_next.unwrap_or_else(|| Tensor::zeros([b, d], &plain));
                 let a_ai = self.ai_sample(&m, false).tanh();
                 let (hg, v_ai, v_h) = self.human_gaussian(next, a_ai, a_h);
                 note_sigma(stats, &hg.var, &v_ai, &v_h, &self.shared.sigma_h);
                 let fused = m.fuse(&hg);
                 let choice = self.draw_components(fused.log_w.clone());
-                let oh = self.one_hot(&choice, k);
-                let u = pick(fused.mean.clone(), oh.clone()).add(pick(fused.var.clone().sqrt(), oh).mul(self.normal(b)));
+                let oh = Self::one_hot(&choice, k, &plain);
+                let u = pick(fused.mean.clone(), oh.clone()).add(pick(fused.var.clone().sqrt(), oh).mul(self.normal_on(&plain, b)));
                 let a = u.clone().tanh();
                 let logp = arbitration_log_prob(&m, &hg, fused.log_norm.clone(), u).sub(tanh_correction(a.clone()));
                 // α(s') = Σ_k w_k α_k, w detached.
@@ -591,25 +617,26 @@ impl Agent {
     /// the actor's samples `a_pi` (`[B, d]`) as the first of the policy
     /// candidates. `[B, d]`, detached.
     fn hil_batch(&mut self, state: &Tensor<2>, a_pi: Tensor<2>) -> Tensor<2> {
+        let plain = self.plain.clone();
         let [b, s] = state.dims();
         let d = self.act_dim;
         let np = self.shared.hil_policy_samples.max(1);
         let nu = self.shared.hil_uniform_samples;
-        let m = self.actor.forward(state.clone());
+        let m = self.actor.valid().forward(state.clone());
         let (mean, std) = (component(&m.mean, 0), component(&m.log_std, 0).exp());
         let a_h = state.clone().slice([0..b, s - d..s]);
         let mut cands = vec![a_pi];
         for _ in 1..np {
-            cands.push(mean.clone().add(std.clone().mul(self.normal(b))).tanh());
+            cands.push(mean.clone().add(std.clone().mul(self.normal_on(&plain, b))).tanh());
         }
         for _ in 0..nu {
             let v: Vec<f32> = (0..b * d).map(|_| self.rng.random_range(-1.0f32..=1.0)).collect();
-            cands.push(self.matrix(&v, b, d));
+            cands.push(self.plain_matrix(&v, b, d));
         }
         cands.push(a_h.clone());
         let n = cands.len();
         let all = Tensor::cat(cands, 0);
-        let (q1, q2) = self.critic.forward(state.clone().repeat_dim(0, n), all.clone());
+        let (q1, q2) = self.critic.valid().forward(state.clone().repeat_dim(0, n), all.clone());
         let q = to_vec(q1.min_pair(q2));
         let c = to_vec(all);
         let h = to_vec(a_h);
@@ -620,7 +647,7 @@ impl Agent {
             let idx = hil_select(&qr, &cr, &h[r * d..(r + 1) * d], self.shared.hil_tolerance);
             chosen.extend_from_slice(&cr[idx * d..(idx + 1) * d]);
         }
-        self.matrix(&chosen, b, d)
+        self.plain_matrix(&chosen, b, d)
     }
 
     /// One gradient update on `batch`: critics, the variance estimator,
@@ -656,6 +683,7 @@ impl Agent {
 
         // Critic target (Eq. 34): y = r + γ(1 − term)(min Q̄(s', a') − c').
         let (a_next, cost_next) = self.next_action(&next_obs, human_next, &mut stats);
+        let (a_next, cost_next) = (a_next.autodiff(), cost_next.autodiff());
         let (tq1, tq2) = self.critic_target.forward(next_obs.clone(), a_next.clone());
         let q_next = tq1.min_pair(tq2);
         let soft = q_next.clone().sub(cost_next.clone());
@@ -711,17 +739,21 @@ impl Agent {
             None => None,
         };
 
-        // Actor and temperatures.
+        // Actor and temperatures. The actor's loss goes through a
+        // gradient-free copy of the updated critics: the gradient reaches the
+        // actions (and the actor) without computing the critics' weight
+        // gradients, which nothing would use.
         let alphas = self.temperature.log_alpha.val().exp().detach();
+        let critic_fixed = critic.clone().no_grad();
         let (actor_loss, temp_factor) = if self.method.is_una() {
-            self.una_actor_loss(&obs, &critic, human_now.unwrap_or_else(|| Tensor::zeros([b, d], &self.device)), &alphas, &mut stats)
+            self.una_actor_loss(&obs, &critic_fixed, human_now.unwrap_or_else(|| Tensor::zeros([b, d], &self.device)), &alphas, &mut stats)
         } else {
             let eps = self.normal(b);
             let m = self.actor.forward(obs.clone());
             let (mean, log_std) = (component(&m.mean, 0), component(&m.log_std, 0));
             let act = mean.add(log_std.clone().exp().mul(eps.clone())).tanh();
             let logp = squashed_log_prob(eps, log_std, act.clone());
-            let (aq1, aq2) = critic.forward(obs.clone(), act);
+            let (aq1, aq2) = critic_fixed.forward(obs.clone(), act);
             let alpha = alphas.clone().reshape([1, 1]);
             let loss = logp.clone().mul(alpha).sub(aq1.min_pair(aq2)).mean();
             let logp_mean = scalar(&logp.mean());
@@ -797,6 +829,7 @@ impl Agent {
         let (hg, v_ai, v_h) = self.human_gaussian(obs, a_ai, a_h);
         note_sigma(stats, &hg.var, &v_ai, &v_h, &self.shared.sigma_h);
         self.note_scale(&v_h);
+        let hg = HumanGaussian { u_h: hg.u_h.autodiff(), var: hg.var.autodiff() };
         let eps = self.normal3(b, k);
         let states = obs.clone().repeat_dim(0, k);
         let q_of = |acts: Tensor<2>| {
@@ -813,13 +846,13 @@ impl Agent {
 
     /// `min(Q1, Q2)(s, a)` for one state and action.
     pub fn q_value(&self, state: &[f32], action: &[f32]) -> f64 {
-        let (q1, q2) = self.critic.forward(self.matrix(state, 1, self.state_dim), self.matrix(action, 1, self.act_dim));
+        let (q1, q2) = self.critic.valid().forward(self.plain_matrix(state, 1, self.state_dim), self.plain_matrix(action, 1, self.act_dim));
         scalar(&q1.min_pair(q2))
     }
 
     /// `Var(s, a)` of the configured estimator for one state and action.
     pub fn variance(&self, state: &[f32], action: &[f32]) -> f64 {
-        scalar(&self.variance_of(self.matrix(state, 1, self.state_dim), self.matrix(action, 1, self.act_dim)))
+        scalar(&self.variance_of(self.plain_matrix(state, 1, self.state_dim), self.plain_matrix(action, 1, self.act_dim)))
     }
 
     /// Writes every learnable piece (networks, target networks,

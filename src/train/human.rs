@@ -280,7 +280,8 @@ impl HumanModel {
     /// The model's actions for a batch of observations, `[rows, 2]` flat.
     #[must_use]
     pub fn predict(&self, obs: &[f32], rows: usize) -> Vec<f32> {
-        let (mean, _) = self.net.forward(self.input(obs, rows));
+        // On the plain device (no autodiff graph is recorded).
+        let (mean, _) = self.net.valid().forward(self.input(obs, rows).inner());
         mean.tanh().detach().into_data().try_to_vec::<f32>().unwrap_or_else(|_| vec![0.0; 2 * rows])
     }
 
