@@ -669,6 +669,12 @@ where
         self.agent.updates()
     }
 
+    /// The trained agent, ending the run.
+    #[must_use]
+    pub fn into_agent(self) -> Agent {
+        self.agent
+    }
+
     /// The agent.
     pub fn agent_mut(&mut self) -> &mut Agent {
         &mut self.agent
