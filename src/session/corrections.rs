@@ -68,8 +68,12 @@ pub trait CorrectionHook<E: Env>: Send {
     /// When the writer failed.
     fn committed(&mut self) -> Result<u64, DatasetError>;
 
-    /// The corrections dataset folder.
-    fn root(&self) -> &Path;
+    /// The intervention frames of the first `episodes` committed episodes
+    /// (to rebuild a resumed run's `D_H`).
+    ///
+    /// # Errors
+    /// When the corrections dataset cannot be read.
+    fn interventions(&self, episodes: u64) -> Result<Vec<InterventionFrame>, DatasetError>;
 }
 
 /// The driving task's corrections: a corrector and a recorder.
@@ -124,16 +128,19 @@ impl DrivingCorrections {
         })
     }
 
-    /// The intervention frames of the first `episodes` episodes of a
-    /// corrections dataset (to rebuild a resumed run's `D_H`).
-    ///
-    /// # Errors
-    /// When the dataset cannot be read.
-    pub fn read_interventions(root: &Path, episodes: u64) -> Result<Vec<InterventionFrame>, DatasetError> {
-        if !root.join("meta").join("info.json").is_file() {
+    /// The corrections dataset folder.
+    #[must_use]
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+}
+
+impl CorrectionHook<DrivingEnv> for DrivingCorrections {
+    fn interventions(&self, episodes: u64) -> Result<Vec<InterventionFrame>, DatasetError> {
+        if !self.root.join("meta").join("info.json").is_file() {
             return Ok(Vec::new());
         }
-        let store = Store::open_read(root)?;
+        let store = Store::open_read(&self.root)?;
         let mut out = Vec::new();
         for e in store.episodes().iter().take(usize::try_from(episodes).unwrap_or(usize::MAX)) {
             let d = store.read_episode(e.episode_index)?;
@@ -145,9 +152,7 @@ impl DrivingCorrections {
         }
         Ok(out)
     }
-}
 
-impl CorrectionHook<DrivingEnv> for DrivingCorrections {
     fn begin(&mut self, env: &mut DrivingEnv, seed: u64) -> Result<(), DatasetError> {
         self.corrector.reset(seed);
         self.k = 0;
@@ -189,9 +194,5 @@ impl CorrectionHook<DrivingEnv> for DrivingCorrections {
             }
         }
         Ok(self.recorder.next_index())
-    }
-
-    fn root(&self) -> &Path {
-        &self.root
     }
 }

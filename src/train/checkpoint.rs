@@ -20,9 +20,9 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::agent::{Agent, AgentState};
-use super::human::{HumanFrames, HumanModel};
+use super::human::HumanModel;
 use super::replay::ReplayBuffer;
-use super::trainer::{EpisodeInfo, EpisodeSums, EvalRecord, TrainConfig, TrainError, TrainHuman, Trainer, episode_seed};
+use super::trainer::{EpisodeInfo, EpisodeSums, EvalRecord, TrainConfig, TrainError, TrainHuman, Trainer, add_interventions, episode_seed};
 use crate::env::{Env, observation_layout_hash};
 
 /// Name of this format.
@@ -200,16 +200,8 @@ where
         t.human = Some(TrainHuman::Model(Box::new(h)));
     }
     if let Some(c) = t.corrections.as_ref() {
-        let frames = crate::session::corrections::DrivingCorrections::read_interventions(c.root(), meta.correction_episodes)
-            .map_err(|e| ck_err(&dir, format!("corrections: {e}")))?;
-        let obs_dim = t.env.observation_dim();
-        let mut new = HumanFrames::default();
-        for f in &frames {
-            new.obs.extend_from_slice(&f.obs[..obs_dim.min(f.obs.len())]);
-            new.action.extend_from_slice(&f.action);
-            new.driver.push(usize::MAX);
-        }
-        t.human_frames.extend(&new);
+        let frames = c.interventions(meta.correction_episodes).map_err(|e| ck_err(&dir, format!("corrections: {e}")))?;
+        add_interventions(&mut t.human_frames, &frames);
     }
     t.rng = meta.trainer_rng;
     t.step = meta.step;
@@ -217,7 +209,6 @@ where
     t.episode_return = meta.episode_return;
     t.episode_len = meta.episode_len;
     t.sums = meta.episode_sums;
-    t.correction_episodes = meta.correction_episodes;
     t.interventions_total = meta.interventions_total;
     t.human_loss = meta.human_loss;
     t.last_eval = meta.last_eval;

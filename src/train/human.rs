@@ -490,6 +490,13 @@ impl Policy for HumanModel {
 }
 
 impl HumanFrames {
+    /// Appends one frame.
+    pub fn push(&mut self, obs: &[f32], action: [f32; 2], driver: usize) {
+        self.obs.extend_from_slice(obs);
+        self.action.extend_from_slice(&action);
+        self.driver.push(driver);
+    }
+
     /// Appends frames (e.g. the intervention frames of a correction episode).
     pub fn extend(&mut self, other: &Self) {
         let obs_dim = if other.is_empty() { 0 } else { other.obs.len() / other.len() };

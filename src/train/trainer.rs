@@ -31,7 +31,7 @@ use super::rollout::{Driver, RolloutOptions, rollout};
 use super::sac::{SacConfig, UpdateError, UpdateStats};
 use crate::drivers::{ComfortEnvelope, Policy};
 use crate::env::{DrivingInfo, Env, Outcome};
-use crate::session::corrections::{CorrectionHook, SharedStep};
+use crate::session::corrections::{CorrectionHook, InterventionFrame, SharedStep};
 
 /// Per-episode information a trainer reports: success and distance.
 pub trait EpisodeInfo {
@@ -489,7 +489,6 @@ where
     pub(super) human_frames: HumanFrames,
     pub(super) human_loss: f64,
     pub(super) corrections: Option<Box<dyn CorrectionHook<E>>>,
-    pub(super) correction_episodes: u64,
     pub(super) interventions_total: u64,
     pub(super) replay: ReplayBuffer,
     pub(super) batch: Batch,
@@ -520,6 +519,17 @@ pub(super) fn episode_seed(run_seed: u64, episode: u64) -> u64 {
 /// Extra replay fields per step: `a_h`, `a_ai`, σ_h, V_ai, V_h, intervention.
 fn extra_dim(act_dim: usize) -> usize {
     2 * act_dim + 4
+}
+
+/// Driver index of intervention frames in `D_H` (they are not one of the
+/// demonstrations' drivers).
+const CORRECTION_DRIVER: usize = usize::MAX;
+
+/// Appends intervention frames to `D_H`.
+pub(super) fn add_interventions(frames: &mut HumanFrames, new: &[InterventionFrame]) {
+    for f in new {
+        frames.push(&f.obs, f.action, CORRECTION_DRIVER);
+    }
 }
 
 fn as2(v: &[f32]) -> [f32; 2] {
@@ -600,7 +610,6 @@ where
             human_frames: parts.demos,
             human_loss: f64::NAN,
             corrections: parts.corrections,
-            correction_episodes: 0,
             interventions_total: 0,
             replay,
             batch: Batch::default(),
@@ -821,16 +830,8 @@ where
     fn end_episode(&mut self, s: &crate::env::Step<E::Info>) -> Result<EpisodeRecord, TrainError> {
         if let Some(c) = self.corrections.as_mut() {
             let frames = c.end(s).map_err(|e| TrainError::Corrections(e.to_string()))?;
-            self.correction_episodes += 1;
             if !frames.is_empty() {
-                let obs_dim = self.env.observation_dim();
-                let mut new = HumanFrames::default();
-                for f in &frames {
-                    new.obs.extend_from_slice(&f.obs[..obs_dim]);
-                    new.action.extend_from_slice(&f.action);
-                    new.driver.push(usize::MAX);
-                }
-                self.human_frames.extend(&new);
+                add_interventions(&mut self.human_frames, &frames);
                 if let Some(TrainHuman::Model(m)) = self.human.as_mut() {
                     self.human_loss = m
                         .update(&self.human_frames, self.cfg.corrections.human_updates)
