@@ -583,8 +583,11 @@ impl Agent {
                 let cost = logp.mul(alphas.reshape([1, 1])).detach();
                 let a = match (self.method, human_next) {
                     (Method::UlaSac, Some(a_h)) => {
+                        // ULA's σ_h statistics and V̄_h come from this batch at s′
+                        // (its actor trains with the plain SAC loss, no σ_h at s).
                         let (hg, v_ai, v_h) = self.human_gaussian(next, a_ai.clone(), a_h.clone());
                         note_sigma(stats, &hg.var, &v_ai, &v_h, &self.shared.sigma_h);
+                        self.note_scale(&v_h);
                         let var_ai = log_std.mul_scalar(2.0).exp();
                         let lambda = var_ai.clone().div(var_ai.add(hg.var));
                         lambda.clone().mul(a_h).add(lambda.neg().add_scalar(1.0).mul(a_ai))
@@ -598,8 +601,8 @@ impl Agent {
                 let [_, k, _] = m.mean.dims();
                 let a_h = human_next.unwrap_or_else(|| Tensor::zeros([b, d], &plain));
                 let a_ai = self.ai_sample(&m, false).tanh();
-                let (hg, v_ai, v_h) = self.human_gaussian(next, a_ai, a_h);
-                note_sigma(stats, &hg.var, &v_ai, &v_h, &self.shared.sigma_h);
+                // σ_h statistics are taken at s, in the actor loss.
+                let (hg, _, _) = self.human_gaussian(next, a_ai, a_h);
                 let fused = m.fuse(&hg);
                 let choice = self.draw_components(fused.log_w.clone());
                 let oh = Self::one_hot(&choice, k, &plain);
@@ -669,15 +672,17 @@ impl Agent {
         let mut stats = UpdateStats::default();
         let gamma = self.cfg.gamma;
 
-        // The human's action at s and s' (una-*, ula-sac).
+        // The human's action at s (una-*: the actor loss's π_h) and at s'
+        // (una-*, ula-sac: the executed-action rule in the TD target).
         let (human_now, human_next) = match (self.method.uses_uncertainty(), human) {
-            (true, Some(h)) => {
+            (true, Some(h)) if self.method.is_una() => {
                 let mut both = batch.obs.clone();
                 both.extend_from_slice(&batch.next_obs);
                 let a = h.actions(&both, 2 * b);
                 (Some(self.matrix(&a[..b * d], b, d)), Some(self.matrix(&a[b * d..], b, d)))
             }
-            (true, None) => (Some(Tensor::zeros([b, d], &self.device)), Some(Tensor::zeros([b, d], &self.device))),
+            (true, Some(h)) => (None, Some(self.matrix(&h.actions(&batch.next_obs, b), b, d))),
+            (true, None) => (None, Some(Tensor::zeros([b, d], &self.device))),
             _ => (None, None),
         };
 
@@ -758,13 +763,6 @@ impl Agent {
             let loss = logp.clone().mul(alpha).sub(aq1.min_pair(aq2)).mean();
             let logp_mean = scalar(&logp.mean());
             stats.entropy = -logp_mean;
-            if let (Some(hn), true) = (human_now, self.method == Method::UlaSac) {
-                // σ_h statistics at s (ULA trains with the plain SAC loss).
-                let m_det = Mixture { log_w: m.log_w.detach(), mean: m.mean.detach(), log_std: m.log_std.detach() };
-                let a_ai = component(&m_det.mean, 0).tanh();
-                let (_, _, v_h) = self.human_gaussian(&obs, a_ai, hn);
-                self.note_scale(&v_h);
-            }
             (loss, vec![-(logp_mean as f32 + self.target_entropy())])
         };
         stats.actor_loss = scalar(&actor_loss);
