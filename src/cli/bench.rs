@@ -368,25 +368,15 @@ struct UpdateBenchReport {
 
 fn update(assets: &Assets, b: &UpdateBenchArgs) -> anyhow::Result<()> {
     use crate::train::device::training_device;
-    use crate::train::{Agent, Batch, SacConfig};
-    use rand::{Rng, SeedableRng};
+    use crate::train::{Agent, SacConfig};
+    use rand::SeedableRng;
     anyhow::ensure!(b.updates > 0, "--updates must be at least 1");
     let device = training_device();
     let (obs_dim, act_dim) = (crate::env::OBS_DIM, 2);
     let cfg = SacConfig::default();
     let mut sac = Agent::new(obs_dim, act_dim, cfg.clone(), 1, &device);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
-    let n = cfg.batch_size;
-    let mut rand_vec = |len: usize| -> Vec<f32> { (0..len).map(|_| rng.random_range(-1.0..1.0)).collect() };
-    let batch = Batch {
-        size: n,
-        obs: rand_vec(n * obs_dim),
-        action: rand_vec(n * act_dim),
-        reward: rand_vec(n),
-        next_obs: rand_vec(n * obs_dim),
-        terminated: vec![0.0; n],
-        extra: Vec::new(),
-    };
+    let batch = super::bench_methods::random_batch(&mut rng, cfg.batch_size, obs_dim, act_dim);
     for _ in 0..20 {
         sac.update(&batch, None)?;
     }

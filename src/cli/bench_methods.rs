@@ -35,6 +35,21 @@ struct MethodRow {
     ratio_vs_sac: f64,
 }
 
+/// A batch of uniform values in [−1, 1) (no terminal states), the fixed
+/// input of the update benchmarks.
+pub(super) fn random_batch(rng: &mut rand_chacha::ChaCha8Rng, n: usize, state_dim: usize, act_dim: usize) -> Batch {
+    let mut v = |len: usize| -> Vec<f32> { (0..len).map(|_| rng.random_range(-1.0..1.0)).collect() };
+    Batch {
+        size: n,
+        obs: v(n * state_dim),
+        action: v(n * act_dim),
+        reward: v(n),
+        next_obs: v(n * state_dim),
+        terminated: vec![0.0; n],
+        extra: Vec::new(),
+    }
+}
+
 fn measure(method: Method, shared: &SharedControlConfig, human: &HumanModel, steps: usize) -> anyhow::Result<(f64, f64)> {
     let device = training_device();
     let (obs_dim, act_dim) = (crate::env::OBS_DIM, 2);
@@ -42,18 +57,8 @@ fn measure(method: Method, shared: &SharedControlConfig, human: &HumanModel, ste
     let mut agent = Agent::with_method(method, obs_dim, act_dim, cfg.clone(), shared.clone(), 1, &device);
     let sd = agent.state_dim();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
-    let mut v = |n: usize| -> Vec<f32> { (0..n).map(|_| rng.random_range(-1.0..1.0)).collect() };
-    let n = cfg.batch_size;
-    let batch = Batch {
-        size: n,
-        obs: v(n * sd),
-        action: v(n * act_dim),
-        reward: v(n),
-        next_obs: v(n * sd),
-        terminated: vec![0.0; n],
-        extra: Vec::new(),
-    };
-    let obs = v(obs_dim);
+    let batch = random_batch(&mut rng, cfg.batch_size, sd, act_dim);
+    let obs: Vec<f32> = (0..obs_dim).map(|_| rng.random_range(-1.0..1.0)).collect();
     let a_h = [0.1f32, 0.3];
     let human_src: Option<&dyn crate::train::HumanSource> = method.has_human().then_some(human as &dyn crate::train::HumanSource);
     for _ in 0..10 {
