@@ -18,6 +18,7 @@
 //! | [`session`] | driving loops joining drivers, the environment and the recorder; the online-correction hook | `env`, `drivers`, `dataset` |
 //! | [`train`] | every method (UNA-SAC, baselines), replay, trainer, checkpoints, the human model | burn (only here), `env`, `drivers`, `dataset`, `session` |
 //! | [`eval`] | the paper's evaluation protocol | `train`, `env`, `drivers` |
+//! | `render` | the wgpu renderer: meshes, cameras, offscreen PNGs (feature `render`) | `sim` (reads snapshots, never mutates), wgpu (only here) |
 //! | [`config`] | loading TOML configs from `assets/` | `sim`, `drivers`, the filesystem |
 //! | [`cli`] | the `una` subcommands | everything above; `anyhow` lives only here |
 //!
@@ -30,6 +31,8 @@ pub mod dataset;
 pub mod drivers;
 pub mod env;
 pub mod eval;
+#[cfg(feature = "render")]
+pub mod render;
 pub mod session;
 pub mod sim;
 pub mod train;

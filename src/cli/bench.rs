@@ -37,6 +37,9 @@ enum BenchWhat {
     Update(UpdateBenchArgs),
     /// Training cost per environment step of every method, relative to sac.
     Methods(super::bench_methods::MethodsBenchArgs),
+    /// Frame time of each view at 1280x720 on the graphics adapter, against a clear-only frame.
+    #[cfg(feature = "render")]
+    Render(super::bench_render::RenderBenchArgs),
 }
 
 #[derive(Debug, Clone, Args)]
@@ -105,6 +108,8 @@ pub fn run(assets: &Assets, a: &BenchArgs) -> anyhow::Result<()> {
         BenchWhat::Record(b) => record(assets, b),
         BenchWhat::Update(b) => update(assets, b),
         BenchWhat::Methods(b) => super::bench_methods::run(b),
+        #[cfg(feature = "render")]
+        BenchWhat::Render(b) => super::bench_render::run(assets, b),
     }
 }
 

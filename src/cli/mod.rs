@@ -4,11 +4,15 @@
 pub mod args;
 mod bench;
 mod bench_methods;
+#[cfg(feature = "render")]
+mod bench_render;
 mod dataset;
 mod eval;
 mod fit_human;
 mod pipeline;
 mod record;
+#[cfg(feature = "render")]
+mod render;
 mod sim;
 mod train;
 
@@ -50,7 +54,10 @@ pub enum Command {
     Pipeline(pipeline::PipelineArgs),
     /// Fit the human model on demonstrations.
     FitHuman(fit_human::FitHumanArgs),
-    /// Measure speed: `una bench sim`, `record`, `update`, `methods`.
+    /// A PNG of a scenario at its start or of a recorded dataset frame.
+    #[cfg(feature = "render")]
+    Render(render::RenderArgs),
+    /// Measure speed: `una bench sim`, `record`, `update`, `methods`, `render`.
     Bench(bench::BenchArgs),
 }
 
@@ -68,6 +75,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Eval(a) => eval::run(&assets, &a),
         Command::Pipeline(a) => pipeline::run(&assets, &a),
         Command::FitHuman(a) => fit_human::run(&a),
+        #[cfg(feature = "render")]
+        Command::Render(a) => render::run(&assets, &a),
         Command::Bench(a) => bench::run(&assets, &a),
     }
 }

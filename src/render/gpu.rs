@@ -1,0 +1,125 @@
+//! Choosing and opening a graphics adapter explicitly: a real GPU when there
+//! is one, Mesa's software rasteriser (lavapipe on Vulkan, llvmpipe on GL)
+//! otherwise, and a clear error when there is neither.
+
+use std::sync::Arc;
+
+use super::RenderError;
+
+/// Environment variable that picks an adapter by a part of its name or its
+/// backend (`vulkan`, `gl`), e.g. `UNA_ADAPTER=llvmpipe`.
+pub const ADAPTER_ENV: &str = "UNA_ADAPTER";
+
+/// An opened device and its queue.
+pub struct Gpu {
+    /// The device.
+    pub device: wgpu::Device,
+    /// Its queue.
+    pub queue: wgpu::Queue,
+    /// What was opened.
+    pub info: wgpu::AdapterInfo,
+    adapter: wgpu::Adapter,
+    _instance: wgpu::Instance,
+}
+
+impl std::fmt::Debug for Gpu {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Gpu").field("adapter", &self.describe()).finish_non_exhaustive()
+    }
+}
+
+/// How much an adapter is preferred: real GPUs first, then software, Vulkan
+/// before GL among equals.
+fn rank(info: &wgpu::AdapterInfo) -> (u8, u8) {
+    let kind = match info.device_type {
+        wgpu::DeviceType::DiscreteGpu => 0,
+        wgpu::DeviceType::IntegratedGpu => 1,
+        wgpu::DeviceType::VirtualGpu => 2,
+        wgpu::DeviceType::Cpu => 3,
+        wgpu::DeviceType::Other => 4,
+    };
+    let backend = u8::from(info.backend != wgpu::Backend::Vulkan);
+    (kind, backend)
+}
+
+fn describe(info: &wgpu::AdapterInfo) -> String {
+    format!("{} ({:?}, {:?})", info.name, info.backend, info.device_type)
+}
+
+impl Gpu {
+    /// Opens the preferred adapter for offscreen rendering, or the one that
+    /// `UNA_ADAPTER` names.
+    ///
+    /// # Errors
+    /// [`RenderError::NoAdapter`] when no Vulkan or GL adapter exists,
+    /// [`RenderError::NoMatch`] when `UNA_ADAPTER` matches none, and
+    /// [`RenderError::Device`] when the device cannot be opened.
+    pub fn headless() -> Result<Self, RenderError> {
+        let wanted = std::env::var(ADAPTER_ENV).ok().filter(|s| !s.trim().is_empty());
+        Self::open(wanted.as_deref())
+    }
+
+    /// Opens the preferred adapter, or the first whose name or backend
+    /// contains `wanted` (case-insensitive).
+    ///
+    /// # Errors
+    /// As [`Gpu::headless`].
+    pub fn open(wanted: Option<&str>) -> Result<Self, RenderError> {
+        let backends = wgpu::Backends::VULKAN | wgpu::Backends::GL;
+        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor { backends, ..wgpu::InstanceDescriptor::new_without_display_handle() });
+        let mut adapters = pollster::block_on(instance.enumerate_adapters(backends));
+        if adapters.is_empty() {
+            return Err(RenderError::NoAdapter { tried: "Vulkan, GL".into() });
+        }
+        adapters.sort_by_key(|a| rank(&a.get_info()));
+        let found: Vec<String> = adapters.iter().map(|a| describe(&a.get_info())).collect();
+        let adapter = match wanted {
+            None => adapters.swap_remove(0),
+            Some(w) => {
+                let w = w.to_lowercase();
+                let pos = adapters.iter().position(|a| {
+                    let i = a.get_info();
+                    i.name.to_lowercase().contains(&w) || format!("{:?}", i.backend).to_lowercase().contains(&w)
+                });
+                match pos {
+                    Some(i) => adapters.swap_remove(i),
+                    None => return Err(RenderError::NoMatch { wanted: w, found: found.join("; ") }),
+                }
+            }
+        };
+        let info = adapter.get_info();
+        tracing::info!(adapter = %describe(&info), candidates = %found.join("; "), "graphics adapter");
+        let desc = wgpu::DeviceDescriptor {
+            label: Some("una"),
+            required_features: wgpu::Features::empty(),
+            required_limits: adapter.limits(),
+            ..Default::default()
+        };
+        let (device, queue) = pollster::block_on(adapter.request_device(&desc))
+            .map_err(|e| RenderError::Device { adapter: describe(&info), message: e.to_string() })?;
+        // Errors are caught by error scopes where a caller can act on them;
+        // anything else is logged instead of aborting the process.
+        device.on_uncaptured_error(Arc::new(|e| tracing::error!("graphics error: {e}")));
+        Ok(Self { device, queue, info, adapter, _instance: instance })
+    }
+
+    /// The adapter in words: name, backend, kind.
+    #[must_use]
+    pub fn describe(&self) -> String {
+        describe(&self.info)
+    }
+
+    /// Whether the adapter is a software rasteriser.
+    #[must_use]
+    pub fn is_software(&self) -> bool {
+        self.info.device_type == wgpu::DeviceType::Cpu
+    }
+
+    /// The multisample count to use for `format`: 4 where supported, else 1.
+    #[must_use]
+    pub fn samples_for(&self, format: wgpu::TextureFormat) -> u32 {
+        let features = self.adapter.get_texture_format_features(format);
+        let depth = self.adapter.get_texture_format_features(super::renderer::DEPTH_FORMAT);
+        if features.flags.sample_count_supported(4) && depth.flags.sample_count_supported(4) { 4 } else { 1 }
+    }
+}
