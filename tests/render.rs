@@ -29,9 +29,11 @@ fn assets() -> Assets {
     Assets::locate(Some(&Path::new(env!("CARGO_MANIFEST_DIR")).join("assets"))).unwrap()
 }
 
+/// A target without MSAA, so that the pictures are the same on a software
+/// rasteriser and on a GPU (whose default is 4x).
 fn offscreen(width: u32, height: u32) -> Offscreen {
     let gpu = Gpu::headless().expect("a graphics adapter (the test command installs Mesa's lavapipe)");
-    Offscreen::new(gpu, width, height).unwrap()
+    Offscreen::with_samples(gpu, width, height, 1).unwrap()
 }
 
 fn snapshot_dir() -> PathBuf {
@@ -201,7 +203,7 @@ fn a_recorded_frame_renders_with_the_car_where_the_dataset_put_it() {
     let mut target = offscreen(w, h);
     let state = FrameState::from_recorded(&task, &frame.vehicle, &frame.traffic, trail);
     let (lib, _) = target.render(&task, View::Bev, &state).unwrap();
-    assert!(lib.diff(&img, PIXEL_THRESHOLD).unwrap().differing_share < 0.001);
+    assert!(lib.diff(&img, PIXEL_THRESHOLD).unwrap().differing_share < MAX_DIFFERING_SHARE);
 }
 
 fn una(args: &[&str], dir: &Path) -> std::process::Output {

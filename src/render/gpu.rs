@@ -10,6 +10,9 @@ use super::RenderError;
 /// backend (`vulkan`, `gl`), e.g. `UNA_ADAPTER=llvmpipe`.
 pub const ADAPTER_ENV: &str = "UNA_ADAPTER";
 
+/// Environment variable that sets the MSAA sample count (1, 2, 4, 8).
+pub const MSAA_ENV: &str = "UNA_MSAA";
+
 /// An opened device and its queue.
 pub struct Gpu {
     /// The device.
@@ -115,11 +118,24 @@ impl Gpu {
         self.info.device_type == wgpu::DeviceType::Cpu
     }
 
-    /// The multisample count to use for `format`: 4 where supported, else 1.
+    /// The multisample count to use for `format`: `UNA_MSAA` when set and
+    /// supported; else 4 on a GPU and 1 on a software rasteriser (4× MSAA
+    /// costs lavapipe about 35 ms a 1280×720 frame on 2 cores, far over the
+    /// 16 ms of 60 fps); 1 where 4 is unsupported.
     #[must_use]
     pub fn samples_for(&self, format: wgpu::TextureFormat) -> u32 {
+        let wanted = std::env::var(MSAA_ENV).ok().and_then(|v| v.trim().parse::<u32>().ok());
+        let default = if self.is_software() { 1 } else { 4 };
+        self.supported_samples(format, wanted.unwrap_or(default))
+    }
+
+    /// `samples` if the adapter can multisample `format` and the depth
+    /// buffer that many times, else 1.
+    #[must_use]
+    pub fn supported_samples(&self, format: wgpu::TextureFormat, samples: u32) -> u32 {
         let features = self.adapter.get_texture_format_features(format);
         let depth = self.adapter.get_texture_format_features(super::renderer::DEPTH_FORMAT);
-        if features.flags.sample_count_supported(4) && depth.flags.sample_count_supported(4) { 4 } else { 1 }
+        let ok = |n: u32| n == 1 || (features.flags.sample_count_supported(n) && depth.flags.sample_count_supported(n));
+        if ok(samples) { samples } else { 1 }
     }
 }

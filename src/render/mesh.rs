@@ -284,22 +284,6 @@ pub fn town_mesh(town: &Town) -> Mesh {
     let pave_out = kerb_out + cs.pavement_width_m;
     let kerb_z = cs.kerb_height_m as f32;
 
-    // Ground: a quad well beyond every road.
-    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
-    for road in &town.roads {
-        for seg in &road.segments {
-            for t in stations(seg) {
-                let p = seg.pose_at(t);
-                lo = [lo[0].min(p.x_m), lo[1].min(p.y_m)];
-                hi = [hi[0].max(p.x_m), hi[1].max(p.y_m)];
-            }
-        }
-    }
-    let margin = 1500.0;
-    let (x0, y0, x1, y1) = ((lo[0] - margin) as f32, (lo[1] - margin) as f32, (hi[0] + margin) as f32, (hi[1] + margin) as f32);
-    let g = layer::GROUND_Z;
-    mesh.quad([[x0, y0, g], [x1, y0, g], [x1, y1, g], [x0, y1, g]], palette::GROUND, 0.0);
-
     for (i, road) in town.roads.iter().enumerate() {
         road_strip(&mut mesh, road, -half, half, layer::ROAD_Z, palette::ROAD);
         // Edge lines, the centre line (solid) and the lane dividers (dashed).
@@ -326,6 +310,23 @@ pub fn town_mesh(town: &Town) -> Mesh {
             buildings(&mut mesh, road, pave_out, i as u64 + 1);
         }
     }
+    // Ground: a quad well beyond every road, last, so that the depth test
+    // rejects it early wherever a road or a building covers it.
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    for road in &town.roads {
+        for seg in &road.segments {
+            for t in stations(seg) {
+                let p = seg.pose_at(t);
+                lo = [lo[0].min(p.x_m), lo[1].min(p.y_m)];
+                hi = [hi[0].max(p.x_m), hi[1].max(p.y_m)];
+            }
+        }
+    }
+    let margin = 1500.0;
+    let (x0, y0, x1, y1) = ((lo[0] - margin) as f32, (lo[1] - margin) as f32, (hi[0] + margin) as f32, (hi[1] + margin) as f32);
+    let g = layer::GROUND_Z;
+    mesh.quad([[x0, y0, g], [x1, y0, g], [x1, y1, g], [x0, y1, g]], palette::GROUND, 0.0);
+
     mesh
 }
 

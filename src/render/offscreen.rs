@@ -21,6 +21,7 @@ pub struct Offscreen {
     renderer: Renderer,
     /// A renderer with no task loaded, for the clear-only baseline frame.
     blank: Option<Renderer>,
+    samples: u32,
     size: (u32, u32),
     texture: wgpu::Texture,
     view: wgpu::TextureView,
@@ -29,16 +30,26 @@ pub struct Offscreen {
 }
 
 impl Offscreen {
-    /// A `width`×`height` target on `gpu`, with MSAA where the adapter has it.
+    /// A `width`×`height` target on `gpu`, with the adapter's default MSAA
+    /// ([`Gpu::samples_for`]).
     ///
     /// # Errors
     /// [`RenderError::Size`] for a zero or too large size.
     pub fn new(gpu: Gpu, width: u32, height: u32) -> Result<Self, RenderError> {
+        let samples = gpu.samples_for(OFFSCREEN_FORMAT);
+        Self::with_samples(gpu, width, height, samples)
+    }
+
+    /// A target with `samples` MSAA samples (1 where the adapter cannot).
+    ///
+    /// # Errors
+    /// [`RenderError::Size`] for a zero or too large size.
+    pub fn with_samples(gpu: Gpu, width: u32, height: u32, samples: u32) -> Result<Self, RenderError> {
         let max = gpu.device.limits().max_texture_dimension_2d;
         if width == 0 || height == 0 || width > max || height > max {
             return Err(RenderError::Size { width, height, max });
         }
-        let samples = gpu.samples_for(OFFSCREEN_FORMAT);
+        let samples = gpu.supported_samples(OFFSCREEN_FORMAT, samples);
         let renderer = Renderer::new(&gpu.device, OFFSCREEN_FORMAT, samples);
         let texture = gpu.device.create_texture(&wgpu::TextureDescriptor {
             label: Some("offscreen"),
@@ -60,7 +71,7 @@ impl Offscreen {
             mapped_at_creation: false,
         });
         tracing::debug!(width, height, samples, "offscreen target");
-        Ok(Self { gpu, renderer, blank: None, size: (width, height), texture, view, readback, padded_row_bytes })
+        Ok(Self { gpu, renderer, blank: None, samples, size: (width, height), texture, view, readback, padded_row_bytes })
     }
 
     /// The renderer (for its counters).
@@ -72,7 +83,7 @@ impl Offscreen {
     /// MSAA samples in use.
     #[must_use]
     pub fn samples(&self) -> u32 {
-        self.gpu.samples_for(OFFSCREEN_FORMAT)
+        self.samples
     }
 
     /// Draws a frame and waits until the GPU has finished it (no readback).
@@ -89,7 +100,7 @@ impl Offscreen {
                 self.renderer.render(device, &self.gpu.queue, Target { view: &self.view, size: self.size }, view, frame)
             }
             None => {
-                let samples = self.gpu.samples_for(OFFSCREEN_FORMAT);
+                let samples = self.samples;
                 let blank = self.blank.get_or_insert_with(|| Renderer::new(device, OFFSCREEN_FORMAT, samples));
                 blank.render(device, &self.gpu.queue, Target { view: &self.view, size: self.size }, view, frame)
             }

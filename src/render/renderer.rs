@@ -259,7 +259,7 @@ impl Renderer {
                 buffers: &[],
             },
             primitive: wgpu::PrimitiveState::default(),
-            depth_stencil: Some(depth(false, wgpu::CompareFunction::Always)),
+            depth_stencil: Some(depth(false, wgpu::CompareFunction::Equal)),
             multisample,
             fragment: Some(wgpu::FragmentState {
                 module: &shader,
@@ -355,7 +355,8 @@ impl Renderer {
         frame: &FrameState,
     ) -> FrameStats {
         let Target { view: target, size: (width, height) } = target;
-        let mut stats = FrameStats { triangles: 1, draws: 1 };
+        let sky = u8::from(view != View::Bev) as usize;
+        let mut stats = FrameStats { triangles: sky, draws: sky };
         // Uniforms.
         let camera = self.task.as_ref().map(|t| Camera::new(view, &t.task, frame.ego, width, height));
         if let Some(cam) = camera {
@@ -417,9 +418,6 @@ impl Renderer {
             return FrameStats::default();
         };
         pass.set_bind_group(0, &self.bind_group, &[]);
-        pass.set_pipeline(&self.sky_pipeline);
-        pass.draw(0..3, 0..1);
-
         pass.set_pipeline(&self.scene_pipeline);
         pass.set_vertex_buffer(1, self.instances.slice(..));
         let mut draw = |pass: &mut wgpu::RenderPass<'_>, mesh: &GpuMesh, instances: std::ops::Range<u32>| {
@@ -429,21 +427,30 @@ impl Renderer {
             stats.triangles += mesh.index_count as usize / 3 * instances.len();
             stats.draws += 1;
         };
-        draw(&mut pass, &task.scene, 0..1);
-        draw(&mut pass, &task.markers, 0..1);
-        if let Some(trail) = &self.trail {
-            draw(&mut pass, trail, 0..1);
+        // Roughly near to far, so that the depth test rejects hidden
+        // fragments before they are shaded (it matters on software rasterisers).
+        if view == View::Driver {
+            draw(&mut pass, &self.dashboard, 1..2);
         }
         if instances.len() > 2 {
             draw(&mut pass, &self.car, 2..instances.len() as u32);
         }
+        if let Some(trail) = &self.trail {
+            draw(&mut pass, trail, 0..1);
+        }
+        draw(&mut pass, &task.markers, 0..1);
+        draw(&mut pass, &task.scene, 0..1);
         match view {
-            View::Driver => draw(&mut pass, &self.dashboard, 1..2),
             View::Bev => {
+                // The bird's-eye view looks straight down at the ground: no sky.
                 pass.set_pipeline(&self.overlay_pipeline);
                 draw(&mut pass, &task.markers, 0..1);
             }
-            View::Chase => {}
+            View::Driver | View::Chase => {
+                // The sky last, only where nothing was drawn (depth still cleared).
+                pass.set_pipeline(&self.sky_pipeline);
+                pass.draw(0..3, 0..1);
+            }
         }
         stats
     }

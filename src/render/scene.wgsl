@@ -32,9 +32,12 @@ struct InstanceIn {
 
 struct VertexOut {
     @builtin(position) clip: vec4<f32>,
-    @location(0) world: vec3<f32>,
-    @location(1) normal: vec3<f32>,
-    @location(2) albedo: vec3<f32>,
+    // From the eye to the point, metres (for the fog).
+    @location(0) from_eye: vec3<f32>,
+    // Lit colour: every face is flat and the light directional, so lighting
+    // per vertex is exact and leaves the (software-rasterised) fragments
+    // only the fog.
+    @location(1) lit: vec3<f32>,
 };
 
 fn rotate_z(v: vec3<f32>, yaw: f32) -> vec3<f32> {
@@ -47,30 +50,30 @@ fn rotate_z(v: vec3<f32>, yaw: f32) -> vec3<f32> {
 fn vs_main(v: VertexIn, inst: InstanceIn) -> VertexOut {
     var out: VertexOut;
     let world = rotate_z(v.position * inst.scale.xyz, inst.pose.w) + inst.pose.xyz;
-    out.world = world;
     out.clip = globals.clip_from_world * vec4<f32>(world, 1.0);
+    out.from_eye = world - globals.eye.xyz;
     // Inverse-transpose of rotation * scale: rotate the normal divided by the scale.
-    out.normal = normalize(rotate_z(v.normal / inst.scale.xyz, inst.pose.w));
-    out.albedo = mix(v.color.rgb, inst.paint.rgb, v.color.a);
+    let n = normalize(rotate_z(v.normal / inst.scale.xyz, inst.pose.w));
+    let albedo = mix(v.color.rgb, inst.paint.rgb, v.color.a);
+    let ambient = globals.sun.w;
+    let diffuse = max(dot(n, globals.sun.xyz), 0.0);
+    // Sky light from above, a little bounce from the ground.
+    let hemi = 0.5 + 0.5 * n.z;
+    out.lit = albedo * (ambient * (0.6 + 0.4 * hemi) + (1.0 - ambient) * diffuse);
     return out;
 }
 
 @fragment
 fn fs_main(in: VertexOut) -> @location(0) vec4<f32> {
-    let n = normalize(in.normal);
-    let ambient = globals.sun.w;
-    let diffuse = max(dot(n, globals.sun.xyz), 0.0);
-    // Sky light from above, a little bounce from the ground.
-    let hemi = 0.5 + 0.5 * n.z;
-    let lit = in.albedo * (ambient * (0.6 + 0.4 * hemi) + (1.0 - ambient) * diffuse);
-    let dist = length(in.world - globals.eye.xyz);
-    let fog = 1.0 - exp(-dist * globals.eye.w);
-    return vec4<f32>(mix(lit, globals.sky_horizon.rgb, fog), 1.0);
+    let fog = 1.0 - exp(-length(in.from_eye) * globals.eye.w);
+    return vec4<f32>(mix(in.lit, globals.sky_horizon.rgb, fog), 1.0);
 }
 
 struct SkyOut {
     @builtin(position) clip: vec4<f32>,
-    @location(0) ndc: vec2<f32>,
+    // The (unnormalised) view ray: affine in screen space on the near plane,
+    // so it is interpolated instead of unprojected per pixel.
+    @location(0) ray: vec3<f32>,
 };
 
 @vertex
@@ -80,15 +83,14 @@ fn vs_sky(@builtin(vertex_index) i: u32) -> SkyOut {
     let y = f32(i32(i >> 1u) * 4 - 1);
     var out: SkyOut;
     out.clip = vec4<f32>(x, y, 0.0, 1.0);
-    out.ndc = vec2<f32>(x, y);
+    // With reversed Z, depth 1 is the near plane.
+    let p = globals.world_from_clip * vec4<f32>(x, y, 1.0, 1.0);
+    out.ray = p.xyz / p.w - globals.eye.xyz;
     return out;
 }
 
 @fragment
 fn fs_sky(in: SkyOut) -> @location(0) vec4<f32> {
-    // With reversed Z, depth 1 is the near plane: the ray through this pixel.
-    let p = globals.world_from_clip * vec4<f32>(in.ndc, 1.0, 1.0);
-    let dir = normalize(p.xyz / p.w - globals.eye.xyz);
-    let up = clamp(dir.z, 0.0, 1.0);
+    let up = clamp(in.ray.z * inverseSqrt(dot(in.ray, in.ray)), 0.0, 1.0);
     return vec4<f32>(mix(globals.sky_horizon.rgb, globals.sky_zenith.rgb, sqrt(up)), 1.0);
 }
