@@ -68,11 +68,19 @@ impl Gpu {
     /// # Errors
     /// As [`Gpu::headless`].
     pub fn open(wanted: Option<&str>) -> Result<Self, RenderError> {
-        let backends = wgpu::Backends::VULKAN | wgpu::Backends::GL;
+        Self::open_on(wgpu::Backends::VULKAN | wgpu::Backends::GL, wanted)
+    }
+
+    /// As [`Gpu::open`], on the given backends only.
+    ///
+    /// # Errors
+    /// As [`Gpu::headless`].
+    pub fn open_on(backends: wgpu::Backends, wanted: Option<&str>) -> Result<Self, RenderError> {
         let instance = wgpu::Instance::new(wgpu::InstanceDescriptor { backends, ..wgpu::InstanceDescriptor::new_without_display_handle() });
         let mut adapters = pollster::block_on(instance.enumerate_adapters(backends));
         if adapters.is_empty() {
-            return Err(RenderError::NoAdapter { tried: "Vulkan, GL".into() });
+            let tried: Vec<String> = backends.iter().map(|b| format!("{b:?}")).collect();
+            return Err(RenderError::NoAdapter { tried: tried.join(", ") });
         }
         adapters.sort_by_key(|a| rank(&a.get_info()));
         let found: Vec<String> = adapters.iter().map(|a| describe(&a.get_info())).collect();
@@ -137,5 +145,18 @@ impl Gpu {
         let depth = self.adapter.get_texture_format_features(super::renderer::DEPTH_FORMAT);
         let ok = |n: u32| n == 1 || (features.flags.sample_count_supported(n) && depth.flags.sample_count_supported(n));
         if ok(samples) { samples } else { 1 }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn no_adapter_is_a_clear_error_naming_what_to_install() {
+        // No Metal adapter exists on Linux (nor a DX12 one): nothing to open.
+        let backends = if cfg!(target_os = "macos") { wgpu::Backends::DX12 } else { wgpu::Backends::METAL };
+        let err = Gpu::open_on(backends, None).unwrap_err().to_string();
+        assert!(err.starts_with("no graphics adapter found") && err.contains("mesa-vulkan-drivers"), "{err}");
     }
 }
