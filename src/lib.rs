@@ -17,7 +17,7 @@
 //! | [`dataset`] | LeRobot-format datasets: schema, Parquet, journal, recorder, validation | parquet/arrow, the filesystem |
 //! | [`session`] | driving loops joining drivers, the environment and the recorder; the online-correction hook | `env`, `drivers`, `dataset` |
 //! | [`train`] | every method (UNA-SAC, baselines), replay, trainer, checkpoints, the human model | burn (only here), `env`, `drivers`, `dataset`, `session` |
-//! | [`eval`] | the paper's evaluation protocol | `train`, `env`, `drivers` |
+//! | [`eval`] | the paper's evaluation protocol; experiments, figures (plotters) and the report | `train`, `env`, `drivers` |
 //! | `render` | the wgpu renderer: meshes, cameras, offscreen PNGs (feature `render`) | `sim` (reads snapshots, never mutates), wgpu (only here) |
 //! | [`config`] | loading TOML configs from `assets/` | `sim`, `drivers`, the filesystem |
 //! | [`cli`] | the `una` subcommands | everything above; `anyhow` lives only here |

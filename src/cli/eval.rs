@@ -8,7 +8,7 @@ use super::args::{DeviceArgs, JsonArgs, SeedArgs};
 use crate::config::Assets;
 use crate::drivers::{Policy, ScriptedDriver};
 use crate::env::{DrivingEnv, Pendulum, observation_layout_hash};
-use crate::eval::{EvalSpec, Noise, Row, evaluate, table, write_steps};
+use crate::eval::{EvalSpec, Noise, Row, evaluate, table, write_episodes, write_steps};
 use crate::train::checkpoint::load_agent;
 use crate::train::human::HumanModel;
 
@@ -36,7 +36,7 @@ pub struct EvalArgs {
     /// Sample actions instead of the deterministic ones.
     #[arg(long)]
     stochastic: bool,
-    /// Where to write eval.json, eval.md and steps.csv [default: RUN/eval].
+    /// Where to write eval.json, eval.md, steps.csv and episodes.csv [default: RUN/eval].
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
     #[command(flatten)]
@@ -112,6 +112,7 @@ pub fn run(assets: &Assets, a: &EvalArgs) -> anyhow::Result<()> {
     let md = table(&rows);
     crate::dataset::store::write_atomic(&out.join("eval.md"), md.as_bytes())?;
     write_steps(&out.join("steps.csv"), &rows).map_err(|e| anyhow::anyhow!("{}: {e}", out.join("steps.csv").display()))?;
+    write_episodes(&out.join("episodes.csv"), &rows).map_err(|e| anyhow::anyhow!("{}: {e}", out.join("episodes.csv").display()))?;
     if a.json.json {
         println!("{}", serde_json::to_string(&report)?);
     } else {

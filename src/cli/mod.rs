@@ -8,6 +8,7 @@ mod bench_methods;
 mod bench_render;
 mod dataset;
 mod eval;
+mod experiment;
 mod fit_human;
 mod pipeline;
 mod record;
@@ -52,6 +53,8 @@ pub enum Command {
     Eval(eval::EvalArgs),
     /// The whole study headless: record, fit the human, train una-sac and sac, evaluate.
     Pipeline(pipeline::PipelineArgs),
+    /// The paper's grid of runs, figures and report from one experiment file.
+    Experiment(experiment::ExperimentArgs),
     /// Fit the human model on demonstrations.
     FitHuman(fit_human::FitHumanArgs),
     /// A PNG of a scenario at its start or of a recorded dataset frame.
@@ -74,6 +77,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Train(a) => train::run(&assets, &a),
         Command::Eval(a) => eval::run(&assets, &a),
         Command::Pipeline(a) => pipeline::run(&assets, &a),
+        Command::Experiment(a) => experiment::run(&assets, &a),
         Command::FitHuman(a) => fit_human::run(&a),
         #[cfg(feature = "render")]
         Command::Render(a) => render::run(&assets, &a),

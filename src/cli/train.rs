@@ -64,6 +64,12 @@ pub struct TrainArgs {
     /// Steps before learning starts [default: the SAC config's].
     #[arg(long)]
     learning_starts: Option<usize>,
+    /// Hidden units of every network's two layers [default: the paper's 256].
+    #[arg(long)]
+    hidden: Option<usize>,
+    /// Minibatch size [default: the paper's 256].
+    #[arg(long)]
+    batch_size: Option<usize>,
     #[command(flatten)]
     device: DeviceArgs,
     #[command(flatten)]
@@ -81,6 +87,14 @@ fn config(a: &TrainArgs, env_name: &str) -> anyhow::Result<TrainConfig> {
     cfg.checkpoint_every = a.checkpoint_every;
     if let Some(n) = a.learning_starts {
         cfg.sac.learning_starts = n;
+    }
+    if let Some(n) = a.hidden {
+        anyhow::ensure!(n >= 1, "--hidden must be at least 1");
+        cfg.sac.hidden = n;
+    }
+    if let Some(n) = a.batch_size {
+        anyhow::ensure!(n >= 1, "--batch-size must be at least 1");
+        cfg.sac.batch_size = n;
     }
     cfg.shared.uncertainty = Uncertainty::parse(&a.uncertainty).map_err(anyhow::Error::msg)?;
     anyhow::ensure!(a.components >= 1, "--components must be at least 1");

@@ -6,6 +6,10 @@
 //!
 //! Depends on `train` (the agent and its rollout), `env` and `drivers`.
 
+pub mod experiment;
+pub mod figures;
+pub mod report;
+
 use std::io::Write as _;
 use std::path::Path;
 
@@ -248,6 +252,32 @@ pub fn write_steps(path: &Path, rows: &[Row]) -> std::io::Result<()> {
                     f(s.s_ai)
                 )?;
             }
+        }
+    }
+    w.flush()
+}
+
+/// Writes one line per evaluation episode: row, noise, episode, return,
+/// success, distance, steps, smoothness (the Fig. 9 box plots read it).
+///
+/// # Errors
+/// On I/O failure.
+pub fn write_episodes(path: &Path, rows: &[Row]) -> std::io::Result<()> {
+    let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
+    writeln!(w, "row,noise,episode,return,success,distance_m,steps,smoothness")?;
+    for r in rows {
+        for (e, res) in r.results.iter().enumerate() {
+            let success = res.success.map_or(String::new(), |s| u8::from(s).to_string());
+            let distance = res.distance_m.map_or(String::new(), |d| format!("{d:.3}"));
+            writeln!(
+                w,
+                "{},{},{e},{:.6},{success},{distance},{},{:.6}",
+                r.row,
+                r.noise.as_str(),
+                res.episode_return,
+                res.steps,
+                res.smoothness
+            )?;
         }
     }
     w.flush()

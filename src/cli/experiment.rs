@@ -1,0 +1,391 @@
+//! `una experiment`: the paper's grid of runs from one file. Each run is its
+//! own `una train` and `una eval` process; `--jobs` of them at once. Finished
+//! runs are skipped, half-trained ones resume from their checkpoint, broken
+//! ones start over, so an interrupted experiment picks up where it stopped.
+//! `--emit slurm` writes a job-array script instead; `--collect DIR` builds
+//! the figures and the report from run folders wherever they ran.
+
+use std::collections::VecDeque;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::{Arc, Mutex, mpsc};
+use std::time::Instant;
+
+use anyhow::{Context, bail};
+use clap::Args;
+
+use crate::config::Assets;
+use crate::eval::experiment::{DoneMarker, ExperimentConfig, Layout, RunSpec, RunStatus, status};
+use crate::eval::figures::{self, Fig4, Fig5, Fig6, Fig7, Fig8, Fig9, RunData};
+use crate::eval::report::{self, ReportInputs};
+
+/// Arguments of `una experiment`.
+#[derive(Debug, Clone, Args)]
+pub struct ExperimentArgs {
+    /// The experiment file [default: assets/experiments/paper.toml].
+    #[arg(long, value_name = "TOML")]
+    config: Option<PathBuf>,
+    /// The CI-sized version of the same grid (the file's [quick] settings).
+    #[arg(long)]
+    quick: bool,
+    /// Runs at once on this machine.
+    #[arg(long, default_value_t = 1)]
+    jobs: usize,
+    /// The experiment folder [default: results/<file stem>, -quick with --quick].
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Write a scheduler script for the grid instead of running it: `slurm`.
+    #[arg(long, value_name = "SCHEDULER", value_parser = ["slurm"])]
+    emit: Option<String>,
+    /// Build the figures and the report from the finished run folders under DIR.
+    #[arg(long, value_name = "DIR", conflicts_with = "emit")]
+    collect: Option<PathBuf>,
+    /// Run only the run with this index of the grid (a Slurm array task).
+    #[arg(long, value_name = "K", conflicts_with_all = ["emit", "collect"])]
+    run_index: Option<usize>,
+    /// Only record the demonstrations and fit the human models.
+    #[arg(long, conflicts_with_all = ["emit", "collect", "run_index"])]
+    prepare_only: bool,
+}
+
+struct Setup {
+    cfg: ExperimentConfig,
+    config_path: PathBuf,
+    layout: Layout,
+    exe: PathBuf,
+    assets: PathBuf,
+}
+
+impl Setup {
+    /// A `una` child process with the experiment's assets.
+    fn una(&self) -> Command {
+        let mut c = Command::new(&self.exe);
+        c.arg("--assets").arg(&self.assets);
+        c
+    }
+}
+
+fn s(p: &Path) -> String {
+    p.display().to_string()
+}
+
+/// Runs a child to completion with its output appended to `log`.
+fn run_child(mut cmd: Command, log: &Path, what: &str) -> anyhow::Result<()> {
+    if let Some(dir) = log.parent() {
+        std::fs::create_dir_all(dir).with_context(|| dir.display().to_string())?;
+    }
+    let file = std::fs::OpenOptions::new().create(true).append(true).open(log).with_context(|| log.display().to_string())?;
+    let err = file.try_clone().with_context(|| log.display().to_string())?;
+    let status = cmd.stdin(Stdio::null()).stdout(file).stderr(err).status().with_context(|| format!("starting {what}"))?;
+    if !status.success() {
+        let text = std::fs::read_to_string(log).unwrap_or_default();
+        let last = text.lines().rev().find(|l| !l.trim().is_empty()).unwrap_or("").trim().to_owned();
+        bail!("{what} failed ({status}): {last} (log: {})", log.display());
+    }
+    Ok(())
+}
+
+/// Records the demonstrations and fits the human model of every task.
+fn prepare(st: &Setup) -> anyhow::Result<()> {
+    for task in &st.cfg.scenarios {
+        let demos = st.layout.demos(task);
+        let recorded = demos.with_extension("done");
+        let log = st.layout.root.join("prep").join(task).join("log.txt");
+        if !recorded.is_file() {
+            if demos.exists() {
+                std::fs::remove_dir_all(&demos).with_context(|| demos.display().to_string())?;
+            }
+            eprintln!("{task}: recording {} demonstrations per scripted driver", st.cfg.demos_per_driver);
+            let mut c = st.una();
+            c.args(["record", "--headless", "--driver", "all", "--scenario", task, "--episodes"]);
+            c.arg(st.cfg.demos_per_driver.to_string()).args(["--seed", "1", "--out"]).arg(&demos);
+            run_child(c, &log, &format!("recording the {task} demonstrations"))?;
+            crate::dataset::store::write_atomic(&recorded, b"")?;
+        }
+        let human = st.layout.human(task);
+        if !human.join("meta.json").is_file() {
+            eprintln!("{task}: fitting the human model");
+            let mut c = st.una();
+            c.args(["fit-human", "--demos"]).arg(&demos).args(["--seed", "1", "--out"]).arg(&human);
+            run_child(c, &log, &format!("fitting the {task} human model"))?;
+        }
+    }
+    Ok(())
+}
+
+fn has_human(method: &str) -> bool {
+    crate::train::Method::parse(method).is_ok_and(|m| m.has_human())
+}
+
+/// Trains and evaluates one run, continuing whatever is there.
+fn run_one(st: &Setup, spec: &RunSpec) -> anyhow::Result<f64> {
+    let cfg = &st.cfg;
+    let dir = st.layout.run(spec);
+    let log = dir.with_extension("log");
+    let started = Instant::now();
+    let state = status(&dir, spec, cfg.steps, cfg.eval_episodes);
+    if state == RunStatus::Done {
+        return Ok(0.0);
+    }
+    if state == RunStatus::Broken {
+        std::fs::remove_dir_all(&dir).with_context(|| dir.display().to_string())?;
+    }
+    let human = st.layout.human(&spec.scenario);
+    if state != RunStatus::Trained {
+        let mut c = st.una();
+        c.args(["train", "--method", &spec.method, "--scenario", &spec.scenario, "--uncertainty", &spec.uncertainty]);
+        c.args(["--steps", &cfg.steps.to_string(), "--seed", &spec.seed.to_string()]);
+        c.args(["--learning-starts", &cfg.learning_starts.to_string(), "--checkpoint-every", &cfg.checkpoint_every.to_string()]);
+        c.args(["--eval-every", "0"]);
+        if let Some(h) = cfg.hidden {
+            c.args(["--hidden", &h.to_string()]);
+        }
+        if let Some(b) = cfg.batch_size {
+            c.args(["--batch-size", &b.to_string()]);
+        }
+        if has_human(&spec.method) {
+            c.arg("--human").arg(&human).arg("--demos").arg(st.layout.demos(&spec.scenario));
+            if cfg.corrector != "none" {
+                c.args(["--corrections", &format!("scripted:{}", cfg.corrector)]);
+            }
+        }
+        c.arg("--out").arg(&dir);
+        if matches!(state, RunStatus::Partial(_)) {
+            c.arg("--resume");
+        }
+        run_child(c, &log, &format!("training {}", spec.id))?;
+    }
+    // The evaluation is cheap next to training: a partial one starts over.
+    let eval_dir = dir.join("eval");
+    if eval_dir.exists() {
+        std::fs::remove_dir_all(&eval_dir).with_context(|| eval_dir.display().to_string())?;
+    }
+    let mut c = st.una();
+    c.arg("eval").arg("--run").arg(&dir).args(["--episodes", &cfg.eval_episodes.to_string(), "--seed", &cfg.eval_seed.to_string()]);
+    c.args(["--noise", &cfg.noise.join(","), "--noise-std", &cfg.noise_std.to_string()]);
+    c.arg("--human").arg(&human).arg("--out").arg(&eval_dir);
+    run_child(c, &log, &format!("evaluating {}", spec.id))?;
+    let seconds = started.elapsed().as_secs_f64();
+    let marker = DoneMarker { spec: spec.clone(), steps: cfg.steps, eval_episodes: cfg.eval_episodes, seconds };
+    crate::dataset::store::write_atomic(&Layout::done_marker(&dir), serde_json::to_string_pretty(&marker)?.as_bytes())?;
+    Ok(seconds)
+}
+
+fn fmt_duration(s: f64) -> String {
+    let s = s.max(0.0).round() as u64;
+    if s >= 3600 { format!("{}h{:02}m", s / 3600, s % 3600 / 60) } else { format!("{}m{:02}s", s / 60, s % 60) }
+}
+
+/// Runs every unfinished run with `jobs` at once; returns the failures.
+fn run_grid(st: &Arc<Setup>, jobs: usize) -> Vec<String> {
+    let runs = st.cfg.runs();
+    let total = runs.len();
+    let todo: VecDeque<RunSpec> =
+        runs.into_iter().filter(|r| status(&st.layout.run(r), r, st.cfg.steps, st.cfg.eval_episodes) != RunStatus::Done).collect();
+    let already = total - todo.len();
+    eprintln!("{total} runs: {already} finished, {} to run, {} at once", todo.len(), jobs.max(1));
+    let queue = Arc::new(Mutex::new(todo));
+    let (tx, rx) = mpsc::channel::<(String, anyhow::Result<f64>)>();
+    let workers: Vec<_> = (0..jobs.max(1))
+        .map(|_| {
+            let (st, queue, tx) = (Arc::clone(st), Arc::clone(&queue), tx.clone());
+            std::thread::spawn(move || {
+                loop {
+                    let next = queue.lock().ok().and_then(|mut q| q.pop_front());
+                    let Some(spec) = next else { break };
+                    let result = run_one(&st, &spec);
+                    if tx.send((spec.id.clone(), result)).is_err() {
+                        break;
+                    }
+                }
+            })
+        })
+        .collect();
+    drop(tx);
+    let started = Instant::now();
+    let (mut done, mut failures, mut busy_s) = (already, Vec::new(), 0.0);
+    for (id, result) in rx {
+        done += 1;
+        match result {
+            Ok(sec) => {
+                busy_s += sec;
+                let finished_here = done - already - failures.len();
+                let left = total - done;
+                let running = left.min(jobs.max(1));
+                let eta = busy_s / finished_here.max(1) as f64 * left as f64 / jobs.max(1) as f64;
+                eprintln!(
+                    "[{done}/{total} done, {running} running, {} left, ETA {}] {id} in {sec:.1} s",
+                    left.saturating_sub(running),
+                    fmt_duration(eta)
+                );
+            }
+            Err(e) => {
+                eprintln!("[{done}/{total}] {id} FAILED: {e:#}");
+                failures.push(format!("{id}: {e:#}"));
+            }
+        }
+    }
+    for w in workers {
+        let _ = w.join();
+    }
+    eprintln!("grid finished in {}", fmt_duration(started.elapsed().as_secs_f64()));
+    failures
+}
+
+/// Builds every figure and `report.md` in `out` from the runs under `runs_root`.
+fn build_report(cfg: &ExperimentConfig, runs_root: &Path, out: &Path) -> anyhow::Result<PathBuf> {
+    let runs = figures::collect_runs(runs_root).map_err(anyhow::Error::msg)?;
+    anyhow::ensure!(!runs.is_empty(), "{}: no finished runs (no done.json) to report on", runs_root.display());
+    let main: Vec<&RunData> = runs.iter().filter(|r| !r.spec.estimator_study).collect();
+    let estimator: Vec<&RunData> = runs.iter().filter(|r| r.spec.estimator_study).collect();
+    let table = figures::eval_table(&main);
+    let dir = out.join("figures");
+    std::fs::create_dir_all(&dir).with_context(|| dir.display().to_string())?;
+    let m = cfg.methods.clone();
+    let sc = cfg.scenarios.clone();
+    let mut files = Vec::new();
+    let err = anyhow::Error::msg;
+    files.extend(figures::save(&Fig4 { runs: main.clone(), methods: m.clone(), scenarios: sc.clone() }, &dir).map_err(err)?);
+    files.extend(
+        figures::save(
+            &Fig5 {
+                runs: estimator.clone(),
+                methods: cfg.estimator_methods.clone(),
+                scenarios: sc.clone(),
+                estimators: cfg.estimators.clone(),
+            },
+            &dir,
+        )
+        .map_err(err)?,
+    );
+    let fig6_runs: Vec<&RunData> = sc
+        .iter()
+        .filter_map(|t| main.iter().copied().filter(|r| &r.spec.scenario == t && r.spec.method == "una-sac").min_by_key(|r| r.spec.seed))
+        .collect();
+    files.extend(figures::save(&Fig6 { runs: fig6_runs }, &dir).map_err(err)?);
+    files.extend(
+        figures::save(&Fig7 { table: &table, methods: m.clone(), scenarios: sc.clone(), noises: cfg.noise.clone() }, &dir).map_err(err)?,
+    );
+    files.extend(
+        figures::save(&Fig8 { table: &table, methods: m.clone(), scenarios: sc.clone(), noises: cfg.noise.clone() }, &dir).map_err(err)?,
+    );
+    files.extend(
+        figures::save(&Fig9 { runs: main.clone(), methods: m.clone(), scenarios: sc.clone(), noises: cfg.noise.clone() }, &dir)
+            .map_err(err)?,
+    );
+    let rel: Vec<String> = files.iter().filter_map(|f| f.strip_prefix(out).ok()).map(|p| p.display().to_string()).collect();
+    let inputs = ReportInputs {
+        name: &cfg.name,
+        main,
+        estimator,
+        methods: &cfg.methods,
+        scenarios: &cfg.scenarios,
+        noises: &cfg.noise,
+        estimators: &cfg.estimators,
+        table: &table,
+        figures: &rel,
+    };
+    let claims = report::claims(&inputs);
+    let md = report::render(&inputs, &claims);
+    let path = out.join("report.md");
+    crate::dataset::store::write_atomic(&path, md.as_bytes())?;
+    crate::dataset::store::write_atomic(&out.join("claims.json"), serde_json::to_string_pretty(&claims)?.as_bytes())?;
+    Ok(path)
+}
+
+/// Writes the Slurm job-array script and the per-run command lines.
+fn emit_slurm(st: &Setup, quick: bool) -> anyhow::Result<PathBuf> {
+    let runs = st.cfg.runs();
+    let dir = st.layout.root.join("slurm");
+    std::fs::create_dir_all(dir.join("logs")).with_context(|| dir.display().to_string())?;
+    let q = if quick { " --quick" } else { "" };
+    let abs = |p: &Path| std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
+    let base = format!(
+        "\"$UNA\" --assets '{}' experiment --config '{}'{q} --out '{}'",
+        s(&abs(&st.assets)),
+        s(&abs(&st.config_path)),
+        s(&abs(&st.layout.root))
+    );
+    let mut commands = String::new();
+    for (i, r) in runs.iter().enumerate() {
+        commands.push_str(&format!("{i}\t{}\t{base} --run-index {i}\n", r.id));
+    }
+    crate::dataset::store::write_atomic(&dir.join("commands.txt"), commands.as_bytes())?;
+    let script = format!(
+        "#!/usr/bin/env bash\n\
+         # {name}: {n} runs, one per array task. Submit with `sbatch {path}`;\n\
+         # afterwards `una experiment --config ... --collect {root}` builds the figures and report.\n\
+         #SBATCH --job-name=una-experiment\n\
+         #SBATCH --array=0-{last}\n\
+         #SBATCH --cpus-per-task=1\n\
+         #SBATCH --mem=4G\n\
+         #SBATCH --output={logs}/%A_%a.out\n\
+         set -euo pipefail\n\
+         UNA=\"${{UNA:-{exe}}}\"\n\
+         # The demonstrations and human models are shared: the first task makes them, the others wait.\n\
+         flock '{lock}' {base} --prepare-only\n\
+         exec {base} --run-index \"$SLURM_ARRAY_TASK_ID\"\n",
+        name = st.cfg.name.replace('\n', " "),
+        n = runs.len(),
+        path = s(&abs(&dir.join("array.sbatch"))),
+        root = s(&abs(&st.layout.root)),
+        last = runs.len().saturating_sub(1),
+        logs = s(&abs(&dir.join("logs"))),
+        exe = s(&st.exe),
+        lock = s(&abs(&dir.join("prepare.lock"))),
+    );
+    let path = dir.join("array.sbatch");
+    crate::dataset::store::write_atomic(&path, script.as_bytes())?;
+    Ok(path)
+}
+
+/// Runs `una experiment`.
+pub fn run(assets: &Assets, a: &ExperimentArgs) -> anyhow::Result<()> {
+    let config_path = a.config.clone().unwrap_or_else(|| assets.root().join("experiments/paper.toml"));
+    let full: ExperimentConfig = crate::config::load_toml(&config_path)?;
+    full.validate(&config_path)?;
+    let cfg = if a.quick { full.quick() } else { full };
+    let stem = config_path.file_stem().map_or("experiment".to_owned(), |s| s.to_string_lossy().into_owned());
+    if let Some(src) = &a.collect {
+        anyhow::ensure!(src.is_dir(), "{}: not a folder", src.display());
+        let out = a.out.clone().unwrap_or_else(|| src.clone());
+        let report = build_report(&cfg, src, &out)?;
+        println!("report: {}", report.display());
+        return Ok(());
+    }
+    let out = a.out.clone().unwrap_or_else(|| PathBuf::from("results").join(if a.quick { format!("{stem}-quick") } else { stem }));
+    std::fs::create_dir_all(&out).with_context(|| out.display().to_string())?;
+    let exe = std::env::current_exe().context("locating the una binary")?;
+    let st = Arc::new(Setup { cfg, config_path, layout: Layout { root: out.clone() }, exe, assets: assets.root().to_path_buf() });
+    let record = serde_json::json!({ "config": st.cfg, "file": st.config_path, "quick": a.quick, "runs": st.cfg.runs() });
+    crate::dataset::store::write_atomic(&out.join("experiment.json"), serde_json::to_string_pretty(&record)?.as_bytes())?;
+    if a.emit.is_some() {
+        let path = emit_slurm(&st, a.quick)?;
+        println!("{} array tasks: sbatch {}", st.cfg.runs().len(), path.display());
+        return Ok(());
+    }
+    let runs = st.cfg.runs();
+    let one = match a.run_index {
+        Some(k) => match runs.get(k) {
+            Some(spec) => Some(spec),
+            None => bail!("--run-index {k}: the grid has {} runs (0..{})", runs.len(), runs.len().saturating_sub(1)),
+        },
+        None => None,
+    };
+    prepare(&st)?;
+    if a.prepare_only {
+        return Ok(());
+    }
+    if let Some(spec) = one {
+        let sec = run_one(&st, spec)?;
+        println!("{} finished in {sec:.1} s", spec.id);
+        return Ok(());
+    }
+    let failures = run_grid(&st, a.jobs);
+    let report = build_report(&st.cfg, &out.join("runs"), &out)?;
+    println!("report: {}", report.display());
+    if !failures.is_empty() {
+        bail!("{} run(s) failed (the report covers the others): {}", failures.len(), failures.join("; "));
+    }
+    Ok(())
+}

@@ -1,0 +1,512 @@
+//! `report.md` of an experiment: the tables behind every figure and a
+//! verdict on each claim of the paper's Section VII, with the numbers and the
+//! interval or test behind it. Honest either way: a claim that our runs do
+//! not support is reported as not reproduced.
+
+use std::fmt::Write as _;
+
+use super::figures::{EvalTable, RunData, mean_std, noise_label, resample};
+
+/// A verdict on one claim.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Verdict {
+    /// Every part holds.
+    Reproduced,
+    /// Some parts hold.
+    Partly,
+    /// None holds.
+    NotReproduced,
+    /// The runs needed are missing.
+    NoData,
+}
+
+impl Verdict {
+    fn of(held: usize, total: usize) -> Self {
+        match (held, total) {
+            (_, 0) => Verdict::NoData,
+            (h, t) if h == t => Verdict::Reproduced,
+            (0, _) => Verdict::NotReproduced,
+            _ => Verdict::Partly,
+        }
+    }
+
+    /// The word in the report.
+    #[must_use]
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Verdict::Reproduced => "reproduced",
+            Verdict::Partly => "partly",
+            Verdict::NotReproduced => "not reproduced",
+            Verdict::NoData => "no data",
+        }
+    }
+}
+
+/// One claim with its verdict and evidence.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Claim {
+    /// Letter, (a)–(h).
+    pub id: char,
+    /// The claim as the paper makes it.
+    pub text: &'static str,
+    /// Our verdict.
+    pub verdict: Verdict,
+    /// The numbers behind it.
+    pub evidence: String,
+}
+
+/// Student-t 97.5% quantiles for 1..=30 degrees of freedom (then 1.96).
+fn t975(df: usize) -> f64 {
+    const T: [f64; 30] = [
+        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145, 2.131, 2.120, 2.110, 2.101,
+        2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048, 2.045, 2.042,
+    ];
+    if df == 0 { f64::INFINITY } else { T.get(df - 1).copied().unwrap_or(1.96) }
+}
+
+/// Mean and the half-width of its 95% t-interval.
+#[must_use]
+pub fn mean_ci(v: &[f64]) -> (f64, f64) {
+    let f: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+    let (m, s) = mean_std(&f);
+    if f.len() < 2 {
+        return (m, f64::INFINITY);
+    }
+    (m, t975(f.len() - 1) * s / (f.len() as f64).sqrt())
+}
+
+/// Spearman's rank correlation and its 95% interval (Fisher z).
+#[must_use]
+pub fn spearman(x: &[f64], y: &[f64]) -> Option<(f64, f64, f64)> {
+    let pts: Vec<(f64, f64)> = x.iter().zip(y).filter(|(a, b)| a.is_finite() && b.is_finite()).map(|(a, b)| (*a, *b)).collect();
+    let n = pts.len();
+    if n < 4 {
+        return None;
+    }
+    let ranks = |v: Vec<f64>| -> Vec<f64> {
+        let mut idx: Vec<usize> = (0..v.len()).collect();
+        idx.sort_by(|&a, &b| v[a].total_cmp(&v[b]));
+        let mut r = vec![0.0; v.len()];
+        let mut i = 0;
+        while i < idx.len() {
+            let mut j = i;
+            while j + 1 < idx.len() && v[idx[j + 1]] == v[idx[i]] {
+                j += 1;
+            }
+            let avg = (i + j) as f64 / 2.0 + 1.0;
+            for k in i..=j {
+                r[idx[k]] = avg;
+            }
+            i = j + 1;
+        }
+        r
+    };
+    let rx = ranks(pts.iter().map(|p| p.0).collect());
+    let ry = ranks(pts.iter().map(|p| p.1).collect());
+    let (mx, my) = (rx.iter().sum::<f64>() / n as f64, ry.iter().sum::<f64>() / n as f64);
+    let cov: f64 = rx.iter().zip(&ry).map(|(a, b)| (a - mx) * (b - my)).sum();
+    let vx: f64 = rx.iter().map(|a| (a - mx).powi(2)).sum();
+    let vy: f64 = ry.iter().map(|b| (b - my).powi(2)).sum();
+    if vx <= 0.0 || vy <= 0.0 {
+        return None;
+    }
+    let rho = (cov / (vx * vy).sqrt()).clamp(-0.999_999, 0.999_999);
+    let z = rho.atanh();
+    let se = 1.0 / ((n as f64 - 3.0).max(1.0)).sqrt();
+    Some((rho, (z - 1.96 * se).tanh(), (z + 1.96 * se).tanh()))
+}
+
+/// Final training return of a run: the mean return of the episodes in its
+/// last 10% of steps (or its last episode).
+fn final_value(r: &RunData, value: fn(&super::figures::TrainEpisode) -> f64) -> f64 {
+    let from = r.steps - r.steps / 10;
+    let tail: Vec<f64> = r.train.iter().filter(|e| e.step >= from).map(value).collect();
+    if tail.is_empty() { r.train.last().map_or(f64::NAN, value) } else { mean_std(&tail).0 }
+}
+
+fn fmt_ci((m, h): (f64, f64)) -> String {
+    if h.is_finite() { format!("{m:.1} ± {h:.1}") } else { format!("{m:.1}") }
+}
+
+/// The inputs of the report.
+pub struct ReportInputs<'a> {
+    /// Title.
+    pub name: &'a str,
+    /// Main-grid runs.
+    pub main: Vec<&'a RunData>,
+    /// Estimator-study runs.
+    pub estimator: Vec<&'a RunData>,
+    /// Methods, tasks, noises, estimators of the grid.
+    pub methods: &'a [String],
+    /// Tasks.
+    pub scenarios: &'a [String],
+    /// Noise settings.
+    pub noises: &'a [String],
+    /// Estimators of the Fig. 5 study.
+    pub estimators: &'a [String],
+    /// Main-grid evaluation table.
+    pub table: &'a EvalTable<'a>,
+    /// Figure files, relative to the report.
+    pub figures: &'a [String],
+}
+
+fn runs_of<'a>(runs: &[&'a RunData], task: &str, method: &str) -> Vec<&'a RunData> {
+    runs.iter().copied().filter(|r| r.spec.scenario == task && r.spec.method == method).collect()
+}
+
+fn success(t: &EvalTable<'_>, task: &str, method: &str, noise: &str) -> Option<f64> {
+    t.get(&(task.to_owned(), method.to_owned(), noise.to_owned()))
+        .map(|rows| mean_std(&rows.iter().map(|r| r.success_rate.unwrap_or(f64::NAN)).collect::<Vec<_>>()).0)
+        .filter(|x| x.is_finite())
+}
+
+/// Every claim with its verdict.
+#[must_use]
+pub fn claims(inp: &ReportInputs<'_>) -> Vec<Claim> {
+    let mut out = Vec::new();
+    let others = |m: &str| inp.methods.iter().filter(move |x| x.as_str() != m).cloned().collect::<Vec<_>>();
+    // (a) Best final reward and distance on both tasks.
+    {
+        let (mut held, mut total, mut ev) = (0, 0, String::new());
+        for task in inp.scenarios {
+            for (what, f) in [("return", (|e: &super::figures::TrainEpisode| e.ret) as fn(&_) -> f64), ("distance", |e| e.distance_m)] {
+                let una = mean_ci(&runs_of(&inp.main, task, "una-sac").iter().map(|r| final_value(r, f)).collect::<Vec<_>>());
+                let best = others("una-sac")
+                    .iter()
+                    .map(|m| (m.clone(), mean_ci(&runs_of(&inp.main, task, m).iter().map(|r| final_value(r, f)).collect::<Vec<_>>())))
+                    .filter(|(_, v)| v.0.is_finite())
+                    .max_by(|a, b| a.1.0.total_cmp(&b.1.0));
+                if let Some((bm, bv)) = best
+                    && una.0.is_finite()
+                {
+                    total += 1;
+                    let ok = una.0 > bv.0;
+                    held += usize::from(ok);
+                    let _ = write!(ev, "{task} final {what}: una-sac {} vs best other {bm} {}; ", fmt_ci(una), fmt_ci(bv));
+                }
+            }
+        }
+        out.push(Claim {
+            id: 'a',
+            text: "UNA-SAC has the best final reward and driving distance on both tasks",
+            verdict: Verdict::of(held, total),
+            evidence: format!("{ev}(final = mean over the last 10% of training steps; mean ± 95% t-interval over seeds)"),
+        });
+    }
+    // (b) K=1 faster early, less stable later.
+    {
+        let (mut held, mut total, mut ev) = (0, 0, String::new());
+        for task in inp.scenarios {
+            let early = |m: &str| {
+                mean_std(
+                    &runs_of(&inp.main, task, m)
+                        .iter()
+                        .map(|r| mean_std(&resample(&r.train, r.steps, 4, |e| e.ret)[..1]).0)
+                        .collect::<Vec<_>>(),
+                )
+                .0
+            };
+            let late_std = |m: &str| {
+                mean_std(
+                    &runs_of(&inp.main, task, m)
+                        .iter()
+                        .map(|r| {
+                            let from = r.steps - r.steps / 4;
+                            let late: Vec<f64> = r.train.iter().filter(|e| e.step >= from).map(|e| e.ret).collect();
+                            if late.len() >= 2 { mean_std(&late).1 } else { f64::NAN }
+                        })
+                        .collect::<Vec<_>>(),
+                )
+                .0
+            };
+            let (ek, eu, sk, su) = (early("una-k1"), early("una-sac"), late_std("una-k1"), late_std("una-sac"));
+            if ek.is_finite() && eu.is_finite() {
+                total += 1;
+                held += usize::from(ek > eu);
+                let _ = write!(ev, "{task} first-quarter return: una-k1 {ek:.1} vs una-sac {eu:.1}; ");
+            }
+            if sk.is_finite() && su.is_finite() {
+                total += 1;
+                held += usize::from(sk > su);
+                let _ = write!(ev, "{task} last-quarter return std: una-k1 {sk:.1} vs una-sac {su:.1}; ");
+            }
+        }
+        out.push(Claim {
+            id: 'b',
+            text: "UNA with K = 1 learns faster early but is less stable later",
+            verdict: Verdict::of(held, total),
+            evidence: ev,
+        });
+    }
+    // (c) SAC lowest; < 30% success in AN/HAN on T1; failing in AN/HAN on T2.
+    {
+        let (mut held, mut total, mut ev) = (0, 0, String::new());
+        for (ti, task) in inp.scenarios.iter().enumerate() {
+            for noise in ["an", "han"] {
+                let Some(s) = success(inp.table, task, "sac", noise) else { continue };
+                let bar = if ti == 0 { 0.3 } else { 0.1 };
+                total += 1;
+                held += usize::from(s < bar);
+                let _ = write!(ev, "{task} {}: sac {:.0}% (bar {:.0}%); ", noise_label(noise), 100.0 * s, 100.0 * bar);
+            }
+            let mean_ret = |m: &str| mean_std(&runs_of(&inp.main, task, m).iter().map(|r| final_value(r, |e| e.ret)).collect::<Vec<_>>()).0;
+            let sac = mean_ret("sac");
+            if sac.is_finite() {
+                total += 1;
+                let lowest = others("sac").iter().map(|m| mean_ret(m)).filter(|v| v.is_finite()).all(|v| v >= sac);
+                held += usize::from(lowest);
+                let _ =
+                    write!(ev, "{task}: sac final return {sac:.1} {} of all methods; ", if lowest { "lowest" } else { "not the lowest" });
+            }
+        }
+        out.push(Claim {
+            id: 'c',
+            text: "SAC is lowest, under 30% success in AN/HAN on T1 and failing (here: under 10%) in AN/HAN on T2",
+            verdict: Verdict::of(held, total),
+            evidence: ev,
+        });
+    }
+    // (d) UNA-SAC highest success in every noise setting.
+    {
+        let (mut held, mut total, mut ev) = (0, 0, String::new());
+        for task in inp.scenarios {
+            for noise in inp.noises {
+                let Some(u) = success(inp.table, task, "una-sac", noise) else { continue };
+                total += 1;
+                let best_other =
+                    others("una-sac").iter().filter_map(|m| success(inp.table, task, m, noise)).fold(f64::NEG_INFINITY, f64::max);
+                let ok = u >= best_other;
+                held += usize::from(ok);
+                let _ = write!(
+                    ev,
+                    "{task} {}: una-sac {:.0}% vs best other {:.0}%; ",
+                    noise_label(noise),
+                    100.0 * u,
+                    100.0 * best_other.max(0.0)
+                );
+            }
+        }
+        out.push(Claim {
+            id: 'd',
+            text: "UNA-SAC has the highest success rate in every noise setting",
+            verdict: Verdict::of(held, total),
+            evidence: format!("{ev}(ties count as highest)"),
+        });
+    }
+    // (e), (f): from the UNA-SAC evaluation steps.
+    {
+        let steps: Vec<&super::figures::EvalStep> =
+            inp.main.iter().filter(|r| r.spec.method == "una-sac").flat_map(|r| r.steps_log.iter()).collect();
+        let col = |f: fn(&super::figures::EvalStep) -> f64| steps.iter().map(|s| f(s)).collect::<Vec<_>>();
+        let sigma = col(|s| s.sigma_h);
+        let fmt = |r: Option<(f64, f64, f64)>| r.map_or("n/a".to_owned(), |(r, lo, hi)| format!("{r:.2} [{lo:.2}, {hi:.2}]"));
+        let e = spearman(&col(|s| s.v_ai), &sigma);
+        out.push(Claim {
+            id: 'e',
+            text: "σ_h shrinks when V_ai is high",
+            verdict: e.map_or(Verdict::NoData, |(_, _, hi)| if hi < 0.0 { Verdict::Reproduced } else { Verdict::NotReproduced }),
+            evidence: format!("Spearman ρ(V_ai, σ_h) = {} over {} noise-free evaluation steps of una-sac (95% interval, Fisher z); reproduced when the interval is below 0", fmt(e), steps.len()),
+        });
+        let fh = spearman(&sigma, &col(|s| s.s_human));
+        let fa = spearman(&sigma, &col(|s| s.s_ai));
+        let held = usize::from(fh.is_some_and(|r| r.2 < 0.0)) + usize::from(fa.is_some_and(|r| r.1 > 0.0));
+        out.push(Claim {
+            id: 'f',
+            text: "arbitration follows the human when σ_h is small and the AI when it is large",
+            verdict: Verdict::of(held, usize::from(fh.is_some()) + usize::from(fa.is_some())),
+            evidence: format!("Spearman ρ(σ_h, S-Human) = {} (expected < 0), ρ(σ_h, S-AI) = {} (expected > 0)", fmt(fh), fmt(fa)),
+        });
+    }
+    // (g) Fewest steps (successful episodes) and smoothness near 1.
+    {
+        let (mut held, mut total, mut ev) = (0, 0, String::new());
+        for task in inp.scenarios {
+            let surv = |m: &str| {
+                let v: Vec<f64> = runs_of(&inp.main, task, m)
+                    .iter()
+                    .flat_map(|r| r.episodes.iter().filter(|e| e.row == m && e.success).map(|e| f64::from(e.steps)))
+                    .collect();
+                mean_std(&v).0
+            };
+            let u = surv("una-sac");
+            if u.is_finite() {
+                total += 1;
+                let fewest = others("una-sac").iter().map(|m| surv(m)).filter(|v| v.is_finite()).all(|v| v >= u);
+                held += usize::from(fewest);
+                let _ = write!(
+                    ev,
+                    "{task}: una-sac {u:.0} steps per successful episode ({}); ",
+                    if fewest { "fewest" } else { "not the fewest" }
+                );
+            }
+            let smooth: Vec<f64> = runs_of(&inp.main, task, "una-sac")
+                .iter()
+                .flat_map(|r| r.episodes.iter().filter(|e| e.row == "una-sac").map(|e| e.smoothness))
+                .collect();
+            let (m, _) = mean_std(&smooth);
+            if m.is_finite() {
+                total += 1;
+                held += usize::from(m >= 0.95);
+                let _ = write!(ev, "{task}: una-sac smoothness {m:.3} (near 1: ≥ 0.95); ");
+            }
+        }
+        out.push(Claim {
+            id: 'g',
+            text: "UNA-SAC needs the fewest steps and has smoothness near 1.0",
+            verdict: Verdict::of(held, total),
+            evidence: ev,
+        });
+    }
+    // (h) The advantage holds under the other estimators.
+    {
+        let (mut held, mut total, mut ev) = (0, 0, String::new());
+        for task in inp.scenarios {
+            for est in inp.estimators {
+                let runs: Vec<&RunData> = inp.estimator.iter().copied().filter(|r| &r.spec.uncertainty == est).collect();
+                let f = |m: &str| mean_ci(&runs_of(&runs, task, m).iter().map(|r| final_value(r, |e| e.ret)).collect::<Vec<_>>());
+                let u = f("una-sac");
+                for m in ["una-k1", "ula-sac"] {
+                    let o = f(m);
+                    if u.0.is_finite() && o.0.is_finite() {
+                        total += 1;
+                        held += usize::from(u.0 > o.0);
+                        let _ = write!(ev, "{task}, {est}: una-sac {} vs {m} {}; ", fmt_ci(u), fmt_ci(o));
+                    }
+                }
+            }
+        }
+        out.push(Claim {
+            id: 'h',
+            text: "the advantage holds under the ensemble and double-Q estimators",
+            verdict: Verdict::of(held, total),
+            evidence: ev,
+        });
+    }
+    out
+}
+
+/// The report as Markdown.
+#[must_use]
+pub fn render(inp: &ReportInputs<'_>, claims: &[Claim]) -> String {
+    let mut md = String::new();
+    let _ = writeln!(md, "# {}\n", inp.name);
+    let _ = writeln!(
+        md,
+        "{} main-grid runs ({} methods × {} tasks × seeds) and {} estimator-study runs. Every run folder under `runs/` keeps its config, seed, metrics, checkpoint and evaluation.\n",
+        inp.main.len(),
+        inp.methods.len(),
+        inp.scenarios.len(),
+        inp.estimator.len()
+    );
+    let _ = writeln!(md, "## Claims of Section VII\n\n| claim | verdict | evidence |\n|---|---|---|");
+    for c in claims {
+        let evidence = c.evidence.trim().trim_end_matches(';');
+        let evidence = if evidence.is_empty() { "the runs hold no data for it" } else { evidence };
+        let _ = writeln!(md, "| ({}) {} | **{}** | {} |", c.id, c.text, c.verdict.as_str(), evidence.replace('|', "/"));
+    }
+    let _ = writeln!(
+        md,
+        "\nA claim that does not reproduce here may still hold in the paper's setting: our town, traffic, reward scale, training length and scripted humans differ from CARLA and five people at a wheel. The numbers say what our runs show.\n"
+    );
+    let _ = writeln!(md, "## Figures\n");
+    for f in inp.figures.iter().filter(|f| f.ends_with(".png")) {
+        let _ = writeln!(md, "![{f}]({f})\n");
+    }
+    // Tables behind the figures.
+    let _ = writeln!(md, "## Success rate (Fig. 7), mean over seeds\n");
+    let mut header = "| method |".to_owned();
+    let mut rule = "|---|".to_owned();
+    for t in inp.scenarios {
+        for n in inp.noises {
+            let _ = write!(header, " {t} {} |", noise_label(n));
+            rule.push_str("---|");
+        }
+    }
+    let _ = writeln!(md, "{header}\n{rule}");
+    for m in inp.methods {
+        let mut line = format!("| {m} |");
+        for t in inp.scenarios {
+            for n in inp.noises {
+                let cell = success(inp.table, t, m, n).map_or("–".to_owned(), |s| format!("{:.0}%", 100.0 * s));
+                let _ = write!(line, " {cell} |");
+            }
+        }
+        let _ = writeln!(md, "{line}");
+    }
+    let _ = writeln!(md, "\n## Evaluation return (Fig. 8), mean ± std over seeds\n\n{header}\n{rule}");
+    for m in inp.methods {
+        let mut line = format!("| {m} |");
+        for t in inp.scenarios {
+            for n in inp.noises {
+                let v: Vec<f64> = inp
+                    .table
+                    .get(&(t.clone(), m.clone(), n.clone()))
+                    .map_or(Vec::new(), |rows| rows.iter().map(|r| r.return_mean).collect());
+                let (mean, std) = mean_std(&v);
+                let cell = if mean.is_finite() { format!("{mean:.1} ± {std:.1}") } else { "–".into() };
+                let _ = write!(line, " {cell} |");
+            }
+        }
+        let _ = writeln!(md, "{line}");
+    }
+    let _ = writeln!(md, "\n## Survival steps and smoothness (Fig. 9), all evaluation episodes\n\n{header}\n{rule}");
+    for m in inp.methods {
+        let mut line = format!("| {m} |");
+        for t in inp.scenarios {
+            for n in inp.noises {
+                let eps: Vec<&super::figures::EvalEpisode> =
+                    runs_of(&inp.main, t, m).into_iter().flat_map(|r| r.episodes.iter().filter(|e| &e.row == m && &e.noise == n)).collect();
+                let surv = mean_std(&eps.iter().filter(|e| e.success).map(|e| f64::from(e.steps)).collect::<Vec<_>>()).0;
+                let smooth = mean_std(&eps.iter().map(|e| e.smoothness).collect::<Vec<_>>()).0;
+                let s = if surv.is_finite() { format!("{surv:.0}") } else { "–".into() };
+                let _ = write!(line, " {s} / {smooth:.3} |");
+            }
+        }
+        let _ = writeln!(md, "{line}");
+    }
+    let _ = writeln!(
+        md,
+        "\n## Final training return and distance (Fig. 4, 5), mean ± 95% t-interval over seeds\n\n| task | method | estimator | seeds | final return | final distance m |\n|---|---|---|---|---|---|"
+    );
+    let mut groups: Vec<(String, String, String)> = inp
+        .main
+        .iter()
+        .chain(&inp.estimator)
+        .map(|r| (r.spec.scenario.clone(), r.spec.method.clone(), r.spec.uncertainty.clone()))
+        .collect();
+    groups.sort();
+    groups.dedup();
+    for (t, m, e) in groups {
+        let runs: Vec<&RunData> = inp
+            .main
+            .iter()
+            .chain(&inp.estimator)
+            .copied()
+            .filter(|r| r.spec.scenario == t && r.spec.method == m && r.spec.uncertainty == e)
+            .collect();
+        let ret = mean_ci(&runs.iter().map(|r| final_value(r, |x| x.ret)).collect::<Vec<_>>());
+        let dist = mean_ci(&runs.iter().map(|r| final_value(r, |x| x.distance_m)).collect::<Vec<_>>());
+        let _ = writeln!(md, "| {t} | {m} | {e} | {} | {} | {} |", runs.len(), fmt_ci(ret), fmt_ci(dist));
+    }
+    md
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn intervals_and_rank_correlation() {
+        let (m, h) = mean_ci(&[1.0, 2.0, 3.0]);
+        assert!((m - 2.0).abs() < 1e-12 && (h - 4.303 / 3f64.sqrt()).abs() < 1e-9);
+        let x: Vec<f64> = (0..50).map(f64::from).collect();
+        let y: Vec<f64> = x.iter().map(|v| -v * v).collect();
+        let (rho, lo, hi) = spearman(&x, &y).unwrap();
+        assert!((rho + 1.0).abs() < 1e-5 && lo <= rho && hi >= rho && hi < 0.0);
+        assert_eq!(Verdict::of(2, 2), Verdict::Reproduced);
+        assert_eq!(Verdict::of(1, 2), Verdict::Partly);
+        assert_eq!(Verdict::of(0, 2), Verdict::NotReproduced);
+        assert_eq!(Verdict::of(0, 0), Verdict::NoData);
+    }
+}

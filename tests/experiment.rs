@@ -1,0 +1,277 @@
+//! `una experiment`: the `--quick` grid produces every figure and the report;
+//! an experiment killed mid-way and re-run ends with the same results as one
+//! that ran through; `--emit slurm` writes a valid job array; `--collect` on
+//! copied run folders reproduces the report; bad input is a clean error.
+
+#![allow(clippy::expect_used, clippy::unwrap_used)] // test code: a failed expect is a failed test
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::time::{Duration, Instant};
+
+fn assets() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets")
+}
+
+fn una_cmd(args: &[&str]) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_una"));
+    c.arg("--assets").arg(assets()).args(args);
+    c
+}
+
+fn una(args: &[&str]) -> Output {
+    una_cmd(args).output().unwrap()
+}
+
+fn ok(o: &Output) {
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+fn png_pixels(path: &Path) -> (u32, u32, Vec<[u8; 3]>) {
+    let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()));
+    let mut reader = decoder.read_info().unwrap();
+    let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    assert_eq!(info.color_type, png::ColorType::Rgb, "{}", path.display());
+    let px = buf[..info.buffer_size()].chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect();
+    (info.width, info.height, px)
+}
+
+/// Pixel checks of a figure: not blank, dark axes and text, and at least
+/// `series` of the method colours.
+fn check_figure(path: &Path, series: usize) {
+    let (w, h, px) = png_pixels(path);
+    assert!(w >= 400 && h >= 200, "{}: {w}x{h}", path.display());
+    let white = px.iter().filter(|p| p.iter().all(|c| *c > 245)).count();
+    let dark = px.iter().filter(|p| p.iter().all(|c| *c < 60)).count();
+    let n = px.len() as f64;
+    assert!((white as f64) < 0.97 * n, "{}: blank", path.display());
+    assert!(dark as f64 > 0.002 * n, "{}: no axes or text", path.display());
+    let colours: [[u8; 3]; 6] = [[214, 39, 40], [255, 127, 14], [31, 119, 180], [44, 160, 44], [148, 103, 189], [140, 86, 75]];
+    let present = colours.iter().filter(|c| px.iter().filter(|p| *p == *c).count() > 20).count();
+    assert!(present >= series, "{}: {present} method colours, expected {series}", path.display());
+}
+
+#[test]
+fn quick_experiment_writes_every_figure_and_the_report_and_collect_reproduces_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("quick");
+    let o = una(&["experiment", "--quick", "--jobs", "2", "--out", out.to_str().unwrap()]);
+    ok(&o);
+    let figs = out.join("figures");
+    for (name, series) in [
+        ("fig4-training", 5),
+        ("fig5-estimators", 2),
+        ("fig6-uncertainty", 2),
+        ("fig7-success", 0),
+        ("fig8-return", 5),
+        ("fig9-survival-smoothness", 3),
+    ] {
+        let svg = std::fs::read_to_string(figs.join(format!("{name}.svg"))).unwrap();
+        assert!(svg.starts_with("<svg") && svg.len() > 2_000, "{name}.svg");
+        check_figure(&figs.join(format!("{name}.png")), series);
+    }
+    // The heatmap: green cells for successes, pale ones for failures.
+    let (_, _, px) = png_pixels(&figs.join("fig7-success.png"));
+    let green = |p: &[u8; 3]| i32::from(p[1]) > i32::from(p[0]) + 40 && i32::from(p[1]) > i32::from(p[2]) + 40;
+    assert!(px.iter().any(green), "no green cell");
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    for id in 'a'..='h' {
+        assert!(report.contains(&format!("| ({id}) ")), "claim ({id}) missing");
+    }
+    assert!(
+        report.matches("**reproduced**").count() + report.matches("**partly**").count() + report.matches("**not reproduced**").count() >= 6
+    );
+    for section in [
+        "## Success rate (Fig. 7)",
+        "## Evaluation return (Fig. 8)",
+        "## Survival steps and smoothness (Fig. 9)",
+        "## Final training return",
+    ] {
+        assert!(report.contains(section), "{section}");
+    }
+    for method in ["una-sac", "una-k1", "sac", "ula-sac", "hil-sac", "rpl-sac"] {
+        assert!(report.contains(&format!("\n| {method} |")), "{method} row");
+    }
+    // 48 runs, each with its config, metrics, checkpoint and evaluation.
+    let runs: Vec<PathBuf> = glob_done(&out.join("runs"));
+    assert_eq!(runs.len(), 6 * 2 * 2 + 3 * 2 * 2 * 2);
+    for r in &runs {
+        for f in ["config.json", "metrics.csv", "checkpoint/meta.json", "eval/eval.json", "eval/episodes.csv", "eval/steps.csv"] {
+            assert!(r.join(f).is_file(), "{}/{f}", r.display());
+        }
+    }
+    // A second invocation has nothing to do.
+    let o = una(&["experiment", "--quick", "--out", out.to_str().unwrap()]);
+    ok(&o);
+    assert!(String::from_utf8_lossy(&o.stderr).contains("48 runs: 48 finished, 0 to run"));
+
+    // --collect on a copy of the run folders, elsewhere, gives the same report.
+    let copy = dir.path().join("copied");
+    let status = Command::new("cp").arg("-r").arg(out.join("runs")).arg(&copy).status().unwrap();
+    assert!(status.success());
+    let again = dir.path().join("collected");
+    ok(&una(&["experiment", "--quick", "--collect", copy.to_str().unwrap(), "--out", again.to_str().unwrap()]));
+    assert_eq!(std::fs::read_to_string(again.join("report.md")).unwrap(), report);
+    assert!(again.join("figures/fig6-uncertainty.png").is_file());
+}
+
+fn glob_done(root: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    let mut stack = vec![root.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else if p.ends_with("done.json") {
+                out.push(d.clone());
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+const TINY: &str = r#"
+name = "tiny"
+methods = ["sac", "una-sac"]
+scenarios = ["t1-straight"]
+seeds = [1]
+steps = 900
+learning_starts = 200
+checkpoint_every = 200
+corrector = "steady"
+demos_per_driver = 1
+eval_episodes = 2
+eval_seed = 1000
+noise = ["none", "han"]
+noise_std = 0.05
+hidden = 32
+batch_size = 32
+
+[quick]
+seeds = [1]
+steps = 300
+learning_starts = 100
+eval_episodes = 1
+demos_per_driver = 1
+"#;
+
+/// What must match between two experiments: training metrics without the
+/// wall-clock column, and every evaluation output.
+fn results(root: &Path) -> Vec<(String, String)> {
+    let mut out = Vec::new();
+    for run in glob_done(&root.join("runs")) {
+        let rel = run.strip_prefix(root).unwrap().display().to_string();
+        let metrics = std::fs::read_to_string(run.join("metrics.csv")).unwrap();
+        let no_clock: Vec<String> = metrics.lines().map(|l| l.rsplit_once(',').map_or(l, |(a, _)| a).to_owned()).collect();
+        out.push((format!("{rel}/metrics.csv"), no_clock.join("\n")));
+        for f in ["eval/eval.json", "eval/episodes.csv", "eval/steps.csv"] {
+            let text = std::fs::read_to_string(run.join(f)).unwrap();
+            // eval.json names the run folder, which differs between the two experiments.
+            let text = text.replace(root.to_str().unwrap(), "ROOT");
+            out.push((format!("{rel}/{f}"), text));
+        }
+    }
+    out
+}
+
+#[test]
+fn an_experiment_killed_mid_way_and_rerun_matches_one_that_ran_through() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("tiny.toml");
+    std::fs::write(&cfg, TINY).unwrap();
+    let whole = dir.path().join("whole");
+    ok(&una(&["experiment", "--config", cfg.to_str().unwrap(), "--out", whole.to_str().unwrap()]));
+
+    // The same experiment, killed (with its children, as Ctrl-C would) while
+    // the second run trains, after the first run has finished.
+    let cut = dir.path().join("cut");
+    let mut cmd = una_cmd(&["experiment", "--config", cfg.to_str().unwrap(), "--out", cut.to_str().unwrap()]);
+    std::os::unix::process::CommandExt::process_group(&mut cmd, 0);
+    let mut child = cmd.stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap();
+    let second = cut.join("runs/t1-straight/una-sac-moment/s1");
+    let first_done = cut.join("runs/t1-straight/sac-moment/s1/done.json");
+    let start = Instant::now();
+    loop {
+        let step = std::fs::read_to_string(second.join("checkpoint/meta.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+            .and_then(|v| v["step"].as_u64());
+        if first_done.is_file() && step.is_some_and(|s| (200..900).contains(&s)) {
+            break;
+        }
+        assert!(child.try_wait().unwrap().is_none(), "the experiment finished before it could be interrupted");
+        assert!(start.elapsed() < Duration::from_secs(300), "timed out waiting for the second run");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let pgid = child.id();
+    assert!(pgid > 1);
+    let group = format!("-{pgid}");
+    assert!(Command::new("kill").args(["-s", "KILL", "--", &group]).status().unwrap().success());
+    let _ = child.wait();
+    assert!(!second.join("done.json").exists());
+    let o = una(&["experiment", "--config", cfg.to_str().unwrap(), "--out", cut.to_str().unwrap()]);
+    ok(&o);
+    assert!(String::from_utf8_lossy(&o.stderr).contains("2 runs: 1 finished, 1 to run"), "{}", String::from_utf8_lossy(&o.stderr));
+
+    let (a, b) = (results(&whole), results(&cut));
+    assert_eq!(a.len(), 8);
+    let names: BTreeSet<_> = a.iter().map(|x| x.0.clone()).collect();
+    assert_eq!(names, b.iter().map(|x| x.0.clone()).collect());
+    for ((name, x), (_, y)) in a.iter().zip(&b) {
+        assert!(x == y, "{name} differs after the interruption");
+    }
+    assert_eq!(std::fs::read_to_string(whole.join("report.md")).unwrap(), std::fs::read_to_string(cut.join("report.md")).unwrap());
+}
+
+#[test]
+fn emit_slurm_writes_a_valid_array_of_every_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("paper");
+    ok(&una(&["experiment", "--emit", "slurm", "--out", out.to_str().unwrap()]));
+    let script = out.join("slurm/array.sbatch");
+    let status = Command::new("bash").arg("-n").arg(&script).status().unwrap();
+    assert!(status.success(), "bash -n failed");
+    let text = std::fs::read_to_string(&script).unwrap();
+    let runs = 6 * 2 * 5 + 3 * 2 * 2 * 5;
+    assert!(text.contains(&format!("#SBATCH --array=0-{}\n", runs - 1)), "{text}");
+    assert!(text.contains("--run-index \"$SLURM_ARRAY_TASK_ID\"") && text.contains("--prepare-only"));
+    let commands = std::fs::read_to_string(out.join("slurm/commands.txt")).unwrap();
+    assert_eq!(commands.lines().count(), runs);
+    assert!(commands.lines().next().unwrap().starts_with("0\tt1-straight/una-sac-moment/s1\t"));
+    // Nothing ran.
+    assert!(!out.join("runs").exists() && !out.join("prep").exists());
+}
+
+fn assert_clean_error(o: &Output, needle: &str) {
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "expected failure: {err}");
+    assert!(!err.contains("panicked"), "panicked: {err}");
+    let last = err.trim_end().lines().last().unwrap_or("");
+    assert!(last.starts_with("error:") && last.contains(needle), "'{needle}' not in: {err}");
+}
+
+#[test]
+fn bad_experiment_input_is_a_clean_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("x");
+    let o = una(&["experiment", "--config", "no/such.toml", "--out", out.to_str().unwrap()]);
+    assert_clean_error(&o, "no/such.toml");
+    let bad = dir.path().join("bad.toml");
+    std::fs::write(&bad, TINY.replace("\"sac\", \"una-sac\"", "\"sac\", \"td3\"")).unwrap();
+    assert_clean_error(&una(&["experiment", "--config", bad.to_str().unwrap(), "--out", out.to_str().unwrap()]), "td3");
+    std::fs::write(&bad, "name = [").unwrap();
+    assert_clean_error(&una(&["experiment", "--config", bad.to_str().unwrap(), "--out", out.to_str().unwrap()]), "bad.toml");
+    let empty = dir.path().join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    assert_clean_error(&una(&["experiment", "--collect", empty.to_str().unwrap()]), "no finished runs");
+    let cfg = dir.path().join("tiny.toml");
+    std::fs::write(&cfg, TINY).unwrap();
+    assert_clean_error(
+        &una(&["experiment", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "--run-index", "7"]),
+        "--run-index 7: the grid has 2 runs",
+    );
+}
