@@ -660,6 +660,33 @@ impl Figure for Fig7<'_> {
     }
 }
 
+/// A chart whose x axis is the noise settings, one group of method slots each.
+fn grouped_chart<'a, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    title: &str,
+    y_label: &str,
+    noises: &[String],
+    (lo, hi): (f64, f64),
+) -> Result<ChartContext<'a, DB, Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>>, String> {
+    let mut c = t!(ChartBuilder::on(area)
+        .caption(title, ("sans-serif", 16))
+        .margin(8)
+        .x_label_area_size(32)
+        .y_label_area_size(56)
+        .build_cartesian_2d(0.0..noises.len() as f64, lo..hi));
+    t!(c.configure_mesh()
+        .disable_x_mesh()
+        .x_labels(noises.len() * 2 + 1)
+        .x_label_formatter(&|x| {
+            let k = x.floor() as usize;
+            if (x - x.floor() - 0.5).abs() < 0.26 && k < noises.len() { noise_label(&noises[k]).to_owned() } else { String::new() }
+        })
+        .y_desc(y_label)
+        .label_style(("sans-serif", 12))
+        .draw());
+    Ok(c)
+}
+
 /// Grouped bars or boxes: x groups are noise settings, one slot per method.
 fn group_x(noise_i: usize, method_i: usize, methods: usize) -> (f64, f64) {
     let slot = 0.8 / methods.max(1) as f64;
@@ -706,23 +733,8 @@ impl Figure for Fig8<'_> {
                 })
                 .collect();
             let (lo, hi) = range_of(stats.iter().flatten().flat_map(|(m, s)| [m - s, m + s, 0.0]));
-            let mut c = t!(ChartBuilder::on(&cells[i])
-                .caption(format!("{task}: evaluation return (mean ± std over seeds)"), ("sans-serif", 16))
-                .margin(8)
-                .x_label_area_size(32)
-                .y_label_area_size(56)
-                .build_cartesian_2d(0.0..self.noises.len() as f64, lo..hi));
-            let noises = self.noises.clone();
-            t!(c.configure_mesh()
-                .disable_x_mesh()
-                .x_labels(noises.len() * 2 + 1)
-                .x_label_formatter(&|x| {
-                    let k = x.floor() as usize;
-                    if (x - x.floor() - 0.5).abs() < 0.26 && k < noises.len() { noise_label(&noises[k]).to_owned() } else { String::new() }
-                })
-                .y_desc("return")
-                .label_style(("sans-serif", 12))
-                .draw());
+            let mut c =
+                grouped_chart(&cells[i], &format!("{task}: evaluation return (mean ± std over seeds)"), "return", &self.noises, (lo, hi))?;
             for (mi, m) in self.methods.iter().enumerate() {
                 let color = method_color(m);
                 for (ni, _) in self.noises.iter().enumerate() {
@@ -802,27 +814,7 @@ impl Figure for Fig9<'_> {
                 let boxes: Vec<Vec<Option<[f64; 5]>>> =
                     self.noises.iter().map(|n| self.methods.iter().map(|m| box_stats(&values(m, n))).collect()).collect();
                 let (lo, hi) = range_of(boxes.iter().flatten().flatten().flat_map(|b| [b[0], b[4]]));
-                let mut c = t!(ChartBuilder::on(&cells[2 * i + k])
-                    .caption(format!("{task}: {title}"), ("sans-serif", 16))
-                    .margin(8)
-                    .x_label_area_size(32)
-                    .y_label_area_size(56)
-                    .build_cartesian_2d(0.0..self.noises.len() as f64, lo..hi));
-                let noises = self.noises.clone();
-                t!(c.configure_mesh()
-                    .disable_x_mesh()
-                    .x_labels(noises.len() * 2 + 1)
-                    .x_label_formatter(&|x| {
-                        let j = x.floor() as usize;
-                        if (x - x.floor() - 0.5).abs() < 0.26 && j < noises.len() {
-                            noise_label(&noises[j]).to_owned()
-                        } else {
-                            String::new()
-                        }
-                    })
-                    .y_desc(*y_label)
-                    .label_style(("sans-serif", 12))
-                    .draw());
+                let mut c = grouped_chart(&cells[2 * i + k], &format!("{task}: {title}"), y_label, &self.noises, (lo, hi))?;
                 for (mi, m) in self.methods.iter().enumerate() {
                     let color = method_color(m);
                     for (ni, _) in self.noises.iter().enumerate() {
