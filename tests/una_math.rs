@@ -278,6 +278,19 @@ fn an_actor_update_leaves_the_human_model_untouched() {
 /// with probability p each step, discount γ. The return has mean 0 and
 /// variance `1 / (1 − γ²(1 − p))` (here 3.69), whatever the action.
 fn chain_variance(uncertainty: Uncertainty) -> f64 {
+    chain(uncertainty, 3000).final_variance
+}
+
+/// What an estimator says about the one-state chain before and after training.
+struct Chain {
+    initial_variance: f64,
+    final_variance: f64,
+    q: f64,
+}
+
+const PROBES: [f32; 5] = [-0.8, -0.3, 0.0, 0.4, 0.9];
+
+fn chain(uncertainty: Uncertainty, updates: usize) -> Chain {
     let device = training_device();
     let (gamma, p) = (0.9f32, 0.1f32);
     let cfg = SacConfig { gamma, initial_alpha: 1e-6, ..small() };
@@ -286,7 +299,11 @@ fn chain_variance(uncertainty: Uncertainty) -> f64 {
     let human = Constant(vec![0.0]);
     let mut rng = ChaCha8Rng::seed_from_u64(4);
     let n = 256;
-    for _ in 0..3000 {
+    let mean_over_probes = |agent: &Agent, f: fn(&Agent, &[f32], &[f32]) -> f64| {
+        PROBES.iter().map(|a| f(agent, &[1.0], &[*a])).sum::<f64>() / PROBES.len() as f64
+    };
+    let initial_variance = mean_over_probes(&agent, Agent::variance);
+    for _ in 0..updates {
         let batch = Batch {
             size: n,
             obs: vec![1.0; n],
@@ -298,8 +315,7 @@ fn chain_variance(uncertainty: Uncertainty) -> f64 {
         };
         agent.update(&batch, Some(&human)).unwrap();
     }
-    let probes = [-0.8f32, -0.3, 0.0, 0.4, 0.9];
-    probes.iter().map(|a| agent.variance(&[1.0], &[*a])).sum::<f64>() / probes.len() as f64
+    Chain { initial_variance, final_variance: mean_over_probes(&agent, Agent::variance), q: mean_over_probes(&agent, Agent::q_value) }
 }
 
 const CHAIN_VARIANCE: f64 = 1.0 / (1.0 - 0.81 * 0.9);
@@ -314,4 +330,22 @@ fn the_moment_network_recovers_a_known_return_variance() {
 fn variance_td_recovers_a_known_return_variance() {
     let v = chain_variance(Uncertainty::VarianceTd);
     assert!((v - CHAIN_VARIANCE).abs() < 0.15 * CHAIN_VARIANCE, "variance-TD estimate {v:.3}, closed form {CHAIN_VARIANCE:.3} (±15%)");
+}
+
+/// The ensemble (5 critics) and double-Q estimators measure the critics'
+/// disagreement — epistemic uncertainty — not the return's noise: on the
+/// same chain, whose return variance is 3.69, they shrink toward 0 as the
+/// critics agree on the value (mean 0), which the moment network does not.
+#[test]
+fn ensemble_and_double_q_measure_disagreement_not_return_noise() {
+    for uncertainty in [Uncertainty::Ensemble, Uncertainty::DoubleQ] {
+        let c = chain(uncertainty, 1500);
+        assert!(c.q.abs() < 0.4, "{uncertainty:?}: Q {:.3}, closed form 0", c.q);
+        assert!(
+            c.final_variance < 0.05 * CHAIN_VARIANCE,
+            "{uncertainty:?}: {:.4} after training is not small next to the return variance {CHAIN_VARIANCE:.2}",
+            c.final_variance
+        );
+        assert!(c.final_variance < c.initial_variance, "{uncertainty:?}: {:.4} -> {:.4}", c.initial_variance, c.final_variance);
+    }
 }
