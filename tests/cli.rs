@@ -303,11 +303,17 @@ fn una_sac_trains_with_corrections_and_evaluates_with_the_reference_rows() {
         ["none", "hn"].iter().flat_map(|n| ["una-sac", "human-only", "ai-only"].map(|r| (r.to_owned(), (*n).to_owned()))).collect();
     assert_eq!(rows, want);
     assert!(doc["rows"][0]["success_rate"].is_number() && doc["rows"][0]["sigma_h"].is_number());
-    for f in ["eval.json", "eval.md", "steps.csv"] {
+    for f in ["eval.json", "eval.md", "steps.csv", "episodes.csv"] {
         assert!(dir.path().join("una/eval").join(f).is_file(), "{f}");
     }
     let steps = std::fs::read_to_string(dir.path().join("una/eval/steps.csv")).expect("steps.csv");
     assert!(steps.starts_with("row,noise,episode,step,v_ai,v_h,sigma_h,s_human,s_ai") && steps.lines().count() > 10);
+    assert!(steps.lines().any(|l| l.starts_with("una-sac,hn,")), "noise settings by their file names");
+    let episodes = std::fs::read_to_string(dir.path().join("una/eval/episodes.csv")).expect("episodes.csv");
+    assert!(episodes.starts_with("row,noise,episode,return,success,distance_m,steps,smoothness"));
+    // One line per episode: 3 rows × 2 noise settings × the episodes asked for.
+    let per_row = doc["rows"][0]["episodes"].as_u64().unwrap() as usize;
+    assert_eq!(episodes.lines().count(), 1 + 6 * per_row);
 
     assert_clean_error(
         &una(&["train", "--method", "una-sac", "--scenario", "t1-straight", "--steps", "10", "--out", "x"], dir.path()),

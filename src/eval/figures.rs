@@ -595,7 +595,7 @@ pub fn eval_table<'a>(runs: &[&'a RunData]) -> EvalTable<'a> {
     let mut t: EvalTable<'a> = BTreeMap::new();
     for r in runs {
         for row in r.rows.iter().filter(|row| row.row == r.spec.method) {
-            t.entry((r.spec.scenario.clone(), r.spec.method.clone(), row.noise.as_str().to_lowercase())).or_default().push(row);
+            t.entry((r.spec.scenario.clone(), r.spec.method.clone(), row.noise.name().to_owned())).or_default().push(row);
         }
     }
     t

@@ -50,6 +50,18 @@ impl Noise {
         }
     }
 
+    /// The name in files and on the command line (`none`, `hn`, `an`, `han`;
+    /// also its serde name).
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::None => "none",
+            Self::Hn => "hn",
+            Self::An => "an",
+            Self::Han => "han",
+        }
+    }
+
     /// The name in tables.
     #[must_use]
     pub fn as_str(self) -> &'static str {
@@ -244,7 +256,7 @@ pub fn write_steps(path: &Path, rows: &[Row]) -> std::io::Result<()> {
                     w,
                     "{},{},{e},{t},{},{},{},{},{}",
                     r.row,
-                    r.noise.as_str(),
+                    r.noise.name(),
                     f(s.v_ai),
                     f(s.v_h),
                     f(s.sigma_h),
@@ -273,7 +285,7 @@ pub fn write_episodes(path: &Path, rows: &[Row]) -> std::io::Result<()> {
                 w,
                 "{},{},{e},{:.6},{success},{distance},{},{:.6}",
                 r.row,
-                r.noise.as_str(),
+                r.noise.name(),
                 res.episode_return,
                 res.steps,
                 res.smoothness
