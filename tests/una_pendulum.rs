@@ -1,0 +1,98 @@
+//! A known answer for the arbitration: UNA-SAC on Pendulum-v1 with a
+//! synthetic controller as the "human". A good human (energy-pumping swing-up
+//! and a PD controller near the top, −125 on its own) makes UNA-SAC learn far
+//! faster than SAC. The paper's other half — a bad human (the same
+//! controller with its sign flipped, −1,700 on its own) drives σ_h up, so
+//! that arbitration leans on the AI and the result approaches SAC's — is the
+//! ignored test below, which **fails today**: the bad human's σ_h comes out
+//! lower than the good one's (see the README's Tests section).
+
+#![allow(clippy::expect_used, clippy::unwrap_used)] // test code: a failed expect is a failed test
+
+use una::env::Pendulum;
+use una::train::device::training_device;
+use una::train::trainer::{RunParts, TrainConfig, TrainHuman, Trainer, train};
+use una::train::{HumanSource, Method, SacConfig};
+
+/// The synthetic human: torque in [−2, 2] as an action in [−1, 1].
+struct Controller {
+    sign: f32,
+}
+
+impl HumanSource for Controller {
+    fn actions(&self, obs: &[f32], rows: usize) -> Vec<f32> {
+        (0..rows)
+            .map(|i| {
+                let (c, s, w) = (obs[3 * i], obs[3 * i + 1], obs[3 * i + 2]);
+                let th = s.atan2(c);
+                let u = if c > 0.85 {
+                    -10.0 * th - 2.0 * w
+                } else {
+                    // θ̈ = 15 sin θ + 3u, so E = ½θ̇² + 15(cos θ − 1) changes as 3uθ̇: pump toward E = 0.
+                    let e = 0.5 * w * w + 15.0 * (c - 1.0);
+                    if w.abs() < 0.1 { 2.0 } else { -w * e }
+                };
+                (self.sign * u / 2.0).clamp(-1.0, 1.0)
+            })
+            .collect()
+    }
+}
+
+const STEPS: u64 = 3_000;
+
+struct Result {
+    eval_return: f64,
+    mean_sigma_h: f64,
+}
+
+fn run(method: Method, human: Option<Controller>) -> Result {
+    let dir = tempfile::tempdir().unwrap();
+    let sac = SacConfig { hidden: 64, batch_size: 64, learning_starts: 500, ..SacConfig::default() };
+    let mut cfg = TrainConfig::new("pendulum", method, STEPS, 1);
+    cfg.eval_episodes = 10;
+    cfg.checkpoint_every = 0;
+    cfg.sac = sac;
+    let parts = RunParts { human: human.map(|h| TrainHuman::Source(Box::new(h))), ..RunParts::default() };
+    let mut t = Trainer::new(cfg, Pendulum::new(), "pendulum-v1", Some(dir.path()), &training_device(), parts).unwrap();
+    let eval_return = train(&mut t, |_, _| {}).unwrap().unwrap().mean_return;
+    let metrics = std::fs::read_to_string(dir.path().join("metrics.csv")).unwrap();
+    let mut lines = metrics.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = header.iter().position(|h| *h == "sigma_h").unwrap();
+    let sig: Vec<f64> = lines.filter_map(|l| l.split(',').nth(col).and_then(|v| v.parse::<f64>().ok())).filter(|v| v.is_finite()).collect();
+    let mean_sigma_h = if sig.is_empty() { f64::NAN } else { sig.iter().sum::<f64>() / sig.len() as f64 };
+    Result { eval_return, mean_sigma_h }
+}
+
+fn summary(sac: &Result, good: Option<&Result>, bad: Option<&Result>) -> String {
+    let mut s = format!("after {STEPS} steps: sac {:.0}", sac.eval_return);
+    if let Some(g) = good {
+        s += &format!("; una-sac with the good human {:.0} (σ_h {:.3})", g.eval_return, g.mean_sigma_h);
+    }
+    if let Some(b) = bad {
+        s += &format!("; with the bad human {:.0} (σ_h {:.3})", b.eval_return, b.mean_sigma_h);
+    }
+    s
+}
+
+#[test]
+fn a_good_human_makes_una_sac_learn_faster_than_sac() {
+    let sac = run(Method::Sac, None);
+    let good = run(Method::UnaSac, Some(Controller { sign: 1.0 }));
+    let s = summary(&sac, Some(&good), None);
+    // Measured 2026-12-14: sac −1059, una-sac with the good human −198.
+    assert!(good.eval_return > sac.eval_return + 300.0 && good.eval_return > -400.0, "{s}");
+}
+
+#[test]
+#[ignore = "fails today (σ_h does not rise for a consistently bad human): cargo test --release --test una_pendulum -- --ignored"]
+fn a_bad_human_raises_sigma_h_and_una_sac_approaches_sac() {
+    let sac = run(Method::Sac, None);
+    let good = run(Method::UnaSac, Some(Controller { sign: 1.0 }));
+    let bad = run(Method::UnaSac, Some(Controller { sign: -1.0 }));
+    let s = summary(&sac, Some(&good), Some(&bad));
+    // A bad human is trusted less …
+    assert!(bad.mean_sigma_h > 1.5 * good.mean_sigma_h, "{s}");
+    // … and the result is SAC's, not the bad human's (−1,700 alone).
+    assert!((bad.eval_return - sac.eval_return).abs() < 400.0 && bad.eval_return > -1_400.0, "{s}");
+}
