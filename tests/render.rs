@@ -111,16 +111,24 @@ fn every_view_of_both_tasks_matches_its_reference_snapshot() {
     assert!(failures.is_empty(), "snapshots differ:\n{}", failures.join("\n"));
 }
 
-#[test]
-fn bev_puts_the_red_target_and_green_start_where_they_project() {
+/// Both tasks at their start (seed 0) drawn from `view` at 640×360, with
+/// the target for more views of the same frame.
+fn at_start(view: View, mut check: impl FnMut(&str, &Arc<Task>, &FrameState, Image, &mut Offscreen)) {
     let assets = assets();
-    let (w, h) = (640, 360);
-    let mut target = offscreen(w, h);
+    let mut target = offscreen(640, 360);
     for name in ["t1-straight", "t2-curve"] {
         let task = assets.task(name).unwrap();
         let frame = FrameState::at_start(&task, 0);
-        let (img, _) = target.render(&task, View::Bev, &frame).unwrap();
-        let cam = Camera::new(View::Bev, &task, frame.ego, w, h);
+        let (img, _) = target.render(&task, view, &frame).unwrap();
+        check(name, &task, &frame, img, &mut target);
+    }
+}
+
+#[test]
+fn bev_puts_the_red_target_and_green_start_where_they_project() {
+    let (w, h) = (640, 360);
+    at_start(View::Bev, |name, task, frame, img, _| {
+        let cam = Camera::new(View::Bev, task, frame.ego, w, h);
         for (pose, pred, what) in
             [(task.target_pose, is_red as fn([u8; 4]) -> bool, "red target"), (task.start_pose, is_green, "green start")]
         {
@@ -130,27 +138,22 @@ fn bev_puts_the_red_target_and_green_start_where_they_project() {
         }
         // The rest of the picture is not red or green: the markers are where they belong.
         assert!(share(&img, 0..h, is_red) < 0.02, "{name}: too much red");
-    }
+    });
 }
 
 #[test]
 fn driver_view_is_road_below_and_sky_above() {
-    let assets = assets();
-    let (w, h) = (640, 360);
-    let mut target = offscreen(w, h);
-    for name in ["t1-straight", "t2-curve"] {
-        let task = assets.task(name).unwrap();
-        let frame = FrameState::at_start(&task, 0);
-        let (img, _) = target.render(&task, View::Driver, &frame).unwrap();
+    let h = 360;
+    at_start(View::Driver, |name, task, frame, img, target| {
         let road = share(&img, h / 2..h, is_asphalt);
         let sky = share(&img, 0..h / 4, is_sky);
         assert!(road > 0.5, "{name}: lower half is {:.0}% road", 100.0 * road);
         assert!(sky > 0.5, "{name}: upper quarter is {:.0}% sky", 100.0 * sky);
         // The chase view shows the ego car; the driver's view does not (we sit in it).
-        let (chase, _) = target.render(&task, View::Chase, &frame).unwrap();
+        let (chase, _) = target.render(task, View::Chase, frame).unwrap();
         assert!(share(&chase, 0..h, is_ego_paint) > 0.01);
         assert!(share(&img, 0..h, is_ego_paint) < 0.001);
-    }
+    });
 }
 
 fn sample_dataset() -> PathBuf {
