@@ -76,6 +76,13 @@ fn quick_experiment_writes_every_figure_and_the_report_and_collect_reproduces_it
     let (_, _, px) = png_pixels(&figs.join("fig7-success.png"));
     let green = |p: &[u8; 3]| i32::from(p[1]) > i32::from(p[0]) + 40 && i32::from(p[1]) > i32::from(p[2]) + 40;
     assert!(px.iter().any(green), "no green cell");
+    // The bird's-eye trajectory overlays, drawn by the renderer: sac's blue trail is there.
+    #[cfg(feature = "render")]
+    for task in ["t1-straight", "t2-curve"] {
+        let img = una::render::Image::load_png(&figs.join(format!("trajectories-{task}.png"))).unwrap();
+        let blue = img.rgba.chunks_exact(4).filter(|p| p[2] > 140 && i32::from(p[2]) > i32::from(p[0]) + 80).count();
+        assert!(blue > 30, "{task}: {blue} trail pixels of sac");
+    }
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
     for id in 'a'..='h' {
         assert!(report.contains(&format!("| ({id}) ")), "claim ({id}) missing");

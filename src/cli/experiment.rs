@@ -233,7 +233,9 @@ fn run_grid(st: &Arc<Setup>, jobs: usize) -> Vec<String> {
 }
 
 /// Builds every figure and `report.md` in `out` from the runs under `runs_root`.
-fn build_report(cfg: &ExperimentConfig, runs_root: &Path, out: &Path) -> anyhow::Result<PathBuf> {
+fn build_report(assets: &Assets, cfg: &ExperimentConfig, runs_root: &Path, out: &Path) -> anyhow::Result<PathBuf> {
+    #[cfg(not(feature = "render"))]
+    let _ = assets;
     let runs = figures::collect_runs(runs_root).map_err(anyhow::Error::msg)?;
     anyhow::ensure!(!runs.is_empty(), "{}: no finished runs (no done.json) to report on", runs_root.display());
     let main: Vec<&RunData> = runs.iter().filter(|r| !r.spec.estimator_study).collect();
@@ -273,6 +275,8 @@ fn build_report(cfg: &ExperimentConfig, runs_root: &Path, out: &Path) -> anyhow:
         figures::save(&Fig9 { runs: main.clone(), methods: m.clone(), scenarios: sc.clone(), noises: cfg.noise.clone() }, &dir)
             .map_err(err)?,
     );
+    #[cfg(feature = "render")]
+    files.extend(trajectory_overlays(assets, &main, &sc, &dir));
     let rel: Vec<String> = files.iter().filter_map(|f| f.strip_prefix(out).ok()).map(|p| p.display().to_string()).collect();
     let inputs = ReportInputs {
         name: &cfg.name,
@@ -291,6 +295,52 @@ fn build_report(cfg: &ExperimentConfig, runs_root: &Path, out: &Path) -> anyhow:
     crate::dataset::store::write_atomic(&path, md.as_bytes())?;
     crate::dataset::store::write_atomic(&out.join("claims.json"), serde_json::to_string_pretty(&claims)?.as_bytes())?;
     Ok(path)
+}
+
+/// Bird's-eye pictures of each task with every method's first noise-free
+/// evaluation episode (lowest seed) as a trail in the method's colour, drawn
+/// by the renderer. Optional: without a graphics adapter they are skipped
+/// with a warning.
+#[cfg(feature = "render")]
+fn trajectory_overlays(assets: &Assets, main: &[&RunData], scenarios: &[String], dir: &Path) -> Vec<PathBuf> {
+    use crate::render::{FrameState, Gpu, Offscreen, View};
+    let linear = |c: u8| (f32::from(c) / 255.0).powf(2.2);
+    let mut target = match Gpu::headless().and_then(|gpu| Offscreen::new(gpu, 1280, 720)) {
+        Ok(t) => t,
+        Err(e) => {
+            tracing::warn!("trajectory overlays skipped: {e}");
+            return Vec::new();
+        }
+    };
+    let mut files = Vec::new();
+    for task_name in scenarios {
+        let mut runs: Vec<&RunData> = main.iter().copied().filter(|r| &r.spec.scenario == task_name && r.trajectory.len() >= 2).collect();
+        runs.sort_by_key(|r| r.spec.seed);
+        if runs.is_empty() {
+            continue;
+        }
+        let task = match assets.task(task_name) {
+            Ok(t) => t,
+            Err(e) => {
+                tracing::warn!("trajectory overlay of {task_name} skipped: {e}");
+                continue;
+            }
+        };
+        let mut frame = FrameState::at_start(&task, 0);
+        frame.traffic.clear();
+        frame.ego = task.start_pose;
+        let mut seen = std::collections::BTreeSet::new();
+        for r in runs.iter().filter(|r| seen.insert(r.spec.method.clone())) {
+            let c = figures::method_color(&r.spec.method);
+            frame.trails.push((r.trajectory.clone(), [linear(c.0), linear(c.1), linear(c.2)]));
+        }
+        let path = dir.join(format!("trajectories-{task_name}.png"));
+        match target.render(&task, View::Bev, &frame).and_then(|(img, _)| img.save_png(&path)) {
+            Ok(()) => files.push(path),
+            Err(e) => tracing::warn!("{}: {e}", path.display()),
+        }
+    }
+    files
 }
 
 /// Writes the Slurm job-array script and the per-run command lines.
@@ -349,7 +399,7 @@ pub fn run(assets: &Assets, a: &ExperimentArgs) -> anyhow::Result<()> {
     if let Some(src) = &a.collect {
         anyhow::ensure!(src.is_dir(), "{}: not a folder", src.display());
         let out = a.out.clone().unwrap_or_else(|| src.clone());
-        let report = build_report(&cfg, src, &out)?;
+        let report = build_report(assets, &cfg, src, &out)?;
         println!("report: {}", report.display());
         return Ok(());
     }
@@ -382,7 +432,7 @@ pub fn run(assets: &Assets, a: &ExperimentArgs) -> anyhow::Result<()> {
         return Ok(());
     }
     let failures = run_grid(&st, a.jobs);
-    let report = build_report(&st.cfg, &out.join("runs"), &out)?;
+    let report = build_report(assets, &st.cfg, &out.join("runs"), &out)?;
     println!("report: {}", report.display());
     if !failures.is_empty() {
         bail!("{} run(s) failed (the report covers the others): {}", failures.len(), failures.join("; "));

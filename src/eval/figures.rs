@@ -80,6 +80,8 @@ pub struct RunData {
     pub episodes: Vec<EvalEpisode>,
     /// The method's own noise-free evaluation steps (UNA methods only).
     pub steps_log: Vec<EvalStep>,
+    /// Where the car went in the method's first noise-free evaluation episode, m.
+    pub trajectory: Vec<[f64; 2]>,
 }
 
 fn read(path: &Path) -> Result<String, String> {
@@ -142,17 +144,30 @@ impl RunData {
             })
             .collect();
         let mut steps_log = Vec::new();
-        if marker.spec.method.starts_with("una") {
-            let sp = dir.join("eval/steps.csv");
-            let (h, rows) = csv(&sp)?;
-            let idx = |n| col(&h, n, &sp);
-            let (ir, inn, ie, is) = (idx("row")?, idx("noise")?, idx("episode")?, idx("step")?);
-            let (iva, ivh, isg, ish, isa) = (idx("v_ai")?, idx("v_h")?, idx("sigma_h")?, idx("s_human")?, idx("s_ai")?);
-            for r in
-                rows.iter().filter(|r| r.get(ir) == Some(&marker.spec.method) && r.get(inn).is_some_and(|n| n.eq_ignore_ascii_case("none")))
-            {
+        let mut trajectory = Vec::new();
+        let sp = dir.join("eval/steps.csv");
+        let text = read(&sp)?;
+        let mut lines = text.lines();
+        let h: Vec<String> = lines.next().unwrap_or("").split(',').map(str::to_owned).collect();
+        let idx = |n| col(&h, n, &sp);
+        let (ie, is) = (idx("episode")?, idx("step")?);
+        let (iva, ivh, isg, ish, isa, ix, iy) =
+            (idx("v_ai")?, idx("v_h")?, idx("sigma_h")?, idx("s_human")?, idx("s_ai")?, idx("x_m")?, idx("y_m")?);
+        // Only the method's own noise-free rows (a cheap prefix test: the file is large).
+        let prefix = format!("{},none,", marker.spec.method);
+        let una = marker.spec.method.starts_with("una");
+        for line in lines.filter(|l| l.starts_with(&prefix)) {
+            let r: Vec<String> = line.split(',').map(str::to_owned).collect();
+            let episode = r.get(ie).and_then(|s| s.parse().ok()).unwrap_or(0);
+            if episode == 0 {
+                let (x, y) = (num(r.get(ix)), num(r.get(iy)));
+                if x.is_finite() && y.is_finite() {
+                    trajectory.push([x, y]);
+                }
+            }
+            if una {
                 steps_log.push(EvalStep {
-                    episode: r.get(ie).and_then(|s| s.parse().ok()).unwrap_or(0),
+                    episode,
                     step: r.get(is).and_then(|s| s.parse().ok()).unwrap_or(0),
                     v_ai: num(r.get(iva)),
                     v_h: num(r.get(ivh)),
@@ -162,7 +177,7 @@ impl RunData {
                 });
             }
         }
-        Ok(Self { spec: marker.spec, dir: dir.to_path_buf(), steps: marker.steps, train, rows: eval_rows, episodes, steps_log })
+        Ok(Self { spec: marker.spec, dir: dir.to_path_buf(), steps: marker.steps, train, rows: eval_rows, episodes, steps_log, trajectory })
     }
 }
 

@@ -247,21 +247,24 @@ pub fn table(rows: &[Row]) -> String {
 /// When the file cannot be written.
 pub fn write_steps(path: &Path, rows: &[Row]) -> std::io::Result<()> {
     let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
-    writeln!(w, "row,noise,episode,step,v_ai,v_h,sigma_h,s_human,s_ai")?;
+    writeln!(w, "row,noise,episode,step,v_ai,v_h,sigma_h,s_human,s_ai,x_m,y_m")?;
     let f = |x: f32| if x.is_finite() { format!("{x:.6}") } else { String::new() };
+    let m = |x: f32| if x.is_finite() { format!("{x:.3}") } else { String::new() };
     for r in rows {
         for (e, res) in r.results.iter().enumerate() {
             for (t, s) in res.log.iter().enumerate() {
                 writeln!(
                     w,
-                    "{},{},{e},{t},{},{},{},{},{}",
+                    "{},{},{e},{t},{},{},{},{},{},{},{}",
                     r.row,
                     r.noise.name(),
                     f(s.v_ai),
                     f(s.v_h),
                     f(s.sigma_h),
                     f(s.s_human),
-                    f(s.s_ai)
+                    f(s.s_ai),
+                    m(s.x_m),
+                    m(s.y_m)
                 )?;
             }
         }

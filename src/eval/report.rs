@@ -413,6 +413,12 @@ pub fn render(inp: &ReportInputs<'_>, claims: &[Claim]) -> String {
     for f in inp.figures.iter().filter(|f| f.ends_with(".png")) {
         let _ = writeln!(md, "![{f}]({f})\n");
     }
+    if inp.figures.iter().any(|f| f.contains("trajectories-")) {
+        let _ = writeln!(
+            md,
+            "The trajectory pictures show each method's first noise-free evaluation episode of its lowest seed, in the charts' colours: una-sac red, una-k1 orange, sac blue, ula-sac green, hil-sac purple, rpl-sac brown.\n"
+        );
+    }
     // Tables behind the figures.
     let _ = writeln!(md, "## Success rate (Fig. 7), mean over seeds\n");
     let mut header = "| method |".to_owned();

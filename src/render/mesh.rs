@@ -380,11 +380,11 @@ pub fn car_mesh() -> Mesh {
     mesh
 }
 
-/// The trail of driven positions as a thin ribbon on the road.
+/// A trail of driven positions as a thin ribbon on the road.
 #[must_use]
-pub fn trail_mesh(points: &[[f64; 2]]) -> Mesh {
+pub fn trail_mesh(points: &[[f64; 2]], color: [f32; 3]) -> Mesh {
     let mut mesh = Mesh::default();
-    mesh.ribbon(points, 0.35, layer::TRAIL_Z, palette::TRAIL);
+    mesh.ribbon(points, 0.35, layer::TRAIL_Z, color);
     mesh
 }
 

@@ -110,6 +110,7 @@ impl FrameState {
             ego_half_extents_m: (0.5 * task.vehicle.length_m, 0.5 * task.vehicle.width_m),
             traffic,
             trail,
+            trails: Vec::new(),
         }
     }
 }

@@ -28,6 +28,8 @@ pub struct FrameState {
     pub traffic: Vec<OrientedBox>,
     /// Ego positions driven so far, oldest first (empty: no trail).
     pub trail: Vec<[f64; 2]>,
+    /// More trails, each in its own linear-RGB colour (trajectory overlays).
+    pub trails: Vec<(Vec<[f64; 2]>, [f32; 3])>,
 }
 
 impl FrameState {
@@ -39,6 +41,7 @@ impl FrameState {
             ego_half_extents_m: snapshot.ego_half_extents_m,
             traffic: snapshot.traffic.clone(),
             trail: Vec::new(),
+            trails: Vec::new(),
         }
     }
 }
@@ -387,7 +390,11 @@ impl Renderer {
             self.instances = Self::instance_buffer(device, self.instance_capacity);
         }
         queue.write_buffer(&self.instances, 0, bytemuck::cast_slice(&instances));
-        self.trail = (frame.trail.len() >= 2).then(|| GpuMesh::new(device, "trail", &mesh::trail_mesh(&frame.trail)));
+        let mut trails = mesh::trail_mesh(&frame.trail, palette::TRAIL);
+        for (points, color) in &frame.trails {
+            trails.append(&mesh::trail_mesh(points, *color));
+        }
+        self.trail = (!trails.indices.is_empty()).then(|| GpuMesh::new(device, "trail", &trails));
 
         self.ensure_attachments(device, (width, height));
         let Some(attachments) = &self.attachments else {

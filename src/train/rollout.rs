@@ -58,6 +58,16 @@ pub struct StepLog {
     pub s_human: f32,
     /// `S_ai = 1 / (1 + ‖a − a_ai‖)`.
     pub s_ai: f32,
+    /// Where the vehicle is after the step (NaN without a map), m.
+    pub x_m: f32,
+    /// The other coordinate.
+    pub y_m: f32,
+}
+
+impl StepLog {
+    /// Nothing known.
+    pub const EMPTY: Self =
+        Self { v_ai: f32::NAN, v_h: f32::NAN, sigma_h: f32::NAN, s_human: f32::NAN, s_ai: f32::NAN, x_m: f32::NAN, y_m: f32::NAN };
 }
 
 /// What an episode came to.
@@ -135,7 +145,7 @@ where
                 })
                 .collect()
         };
-        let (action, log) = match &mut driver {
+        let (action, mut log) = match &mut driver {
             Driver::Shared(agent, human) => {
                 let a_h = human.as_deref_mut().map(|h| human_action(h, &obs));
                 let acted = agent.act(&obs, a_h.as_deref(), act_opts);
@@ -146,6 +156,8 @@ where
                     sigma_h: acted.sigma_h,
                     s_human: s_h,
                     s_ai: similarity(&acted.action, &acted.ai_action),
+                    x_m: f32::NAN,
+                    y_m: f32::NAN,
                 };
                 (acted.action, log)
             }
@@ -153,16 +165,19 @@ where
                 let a_h = human.as_deref_mut().map(|h| human_action(h, &obs));
                 let acted = agent.act(&obs, a_h.as_deref(), ActOptions { ai_only: true, ..act_opts });
                 let s_h = a_h.as_deref().map_or(f32::NAN, |h| similarity(&acted.action, h));
-                (acted.action, StepLog { v_ai: f32::NAN, v_h: f32::NAN, sigma_h: f32::NAN, s_human: s_h, s_ai: 1.0 })
+                (acted.action, StepLog { s_human: s_h, s_ai: 1.0, ..StepLog::EMPTY })
             }
             Driver::Human(h) => {
                 let a = human_action(&mut **h, &obs);
-                (a, StepLog { v_ai: f32::NAN, v_h: f32::NAN, sigma_h: f32::NAN, s_human: 1.0, s_ai: f32::NAN })
+                (a, StepLog { s_human: 1.0, ..StepLog::EMPTY })
             }
         };
         let s = env.step(&action);
         actions.extend_from_slice(&action);
         if opts.keep_steps {
+            if let Some([x, y]) = s.info.position_m() {
+                (log.x_m, log.y_m) = (x as f32, y as f32);
+            }
             out.log.push(log);
         }
         out.episode_return += s.reward;

@@ -42,6 +42,11 @@ pub trait EpisodeInfo {
     fn distance_m(&self) -> Option<f64> {
         None
     }
+
+    /// Where the vehicle is after the step (x, y), where the task has a map, m.
+    fn position_m(&self) -> Option<[f64; 2]> {
+        None
+    }
 }
 
 impl EpisodeInfo for () {
@@ -57,6 +62,10 @@ impl EpisodeInfo for DrivingInfo {
 
     fn distance_m(&self) -> Option<f64> {
         Some(self.distance_m)
+    }
+
+    fn position_m(&self) -> Option<[f64; 2]> {
+        Some([self.x_m, self.y_m])
     }
 }
 
