@@ -70,7 +70,7 @@ pub fn run(assets: &Assets, b: &RenderBenchArgs) -> anyhow::Result<()> {
         // A moving frame: traffic at its start, the ego 20 m along with a trail.
         let mut frame = FrameState::at_start(&task, 0);
         let route = crate::render::mesh::route_points(&task);
-        frame.trail = route.iter().take(10).map(|p| [p.x_m, p.y_m]).collect();
+        frame.trails = vec![(route.iter().take(10).map(|p| [p.x_m, p.y_m]).collect(), crate::render::mesh::palette::TRAIL)];
         if let Some(p) = route.get(10) {
             frame.ego = *p;
         }

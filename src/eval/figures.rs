@@ -616,6 +616,23 @@ pub fn eval_table<'a>(runs: &[&'a RunData]) -> EvalTable<'a> {
     t
 }
 
+/// Mean success rate over seeds of a (task, method, noise) cell, if any.
+#[must_use]
+pub fn success_rate(t: &EvalTable<'_>, task: &str, method: &str, noise: &str) -> Option<f64> {
+    t.get(&(task.to_owned(), method.to_owned(), noise.to_owned()))
+        .map(|rows| mean_std(&rows.iter().map(|r| r.success_rate.unwrap_or(f64::NAN)).collect::<Vec<_>>()).0)
+        .filter(|x| x.is_finite())
+}
+
+/// Mean and std over seeds of the mean evaluation return of a cell (NaN when empty).
+#[must_use]
+pub fn return_over_seeds(t: &EvalTable<'_>, task: &str, method: &str, noise: &str) -> (f64, f64) {
+    let v: Vec<f64> = t
+        .get(&(task.to_owned(), method.to_owned(), noise.to_owned()))
+        .map_or(Vec::new(), |rows| rows.iter().map(|r| r.return_mean).collect());
+    mean_std(&v)
+}
+
 /// Fig. 7: success-rate heatmap, methods × (task, noise).
 pub struct Fig7<'a> {
     /// Main-grid evaluation table.
@@ -653,12 +670,8 @@ impl Figure for Fig7<'_> {
             t!(root.draw(&Text::new(m.clone(), (8, y + ch / 2 - 8), ("sans-serif", 14))));
             for (j, (s, n)) in cols.iter().enumerate() {
                 let x = left + j as i32 * cw;
-                let rate = self
-                    .table
-                    .get(&(s.clone(), m.clone(), n.clone()))
-                    .map(|rows| mean_std(&rows.iter().map(|r| r.success_rate.unwrap_or(f64::NAN)).collect::<Vec<_>>()).0);
-                let (fill, text) = match rate {
-                    Some(r) if r.is_finite() => {
+                let (fill, text) = match success_rate(self.table, s, m, n) {
+                    Some(r) => {
                         let k = r.clamp(0.0, 1.0);
                         (
                             RGBColor((255.0 - 200.0 * k) as u8, (255.0 - 90.0 * k) as u8, (255.0 - 200.0 * k) as u8),
@@ -731,22 +744,8 @@ impl Figure for Fig8<'_> {
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult {
         let cells = root.split_evenly((self.scenarios.len().max(1), 1));
         for (i, task) in self.scenarios.iter().enumerate() {
-            let stats: Vec<Vec<(f64, f64)>> = self
-                .noises
-                .iter()
-                .map(|n| {
-                    self.methods
-                        .iter()
-                        .map(|m| {
-                            let v: Vec<f64> = self
-                                .table
-                                .get(&(task.clone(), m.clone(), n.clone()))
-                                .map_or(Vec::new(), |rows| rows.iter().map(|r| r.return_mean).collect());
-                            mean_std(&v)
-                        })
-                        .collect()
-                })
-                .collect();
+            let stats: Vec<Vec<(f64, f64)>> =
+                self.noises.iter().map(|n| self.methods.iter().map(|m| return_over_seeds(self.table, task, m, n)).collect()).collect();
             let (lo, hi) = range_of(stats.iter().flatten().flat_map(|(m, s)| [m - s, m + s, 0.0]));
             let mut c =
                 grouped_chart(&cells[i], &format!("{task}: evaluation return (mean ± std over seeds)"), "return", &self.noises, (lo, hi))?;

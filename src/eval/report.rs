@@ -5,7 +5,7 @@
 
 use std::fmt::Write as _;
 
-use super::figures::{EvalTable, RunData, mean_std, noise_label, resample};
+use super::figures::{EvalTable, RunData, mean_std, noise_label, resample, return_over_seeds, success_rate};
 
 /// A verdict on one claim.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
@@ -119,7 +119,7 @@ pub fn spearman(x: &[f64], y: &[f64]) -> Option<(f64, f64, f64)> {
 
 /// Final training return of a run: the mean return of the episodes in its
 /// last 10% of steps (or its last episode).
-fn final_value(r: &RunData, value: fn(&super::figures::TrainEpisode) -> f64) -> f64 {
+fn final_value(r: &RunData, value: TrainValue) -> f64 {
     let from = r.steps - r.steps / 10;
     let tail: Vec<f64> = r.train.iter().filter(|e| e.step >= from).map(value).collect();
     if tail.is_empty() { r.train.last().map_or(f64::NAN, value) } else { mean_std(&tail).0 }
@@ -155,55 +155,68 @@ fn runs_of<'a>(runs: &[&'a RunData], task: &str, method: &str) -> Vec<&'a RunDat
     runs.iter().copied().filter(|r| r.spec.scenario == task && r.spec.method == method).collect()
 }
 
-fn success(t: &EvalTable<'_>, task: &str, method: &str, noise: &str) -> Option<f64> {
-    t.get(&(task.to_owned(), method.to_owned(), noise.to_owned()))
-        .map(|rows| mean_std(&rows.iter().map(|r| r.success_rate.unwrap_or(f64::NAN)).collect::<Vec<_>>()).0)
-        .filter(|x| x.is_finite())
+/// The checks behind one claim: how many held, of how many, and the numbers.
+#[derive(Default)]
+struct Tally {
+    held: usize,
+    total: usize,
+    evidence: String,
 }
+
+impl Tally {
+    /// One check, with the numbers that decided it.
+    fn check(&mut self, ok: bool, evidence: std::fmt::Arguments<'_>) {
+        self.total += 1;
+        self.held += usize::from(ok);
+        let _ = write!(self.evidence, "{evidence}; ");
+    }
+
+    fn claim(self, id: char, text: &'static str) -> Claim {
+        Claim { id, text, verdict: Verdict::of(self.held, self.total), evidence: self.evidence }
+    }
+}
+
+/// Mean and 95% t-interval over seeds of the runs' final training values.
+fn final_over_seeds(runs: &[&RunData], task: &str, method: &str, value: TrainValue) -> (f64, f64) {
+    mean_ci(&runs_of(runs, task, method).iter().map(|r| final_value(r, value)).collect::<Vec<_>>())
+}
+
+type TrainValue = fn(&super::figures::TrainEpisode) -> f64;
 
 /// Every claim with its verdict.
 #[must_use]
 pub fn claims(inp: &ReportInputs<'_>) -> Vec<Claim> {
     let mut out = Vec::new();
     let others = |m: &str| inp.methods.iter().filter(move |x| x.as_str() != m).cloned().collect::<Vec<_>>();
+    let ret: TrainValue = |e| e.ret;
     // (a) Best final reward and distance on both tasks.
     {
-        let (mut held, mut total, mut ev) = (0, 0, String::new());
+        let mut t = Tally::default();
         for task in inp.scenarios {
-            for (what, f) in [("return", (|e: &super::figures::TrainEpisode| e.ret) as fn(&_) -> f64), ("distance", |e| e.distance_m)] {
-                let una = mean_ci(&runs_of(&inp.main, task, "una-sac").iter().map(|r| final_value(r, f)).collect::<Vec<_>>());
+            for (what, f) in [("return", ret), ("distance", |e: &super::figures::TrainEpisode| e.distance_m)] {
+                let una = final_over_seeds(&inp.main, task, "una-sac", f);
                 let best = others("una-sac")
                     .iter()
-                    .map(|m| (m.clone(), mean_ci(&runs_of(&inp.main, task, m).iter().map(|r| final_value(r, f)).collect::<Vec<_>>())))
+                    .map(|m| (m.clone(), final_over_seeds(&inp.main, task, m, f)))
                     .filter(|(_, v)| v.0.is_finite())
                     .max_by(|a, b| a.1.0.total_cmp(&b.1.0));
                 if let Some((bm, bv)) = best
                     && una.0.is_finite()
                 {
-                    total += 1;
-                    let ok = una.0 > bv.0;
-                    held += usize::from(ok);
-                    let _ = write!(ev, "{task} final {what}: una-sac {} vs best other {bm} {}; ", fmt_ci(una), fmt_ci(bv));
+                    t.check(una.0 > bv.0, format_args!("{task} final {what}: una-sac {} vs best other {bm} {}", fmt_ci(una), fmt_ci(bv)));
                 }
             }
         }
-        out.push(Claim {
-            id: 'a',
-            text: "UNA-SAC has the best final reward and driving distance on both tasks",
-            verdict: Verdict::of(held, total),
-            evidence: format!("{ev}(final = mean over the last 10% of training steps; mean ± 95% t-interval over seeds)"),
-        });
+        t.evidence.push_str("(final = mean over the last 10% of training steps; mean ± 95% t-interval over seeds)");
+        out.push(t.claim('a', "UNA-SAC has the best final reward and driving distance on both tasks"));
     }
     // (b) K=1 faster early, less stable later.
     {
-        let (mut held, mut total, mut ev) = (0, 0, String::new());
+        let mut t = Tally::default();
         for task in inp.scenarios {
             let early = |m: &str| {
                 mean_std(
-                    &runs_of(&inp.main, task, m)
-                        .iter()
-                        .map(|r| mean_std(&resample(&r.train, r.steps, 4, |e| e.ret)[..1]).0)
-                        .collect::<Vec<_>>(),
+                    &runs_of(&inp.main, task, m).iter().map(|r| mean_std(&resample(&r.train, r.steps, 4, ret)[..1]).0).collect::<Vec<_>>(),
                 )
                 .0
             };
@@ -222,77 +235,56 @@ pub fn claims(inp: &ReportInputs<'_>) -> Vec<Claim> {
             };
             let (ek, eu, sk, su) = (early("una-k1"), early("una-sac"), late_std("una-k1"), late_std("una-sac"));
             if ek.is_finite() && eu.is_finite() {
-                total += 1;
-                held += usize::from(ek > eu);
-                let _ = write!(ev, "{task} first-quarter return: una-k1 {ek:.1} vs una-sac {eu:.1}; ");
+                t.check(ek > eu, format_args!("{task} first-quarter return: una-k1 {ek:.1} vs una-sac {eu:.1}"));
             }
             if sk.is_finite() && su.is_finite() {
-                total += 1;
-                held += usize::from(sk > su);
-                let _ = write!(ev, "{task} last-quarter return std: una-k1 {sk:.1} vs una-sac {su:.1}; ");
+                t.check(sk > su, format_args!("{task} last-quarter return std: una-k1 {sk:.1} vs una-sac {su:.1}"));
             }
         }
-        out.push(Claim {
-            id: 'b',
-            text: "UNA with K = 1 learns faster early but is less stable later",
-            verdict: Verdict::of(held, total),
-            evidence: ev,
-        });
+        out.push(t.claim('b', "UNA with K = 1 learns faster early but is less stable later"));
     }
     // (c) SAC lowest; < 30% success in AN/HAN on T1; failing in AN/HAN on T2.
     {
-        let (mut held, mut total, mut ev) = (0, 0, String::new());
+        let mut t = Tally::default();
         for (ti, task) in inp.scenarios.iter().enumerate() {
             for noise in ["an", "han"] {
-                let Some(s) = success(inp.table, task, "sac", noise) else { continue };
+                let Some(s) = success_rate(inp.table, task, "sac", noise) else { continue };
                 let bar = if ti == 0 { 0.3 } else { 0.1 };
-                total += 1;
-                held += usize::from(s < bar);
-                let _ = write!(ev, "{task} {}: sac {:.0}% (bar {:.0}%); ", noise_label(noise), 100.0 * s, 100.0 * bar);
+                t.check(s < bar, format_args!("{task} {}: sac {:.0}% (bar {:.0}%)", noise_label(noise), 100.0 * s, 100.0 * bar));
             }
-            let mean_ret = |m: &str| mean_std(&runs_of(&inp.main, task, m).iter().map(|r| final_value(r, |e| e.ret)).collect::<Vec<_>>()).0;
-            let sac = mean_ret("sac");
+            let sac = final_over_seeds(&inp.main, task, "sac", ret).0;
             if sac.is_finite() {
-                total += 1;
-                let lowest = others("sac").iter().map(|m| mean_ret(m)).filter(|v| v.is_finite()).all(|v| v >= sac);
-                held += usize::from(lowest);
-                let _ =
-                    write!(ev, "{task}: sac final return {sac:.1} {} of all methods; ", if lowest { "lowest" } else { "not the lowest" });
-            }
-        }
-        out.push(Claim {
-            id: 'c',
-            text: "SAC is lowest, under 30% success in AN/HAN on T1 and failing (here: under 10%) in AN/HAN on T2",
-            verdict: Verdict::of(held, total),
-            evidence: ev,
-        });
-    }
-    // (d) UNA-SAC highest success in every noise setting.
-    {
-        let (mut held, mut total, mut ev) = (0, 0, String::new());
-        for task in inp.scenarios {
-            for noise in inp.noises {
-                let Some(u) = success(inp.table, task, "una-sac", noise) else { continue };
-                total += 1;
-                let best_other =
-                    others("una-sac").iter().filter_map(|m| success(inp.table, task, m, noise)).fold(f64::NEG_INFINITY, f64::max);
-                let ok = u >= best_other;
-                held += usize::from(ok);
-                let _ = write!(
-                    ev,
-                    "{task} {}: una-sac {:.0}% vs best other {:.0}%; ",
-                    noise_label(noise),
-                    100.0 * u,
-                    100.0 * best_other.max(0.0)
+                let lowest =
+                    others("sac").iter().map(|m| final_over_seeds(&inp.main, task, m, ret).0).filter(|v| v.is_finite()).all(|v| v >= sac);
+                t.check(
+                    lowest,
+                    format_args!("{task}: sac final return {sac:.1} {} of all methods", if lowest { "lowest" } else { "not the lowest" }),
                 );
             }
         }
-        out.push(Claim {
-            id: 'd',
-            text: "UNA-SAC has the highest success rate in every noise setting",
-            verdict: Verdict::of(held, total),
-            evidence: format!("{ev}(ties count as highest)"),
-        });
+        out.push(t.claim('c', "SAC is lowest, under 30% success in AN/HAN on T1 and failing (here: under 10%) in AN/HAN on T2"));
+    }
+    // (d) UNA-SAC highest success in every noise setting.
+    {
+        let mut t = Tally::default();
+        for task in inp.scenarios {
+            for noise in inp.noises {
+                let Some(u) = success_rate(inp.table, task, "una-sac", noise) else { continue };
+                let best_other =
+                    others("una-sac").iter().filter_map(|m| success_rate(inp.table, task, m, noise)).fold(f64::NEG_INFINITY, f64::max);
+                t.check(
+                    u >= best_other,
+                    format_args!(
+                        "{task} {}: una-sac {:.0}% vs best other {:.0}%",
+                        noise_label(noise),
+                        100.0 * u,
+                        100.0 * best_other.max(0.0)
+                    ),
+                );
+            }
+        }
+        t.evidence.push_str("(ties count as highest)");
+        out.push(t.claim('d', "UNA-SAC has the highest success rate in every noise setting"));
     }
     // (e), (f): from the UNA-SAC evaluation steps.
     {
@@ -320,7 +312,7 @@ pub fn claims(inp: &ReportInputs<'_>) -> Vec<Claim> {
     }
     // (g) Fewest steps (successful episodes) and smoothness near 1.
     {
-        let (mut held, mut total, mut ev) = (0, 0, String::new());
+        let mut t = Tally::default();
         for task in inp.scenarios {
             let surv = |m: &str| {
                 let v: Vec<f64> = runs_of(&inp.main, task, m)
@@ -331,13 +323,13 @@ pub fn claims(inp: &ReportInputs<'_>) -> Vec<Claim> {
             };
             let u = surv("una-sac");
             if u.is_finite() {
-                total += 1;
                 let fewest = others("una-sac").iter().map(|m| surv(m)).filter(|v| v.is_finite()).all(|v| v >= u);
-                held += usize::from(fewest);
-                let _ = write!(
-                    ev,
-                    "{task}: una-sac {u:.0} steps per successful episode ({}); ",
-                    if fewest { "fewest" } else { "not the fewest" }
+                t.check(
+                    fewest,
+                    format_args!(
+                        "{task}: una-sac {u:.0} steps per successful episode ({})",
+                        if fewest { "fewest" } else { "not the fewest" }
+                    ),
                 );
             }
             let smooth: Vec<f64> = runs_of(&inp.main, task, "una-sac")
@@ -346,42 +338,27 @@ pub fn claims(inp: &ReportInputs<'_>) -> Vec<Claim> {
                 .collect();
             let (m, _) = mean_std(&smooth);
             if m.is_finite() {
-                total += 1;
-                held += usize::from(m >= 0.95);
-                let _ = write!(ev, "{task}: una-sac smoothness {m:.3} (near 1: ≥ 0.95); ");
+                t.check(m >= 0.95, format_args!("{task}: una-sac smoothness {m:.3} (near 1: ≥ 0.95)"));
             }
         }
-        out.push(Claim {
-            id: 'g',
-            text: "UNA-SAC needs the fewest steps and has smoothness near 1.0",
-            verdict: Verdict::of(held, total),
-            evidence: ev,
-        });
+        out.push(t.claim('g', "UNA-SAC needs the fewest steps and has smoothness near 1.0"));
     }
     // (h) The advantage holds under the other estimators.
     {
-        let (mut held, mut total, mut ev) = (0, 0, String::new());
+        let mut t = Tally::default();
         for task in inp.scenarios {
             for est in inp.estimators {
                 let runs: Vec<&RunData> = inp.estimator.iter().copied().filter(|r| &r.spec.uncertainty == est).collect();
-                let f = |m: &str| mean_ci(&runs_of(&runs, task, m).iter().map(|r| final_value(r, |e| e.ret)).collect::<Vec<_>>());
-                let u = f("una-sac");
+                let u = final_over_seeds(&runs, task, "una-sac", ret);
                 for m in ["una-k1", "ula-sac"] {
-                    let o = f(m);
+                    let o = final_over_seeds(&runs, task, m, ret);
                     if u.0.is_finite() && o.0.is_finite() {
-                        total += 1;
-                        held += usize::from(u.0 > o.0);
-                        let _ = write!(ev, "{task}, {est}: una-sac {} vs {m} {}; ", fmt_ci(u), fmt_ci(o));
+                        t.check(u.0 > o.0, format_args!("{task}, {est}: una-sac {} vs {m} {}", fmt_ci(u), fmt_ci(o)));
                     }
                 }
             }
         }
-        out.push(Claim {
-            id: 'h',
-            text: "the advantage holds under the ensemble and double-Q estimators",
-            verdict: Verdict::of(held, total),
-            evidence: ev,
-        });
+        out.push(t.claim('h', "the advantage holds under the ensemble and double-Q estimators"));
     }
     out
 }
@@ -434,7 +411,7 @@ pub fn render(inp: &ReportInputs<'_>, claims: &[Claim]) -> String {
         let mut line = format!("| {m} |");
         for t in inp.scenarios {
             for n in inp.noises {
-                let cell = success(inp.table, t, m, n).map_or("–".to_owned(), |s| format!("{:.0}%", 100.0 * s));
+                let cell = success_rate(inp.table, t, m, n).map_or("–".to_owned(), |s| format!("{:.0}%", 100.0 * s));
                 let _ = write!(line, " {cell} |");
             }
         }
@@ -445,11 +422,7 @@ pub fn render(inp: &ReportInputs<'_>, claims: &[Claim]) -> String {
         let mut line = format!("| {m} |");
         for t in inp.scenarios {
             for n in inp.noises {
-                let v: Vec<f64> = inp
-                    .table
-                    .get(&(t.clone(), m.clone(), n.clone()))
-                    .map_or(Vec::new(), |rows| rows.iter().map(|r| r.return_mean).collect());
-                let (mean, std) = mean_std(&v);
+                let (mean, std) = return_over_seeds(inp.table, t, m, n);
                 let cell = if mean.is_finite() { format!("{mean:.1} ± {std:.1}") } else { "–".into() };
                 let _ = write!(line, " {cell} |");
             }

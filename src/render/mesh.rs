@@ -175,7 +175,7 @@ fn normalize(v: [f32; 3]) -> [f32; 3] {
 }
 
 /// Reference-line stations of a segment: arcs cut into short pieces, lines
-/// into one (plus the points that `extra` asks for, such as dash ends).
+/// into one.
 fn stations(seg: &Segment) -> Vec<f64> {
     let pieces =
         if seg.curvature_per_m == 0.0 { 1 } else { ((seg.length_m * seg.curvature_per_m.abs()) / ARC_STEP_RAD).ceil().max(1.0) as usize };

@@ -109,8 +109,7 @@ impl FrameState {
             ego: Pose2 { x_m: vehicle[0], y_m: vehicle[1], yaw_rad: vehicle[2] },
             ego_half_extents_m: (0.5 * task.vehicle.length_m, 0.5 * task.vehicle.width_m),
             traffic,
-            trail,
-            trails: Vec::new(),
+            trails: if trail.is_empty() { Vec::new() } else { vec![(trail, mesh::palette::TRAIL)] },
         }
     }
 }

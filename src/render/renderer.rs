@@ -26,9 +26,8 @@ pub struct FrameState {
     pub ego_half_extents_m: (f64, f64),
     /// The traffic cars' footprints.
     pub traffic: Vec<OrientedBox>,
-    /// Ego positions driven so far, oldest first (empty: no trail).
-    pub trail: Vec<[f64; 2]>,
-    /// More trails, each in its own linear-RGB colour (trajectory overlays).
+    /// Driven paths, oldest point first, each in its linear-RGB colour: the
+    /// ego's trail so far ([`palette::TRAIL`]), or several methods' paths.
     pub trails: Vec<(Vec<[f64; 2]>, [f32; 3])>,
 }
 
@@ -40,7 +39,6 @@ impl FrameState {
             ego: snapshot.ego.pose,
             ego_half_extents_m: snapshot.ego_half_extents_m,
             traffic: snapshot.traffic.clone(),
-            trail: Vec::new(),
             trails: Vec::new(),
         }
     }
@@ -130,6 +128,8 @@ impl GpuMesh {
 /// The task whose static geometry is on the GPU.
 struct LoadedTask {
     task: Arc<Task>,
+    /// Its fingerprint, computed once (it formats the whole town).
+    fingerprint: u64,
     scene: GpuMesh,
     markers: GpuMesh,
 }
@@ -310,12 +310,13 @@ impl Renderer {
     /// Uploads the static geometry of `task` (its town and markers) unless
     /// it is already loaded.
     pub fn set_task(&mut self, device: &wgpu::Device, task: &Arc<Task>) {
-        if self.task.as_ref().is_some_and(|t| Arc::ptr_eq(&t.task, task) || t.task.fingerprint() == task.fingerprint()) {
+        // The same Arc every frame is the common case: no fingerprint then.
+        if self.task.as_ref().is_some_and(|t| Arc::ptr_eq(&t.task, task) || t.fingerprint == task.fingerprint()) {
             return;
         }
         let scene = GpuMesh::new(device, "town", &mesh::town_mesh(&task.town));
         let markers = GpuMesh::new(device, "markers", &mesh::marker_mesh(task));
-        self.task = Some(LoadedTask { task: Arc::clone(task), scene, markers });
+        self.task = Some(LoadedTask { task: Arc::clone(task), fingerprint: task.fingerprint(), scene, markers });
     }
 
     /// Triangles of the static scene of the loaded task.
@@ -390,7 +391,7 @@ impl Renderer {
             self.instances = Self::instance_buffer(device, self.instance_capacity);
         }
         queue.write_buffer(&self.instances, 0, bytemuck::cast_slice(&instances));
-        let mut trails = mesh::trail_mesh(&frame.trail, palette::TRAIL);
+        let mut trails = Mesh::default();
         for (points, color) in &frame.trails {
             trails.append(&mesh::trail_mesh(points, *color));
         }

@@ -156,8 +156,7 @@ where
                     sigma_h: acted.sigma_h,
                     s_human: s_h,
                     s_ai: similarity(&acted.action, &acted.ai_action),
-                    x_m: f32::NAN,
-                    y_m: f32::NAN,
+                    ..StepLog::EMPTY
                 };
                 (acted.action, log)
             }
