@@ -15,6 +15,7 @@
 //! | [`env`] | the `Env` trait, observation, reward, termination | `sim` |
 //! | [`drivers`] | scripted human personas, the `Policy` trait, rollouts | `env`, `sim` |
 //! | [`dataset`] | LeRobot-format datasets: schema, Parquet, journal, recorder, validation | parquet/arrow, the filesystem |
+//! | [`input`] | driver input: wheel profiles, the pure raw → controls mapping, keyboard, replayed scripts, force feedback (pure), calibration; the gilrs backend (feature `app`) | `sim` (controls), `config` |
 //! | [`session`] | driving loops joining drivers, the environment and the recorder; the online-correction hook | `env`, `drivers`, `dataset` |
 //! | [`train`] | every method (UNA-SAC, baselines), replay, trainer, checkpoints, the human model | burn (only here), `env`, `drivers`, `dataset`, `session` |
 //! | [`eval`] | the paper's evaluation protocol; experiments, figures (plotters) and the report | `train`, `env`, `drivers` |
@@ -31,6 +32,7 @@ pub mod dataset;
 pub mod drivers;
 pub mod env;
 pub mod eval;
+pub mod input;
 #[cfg(feature = "render")]
 pub mod render;
 pub mod session;

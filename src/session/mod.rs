@@ -4,6 +4,7 @@
 //! same pieces ([`dataset_spec`], [`frame_for_step`]).
 
 pub mod corrections;
+pub mod live;
 
 use std::collections::BTreeMap;
 use std::sync::Arc;

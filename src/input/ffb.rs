@@ -1,0 +1,149 @@
+//! Wheel force feedback, computed purely: speed-dependent self-centring and
+//! a short jolt on a kerb strike or a collision, capped by the profile's
+//! `max_force`, changed by a ramp (never a step up), and zero at once
+//! whenever the session is not actively driving (paused, disconnected,
+//! finished, exiting). Backends only send the number this returns.
+
+use super::profile::ForceFeedbackSettings;
+
+/// What the force depends on at one physics step.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct FfbInput {
+    /// Car speed, m/s.
+    pub speed_mps: f64,
+    /// Wheel position, −1 (full left) … 1 (full right).
+    pub wheel_position: f64,
+    /// A kerb strike or collision happened at this step.
+    pub jolt: bool,
+    /// The driver is driving (not paused, not in a countdown, device there).
+    pub active: bool,
+}
+
+/// The self-centring force (share of the device's maximum, positive turns
+/// right) before cap and ramp: a spring toward the centre whose stiffness
+/// grows linearly with speed up to the reference speed.
+#[must_use]
+pub fn centring_force(s: &ForceFeedbackSettings, speed_mps: f64, wheel_position: f64) -> f64 {
+    let v = if speed_mps.is_finite() { speed_mps.max(0.0) } else { 0.0 };
+    let x = if wheel_position.is_finite() { wheel_position.clamp(-1.0, 1.0) } else { 0.0 };
+    let k = s.centring_at_rest + (s.centring - s.centring_at_rest) * (v / s.reference_speed_mps).min(1.0);
+    -k * x
+}
+
+/// Force feedback state: the force sent last and any jolt in progress.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ForceFeedback {
+    settings: ForceFeedbackSettings,
+    level: f64,
+    jolt_left_s: f64,
+    jolt_sign: f64,
+}
+
+impl ForceFeedback {
+    /// Starts at zero force.
+    #[must_use]
+    pub fn new(settings: ForceFeedbackSettings) -> Self {
+        Self { settings, level: 0.0, jolt_left_s: 0.0, jolt_sign: 1.0 }
+    }
+
+    /// The force sent last.
+    #[must_use]
+    pub fn level(&self) -> f64 {
+        self.level
+    }
+
+    /// Zero force now (pause, exit, panic, disconnect); returns 0.
+    pub fn stop(&mut self) -> f64 {
+        self.level = 0.0;
+        self.jolt_left_s = 0.0;
+        0.0
+    }
+
+    /// Advances `dt_s` and returns the force to send.
+    pub fn update(&mut self, dt_s: f64, input: FfbInput) -> f64 {
+        let s = &self.settings;
+        if !input.active || !s.enabled || !dt_s.is_finite() {
+            return self.stop();
+        }
+        let dt = dt_s.max(0.0);
+        if input.jolt {
+            self.jolt_left_s = s.jolt_s;
+            // The front wheels kick back against the turn (right if straight).
+            self.jolt_sign = if input.wheel_position > 0.0 { -1.0 } else { 1.0 };
+        }
+        let mut target = centring_force(s, input.speed_mps, input.wheel_position);
+        if self.jolt_left_s > 0.0 {
+            target += self.jolt_sign * s.jolt;
+            self.jolt_left_s -= dt;
+        }
+        let cap = s.max_force;
+        let target = target.clamp(-cap, cap);
+        let step = s.ramp_per_s * dt;
+        self.level = (self.level + (target - self.level).clamp(-step, step)).clamp(-cap, cap);
+        self.level
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn settings() -> ForceFeedbackSettings {
+        ForceFeedbackSettings {
+            max_force: 0.5,
+            centring_at_rest: 0.1,
+            centring: 0.8,
+            reference_speed_mps: 10.0,
+            jolt: 0.4,
+            jolt_s: 0.1,
+            ramp_per_s: 5.0,
+            enabled: true,
+        }
+    }
+
+    fn settle(f: &mut ForceFeedback, input: FfbInput) -> f64 {
+        (0..200).map(|_| f.update(0.01, input)).last().unwrap_or(0.0)
+    }
+
+    #[test]
+    fn centring_grows_with_speed_and_pulls_to_the_centre() {
+        let s = settings();
+        assert!((centring_force(&s, 0.0, 0.5) + 0.05).abs() < 1e-12);
+        assert!((centring_force(&s, 5.0, 0.5) + 0.225).abs() < 1e-12);
+        assert!((centring_force(&s, 10.0, 0.5) + 0.4).abs() < 1e-12);
+        assert_eq!(centring_force(&s, 30.0, 0.5), centring_force(&s, 10.0, 0.5));
+        assert!(centring_force(&s, 10.0, -0.5) > 0.0);
+        assert_eq!(centring_force(&s, f64::NAN, f64::NAN), 0.0);
+    }
+
+    #[test]
+    fn force_ramps_is_capped_and_stops_at_once() {
+        let mut f = ForceFeedback::new(settings());
+        let hard = FfbInput { speed_mps: 20.0, wheel_position: 1.0, jolt: false, active: true };
+        // A ramp: 5 per second → at most 0.05 in 10 ms.
+        assert!((f.update(0.01, hard) + 0.05).abs() < 1e-12);
+        assert!((f.update(0.01, hard) + 0.10).abs() < 1e-12);
+        // Capped at max_force although the spring asks for 0.8.
+        assert!((settle(&mut f, hard) + 0.5).abs() < 1e-12);
+        // Inactive (pause, disconnect, exit): zero immediately, not ramped.
+        assert_eq!(f.update(0.01, FfbInput { active: false, ..hard }), 0.0);
+        assert_eq!(f.level(), 0.0);
+        // Disabled in the profile: always zero.
+        let mut off = ForceFeedback::new(ForceFeedbackSettings { enabled: false, ..settings() });
+        assert_eq!(settle(&mut off, hard), 0.0);
+    }
+
+    #[test]
+    fn a_jolt_kicks_against_the_turn_and_fades() {
+        let mut f = ForceFeedback::new(settings());
+        let steady = FfbInput { speed_mps: 0.0, wheel_position: 0.0, jolt: false, active: true };
+        assert_eq!(settle(&mut f, steady), 0.0);
+        let mut peak: f64 = 0.0;
+        f.update(0.01, FfbInput { jolt: true, ..steady });
+        for _ in 0..30 {
+            peak = peak.max(f.update(0.01, steady));
+        }
+        assert!(peak > 0.3 && peak <= 0.4 + 1e-12, "peak {peak}");
+        assert!(settle(&mut f, steady).abs() < 1e-12, "the jolt fades");
+    }
+}

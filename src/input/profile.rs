@@ -1,0 +1,371 @@
+//! Wheel profiles: which raw axis and button codes a device reports for
+//! steering, pedals and the app's commands, and how to turn raw values into
+//! controls (range, inversion, dead zone, response curve, rotation range),
+//! plus the force-feedback limits. A profile is a TOML file; presets ship in
+//! `assets/wheels/`, and `una calibrate` saves new ones in the user's config
+//! directory (`$XDG_CONFIG_HOME/una/wheels/`, else `~/.config/una/wheels/`).
+//!
+//! Codes are Linux input codes (`ABS_X`, `BTN_TRIGGER`, or numbers), as the
+//! device reports them: wheels are not gamepads, so nothing here goes
+//! through a gamepad layout.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use super::codes::{abs_code, abs_name, btn_code, btn_name};
+use crate::config::{ConfigError, load_toml};
+
+/// A Linux absolute-axis code (`ABS_*`), written by name in profiles.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(try_from = "CodeText", into = "CodeText")]
+pub struct AxisCode(pub u16);
+
+/// A Linux button code (`BTN_*`), written by name in profiles.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(try_from = "ButtonText", into = "ButtonText")]
+pub struct ButtonCode(pub u16);
+
+#[derive(Serialize, Deserialize)]
+#[serde(untagged)]
+enum CodeText {
+    Name(String),
+    Number(u16),
+}
+
+#[derive(Serialize, Deserialize)]
+#[serde(transparent)]
+struct ButtonText(CodeText);
+
+impl TryFrom<CodeText> for AxisCode {
+    type Error = String;
+    fn try_from(t: CodeText) -> Result<Self, String> {
+        match t {
+            CodeText::Number(n) => Ok(Self(n)),
+            CodeText::Name(s) => abs_code(&s).map(Self).ok_or_else(|| format!("unknown axis code '{s}' (ABS_X, ABS_Y, … or a number)")),
+        }
+    }
+}
+
+impl From<AxisCode> for CodeText {
+    fn from(c: AxisCode) -> Self {
+        Self::Name(abs_name(c.0))
+    }
+}
+
+impl TryFrom<ButtonText> for ButtonCode {
+    type Error = String;
+    fn try_from(t: ButtonText) -> Result<Self, String> {
+        match t.0 {
+            CodeText::Number(n) => Ok(Self(n)),
+            CodeText::Name(s) => btn_code(&s).map(Self).ok_or_else(|| format!("unknown button code '{s}' (BTN_TRIGGER, … or a number)")),
+        }
+    }
+}
+
+impl From<ButtonCode> for ButtonText {
+    fn from(c: ButtonCode) -> Self {
+        Self(CodeText::Name(btn_name(c.0)))
+    }
+}
+
+/// How one raw axis becomes a control value.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AxisMap {
+    /// The raw axis code.
+    pub code: AxisCode,
+    /// Raw values at the two ends of travel: full left and full right for
+    /// steering, released and fully pressed for a pedal (before `invert`).
+    pub range: [f64; 2],
+    /// Flip the axis (pedals that report their maximum when released).
+    #[serde(default)]
+    pub invert: bool,
+    /// Dead zone as a share of travel: around the centre for steering, at
+    /// rest for pedals. The rest of the travel is rescaled to stay continuous.
+    #[serde(default)]
+    pub deadzone: f64,
+    /// Response curve exponent: output = input^gamma (1 = linear, >1 finer
+    /// control near rest or centre).
+    #[serde(default = "one")]
+    pub gamma: f64,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+/// Which device a profile is for, to pick it automatically.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DeviceMatch {
+    /// USB vendor id.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub vendor_id: Option<u16>,
+    /// USB product ids (any of them).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub product_ids: Vec<u16>,
+    /// A piece of the device name (case-insensitive).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub name_contains: Option<String>,
+}
+
+impl DeviceMatch {
+    /// Whether a device with these ids and name is the one described.
+    #[must_use]
+    pub fn matches(&self, vendor: Option<u16>, product: Option<u16>, name: &str) -> bool {
+        let ids = match (self.vendor_id, vendor) {
+            (Some(v), Some(dv)) => v == dv && (self.product_ids.is_empty() || product.is_some_and(|p| self.product_ids.contains(&p))),
+            (Some(_), None) => false,
+            (None, _) => true,
+        };
+        let named = self.name_contains.as_ref().is_none_or(|n| name.to_lowercase().contains(&n.to_lowercase()));
+        let anything = self.vendor_id.is_some() || self.name_contains.is_some();
+        anything && ids && named
+    }
+}
+
+/// Buttons bound to the app's commands.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ButtonMap {
+    /// Held: the driver takes over from the co-driver.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub takeover: Option<ButtonCode>,
+    /// Start the next episode.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start: Option<ButtonCode>,
+    /// End the episode now and keep it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub end: Option<ButtonCode>,
+    /// Throw the episode in progress away.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub discard: Option<ButtonCode>,
+    /// Throw the last saved episode away and drive it again.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rerecord: Option<ButtonCode>,
+    /// Pause or resume.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pause: Option<ButtonCode>,
+    /// Next camera view.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub view: Option<ButtonCode>,
+}
+
+/// Force-feedback settings and safety limits.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ForceFeedbackSettings {
+    /// Use force feedback when the device has it.
+    pub enabled: bool,
+    /// Hard cap on the commanded force, as a share of the device's maximum.
+    pub max_force: f64,
+    /// Self-centring stiffness at standstill (force share per unit of wheel
+    /// position, −1 … 1).
+    pub centring_at_rest: f64,
+    /// Self-centring stiffness at and above `reference_speed_mps`.
+    pub centring: f64,
+    /// Speed at which self-centring reaches `centring`.
+    pub reference_speed_mps: f64,
+    /// Size of the kerb / collision jolt (force share).
+    pub jolt: f64,
+    /// How long a jolt lasts, s.
+    pub jolt_s: f64,
+    /// Fastest change of the force, share per second (a ramp, never a step).
+    pub ramp_per_s: f64,
+}
+
+impl Default for ForceFeedbackSettings {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            max_force: 0.5,
+            centring_at_rest: 0.05,
+            centring: 0.6,
+            reference_speed_mps: 15.0,
+            jolt: 0.35,
+            jolt_s: 0.12,
+            ramp_per_s: 5.0,
+        }
+    }
+}
+
+/// A wheel (or gamepad) profile.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WheelProfile {
+    /// Display name.
+    pub name: String,
+    /// The device it is for.
+    #[serde(default)]
+    pub device: DeviceMatch,
+    /// The device's lock-to-lock rotation, degrees (900 for a G29 as shipped).
+    pub rotation_deg: f64,
+    /// Wheel rotation lock-to-lock that gives full steering in the
+    /// simulator, degrees (default: `rotation_deg`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub steer_lock_deg: Option<f64>,
+    /// Steering axis.
+    pub steering: AxisMap,
+    /// Throttle pedal.
+    pub throttle: AxisMap,
+    /// Brake pedal.
+    pub brake: AxisMap,
+    /// Clutch pedal, if any (recorded, not used by the simulator).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub clutch: Option<AxisMap>,
+    /// Buttons for the app's commands.
+    #[serde(default)]
+    pub buttons: ButtonMap,
+    /// Force feedback.
+    #[serde(default)]
+    pub force_feedback: ForceFeedbackSettings,
+}
+
+impl WheelProfile {
+    /// Checks every value; the message names the field.
+    ///
+    /// # Errors
+    /// The first unusable value.
+    pub fn validate(&self) -> Result<(), String> {
+        if !(self.rotation_deg.is_finite() && (90.0..=3600.0).contains(&self.rotation_deg)) {
+            return Err(format!("rotation_deg = {} is outside 90 … 3600", self.rotation_deg));
+        }
+        if let Some(l) = self.steer_lock_deg.filter(|l| !(l.is_finite() && *l >= 10.0 && *l <= self.rotation_deg)) {
+            return Err(format!("steer_lock_deg = {l} must be in 10 … rotation_deg ({})", self.rotation_deg));
+        }
+        let axes = [
+            ("steering", Some(&self.steering)),
+            ("throttle", Some(&self.throttle)),
+            ("brake", Some(&self.brake)),
+            ("clutch", self.clutch.as_ref()),
+        ];
+        for (name, a) in axes {
+            let Some(a) = a else { continue };
+            if !(a.range[0].is_finite() && a.range[1].is_finite()) || a.range[0] == a.range[1] {
+                return Err(format!("{name}.range = {:?} must be two different finite values", a.range));
+            }
+            if !(a.deadzone.is_finite() && (0.0..0.5).contains(&a.deadzone)) {
+                return Err(format!("{name}.deadzone = {} is outside 0 … 0.5", a.deadzone));
+            }
+            if !(a.gamma.is_finite() && (0.2..=5.0).contains(&a.gamma)) {
+                return Err(format!("{name}.gamma = {} is outside 0.2 … 5", a.gamma));
+            }
+        }
+        for (i, (n, a)) in axes.iter().enumerate() {
+            for (m, b) in &axes[i + 1..] {
+                if let (Some(a), Some(b)) = (a, b)
+                    && a.code == b.code
+                {
+                    return Err(format!("{n} and {m} use the same axis {}", abs_name(a.code.0)));
+                }
+            }
+        }
+        let f = &self.force_feedback;
+        let unit = |v: f64| v.is_finite() && (0.0..=1.0).contains(&v);
+        if !unit(f.max_force) {
+            return Err(format!("force_feedback.max_force = {} is outside 0 … 1", f.max_force));
+        }
+        for (n, v) in [("centring_at_rest", f.centring_at_rest), ("centring", f.centring), ("jolt", f.jolt)] {
+            if !unit(v) {
+                return Err(format!("force_feedback.{n} = {v} is outside 0 … 1"));
+            }
+        }
+        if !(f.reference_speed_mps.is_finite() && f.reference_speed_mps > 0.0) {
+            return Err(format!("force_feedback.reference_speed_mps = {} must be positive", f.reference_speed_mps));
+        }
+        if !(f.jolt_s.is_finite() && (0.0..=2.0).contains(&f.jolt_s)) {
+            return Err(format!("force_feedback.jolt_s = {} is outside 0 … 2", f.jolt_s));
+        }
+        if !(f.ramp_per_s.is_finite() && f.ramp_per_s > 0.0 && f.ramp_per_s <= 50.0) {
+            return Err(format!("force_feedback.ramp_per_s = {} must be in (0, 50]", f.ramp_per_s));
+        }
+        Ok(())
+    }
+
+    /// Wheel rotation lock-to-lock that gives full steering, degrees.
+    #[must_use]
+    pub fn steer_lock_deg(&self) -> f64 {
+        self.steer_lock_deg.unwrap_or(self.rotation_deg)
+    }
+
+    /// Reads and validates a profile file.
+    ///
+    /// # Errors
+    /// When the file is missing, malformed or has unusable values.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let p: Self = load_toml(path)?;
+        p.validate().map_err(|message| ConfigError::Invalid { path: path.to_owned(), message })?;
+        Ok(p)
+    }
+
+    /// Writes the profile as TOML (atomically: a temporary file renamed).
+    ///
+    /// # Errors
+    /// When the profile is invalid or the file cannot be written.
+    pub fn save(&self, path: &Path) -> Result<(), ConfigError> {
+        let invalid = |message: String| ConfigError::Invalid { path: path.to_owned(), message };
+        self.validate().map_err(invalid)?;
+        let text = toml::to_string(self).map_err(|e| invalid(e.to_string()))?;
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).map_err(|e| ConfigError::Read { path: dir.to_owned(), message: e.to_string() })?;
+        }
+        let tmp = path.with_extension("toml.tmp");
+        let header = format!("# una wheel profile '{}' (una calibrate)\n", self.name);
+        std::fs::write(&tmp, header + &text).map_err(|e| ConfigError::Read { path: tmp.clone(), message: e.to_string() })?;
+        std::fs::rename(&tmp, path).map_err(|e| ConfigError::Read { path: path.to_owned(), message: e.to_string() })
+    }
+}
+
+/// The user's wheel-profile folder: `$XDG_CONFIG_HOME/una/wheels`, else
+/// `~/.config/una/wheels`.
+#[must_use]
+pub fn user_profile_dir() -> Option<PathBuf> {
+    let base = std::env::var_os("XDG_CONFIG_HOME")
+        .map(PathBuf::from)
+        .filter(|p| p.is_absolute())
+        .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".config")))?;
+    Some(base.join("una").join("wheels"))
+}
+
+/// Every profile that can be named: the user's first (they shadow presets of
+/// the same name), then the shipped presets. `(name, path)`, sorted by name.
+#[must_use]
+pub fn profile_files(assets_dir: &Path) -> Vec<(String, PathBuf)> {
+    let mut out: Vec<(String, PathBuf)> = Vec::new();
+    let dirs = user_profile_dir().into_iter().chain(std::iter::once(assets_dir.join("wheels")));
+    for dir in dirs {
+        let Ok(rd) = std::fs::read_dir(&dir) else { continue };
+        let mut here: Vec<(String, PathBuf)> = rd
+            .filter_map(Result::ok)
+            .map(|e| e.path())
+            .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+            .filter_map(|p| Some((p.file_stem()?.to_string_lossy().into_owned(), p)))
+            .filter(|(n, _)| !out.iter().any(|(m, _)| m == n))
+            .collect();
+        out.append(&mut here);
+    }
+    out.sort();
+    out
+}
+
+/// Finds a profile by name (user folder, then `assets/wheels/`) or path.
+///
+/// # Errors
+/// When it does not exist or does not load.
+pub fn find_profile(assets_dir: &Path, name: &str) -> Result<(PathBuf, WheelProfile), ConfigError> {
+    if name.ends_with(".toml") || name.contains('/') {
+        let p = PathBuf::from(name);
+        return WheelProfile::load(&p).map(|w| (p, w));
+    }
+    let files = profile_files(assets_dir);
+    match files.iter().find(|(n, _)| n == name) {
+        Some((_, p)) => WheelProfile::load(p).map(|w| (p.clone(), w)),
+        None => Err(ConfigError::Unknown {
+            kind: "wheel profile",
+            name: name.to_owned(),
+            path: assets_dir.join("wheels").join(format!("{name}.toml")),
+            known: files.iter().map(|(n, _)| n.as_str()).collect::<Vec<_>>().join(", "),
+        }),
+    }
+}

@@ -1,0 +1,322 @@
+//! Mapping tests for the shipped presets with raw values as those wheels
+//! report them, the calibration walk-through, scripts and disconnects.
+
+use std::path::Path;
+
+use super::calibrate::{Calibration, Step};
+use super::mapping::{Command, Mapper, RawEvent};
+use super::profile::{DeviceMatch, WheelProfile};
+use super::script::{ScriptedDevice, TimedEvent, parse, to_text};
+use super::{DeviceInput, InputSource};
+
+fn preset(name: &str) -> WheelProfile {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/wheels").join(format!("{name}.toml"));
+    match WheelProfile::load(&path) {
+        Ok(p) => p,
+        Err(e) => panic!("{e}"),
+    }
+}
+
+fn axis(code: u16, value: f64) -> RawEvent {
+    RawEvent::Axis { code, value }
+}
+
+fn close(a: f64, b: f64) -> bool {
+    (a - b).abs() < 1e-6
+}
+
+const ABS_X: u16 = 0;
+const ABS_Y: u16 = 1;
+const ABS_Z: u16 = 2;
+const ABS_RZ: u16 = 5;
+
+#[test]
+fn g29_raw_values_map_to_controls() {
+    let p = preset("g29");
+    let mut m = Mapper::new(p);
+    // Before the device reports anything: at rest.
+    let c = m.state().controls();
+    assert_eq!((c.steer, c.throttle, c.brake), (0.0, 0.0, 0.0));
+    // Pedals report 255 when released (inverted): nothing pressed.
+    for code in [ABS_Y, ABS_Z, ABS_RZ] {
+        m.apply(axis(code, 255.0));
+    }
+    m.apply(axis(ABS_X, 32767.5));
+    let c = m.state().controls();
+    assert_eq!((c.steer, c.throttle, c.brake), (0.0, 0.0, 0.0));
+    // Throttle fully down (0), brake half (127.5).
+    m.apply(axis(ABS_Z, 0.0));
+    m.apply(axis(ABS_RZ, 127.5));
+    let s = m.state();
+    assert!(close(s.controls().throttle, 1.0));
+    assert!(close(s.controls().brake, (0.5 - 0.03) / 0.97), "dead zone rescales: {}", s.controls().brake);
+    assert!(close(f64::from(s.raw_input()[2]), 0.5), "raw_input records pedal travel");
+    // Inside the pedal dead zone (3% of travel): 0.
+    m.apply(axis(ABS_RZ, 255.0 - 0.02 * 255.0));
+    assert_eq!(m.state().controls().brake, 0.0);
+    // Steering: 900° wheel, full steer at ±270° (steer_lock 540°):
+    // a quarter turn right (90°) is a third of full steer.
+    m.apply(axis(ABS_X, 32767.5 + 32767.5 * 90.0 / 450.0));
+    assert!(close(m.state().controls().steer, 90.0 / 270.0), "{}", m.state().controls().steer);
+    // Full left lock is past full steer: clamped to −1; 0 is full left.
+    m.apply(axis(ABS_X, 0.0));
+    assert_eq!(m.state().controls().steer, -1.0);
+    assert!(close(f64::from(m.state().raw_input()[0]), -1.0));
+}
+
+#[test]
+fn g920_and_t300rs_pedals_are_where_those_wheels_put_them() {
+    let mut g = Mapper::new(preset("g920"));
+    g.apply(axis(ABS_Y, 0.0)); // throttle floored (inverted)
+    g.apply(axis(ABS_Z, 255.0)); // brake at rest
+    let c = g.state().controls();
+    assert!(close(c.throttle, 1.0) && c.brake == 0.0, "{c:?}");
+    g.apply(axis(ABS_RZ, 0.0)); // clutch floored: recorded, not a control
+    assert!(close(f64::from(g.state().raw_input()[3]), 1.0));
+    assert!(close(g.state().controls().throttle, 1.0));
+
+    let mut t = Mapper::new(preset("t300rs"));
+    // 0–65535 pedals at their maximum when released.
+    for code in [ABS_Y, ABS_Z, ABS_RZ] {
+        t.apply(axis(code, 65535.0));
+    }
+    assert_eq!(t.state().controls(), crate::sim::Controls::default());
+    t.apply(axis(ABS_RZ, 0.0));
+    t.apply(axis(ABS_X, 65535.0));
+    let c = t.state().controls();
+    assert!(close(c.brake, 1.0) && c.steer == 1.0 && c.throttle == 0.0, "{c:?}");
+    // 1080° wheel, full steer at ±270°: 45° right = 1/6.
+    t.apply(axis(ABS_X, 32767.5 + 32767.5 * 45.0 / 540.0));
+    assert!(close(t.state().controls().steer, 45.0 / 270.0));
+}
+
+#[test]
+fn nan_and_out_of_range_values_never_reach_the_simulator() {
+    let mut m = Mapper::new(preset("g29"));
+    m.apply(axis(ABS_Z, 100.0));
+    let before = m.state().controls();
+    // NaN and infinities are dropped: the axis keeps its last good value.
+    for v in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+        m.apply(axis(ABS_Z, v));
+        m.apply(axis(ABS_X, v));
+    }
+    assert_eq!(m.state().controls(), before);
+    assert_eq!(m.rejected(), 6);
+    // Out of range (a glitching pot): clamped to the ends of travel.
+    m.apply(axis(ABS_Z, -4000.0));
+    m.apply(axis(ABS_RZ, 1.0e9));
+    m.apply(axis(ABS_X, 1.0e7));
+    let c = m.state().controls();
+    assert_eq!((c.steer, c.throttle, c.brake), (1.0, 1.0, 0.0));
+    for s in [m.state().controls().steer, m.state().controls().throttle, m.state().controls().brake] {
+        assert!(s.is_finite());
+    }
+    // Axes the profile does not use are ignored.
+    m.apply(axis(0x10, f64::NAN));
+    assert_eq!(m.rejected(), 6);
+}
+
+#[test]
+fn steering_dead_zone_and_curve() {
+    let mut p = preset("gamepad");
+    p.steering.gamma = 2.0;
+    let mut m = Mapper::new(p);
+    let half = 32767.5;
+    let at = |m: &mut Mapper, frac: f64| {
+        m.apply(axis(ABS_X, -0.5 + half * frac));
+        m.state().controls().steer
+    };
+    assert_eq!(at(&mut m, 0.05), 0.0, "inside the 8% dead zone");
+    assert!(at(&mut m, 0.09) > 0.0 && at(&mut m, 0.09) < 0.001);
+    assert!(close(at(&mut m, 0.54), 0.25), "(0.46 / 0.92)² = 0.25");
+    assert!(close(at(&mut m, -0.54), -0.25), "symmetric");
+    assert!(close(at(&mut m, 1.0), 1.0));
+}
+
+#[test]
+fn buttons_give_commands_on_press_and_takeover_while_held() {
+    let p = preset("g29");
+    let (start, takeover) = (p.buttons.start.map(|b| b.0).unwrap_or(0), p.buttons.takeover.map(|b| b.0).unwrap_or(0));
+    let mut m = Mapper::new(p);
+    assert_eq!(m.apply(RawEvent::Button { code: start, pressed: true }), Some(Command::Start));
+    assert_eq!(m.apply(RawEvent::Button { code: start, pressed: true }), None, "a repeat is not a second press");
+    assert_eq!(m.apply(RawEvent::Button { code: start, pressed: false }), None);
+    assert_eq!(m.apply(RawEvent::Button { code: takeover, pressed: true }), None);
+    assert!(m.state().takeover_held);
+    m.apply(RawEvent::Button { code: takeover, pressed: false });
+    assert!(!m.state().takeover_held);
+}
+
+#[test]
+fn a_disconnect_drops_to_rest_and_says_so() {
+    let p = preset("g29");
+    let events = vec![
+        TimedEvent { t_s: 0.0, event: axis(ABS_Z, 0.0) },
+        TimedEvent { t_s: 0.0, event: axis(ABS_X, 65535.0) },
+        TimedEvent { t_s: 1.0, event: RawEvent::Disconnected },
+        TimedEvent { t_s: 2.0, event: RawEvent::Connected },
+        TimedEvent { t_s: 2.0, event: axis(ABS_Z, 255.0) },
+    ];
+    let mut input = DeviceInput::new(ScriptedDevice::new("test".into(), events), p);
+    let f = input.poll(0.5);
+    assert!(f.connected && close(f.state.controls().throttle, 1.0));
+    let f = input.poll(1.5);
+    assert!(!f.connected, "the episode must pause");
+    assert_eq!(f.state.controls(), crate::sim::Controls::default(), "nothing stale is applied");
+    let f = input.poll(2.0);
+    assert!(f.connected && f.state.controls().throttle == 0.0);
+}
+
+#[test]
+fn scripts_round_trip_and_bad_lines_are_named() {
+    let text =
+        "t_s,event,code,value\n# comment\n0.0,axis,ABS_X,32767\n0.5,button,BTN_TRIGGER,1\n1,disconnect,,\n1.5,connect,,\n2,axis,5,nan\n";
+    let ev = match parse(Path::new("s.csv"), text) {
+        Ok(e) => e,
+        Err(e) => panic!("{e}"),
+    };
+    assert_eq!(ev.len(), 5);
+    assert_eq!(ev[1].event, RawEvent::Button { code: 0x120, pressed: true });
+    let again = parse(Path::new("s.csv"), &to_text(&ev)).unwrap_or_default();
+    assert_eq!(again.len(), 5);
+    assert_eq!(again[0], ev[0]);
+    let errs = [
+        ("0.0,axis,ABS_NOPE,1\n", "s.csv:1: unknown axis code 'ABS_NOPE'"),
+        ("1.0,axis,ABS_X,1\n0.5,axis,ABS_X,2\n", "s.csv:2: time 0.5 is before"),
+        ("0,button,BTN_TRIGGER,2\n", "s.csv:1: button value '2'"),
+        ("0,axis,ABS_X\n", "s.csv:1: expected 4 fields"),
+        ("x,axis,ABS_X,1\n", "s.csv:1: time 'x'"),
+        ("0,wiggle,,\n", "s.csv:1: unknown event 'wiggle'"),
+    ];
+    for (t, want) in errs {
+        match parse(Path::new("s.csv"), t) {
+            Ok(_) => panic!("accepted {t:?}"),
+            Err(e) => assert!(e.to_string().starts_with(want), "{e} vs {want}"),
+        }
+    }
+}
+
+#[test]
+fn profiles_validate_and_round_trip() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    for name in ["g29", "g920", "t300rs", "gamepad"] {
+        let p = preset(name);
+        let path = dir.path().join(format!("{name}.toml"));
+        if let Err(e) = p.save(&path) {
+            panic!("{e}");
+        }
+        assert_eq!(WheelProfile::load(&path).ok(), Some(p), "{name}");
+    }
+    let bad = [
+        ("rotation_deg = 900.0\n", "rotation_deg = 45"),
+        ("[throttle]\ncode = \"ABS_Z\"\nrange = [0.0, 255.0]\ndeadzone = 0.7\n", "throttle.deadzone = 0.7"),
+        ("[brake]\ncode = \"ABS_Z\"\nrange = [0.0, 255.0]\n", "throttle and brake use the same axis ABS_Z"),
+        ("[steering]\ncode = \"ABS_X\"\nrange = [5.0, 5.0]\n", "steering.range"),
+    ];
+    let base = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/wheels/g29.toml")).unwrap_or_default();
+    for (i, (patch, want)) in bad.iter().enumerate() {
+        // Replace the section or key the patch names.
+        let text = if let Some(rest) = patch.strip_prefix("rotation_deg = 900.0\n") {
+            base.replace("rotation_deg = 900.0", "rotation_deg = 45.0") + rest
+        } else {
+            let section = &patch[..patch.find('\n').unwrap_or(0)];
+            let start = base.find(section).unwrap_or(0);
+            let end = base[start + 1..].find("\n[").map_or(base.len(), |e| start + 1 + e + 1);
+            format!("{}{}{}", &base[..start], patch, &base[end..])
+        };
+        let path = dir.path().join(format!("bad{i}.toml"));
+        std::fs::write(&path, text).unwrap_or_default();
+        match WheelProfile::load(&path) {
+            Ok(_) => panic!("accepted {patch}"),
+            Err(e) => assert!(e.to_string().contains(want), "{e} lacks {want}"),
+        }
+    }
+    // An unknown code names itself.
+    let path = dir.path().join("badcode.toml");
+    std::fs::write(&path, base.replace("code = \"ABS_X\"", "code = \"ABS_WHEELY\"")).unwrap_or_default();
+    let e = WheelProfile::load(&path).err().map(|e| e.to_string()).unwrap_or_default();
+    assert!(e.contains("badcode.toml:") && e.contains("unknown axis code 'ABS_WHEELY'"), "{e}");
+}
+
+#[test]
+fn device_matching_by_ids_or_name() {
+    let g29 = preset("g29").device;
+    assert!(g29.matches(Some(0x046d), Some(0xc24f), "Logitech G29 Driving Force Racing Wheel"));
+    assert!(!g29.matches(Some(0x046d), Some(0xc262), "Logitech G920"));
+    assert!(!g29.matches(None, None, "whatever"));
+    assert!(preset("gamepad").device.matches(None, None, "Microsoft X-Box 360 pad"));
+    assert!(!DeviceMatch::default().matches(Some(1), Some(2), "pad"));
+}
+
+/// Walks the calibration with the raw values a G29 sends and checks that
+/// the profile it makes maps like the shipped preset.
+#[test]
+fn calibrating_a_g29_gives_the_preset_mapping() {
+    let ranges = [(ABS_X, (0.0, 65535.0)), (ABS_Y, (0.0, 255.0)), (ABS_Z, (0.0, 255.0)), (ABS_RZ, (0.0, 255.0))].into_iter().collect();
+    let mut c = Calibration::new(ranges);
+    let feed = |c: &mut Calibration, evs: &[(u16, f64)]| {
+        for &(code, v) in evs {
+            c.observe(axis(code, v));
+        }
+    };
+    // Centre: small jitter around the middle; pedals at rest (255).
+    feed(&mut c, &[(ABS_X, 32760.0), (ABS_Y, 255.0), (ABS_Z, 255.0), (ABS_RZ, 254.0), (ABS_RZ, 255.0)]);
+    assert!(c.candidate().is_none());
+    assert_eq!(c.confirm(), Ok(Step::Left));
+    assert!(c.confirm().is_err(), "nothing moved yet");
+    feed(&mut c, &[(ABS_X, 20000.0), (ABS_X, 5000.0), (ABS_X, 0.0), (ABS_RZ, 250.0)]);
+    assert_eq!(c.candidate().map(|k| k.code), Some(ABS_X));
+    assert_eq!(c.confirm(), Ok(Step::Right));
+    // Swinging through the left half does not count as right.
+    feed(&mut c, &[(ABS_X, 100.0), (ABS_X, 16000.0)]);
+    assert!(c.confirm().is_err());
+    feed(&mut c, &[(ABS_X, 40000.0), (ABS_X, 65535.0)]);
+    assert_eq!(c.confirm(), Ok(Step::Throttle));
+    feed(&mut c, &[(ABS_X, 32767.0), (ABS_Z, 200.0), (ABS_Z, 0.0)]);
+    assert_eq!(c.candidate().map(|k| k.code), Some(ABS_Z));
+    assert_eq!(c.confirm(), Ok(Step::Brake));
+    feed(&mut c, &[(ABS_Z, 255.0), (ABS_RZ, 3.0)]);
+    assert_eq!(c.candidate().map(|k| k.code), Some(ABS_RZ));
+    assert_eq!(c.confirm(), Ok(Step::Clutch));
+    feed(&mut c, &[(ABS_RZ, 255.0), (ABS_Y, 0.0)]);
+    assert_eq!(c.confirm(), Ok(Step::Takeover));
+    c.observe(RawEvent::Button { code: 0x125, pressed: true });
+    assert_eq!(c.confirm(), Ok(Step::Done));
+    let base = preset("g29");
+    let made = match c.profile("my G29", 900.0, base.device.clone(), Some(&base)) {
+        Ok(p) => p,
+        Err(e) => panic!("{e}"),
+    };
+    assert_eq!((made.steering.code, made.throttle.code, made.brake.code), (base.steering.code, base.throttle.code, base.brake.code));
+    assert_eq!(made.clutch.as_ref().map(|a| a.code), base.clutch.as_ref().map(|a| a.code));
+    assert!(made.throttle.invert && made.brake.invert && !made.steering.invert);
+    assert_eq!(made.buttons.takeover.map(|b| b.0), Some(0x125));
+    let (mut a, mut b) = (Mapper::new(made), Mapper::new(base));
+    for ev in [axis(ABS_X, 12345.0), axis(ABS_Z, 40.0), axis(ABS_RZ, 200.0)] {
+        a.apply(ev);
+        b.apply(ev);
+    }
+    let (ca, cb) = (a.state().controls(), b.state().controls());
+    assert!(
+        close(ca.steer, cb.steer) && (ca.throttle - cb.throttle).abs() < 0.02 && (ca.brake - cb.brake).abs() < 0.02,
+        "{ca:?} vs {cb:?}"
+    );
+}
+
+#[test]
+fn raw_values_invert_the_mapping() {
+    use super::mapping::{pedal, pedal_raw, steering, steering_raw};
+    for name in ["g29", "g920", "t300rs", "gamepad"] {
+        let p = preset(name);
+        for v in [-1.0, -0.7, -0.2, 0.0, 0.05, 0.3, 0.99, 1.0] {
+            let back = steering(&p, steering_raw(&p, v)).map_or(f64::NAN, |r| r.value);
+            assert!(close(back, v), "{name} steer {v} → {back}");
+            let pv: f64 = v.abs();
+            let back = pedal(&p.brake, pedal_raw(&p.brake, pv)).map_or(f64::NAN, |r| r.value);
+            assert!(close(back, pv), "{name} brake {pv} → {back}");
+        }
+    }
+    let p = preset("g29");
+    assert_eq!(pedal_raw(&p.throttle, 0.0), 255.0, "released is 255 on a G29");
+    assert_eq!(steering_raw(&p, 0.0), 32767.5);
+}

@@ -1,0 +1,677 @@
+//! The live driving loop behind `una drive`: a driver at an input source
+//! (wheel, gamepad, keyboard or a replayed script) drives episodes in real
+//! time while the recorder writes them. It runs on its own thread at the
+//! physics rate — every physics step reads the newest input — and publishes
+//! a [`LiveStatus`] after each step for whatever shows it (the app's window
+//! draws it at the display rate and interpolates between the last two
+//! steps). It never waits on the window or on disk: the recorder writes on
+//! its own thread.
+//!
+//! Each episode: a countdown (the car waits at the start; nothing is
+//! recorded), driving (recorded), then the outcome for a moment. Commands
+//! (from wheel buttons or keys): start, pause/resume, end now (kept as
+//! `interrupted`), discard the episode in progress, re-record the last saved
+//! one. A disconnected device pauses the episode and says so; it resumes
+//! when the device is back.
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{self, Receiver, Sender};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use super::{ActionSources, dataset_spec, frame_for_step, world_pose};
+use crate::dataset::{EpisodeKind, EpisodeStart, Recorder, RecorderEvent};
+use crate::env::{DrivingEnv, Env, Outcome};
+use crate::input::{Command, InputFrame, InputSource};
+use crate::sim::{Controls, OrientedBox, Pose2, Task, World};
+
+/// What a live session does.
+#[derive(Debug, Clone)]
+pub struct LiveConfig {
+    /// The task driven.
+    pub task: Arc<Task>,
+    /// The driver's name (recorded with each episode).
+    pub driver: String,
+    /// Episodes to record.
+    pub episodes: u32,
+    /// Episode `k` of the session uses environment seed `seed + k`.
+    pub seed: u64,
+    /// Countdown before each episode, s.
+    pub countdown_s: f64,
+    /// How long the outcome is shown before the next countdown, s.
+    pub outcome_s: f64,
+    /// Simulated seconds per wall-clock second (1 = real time); 0 runs flat out.
+    pub speed: f64,
+    /// The dataset folder.
+    pub dataset: PathBuf,
+    /// Start the first countdown at once instead of waiting for `Start`.
+    pub autostart: bool,
+}
+
+/// Why the session is paused.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PauseReason {
+    /// The driver paused.
+    Driver,
+    /// The input device went away.
+    Disconnected,
+}
+
+/// Where the session is.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Phase {
+    /// Waiting for `Start`.
+    Ready,
+    /// Counting down to the episode, seconds left.
+    Countdown(f64),
+    /// Driving and recording.
+    Driving,
+    /// Paused mid-episode (nothing is recorded).
+    Paused(PauseReason),
+    /// The episode ended this way; seconds the outcome is still shown.
+    Outcome(String, f64),
+    /// Every episode is recorded (or the session was stopped).
+    Finished,
+}
+
+/// Everything a window shows, published after every physics step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LiveStatus {
+    /// The phase.
+    pub phase: Phase,
+    /// Episode of the session, 1-based (the one driven or next).
+    pub episode: u32,
+    /// Episodes to record.
+    pub episodes: u32,
+    /// Episodes saved so far in this session.
+    pub saved: u32,
+    /// A frame is being recorded now.
+    pub recording: bool,
+    /// How the last episode ended.
+    pub last_outcome: Option<String>,
+    /// The last thing that happened, for the status line.
+    pub message: String,
+    /// Car speed, m/s.
+    pub speed_mps: f64,
+    /// Applied controls.
+    pub controls: Controls,
+    /// Offset from the lane centre (left +), m.
+    pub lane_offset_m: f64,
+    /// Time in the episode, s.
+    pub episode_time_s: f64,
+    /// Session clock (simulated seconds since the session began).
+    pub session_time_s: f64,
+    /// The input source.
+    pub input: String,
+    /// The input device is there.
+    pub connected: bool,
+    /// The takeover button is held.
+    pub takeover: bool,
+    /// The ego pose before and after the last physics step (to interpolate).
+    pub ego: [Pose2; 2],
+    /// Traffic after the last physics step.
+    pub traffic: Vec<OrientedBox>,
+    /// Ego half-extents (length, width), m.
+    pub ego_half_extents_m: (f64, f64),
+    /// The path driven in this episode (every control step).
+    pub trail: Vec<[f64; 2]>,
+    /// When the last physics step was published.
+    pub published: Instant,
+    /// Wall-clock length of one physics step at this speed, s.
+    pub step_wall_s: f64,
+    /// Physics steps run.
+    pub ticks: u64,
+    /// "Camera" presses to pass on to the view.
+    pub view_presses: u32,
+    /// The error that stopped the session, if any.
+    pub error: Option<String>,
+}
+
+/// How a session ended.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LiveSummary {
+    /// Episodes saved (dataset indices).
+    pub saved: Vec<u64>,
+    /// Physics steps run.
+    pub ticks: u64,
+    /// The worst lateness of a physics step behind its schedule, s.
+    pub max_lag_s: f64,
+    /// What happened when, by session clock: episodes started and ended,
+    /// pauses and resumes, discards, re-records.
+    pub log: Vec<(f64, String)>,
+}
+
+/// A running live session.
+pub struct LiveSession {
+    status: Arc<Mutex<LiveStatus>>,
+    tx: Sender<Command>,
+    stop: Arc<AtomicBool>,
+    handle: Option<JoinHandle<Result<LiveSummary, String>>>,
+}
+
+impl std::fmt::Debug for LiveSession {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LiveSession").finish_non_exhaustive()
+    }
+}
+
+/// Makes the input source on the session's thread (device handles need not
+/// be `Send`-able across the UI).
+pub type InputFactory = Box<dyn FnOnce() -> Result<Box<dyn InputSource>, String> + Send>;
+
+impl LiveSession {
+    /// Opens the dataset and starts the session's thread.
+    ///
+    /// # Errors
+    /// When the dataset cannot be opened for this task.
+    pub fn start(cfg: LiveConfig, input: InputFactory) -> Result<Self, String> {
+        if cfg.episodes == 0 {
+            return Err("nothing to record: --episodes is 0".to_owned());
+        }
+        let spec = dataset_spec(std::slice::from_ref(&cfg.task))?;
+        let recorder = Recorder::open(&cfg.dataset, &spec).map_err(|e| e.to_string())?;
+        let mut env = DrivingEnv::new(Arc::clone(&cfg.task));
+        env.reset(cfg.seed);
+        let status = Arc::new(Mutex::new(initial_status(&cfg, env.world_mut())));
+        let (tx, rx) = mpsc::channel();
+        let stop = Arc::new(AtomicBool::new(false));
+        let (s2, stop2) = (Arc::clone(&status), Arc::clone(&stop));
+        let handle = std::thread::Builder::new()
+            .name("una-control".into())
+            .spawn(move || {
+                let input = match input() {
+                    Ok(i) => i,
+                    Err(e) => {
+                        let _ = recorder.finish();
+                        if let Ok(mut s) = s2.lock() {
+                            s.phase = Phase::Finished;
+                            s.error = Some(e.clone());
+                        }
+                        return Err(e);
+                    }
+                };
+                let mut lp = Loop::new(cfg, env, recorder, input, Arc::clone(&s2), rx, stop2);
+                let r = lp.run();
+                let r = lp.close(r);
+                if let Ok(mut s) = s2.lock() {
+                    s.phase = Phase::Finished;
+                    s.recording = false;
+                    if let Err(e) = &r {
+                        s.error = Some(e.clone());
+                    }
+                }
+                r
+            })
+            .map_err(|e| format!("cannot start the control thread: {e}"))?;
+        Ok(Self { status, tx, stop, handle: Some(handle) })
+    }
+
+    /// The latest status.
+    #[must_use]
+    pub fn status(&self) -> LiveStatus {
+        match self.status.lock() {
+            Ok(s) => s.clone(),
+            Err(p) => p.into_inner().clone(),
+        }
+    }
+
+    /// Sends a command (from the window's keys or buttons).
+    pub fn send(&self, cmd: Command) {
+        let _ = self.tx.send(cmd);
+    }
+
+    /// The session's thread has ended.
+    #[must_use]
+    pub fn is_finished(&self) -> bool {
+        self.handle.as_ref().is_none_or(JoinHandle::is_finished)
+    }
+
+    /// Stops the session (an episode in progress is kept as
+    /// `interrupted`), waits until everything is on disk and returns how it
+    /// went.
+    ///
+    /// # Errors
+    /// The error that stopped the session, or a failed write.
+    pub fn stop(mut self) -> Result<LiveSummary, String> {
+        self.stop.store(true, Ordering::SeqCst);
+        match self.handle.take().map(JoinHandle::join) {
+            Some(Ok(r)) => r,
+            Some(Err(_)) => Err("the control thread panicked".to_owned()),
+            None => Err("the session was already stopped".to_owned()),
+        }
+    }
+}
+
+impl Drop for LiveSession {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::SeqCst);
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+fn initial_status(cfg: &LiveConfig, world: &mut World) -> LiveStatus {
+    let snap = world.snapshot();
+    LiveStatus {
+        phase: if cfg.autostart { Phase::Countdown(cfg.countdown_s) } else { Phase::Ready },
+        episode: 1,
+        episodes: cfg.episodes,
+        saved: 0,
+        recording: false,
+        last_outcome: None,
+        message: format!("recording into {}", cfg.dataset.display()),
+        speed_mps: snap.ego.speed_mps(),
+        controls: Controls::default(),
+        lane_offset_m: 0.0,
+        episode_time_s: 0.0,
+        session_time_s: 0.0,
+        input: String::new(),
+        connected: true,
+        takeover: false,
+        ego: [snap.ego.pose; 2],
+        traffic: snap.traffic,
+        ego_half_extents_m: snap.ego_half_extents_m,
+        trail: Vec::new(),
+        published: Instant::now(),
+        step_wall_s: step_wall_s(cfg),
+        ticks: 0,
+        view_presses: 0,
+        error: None,
+    }
+}
+
+fn step_wall_s(cfg: &LiveConfig) -> f64 {
+    let dt = cfg.task.scenario.rates.physics_dt_s();
+    if cfg.speed > 0.0 { dt / cfg.speed } else { 0.0 }
+}
+
+fn traffic_of(world: &World) -> Vec<OrientedBox> {
+    let mut t = world.traffic.clone();
+    (0..t.cars.len()).map(|i| t.footprint(&world.town, i)).collect()
+}
+
+struct Loop {
+    cfg: LiveConfig,
+    env: DrivingEnv,
+    recorder: Recorder,
+    input: Box<dyn InputSource>,
+    status: Arc<Mutex<LiveStatus>>,
+    rx: Receiver<Command>,
+    stop: Arc<AtomicBool>,
+    phase: Phase,
+    /// Session episode index (0-based) being driven or next.
+    k: u32,
+    saved: Vec<u64>,
+    ticks: u64,
+    t0: Instant,
+    max_lag_s: f64,
+    last: InputFrame,
+    obs: Vec<f32>,
+    episode_step: u32,
+    log: Vec<(f64, String)>,
+}
+
+impl Loop {
+    fn new(
+        cfg: LiveConfig,
+        env: DrivingEnv,
+        recorder: Recorder,
+        input: Box<dyn InputSource>,
+        status: Arc<Mutex<LiveStatus>>,
+        rx: Receiver<Command>,
+        stop: Arc<AtomicBool>,
+    ) -> Self {
+        let phase = if cfg.autostart { Phase::Countdown(cfg.countdown_s) } else { Phase::Ready };
+        let name = input.describe();
+        let mut lp = Self {
+            cfg,
+            env,
+            recorder,
+            input,
+            status,
+            rx,
+            stop,
+            phase,
+            k: 0,
+            saved: Vec::new(),
+            ticks: 0,
+            t0: Instant::now(),
+            max_lag_s: 0.0,
+            last: InputFrame { connected: true, ..InputFrame::default() },
+            obs: Vec::new(),
+            episode_step: 0,
+            log: Vec::new(),
+        };
+        lp.obs = lp.env.reset(lp.cfg.seed);
+        lp.publish(|s| s.input = name);
+        lp
+    }
+
+    /// Logs an event and shows it in the status line.
+    fn note(&mut self, msg: String) {
+        self.log.push((self.session_time(), msg.clone()));
+        self.publish(|s| s.message = msg);
+    }
+
+    fn dt(&self) -> f64 {
+        self.cfg.task.scenario.rates.physics_dt_s()
+    }
+
+    fn session_time(&self) -> f64 {
+        self.ticks as f64 * self.dt()
+    }
+
+    fn publish(&self, f: impl FnOnce(&mut LiveStatus)) {
+        let mut g = match self.status.lock() {
+            Ok(g) => g,
+            Err(p) => p.into_inner(),
+        };
+        f(&mut g);
+    }
+
+    /// Waits for the next physics step's slot, reads the input and the
+    /// window's commands; returns the commands.
+    fn tick(&mut self) -> Vec<Command> {
+        self.ticks += 1;
+        if self.cfg.speed > 0.0 {
+            let due = Duration::from_secs_f64(self.session_time() / self.cfg.speed);
+            let now = self.t0.elapsed();
+            match due.checked_sub(now) {
+                Some(wait) => std::thread::sleep(wait),
+                None => self.max_lag_s = self.max_lag_s.max((now - due).as_secs_f64()),
+            }
+        }
+        let frame = self.input.poll(self.session_time());
+        let mut cmds = frame.commands.clone();
+        cmds.extend(self.rx.try_iter());
+        self.last = frame;
+        cmds
+    }
+
+    fn stopping(&self) -> bool {
+        self.stop.load(Ordering::SeqCst)
+    }
+
+    fn start_episode(&mut self) -> Result<(), String> {
+        let seed = self.cfg.seed + u64::from(self.k);
+        let start = EpisodeStart {
+            driver: self.cfg.driver.clone(),
+            scenario: self.cfg.task.scenario.name.clone(),
+            seed,
+            kind: EpisodeKind::Demonstration,
+        };
+        self.recorder.begin_episode(start).map_err(|e| e.to_string())?;
+        self.episode_step = 0;
+        self.phase = Phase::Driving;
+        self.note(format!("episode {} of {} started (seed {seed})", self.k + 1, self.cfg.episodes));
+        Ok(())
+    }
+
+    fn reset_episode(&mut self) {
+        self.obs = self.env.reset(self.cfg.seed + u64::from(self.k));
+        let ego = self.env.world().ego.pose;
+        let traffic = traffic_of(self.env.world());
+        self.publish(|s| {
+            s.ego = [ego; 2];
+            s.traffic = traffic;
+            s.trail.clear();
+            s.episode_time_s = 0.0;
+            s.lane_offset_m = 0.0;
+            s.speed_mps = 0.0;
+        });
+    }
+
+    fn countdown(&mut self) {
+        self.phase = Phase::Countdown(self.cfg.countdown_s);
+        self.reset_episode();
+    }
+
+    /// Recorder events become status messages; a write error stops the session.
+    fn drain_recorder(&mut self) -> Result<(), String> {
+        for ev in self.recorder.poll_events() {
+            let msg = match ev {
+                RecorderEvent::Saved(m) => format!("saved episode {} ({}, {} frames)", m.episode_index, m.outcome, m.length),
+                RecorderEvent::Removed(m) => format!("removed episode {} to drive it again", m.episode_index),
+                RecorderEvent::Discarded(i) => format!("discarded episode {i}"),
+                RecorderEvent::Error(e) => return Err(e.to_string()),
+            };
+            self.note(msg);
+        }
+        Ok(())
+    }
+
+    fn handle(&mut self, cmds: &[Command]) -> Result<(), String> {
+        for c in cmds {
+            match (c, &self.phase) {
+                (Command::View, _) => self.publish(|s| s.view_presses += 1),
+                (Command::Start, Phase::Ready) => self.countdown(),
+                (Command::Start, Phase::Outcome(..)) if self.k < self.cfg.episodes => self.countdown(),
+                (Command::Pause, Phase::Driving) => {
+                    self.phase = Phase::Paused(PauseReason::Driver);
+                    self.note("paused by the driver".to_owned());
+                }
+                (Command::Pause, Phase::Paused(PauseReason::Driver)) => {
+                    self.phase = Phase::Driving;
+                    self.note("resumed".to_owned());
+                }
+                (Command::End, Phase::Driving | Phase::Paused(PauseReason::Driver)) => self.end_episode("interrupted")?,
+                (Command::Discard, Phase::Driving | Phase::Paused(_) | Phase::Countdown(_)) => {
+                    if self.recorder.in_episode() {
+                        self.recorder.discard_episode().map_err(|e| e.to_string())?;
+                    }
+                    self.note(format!("episode {} discarded: driving it again", self.k + 1));
+                    self.countdown();
+                }
+                (Command::Rerecord, Phase::Driving | Phase::Paused(_) | Phase::Countdown(_) | Phase::Outcome(..) | Phase::Finished) => {
+                    if self.saved.is_empty() {
+                        self.note("nothing saved in this session to re-record".to_owned());
+                        continue;
+                    }
+                    let idx = self.recorder.rerecord_last().map_err(|e| e.to_string())?;
+                    self.saved.retain(|i| *i != idx);
+                    self.k = self.k.saturating_sub(1);
+                    self.note(format!("re-recording episode {} (dataset episode {idx})", self.k + 1));
+                    self.countdown();
+                }
+                _ => {}
+            }
+        }
+        Ok(())
+    }
+
+    fn end_episode(&mut self, outcome: &str) -> Result<(), String> {
+        let idx = self.recorder.end_episode(outcome).map_err(|e| e.to_string())?;
+        self.saved.push(idx);
+        self.k += 1;
+        self.phase = Phase::Outcome(outcome.to_owned(), self.cfg.outcome_s);
+        let o = outcome.to_owned();
+        self.publish(|s| s.last_outcome = Some(o));
+        self.note(format!("episode {} ended: {outcome}", self.k));
+        Ok(())
+    }
+
+    /// One physics step outside driving (countdown, pause, outcome, ready).
+    fn idle_step(&mut self) -> Result<(), String> {
+        let cmds = self.tick();
+        self.handle(&cmds)?;
+        let dt = self.dt();
+        match self.phase.clone() {
+            Phase::Countdown(left) => {
+                let left = left - dt;
+                if left > 1e-9 {
+                    self.phase = Phase::Countdown(left);
+                } else {
+                    self.start_episode()?;
+                    if !self.last.connected {
+                        self.phase = Phase::Paused(PauseReason::Disconnected);
+                        self.note("input device disconnected: paused until it is back".to_owned());
+                    }
+                }
+            }
+            Phase::Outcome(o, left) => {
+                let left = left - dt;
+                if left > 1e-9 {
+                    self.phase = Phase::Outcome(o, left);
+                } else if self.k >= self.cfg.episodes {
+                    self.phase = Phase::Finished;
+                } else {
+                    self.countdown();
+                }
+            }
+            Phase::Paused(PauseReason::Disconnected) if self.last.connected => {
+                self.phase = Phase::Driving;
+                self.note("input device back: driving on".to_owned());
+            }
+            _ => {}
+        }
+        self.after_tick(None);
+        Ok(())
+    }
+
+    fn after_tick(&mut self, stepped: Option<(Pose2, Pose2)>) {
+        let (phase, last, ticks, t) = (self.phase.clone(), self.last.clone(), self.ticks, self.session_time());
+        let (k, saved, recording) = (self.k, self.saved.len() as u32, self.phase == Phase::Driving);
+        let episodes = self.cfg.episodes;
+        self.publish(|s| {
+            if let Some(poses) = stepped {
+                s.ego = [poses.0, poses.1];
+            } else {
+                s.ego = [s.ego[1]; 2];
+            }
+            s.phase = phase;
+            s.episode = (k + 1).min(episodes);
+            s.saved = saved;
+            s.recording = recording;
+            s.connected = last.connected;
+            s.takeover = last.state.takeover_held;
+            s.session_time_s = t;
+            s.ticks = ticks;
+            s.published = Instant::now();
+        });
+    }
+
+    /// One control step of driving: each of its physics steps waits for its
+    /// slot and applies the newest input.
+    fn drive_step(&mut self) -> Result<(), String> {
+        let pose = world_pose(self.env.world_mut());
+        let substeps = self.cfg.task.scenario.rates.substeps();
+        let mut raw_sum = [0.0f64; 4];
+        let mut pending: Vec<Command> = Vec::new();
+        let mut disconnected = false;
+        // The closure cannot borrow `self` while `env` is borrowed: take what it needs.
+        let mut me = std::mem::replace(&mut self.input, Box::new(NoInput));
+        let status = Arc::clone(&self.status);
+        let step = {
+            let (t0, speed, dt) = (self.t0, self.cfg.speed, self.dt());
+            let ticks = &mut self.ticks;
+            let rx = &self.rx;
+            let max_lag = &mut self.max_lag_s;
+            let last = &mut self.last;
+            self.env.step_live(|_, world: &World| {
+                *ticks += 1;
+                let t = *ticks as f64 * dt;
+                if speed > 0.0 {
+                    let due = Duration::from_secs_f64(t / speed);
+                    let now = t0.elapsed();
+                    match due.checked_sub(now) {
+                        Some(wait) => std::thread::sleep(wait),
+                        None => *max_lag = max_lag.max((now - due).as_secs_f64()),
+                    }
+                }
+                let f = me.poll(t);
+                pending.extend(f.commands.iter().copied());
+                pending.extend(rx.try_iter());
+                disconnected |= !f.connected;
+                let raw = f.state.raw_input();
+                for (s, r) in raw_sum.iter_mut().zip(raw) {
+                    *s += f64::from(r);
+                }
+                let controls = if f.connected { f.state.controls() } else { Controls::default() };
+                let before = world.ego.pose;
+                if let Ok(mut s) = status.lock() {
+                    // The pose this step starts from; the step's result is published after it.
+                    s.ego = [s.ego[1], before];
+                    s.controls = controls;
+                    s.ticks = *ticks;
+                    s.published = Instant::now();
+                }
+                *last = f;
+                controls
+            })
+        };
+        self.input = me;
+        let n = f64::from(substeps);
+        let raw = raw_sum.map(|v| (v / n) as f32);
+        let action = step.info.applied_action;
+        let src = ActionSources { human: Some(action), ai: None, intervention: true, raw_input: Some(raw) };
+        let dt_control = self.cfg.task.scenario.rates.control_dt_s();
+        let obs = std::mem::replace(&mut self.obs, step.obs.clone());
+        self.recorder.push(frame_for_step(self.episode_step, dt_control, obs, pose, &step, src)).map_err(|e| e.to_string())?;
+        self.episode_step += 1;
+        let info = step.info;
+        let (ego, traffic) = (self.env.world().ego.pose, traffic_of(self.env.world()));
+        let prev = match self.status.lock() {
+            Ok(s) => s.ego[1],
+            Err(p) => p.into_inner().ego[1],
+        };
+        self.publish(|s| {
+            s.speed_mps = info.speed_mps;
+            s.lane_offset_m = info.lateral_offset_m;
+            s.episode_time_s = f64::from(info.step) * dt_control;
+            s.trail.push([info.x_m, info.y_m]);
+            s.traffic = traffic;
+        });
+        if step.terminated || step.truncated {
+            let outcome = info.outcome.unwrap_or(Outcome::Timeout);
+            self.end_episode(outcome.as_str())?;
+        } else if disconnected {
+            self.phase = Phase::Paused(PauseReason::Disconnected);
+            self.note("input device disconnected: paused until it is back".to_owned());
+        }
+        self.handle(&pending)?;
+        self.after_tick(Some((prev, ego)));
+        Ok(())
+    }
+
+    fn run(&mut self) -> Result<(), String> {
+        self.t0 = Instant::now();
+        loop {
+            self.drain_recorder()?;
+            if self.stopping() || self.phase == Phase::Finished {
+                return Ok(());
+            }
+            if self.phase == Phase::Driving { self.drive_step()? } else { self.idle_step()? }
+        }
+    }
+
+    /// Zero force, everything to disk (an open episode kept as
+    /// `interrupted`), whatever stopped the loop.
+    fn close(mut self, run: Result<(), String>) -> Result<LiveSummary, String> {
+        self.input.set_force(0.0);
+        let finished = self.recorder.finish().map_err(|e| e.to_string());
+        run?;
+        for ev in finished? {
+            match ev {
+                RecorderEvent::Error(e) => return Err(e.to_string()),
+                RecorderEvent::Saved(m) if !self.saved.contains(&m.episode_index) => self.saved.push(m.episode_index),
+                _ => {}
+            }
+        }
+        Ok(LiveSummary { saved: self.saved, ticks: self.ticks, max_lag_s: self.max_lag_s, log: self.log })
+    }
+}
+
+/// Stands in for the input while a control step borrows it.
+struct NoInput;
+
+impl InputSource for NoInput {
+    fn describe(&self) -> String {
+        String::new()
+    }
+    fn poll(&mut self, _t_s: f64) -> InputFrame {
+        InputFrame::default()
+    }
+}

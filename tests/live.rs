@@ -1,0 +1,213 @@
+//! The live driving loop behind `una drive`, headless: replayed wheel input
+//! (raw G29 values) drives episodes in real time or flat out, through the
+//! same profile mapping a physical wheel uses, into a dataset.
+#![allow(clippy::expect_used, clippy::unwrap_used)]
+
+mod common;
+
+use std::path::Path;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use una::dataset::Store;
+use una::drivers::Policy;
+use una::env::{DrivingEnv, Env};
+use una::input::profile::WheelProfile;
+use una::input::script::{ScriptedDevice, TimedEvent, from_controls};
+use una::input::{DeviceInput, InputSource, RawEvent};
+use una::session::live::{InputFactory, LiveConfig, LiveSession, LiveSummary};
+use una::sim::{Controls, Task};
+
+const COUNTDOWN_S: f64 = 0.5;
+
+fn g29() -> WheelProfile {
+    WheelProfile::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/wheels/g29.toml")).expect("preset loads")
+}
+
+fn config(task: &Arc<Task>, dataset: &Path, episodes: u32) -> LiveConfig {
+    LiveConfig {
+        task: Arc::clone(task),
+        driver: "tester".into(),
+        episodes,
+        seed: 11,
+        countdown_s: COUNTDOWN_S,
+        outcome_s: 0.2,
+        speed: 0.0,
+        dataset: dataset.to_owned(),
+        autostart: true,
+    }
+}
+
+fn scripted(events: Vec<TimedEvent>) -> InputFactory {
+    Box::new(move || Ok(Box::new(DeviceInput::new(ScriptedDevice::new("script".into(), events), g29())) as Box<dyn InputSource>))
+}
+
+fn run(cfg: LiveConfig, input: InputFactory) -> LiveSummary {
+    let s = LiveSession::start(cfg, input).expect("session starts");
+    let t0 = Instant::now();
+    while !s.is_finished() {
+        assert!(t0.elapsed() < Duration::from_secs(120), "session did not finish");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    s.stop().expect("session ends cleanly")
+}
+
+/// The steady persona's controls on `task` with `seed`, and its outcome.
+fn persona_drive(task: &Arc<Task>, seed: u64) -> (Vec<Controls>, Vec<[f32; 2]>, String) {
+    let mut env = DrivingEnv::new(Arc::clone(task));
+    let mut d = common::driver(task, "steady");
+    let mut obs = env.reset(seed);
+    d.reset(seed);
+    let (mut controls, mut actions) = (Vec::new(), Vec::new());
+    loop {
+        let a = d.act(&obs);
+        controls.push(Controls::from_action(f64::from(a[0]), f64::from(a[1])));
+        let step = env.step(&a);
+        actions.push(step.info.applied_action);
+        if step.terminated || step.truncated {
+            return (controls, actions, step.info.outcome.map(|o| o.as_str().to_owned()).unwrap_or_default());
+        }
+        obs = step.obs;
+    }
+}
+
+#[test]
+fn replayed_wheel_input_records_the_drive_it_describes() {
+    let task = common::task("t1-straight");
+    let (controls, actions, outcome) = persona_drive(&task, 11);
+    let dt = task.scenario.rates.control_dt_s();
+    // Each control step's raw values arrive half a physics step before it.
+    let half = 0.5 * task.scenario.rates.physics_dt_s();
+    let events = from_controls(&g29(), COUNTDOWN_S + half, dt, &controls);
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("demos");
+    let summary = run(config(&task, &data, 1), scripted(events));
+    assert_eq!(summary.saved, vec![0]);
+    let store = Store::open_read(&data).unwrap();
+    store.validate().expect("the recorded dataset validates");
+    let meta = &store.episodes()[0];
+    assert_eq!((meta.driver.as_str(), meta.seed, meta.outcome.as_str()), ("tester", 11, outcome.as_str()));
+    let ep = store.read_episode(0).unwrap();
+    assert_eq!(ep.frames.len(), actions.len(), "one frame per control step, none in the countdown");
+    let worst =
+        ep.frames.iter().zip(&actions).map(|(f, a)| (f.action[0] - a[0]).abs().max((f.action[1] - a[1]).abs())).fold(0.0f32, f32::max);
+    assert!(worst < 0.02, "recorded actions are the script's up to the wheel's resolution (worst {worst})");
+    // The device positions are recorded too: pedal travel, not just controls.
+    assert!(ep.frames.iter().all(|f| f.raw_input.is_some() && f.intervention && f.action_human.is_some()));
+    assert!(ep.frames.iter().any(|f| f.raw_input.unwrap()[1] > 0.1), "throttle travel recorded");
+    // The countdown and the episode both show in the log.
+    assert!(summary.log.iter().any(|(t, m)| (t - COUNTDOWN_S).abs() < 0.02 && m.contains("episode 1 of 1 started")), "{:?}", summary.log);
+}
+
+#[test]
+fn a_disconnect_pauses_without_recording_and_resumes_when_the_wheel_is_back() {
+    let task = common::task("t1-straight");
+    let dt = task.scenario.rates.control_dt_s();
+    let half = 0.5 * task.scenario.rates.physics_dt_s();
+    // Light throttle, straight ahead, for 60 control steps.
+    let drive = vec![Controls { steer: 0.0, throttle: 0.3, brake: 0.0 }; 60];
+    let mut events = from_controls(&g29(), COUNTDOWN_S + half, dt, &drive);
+    let (cut, back) = (COUNTDOWN_S + 1.0 + half, COUNTDOWN_S + 3.0 + half);
+    events.retain(|e| e.t_s < cut);
+    events.push(TimedEvent { t_s: cut, event: RawEvent::Disconnected });
+    events.push(TimedEvent { t_s: back, event: RawEvent::Connected });
+    // After the reconnect: brake until the end, then press End (BTN_TOP).
+    let brake = from_controls(&g29(), back, dt, &[Controls { steer: 0.0, throttle: 0.0, brake: 1.0 }]);
+    events.extend(brake);
+    let end = back + 1.0;
+    events.push(TimedEvent { t_s: end, event: RawEvent::Button { code: 0x123, pressed: true } });
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("demos");
+    let summary = run(config(&task, &data, 1), scripted(events));
+    let at = |what: &str| summary.log.iter().find(|(_, m)| m.contains(what)).map(|(t, _)| *t);
+    let paused = at("disconnected").expect("the disconnect paused the episode");
+    let resumed = at("back: driving on").expect("the reconnect resumed it");
+    assert!((paused - (COUNTDOWN_S + 1.05)).abs() < 0.02, "paused at the end of the control step it happened in: {paused}");
+    assert!((resumed - back).abs() < 0.02, "resumed at {resumed}");
+    let store = Store::open_read(&data).unwrap();
+    store.validate().unwrap();
+    assert_eq!(store.episodes()[0].outcome, "interrupted");
+    let ep = store.read_episode(0).unwrap();
+    // Nothing is recorded while paused: frames cover the driving time only.
+    let driving_s = (paused - COUNTDOWN_S) + (end - resumed);
+    assert!((ep.frames.len() as f64 * dt - driving_s).abs() <= 2.0 * dt, "{} frames for {driving_s} s of driving", ep.frames.len());
+    // The step the wheel vanished in applied nothing stale: zero controls.
+    let k = ((cut - COUNTDOWN_S) / dt) as usize;
+    assert!(ep.frames[k - 1].action[1] > 0.2, "throttle before the cut");
+    assert_eq!(ep.frames[k].action, [0.0, 0.0], "no input while the wheel is gone");
+    assert!(ep.frames.last().unwrap().action[1] < -0.9, "braking after the reconnect");
+}
+
+#[test]
+fn wheel_buttons_discard_end_and_rerecord() {
+    let task = common::task("t1-straight");
+    let press = |t: f64, code: u16| {
+        [
+            TimedEvent { t_s: t, event: RawEvent::Button { code, pressed: true } },
+            TimedEvent { t_s: t + 0.05, event: RawEvent::Button { code, pressed: false } },
+        ]
+    };
+    let (rerecord, discard, end) = (0x121, 0x122, 0x123);
+    let mut events = from_controls(&g29(), 0.0, 0.05, &[Controls { steer: 0.0, throttle: 0.2, brake: 0.0 }]);
+    for (t, b) in [(1.0, discard), (2.0, end), (3.0, rerecord), (4.0, end), (5.0, end)] {
+        events.extend(press(t, b));
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("demos");
+    let summary = run(LiveConfig { countdown_s: 0.2, ..config(&task, &data, 2) }, scripted(events));
+    let log: Vec<&str> = summary.log.iter().map(|(_, m)| m.as_str()).collect();
+    assert!(log.iter().any(|m| m.contains("episode 1 discarded")), "{log:?}");
+    assert!(log.iter().any(|m| m.contains("re-recording episode 1 (dataset episode 0)")), "{log:?}");
+    assert_eq!(summary.saved, vec![0, 1]);
+    let store = Store::open_read(&data).unwrap();
+    store.validate().unwrap();
+    let eps = store.episodes();
+    assert_eq!(eps.len(), 2, "the discarded and the re-recorded drives are gone");
+    // Episode 0 is the re-recorded drive: from 3.0 + countdown to 4.0.
+    let frames0 = store.read_episode(0).unwrap().frames.len() as f64;
+    assert!((frames0 * 0.05 - 0.8).abs() <= 0.1, "{frames0} frames");
+    assert_eq!((eps[0].seed, eps[1].seed), (11, 12), "re-recording drives the same seed again");
+}
+
+#[test]
+fn bad_input_gives_errors_and_keeps_what_was_recorded() {
+    let task = common::task("t1-straight");
+    let dir = tempfile::tempdir().unwrap();
+    // A dataset path that is a file.
+    let file = dir.path().join("not-a-folder");
+    std::fs::write(&file, "x").unwrap();
+    let e = LiveSession::start(config(&task, &file, 1), scripted(Vec::new())).expect_err("refused");
+    assert!(e.contains("not-a-folder"), "{e}");
+    // No episodes to record.
+    let e = LiveSession::start(config(&task, &dir.path().join("d0"), 0), scripted(Vec::new())).expect_err("refused");
+    assert!(e.contains("--episodes"), "{e}");
+    // An input device that cannot be opened: a clear error, the dataset intact.
+    let data = dir.path().join("demos");
+    let ok = run(
+        LiveConfig { countdown_s: 0.1, ..config(&task, &data, 1) },
+        scripted(vec![TimedEvent { t_s: 0.5, event: RawEvent::Button { code: 0x123, pressed: true } }]),
+    );
+    assert_eq!(ok.saved, vec![0]);
+    let failing: InputFactory = Box::new(|| Err("no wheel or gamepad is connected".to_owned()));
+    let s = LiveSession::start(config(&task, &data, 1), failing).expect("the dataset opens");
+    while !s.is_finished() {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    assert_eq!(s.status().error.as_deref(), Some("no wheel or gamepad is connected"));
+    assert!(s.stop().is_err());
+    let store = Store::open_read(&data).unwrap();
+    store.validate().unwrap();
+    assert_eq!(store.episodes().len(), 1, "the earlier episode is still there");
+}
+
+#[test]
+fn real_time_pacing_holds_the_physics_rate() {
+    let task = common::task("t1-straight");
+    let dir = tempfile::tempdir().unwrap();
+    let end = TimedEvent { t_s: 0.6, event: RawEvent::Button { code: 0x123, pressed: true } };
+    let t0 = Instant::now();
+    let s = run(LiveConfig { speed: 1.0, countdown_s: 0.2, ..config(&task, &dir.path().join("d"), 1) }, scripted(vec![end]));
+    // 0.6 s of session at real time takes at least 0.6 s of wall time.
+    assert!(t0.elapsed() >= Duration::from_millis(600), "{:?}", t0.elapsed());
+    assert!(s.ticks >= 60);
+}
