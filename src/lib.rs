@@ -20,12 +20,15 @@
 //! | [`train`] | every method (UNA-SAC, baselines), replay, trainer, checkpoints, the human model | burn (only here), `env`, `drivers`, `dataset`, `session` |
 //! | [`eval`] | the paper's evaluation protocol; experiments, figures (plotters) and the report | `train`, `env`, `drivers` |
 //! | `render` | the wgpu renderer: meshes, cameras, offscreen PNGs (feature `render`) | `sim` (reads snapshots, never mutates), wgpu (only here) |
+//! | `app` | the interactive windows: `una drive`, `una calibrate` (feature `app`) | egui/eframe/winit (only here), `render`, `input`, `session` |
 //! | [`config`] | loading TOML configs from `assets/` | `sim`, `drivers`, the filesystem |
 //! | [`cli`] | the `una` subcommands | everything above; `anyhow` lives only here |
 //!
 //! Nothing below `cli` prints; library errors are `thiserror` enums that
 //! name the file or value at fault.
 
+#[cfg(feature = "app")]
+pub mod app;
 pub mod cli;
 pub mod config;
 pub mod dataset;

@@ -10,8 +10,6 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use una::dataset::Store;
-use una::drivers::Policy;
-use una::env::{DrivingEnv, Env};
 use una::input::profile::WheelProfile;
 use una::input::script::{ScriptedDevice, TimedEvent, from_controls};
 use una::input::{DeviceInput, InputSource, RawEvent};
@@ -52,29 +50,10 @@ fn run(cfg: LiveConfig, input: InputFactory) -> LiveSummary {
     s.stop().expect("session ends cleanly")
 }
 
-/// The steady persona's controls on `task` with `seed`, and its outcome.
-fn persona_drive(task: &Arc<Task>, seed: u64) -> (Vec<Controls>, Vec<[f32; 2]>, String) {
-    let mut env = DrivingEnv::new(Arc::clone(task));
-    let mut d = common::driver(task, "steady");
-    let mut obs = env.reset(seed);
-    d.reset(seed);
-    let (mut controls, mut actions) = (Vec::new(), Vec::new());
-    loop {
-        let a = d.act(&obs);
-        controls.push(Controls::from_action(f64::from(a[0]), f64::from(a[1])));
-        let step = env.step(&a);
-        actions.push(step.info.applied_action);
-        if step.terminated || step.truncated {
-            return (controls, actions, step.info.outcome.map(|o| o.as_str().to_owned()).unwrap_or_default());
-        }
-        obs = step.obs;
-    }
-}
-
 #[test]
 fn replayed_wheel_input_records_the_drive_it_describes() {
     let task = common::task("t1-straight");
-    let (controls, actions, outcome) = persona_drive(&task, 11);
+    let (controls, actions, outcome) = common::persona_drive(&task, "steady", 11);
     let dt = task.scenario.rates.control_dt_s();
     // Each control step's raw values arrive half a physics step before it.
     let half = 0.5 * task.scenario.rates.physics_dt_s();

@@ -7,6 +7,8 @@ mod bench_methods;
 #[cfg(feature = "render")]
 mod bench_render;
 mod dataset;
+#[cfg(feature = "app")]
+mod drive;
 mod eval;
 mod experiment;
 mod fit_human;
@@ -60,6 +62,12 @@ pub enum Command {
     /// A PNG of a scenario at its start or of a recorded dataset frame.
     #[cfg(feature = "render")]
     Render(render::RenderArgs),
+    /// Record demonstrations at a wheel, gamepad or keyboard in the app's window.
+    #[cfg(feature = "app")]
+    Drive(drive::DriveArgs),
+    /// Map a wheel's axes and buttons and save its profile.
+    #[cfg(feature = "app")]
+    Calibrate(drive::CalibrateArgs),
     /// Measure speed: `una bench sim`, `record`, `update`, `methods`, `render`.
     Bench(bench::BenchArgs),
 }
@@ -81,6 +89,10 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::FitHuman(a) => fit_human::run(&a),
         #[cfg(feature = "render")]
         Command::Render(a) => render::run(&assets, &a),
+        #[cfg(feature = "app")]
+        Command::Drive(a) => drive::run(&assets, &a),
+        #[cfg(feature = "app")]
+        Command::Calibrate(a) => drive::run_calibrate(&assets, &a),
         Command::Bench(a) => bench::run(&assets, &a),
     }
 }

@@ -49,6 +49,56 @@ fn describe(info: &wgpu::AdapterInfo) -> String {
     format!("{} ({:?}, {:?})", info.name, info.backend, info.device_type)
 }
 
+/// The preferred adapter of `adapters` (real GPUs first, Vulkan before GL),
+/// or the first whose name or backend contains `wanted` (case-insensitive).
+/// The app's window uses this too, so a window and `una render` pick alike.
+///
+/// # Errors
+/// [`RenderError::NoMatch`] when `wanted` matches none (an empty list is
+/// reported as `NoMatch` with nothing found).
+pub fn pick_adapter(mut adapters: Vec<wgpu::Adapter>, wanted: Option<&str>) -> Result<wgpu::Adapter, RenderError> {
+    adapters.sort_by_key(|a| rank(&a.get_info()));
+    let found: Vec<String> = adapters.iter().map(|a| describe(&a.get_info())).collect();
+    let w = wanted.map(str::to_lowercase);
+    let pos = match &w {
+        None => (!adapters.is_empty()).then_some(0),
+        Some(w) => adapters.iter().position(|a| {
+            let i = a.get_info();
+            i.name.to_lowercase().contains(w) || format!("{:?}", i.backend).to_lowercase().contains(w)
+        }),
+    };
+    let Some(i) = pos else {
+        return Err(RenderError::NoMatch { wanted: w.unwrap_or_default(), found: found.join("; ") });
+    };
+    let adapter = adapters.swap_remove(i);
+    tracing::info!(adapter = %describe(&adapter.get_info()), candidates = %found.join("; "), "graphics adapter");
+    Ok(adapter)
+}
+
+/// The adapter in words: name, backend, kind.
+#[must_use]
+pub fn describe_adapter(info: &wgpu::AdapterInfo) -> String {
+    describe(info)
+}
+
+/// The multisample count for `format` on `adapter`: `UNA_MSAA` when set and
+/// supported; else 4 on a GPU and 1 on a software rasteriser (4× MSAA
+/// costs lavapipe about 35 ms a 1280×720 frame on 2 cores, far over the
+/// 16 ms of 60 fps); 1 where the count is unsupported.
+#[must_use]
+pub fn samples_for_adapter(adapter: &wgpu::Adapter, format: wgpu::TextureFormat) -> u32 {
+    let wanted = std::env::var(MSAA_ENV).ok().and_then(|v| v.trim().parse::<u32>().ok());
+    let software = adapter.get_info().device_type == wgpu::DeviceType::Cpu;
+    supported_samples(adapter, format, wanted.unwrap_or(if software { 1 } else { 4 }))
+}
+
+fn supported_samples(adapter: &wgpu::Adapter, format: wgpu::TextureFormat, samples: u32) -> u32 {
+    let features = adapter.get_texture_format_features(format);
+    let depth = adapter.get_texture_format_features(super::renderer::DEPTH_FORMAT);
+    let ok = |n: u32| n == 1 || (features.flags.sample_count_supported(n) && depth.flags.sample_count_supported(n));
+    if ok(samples) { samples } else { 1 }
+}
+
 impl Gpu {
     /// Opens the preferred adapter for offscreen rendering, or the one that
     /// `UNA_ADAPTER` names.
@@ -77,29 +127,13 @@ impl Gpu {
     /// As [`Gpu::headless`].
     pub fn open_on(backends: wgpu::Backends, wanted: Option<&str>) -> Result<Self, RenderError> {
         let instance = wgpu::Instance::new(wgpu::InstanceDescriptor { backends, ..wgpu::InstanceDescriptor::new_without_display_handle() });
-        let mut adapters = pollster::block_on(instance.enumerate_adapters(backends));
+        let adapters = pollster::block_on(instance.enumerate_adapters(backends));
         if adapters.is_empty() {
             let tried: Vec<String> = backends.iter().map(|b| format!("{b:?}")).collect();
             return Err(RenderError::NoAdapter { tried: tried.join(", ") });
         }
-        adapters.sort_by_key(|a| rank(&a.get_info()));
-        let found: Vec<String> = adapters.iter().map(|a| describe(&a.get_info())).collect();
-        let adapter = match wanted {
-            None => adapters.swap_remove(0),
-            Some(w) => {
-                let w = w.to_lowercase();
-                let pos = adapters.iter().position(|a| {
-                    let i = a.get_info();
-                    i.name.to_lowercase().contains(&w) || format!("{:?}", i.backend).to_lowercase().contains(&w)
-                });
-                match pos {
-                    Some(i) => adapters.swap_remove(i),
-                    None => return Err(RenderError::NoMatch { wanted: w, found: found.join("; ") }),
-                }
-            }
-        };
+        let adapter = pick_adapter(adapters, wanted)?;
         let info = adapter.get_info();
-        tracing::info!(adapter = %describe(&info), candidates = %found.join("; "), "graphics adapter");
         let desc = wgpu::DeviceDescriptor {
             label: Some("una"),
             required_features: wgpu::Features::empty(),
@@ -126,25 +160,17 @@ impl Gpu {
         self.info.device_type == wgpu::DeviceType::Cpu
     }
 
-    /// The multisample count to use for `format`: `UNA_MSAA` when set and
-    /// supported; else 4 on a GPU and 1 on a software rasteriser (4× MSAA
-    /// costs lavapipe about 35 ms a 1280×720 frame on 2 cores, far over the
-    /// 16 ms of 60 fps); 1 where 4 is unsupported.
+    /// The multisample count to use for `format` ([`samples_for_adapter`]).
     #[must_use]
     pub fn samples_for(&self, format: wgpu::TextureFormat) -> u32 {
-        let wanted = std::env::var(MSAA_ENV).ok().and_then(|v| v.trim().parse::<u32>().ok());
-        let default = if self.is_software() { 1 } else { 4 };
-        self.supported_samples(format, wanted.unwrap_or(default))
+        samples_for_adapter(&self.adapter, format)
     }
 
     /// `samples` if the adapter can multisample `format` and the depth
     /// buffer that many times, else 1.
     #[must_use]
     pub fn supported_samples(&self, format: wgpu::TextureFormat, samples: u32) -> u32 {
-        let features = self.adapter.get_texture_format_features(format);
-        let depth = self.adapter.get_texture_format_features(super::renderer::DEPTH_FORMAT);
-        let ok = |n: u32| n == 1 || (features.flags.sample_count_supported(n) && depth.flags.sample_count_supported(n));
-        if ok(samples) { samples } else { 1 }
+        supported_samples(&self.adapter, format, samples)
     }
 }
 

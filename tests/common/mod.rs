@@ -5,8 +5,9 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use una::config::Assets;
-use una::drivers::ScriptedDriver;
-use una::sim::Task;
+use una::drivers::{Policy, ScriptedDriver};
+use una::env::{DrivingEnv, Env};
+use una::sim::{Controls, Task};
 
 pub fn assets() -> Assets {
     Assets::locate(Some(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets"))).expect("assets folder")
@@ -19,4 +20,24 @@ pub fn task(name: &str) -> Arc<Task> {
 pub fn driver(task: &Task, persona: &str) -> ScriptedDriver {
     let p = assets().persona(persona).expect("shipped persona loads");
     ScriptedDriver::new(p, task.scenario.rates.control_dt_s(), task.vehicle.wheelbase_m(), task.vehicle.max_wheel_angle_rad())
+}
+
+/// A persona's drive of `task` with `seed`: the controls it chose at each
+/// control step, the actions applied, and the outcome.
+pub fn persona_drive(task: &Arc<Task>, persona: &str, seed: u64) -> (Vec<Controls>, Vec<[f32; 2]>, String) {
+    let mut env = DrivingEnv::new(Arc::clone(task));
+    let mut d = driver(task, persona);
+    let mut obs = env.reset(seed);
+    d.reset(seed);
+    let (mut controls, mut actions) = (Vec::new(), Vec::new());
+    loop {
+        let a = d.act(&obs);
+        controls.push(Controls::from_action(f64::from(a[0]), f64::from(a[1])));
+        let step = env.step(&a);
+        actions.push(step.info.applied_action);
+        if step.terminated || step.truncated {
+            return (controls, actions, step.info.outcome.map(|o| o.as_str().to_owned()).unwrap_or_default());
+        }
+        obs = step.obs;
+    }
 }

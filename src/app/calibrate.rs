@@ -1,0 +1,269 @@
+//! `una calibrate`: lists the devices gilrs sees, shows every raw axis and
+//! button live, walks the user through steering, throttle, brake, clutch
+//! and the takeover button ([`crate::input::calibrate`]), and saves a wheel
+//! profile (TOML) in the user's config directory.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
+
+use egui::RichText;
+
+use crate::input::calibrate::{Calibration, Step};
+use crate::input::codes::{abs_name, btn_name};
+use crate::input::gilrs_backend::{DeviceInfo, Devices};
+use crate::input::mapping::RawEvent;
+use crate::input::profile::{DeviceMatch, WheelProfile};
+
+/// What `una calibrate` was asked to do.
+#[derive(Debug, Clone)]
+pub struct CalibrateOptions {
+    /// Profile to start from (buttons, force feedback, rotation).
+    pub base: Option<WheelProfile>,
+    /// Name of the new profile.
+    pub name: String,
+    /// Folder it is saved in.
+    pub out_dir: PathBuf,
+}
+
+/// The calibration screen's state (independent of the device backend).
+#[derive(Debug, Clone)]
+pub struct CalibrateState {
+    /// Devices to choose from.
+    pub devices: Vec<DeviceInfo>,
+    /// The chosen device's id.
+    pub selected: Option<usize>,
+    /// Latest raw value of each axis of the chosen device.
+    pub axes: BTreeMap<u16, f64>,
+    /// Buttons held.
+    pub buttons: BTreeSet<u16>,
+    /// The walk-through.
+    pub calibration: Calibration,
+    /// Profile name.
+    pub name: String,
+    /// Lock-to-lock rotation the user set on the wheel, degrees.
+    pub rotation_deg: f64,
+    /// Where settings not calibrated come from.
+    pub base: Option<WheelProfile>,
+    /// Folder the profile is saved in.
+    pub out_dir: PathBuf,
+    /// The last message.
+    pub message: Option<String>,
+    /// Where the profile was saved.
+    pub saved: Option<PathBuf>,
+}
+
+impl CalibrateState {
+    /// A fresh walk-through over `devices`.
+    #[must_use]
+    pub fn new(devices: Vec<DeviceInfo>, opts: &CalibrateOptions) -> Self {
+        let selected = devices.iter().find(|d| d.connected).map(|d| d.id);
+        let mut s = Self {
+            devices,
+            selected,
+            axes: BTreeMap::new(),
+            buttons: BTreeSet::new(),
+            calibration: Calibration::new(BTreeMap::new()),
+            name: opts.name.clone(),
+            rotation_deg: opts.base.as_ref().map_or(900.0, |b| b.rotation_deg),
+            base: opts.base.clone(),
+            out_dir: opts.out_dir.clone(),
+            message: None,
+            saved: None,
+        };
+        s.restart();
+        s
+    }
+
+    fn device(&self) -> Option<&DeviceInfo> {
+        self.devices.iter().find(|d| Some(d.id) == self.selected)
+    }
+
+    /// Starts the walk-through over (on the chosen device's declared ranges).
+    pub fn restart(&mut self) {
+        let ranges = self
+            .device()
+            .map(|d| d.axes.iter().filter_map(|(c, r)| r.map(|(lo, hi)| (*c, (f64::from(lo), f64::from(hi))))).collect())
+            .unwrap_or_default();
+        self.calibration = Calibration::new(ranges);
+        for (c, v) in &self.axes {
+            self.calibration.observe(RawEvent::Axis { code: *c, value: *v });
+        }
+        self.saved = None;
+    }
+
+    /// Takes an event from device `id` (others are ignored).
+    pub fn observe(&mut self, id: usize, ev: RawEvent) {
+        if Some(id) != self.selected {
+            return;
+        }
+        match ev {
+            RawEvent::Axis { code, value } => {
+                self.axes.insert(code, value);
+            }
+            RawEvent::Button { code, pressed } => {
+                if pressed {
+                    self.buttons.insert(code);
+                } else {
+                    self.buttons.remove(&code);
+                }
+            }
+            RawEvent::Disconnected => self.message = Some("the device was unplugged: plug it back in".to_owned()),
+            RawEvent::Connected => self.message = None,
+        }
+        self.calibration.observe(ev);
+    }
+
+    fn save(&mut self) {
+        let device = self.device().map_or_else(DeviceMatch::default, |d| DeviceMatch {
+            vendor_id: d.vendor_id,
+            product_ids: d.product_id.into_iter().collect(),
+            name_contains: if d.vendor_id.is_none() { Some(d.name.clone()) } else { None },
+        });
+        let file = self.name.trim().to_lowercase().replace(|c: char| !c.is_ascii_alphanumeric() && c != '-', "-");
+        let made = self.calibration.profile(self.name.trim(), self.rotation_deg, device, self.base.as_ref());
+        match made {
+            Ok(p) => {
+                let path = self.out_dir.join(format!("{file}.toml"));
+                match p.save(&path) {
+                    Ok(()) => {
+                        self.message = Some(format!("saved {} — use it with `una drive --input wheel:{file}`", path.display()));
+                        self.saved = Some(path);
+                    }
+                    Err(e) => self.message = Some(format!("cannot save: {e}")),
+                }
+            }
+            Err(e) => self.message = Some(e),
+        }
+    }
+}
+
+/// Draws the calibration screen.
+pub fn calibrate_ui(ui: &mut egui::Ui, st: &mut CalibrateState) {
+    ui.heading("una calibrate — wheels and pedals");
+    ui.add_space(6.0);
+    if st.devices.is_empty() {
+        ui.label("No wheel or gamepad found. Plug one in (it appears here), or drive with the keyboard: `una drive --input keyboard`.");
+    }
+    let mut restart = false;
+    ui.horizontal(|ui| {
+        ui.label("Device");
+        let name = st.device().map_or_else(|| "(none)".to_owned(), |d| d.name.clone());
+        egui::ComboBox::from_id_salt("device").selected_text(name).width(360.0).show_ui(ui, |ui| {
+            for d in &st.devices {
+                let label = format!(
+                    "{} [{:04x}:{:04x}]{}",
+                    d.name,
+                    d.vendor_id.unwrap_or(0),
+                    d.product_id.unwrap_or(0),
+                    if d.connected { "" } else { " (gone)" }
+                );
+                if ui.selectable_value(&mut st.selected, Some(d.id), label).clicked() {
+                    restart = true;
+                }
+            }
+        });
+    });
+    if restart {
+        st.axes.clear();
+        st.restart();
+    }
+    ui.separator();
+    ui.columns(2, |cols| {
+        let ui = &mut cols[0];
+        ui.label(RichText::new("Raw axes").strong());
+        let ranges: BTreeMap<u16, (i32, i32)> =
+            st.device().map(|d| d.axes.iter().filter_map(|(c, r)| r.map(|r| (*c, r))).collect()).unwrap_or_default();
+        for (code, v) in &st.axes {
+            let (lo, hi) = ranges.get(code).map_or((0.0, 1.0), |(a, b)| (f64::from(*a), f64::from(*b)));
+            let frac = if hi > lo { ((v - lo) / (hi - lo)).clamp(0.0, 1.0) } else { 0.0 };
+            ui.horizontal(|ui| {
+                ui.monospace(format!("{:<12}", abs_name(*code)));
+                ui.add(egui::ProgressBar::new(frac as f32).desired_width(180.0).text(format!("{v}")));
+            });
+        }
+        ui.label(RichText::new("Buttons held").strong());
+        let held: Vec<String> = st.buttons.iter().map(|b| btn_name(*b)).collect();
+        ui.monospace(if held.is_empty() { "none".to_owned() } else { held.join(" ") });
+        let ui = &mut cols[1];
+        let step = st.calibration.step();
+        ui.label(RichText::new(format!("Step: {step:?}")).strong());
+        ui.label(step.instruction());
+        if let Some(c) = st.calibration.candidate() {
+            ui.label(format!("Detected {} (rest {}, now {}, {:.0}% of its range)", abs_name(c.code), c.rest, c.extreme, c.share * 100.0));
+        }
+        ui.horizontal(|ui| {
+            if step != Step::Done && ui.button("Confirm").clicked() {
+                match st.calibration.confirm() {
+                    Ok(_) => st.message = None,
+                    Err(e) => st.message = Some(e),
+                }
+            }
+            if matches!(step, Step::Clutch | Step::Takeover) && ui.button("Skip").clicked() {
+                let _ = st.calibration.skip();
+            }
+            if ui.button("Start over").clicked() {
+                st.restart();
+            }
+        });
+        if step == Step::Done {
+            ui.horizontal(|ui| {
+                ui.label("Name");
+                ui.text_edit_singleline(&mut st.name);
+            });
+            ui.horizontal(|ui| {
+                ui.label("Rotation lock to lock (°)");
+                ui.add(egui::DragValue::new(&mut st.rotation_deg).range(90.0..=3600.0));
+            });
+            if ui.button("Save profile").clicked() {
+                st.save();
+            }
+        }
+    });
+    if let Some(m) = &st.message {
+        ui.separator();
+        ui.label(m);
+    }
+}
+
+/// The `una calibrate` application.
+pub struct CalibrateApp {
+    devices: Option<Devices>,
+    state: CalibrateState,
+    saved: Arc<Mutex<Option<PathBuf>>>,
+}
+
+impl CalibrateApp {
+    /// Opens the input system (a failure is shown, not fatal).
+    #[must_use]
+    pub fn new(opts: CalibrateOptions, saved: Arc<Mutex<Option<PathBuf>>>) -> Self {
+        let devices = Devices::open();
+        let list = devices.as_ref().map(Devices::list).unwrap_or_default();
+        let mut state = CalibrateState::new(list, &opts);
+        if let Err(e) = &devices {
+            state.message = Some(e.to_string());
+        }
+        Self { devices: devices.ok(), state, saved }
+    }
+}
+
+impl eframe::App for CalibrateApp {
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        if let Some(d) = &mut self.devices {
+            for (id, ev) in d.poll() {
+                if matches!(ev, RawEvent::Connected | RawEvent::Disconnected) {
+                    self.state.devices = d.list();
+                    if self.state.selected.is_none() {
+                        self.state.selected = self.state.devices.iter().find(|d| d.connected).map(|d| d.id);
+                    }
+                }
+                self.state.observe(id, ev);
+            }
+        }
+        egui::CentralPanel::default().show(ui, |ui| calibrate_ui(ui, &mut self.state));
+        if let Ok(mut s) = self.saved.lock() {
+            s.clone_from(&self.state.saved);
+        }
+        ui.ctx().request_repaint_after(std::time::Duration::from_millis(16));
+    }
+}

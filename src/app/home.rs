@@ -1,0 +1,168 @@
+//! The home screen of `una drive`: pick or create the driver (a study's
+//! drivers are named profiles, kept in `$XDG_CONFIG_HOME/una/drivers.toml`
+//! and merged with the drivers already in the dataset), the scenario, the
+//! number of episodes, the dataset folder and the input device.
+
+use std::path::{Path, PathBuf};
+
+use egui::RichText;
+use serde::{Deserialize, Serialize};
+
+use super::inputs::InputSpec;
+use crate::dataset::Store;
+
+/// The named drivers of a study.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct DriverRoster {
+    /// Driver names, in the order they were created.
+    pub drivers: Vec<String>,
+}
+
+impl DriverRoster {
+    /// Where the roster lives.
+    #[must_use]
+    pub fn path() -> Option<PathBuf> {
+        crate::input::profile::user_profile_dir().and_then(|d| d.parent().map(|p| p.join("drivers.toml")))
+    }
+
+    /// The saved roster plus every driver already in `dataset` (if it exists).
+    #[must_use]
+    pub fn load(dataset: &Path) -> Self {
+        let mut r: Self =
+            Self::path().and_then(|p| std::fs::read_to_string(p).ok()).and_then(|t| toml::from_str(&t).ok()).unwrap_or_default();
+        if let Ok(store) = Store::open_read(dataset) {
+            for e in store.episodes() {
+                r.add(&e.driver);
+            }
+        }
+        r
+    }
+
+    /// Adds a name if it is new; returns whether it was.
+    pub fn add(&mut self, name: &str) -> bool {
+        let n = name.trim();
+        if n.is_empty() || self.drivers.iter().any(|d| d == n) {
+            return false;
+        }
+        self.drivers.push(n.to_owned());
+        true
+    }
+
+    /// Saves the roster.
+    ///
+    /// # Errors
+    /// When there is no config directory or it cannot be written.
+    pub fn save(&self) -> Result<(), String> {
+        let path = Self::path().ok_or("no config directory (set HOME or XDG_CONFIG_HOME)")?;
+        if let Some(d) = path.parent() {
+            std::fs::create_dir_all(d).map_err(|e| format!("{}: {e}", d.display()))?;
+        }
+        let text = toml::to_string(self).map_err(|e| e.to_string())?;
+        std::fs::write(&path, text).map_err(|e| format!("{}: {e}", path.display()))
+    }
+}
+
+/// What the home screen holds.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HomeState {
+    /// Known drivers.
+    pub roster: DriverRoster,
+    /// The chosen driver.
+    pub driver: String,
+    /// A name typed for a new driver.
+    pub new_driver: String,
+    /// Scenario names.
+    pub scenarios: Vec<String>,
+    /// The chosen scenario.
+    pub scenario: String,
+    /// Episodes to record.
+    pub episodes: u32,
+    /// The dataset folder.
+    pub dataset: String,
+    /// Input sources to choose from.
+    pub inputs: Vec<InputSpec>,
+    /// The chosen one (index into `inputs`).
+    pub input: usize,
+    /// The last problem (shown in red).
+    pub error: Option<String>,
+}
+
+/// What the user asked for on the home screen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum HomeAction {
+    /// Start recording.
+    Start,
+    /// Save the roster (a driver was created).
+    SaveRoster,
+}
+
+/// Draws the home screen.
+pub fn home_ui(ui: &mut egui::Ui, st: &mut HomeState) -> Option<HomeAction> {
+    let mut action = None;
+    ui.heading("una drive — record demonstrations");
+    ui.add_space(8.0);
+    egui::Grid::new("home-grid").num_columns(2).spacing([16.0, 10.0]).show(ui, |ui| {
+        ui.label("Driver");
+        ui.horizontal(|ui| {
+            egui::ComboBox::from_id_salt("driver")
+                .selected_text(if st.driver.is_empty() { "(choose)" } else { st.driver.as_str() })
+                .show_ui(ui, |ui| {
+                    for d in &st.roster.drivers {
+                        ui.selectable_value(&mut st.driver, d.clone(), d);
+                    }
+                });
+            ui.add(egui::TextEdit::singleline(&mut st.new_driver).hint_text("new driver").desired_width(140.0));
+            if ui.button("Create driver").clicked() {
+                if st.roster.add(&st.new_driver) {
+                    st.driver = st.new_driver.trim().to_owned();
+                    st.new_driver.clear();
+                    action = Some(HomeAction::SaveRoster);
+                } else {
+                    st.error = Some(format!("'{}' is empty or already a driver", st.new_driver.trim()));
+                }
+            }
+        });
+        ui.end_row();
+        ui.label("Scenario");
+        egui::ComboBox::from_id_salt("scenario").selected_text(st.scenario.as_str()).show_ui(ui, |ui| {
+            for s in &st.scenarios {
+                ui.selectable_value(&mut st.scenario, s.clone(), s);
+            }
+        });
+        ui.end_row();
+        ui.label("Episodes");
+        ui.add(egui::DragValue::new(&mut st.episodes).range(1..=1000));
+        ui.end_row();
+        ui.label("Dataset folder");
+        ui.add(egui::TextEdit::singleline(&mut st.dataset).desired_width(320.0));
+        ui.end_row();
+        ui.label("Input");
+        let chosen = st.inputs.get(st.input).map(InputSpec::label).unwrap_or_default();
+        egui::ComboBox::from_id_salt("input").selected_text(chosen).width(320.0).show_ui(ui, |ui| {
+            for (i, spec) in st.inputs.iter().enumerate() {
+                ui.selectable_value(&mut st.input, i, spec.label());
+            }
+        });
+        ui.end_row();
+    });
+    ui.add_space(12.0);
+    if ui.add(egui::Button::new(RichText::new("Start recording").size(20.0))).clicked() {
+        if st.driver.trim().is_empty() {
+            st.error = Some("choose or create a driver first".to_owned());
+        } else if st.dataset.trim().is_empty() {
+            st.error = Some("name a dataset folder".to_owned());
+        } else {
+            st.error = None;
+            action = Some(HomeAction::Start);
+        }
+    }
+    ui.add_space(8.0);
+    ui.label(
+        RichText::new("Keys: Enter start · Space pause · E end episode · Backspace discard · R re-record last · V camera · Esc quit")
+            .weak(),
+    );
+    if let Some(e) = &st.error {
+        ui.colored_label(egui::Color32::from_rgb(220, 60, 50), e);
+    }
+    action
+}

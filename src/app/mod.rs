@@ -1,0 +1,101 @@
+//! The interactive app (feature `app`): winit windows through eframe, the
+//! 3D view drawn by [`crate::render`] into a texture egui shows, egui panels
+//! on top, wheels through [`crate::input`]. Screens: `una drive` (home,
+//! driving with the HUD), `una calibrate`.
+//!
+//! The app never steps the simulator itself: the live loop
+//! ([`crate::session::live`]) runs on its own thread at the physics rate and
+//! the window draws the latest published state at the display rate.
+
+pub mod calibrate;
+pub mod drive;
+pub mod home;
+pub mod hud;
+pub mod inputs;
+pub mod scene;
+
+use std::sync::{Arc, Mutex};
+
+use eframe::egui_wgpu;
+
+use crate::render::gpu::{ADAPTER_ENV, pick_adapter};
+
+/// Refuses to open a window where there is no display to open it on (winit
+/// would fail with a less helpful message).
+///
+/// # Errors
+/// When neither `DISPLAY` nor `WAYLAND_DISPLAY` is set.
+pub fn check_display() -> Result<(), String> {
+    let set = |v: &str| std::env::var_os(v).is_some_and(|x| !x.is_empty());
+    if set("DISPLAY") || set("WAYLAND_DISPLAY") {
+        Ok(())
+    } else {
+        Err("no display to open a window on (DISPLAY is not set): run it in a desktop session, under `xvfb-run`, or headless with `una record --headless`".to_owned())
+    }
+}
+
+/// Window options: the wgpu renderer on Vulkan or GL, the adapter picked as
+/// `una render` picks it (`UNA_ADAPTER` to choose), and among those that can
+/// present to the window.
+#[must_use]
+pub fn native_options(title: &str, size: [f32; 2]) -> eframe::NativeOptions {
+    let mut setup = egui_wgpu::WgpuSetupCreateNew::without_display_handle();
+    setup.instance_descriptor.backends = wgpu::Backends::VULKAN | wgpu::Backends::GL;
+    let wanted = std::env::var(ADAPTER_ENV).ok().filter(|s| !s.trim().is_empty());
+    setup.native_adapter_selector = Some(Arc::new(move |adapters: &[wgpu::Adapter], surface: Option<&wgpu::Surface<'_>>| {
+        let usable: Vec<wgpu::Adapter> = adapters.iter().filter(|a| surface.is_none_or(|s| a.is_surface_supported(s))).cloned().collect();
+        pick_adapter(usable, wanted.as_deref()).map_err(|e| e.to_string())
+    }));
+    eframe::NativeOptions {
+        viewport: egui::ViewportBuilder::default().with_title(title).with_inner_size(size),
+        renderer: eframe::Renderer::Wgpu,
+        wgpu_options: egui_wgpu::WgpuConfiguration { wgpu_setup: egui_wgpu::WgpuSetup::CreateNew(setup), ..Default::default() },
+        ..Default::default()
+    }
+}
+
+/// Runs `una drive` until its window closes.
+///
+/// # Errors
+/// No display, no graphics adapter, or a session that could not start.
+pub fn run_drive(opts: drive::DriveOptions, size: [f32; 2]) -> Result<drive::DriveResult, String> {
+    check_display()?;
+    let result = Arc::new(Mutex::new(drive::DriveResult::default()));
+    let r2 = Arc::clone(&result);
+    eframe::run_native(
+        "una drive",
+        native_options("una drive", size),
+        Box::new(move |cc| {
+            let rs = cc.wgpu_render_state.as_ref().ok_or("the window has no wgpu renderer")?;
+            let app = drive::DriveApp::new(opts, rs, r2)?;
+            Ok(Box::new(app))
+        }),
+    )
+    .map_err(|e| format!("the window failed: {e}"))?;
+    let r = match result.lock() {
+        Ok(g) => g.clone(),
+        Err(p) => p.into_inner().clone(),
+    };
+    Ok(r)
+}
+
+/// Runs `una calibrate` until its window closes.
+///
+/// # Errors
+/// No display or no graphics adapter.
+pub fn run_calibrate(opts: calibrate::CalibrateOptions) -> Result<Option<std::path::PathBuf>, String> {
+    check_display()?;
+    let saved = Arc::new(Mutex::new(None));
+    let s2 = Arc::clone(&saved);
+    eframe::run_native(
+        "una calibrate",
+        native_options("una calibrate", [1000.0, 720.0]),
+        Box::new(move |_cc| Ok(Box::new(calibrate::CalibrateApp::new(opts, s2)))),
+    )
+    .map_err(|e| format!("the window failed: {e}"))?;
+    let r = match saved.lock() {
+        Ok(g) => g.clone(),
+        Err(p) => p.into_inner().clone(),
+    };
+    Ok(r)
+}

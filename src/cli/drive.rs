@@ -1,0 +1,161 @@
+//! `una drive` (record demonstrations at a wheel, a gamepad or the keyboard)
+//! and `una calibrate` (map a wheel and save its profile): the interactive
+//! app's windows.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, bail};
+use clap::Args;
+
+use crate::app::calibrate::CalibrateOptions;
+use crate::app::drive::DriveOptions;
+use crate::app::inputs::InputSpec;
+use crate::config::Assets;
+use crate::input::profile::{find_profile, user_profile_dir};
+use crate::render::View;
+
+/// Arguments of `una drive`.
+#[derive(Debug, Clone, Args)]
+pub struct DriveArgs {
+    /// The driver's name (a profile on the home screen).
+    #[arg(long)]
+    driver: Option<String>,
+    /// Scenario: a name in assets/scenarios/ or a .toml path.
+    #[arg(long, default_value = "t1-straight")]
+    scenario: String,
+    /// Episodes to record.
+    #[arg(long, default_value_t = 10)]
+    episodes: u32,
+    /// The dataset folder (created or appended to).
+    #[arg(long, default_value = "runs/demos-live", value_name = "DIR")]
+    dataset: PathBuf,
+    /// Input: keyboard, wheel[:PROFILE] or script:FILE[:PROFILE].
+    #[arg(long, default_value = "keyboard", value_parser = InputSpec::parse)]
+    input: InputSpec,
+    /// Root seed: episode k drives seed + k.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Simulated seconds per second (1 = real time; more to replay scripts faster).
+    #[arg(long, default_value_t = 1.0)]
+    speed: f64,
+    /// Countdown before each episode, seconds.
+    #[arg(long, default_value_t = 3.0)]
+    countdown: f64,
+    /// Skip the home screen (needs --driver).
+    #[arg(long)]
+    autostart: bool,
+    /// Camera to start with: driver, chase or bev.
+    #[arg(long, default_value = "driver", value_parser = super::render::parse_view)]
+    view: View,
+    /// Save a screenshot of the window (PNG) once the first episode has run --screenshot-at seconds.
+    #[arg(long, value_name = "PNG")]
+    screenshot: Option<PathBuf>,
+    /// When to take the screenshot, seconds into the first episode.
+    #[arg(long, default_value_t = 1.0)]
+    screenshot_at: f64,
+    /// Close the window when every episode is recorded.
+    #[arg(long)]
+    exit_when_done: bool,
+    /// Window size, logical pixels.
+    #[arg(long, default_value = "1280x720", value_parser = parse_size)]
+    size: [f32; 2],
+}
+
+fn parse_size(s: &str) -> Result<[f32; 2], String> {
+    let (w, h) = s.split_once('x').ok_or_else(|| format!("size '{s}' must be WIDTHxHEIGHT"))?;
+    let p = |v: &str| v.trim().parse::<f32>().ok().filter(|x| (200.0..=8192.0).contains(x));
+    match (p(w), p(h)) {
+        (Some(w), Some(h)) => Ok([w, h]),
+        _ => Err(format!("size '{s}' must be WIDTHxHEIGHT, each 200 … 8192")),
+    }
+}
+
+/// Runs `una drive`.
+pub fn run(assets: &Assets, a: &DriveArgs) -> anyhow::Result<()> {
+    if a.autostart && a.driver.as_deref().is_none_or(|d| d.trim().is_empty()) {
+        bail!("--autostart needs --driver NAME");
+    }
+    if !(a.speed.is_finite() && a.speed > 0.0 && a.speed <= 100.0) {
+        bail!("--speed {} must be in (0, 100]", a.speed);
+    }
+    if !(a.countdown.is_finite() && (0.0..=60.0).contains(&a.countdown)) {
+        bail!("--countdown {} must be in 0 … 60 s", a.countdown);
+    }
+    // Bad names fail here, before a window opens.
+    assets.task(&a.scenario)?;
+    let opts = DriveOptions {
+        assets: assets.clone(),
+        driver: a.driver.clone(),
+        scenario: a.scenario.clone(),
+        episodes: a.episodes,
+        dataset: a.dataset.clone(),
+        input: a.input.clone(),
+        seed: a.seed,
+        speed: a.speed,
+        countdown_s: a.countdown,
+        autostart: a.autostart,
+        screenshot: a.screenshot.clone(),
+        screenshot_at_s: a.screenshot_at,
+        exit_when_done: a.exit_when_done,
+        view: a.view,
+    };
+    if let InputSpec::Script(file, profile) = &a.input {
+        crate::input::script::ScriptedDevice::open(file)?;
+        find_profile(assets.root(), profile)?;
+    }
+    let r = crate::app::run_drive(opts, a.size).map_err(anyhow::Error::msg)?;
+    if let Some(s) = &r.summary {
+        let list: Vec<String> = s.saved.iter().map(u64::to_string).collect();
+        println!(
+            "saved {} episode(s) in {}: {}",
+            s.saved.len(),
+            a.dataset.display(),
+            if list.is_empty() { "none".to_owned() } else { list.join(", ") }
+        );
+        println!(
+            "frames drawn while driving: {} (slowest {:.1} ms); control loop lag at most {:.1} ms",
+            r.frames,
+            r.worst_frame_ms,
+            s.max_lag_s * 1e3
+        );
+    }
+    if let Some(p) = a.screenshot.as_ref().filter(|_| r.screenshot_saved) {
+        println!("screenshot: {}", p.display());
+    }
+    if let Some(e) = r.error {
+        bail!("{e}");
+    }
+    if a.screenshot.is_some() && !r.screenshot_saved {
+        bail!("the screenshot was not taken (the window closed first)");
+    }
+    Ok(())
+}
+
+/// Arguments of `una calibrate`.
+#[derive(Debug, Clone, Args)]
+pub struct CalibrateArgs {
+    /// Profile to start from (buttons, force feedback, rotation), e.g. g29.
+    #[arg(long)]
+    base: Option<String>,
+    /// Name of the new profile.
+    #[arg(long, default_value = "my-wheel")]
+    name: String,
+    /// Folder to save it in [default: the user's config directory, una/wheels].
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+}
+
+/// Runs `una calibrate`.
+pub fn run_calibrate(assets: &Assets, a: &CalibrateArgs) -> anyhow::Result<()> {
+    let base = a.base.as_deref().map(|b| find_profile(assets.root(), b).map(|(_, p)| p)).transpose()?;
+    let out_dir = match &a.out {
+        Some(d) => d.clone(),
+        None => user_profile_dir().context("no config directory: pass --out DIR")?,
+    };
+    let saved = crate::app::run_calibrate(CalibrateOptions { base, name: a.name.clone(), out_dir }).map_err(anyhow::Error::msg)?;
+    match saved {
+        Some(p) => println!("saved {}", p.display()),
+        None => println!("no profile saved"),
+    }
+    Ok(())
+}

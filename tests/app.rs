@@ -1,0 +1,142 @@
+//! The real app in a real X window (Xvfb) on software Vulkan: `una drive`
+//! starts, drives one episode of t1-straight from a replayed wheel script,
+//! records it into a dataset that `una dataset validate` accepts, and saves a
+//! screenshot whose HUD and road are visible, checked by pixels.
+#![cfg(feature = "app")]
+#![allow(clippy::expect_used, clippy::unwrap_used)]
+
+mod common;
+
+use std::path::Path;
+use std::process::Command;
+
+use una::app::hud::{PANEL_COLOUR, THROTTLE_COLOUR};
+use una::dataset::Store;
+use una::input::profile::WheelProfile;
+use una::input::script::{from_controls, to_text};
+use una::render::Image;
+
+fn una() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_una"));
+    c.env("XDG_RUNTIME_DIR", std::env::temp_dir()).env("UNA_ASSETS", Path::new(env!("CARGO_MANIFEST_DIR")).join("assets"));
+    c
+}
+
+/// `una ARGS` in a fresh X server.
+fn in_xvfb(args: &[&str], home: &Path) -> std::process::Output {
+    let mut c = Command::new("xvfb-run");
+    c.args(["-a", "-s", "-screen 0 1280x800x24", env!("CARGO_BIN_EXE_una")]).args(args);
+    c.env("XDG_RUNTIME_DIR", std::env::temp_dir())
+        .env("XDG_CONFIG_HOME", home)
+        .env("UNA_ASSETS", Path::new(env!("CARGO_MANIFEST_DIR")).join("assets"));
+    c.output().expect("xvfb-run runs (scripts/system-deps installs the xvfb package)")
+}
+
+fn share(img: &Image, x0: u32, y0: u32, x1: u32, y1: u32, f: impl Fn([u8; 4]) -> bool) -> f64 {
+    let mut hit = 0u32;
+    for y in y0..y1 {
+        for x in x0..x1 {
+            hit += u32::from(f(img.pixel(x, y)));
+        }
+    }
+    f64::from(hit) / f64::from((x1 - x0) * (y1 - y0))
+}
+
+fn near(p: [u8; 4], c: [u8; 3], tol: i32) -> bool {
+    (0..3).all(|i| (i32::from(p[i]) - i32::from(c[i])).abs() <= tol)
+}
+
+#[test]
+fn the_app_drives_records_and_shows_the_hud_and_the_road() {
+    let task = common::task("t1-straight");
+    let (controls, actions, outcome) = common::persona_drive(&task, "steady", 1);
+    let profile = WheelProfile::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/wheels/g29.toml")).unwrap();
+    let countdown = 1.0;
+    let half = 0.5 * task.scenario.rates.physics_dt_s();
+    let events = from_controls(&profile, countdown + half, task.scenario.rates.control_dt_s(), &controls);
+    let dir = tempfile::tempdir().unwrap();
+    let script = dir.path().join("drive.csv");
+    std::fs::write(&script, to_text(&events)).unwrap();
+    let data = dir.path().join("demos");
+    let shot = dir.path().join("shot.png");
+    let input = format!("script:{}:g29", script.display());
+    let out = in_xvfb(
+        &[
+            "drive",
+            "--driver",
+            "alice",
+            "--scenario",
+            "t1-straight",
+            "--episodes",
+            "1",
+            "--seed",
+            "1",
+            "--dataset",
+            data.to_str().unwrap(),
+            "--input",
+            &input,
+            "--autostart",
+            "--countdown",
+            "1",
+            "--speed",
+            "4",
+            "--screenshot",
+            shot.to_str().unwrap(),
+            "--screenshot-at",
+            "2",
+            "--exit-when-done",
+        ],
+        dir.path(),
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "una drive failed: {}\n{stdout}", String::from_utf8_lossy(&out.stderr));
+    assert!(stdout.contains("saved 1 episode(s)"), "{stdout}");
+    // The dataset: `una dataset validate` accepts it, and it holds the drive.
+    let v = una().args(["dataset", "validate", data.to_str().unwrap()]).output().unwrap();
+    assert!(v.status.success(), "{}", String::from_utf8_lossy(&v.stderr));
+    let store = Store::open_read(&data).unwrap();
+    let meta = &store.episodes()[0];
+    assert_eq!((meta.driver.as_str(), meta.outcome.as_str()), ("alice", outcome.as_str()));
+    assert_eq!(meta.length as usize, actions.len());
+    // The screenshot: the window's size, the road in the lower half, the
+    // HUD's panels and its throttle bar.
+    let img = Image::load_png(&shot).unwrap();
+    assert_eq!((img.width, img.height), (1280, 720));
+    let grey = |p: [u8; 4]| {
+        let (r, g, b) = (i32::from(p[0]), i32::from(p[1]), i32::from(p[2]));
+        (r - g).abs() < 12 && (g - b).abs() < 12 && (50..140).contains(&r)
+    };
+    let road = share(&img, 200, 400, 1080, 600, grey);
+    assert!(road > 0.5, "road grey covers {road:.2} of the lower middle");
+    let sky = share(&img, 300, 0, 980, 120, |p| p[2] > p[0] && p[2] > 150);
+    assert!(sky > 0.5, "sky covers {sky:.2} of the top middle");
+    let [pr, pg, pb, _] = PANEL_COLOUR.to_srgba_unmultiplied();
+    let panel = share(&img, 12, 12, 160, 100, |p| near(p, [pr / 2, pg / 2, pb / 2], 40) || p[0] < 60 && p[1] < 60 && p[2] < 70);
+    assert!(panel > 0.4, "the top-left HUD panel covers {panel:.2} of its corner");
+    let text = share(&img, 12, 12, 160, 100, |p| p[0] > 200 && p[1] > 200 && p[2] > 200);
+    assert!(text > 0.01, "text in the HUD panel: {text:.3}");
+    let [tr, tg, tb, _] = THROTTLE_COLOUR.to_srgba_unmultiplied();
+    let bar = share(&img, 400, 620, 880, 720, |p| near(p, [tr, tg, tb], 30));
+    assert!(bar > 0.002, "the throttle bar is drawn: {bar:.4}");
+}
+
+#[test]
+fn the_app_refuses_bad_input_before_opening_a_window() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases: [(&[&str], &str); 4] = [
+        (&["drive", "--autostart"], "--autostart needs --driver"),
+        (&["drive", "--input", "mouse"], "unknown input 'mouse'"),
+        (&["drive", "--driver", "a", "--input", "script:/nonexistent.csv"], "/nonexistent.csv"),
+        (&["drive", "--scenario", "t9-nowhere"], "unknown scenario 't9-nowhere'"),
+    ];
+    for (args, want) in cases {
+        let out = una().args(args).env("XDG_CONFIG_HOME", dir.path()).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        let first = err.lines().next().unwrap_or_default();
+        assert!(!out.status.success() && first.starts_with("error: ") && first.contains(want), "{args:?}: {err}");
+    }
+    // No display at all: a clear error, not a panic.
+    let out = una().args(["drive", "--driver", "a"]).env_remove("DISPLAY").env_remove("WAYLAND_DISPLAY").output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("no display"), "{err}");
+}
