@@ -147,22 +147,27 @@ pub fn calibrate_ui(ui: &mut egui::Ui, st: &mut CalibrateState) {
     }
     let mut restart = false;
     ui.horizontal(|ui| {
-        ui.label("Device");
+        let l = ui.label("Device");
         let name = st.device().map_or_else(|| "(none)".to_owned(), |d| d.name.clone());
-        egui::ComboBox::from_id_salt("device").selected_text(name).width(360.0).show_ui(ui, |ui| {
-            for d in &st.devices {
-                let label = format!(
-                    "{} [{:04x}:{:04x}]{}",
-                    d.name,
-                    d.vendor_id.unwrap_or(0),
-                    d.product_id.unwrap_or(0),
-                    if d.connected { "" } else { " (gone)" }
-                );
-                if ui.selectable_value(&mut st.selected, Some(d.id), label).clicked() {
-                    restart = true;
+        egui::ComboBox::from_id_salt("device")
+            .selected_text(name)
+            .width(360.0)
+            .show_ui(ui, |ui| {
+                for d in &st.devices {
+                    let label = format!(
+                        "{} [{:04x}:{:04x}]{}",
+                        d.name,
+                        d.vendor_id.unwrap_or(0),
+                        d.product_id.unwrap_or(0),
+                        if d.connected { "" } else { " (gone)" }
+                    );
+                    if ui.selectable_value(&mut st.selected, Some(d.id), label).clicked() {
+                        restart = true;
+                    }
                 }
-            }
-        });
+            })
+            .response
+            .labelled_by(l.id);
     });
     if restart {
         st.axes.clear();
@@ -208,12 +213,12 @@ pub fn calibrate_ui(ui: &mut egui::Ui, st: &mut CalibrateState) {
         });
         if step == Step::Done {
             ui.horizontal(|ui| {
-                ui.label("Name");
-                ui.text_edit_singleline(&mut st.name);
+                let l = ui.label("Name");
+                ui.text_edit_singleline(&mut st.name).labelled_by(l.id);
             });
             ui.horizontal(|ui| {
-                ui.label("Rotation lock to lock (°)");
-                ui.add(egui::DragValue::new(&mut st.rotation_deg).range(90.0..=3600.0));
+                let l = ui.label("Rotation lock to lock (°)");
+                ui.add(egui::DragValue::new(&mut st.rotation_deg).range(90.0..=3600.0)).labelled_by(l.id);
             });
             if ui.button("Save profile").clicked() {
                 st.save();

@@ -102,7 +102,7 @@ pub fn home_ui(ui: &mut egui::Ui, st: &mut HomeState) -> Option<HomeAction> {
     ui.heading("una drive — record demonstrations");
     ui.add_space(8.0);
     egui::Grid::new("home-grid").num_columns(2).spacing([16.0, 10.0]).show(ui, |ui| {
-        ui.label("Driver");
+        let l = ui.label("Driver");
         ui.horizontal(|ui| {
             egui::ComboBox::from_id_salt("driver")
                 .selected_text(if st.driver.is_empty() { "(choose)" } else { st.driver.as_str() })
@@ -110,8 +110,11 @@ pub fn home_ui(ui: &mut egui::Ui, st: &mut HomeState) -> Option<HomeAction> {
                     for d in &st.roster.drivers {
                         ui.selectable_value(&mut st.driver, d.clone(), d);
                     }
-                });
-            ui.add(egui::TextEdit::singleline(&mut st.new_driver).hint_text("new driver").desired_width(140.0));
+                })
+                .response
+                .labelled_by(l.id);
+            let n = ui.label("New driver");
+            ui.add(egui::TextEdit::singleline(&mut st.new_driver).hint_text("name").desired_width(140.0)).labelled_by(n.id);
             if ui.button("Create driver").clicked() {
                 if st.roster.add(&st.new_driver) {
                     st.driver = st.new_driver.trim().to_owned();
@@ -123,26 +126,35 @@ pub fn home_ui(ui: &mut egui::Ui, st: &mut HomeState) -> Option<HomeAction> {
             }
         });
         ui.end_row();
-        ui.label("Scenario");
-        egui::ComboBox::from_id_salt("scenario").selected_text(st.scenario.as_str()).show_ui(ui, |ui| {
-            for s in &st.scenarios {
-                ui.selectable_value(&mut st.scenario, s.clone(), s);
-            }
-        });
+        let l = ui.label("Scenario");
+        egui::ComboBox::from_id_salt("scenario")
+            .selected_text(st.scenario.as_str())
+            .show_ui(ui, |ui| {
+                for s in &st.scenarios {
+                    ui.selectable_value(&mut st.scenario, s.clone(), s);
+                }
+            })
+            .response
+            .labelled_by(l.id);
         ui.end_row();
-        ui.label("Episodes");
-        ui.add(egui::DragValue::new(&mut st.episodes).range(1..=1000));
+        let l = ui.label("Episodes");
+        ui.add(egui::DragValue::new(&mut st.episodes).range(1..=1000)).labelled_by(l.id);
         ui.end_row();
-        ui.label("Dataset folder");
-        ui.add(egui::TextEdit::singleline(&mut st.dataset).desired_width(320.0));
+        let l = ui.label("Dataset folder");
+        ui.add(egui::TextEdit::singleline(&mut st.dataset).desired_width(320.0)).labelled_by(l.id);
         ui.end_row();
-        ui.label("Input");
+        let l = ui.label("Input");
         let chosen = st.inputs.get(st.input).map(InputSpec::label).unwrap_or_default();
-        egui::ComboBox::from_id_salt("input").selected_text(chosen).width(320.0).show_ui(ui, |ui| {
-            for (i, spec) in st.inputs.iter().enumerate() {
-                ui.selectable_value(&mut st.input, i, spec.label());
-            }
-        });
+        egui::ComboBox::from_id_salt("input")
+            .selected_text(chosen)
+            .width(320.0)
+            .show_ui(ui, |ui| {
+                for (i, spec) in st.inputs.iter().enumerate() {
+                    ui.selectable_value(&mut st.input, i, spec.label());
+                }
+            })
+            .response
+            .labelled_by(l.id);
         ui.end_row();
     });
     ui.add_space(12.0);

@@ -1,0 +1,237 @@
+//! The app's egui panels with egui_kittest (no window, no GPU): the home
+//! screen, the calibration walk-through and the driving HUD, driven through
+//! their accessibility tree. The HUD only shows the live loop's data, whose
+//! clock is the session's simulated clock, so a fixed status is a mocked
+//! clock; the view's interpolation takes the wall clock as an argument.
+#![cfg(feature = "app")]
+#![allow(clippy::expect_used, clippy::unwrap_used)]
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use egui_kittest::Harness;
+use egui_kittest::kittest::Queryable;
+use una::app::calibrate::{CalibrateOptions, CalibrateState, calibrate_ui};
+use una::app::drive::interpolated_frame;
+use una::app::home::{DriverRoster, HomeAction, HomeState, home_ui};
+use una::app::hud::{HudData, hud_ui};
+use una::app::inputs::InputSpec;
+use una::input::calibrate::Step;
+use una::input::gilrs_backend::DeviceInfo;
+use una::input::mapping::RawEvent;
+use una::input::profile::WheelProfile;
+use una::session::live::{LiveStatus, PauseReason, Phase};
+use una::sim::{Controls, Pose2};
+
+fn home_state() -> HomeState {
+    HomeState {
+        roster: DriverRoster { drivers: vec!["ann".into(), "ben".into()] },
+        driver: String::new(),
+        new_driver: String::new(),
+        scenarios: vec!["t1-straight".into(), "t2-curve".into()],
+        scenario: "t1-straight".into(),
+        episodes: 10,
+        dataset: "data/demos".into(),
+        inputs: vec![InputSpec::Keyboard, InputSpec::Wheel(None)],
+        input: 0,
+        error: None,
+    }
+}
+
+#[test]
+fn home_creates_drivers_and_will_not_start_without_one() {
+    let mut h = Harness::new_ui_state(
+        |ui, s: &mut (HomeState, Option<HomeAction>)| {
+            if let Some(a) = home_ui(ui, &mut s.0) {
+                s.1 = Some(a);
+            }
+        },
+        (home_state(), None),
+    );
+    h.run();
+    h.get_by_label("Start recording").click();
+    h.run();
+    assert_eq!(h.state().1, None);
+    assert!(h.query_by_label("choose or create a driver first").is_some());
+    h.state_mut().0.new_driver = "  carla ".into();
+    h.get_by_label("Create driver").click();
+    h.run();
+    assert_eq!(h.state().1, Some(HomeAction::SaveRoster));
+    assert_eq!(h.state().0.roster.drivers, ["ann", "ben", "carla"]);
+    assert_eq!(h.state().0.driver, "carla");
+    // The same name again is refused.
+    h.state_mut().0.new_driver = "ann".into();
+    h.get_by_label("Create driver").click();
+    h.run();
+    assert!(h.query_by_label_contains("already a driver").is_some());
+    h.get_by_label("Start recording").click();
+    h.run();
+    assert_eq!(h.state().1, Some(HomeAction::Start));
+    // The chosen driver shows in the picker.
+    assert!(h.query_by_value("carla").is_some(), "the picker shows the new driver");
+}
+
+fn status(phase: Phase) -> LiveStatus {
+    let pose = Pose2 { x_m: 0.0, y_m: 0.0, yaw_rad: 0.0 };
+    LiveStatus {
+        phase,
+        episode: 2,
+        episodes: 5,
+        saved: 1,
+        recording: true,
+        last_outcome: Some("success".into()),
+        message: "saved episode 0 (success, 300 frames)".into(),
+        speed_mps: 12.0,
+        controls: Controls { steer: -0.25, throttle: 0.5, brake: 0.0 },
+        lane_offset_m: 0.3,
+        episode_time_s: 12.34,
+        session_time_s: 40.0,
+        input: "Logitech G29".into(),
+        connected: true,
+        takeover: false,
+        ego: [pose, Pose2 { x_m: 1.0, y_m: 0.0, yaw_rad: 0.2 }],
+        traffic: Vec::new(),
+        ego_half_extents_m: (2.3, 0.9),
+        trail: vec![[0.0, 0.0]],
+        published: Instant::now(),
+        step_wall_s: 0.01,
+        ticks: 4000,
+        view_presses: 0,
+        error: None,
+    }
+}
+
+fn hud_harness(s: LiveStatus) -> Harness<'static> {
+    let hud = HudData {
+        driver: "ann".into(),
+        scenario: "t1-straight".into(),
+        view: "driver".into(),
+        status: s,
+        max_wheel_angle_deg: 40.0,
+        authority: None,
+    };
+    let mut h = Harness::builder().with_size(egui::vec2(1280.0, 720.0)).build_ui(move |ui| {
+        let rect = ui.max_rect();
+        hud_ui(ui, rect, &hud);
+    });
+    h.run();
+    h
+}
+
+#[test]
+fn the_hud_shows_the_drive() {
+    let h = hud_harness(status(Phase::Driving));
+    for label in [
+        "Episode 2 of 5",
+        "REC",
+        "Time 12.3 s",
+        "43 km/h",
+        "Steering -10.0°",
+        "Lane offset +0.30 m",
+        "Last outcome: success",
+        "Input: Logitech G29",
+    ] {
+        assert!(h.query_by_label(label).is_some(), "HUD lacks '{label}'");
+    }
+    assert!(h.query_by_label_contains("throttle 50%").is_some());
+    assert!(h.query_by_label_contains("brake 0%").is_some());
+    assert!(h.query_by_label_contains("saved episode 0").is_some());
+    assert!(h.query_by_label_contains("PAUSED").is_none(), "no notice while driving");
+}
+
+#[test]
+fn the_hud_counts_down_pauses_and_shows_outcomes() {
+    let h = hud_harness(status(Phase::Countdown(2.4)));
+    assert!(h.query_by_label("3").is_some(), "2.4 s left shows 3");
+    let mut s = status(Phase::Paused(PauseReason::Disconnected));
+    s.connected = false;
+    s.recording = false;
+    let h = hud_harness(s);
+    assert!(h.query_by_label_contains("disconnected — paused until it is back").is_some());
+    assert!(h.query_by_label_contains("DISCONNECTED").is_some());
+    assert!(h.query_by_label("not recording").is_some());
+    let h = hud_harness(status(Phase::Outcome("collision".into(), 1.0)));
+    assert!(h.query_by_label("COLLISION").is_some());
+    let h = hud_harness(status(Phase::Finished));
+    assert!(h.query_by_label_contains("Done: 1 episode(s) saved").is_some());
+}
+
+#[test]
+fn the_view_interpolates_between_physics_steps_by_the_given_clock() {
+    let s = status(Phase::Driving);
+    let at = |ms: u64| interpolated_frame(&s, s.published + Duration::from_millis(ms)).ego;
+    assert!((at(0).x_m - 0.0).abs() < 1e-9);
+    assert!((at(5).x_m - 0.5).abs() < 1e-9 && (at(5).yaw_rad - 0.1).abs() < 1e-9);
+    assert!((at(50).x_m - 1.0).abs() < 1e-9, "never past the newest step");
+    let f = interpolated_frame(&s, s.published);
+    assert_eq!(f.trails[0].0.len(), 2, "the trail ends at the car");
+}
+
+fn g29_device() -> DeviceInfo {
+    DeviceInfo {
+        id: 3,
+        name: "Logitech G29 Driving Force Racing Wheel".into(),
+        vendor_id: Some(0x046d),
+        product_id: Some(0xc24f),
+        connected: true,
+        axes: vec![(0, Some((0, 65535))), (1, Some((0, 255))), (2, Some((0, 255))), (5, Some((0, 255)))],
+        buttons: vec![0x120, 0x125],
+        devpath: "/dev/input/event7".into(),
+        force_feedback: true,
+    }
+}
+
+#[test]
+fn calibration_walks_through_and_saves_a_profile() {
+    let dir = tempfile::tempdir().unwrap();
+    let opts = CalibrateOptions { base: None, name: "lab wheel".into(), out_dir: dir.path().to_owned() };
+    let mut h = Harness::builder()
+        .with_size(egui::vec2(1000.0, 700.0))
+        .build_ui_state(|ui, s: &mut CalibrateState| calibrate_ui(ui, s), CalibrateState::new(vec![g29_device()], &opts));
+    let feed = |h: &mut Harness<'_, CalibrateState>, evs: &[(u16, f64)]| {
+        for &(code, value) in evs {
+            h.state_mut().observe(3, RawEvent::Axis { code, value });
+        }
+        h.run();
+    };
+    let confirm = |h: &mut Harness<'_, CalibrateState>| {
+        h.get_by_label("Confirm").click();
+        h.run();
+    };
+    feed(&mut h, &[(0, 32767.0), (1, 255.0), (2, 255.0), (5, 255.0)]);
+    assert!(h.query_by_label_contains("Centre the wheel").is_some());
+    assert!(h.query_by_label("ABS_X").is_none(), "axes are listed with padding");
+    assert!(h.query_by_label_contains("ABS_RZ").is_some(), "every raw axis is shown live");
+    confirm(&mut h);
+    assert_eq!(h.state().calibration.step(), Step::Left);
+    confirm(&mut h);
+    assert!(h.query_by_label_contains("no axis moved far enough").is_some(), "nothing moved yet");
+    feed(&mut h, &[(0, 0.0)]);
+    assert!(h.query_by_label_contains("Detected ABS_X").is_some());
+    confirm(&mut h);
+    feed(&mut h, &[(0, 65535.0)]);
+    confirm(&mut h);
+    feed(&mut h, &[(0, 32767.0), (2, 0.0)]);
+    assert!(h.query_by_label_contains("Detected ABS_Z").is_some());
+    confirm(&mut h);
+    feed(&mut h, &[(2, 255.0), (5, 0.0)]);
+    confirm(&mut h);
+    assert_eq!(h.state().calibration.step(), Step::Clutch);
+    h.get_by_label("Skip").click();
+    h.run();
+    h.state_mut().observe(3, RawEvent::Button { code: 0x125, pressed: true });
+    h.run();
+    assert!(h.query_by_label_contains("BTN_PINKIE").is_some(), "held buttons are shown");
+    confirm(&mut h);
+    assert_eq!(h.state().calibration.step(), Step::Done);
+    h.get_by_label("Save profile").click();
+    h.run();
+    let path = dir.path().join("lab-wheel.toml");
+    assert_eq!(h.state().saved.as_deref(), Some(path.as_path()));
+    let p = WheelProfile::load(&path).unwrap();
+    assert_eq!((p.steering.code.0, p.throttle.code.0, p.brake.code.0), (0, 2, 5));
+    assert!(p.throttle.invert && p.brake.invert && p.clutch.is_none());
+    assert_eq!(p.buttons.takeover.map(|b| b.0), Some(0x125));
+    assert_eq!((p.device.vendor_id, p.device.product_ids.as_slice()), (Some(0x046d), &[0xc24f][..]));
+    assert!(Path::new(&path).is_file());
+}
