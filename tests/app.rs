@@ -140,3 +140,26 @@ fn the_app_refuses_bad_input_before_opening_a_window() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success() && err.contains("no display"), "{err}");
 }
+
+#[test]
+fn replay_shows_a_recorded_episode_with_its_input_bars() {
+    let dir = tempfile::tempdir().unwrap();
+    let shot = dir.path().join("replay.png");
+    let sample = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/demos-sample");
+    let out = in_xvfb(
+        &["replay", sample.to_str().unwrap(), "--episode", "0", "--speed", "8", "--screenshot", shot.to_str().unwrap(), "--at", "40"],
+        dir.path(),
+    );
+    assert!(out.status.success(), "una replay failed: {}", String::from_utf8_lossy(&out.stderr));
+    let img = Image::load_png(&shot).unwrap();
+    // The recorded throttle (about 0.7 at frame 40) as a green bar in the panel.
+    let [tr, tg, tb, _] = THROTTLE_COLOUR.to_srgba_unmultiplied();
+    let bar = share(&img, 12, 560, 560, 700, |p| near(p, [tr, tg, tb], 30));
+    assert!(bar > 0.01, "the throttle bar: {bar:.4}");
+    let road = share(&img, 600, 250, 900, 330, |p| (i32::from(p[0]) - i32::from(p[2])).abs() < 12 && (40..150).contains(&p[0]));
+    assert!(road > 0.3, "the road ahead: {road:.2}");
+    // A bad episode is refused before a window opens.
+    let out = una().args(["replay", sample.to_str().unwrap(), "--episode", "99"]).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("no episode 99"), "{err}");
+}

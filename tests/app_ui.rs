@@ -235,3 +235,37 @@ fn calibration_walks_through_and_saves_a_profile() {
     assert_eq!((p.device.vendor_id, p.device.product_ids.as_slice()), (Some(0x046d), &[0xc24f][..]));
     assert!(Path::new(&path).is_file());
 }
+
+#[test]
+fn replay_controls_play_step_and_scrub() {
+    use una::app::replay::{ReplayState, replay_ui};
+    let sample = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/demos-sample");
+    let store = una::dataset::Store::open_read(&sample).unwrap();
+    let meta = store.episodes()[0].clone();
+    let frames = store.read_episode(0).unwrap().frames;
+    let n = frames.len();
+    let mut st = ReplayState::new(meta, frames, 0.05, 2.0);
+    // Playback by a given clock: 1 s at 2× is 40 frames of 50 ms.
+    st.advance(1.0);
+    assert_eq!(st.index(), 40);
+    st.playing = false;
+    let mut h = Harness::builder().with_size(egui::vec2(800.0, 500.0)).build_ui_state(|ui, s: &mut ReplayState| replay_ui(ui, s), st);
+    h.run();
+    assert!(h.query_by_label_contains("Frame 40 of").is_some());
+    assert!(h.query_by_label("Recorded inputs (device)").is_some(), "the sample was recorded with device values");
+    h.get_by_label("Step forward").click();
+    h.run();
+    assert_eq!(h.state().index(), 41);
+    assert!(h.query_by_label_contains("Frame 41 of").is_some());
+    h.get_by_label("Step back").click();
+    h.get_by_label("Step back").click();
+    h.run();
+    assert_eq!(h.state().index(), 39);
+    h.get_by_label("Play").click();
+    h.run();
+    assert!(h.state().playing && h.query_by_label("Pause").is_some());
+    // Playing to the end stops there.
+    h.state_mut().advance(1e6);
+    assert_eq!(h.state().index(), n - 1);
+    assert!(!h.state().playing);
+}

@@ -1,7 +1,7 @@
 //! The interactive app (feature `app`): winit windows through eframe, the
 //! 3D view drawn by [`crate::render`] into a texture egui shows, egui panels
 //! on top, wheels through [`crate::input`]. Screens: `una drive` (home,
-//! driving with the HUD), `una calibrate`.
+//! driving with the HUD), `una calibrate`, `una replay`.
 //!
 //! The app never steps the simulator itself: the live loop
 //! ([`crate::session::live`]) runs on its own thread at the physics rate and
@@ -12,6 +12,7 @@ pub mod drive;
 pub mod home;
 pub mod hud;
 pub mod inputs;
+pub mod replay;
 pub mod scene;
 
 use std::sync::{Arc, Mutex};
@@ -98,4 +99,26 @@ pub fn run_calibrate(opts: calibrate::CalibrateOptions) -> Result<Option<std::pa
         Err(p) => p.into_inner().clone(),
     };
     Ok(r)
+}
+
+/// Runs `una replay` until its window closes; returns whether the
+/// screenshot (if asked for) was written.
+///
+/// # Errors
+/// No display, no graphics adapter, or a failed screenshot.
+pub fn run_replay(opts: replay::ReplayOptions) -> Result<bool, String> {
+    check_display()?;
+    let saved = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let error = Arc::new(Mutex::new(None));
+    let (s2, e2) = (Arc::clone(&saved), Arc::clone(&error));
+    eframe::run_native(
+        "una replay",
+        native_options("una replay", [1280.0, 720.0]),
+        Box::new(move |_cc| Ok(Box::new(replay::ReplayApp::new(opts, s2, e2)))),
+    )
+    .map_err(|e| format!("the window failed: {e}"))?;
+    if let Some(e) = error.lock().ok().and_then(|g| g.clone()) {
+        return Err(e);
+    }
+    Ok(saved.load(std::sync::atomic::Ordering::SeqCst))
 }

@@ -159,3 +159,53 @@ pub fn run_calibrate(assets: &Assets, a: &CalibrateArgs) -> anyhow::Result<()> {
     }
     Ok(())
 }
+
+/// Arguments of `una replay`.
+#[derive(Debug, Clone, Args)]
+pub struct ReplayArgs {
+    /// The dataset.
+    #[arg(value_name = "DATASET")]
+    dataset: PathBuf,
+    /// Episode index.
+    #[arg(long, default_value_t = 0)]
+    episode: u64,
+    /// Playback speed (0.25 … 8).
+    #[arg(long, default_value_t = 1.0)]
+    speed: f64,
+    /// Camera: driver, chase or bev.
+    #[arg(long, default_value = "chase", value_parser = super::render::parse_view)]
+    view: View,
+    /// Save a screenshot (PNG) when playback reaches --at, then close.
+    #[arg(long, value_name = "PNG")]
+    screenshot: Option<PathBuf>,
+    /// Frame for --screenshot.
+    #[arg(long, default_value_t = 0, requires = "screenshot")]
+    at: usize,
+}
+
+/// Runs `una replay`.
+pub fn run_replay(assets: &Assets, a: &ReplayArgs) -> anyhow::Result<()> {
+    if !(a.speed.is_finite() && (0.01..=100.0).contains(&a.speed)) {
+        bail!("--speed {} must be in 0.01 … 100", a.speed);
+    }
+    let store = crate::dataset::Store::open_read(&a.dataset)?;
+    let Some(meta) = store.episodes().get(a.episode as usize).cloned() else {
+        bail!("{}: no episode {} (the dataset has {})", a.dataset.display(), a.episode, store.episodes().len());
+    };
+    let task = assets.task(&meta.scenario).with_context(|| format!("the scenario of episode {} of {}", a.episode, a.dataset.display()))?;
+    let frames = store.read_episode(a.episode)?.frames;
+    if a.screenshot.is_some() && a.at >= frames.len() {
+        bail!("--at {}: episode {} has {} frames", a.at, a.episode, frames.len());
+    }
+    let dt = 1.0 / f64::from(store.info().fps);
+    let mut state = crate::app::replay::ReplayState::new(meta, frames, dt, a.speed);
+    state.view = a.view;
+    let opts = crate::app::replay::ReplayOptions { state, task, screenshot: a.screenshot.clone().map(|p| (p, a.at)) };
+    let saved = crate::app::run_replay(opts).map_err(anyhow::Error::msg)?;
+    match &a.screenshot {
+        Some(p) if saved => println!("screenshot: {}", p.display()),
+        Some(_) => bail!("the screenshot was not taken (the window closed first)"),
+        None => {}
+    }
+    Ok(())
+}

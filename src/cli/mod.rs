@@ -68,6 +68,9 @@ pub enum Command {
     /// Map a wheel's axes and buttons and save its profile.
     #[cfg(feature = "app")]
     Calibrate(drive::CalibrateArgs),
+    /// Play back a recorded episode in the 3D view with its inputs.
+    #[cfg(feature = "app")]
+    Replay(drive::ReplayArgs),
     /// Measure speed: `una bench sim`, `record`, `update`, `methods`, `render`.
     Bench(bench::BenchArgs),
 }
@@ -93,6 +96,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Drive(a) => drive::run(&assets, &a),
         #[cfg(feature = "app")]
         Command::Calibrate(a) => drive::run_calibrate(&assets, &a),
+        #[cfg(feature = "app")]
+        Command::Replay(a) => drive::run_replay(&assets, &a),
         Command::Bench(a) => bench::run(&assets, &a),
     }
 }
