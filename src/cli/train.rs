@@ -189,7 +189,7 @@ pub fn run(assets: &Assets, a: &TrainArgs) -> anyhow::Result<()> {
 /// The environment fingerprint of a driving task in checkpoints.
 #[must_use]
 pub fn driving_fingerprint(task: &crate::sim::Task) -> String {
-    format!("driving:{}:obs-{:016x}:task-{:016x}", task.scenario.name, observation_layout_hash(), task.fingerprint())
+    crate::train::driving_fingerprint(task)
 }
 
 /// Trains (or resumes) a run with a progress bar unless `quiet`.

@@ -3,6 +3,7 @@
 //! interactive app's live loop and the online-correction loop build on the
 //! same pieces ([`dataset_spec`], [`frame_for_step`]).
 
+pub mod codrive;
 pub mod corrections;
 pub mod live;
 

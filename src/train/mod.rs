@@ -12,6 +12,7 @@
 
 pub mod agent;
 pub mod checkpoint;
+pub mod codrive;
 pub mod device;
 pub mod human;
 pub mod method;
@@ -26,3 +27,10 @@ pub use agent::{ActOptions, Acted, Agent, HumanSource};
 pub use method::{METHODS, Method, SharedControlConfig, Uncertainty};
 pub use replay::{Batch, ReplayBuffer};
 pub use sac::{SacConfig, UpdateError, UpdateStats};
+
+/// The fingerprint of the driving task a run trains on: observation layout
+/// and task (checkpoints refuse to load into another).
+#[must_use]
+pub fn driving_fingerprint(task: &crate::sim::Task) -> String {
+    format!("driving:{}:obs-{:016x}:task-{:016x}", task.scenario.name, crate::env::observation_layout_hash(), task.fingerprint())
+}

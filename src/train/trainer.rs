@@ -518,6 +518,8 @@ where
     pub(super) metrics: Option<Metrics>,
     pub(super) last_eval: Option<EvalRecord>,
     pub(super) last_checkpoint: Option<u64>,
+    /// What the agent's last act produced (σ_h, λ, w̃ for a live display).
+    pub(super) last_acted: Option<super::agent::Acted>,
 }
 
 /// The seed of training episode `k` of a run.
@@ -636,6 +638,7 @@ where
             metrics: None,
             last_eval: None,
             last_checkpoint: None,
+            last_acted: None,
         })
     }
 
@@ -809,7 +812,14 @@ where
         Ok(report)
     }
 
+    /// What the agent's last act produced (for a live display).
+    #[must_use]
+    pub fn last_acted(&self) -> Option<&super::agent::Acted> {
+        self.last_acted.as_ref()
+    }
+
     fn note_acted(&mut self, acted: &super::agent::Acted) {
+        self.last_acted = Some(acted.clone());
         let sums = &mut self.sums;
         if acted.sigma_h.is_finite() {
             let var = acted.sigma_h * acted.sigma_h;

@@ -1,0 +1,838 @@
+//! Online-correction sessions at the wheel (`una codrive`): a trained
+//! co-driver drives with its shared-control policy in real time while the
+//! driver holds the wheel and takes over when they want to — by moving the
+//! wheel or a pedal beyond a threshold, or holding the takeover button
+//! ([`TakeoverRule`]); the driver is the live [`crate::drivers::Corrector`]
+//! of SPEC.md "Online corrections".
+//!
+//! Two threads. The control thread (here) runs the physics at its fixed
+//! rate, reads the input at every physics step, applies the driver's
+//! controls at once when they intervene and the co-driver's action
+//! otherwise, and records every shared-control episode into a corrections
+//! dataset (`kind = correction`, per-frame `intervention`). The training
+//! thread (`crate::train::codrive`) runs the ordinary [`crate::train`]
+//! trainer on a [`LiveEnv`]: each `step` hands the co-driver's action to the
+//! control thread and gets the control step's result back; between steps it
+//! does its gradient updates, and after each episode with takeovers the
+//! run's human model learns from them. The control thread never waits for
+//! the trainer: if the next action is late, the car keeps the last one for
+//! those physics steps (the wait is measured and shown).
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use super::corrections::{CorrectionHook, InterventionFrame, SharedStep};
+use super::live::{InputFactory, LiveStatus, PauseReason, Phase};
+use super::{ActionSources, dataset_spec, frame_for_step, world_pose};
+use crate::dataset::{DatasetError, EpisodeKind, EpisodeStart, Recorder, RecorderEvent};
+use crate::env::{DrivingEnv, DrivingInfo, Env, Step};
+use crate::input::{Command, InputFrame, InputSource, MappedState};
+use crate::sim::{Controls, OrientedBox, Task, World};
+
+/// When the driver's input counts as taking over.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TakeoverRule {
+    /// Steering command beyond which the driver takes over (0 … 1).
+    pub steer: f64,
+    /// Throttle or brake beyond which the driver takes over (0 … 1).
+    pub pedal: f64,
+    /// A takeover ends when every input is below this share of its threshold.
+    pub release: f64,
+}
+
+impl Default for TakeoverRule {
+    fn default() -> Self {
+        Self { steer: 0.12, pedal: 0.1, release: 0.5 }
+    }
+}
+
+impl TakeoverRule {
+    /// Whether the driver is intervening, given whether they were.
+    #[must_use]
+    pub fn intervening(&self, s: &MappedState, was: bool) -> bool {
+        if s.takeover_held {
+            return true;
+        }
+        let c = s.controls();
+        let m = (c.steer.abs() / self.steer).max(c.throttle / self.pedal).max(c.brake / self.pedal);
+        if was { m > self.release } else { m > 1.0 }
+    }
+}
+
+/// What a co-driving session does.
+#[derive(Debug, Clone)]
+pub struct CodriveConfig {
+    /// The task.
+    pub task: Arc<Task>,
+    /// The driver's name (recorded with each episode).
+    pub driver: String,
+    /// Countdown before each episode, s.
+    pub countdown_s: f64,
+    /// Simulated seconds per wall-clock second (1 = real time).
+    pub speed: f64,
+    /// The corrections dataset.
+    pub corrections: PathBuf,
+    /// When input counts as a takeover.
+    pub takeover: TakeoverRule,
+}
+
+/// The co-driver's side of one step, as the training thread reports it.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Authority {
+    /// The method.
+    pub method: String,
+    /// `σ_h` (NaN where the method has none).
+    pub sigma_h: f32,
+    /// ULA's λ per action dimension.
+    pub lambda: Vec<f32>,
+    /// UNA's fused weights `w̃`.
+    pub fused_weights: Vec<f32>,
+    /// `V_ai`, `V_h`.
+    pub v_ai: f32,
+    /// `V_h`.
+    pub v_h: f32,
+}
+
+impl Authority {
+    /// One line for the HUD.
+    #[must_use]
+    pub fn describe(&self) -> String {
+        let mut s = format!("Co-driver: {}", self.method);
+        if !self.fused_weights.is_empty() {
+            let w: Vec<String> = self.fused_weights.iter().map(|w| format!("{w:.2}")).collect();
+            s.push_str(&format!(" · w̃ [{}]", w.join(" ")));
+        }
+        if !self.lambda.is_empty() {
+            let l: Vec<String> = self.lambda.iter().map(|w| format!("{w:.2}")).collect();
+            s.push_str(&format!(" · λ [{}]", l.join(" ")));
+        }
+        if self.sigma_h.is_finite() {
+            s.push_str(&format!(" · σ_h {:.3}", self.sigma_h));
+        }
+        s
+    }
+}
+
+/// One finished training episode, for the dashboard's curves.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct EpisodePoint {
+    /// Episode number.
+    pub episode: u64,
+    /// Its return.
+    pub episode_return: f64,
+    /// Success (1) or not (0), where defined.
+    pub success: Option<bool>,
+    /// Share of steps the driver was in control.
+    pub intervention_rate: f64,
+    /// Mean σ_h.
+    pub sigma_h: f64,
+    /// Mean V_ai.
+    pub v_ai: f64,
+    /// Mean V_h.
+    pub v_h: f64,
+}
+
+/// Everything the window shows.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CodriveStatus {
+    /// The driving part (the HUD's data).
+    pub live: LiveStatus,
+    /// The driver is intervening now.
+    pub intervening: bool,
+    /// The co-driver's last action.
+    pub ai_action: [f32; 2],
+    /// The co-driver's authority values.
+    pub authority: Authority,
+    /// Finished episodes.
+    pub episodes: Vec<EpisodePoint>,
+    /// Training steps done.
+    pub train_steps: u64,
+    /// Training steps to do.
+    pub train_steps_total: u64,
+    /// The longest the car waited for the co-driver's next action, ms.
+    pub worst_wait_ms: f64,
+    /// Physics steps the car held the last action for, waiting.
+    pub held_ticks: u64,
+    /// The trainer stopped with this error.
+    pub train_error: Option<String>,
+    /// Training has finished (its checkpoint is written).
+    pub train_done: bool,
+}
+
+enum ToControl {
+    Reset(u64),
+    Act([f32; 2]),
+}
+
+enum FromControl {
+    Started(Vec<f32>),
+    Stepped(Box<Step<DrivingInfo>>),
+}
+
+/// The training thread's end of the link to the control thread.
+#[derive(Clone)]
+pub struct LiveLink {
+    tx: Sender<ToControl>,
+    rx: Arc<Mutex<Receiver<FromControl>>>,
+    status: Arc<Mutex<CodriveStatus>>,
+    interventions: Arc<Mutex<Vec<InterventionFrame>>>,
+    stop: Arc<AtomicBool>,
+    task: Arc<Task>,
+}
+
+impl std::fmt::Debug for LiveLink {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LiveLink").finish_non_exhaustive()
+    }
+}
+
+impl LiveLink {
+    /// The shared status (the training thread writes its part).
+    #[must_use]
+    pub fn status(&self) -> &Arc<Mutex<CodriveStatus>> {
+        &self.status
+    }
+
+    /// The session is stopping: the trainer should finish.
+    #[must_use]
+    pub fn stopping(&self) -> bool {
+        self.stop.load(Ordering::SeqCst)
+    }
+
+    /// Asks the session to stop.
+    pub fn request_stop(&self) {
+        self.stop.store(true, Ordering::SeqCst);
+    }
+
+    /// The task driven.
+    #[must_use]
+    pub fn task(&self) -> &Arc<Task> {
+        &self.task
+    }
+
+    fn recv(&self) -> Option<FromControl> {
+        let rx = self.rx.lock().ok()?;
+        loop {
+            match rx.recv_timeout(Duration::from_millis(100)) {
+                Ok(m) => return Some(m),
+                Err(RecvTimeoutError::Timeout) if !self.stopping() => {}
+                Err(_) => return None,
+            }
+        }
+    }
+}
+
+/// The driving task as the trainer sees it in a co-driving session: live
+/// (each step is a real-time control step at the wheel), or — for the
+/// trainer's evaluation episodes, which must not drive the car the driver
+/// sits in — a headless copy of the task. Cloning a live one gives the
+/// headless copy.
+#[derive(Debug)]
+pub enum LiveEnv {
+    /// The car at the wheel.
+    Live(LiveLink),
+    /// A headless copy (evaluation).
+    Headless(Box<DrivingEnv>),
+}
+
+impl Clone for LiveEnv {
+    fn clone(&self) -> Self {
+        match self {
+            Self::Live(l) => Self::Headless(Box::new(DrivingEnv::new(Arc::clone(&l.task)))),
+            Self::Headless(e) => Self::Headless(e.clone()),
+        }
+    }
+}
+
+fn stopped_step(obs_dim: usize) -> Step<DrivingInfo> {
+    Step { obs: vec![0.0; obs_dim], reward: 0.0, terminated: false, truncated: true, info: DrivingInfo::default() }
+}
+
+impl Env for LiveEnv {
+    type Info = DrivingInfo;
+
+    fn observation_dim(&self) -> usize {
+        crate::env::observation::OBS_DIM
+    }
+
+    fn action_dim(&self) -> usize {
+        2
+    }
+
+    fn reset(&mut self, seed: u64) -> Vec<f32> {
+        match self {
+            Self::Headless(e) => e.reset(seed),
+            Self::Live(l) => {
+                let _ = l.tx.send(ToControl::Reset(seed));
+                match l.recv() {
+                    Some(FromControl::Started(obs)) => obs,
+                    _ => vec![0.0; crate::env::observation::OBS_DIM],
+                }
+            }
+        }
+    }
+
+    fn step(&mut self, action: &[f32]) -> Step<DrivingInfo> {
+        match self {
+            Self::Headless(e) => e.step(action),
+            Self::Live(l) => {
+                let a = [action.first().copied().unwrap_or(0.0), action.get(1).copied().unwrap_or(0.0)];
+                if l.tx.send(ToControl::Act(a)).is_err() {
+                    return stopped_step(crate::env::observation::OBS_DIM);
+                }
+                match l.recv() {
+                    Some(FromControl::Stepped(s)) => *s,
+                    _ => stopped_step(crate::env::observation::OBS_DIM),
+                }
+            }
+        }
+    }
+}
+
+/// The trainer's corrections hook in a co-driving session: the driver's
+/// takeover (read at each control step's start) is the correction; the
+/// control thread records the episodes; the intervention frames come back
+/// for the human model.
+#[derive(Debug)]
+pub struct LiveCorrections {
+    link: LiveLink,
+    episodes: u64,
+}
+
+impl LiveCorrections {
+    /// The hook for `link`.
+    #[must_use]
+    pub fn new(link: LiveLink) -> Self {
+        Self { link, episodes: 0 }
+    }
+}
+
+impl CorrectionHook<LiveEnv> for LiveCorrections {
+    fn begin(&mut self, _env: &mut LiveEnv, _seed: u64) -> Result<(), DatasetError> {
+        Ok(())
+    }
+
+    fn correct(&mut self, env: &mut LiveEnv, _obs: &[f32], _action: &[f32]) -> Option<[f32; 2]> {
+        if !matches!(env, LiveEnv::Live(_)) {
+            return None;
+        }
+        let s = self.link.status.lock().ok()?;
+        s.intervening.then(|| {
+            let c = s.live.controls;
+            [c.steer as f32, c.longitudinal() as f32]
+        })
+    }
+
+    fn record(&mut self, _obs: Vec<f32>, _step: &Step<DrivingInfo>, _who: SharedStep) -> Result<(), DatasetError> {
+        Ok(())
+    }
+
+    fn end(&mut self, _step: &Step<DrivingInfo>) -> Result<Vec<InterventionFrame>, DatasetError> {
+        self.episodes += 1;
+        Ok(self.link.interventions.lock().map(|mut v| std::mem::take(&mut *v)).unwrap_or_default())
+    }
+
+    fn committed(&mut self) -> Result<u64, DatasetError> {
+        Ok(self.episodes)
+    }
+
+    fn interventions(&self, _episodes: u64) -> Result<Vec<InterventionFrame>, DatasetError> {
+        Ok(Vec::new())
+    }
+}
+
+/// A running co-driving session's control thread.
+pub struct CodriveSession {
+    status: Arc<Mutex<CodriveStatus>>,
+    commands: Sender<Command>,
+    stop: Arc<AtomicBool>,
+    handle: Option<JoinHandle<Result<Vec<u64>, String>>>,
+    link: LiveLink,
+}
+
+impl std::fmt::Debug for CodriveSession {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("CodriveSession").finish_non_exhaustive()
+    }
+}
+
+impl CodriveSession {
+    /// Opens the corrections dataset and starts the control thread; the
+    /// returned link is the training thread's [`LiveEnv`] and hook.
+    ///
+    /// # Errors
+    /// When the corrections dataset cannot be opened for this task.
+    pub fn start(cfg: CodriveConfig, input: InputFactory, method: &str, train_steps: u64) -> Result<Self, String> {
+        let spec = dataset_spec(std::slice::from_ref(&cfg.task))?;
+        let recorder = Recorder::open(&cfg.corrections, &spec).map_err(|e| e.to_string())?;
+        let mut env = DrivingEnv::new(Arc::clone(&cfg.task));
+        env.reset(0);
+        let snap = env.world_mut().snapshot();
+        let live = LiveStatus {
+            phase: Phase::Ready,
+            episode: 1,
+            episodes: 0,
+            saved: 0,
+            recording: false,
+            last_outcome: None,
+            message: "waiting for the co-driver".to_owned(),
+            speed_mps: 0.0,
+            controls: Controls::default(),
+            lane_offset_m: 0.0,
+            episode_time_s: 0.0,
+            session_time_s: 0.0,
+            input: String::new(),
+            connected: true,
+            takeover: false,
+            ego: [snap.ego.pose; 2],
+            traffic: snap.traffic,
+            ego_half_extents_m: snap.ego_half_extents_m,
+            trail: Vec::new(),
+            published: Instant::now(),
+            step_wall_s: cfg.task.scenario.rates.physics_dt_s() / cfg.speed.max(1e-6),
+            ticks: 0,
+            view_presses: 0,
+            error: None,
+        };
+        let status = Arc::new(Mutex::new(CodriveStatus {
+            live,
+            intervening: false,
+            ai_action: [0.0; 2],
+            authority: Authority { method: method.to_owned(), sigma_h: f32::NAN, ..Authority::default() },
+            episodes: Vec::new(),
+            train_steps: 0,
+            train_steps_total: train_steps,
+            worst_wait_ms: 0.0,
+            held_ticks: 0,
+            train_error: None,
+            train_done: false,
+        }));
+        let (to_tx, to_rx) = mpsc::channel();
+        let (from_tx, from_rx) = mpsc::channel();
+        let (cmd_tx, cmd_rx) = mpsc::channel();
+        let stop = Arc::new(AtomicBool::new(false));
+        let interventions = Arc::new(Mutex::new(Vec::new()));
+        let link = LiveLink {
+            tx: to_tx,
+            rx: Arc::new(Mutex::new(from_rx)),
+            status: Arc::clone(&status),
+            interventions: Arc::clone(&interventions),
+            stop: Arc::clone(&stop),
+            task: Arc::clone(&cfg.task),
+        };
+        let (s2, stop2) = (Arc::clone(&status), Arc::clone(&stop));
+        let handle = std::thread::Builder::new()
+            .name("una-codrive-control".into())
+            .spawn(move || {
+                let input = match input() {
+                    Ok(i) => i,
+                    Err(e) => {
+                        stop2.store(true, Ordering::SeqCst);
+                        let _ = recorder.finish();
+                        return Err(e);
+                    }
+                };
+                let mut c = Control {
+                    cfg,
+                    env,
+                    recorder,
+                    input,
+                    status: s2,
+                    to_rx,
+                    from_tx,
+                    cmd_rx,
+                    stop: stop2,
+                    interventions,
+                    ticks: 0,
+                    t0: Instant::now(),
+                    last: InputFrame { connected: true, ..InputFrame::default() },
+                    intervening: false,
+                    held: Controls::default(),
+                    obs: Vec::new(),
+                    k: 0,
+                    saved: Vec::new(),
+                    paused: None,
+                    waiting_since: None,
+                };
+                let r = c.run();
+                c.input.set_force(0.0);
+                c.stop.store(true, Ordering::SeqCst);
+                let fin = c.recorder.finish().map_err(|e| e.to_string());
+                r?;
+                let mut saved = c.saved;
+                for ev in fin? {
+                    match ev {
+                        RecorderEvent::Saved(m) => saved.push(m.episode_index),
+                        RecorderEvent::Error(e) => return Err(e.to_string()),
+                        _ => {}
+                    }
+                }
+                Ok(saved)
+            })
+            .map_err(|e| format!("cannot start the control thread: {e}"))?;
+        Ok(Self { status, commands: cmd_tx, stop, handle: Some(handle), link })
+    }
+
+    /// The link the training thread drives the car through.
+    #[must_use]
+    pub fn link(&self) -> LiveLink {
+        self.link.clone()
+    }
+
+    /// The latest status.
+    #[must_use]
+    pub fn status(&self) -> CodriveStatus {
+        match self.status.lock() {
+            Ok(s) => s.clone(),
+            Err(p) => p.into_inner().clone(),
+        }
+    }
+
+    /// Sends a command (pause, view, end).
+    pub fn send(&self, cmd: Command) {
+        let _ = self.commands.send(cmd);
+    }
+
+    /// Asks everything to stop (the trainer finishes its step and saves).
+    pub fn request_stop(&self) {
+        self.stop.store(true, Ordering::SeqCst);
+    }
+
+    /// The control thread has ended.
+    #[must_use]
+    pub fn is_finished(&self) -> bool {
+        self.handle.as_ref().is_none_or(JoinHandle::is_finished)
+    }
+
+    /// Stops the control thread (an episode in progress is kept as
+    /// `interrupted`) and returns the saved correction episodes.
+    ///
+    /// # Errors
+    /// The error that stopped it.
+    pub fn stop(mut self) -> Result<Vec<u64>, String> {
+        self.stop.store(true, Ordering::SeqCst);
+        match self.handle.take().map(JoinHandle::join) {
+            Some(Ok(r)) => r,
+            Some(Err(_)) => Err("the control thread panicked".to_owned()),
+            None => Err("already stopped".to_owned()),
+        }
+    }
+}
+
+impl Drop for CodriveSession {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::SeqCst);
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+fn traffic_of(world: &World) -> Vec<OrientedBox> {
+    let mut t = world.traffic.clone();
+    (0..t.cars.len()).map(|i| t.footprint(&world.town, i)).collect()
+}
+
+struct Control {
+    cfg: CodriveConfig,
+    env: DrivingEnv,
+    recorder: Recorder,
+    input: Box<dyn InputSource>,
+    status: Arc<Mutex<CodriveStatus>>,
+    to_rx: Receiver<ToControl>,
+    from_tx: Sender<FromControl>,
+    cmd_rx: Receiver<Command>,
+    stop: Arc<AtomicBool>,
+    interventions: Arc<Mutex<Vec<InterventionFrame>>>,
+    ticks: u64,
+    t0: Instant,
+    last: InputFrame,
+    intervening: bool,
+    /// What the car does while it waits for the co-driver.
+    held: Controls,
+    obs: Vec<f32>,
+    k: u32,
+    saved: Vec<u64>,
+    paused: Option<PauseReason>,
+    /// When the last control step's result went to the trainer.
+    waiting_since: Option<Instant>,
+}
+
+impl Control {
+    fn dt(&self) -> f64 {
+        self.cfg.task.scenario.rates.physics_dt_s()
+    }
+
+    fn publish(&self, f: impl FnOnce(&mut CodriveStatus)) {
+        let mut g = match self.status.lock() {
+            Ok(g) => g,
+            Err(p) => p.into_inner(),
+        };
+        f(&mut g);
+    }
+
+    /// Waits for the next physics slot, reads the input, handles commands.
+    fn tick(&mut self) {
+        self.ticks += 1;
+        let t = self.ticks as f64 * self.dt();
+        if self.cfg.speed > 0.0 {
+            let due = Duration::from_secs_f64(t / self.cfg.speed);
+            if let Some(w) = due.checked_sub(self.t0.elapsed()) {
+                std::thread::sleep(w);
+            }
+        }
+        let f = self.input.poll(t);
+        let mut cmds = f.commands.clone();
+        cmds.extend(self.cmd_rx.try_iter());
+        for c in cmds {
+            match c {
+                Command::Pause if self.paused == Some(PauseReason::Driver) => self.paused = None,
+                Command::Pause => self.paused = Some(PauseReason::Driver),
+                Command::View => self.publish(|s| s.live.view_presses += 1),
+                Command::End => self.stop.store(true, Ordering::SeqCst),
+                _ => {}
+            }
+        }
+        if !f.connected {
+            self.paused = Some(PauseReason::Disconnected);
+        } else if self.paused == Some(PauseReason::Disconnected) {
+            self.paused = None;
+        }
+        self.intervening = f.connected && self.cfg.takeover.intervening(&f.state, self.intervening);
+        self.last = f;
+    }
+
+    fn stopping(&self) -> bool {
+        self.stop.load(Ordering::SeqCst)
+    }
+
+    /// One physics step of waiting (countdown, pause, or the co-driver's
+    /// action not there yet): the car keeps what it was doing.
+    fn hold_tick(&mut self, phase: Phase, step_physics: bool) {
+        self.tick();
+        if step_physics {
+            let c = if self.intervening { self.last.state.controls() } else { self.held };
+            let before = self.env.world().ego.pose;
+            self.env.world_mut().step(&c);
+            let after = self.env.world().ego.pose;
+            self.publish(|s| {
+                s.live.ego = [before, after];
+                s.held_ticks += 1;
+            });
+        }
+        let (last, t, ticks, intervening) = (self.last.clone(), self.ticks as f64 * self.dt(), self.ticks, self.intervening);
+        let phase = self.paused.map_or(phase, Phase::Paused);
+        self.publish(|s| {
+            s.live.phase = phase;
+            s.live.connected = last.connected;
+            s.live.takeover = last.state.takeover_held;
+            s.live.session_time_s = t;
+            s.live.ticks = ticks;
+            s.live.published = Instant::now();
+            s.intervening = intervening;
+            if !step_physics {
+                s.live.ego = [s.live.ego[1]; 2];
+            }
+        });
+    }
+
+    fn reset(&mut self, seed: u64) -> Result<(), String> {
+        self.obs = self.env.reset(seed);
+        self.held = Controls::default();
+        let start = EpisodeStart {
+            driver: self.cfg.driver.clone(),
+            scenario: self.cfg.task.scenario.name.clone(),
+            seed,
+            kind: EpisodeKind::Correction,
+        };
+        self.recorder.begin_episode(start).map_err(|e| e.to_string())?;
+        self.k = 0;
+        let (ego, traffic) = (self.env.world().ego.pose, traffic_of(self.env.world()));
+        self.publish(|s| {
+            s.live.ego = [ego; 2];
+            s.live.traffic = traffic;
+            s.live.trail.clear();
+            s.live.episode_time_s = 0.0;
+            s.live.message = format!("episode with seed {seed}: the co-driver drives, take over any time");
+        });
+        let mut left = self.cfg.countdown_s;
+        while left > 1e-9 && !self.stopping() {
+            self.hold_tick(Phase::Countdown(left), false);
+            if self.paused.is_none() {
+                left -= self.dt();
+            }
+        }
+        let _ = self.from_tx.send(FromControl::Started(self.obs.clone()));
+        Ok(())
+    }
+
+    /// One control step with the co-driver's `ai` action; the driver's
+    /// input overrides it at every physics step they intervene in.
+    fn act(&mut self, ai: [f32; 2]) -> Result<(), String> {
+        if let Some(t) = self.waiting_since.take() {
+            let ms = t.elapsed().as_secs_f64() * 1e3;
+            self.publish(|s| s.worst_wait_ms = s.worst_wait_ms.max(ms));
+        }
+        while self.paused.is_some() && !self.stopping() {
+            self.hold_tick(Phase::Paused(self.paused.unwrap_or(PauseReason::Driver)), false);
+        }
+        let pose = world_pose(self.env.world_mut());
+        let ai_controls = Controls::from_action(f64::from(ai[0]), f64::from(ai[1]));
+        let substeps = self.cfg.task.scenario.rates.substeps();
+        let (mut human_sum, mut raw_sum, mut any_intervention) = ([0.0f64; 2], [0.0f64; 4], false);
+        let mut me = std::mem::replace(&mut self.input, Box::new(Idle));
+        let (t0, speed, dt) = (self.t0, self.cfg.speed, self.dt());
+        let (status, rule, cmd_rx) = (Arc::clone(&self.status), self.cfg.takeover, &self.cmd_rx);
+        let (ticks, intervening, last, stop) = (&mut self.ticks, &mut self.intervening, &mut self.last, &self.stop);
+        let step = self.env.step_live(|_, world| {
+            *ticks += 1;
+            let t = *ticks as f64 * dt;
+            if speed > 0.0 {
+                let due = Duration::from_secs_f64(t / speed);
+                if let Some(w) = due.checked_sub(t0.elapsed()) {
+                    std::thread::sleep(w);
+                }
+            }
+            let f = me.poll(t);
+            for c in f.commands.iter().copied().chain(cmd_rx.try_iter()) {
+                if c == Command::End {
+                    stop.store(true, Ordering::SeqCst);
+                }
+            }
+            *intervening = f.connected && rule.intervening(&f.state, *intervening);
+            let human = f.state.controls();
+            any_intervention |= *intervening;
+            human_sum[0] += human.steer;
+            human_sum[1] += human.longitudinal();
+            for (s, r) in raw_sum.iter_mut().zip(f.state.raw_input()) {
+                *s += f64::from(r);
+            }
+            let c = if *intervening { human } else { ai_controls };
+            if let Ok(mut s) = status.lock() {
+                s.live.ego = [s.live.ego[1], world.ego.pose];
+                s.live.controls = c;
+                s.intervening = *intervening;
+                s.ai_action = ai;
+                s.live.ticks = *ticks;
+                s.live.published = Instant::now();
+            }
+            *last = f;
+            c
+        });
+        self.input = me;
+        self.held = if self.intervening { self.last.state.controls() } else { ai_controls };
+        let n = f64::from(substeps);
+        let human = [(human_sum[0] / n) as f32, (human_sum[1] / n) as f32];
+        let src = ActionSources {
+            human: Some(human),
+            ai: Some(ai),
+            intervention: any_intervention,
+            raw_input: Some(raw_sum.map(|v| (v / n) as f32)),
+        };
+        let obs = std::mem::replace(&mut self.obs, step.obs.clone());
+        if any_intervention && let Ok(mut v) = self.interventions.lock() {
+            v.push(InterventionFrame { obs: obs.clone(), action: step.info.applied_action });
+        }
+        let dt_c = self.cfg.task.scenario.rates.control_dt_s();
+        self.recorder.push(frame_for_step(self.k, dt_c, obs, pose, &step, src)).map_err(|e| e.to_string())?;
+        self.k += 1;
+        let info = step.info;
+        let traffic = traffic_of(self.env.world());
+        self.publish(|s| {
+            s.live.phase = Phase::Driving;
+            s.live.recording = true;
+            s.live.speed_mps = info.speed_mps;
+            s.live.lane_offset_m = info.lateral_offset_m;
+            s.live.episode_time_s = f64::from(info.step) * dt_c;
+            s.live.trail.push([info.x_m, info.y_m]);
+            s.live.traffic = traffic;
+        });
+        if step.terminated || step.truncated {
+            let outcome = info.outcome.map_or("timeout", |o| o.as_str());
+            let idx = self.recorder.end_episode(outcome).map_err(|e| e.to_string())?;
+            self.saved.push(idx);
+            self.publish(|s| {
+                s.live.last_outcome = Some(outcome.to_owned());
+                s.live.saved += 1;
+                s.live.recording = false;
+                s.live.message = format!("episode ended: {outcome}");
+            });
+        }
+        let done = step.terminated || step.truncated;
+        let _ = self.from_tx.send(FromControl::Stepped(Box::new(step)));
+        if !done {
+            self.waiting_since = Some(Instant::now());
+        }
+        Ok(())
+    }
+
+    fn run(&mut self) -> Result<(), String> {
+        self.t0 = Instant::now();
+        let name = self.input.describe();
+        self.publish(|s| s.live.input = name);
+        while !self.stopping() {
+            for ev in self.recorder.poll_events() {
+                if let RecorderEvent::Error(e) = ev {
+                    return Err(e.to_string());
+                }
+            }
+            match self.to_rx.try_recv() {
+                Ok(ToControl::Reset(seed)) => self.reset(seed)?,
+                Ok(ToControl::Act(a)) => self.act(a)?,
+                Err(mpsc::TryRecvError::Empty) => {
+                    // The co-driver's next action is late: the car keeps going.
+                    let driving = self.recorder.in_episode();
+                    self.hold_tick(if driving { Phase::Driving } else { Phase::Ready }, driving && self.paused.is_none());
+                }
+                Err(mpsc::TryRecvError::Disconnected) => break,
+            }
+        }
+        Ok(())
+    }
+}
+
+struct Idle;
+
+impl InputSource for Idle {
+    fn describe(&self) -> String {
+        String::new()
+    }
+    fn poll(&mut self, _t_s: f64) -> InputFrame {
+        InputFrame::default()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::input::mapping::AxisReading;
+
+    fn state(steer: f64, throttle: f64, button: bool) -> MappedState {
+        let a = |v: f64| AxisReading { position: v, value: v };
+        MappedState { axes: [a(steer), a(throttle), a(0.0), a(0.0)], takeover_held: button }
+    }
+
+    #[test]
+    fn takeover_beyond_a_threshold_or_with_the_button_and_release_with_hysteresis() {
+        let r = TakeoverRule::default();
+        assert!(!r.intervening(&state(0.05, 0.0, false), false), "a hand resting on the wheel");
+        assert!(r.intervening(&state(0.2, 0.0, false), false), "steering");
+        assert!(r.intervening(&state(0.0, 0.3, false), false), "throttle");
+        assert!(r.intervening(&state(0.0, 0.0, true), false), "the button");
+        // Once in control, the driver keeps it until well below the threshold.
+        assert!(r.intervening(&state(0.08, 0.0, false), true));
+        assert!(!r.intervening(&state(0.05, 0.0, false), true));
+    }
+
+    #[test]
+    fn the_authority_line_names_what_the_method_has() {
+        let a = Authority { method: "una-sac".into(), sigma_h: 0.123, fused_weights: vec![0.6, 0.4], ..Authority::default() };
+        assert_eq!(a.describe(), "Co-driver: una-sac · w̃ [0.60 0.40] · σ_h 0.123");
+        let b = Authority { method: "ula-sac".into(), sigma_h: f32::NAN, lambda: vec![0.25, 0.5], ..Authority::default() };
+        assert_eq!(b.describe(), "Co-driver: ula-sac · λ [0.25 0.50]");
+    }
+}

@@ -1,0 +1,120 @@
+//! The training thread of a co-driving session (`una codrive`, see
+//! [`crate::session::codrive`]): a trained run's agent keeps learning on the
+//! live car — the ordinary [`Trainer`] on a [`LiveEnv`] — while the driver's
+//! takeovers are its corrections and update the run's copy of the human
+//! model after each episode. The session is a new run folder: its
+//! `config.json`, metrics, checkpoint and human model, started from the
+//! trained run's networks.
+
+use std::path::{Path, PathBuf};
+use std::thread::JoinHandle;
+
+use super::checkpoint::load_agent;
+use super::human::{HumanModel, read_demonstrations};
+use super::trainer::{EvalRecord, RunParts, TrainHuman, Trainer};
+use super::{device::training_device, driving_fingerprint};
+use crate::env::observation_layout_hash;
+use crate::session::codrive::{EpisodePoint, LiveCorrections, LiveEnv, LiveLink};
+
+/// What the training thread does.
+#[derive(Debug, Clone)]
+pub struct CodriveTraining {
+    /// The trained run to start from (its checkpoint and human model).
+    pub run: PathBuf,
+    /// The session's own run folder.
+    pub out: PathBuf,
+    /// Environment steps to train for.
+    pub steps: u64,
+    /// The session's seed (its episodes' seeds).
+    pub seed: u64,
+    /// The driver's name (recorded as the corrector).
+    pub driver: String,
+}
+
+/// Checks that `run` holds a checkpoint the co-driver can start from for
+/// `task`, and returns its method's name.
+///
+/// # Errors
+/// No checkpoint, or one for another task or observation layout.
+pub fn check_run(run: &Path, task: &crate::sim::Task) -> Result<String, String> {
+    let (_, meta) = load_agent(run, &driving_fingerprint(task), &training_device()).map_err(|e| e.to_string())?;
+    Ok(meta.config.method.to_string())
+}
+
+fn train(t: &CodriveTraining, link: &LiveLink) -> Result<Option<EvalRecord>, String> {
+    let device = training_device();
+    let task = std::sync::Arc::clone(link.task());
+    let (agent, meta) = load_agent(&t.run, &driving_fingerprint(&task), &device).map_err(|e| e.to_string())?;
+    let mut cfg = meta.config.clone();
+    cfg.steps = t.steps;
+    cfg.seed = t.seed;
+    cfg.eval_every = 0;
+    cfg.eval_episodes = cfg.eval_episodes.clamp(1, 5);
+    cfg.checkpoint_every = 0;
+    cfg.sac.learning_starts = 0;
+    cfg.corrections.corrector = Some(format!("live:{}", t.driver));
+    let mut parts: RunParts<LiveEnv> = RunParts::default();
+    if cfg.method.has_human() {
+        let dir = t.run.join("human");
+        let model = HumanModel::load(&dir, &format!("{:016x}", observation_layout_hash()), &device)
+            .map_err(|e| format!("{}: {e}", dir.display()))?;
+        parts.human = Some(TrainHuman::Model(Box::new(model)));
+        if let Some(demos) = cfg.demos.as_ref().filter(|d| d.join("meta").is_dir()) {
+            parts.demos = read_demonstrations(demos, &[], 0).map_err(|e| e.to_string())?.train;
+        }
+    }
+    parts.corrections = Some(Box::new(LiveCorrections::new(link.clone())));
+    let mut trainer = Trainer::new(cfg, LiveEnv::Live(link.clone()), &driving_fingerprint(&task), Some(&t.out), &device, parts)
+        .map_err(|e| e.to_string())?;
+    *trainer.agent_mut() = agent;
+    while trainer.steps_done() < t.steps && !link.stopping() {
+        let r = trainer.step().map_err(|e| e.to_string())?;
+        let acted = trainer.last_acted().cloned();
+        let step = trainer.steps_done();
+        if let Ok(mut s) = link.status().lock() {
+            s.train_steps = step;
+            if let Some(a) = acted {
+                s.authority.sigma_h = a.sigma_h;
+                s.authority.lambda = a.lambda;
+                s.authority.fused_weights = a.fused_weights;
+                s.authority.v_ai = a.v_ai;
+                s.authority.v_h = a.v_h;
+            }
+            if let Some(e) = &r.episode {
+                s.episodes.push(EpisodePoint {
+                    episode: e.episode,
+                    episode_return: e.episode_return,
+                    success: e.success,
+                    intervention_rate: e.intervention_rate,
+                    sigma_h: e.sigma_h,
+                    v_ai: e.v_ai,
+                    v_h: e.v_h,
+                });
+            }
+        }
+    }
+    trainer.save_checkpoint().map_err(|e| e.to_string())?;
+    Ok(trainer.last_eval())
+}
+
+/// Starts the training thread; when it ends (steps done, stopped, or an
+/// error) it marks the status and asks the session to stop.
+///
+/// # Errors
+/// When the thread cannot start.
+pub fn spawn(t: CodriveTraining, link: LiveLink) -> Result<JoinHandle<Result<Option<EvalRecord>, String>>, String> {
+    std::thread::Builder::new()
+        .name("una-codrive-train".into())
+        .spawn(move || {
+            let r = train(&t, &link);
+            if let Ok(mut s) = link.status().lock() {
+                s.train_done = r.is_ok();
+                if let Err(e) = &r {
+                    s.train_error = Some(e.clone());
+                }
+            }
+            link.request_stop();
+            r
+        })
+        .map_err(|e| format!("cannot start the training thread: {e}"))
+}

@@ -1,0 +1,122 @@
+//! Online-correction sessions at the wheel, headless: a trained una-sac
+//! co-driver drives in real time, a replayed wheel script takes over for a
+//! while, the takeover is recorded as corrections, and the training thread
+//! keeps learning (and updates the run's human model from the takeover)
+//! while the control loop runs.
+#![allow(clippy::expect_used, clippy::unwrap_used)]
+
+mod common;
+
+use std::path::Path;
+use std::process::Command;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use una::dataset::Store;
+use una::input::profile::WheelProfile;
+use una::input::script::{ScriptedDevice, TimedEvent};
+use una::input::{DeviceInput, InputSource, RawEvent};
+use una::session::codrive::{CodriveConfig, CodriveSession, TakeoverRule};
+use una::train::codrive::{CodriveTraining, check_run, spawn};
+
+fn una(args: &[&str], dir: &Path) {
+    let out = Command::new(env!("CARGO_BIN_EXE_una")).args(args).current_dir(dir).output().unwrap();
+    assert!(out.status.success(), "una {args:?}: {}", String::from_utf8_lossy(&out.stderr));
+}
+
+#[test]
+fn a_live_takeover_is_recorded_and_trains_the_co_driver_and_the_human_model() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let sample = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/demos-sample");
+    let sample = sample.to_str().unwrap();
+    una(&["fit-human", "--demos", sample, "--max-epochs", "3", "--out", "human"], d);
+    una(
+        &[
+            "train",
+            "--method",
+            "una-sac",
+            "--scenario",
+            "t1-straight",
+            "--human",
+            "human",
+            "--demos",
+            sample,
+            "--steps",
+            "40",
+            "--learning-starts",
+            "20",
+            "--hidden",
+            "16",
+            "--batch-size",
+            "16",
+            "--seed",
+            "3",
+            "--out",
+            "run",
+        ],
+        d,
+    );
+    let task = common::task("t1-straight");
+    assert_eq!(check_run(&d.join("run"), &task).unwrap(), "una-sac");
+    // A bad run folder is refused with its name.
+    assert!(check_run(&d.join("nowhere"), &task).unwrap_err().contains("nowhere"));
+
+    // The driver floors it and steers hard right from 1 s to 4 s (G29 raw values).
+    let ev = |t: f64, code: u16, value: f64| TimedEvent { t_s: t, event: RawEvent::Axis { code, value } };
+    let events =
+        vec![ev(0.0, 0, 32767.5), ev(0.0, 2, 255.0), ev(1.0, 0, 52000.0), ev(1.0, 2, 60.0), ev(4.0, 0, 32767.5), ev(4.0, 2, 255.0)];
+    let profile = WheelProfile::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/wheels/g29.toml")).unwrap();
+    let input =
+        Box::new(move || Ok(Box::new(DeviceInput::new(ScriptedDevice::new("script".into(), events), profile)) as Box<dyn InputSource>));
+    let cfg = CodriveConfig {
+        task: Arc::clone(&task),
+        driver: "dana".into(),
+        countdown_s: 0.2,
+        speed: 1.0,
+        corrections: d.join("session/corrections"),
+        takeover: TakeoverRule::default(),
+    };
+    let session = CodriveSession::start(cfg, input, "una-sac", 160).unwrap();
+    let training = CodriveTraining { run: d.join("run"), out: d.join("session"), steps: 160, seed: 5, driver: "dana".into() };
+    let worker = spawn(training, session.link()).unwrap();
+    let t0 = Instant::now();
+    let mut saw_intervention = false;
+    while !session.is_finished() {
+        assert!(t0.elapsed() < Duration::from_secs(90), "the session did not end");
+        let s = session.status();
+        saw_intervention |= s.intervening;
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let trained = worker.join().unwrap();
+    let status = session.status();
+    assert!(trained.is_ok(), "{trained:?} {:?}", status.train_error);
+    assert!(saw_intervention, "the HUD saw the takeover");
+    assert_eq!(status.train_steps, 160);
+    let saved = session.stop().unwrap();
+    assert!(!saved.is_empty());
+
+    // The corrections dataset: valid, kind correction, with the takeover's frames.
+    let store = Store::open_read(&d.join("session/corrections")).unwrap();
+    store.validate().unwrap();
+    let meta = &store.episodes()[0];
+    assert_eq!((meta.driver.as_str(), format!("{:?}", meta.kind).as_str()), ("dana", "Correction"));
+    let frames = store.read_episode(0).unwrap().frames;
+    let takeover: Vec<_> = frames.iter().filter(|f| f.intervention).collect();
+    assert!(takeover.len() >= 10, "{} intervention frames", takeover.len());
+    assert!(frames.iter().all(|f| f.action_ai.is_some() && f.action_human.is_some()));
+    assert!(takeover.iter().any(|f| f.action[0] > 0.3 && f.action[1] > 0.3), "the driver's steering and throttle were applied");
+    // The trainer: a run folder with config, metrics and a checkpoint; an
+    // episode with takeovers and the human model's loss after learning from them.
+    let session_dir = d.join("session");
+    assert!(session_dir.join("config.json").is_file() && session_dir.join("checkpoint").is_dir());
+    let metrics = std::fs::read_to_string(session_dir.join("metrics.csv")).unwrap();
+    let header: Vec<&str> = metrics.lines().next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap_or_else(|| panic!("no column {name}"));
+    let (rate, loss) = (col("intervention_rate"), col("human_loss"));
+    let rows: Vec<Vec<String>> = metrics.lines().skip(1).map(|l| l.split(',').map(str::to_owned).collect()).collect();
+    assert!(!rows.is_empty(), "at least one episode ended");
+    let first = &rows[0];
+    assert!(first[rate].parse::<f64>().unwrap() > 0.05, "intervention rate {}", first[rate]);
+    assert!(first[loss].parse::<f64>().is_ok_and(f64::is_finite), "the human model learned from the takeover: loss {}", first[loss]);
+}
