@@ -163,3 +163,58 @@ fn replay_shows_a_recorded_episode_with_its_input_bars() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success() && err.contains("no episode 99"), "{err}");
 }
+
+#[test]
+fn codrive_shows_who_is_in_control_and_records_the_takeover() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = common::tiny_una_run(dir.path());
+    // The driver steers right from 0.5 s to 2.5 s of the session (G29 raw values).
+    let script = dir.path().join("takeover.csv");
+    std::fs::write(&script, "t_s,event,code,value\n0,axis,ABS_X,32767\n0.5,axis,ABS_X,47000\n2.5,axis,ABS_X,32767\n").unwrap();
+    let out_dir = dir.path().join("session");
+    let shot = dir.path().join("codrive.png");
+    let stats = dir.path().join("frames.json");
+    let input = format!("script:{}:g29", script.display());
+    let out = in_xvfb(
+        &[
+            "codrive",
+            "--run",
+            run.to_str().unwrap(),
+            "--out",
+            out_dir.to_str().unwrap(),
+            "--driver",
+            "dana",
+            "--input",
+            &input,
+            "--steps",
+            "80",
+            "--countdown",
+            "0.3",
+            "--screenshot",
+            shot.to_str().unwrap(),
+            "--screenshot-at",
+            "1.2",
+            "--exit-when-done",
+            "--frame-stats",
+            stats.to_str().unwrap(),
+        ],
+        dir.path(),
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "una codrive failed: {}\n{stdout}", String::from_utf8_lossy(&out.stderr));
+    assert!(stdout.contains("80 of 80 training steps"), "{stdout}");
+    let store = Store::open_read(&out_dir.join("corrections")).unwrap();
+    store.validate().unwrap();
+    let frames = store.read_episode(0).unwrap().frames;
+    assert!(frames.iter().filter(|f| f.intervention).count() >= 10, "the takeover is recorded");
+    assert!(out_dir.join("checkpoint").is_dir() && out_dir.join("metrics.csv").is_file());
+    // While the driver steers, the view has a yellow frame and the dashboard is up.
+    let img = Image::load_png(&shot).unwrap();
+    let yellow = share(&img, 0, 3, img.width, 9, |p| p[0] > 200 && p[1] > 200 && p[2] < 60);
+    assert!(yellow > 0.8, "the intervention frame: {yellow:.2}");
+    let [pr, pg, pb, _] = PANEL_COLOUR.to_srgba_unmultiplied();
+    let dash = share(&img, 12, 140, 380, 460, |p| near(p, [pr / 2, pg / 2, pb / 2], 40) || p[0] < 60 && p[1] < 60 && p[2] < 70);
+    assert!(dash > 0.3, "the dashboard panel: {dash:.2}");
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
+    assert!(s["frames"].as_u64().unwrap_or(0) > 0, "{s}");
+}

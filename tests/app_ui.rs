@@ -269,3 +269,35 @@ fn replay_controls_play_step_and_scrub() {
     assert_eq!(h.state().index(), n - 1);
     assert!(!h.state().playing);
 }
+
+#[test]
+fn the_dashboard_shows_training_progress() {
+    use una::app::codrive::dashboard_ui;
+    use una::session::codrive::{Authority, CodriveStatus, EpisodePoint};
+    let ep = |k: u64, r: f64| EpisodePoint {
+        episode: k,
+        episode_return: r,
+        success: Some(k.is_multiple_of(2)),
+        intervention_rate: 0.1,
+        sigma_h: 0.2,
+        v_ai: 0.3,
+        v_h: 0.4,
+    };
+    let status = CodriveStatus {
+        live: status(Phase::Driving),
+        intervening: true,
+        ai_action: [0.1, 0.2],
+        authority: Authority { method: "una-sac".into(), sigma_h: 0.2, ..Authority::default() },
+        episodes: vec![ep(0, -5.0), ep(1, 3.0), ep(2, 8.0)],
+        train_steps: 40,
+        train_steps_total: 100,
+        worst_wait_ms: 12.0,
+        held_ticks: 3,
+        train_error: None,
+        train_done: false,
+    };
+    let mut h = Harness::builder().with_size(egui::vec2(500.0, 600.0)).build_ui(move |ui| dashboard_ui(ui, &status));
+    h.run();
+    assert!(h.query_by_label("Training step 40 of 100").is_some());
+    assert!(h.query_by_label_contains("Episodes 3 · co-driver waited at most 12 ms").is_some());
+}

@@ -8,7 +8,6 @@
 mod common;
 
 use std::path::Path;
-use std::process::Command;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -19,44 +18,11 @@ use una::input::{DeviceInput, InputSource, RawEvent};
 use una::session::codrive::{CodriveConfig, CodriveSession, TakeoverRule};
 use una::train::codrive::{CodriveTraining, check_run, spawn};
 
-fn una(args: &[&str], dir: &Path) {
-    let out = Command::new(env!("CARGO_BIN_EXE_una")).args(args).current_dir(dir).output().unwrap();
-    assert!(out.status.success(), "una {args:?}: {}", String::from_utf8_lossy(&out.stderr));
-}
-
 #[test]
 fn a_live_takeover_is_recorded_and_trains_the_co_driver_and_the_human_model() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    let sample = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/demos-sample");
-    let sample = sample.to_str().unwrap();
-    una(&["fit-human", "--demos", sample, "--max-epochs", "3", "--out", "human"], d);
-    una(
-        &[
-            "train",
-            "--method",
-            "una-sac",
-            "--scenario",
-            "t1-straight",
-            "--human",
-            "human",
-            "--demos",
-            sample,
-            "--steps",
-            "40",
-            "--learning-starts",
-            "20",
-            "--hidden",
-            "16",
-            "--batch-size",
-            "16",
-            "--seed",
-            "3",
-            "--out",
-            "run",
-        ],
-        d,
-    );
+    common::tiny_una_run(d);
     let task = common::task("t1-straight");
     assert_eq!(check_run(&d.join("run"), &task).unwrap(), "una-sac");
     // A bad run folder is refused with its name.

@@ -190,3 +190,60 @@ fn real_time_pacing_holds_the_physics_rate() {
     assert!(t0.elapsed() >= Duration::from_millis(600), "{:?}", t0.elapsed());
     assert!(s.ticks >= 60);
 }
+
+/// A scripted device that keeps every force the loop sends it.
+struct ForceRecorder {
+    inner: ScriptedDevice,
+    forces: Arc<std::sync::Mutex<Vec<(f64, f64)>>>,
+    t: f64,
+}
+
+impl una::input::RawDevice for ForceRecorder {
+    fn describe(&self) -> String {
+        "force recorder".into()
+    }
+    fn events(&mut self, t_s: f64, out: &mut Vec<RawEvent>) {
+        self.t = t_s;
+        self.inner.events(t_s, out);
+    }
+    fn set_force(&mut self, force: f64) {
+        self.forces.lock().unwrap().push((self.t, force));
+    }
+}
+
+#[test]
+fn wheel_forces_centre_the_wheel_while_driving_and_are_zero_otherwise() {
+    let task = common::task("t1-straight");
+    // Throttle and the wheel held a quarter turn right; a disconnect from 2 s to 3 s; End at 4 s.
+    let ev = |t: f64, code: u16, value: f64| TimedEvent { t_s: t, event: RawEvent::Axis { code, value } };
+    let events = vec![
+        ev(0.0, 2, 120.0),
+        ev(0.0, 0, 32767.5 + 32767.5 * 90.0 / 450.0),
+        TimedEvent { t_s: 2.0, event: RawEvent::Disconnected },
+        TimedEvent { t_s: 3.0, event: RawEvent::Connected },
+        ev(3.0, 2, 120.0),
+        ev(3.0, 0, 32767.5 + 32767.5 * 90.0 / 450.0),
+        TimedEvent { t_s: 4.0, event: RawEvent::Button { code: 0x123, pressed: true } },
+    ];
+    let forces = Arc::new(std::sync::Mutex::new(Vec::new()));
+    let f2 = Arc::clone(&forces);
+    let input: InputFactory = Box::new(move || {
+        let dev = ForceRecorder { inner: ScriptedDevice::new("s".into(), events), forces: f2, t: 0.0 };
+        Ok(Box::new(DeviceInput::new(dev, g29())) as Box<dyn InputSource>)
+    });
+    let dir = tempfile::tempdir().unwrap();
+    run(config(&task, &dir.path().join("d"), 1), input);
+    let f = forces.lock().unwrap().clone();
+    let during = |a: f64, b: f64| f.iter().filter(|(t, _)| *t > a && *t < b).map(|(_, x)| *x).collect::<Vec<_>>();
+    assert!(during(0.0, COUNTDOWN_S).iter().all(|x| *x == 0.0), "no force in the countdown");
+    let driving = during(1.5, 2.0);
+    assert!(!driving.is_empty() && driving.iter().all(|x| *x < -0.01), "the wheel is pulled back left, toward the centre");
+    let cap = g29().force_feedback.max_force;
+    assert!(f.iter().all(|(_, x)| x.abs() <= cap + 1e-12), "never above the profile's cap");
+    assert!(during(2.02, 3.0).iter().all(|x| *x == 0.0), "zero while the wheel is gone");
+    // Ramped, never a step: consecutive forces differ by at most ramp × dt.
+    let step = g29().force_feedback.ramp_per_s * task.scenario.rates.physics_dt_s() + 1e-9;
+    let rising = f.windows(2).filter(|w| w[1].1.abs() > w[0].1.abs()).all(|w| (w[1].1 - w[0].1).abs() <= step);
+    assert!(rising, "force rises by a ramp");
+    assert_eq!(f.last().map(|x| x.1), Some(0.0), "zero at the end");
+}

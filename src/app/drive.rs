@@ -13,12 +13,12 @@ use eframe::egui_wgpu;
 use super::home::{DriverRoster, HomeAction, HomeState, home_ui};
 use super::hud::{HudData, hud_ui};
 use super::inputs::{InputSpec, factory};
-use super::scene::SceneView;
+use super::scene::{SceneView, paint_views, request_screenshot};
 use crate::config::Assets;
 use crate::input::Command;
 use crate::input::keyboard::{KeyboardShared, Keys};
 use crate::render::mesh::palette;
-use crate::render::{FrameState, Image, View};
+use crate::render::{FrameState, View};
 use crate::session::live::{LiveConfig, LiveSession, LiveStatus, LiveSummary};
 use crate::sim::{Pose2, Task, wrap_angle};
 
@@ -64,10 +64,8 @@ pub struct DriveResult {
     pub screenshot_saved: bool,
     /// What went wrong, if anything.
     pub error: Option<String>,
-    /// Frames drawn while driving and the slowest of them, ms.
-    pub frames: u64,
-    /// The slowest frame while driving, ms (from one `ui` call to the next).
-    pub worst_frame_ms: f64,
+    /// Frame times while driving (from one `ui` call to the next).
+    pub frame_times: super::FrameTimes,
 }
 
 struct Driving {
@@ -94,7 +92,7 @@ pub struct DriveApp {
     result: Arc<Mutex<DriveResult>>,
     screenshot_asked: bool,
     screenshot_saved: Arc<AtomicBool>,
-    last_frame: Option<Instant>,
+    screenshot_errors: Option<Arc<Mutex<Option<String>>>>,
 }
 
 fn lerp_pose(a: Pose2, b: Pose2, t: f64) -> Pose2 {
@@ -147,7 +145,7 @@ impl DriveApp {
             result,
             screenshot_asked: false,
             screenshot_saved: Arc::new(AtomicBool::new(false)),
-            last_frame: None,
+            screenshot_errors: None,
         };
         if app.opts.autostart {
             let Screen::Home(h) = &app.screen else { unreachable!("starts at home") };
@@ -205,6 +203,9 @@ impl DriveApp {
             }
         }
         res.screenshot_saved = self.screenshot_saved.load(Ordering::SeqCst);
+        if let Some(e) = self.screenshot_errors.as_ref().and_then(|e| e.lock().ok().and_then(|g| g.clone())) {
+            res.error = Some(e);
+        }
     }
 
     fn keys(&self, ctx: &egui::Context, session: &LiveSession) -> bool {
@@ -248,21 +249,8 @@ impl DriveApp {
             d.view = next_view(d.view);
         }
         d.view_presses = status.view_presses;
-        let now = Instant::now();
-        let fs = interpolated_frame(&status, now);
-        let rect = ui.max_rect();
-        let ppp = ctx.pixels_per_point();
-        let px = [(rect.width() * ppp).round() as u32, (rect.height() * ppp).round() as u32];
-        let id = d.scene.draw(rs, px, d.view, &fs);
-        let uv = egui::Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0));
-        ui.painter().image(id, rect, uv, egui::Color32::WHITE);
-        if d.view != View::Bev {
-            let inset = egui::Rect::from_min_size(egui::pos2(rect.right() - 252.0, rect.top() + 110.0), egui::vec2(240.0, 150.0));
-            let ipx = [(inset.width() * ppp) as u32, (inset.height() * ppp) as u32];
-            let iid = d.inset.draw(rs, ipx, View::Bev, &fs);
-            ui.painter().image(iid, inset, uv, egui::Color32::WHITE);
-            ui.painter().rect_stroke(inset, 2.0, (1.5, egui::Color32::WHITE), egui::StrokeKind::Outside);
-        }
+        let fs = interpolated_frame(&status, Instant::now());
+        let rect = paint_views(ui, rs, &mut d.scene, &mut d.inset, d.view, &fs);
         let hud = HudData {
             driver: d.driver.clone(),
             scenario: d.task.scenario.name.clone(),
@@ -277,26 +265,17 @@ impl DriveApp {
         let driven = hud.status.episode_time_s >= self.opts.screenshot_at_s || hud.status.saved > 0;
         if let Some(path) = self.opts.screenshot.clone().filter(|_| !self.screenshot_asked && driven) {
             self.screenshot_asked = true;
-            let saved = Arc::clone(&self.screenshot_saved);
-            let result = Arc::clone(&self.result);
-            ctx.request_screenshot(move |img| {
-                let rgba: Vec<u8> = img.pixels.iter().flat_map(|p| p.to_srgba_unmultiplied()).collect();
-                let image = Image { width: img.size[0] as u32, height: img.size[1] as u32, rgba };
-                match image.save_png(&path) {
-                    Ok(()) => saved.store(true, Ordering::SeqCst),
-                    Err(e) => {
-                        if let Ok(mut r) = result.lock() {
-                            r.error = Some(format!("screenshot: {e}"));
-                        }
-                    }
-                }
-            });
+            let errors = Arc::new(Mutex::new(None));
+            self.screenshot_errors = Some(Arc::clone(&errors));
+            request_screenshot(&ctx, path, Arc::clone(&self.screenshot_saved), errors);
         }
         ctx.request_repaint();
     }
 }
 
-fn next_view(v: View) -> View {
+/// The camera after `v` (driver → chase → bird's-eye → driver).
+#[must_use]
+pub fn next_view(v: View) -> View {
     match v {
         View::Driver => View::Chase,
         View::Chase => View::Bev,
@@ -307,15 +286,9 @@ fn next_view(v: View) -> View {
 impl eframe::App for DriveApp {
     fn ui(&mut self, ui: &mut egui::Ui, frame: &mut eframe::Frame) {
         let ctx = ui.ctx().clone();
-        let now = Instant::now();
-        if let (Some(last), Screen::Driving(_)) = (self.last_frame, &self.screen) {
-            let ms = now.duration_since(last).as_secs_f64() * 1e3;
-            if let Ok(mut r) = self.result.lock() {
-                r.frames += 1;
-                r.worst_frame_ms = r.worst_frame_ms.max(ms);
-            }
+        if let (Screen::Driving(_), Ok(mut r)) = (&self.screen, self.result.lock()) {
+            r.frame_times.tick();
         }
-        self.last_frame = Some(now);
         match &mut self.screen {
             Screen::Home(h) => {
                 let mut act = None;
@@ -344,7 +317,8 @@ impl eframe::App for DriveApp {
                     _ => (false, false),
                 };
                 egui::CentralPanel::default().frame(egui::Frame::NONE).show(ui, |ui| self.driving_ui(ui, frame));
-                let shot_pending = self.opts.screenshot.is_some() && !self.screenshot_saved.load(Ordering::SeqCst) && self.screenshot_asked;
+                let shot_failed = self.screenshot_errors.as_ref().is_some_and(|e| e.lock().is_ok_and(|g| g.is_some()));
+                let shot_pending = self.screenshot_asked && !self.screenshot_saved.load(Ordering::SeqCst) && !shot_failed;
                 if quit || (finished && !shot_pending) {
                     let Screen::Driving(d) = std::mem::replace(&mut self.screen, Screen::Done(String::new())) else { return };
                     self.finish(*d);

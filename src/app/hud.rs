@@ -74,7 +74,9 @@ pub fn hud_ui(ui: &mut egui::Ui, rect: egui::Rect, hud: &HudData) {
                         ui.painter().circle_stroke(dot.center(), 5.0, (1.5, Color32::GRAY));
                         ui.label(RichText::new("not recording").color(Color32::GRAY));
                     }
-                    ui.label(RichText::new(format!("Episode {} of {}", s.episode, s.episodes)).color(Color32::WHITE).strong());
+                    let episode =
+                        if s.episodes == 0 { format!("Episode {}", s.episode) } else { format!("Episode {} of {}", s.episode, s.episodes) };
+                    ui.label(RichText::new(episode).color(Color32::WHITE).strong());
                 });
                 ui.label(RichText::new(format!("Time {:.1} s", s.episode_time_s)).color(Color32::WHITE));
                 ui.label(RichText::new(format!("Driver {} · {}", hud.driver, hud.scenario)).color(Color32::LIGHT_GRAY));

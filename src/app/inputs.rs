@@ -104,7 +104,10 @@ pub fn factory(spec: &InputSpec, assets_dir: &Path, keyboard: &Arc<Mutex<Keyboar
                 let list = devices.list();
                 let first = list.iter().find(|d| d.connected).cloned();
                 let profile = profile_for(&dir, named.as_deref(), first.as_ref())?;
-                let device = GilrsDevice::open(devices, profile.device.clone()).map_err(|e| e.to_string())?;
+                let mut device = GilrsDevice::open(devices, profile.device.clone()).map_err(|e| e.to_string())?;
+                if profile.force_feedback.enabled {
+                    device.enable_force();
+                }
                 Ok(Box::new(DeviceInput::new(device, profile)) as Box<dyn InputSource>)
             }))
         }

@@ -1,13 +1,15 @@
 //! The interactive app (feature `app`): winit windows through eframe, the
 //! 3D view drawn by [`crate::render`] into a texture egui shows, egui panels
 //! on top, wheels through [`crate::input`]. Screens: `una drive` (home,
-//! driving with the HUD), `una calibrate`, `una replay`.
+//! driving with the HUD), `una calibrate`, `una replay`, `una codrive`
+//! (online-correction sessions with live training curves).
 //!
 //! The app never steps the simulator itself: the live loop
 //! ([`crate::session::live`]) runs on its own thread at the physics rate and
 //! the window draws the latest published state at the display rate.
 
 pub mod calibrate;
+pub mod codrive;
 pub mod drive;
 pub mod home;
 pub mod hud;
@@ -18,6 +20,7 @@ pub mod scene;
 use std::sync::{Arc, Mutex};
 
 use eframe::egui_wgpu;
+use serde::Serialize;
 
 use crate::render::gpu::{ADAPTER_ENV, pick_adapter};
 
@@ -121,4 +124,92 @@ pub fn run_replay(opts: replay::ReplayOptions) -> Result<bool, String> {
         return Err(e);
     }
     Ok(saved.load(std::sync::atomic::Ordering::SeqCst))
+}
+
+/// Runs `una codrive`'s window until it closes.
+///
+/// # Errors
+/// No display or no graphics adapter.
+pub fn run_codrive(w: codrive::CodriveWindow) -> Result<codrive::CodriveResult, String> {
+    check_display()?;
+    let result = Arc::new(Mutex::new(codrive::CodriveResult::default()));
+    let r2 = Arc::clone(&result);
+    eframe::run_native(
+        "una codrive",
+        native_options("una codrive", [1280.0, 720.0]),
+        Box::new(move |_cc| Ok(Box::new(codrive::CodriveApp::new(w, r2)))),
+    )
+    .map_err(|e| format!("the window failed: {e}"))?;
+    let r = match result.lock() {
+        Ok(g) => g.clone(),
+        Err(p) => p.into_inner().clone(),
+    };
+    Ok(r)
+}
+
+/// Frame times of a window, for `--frame-stats`.
+#[derive(Debug, Clone, Default)]
+pub struct FrameTimes {
+    start: Option<std::time::Instant>,
+    last: Option<std::time::Instant>,
+    /// `(seconds since the first frame, frame time in ms)`.
+    pub frames: Vec<(f64, f64)>,
+}
+
+impl FrameTimes {
+    /// Notes that a frame starts now.
+    pub fn tick(&mut self) {
+        let now = std::time::Instant::now();
+        let start = *self.start.get_or_insert(now);
+        if let Some(l) = self.last {
+            self.frames.push((now.duration_since(start).as_secs_f64(), now.duration_since(l).as_secs_f64() * 1e3));
+        }
+        self.last = Some(now);
+    }
+
+    /// The slowest frame, ms.
+    #[must_use]
+    pub fn worst_ms(&self) -> f64 {
+        self.frames.iter().map(|f| f.1).fold(0.0, f64::max)
+    }
+
+    /// Percentiles of the frames after the first `skip_s` seconds (shader
+    /// compilation and first uploads).
+    #[must_use]
+    pub fn summary(&self, skip_s: f64) -> FrameSummary {
+        let mut v: Vec<f64> = self.frames.iter().filter(|f| f.0 >= skip_s).map(|f| f.1).collect();
+        v.sort_by(f64::total_cmp);
+        let p = |q: f64| if v.is_empty() { f64::NAN } else { v[((v.len() - 1) as f64 * q).round() as usize] };
+        FrameSummary {
+            frames: v.len(),
+            skipped_s: skip_s,
+            mean_ms: v.iter().sum::<f64>() / v.len().max(1) as f64,
+            p50_ms: p(0.5),
+            p95_ms: p(0.95),
+            p99_ms: p(0.99),
+            max_ms: v.last().copied().unwrap_or(f64::NAN),
+            over_33ms: v.iter().filter(|t| **t > 33.0).count(),
+        }
+    }
+}
+
+/// Frame-time percentiles.
+#[derive(Debug, Clone, Serialize)]
+pub struct FrameSummary {
+    /// Frames counted.
+    pub frames: usize,
+    /// Seconds skipped at the start.
+    pub skipped_s: f64,
+    /// Mean, ms.
+    pub mean_ms: f64,
+    /// Median, ms.
+    pub p50_ms: f64,
+    /// 95th percentile, ms.
+    pub p95_ms: f64,
+    /// 99th percentile, ms.
+    pub p99_ms: f64,
+    /// Slowest, ms.
+    pub max_ms: f64,
+    /// Frames over 33 ms.
+    pub over_33ms: usize,
 }

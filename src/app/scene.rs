@@ -97,3 +97,50 @@ impl SceneView {
         t.id
     }
 }
+
+/// Paints the main view full-size into `ui`'s area and, unless the main
+/// view is already bird's-eye, a bird's-eye inset at the top right;
+/// returns the area (for the HUD).
+pub fn paint_views(
+    ui: &mut egui::Ui,
+    rs: &egui_wgpu::RenderState,
+    main: &mut SceneView,
+    inset: &mut SceneView,
+    view: View,
+    frame: &FrameState,
+) -> egui::Rect {
+    let rect = ui.max_rect();
+    let ppp = ui.ctx().pixels_per_point();
+    let px = |r: egui::Rect| [(r.width() * ppp).round() as u32, (r.height() * ppp).round() as u32];
+    let uv = egui::Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0));
+    let id = main.draw(rs, px(rect), view, frame);
+    ui.painter().image(id, rect, uv, egui::Color32::WHITE);
+    if view != View::Bev {
+        let r = egui::Rect::from_min_size(egui::pos2(rect.right() - 252.0, rect.top() + 110.0), egui::vec2(240.0, 150.0));
+        let iid = inset.draw(rs, px(r), View::Bev, frame);
+        ui.painter().image(iid, r, uv, egui::Color32::WHITE);
+        ui.painter().rect_stroke(r, 2.0, (1.5, egui::Color32::WHITE), egui::StrokeKind::Outside);
+    }
+    rect
+}
+
+/// Asks egui for a screenshot of the next frame and writes it to `path`
+/// (PNG); sets `saved` when written, or puts the failure in `error`.
+pub fn request_screenshot(
+    ctx: &egui::Context,
+    path: std::path::PathBuf,
+    saved: Arc<std::sync::atomic::AtomicBool>,
+    error: Arc<std::sync::Mutex<Option<String>>>,
+) {
+    ctx.request_screenshot(move |img| {
+        let rgba: Vec<u8> = img.pixels.iter().flat_map(|p| p.to_srgba_unmultiplied()).collect();
+        match (crate::render::Image { width: img.size[0] as u32, height: img.size[1] as u32, rgba }).save_png(&path) {
+            Ok(()) => saved.store(true, std::sync::atomic::Ordering::SeqCst),
+            Err(e) => {
+                if let Ok(mut g) = error.lock() {
+                    *g = Some(format!("screenshot: {e}"));
+                }
+            }
+        }
+    });
+}

@@ -40,6 +40,8 @@ enum BenchWhat {
     /// Frame time of each view at 1280x720 on the graphics adapter, against a clear-only frame.
     #[cfg(feature = "render")]
     Render(super::bench_render::RenderBenchArgs),
+    /// Wheel-event-to-physics latency of the live loop, idle and with training in another thread.
+    Input(super::bench_input::InputBenchArgs),
 }
 
 #[derive(Debug, Clone, Args)]
@@ -110,6 +112,7 @@ pub fn run(assets: &Assets, a: &BenchArgs) -> anyhow::Result<()> {
         BenchWhat::Methods(b) => super::bench_methods::run(b),
         #[cfg(feature = "render")]
         BenchWhat::Render(b) => super::bench_render::run(assets, b),
+        BenchWhat::Input(b) => super::bench_input::run(assets, b),
     }
 }
 

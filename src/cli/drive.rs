@@ -59,6 +59,20 @@ pub struct DriveArgs {
     /// Window size, logical pixels.
     #[arg(long, default_value = "1280x720", value_parser = parse_size)]
     size: [f32; 2],
+    /// Write frame-time percentiles (JSON) here when the window closes.
+    #[arg(long, value_name = "JSON")]
+    frame_stats: Option<PathBuf>,
+}
+
+/// Writes frame-time percentiles (after the first 2 s) as JSON.
+fn write_frame_stats(path: &std::path::Path, times: &crate::app::FrameTimes) -> anyhow::Result<()> {
+    let s = times.summary(2.0);
+    std::fs::write(path, serde_json::to_string_pretty(&s)?).with_context(|| format!("cannot write {}", path.display()))?;
+    println!(
+        "frame times: p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms, {} over 33 ms ({} frames)",
+        s.p50_ms, s.p99_ms, s.max_ms, s.over_33ms, s.frames
+    );
+    Ok(())
 }
 
 fn parse_size(s: &str) -> Result<[f32; 2], String> {
@@ -114,13 +128,16 @@ pub fn run(assets: &Assets, a: &DriveArgs) -> anyhow::Result<()> {
         );
         println!(
             "frames drawn while driving: {} (slowest {:.1} ms); control loop lag at most {:.1} ms",
-            r.frames,
-            r.worst_frame_ms,
+            r.frame_times.frames.len(),
+            r.frame_times.worst_ms(),
             s.max_lag_s * 1e3
         );
     }
     if let Some(p) = a.screenshot.as_ref().filter(|_| r.screenshot_saved) {
         println!("screenshot: {}", p.display());
+    }
+    if let Some(p) = &a.frame_stats {
+        write_frame_stats(p, &r.frame_times)?;
     }
     if let Some(e) = r.error {
         bail!("{e}");
@@ -206,6 +223,135 @@ pub fn run_replay(assets: &Assets, a: &ReplayArgs) -> anyhow::Result<()> {
         Some(p) if saved => println!("screenshot: {}", p.display()),
         Some(_) => bail!("the screenshot was not taken (the window closed first)"),
         None => {}
+    }
+    Ok(())
+}
+
+/// Arguments of `una codrive`.
+#[derive(Debug, Clone, Args)]
+pub struct CodriveArgs {
+    /// The trained run the co-driver comes from (any method).
+    #[arg(long, value_name = "DIR")]
+    run: PathBuf,
+    /// The session's run folder (config, metrics, checkpoint, corrections/) [default: RUN-codrive].
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// The driver's name.
+    #[arg(long, default_value = "driver")]
+    driver: String,
+    /// Input: keyboard, wheel[:PROFILE] or script:FILE[:PROFILE].
+    #[arg(long, default_value = "keyboard", value_parser = InputSpec::parse)]
+    input: InputSpec,
+    /// Training steps (control steps at the wheel) before the session ends.
+    #[arg(long, default_value_t = 2000)]
+    steps: u64,
+    /// The session's seed (its episodes' seeds).
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Simulated seconds per second (1 = real time).
+    #[arg(long, default_value_t = 1.0)]
+    speed: f64,
+    /// Countdown before each episode, seconds.
+    #[arg(long, default_value_t = 3.0)]
+    countdown: f64,
+    /// Steering command beyond which the driver takes over (0 … 1).
+    #[arg(long, default_value_t = 0.12)]
+    takeover_steer: f64,
+    /// Throttle or brake beyond which the driver takes over (0 … 1).
+    #[arg(long, default_value_t = 0.1)]
+    takeover_pedal: f64,
+    /// Camera to start with: driver, chase or bev.
+    #[arg(long, default_value = "chase", value_parser = super::render::parse_view)]
+    view: View,
+    /// Save a screenshot (PNG) once the first episode has run --screenshot-at seconds.
+    #[arg(long, value_name = "PNG")]
+    screenshot: Option<PathBuf>,
+    /// When to take the screenshot, seconds into the first episode.
+    #[arg(long, default_value_t = 2.0)]
+    screenshot_at: f64,
+    /// Close the window when training is done.
+    #[arg(long)]
+    exit_when_done: bool,
+    /// Write frame-time percentiles (JSON) here when the window closes.
+    #[arg(long, value_name = "JSON")]
+    frame_stats: Option<PathBuf>,
+}
+
+/// Runs `una codrive`.
+pub fn run_codrive(assets: &Assets, a: &CodriveArgs) -> anyhow::Result<()> {
+    use crate::session::codrive::{CodriveConfig, CodriveSession, TakeoverRule};
+    use crate::train::codrive::{CodriveTraining, check_run, spawn};
+    use crate::train::trainer::TrainConfig;
+    anyhow::ensure!(a.steps > 0, "--steps must be at least 1");
+    anyhow::ensure!(a.speed.is_finite() && a.speed > 0.0 && a.speed <= 100.0, "--speed {} must be in (0, 100]", a.speed);
+    anyhow::ensure!(a.countdown.is_finite() && (0.0..=60.0).contains(&a.countdown), "--countdown {} must be in 0 … 60 s", a.countdown);
+    for (name, v) in [("--takeover-steer", a.takeover_steer), ("--takeover-pedal", a.takeover_pedal)] {
+        anyhow::ensure!(v.is_finite() && v > 0.0 && v < 1.0, "{name} {v} must be in (0, 1)");
+    }
+    let cfg_path = a.run.join("config.json");
+    let text = std::fs::read_to_string(&cfg_path).with_context(|| format!("{}: not a training run (no config.json)", a.run.display()))?;
+    let run_cfg: TrainConfig = serde_json::from_str(&text).with_context(|| format!("{}: malformed", cfg_path.display()))?;
+    let task = assets.task(&run_cfg.env).with_context(|| format!("the scenario of {}", a.run.display()))?;
+    let method = check_run(&a.run, &task).map_err(anyhow::Error::msg)?;
+    let out = a.out.clone().unwrap_or_else(|| PathBuf::from(format!("{}-codrive", a.run.display())));
+    anyhow::ensure!(!out.join("checkpoint").exists(), "{}: a session is already there; choose another --out", out.display());
+    if let InputSpec::Script(file, profile) = &a.input {
+        crate::input::script::ScriptedDevice::open(file)?;
+        find_profile(assets.root(), profile)?;
+    }
+    crate::app::check_display().map_err(anyhow::Error::msg)?;
+    let keyboard = std::sync::Arc::new(std::sync::Mutex::new(crate::input::keyboard::KeyboardShared::default()));
+    let input = crate::app::inputs::factory(&a.input, assets.root(), &keyboard).map_err(anyhow::Error::msg)?;
+    let cfg = CodriveConfig {
+        task: std::sync::Arc::clone(&task),
+        driver: a.driver.clone(),
+        countdown_s: a.countdown,
+        speed: a.speed,
+        corrections: out.join("corrections"),
+        takeover: TakeoverRule { steer: a.takeover_steer, pedal: a.takeover_pedal, ..TakeoverRule::default() },
+    };
+    let session = CodriveSession::start(cfg, input, &method, a.steps).map_err(anyhow::Error::msg)?;
+    let training = CodriveTraining { run: a.run.clone(), out: out.clone(), steps: a.steps, seed: a.seed, driver: a.driver.clone() };
+    let worker = spawn(training, session.link()).map_err(anyhow::Error::msg)?;
+    let window = crate::app::codrive::CodriveWindow {
+        session,
+        worker,
+        task,
+        driver: a.driver.clone(),
+        keyboard,
+        view: a.view,
+        screenshot: a.screenshot.clone().map(|p| (p, a.screenshot_at)),
+        exit_when_done: a.exit_when_done,
+    };
+    let r = crate::app::run_codrive(window).map_err(anyhow::Error::msg)?;
+    if let Some(s) = &r.status {
+        println!(
+            "{} of {} training steps; {} correction episode(s) in {}; interventions in {} of {} episodes",
+            s.train_steps,
+            s.train_steps_total,
+            r.saved.len(),
+            out.join("corrections").display(),
+            s.episodes.iter().filter(|e| e.intervention_rate > 0.0).count(),
+            s.episodes.len()
+        );
+        println!(
+            "the co-driver's next action was at most {:.1} ms late; frames drawn {} (slowest {:.1} ms)",
+            s.worst_wait_ms,
+            r.frame_times.frames.len(),
+            r.frame_times.worst_ms()
+        );
+    }
+    if let Some(e) = &r.eval {
+        println!("headless evaluation after the session: return {:.1} ± {:.1}", e.mean_return, e.std_return);
+    }
+    if let Some(p) = &a.frame_stats {
+        write_frame_stats(p, &r.frame_times)?;
+    }
+    if let Some(p) = a.screenshot.as_ref().filter(|_| r.screenshot_saved) {
+        println!("screenshot: {}", p.display());
+    }
+    if let Some(e) = r.error {
+        bail!("{e}");
     }
     Ok(())
 }

@@ -3,6 +3,7 @@
 
 pub mod args;
 mod bench;
+mod bench_input;
 mod bench_methods;
 #[cfg(feature = "render")]
 mod bench_render;
@@ -16,6 +17,7 @@ mod pipeline;
 mod record;
 #[cfg(feature = "render")]
 mod render;
+mod script;
 mod sim;
 mod train;
 
@@ -71,6 +73,11 @@ pub enum Command {
     /// Play back a recorded episode in the 3D view with its inputs.
     #[cfg(feature = "app")]
     Replay(drive::ReplayArgs),
+    /// Co-drive with a trained run at the wheel: take over to correct it while it keeps training.
+    #[cfg(feature = "app")]
+    Codrive(drive::CodriveArgs),
+    /// A recorded episode as a replay script of raw wheel events (for `--input script:FILE`).
+    Script(script::ScriptArgs),
     /// Measure speed: `una bench sim`, `record`, `update`, `methods`, `render`.
     Bench(bench::BenchArgs),
 }
@@ -98,6 +105,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Calibrate(a) => drive::run_calibrate(&assets, &a),
         #[cfg(feature = "app")]
         Command::Replay(a) => drive::run_replay(&assets, &a),
+        #[cfg(feature = "app")]
+        Command::Codrive(a) => drive::run_codrive(&assets, &a),
+        Command::Script(a) => script::run(&assets, &a),
         Command::Bench(a) => bench::run(&assets, &a),
     }
 }

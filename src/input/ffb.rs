@@ -52,6 +52,12 @@ impl ForceFeedback {
         self.level
     }
 
+    /// A jolt is still in progress.
+    #[must_use]
+    pub fn jolting(&self) -> bool {
+        self.jolt_left_s > 0.0
+    }
+
     /// Zero force now (pause, exit, panic, disconnect); returns 0.
     pub fn stop(&mut self) -> f64 {
         self.level = 0.0;

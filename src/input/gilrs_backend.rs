@@ -131,6 +131,10 @@ pub struct GilrsDevice {
     matcher: DeviceMatch,
     id: Option<usize>,
     name: String,
+    #[cfg(target_os = "linux")]
+    force: Option<super::ffb_evdev::EvdevForce>,
+    /// Why there is no force feedback, if there is none.
+    pub force_note: Option<String>,
 }
 
 impl std::fmt::Debug for GilrsDevice {
@@ -152,7 +156,32 @@ impl GilrsDevice {
             .find(|d| matcher.matches(d.vendor_id, d.product_id, &d.name))
             .or_else(|| connected.first())
             .ok_or_else(|| GilrsError("no wheel or gamepad is connected (use --input keyboard, or plug one in)".to_owned()))?;
-        Ok(Self { id: Some(pick.id), name: pick.name.clone(), devices, matcher })
+        Ok(Self {
+            id: Some(pick.id),
+            name: pick.name.clone(),
+            devices,
+            matcher,
+            #[cfg(target_os = "linux")]
+            force: None,
+            force_note: None,
+        })
+    }
+
+    /// Starts force feedback on the device (off, with a note, where it has
+    /// none or its node cannot be written).
+    pub fn enable_force(&mut self) {
+        #[cfg(target_os = "linux")]
+        {
+            let path = self.devices.list().into_iter().find(|d| Some(d.id) == self.id).map(|d| d.devpath);
+            match path.map(|p| super::ffb_evdev::EvdevForce::open(std::path::Path::new(&p))) {
+                Some(Ok(f)) => self.force = Some(f),
+                Some(Err(e)) => {
+                    tracing::warn!("no force feedback: {e}");
+                    self.force_note = Some(e);
+                }
+                None => self.force_note = Some("the device is gone".to_owned()),
+            }
+        }
     }
 
     fn is_ours(&self, id: usize) -> bool {
@@ -166,6 +195,18 @@ impl GilrsDevice {
 impl RawDevice for GilrsDevice {
     fn describe(&self) -> String {
         self.name.clone()
+    }
+
+    fn set_force(&mut self, force: f64) {
+        #[cfg(target_os = "linux")]
+        if let Some(f) = self.force.as_mut()
+            && let Err(e) = f.set(force)
+        {
+            // An unplugged wheel: stop trying until it is opened again.
+            tracing::warn!("force feedback stopped: {e}");
+            self.force = None;
+        }
+        let _ = force;
     }
 
     fn events(&mut self, _t_s: f64, out: &mut Vec<RawEvent>) {

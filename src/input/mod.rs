@@ -10,8 +10,11 @@
 //! calibration walk-through (pure). Nothing here opens a window.
 
 pub mod calibrate;
+pub mod channel;
 pub mod codes;
 pub mod ffb;
+#[cfg(all(feature = "app", target_os = "linux"))]
+pub mod ffb_evdev;
 #[cfg(feature = "app")]
 pub mod gilrs_backend;
 pub mod keyboard;
@@ -43,6 +46,10 @@ pub trait InputSource: Send {
     /// The force to put on the wheel (share of the device's maximum,
     /// positive turns right); sources without force feedback ignore it.
     fn set_force(&mut self, _force: f64) {}
+    /// The force-feedback settings, where the source can take forces.
+    fn force_settings(&self) -> Option<profile::ForceFeedbackSettings> {
+        None
+    }
 }
 
 /// Something that reports raw device events: a physical device or a script.
@@ -87,7 +94,22 @@ impl<D: RawDevice> InputSource for DeviceInput<D> {
     }
 
     fn set_force(&mut self, force: f64) {
-        self.device.set_force(if self.mapper.connected() { force } else { 0.0 });
+        self.device.set_force(if self.mapper.connected() && force.is_finite() { force } else { 0.0 });
+    }
+
+    fn force_settings(&self) -> Option<profile::ForceFeedbackSettings> {
+        let f = &self.mapper.profile().force_feedback;
+        f.enabled.then(|| f.clone())
+    }
+}
+
+/// Holds an input source and zeroes its force whenever it is dropped — at
+/// the end of a session, on an error, or while a panic unwinds.
+pub struct ForceGuard(pub Box<dyn InputSource>);
+
+impl Drop for ForceGuard {
+    fn drop(&mut self) {
+        self.0.set_force(0.0);
     }
 }
 

@@ -104,7 +104,7 @@ impl Authority {
         let mut s = format!("Co-driver: {}", self.method);
         if !self.fused_weights.is_empty() {
             let w: Vec<String> = self.fused_weights.iter().map(|w| format!("{w:.2}")).collect();
-            s.push_str(&format!(" · w̃ [{}]", w.join(" ")));
+            s.push_str(&format!(" · fused weights [{}]", w.join(" ")));
         }
         if !self.lambda.is_empty() {
             let l: Vec<String> = self.lambda.iter().map(|w| format!("{w:.2}")).collect();
@@ -652,7 +652,9 @@ impl Control {
         self.recorder.begin_episode(start).map_err(|e| e.to_string())?;
         self.k = 0;
         let (ego, traffic) = (self.env.world().ego.pose, traffic_of(self.env.world()));
+        let episode = self.saved.len() as u32 + 1;
         self.publish(|s| {
+            s.live.episode = episode;
             s.live.ego = [ego; 2];
             s.live.traffic = traffic;
             s.live.trail.clear();
@@ -831,7 +833,7 @@ mod tests {
     #[test]
     fn the_authority_line_names_what_the_method_has() {
         let a = Authority { method: "una-sac".into(), sigma_h: 0.123, fused_weights: vec![0.6, 0.4], ..Authority::default() };
-        assert_eq!(a.describe(), "Co-driver: una-sac · w̃ [0.60 0.40] · σ_h 0.123");
+        assert_eq!(a.describe(), "Co-driver: una-sac · fused weights [0.60 0.40] · σ_h 0.123");
         let b = Authority { method: "ula-sac".into(), sigma_h: f32::NAN, lambda: vec![0.25, 0.5], ..Authority::default() };
         assert_eq!(b.describe(), "Co-driver: ula-sac · λ [0.25 0.50]");
     }

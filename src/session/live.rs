@@ -24,7 +24,8 @@ use std::time::{Duration, Instant};
 use super::{ActionSources, dataset_spec, frame_for_step, world_pose};
 use crate::dataset::{EpisodeKind, EpisodeStart, Recorder, RecorderEvent};
 use crate::env::{DrivingEnv, Env, Outcome};
-use crate::input::{Command, InputFrame, InputSource};
+use crate::input::ffb::{FfbInput, ForceFeedback};
+use crate::input::{Command, ForceGuard, InputFrame, InputSource};
 use crate::sim::{Controls, OrientedBox, Pose2, Task, World};
 
 /// What a live session does.
@@ -297,7 +298,9 @@ struct Loop {
     cfg: LiveConfig,
     env: DrivingEnv,
     recorder: Recorder,
-    input: Box<dyn InputSource>,
+    input: ForceGuard,
+    /// Wheel forces, where the input takes them.
+    ffb: Option<ForceFeedback>,
     status: Arc<Mutex<LiveStatus>>,
     rx: Receiver<Command>,
     stop: Arc<AtomicBool>,
@@ -326,11 +329,13 @@ impl Loop {
     ) -> Self {
         let phase = if cfg.autostart { Phase::Countdown(cfg.countdown_s) } else { Phase::Ready };
         let name = input.describe();
+        let ffb = input.force_settings().map(ForceFeedback::new);
         let mut lp = Self {
             cfg,
             env,
             recorder,
-            input,
+            input: ForceGuard(input),
+            ffb,
             status,
             rx,
             stop,
@@ -384,10 +389,23 @@ impl Loop {
                 None => self.max_lag_s = self.max_lag_s.max((now - due).as_secs_f64()),
             }
         }
-        let frame = self.input.poll(self.session_time());
+        let frame = self.input.0.poll(self.session_time());
         let mut cmds = frame.commands.clone();
         cmds.extend(self.rx.try_iter());
         self.last = frame;
+        // Outside driving the wheel is free: no force (a jolt may finish).
+        let jolting = matches!(self.phase, Phase::Outcome(..)) && self.ffb.as_ref().is_some_and(ForceFeedback::jolting);
+        let input = FfbInput {
+            speed_mps: self.env.world().ego.speed_mps(),
+            wheel_position: self.last.state.axes[0].position,
+            jolt: false,
+            active: jolting && self.last.connected,
+        };
+        let dt = self.dt();
+        if let Some(f) = self.ffb.as_mut() {
+            let level = f.update(dt, input);
+            self.input.0.set_force(level);
+        }
         cmds
     }
 
@@ -562,7 +580,8 @@ impl Loop {
         let mut pending: Vec<Command> = Vec::new();
         let mut disconnected = false;
         // The closure cannot borrow `self` while `env` is borrowed: take what it needs.
-        let mut me = std::mem::replace(&mut self.input, Box::new(NoInput));
+        let mut me = std::mem::replace(&mut self.input.0, Box::new(NoInput));
+        let mut ffb = self.ffb.take();
         let status = Arc::clone(&self.status);
         let step = {
             let (t0, speed, dt) = (self.t0, self.cfg.speed, self.dt());
@@ -590,6 +609,15 @@ impl Loop {
                     *s += f64::from(r);
                 }
                 let controls = if f.connected { f.state.controls() } else { Controls::default() };
+                if let Some(ff) = ffb.as_mut() {
+                    let input = FfbInput {
+                        speed_mps: world.ego.speed_mps(),
+                        wheel_position: f.state.axes[0].position,
+                        jolt: false,
+                        active: f.connected,
+                    };
+                    me.set_force(ff.update(dt, input));
+                }
                 let before = world.ego.pose;
                 if let Ok(mut s) = status.lock() {
                     // The pose this step starts from; the step's result is published after it.
@@ -602,7 +630,8 @@ impl Loop {
                 controls
             })
         };
-        self.input = me;
+        self.input.0 = me;
+        self.ffb = ffb;
         let n = f64::from(substeps);
         let raw = raw_sum.map(|v| (v / n) as f32);
         let action = step.info.applied_action;
@@ -626,6 +655,16 @@ impl Loop {
         });
         if step.terminated || step.truncated {
             let outcome = info.outcome.unwrap_or(Outcome::Timeout);
+            let dt = self.dt();
+            if matches!(outcome, Outcome::Collision | Outcome::OffRoad)
+                && let Some(f) = self.ffb.as_mut()
+            {
+                // The crash or kerb strike is felt in the wheel.
+                let input =
+                    FfbInput { speed_mps: info.speed_mps, wheel_position: self.last.state.axes[0].position, jolt: true, active: true };
+                let level = f.update(dt, input);
+                self.input.0.set_force(level);
+            }
             self.end_episode(outcome.as_str())?;
         } else if disconnected {
             self.phase = Phase::Paused(PauseReason::Disconnected);
@@ -650,7 +689,10 @@ impl Loop {
     /// Zero force, everything to disk (an open episode kept as
     /// `interrupted`), whatever stopped the loop.
     fn close(mut self, run: Result<(), String>) -> Result<LiveSummary, String> {
-        self.input.set_force(0.0);
+        if let Some(f) = self.ffb.as_mut() {
+            f.stop();
+        }
+        self.input.0.set_force(0.0);
         let finished = self.recorder.finish().map_err(|e| e.to_string());
         run?;
         for ev in finished? {

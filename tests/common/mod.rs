@@ -1,7 +1,7 @@
 //! Helpers shared by the integration tests.
 #![allow(dead_code, clippy::expect_used)]
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use una::config::Assets;
@@ -40,4 +40,40 @@ pub fn persona_drive(task: &Arc<Task>, persona: &str, seed: u64) -> (Vec<Control
         }
         obs = step.obs;
     }
+}
+
+/// A tiny trained una-sac run on t1-straight (a human model fitted on the
+/// shipped sample, 40 training steps of 16-wide networks) in `dir/run`.
+pub fn tiny_una_run(dir: &Path) -> PathBuf {
+    let una = |args: &[&str]| {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_una")).args(args).current_dir(dir).output().expect("una runs");
+        assert!(out.status.success(), "una {args:?}: {}", String::from_utf8_lossy(&out.stderr));
+    };
+    let sample = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/demos-sample");
+    let sample = sample.to_str().expect("utf-8 path");
+    una(&["fit-human", "--demos", sample, "--max-epochs", "3", "--out", "human"]);
+    una(&[
+        "train",
+        "--method",
+        "una-sac",
+        "--scenario",
+        "t1-straight",
+        "--human",
+        "human",
+        "--demos",
+        sample,
+        "--steps",
+        "40",
+        "--learning-starts",
+        "20",
+        "--hidden",
+        "16",
+        "--batch-size",
+        "16",
+        "--seed",
+        "3",
+        "--out",
+        "run",
+    ]);
+    dir.join("run")
 }
