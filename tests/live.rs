@@ -247,3 +247,42 @@ fn wheel_forces_centre_the_wheel_while_driving_and_are_zero_otherwise() {
     assert!(rising, "force rises by a ramp");
     assert_eq!(f.last().map(|x| x.1), Some(0.0), "zero at the end");
 }
+
+#[test]
+fn a_recorded_episode_replays_through_una_script_as_it_was_driven() {
+    let sample = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/demos-sample");
+    let store = Store::open_read(&sample).unwrap();
+    let meta = store.episodes()[0].clone();
+    let recorded = store.read_episode(0).unwrap().frames;
+    let dir = tempfile::tempdir().unwrap();
+    let script = dir.path().join("ep0.csv");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_una"))
+        .args(["script", "--dataset", sample.to_str().unwrap(), "--episode", "0", "--profile", "g29", "--countdown", "0.5"])
+        .arg("--out")
+        .arg(&script)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let task = common::task(&meta.scenario);
+    let device = ScriptedDevice::open(&script).unwrap();
+    let input: InputFactory = Box::new(move || Ok(Box::new(DeviceInput::new(device, g29())) as Box<dyn InputSource>));
+    let data = dir.path().join("again");
+    run(LiveConfig { seed: meta.seed, ..config(&task, &data, 1) }, input);
+    let again = Store::open_read(&data).unwrap();
+    assert_eq!(again.episodes()[0].outcome, meta.outcome);
+    let frames = again.read_episode(0).unwrap().frames;
+    assert_eq!(frames.len(), recorded.len());
+    let worst = frames
+        .iter()
+        .zip(&recorded)
+        .map(|(a, b)| (a.action[0] - b.action[0]).abs().max((a.action[1] - b.action[1]).abs()))
+        .fold(0.0f32, f32::max);
+    assert!(worst < 0.02, "the replay applies the recorded actions up to the wheel's resolution (worst {worst})");
+    // A dataset that is not there is a one-line error.
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_una"))
+        .args(["script", "--dataset", "/nonexistent", "--out", "x.csv"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.lines().count() == 1 && err.contains("/nonexistent"), "{err}");
+}
