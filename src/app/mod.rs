@@ -53,7 +53,21 @@ pub fn native_options(title: &str, size: [f32; 2]) -> eframe::NativeOptions {
     eframe::NativeOptions {
         viewport: egui::ViewportBuilder::default().with_title(title).with_inner_size(size),
         renderer: eframe::Renderer::Wgpu,
-        wgpu_options: egui_wgpu::WgpuConfiguration { wgpu_setup: egui_wgpu::WgpuSetup::CreateNew(setup), ..Default::default() },
+        wgpu_options: egui_wgpu::WgpuConfiguration {
+            wgpu_setup: egui_wgpu::WgpuSetup::CreateNew(setup),
+            // The 3D view is real GPU work: let the CPU prepare the next frame
+            // while the last one renders. `UNA_VSYNC=0` presents without
+            // waiting for the display.
+            surface: egui_wgpu::SurfaceConfig {
+                present_mode: if std::env::var("UNA_VSYNC").is_ok_and(|v| v.trim() == "0") {
+                    wgpu::PresentMode::AutoNoVsync
+                } else {
+                    wgpu::PresentMode::AutoVsync
+                },
+                ..egui_wgpu::SurfaceConfig::HIGH_THROUGHPUT
+            },
+            ..Default::default()
+        },
         ..Default::default()
     }
 }

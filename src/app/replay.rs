@@ -223,10 +223,7 @@ impl eframe::App for ReplayApp {
             let rect = ui.max_rect();
             if let Some(rs) = frame.wgpu_render_state() {
                 let scene = self.scene.get_or_insert_with(|| SceneView::new(rs, &self.task));
-                let ppp = ctx.pixels_per_point();
-                let px = [(rect.width() * ppp) as u32, (rect.height() * ppp) as u32];
-                let id = scene.draw(rs, px, self.st.view, &self.st.frame_state(&self.task));
-                ui.painter().image(id, rect, egui::Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0)), Color32::WHITE);
+                scene.paint(ui, rs, rect, self.st.view, &self.st.frame_state(&self.task));
             }
             egui::Area::new(egui::Id::unique("replay-panel"))
                 .pivot(egui::Align2::LEFT_BOTTOM)

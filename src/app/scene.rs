@@ -1,6 +1,9 @@
 //! The 3D view inside egui: the renderer draws the scene into a texture of
-//! the panel's size each frame (in the queue before egui's own pass), and egui
-//! shows that texture like an image, with the HUD painted over it.
+//! the view's size each frame (submitted before egui's own pass), and a
+//! paint callback copies it into the window inside egui's pass with one
+//! opaque triangle (`blit.wgsl`), under the HUD. (Letting egui draw the
+//! texture as an image costs lavapipe ~30 ms a 1280×720 frame: egui's
+//! blended image path; the opaque copy costs a few.)
 
 use std::sync::Arc;
 
@@ -10,21 +13,108 @@ use crate::render::gpu::samples_for_adapter;
 use crate::render::{FrameState, FrameStats, Renderer, Target, View};
 use crate::sim::Task;
 
-/// The scene texture's format: rendered as sRGB, shown by egui through a
-/// plain-`Rgba8Unorm` view of the same texture (what egui-wgpu samples).
+/// The scene texture's format: rendered as sRGB; copied to the window
+/// through an sRGB view (decoded, re-encoded by an sRGB window) or a plain
+/// view (the bytes as they are, for egui's usual non-sRGB window).
 const SCENE_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
-const EGUI_VIEW_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
+const RAW_VIEW_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
 
 struct SceneTexture {
     size: [u32; 2],
     render_view: wgpu::TextureView,
-    id: egui::TextureId,
+    bind_group: wgpu::BindGroup,
     _texture: wgpu::Texture,
+}
+
+/// The copy into the window: a pipeline for the window's format.
+struct Blit {
+    pipeline: wgpu::RenderPipeline,
+    layout: wgpu::BindGroupLayout,
+    sampler: wgpu::Sampler,
+    srgb_window: bool,
+}
+
+impl Blit {
+    fn new(device: &wgpu::Device, target: wgpu::TextureFormat) -> Self {
+        let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("una blit"),
+            source: wgpu::ShaderSource::Wgsl(include_str!("blit.wgsl").into()),
+        });
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("una blit"),
+            entries: &[
+                wgpu::BindGroupLayoutEntry {
+                    binding: 0,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Float { filterable: true },
+                        view_dimension: wgpu::TextureViewDimension::D2,
+                        multisampled: false,
+                    },
+                    count: None,
+                },
+                wgpu::BindGroupLayoutEntry {
+                    binding: 1,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
+                    count: None,
+                },
+            ],
+        });
+        let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("una blit"),
+            bind_group_layouts: &[Some(&layout)],
+            immediate_size: 0,
+        });
+        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("una blit"),
+            layout: Some(&pl),
+            vertex: wgpu::VertexState {
+                module: &shader,
+                entry_point: Some("vs_main"),
+                compilation_options: Default::default(),
+                buffers: &[],
+            },
+            fragment: Some(wgpu::FragmentState {
+                module: &shader,
+                entry_point: Some("fs_main"),
+                compilation_options: Default::default(),
+                targets: &[Some(wgpu::ColorTargetState { format: target, blend: None, write_mask: wgpu::ColorWrites::ALL })],
+            }),
+            primitive: wgpu::PrimitiveState::default(),
+            depth_stencil: None,
+            multisample: wgpu::MultisampleState::default(),
+            multiview_mask: None,
+            cache: None,
+        });
+        let sampler = device.create_sampler(&wgpu::SamplerDescriptor { label: Some("una blit"), ..Default::default() });
+        Self { pipeline, layout, sampler, srgb_window: target.is_srgb() }
+    }
+}
+
+/// Draws the blit inside egui's render pass.
+struct BlitCallback {
+    pipeline: wgpu::RenderPipeline,
+    bind_group: wgpu::BindGroup,
+}
+
+impl egui_wgpu::CallbackTrait for BlitCallback {
+    fn paint(
+        &self,
+        _info: egui::PaintCallbackInfo,
+        render_pass: &mut wgpu::RenderPass<'static>,
+        _resources: &egui_wgpu::CallbackResources,
+    ) {
+        render_pass.set_pipeline(&self.pipeline);
+        render_pass.set_bind_group(0, &self.bind_group, &[]);
+        render_pass.draw(0..3, 0..1);
+    }
 }
 
 /// One 3D view (the main view or an inset), with its own texture.
 pub struct SceneView {
     renderer: Renderer,
+    blit: Blit,
     texture: Option<SceneTexture>,
     /// What the last frame cost the renderer.
     pub last_stats: Option<FrameStats>,
@@ -43,7 +133,7 @@ impl SceneView {
         let samples = samples_for_adapter(&rs.adapter, SCENE_FORMAT);
         let mut renderer = Renderer::new(&rs.device, SCENE_FORMAT, samples);
         renderer.set_task(&rs.device, task);
-        Self { renderer, texture: None, last_stats: None }
+        Self { renderer, blit: Blit::new(&rs.device, rs.target_format), texture: None, last_stats: None }
     }
 
     /// Switches to another task's town and markers.
@@ -63,26 +153,29 @@ impl SceneView {
             dimension: wgpu::TextureDimension::D2,
             format: SCENE_FORMAT,
             usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING,
-            view_formats: &[EGUI_VIEW_FORMAT],
+            view_formats: &[RAW_VIEW_FORMAT],
         });
         let render_view = texture.create_view(&wgpu::TextureViewDescriptor::default());
-        let egui_view = texture.create_view(&wgpu::TextureViewDescriptor { format: Some(EGUI_VIEW_FORMAT), ..Default::default() });
-        let mut r = rs.renderer.write();
-        let id = match self.texture.take() {
-            Some(old) => {
-                r.update_egui_texture_from_wgpu_texture(&rs.device, &egui_view, wgpu::FilterMode::Linear, old.id);
-                old.id
-            }
-            None => r.register_native_texture(&rs.device, &egui_view, wgpu::FilterMode::Linear),
-        };
-        self.texture = Some(SceneTexture { size, render_view, id, _texture: texture });
+        let sample_format = if self.blit.srgb_window { SCENE_FORMAT } else { RAW_VIEW_FORMAT };
+        let sample_view = texture.create_view(&wgpu::TextureViewDescriptor { format: Some(sample_format), ..Default::default() });
+        let bind_group = rs.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("una blit"),
+            layout: &self.blit.layout,
+            entries: &[
+                wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(&sample_view) },
+                wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::Sampler(&self.blit.sampler) },
+            ],
+        });
+        self.texture = Some(SceneTexture { size, render_view, bind_group, _texture: texture });
     }
 
-    /// Draws `frame` from `view` at `size` pixels; returns the texture to show.
-    pub fn draw(&mut self, rs: &egui_wgpu::RenderState, size: [u32; 2], view: View, frame: &FrameState) -> egui::TextureId {
-        let size = [size[0].clamp(16, 8192), size[1].clamp(16, 8192)];
+    /// Draws `frame` from `view` into `rect` of `ui` (at the screen's pixel
+    /// density); the HUD and anything else painted later lies over it.
+    pub fn paint(&mut self, ui: &egui::Ui, rs: &egui_wgpu::RenderState, rect: egui::Rect, view: View, frame: &FrameState) {
+        let ppp = ui.ctx().pixels_per_point();
+        let size = [((rect.width() * ppp).round() as u32).clamp(16, 8192), ((rect.height() * ppp).round() as u32).clamp(16, 8192)];
         self.ensure_texture(rs, size);
-        let Some(t) = &self.texture else { return egui::TextureId::default() };
+        let Some(t) = &self.texture else { return };
         let mut encoder = rs.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("una scene") });
         let stats = self.renderer.encode(
             &rs.device,
@@ -94,7 +187,8 @@ impl SceneView {
         );
         rs.queue.submit([encoder.finish()]);
         self.last_stats = Some(stats);
-        t.id
+        let cb = BlitCallback { pipeline: self.blit.pipeline.clone(), bind_group: t.bind_group.clone() };
+        ui.painter().add(egui_wgpu::Callback::new_paint_callback(rect, cb));
     }
 }
 
@@ -110,15 +204,10 @@ pub fn paint_views(
     frame: &FrameState,
 ) -> egui::Rect {
     let rect = ui.max_rect();
-    let ppp = ui.ctx().pixels_per_point();
-    let px = |r: egui::Rect| [(r.width() * ppp).round() as u32, (r.height() * ppp).round() as u32];
-    let uv = egui::Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0));
-    let id = main.draw(rs, px(rect), view, frame);
-    ui.painter().image(id, rect, uv, egui::Color32::WHITE);
+    main.paint(ui, rs, rect, view, frame);
     if view != View::Bev {
         let r = egui::Rect::from_min_size(egui::pos2(rect.right() - 252.0, rect.top() + 110.0), egui::vec2(240.0, 150.0));
-        let iid = inset.draw(rs, px(r), View::Bev, frame);
-        ui.painter().image(iid, r, uv, egui::Color32::WHITE);
+        inset.paint(ui, rs, r, View::Bev, frame);
         ui.painter().rect_stroke(r, 2.0, (1.5, egui::Color32::WHITE), egui::StrokeKind::Outside);
     }
     rect
