@@ -17,7 +17,7 @@ use super::drive::{interpolated_frame, next_view};
 use super::hud::{HudData, PANEL_COLOUR, hud_ui};
 use super::scene::{SceneView, paint_views, request_screenshot};
 use crate::input::Command;
-use crate::input::keyboard::{KeyboardShared, Keys};
+use crate::input::keyboard::KeyboardShared;
 use crate::render::View;
 use crate::session::codrive::{CodriveSession, CodriveStatus};
 use crate::sim::Task;
@@ -188,14 +188,7 @@ impl eframe::App for CodriveApp {
             return;
         };
         let (keys, cmds, quit, toggle) = ctx.input(|i| {
-            let down = |a: egui::Key, b: egui::Key| i.key_down(a) || i.key_down(b);
-            let keys = Keys {
-                left: down(egui::Key::ArrowLeft, egui::Key::A),
-                right: down(egui::Key::ArrowRight, egui::Key::D),
-                up: down(egui::Key::ArrowUp, egui::Key::W),
-                down: down(egui::Key::ArrowDown, egui::Key::S),
-                takeover: i.key_down(egui::Key::T),
-            };
+            let keys = super::driving_keys(i);
             let cmds: Vec<Command> = [(egui::Key::Space, Command::Pause), (egui::Key::V, Command::View)]
                 .iter()
                 .filter(|(k, _)| i.key_pressed(*k))

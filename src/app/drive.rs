@@ -16,7 +16,7 @@ use super::inputs::{InputSpec, factory};
 use super::scene::{SceneView, paint_views, request_screenshot};
 use crate::config::Assets;
 use crate::input::Command;
-use crate::input::keyboard::{KeyboardShared, Keys};
+use crate::input::keyboard::KeyboardShared;
 use crate::render::mesh::palette;
 use crate::render::{FrameState, View};
 use crate::session::live::{LiveConfig, LiveSession, LiveStatus, LiveSummary};
@@ -210,14 +210,7 @@ impl DriveApp {
 
     fn keys(&self, ctx: &egui::Context, session: &LiveSession) -> bool {
         let (keys, cmds, quit) = ctx.input(|i| {
-            let down = |a: egui::Key, b: egui::Key| i.key_down(a) || i.key_down(b);
-            let keys = Keys {
-                left: down(egui::Key::ArrowLeft, egui::Key::A),
-                right: down(egui::Key::ArrowRight, egui::Key::D),
-                up: down(egui::Key::ArrowUp, egui::Key::W),
-                down: down(egui::Key::ArrowDown, egui::Key::S),
-                takeover: i.key_down(egui::Key::T),
-            };
+            let keys = super::driving_keys(i);
             let map = [
                 (egui::Key::Enter, Command::Start),
                 (egui::Key::Space, Command::Pause),

@@ -24,6 +24,19 @@ use serde::Serialize;
 
 use crate::render::gpu::{ADAPTER_ENV, pick_adapter};
 
+/// The driving keys held: arrows or WASD, `T` for takeover.
+#[must_use]
+pub fn driving_keys(i: &egui::InputState) -> crate::input::keyboard::Keys {
+    let down = |a: egui::Key, b: egui::Key| i.key_down(a) || i.key_down(b);
+    crate::input::keyboard::Keys {
+        left: down(egui::Key::ArrowLeft, egui::Key::A),
+        right: down(egui::Key::ArrowRight, egui::Key::D),
+        up: down(egui::Key::ArrowUp, egui::Key::W),
+        down: down(egui::Key::ArrowDown, egui::Key::S),
+        takeover: i.key_down(egui::Key::T),
+    }
+}
+
 /// Refuses to open a window where there is no display to open it on (winit
 /// would fail with a less helpful message).
 ///

@@ -14,7 +14,7 @@ use egui::{Color32, RichText};
 use super::hud::{BRAKE_COLOUR, PANEL_COLOUR, THROTTLE_COLOUR};
 use super::scene::SceneView;
 use crate::dataset::{EpisodeMeta, Frame};
-use crate::render::{FrameState, Image, View};
+use crate::render::{FrameState, View};
 use crate::sim::{Pose2, Task, wrap_angle};
 
 /// Playback speeds offered.
@@ -235,18 +235,7 @@ impl eframe::App for ReplayApp {
             self.asked = true;
             self.st.playing = false;
             self.st.position = at as f64;
-            let (saved, error) = (Arc::clone(&self.saved), Arc::clone(&self.error));
-            ctx.request_screenshot(move |img| {
-                let rgba: Vec<u8> = img.pixels.iter().flat_map(|p| p.to_srgba_unmultiplied()).collect();
-                match (Image { width: img.size[0] as u32, height: img.size[1] as u32, rgba }).save_png(&path) {
-                    Ok(()) => saved.store(true, Ordering::SeqCst),
-                    Err(e) => {
-                        if let Ok(mut g) = error.lock() {
-                            *g = Some(format!("screenshot: {e}"));
-                        }
-                    }
-                }
-            });
+            super::scene::request_screenshot(&ctx, path, Arc::clone(&self.saved), Arc::clone(&self.error));
         }
         if self.asked && (self.saved.load(Ordering::SeqCst) || self.error.lock().is_ok_and(|e| e.is_some())) {
             ctx.send_viewport_cmd(egui::ViewportCommand::Close);

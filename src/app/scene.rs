@@ -10,7 +10,7 @@ use std::sync::Arc;
 use eframe::egui_wgpu;
 
 use crate::render::gpu::samples_for_adapter;
-use crate::render::{FrameState, FrameStats, Renderer, Target, View};
+use crate::render::{FrameState, Renderer, Target, View};
 use crate::sim::Task;
 
 /// The scene texture's format: rendered as sRGB; copied to the window
@@ -116,8 +116,6 @@ pub struct SceneView {
     renderer: Renderer,
     blit: Blit,
     texture: Option<SceneTexture>,
-    /// What the last frame cost the renderer.
-    pub last_stats: Option<FrameStats>,
 }
 
 impl std::fmt::Debug for SceneView {
@@ -133,12 +131,7 @@ impl SceneView {
         let samples = samples_for_adapter(&rs.adapter, SCENE_FORMAT);
         let mut renderer = Renderer::new(&rs.device, SCENE_FORMAT, samples);
         renderer.set_task(&rs.device, task);
-        Self { renderer, blit: Blit::new(&rs.device, rs.target_format), texture: None, last_stats: None }
-    }
-
-    /// Switches to another task's town and markers.
-    pub fn set_task(&mut self, rs: &egui_wgpu::RenderState, task: &Arc<Task>) {
-        self.renderer.set_task(&rs.device, task);
+        Self { renderer, blit: Blit::new(&rs.device, rs.target_format), texture: None }
     }
 
     fn ensure_texture(&mut self, rs: &egui_wgpu::RenderState, size: [u32; 2]) {
@@ -177,16 +170,8 @@ impl SceneView {
         self.ensure_texture(rs, size);
         let Some(t) = &self.texture else { return };
         let mut encoder = rs.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("una scene") });
-        let stats = self.renderer.encode(
-            &rs.device,
-            &rs.queue,
-            &mut encoder,
-            Target { view: &t.render_view, size: (size[0], size[1]) },
-            view,
-            frame,
-        );
+        self.renderer.encode(&rs.device, &rs.queue, &mut encoder, Target { view: &t.render_view, size: (size[0], size[1]) }, view, frame);
         rs.queue.submit([encoder.finish()]);
-        self.last_stats = Some(stats);
         let cb = BlitCallback { pipeline: self.blit.pipeline.clone(), bind_group: t.bind_group.clone() };
         ui.painter().add(egui_wgpu::Callback::new_paint_callback(rect, cb));
     }

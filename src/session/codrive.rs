@@ -27,11 +27,11 @@ use std::time::{Duration, Instant};
 
 use super::corrections::{CorrectionHook, InterventionFrame, SharedStep};
 use super::live::{InputFactory, LiveStatus, PauseReason, Phase};
-use super::{ActionSources, dataset_spec, frame_for_step, world_pose};
+use super::{ActionSources, NoInput, dataset_spec, frame_for_step, traffic_boxes, wait_for_slot, world_pose};
 use crate::dataset::{DatasetError, EpisodeKind, EpisodeStart, Recorder, RecorderEvent};
 use crate::env::{DrivingEnv, DrivingInfo, Env, Step};
 use crate::input::{Command, InputFrame, InputSource, MappedState};
-use crate::sim::{Controls, OrientedBox, Task, World};
+use crate::sim::{Controls, Task};
 
 /// When the driver's input counts as taking over.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -532,11 +532,6 @@ impl Drop for CodriveSession {
     }
 }
 
-fn traffic_of(world: &World) -> Vec<OrientedBox> {
-    let mut t = world.traffic.clone();
-    (0..t.cars.len()).map(|i| t.footprint(&world.town, i)).collect()
-}
-
 struct Control {
     cfg: CodriveConfig,
     env: DrivingEnv,
@@ -579,12 +574,7 @@ impl Control {
     fn tick(&mut self) {
         self.ticks += 1;
         let t = self.ticks as f64 * self.dt();
-        if self.cfg.speed > 0.0 {
-            let due = Duration::from_secs_f64(t / self.cfg.speed);
-            if let Some(w) = due.checked_sub(self.t0.elapsed()) {
-                std::thread::sleep(w);
-            }
-        }
+        wait_for_slot(self.t0, t, self.cfg.speed);
         let f = self.input.poll(t);
         let mut cmds = f.commands.clone();
         cmds.extend(self.cmd_rx.try_iter());
@@ -651,7 +641,7 @@ impl Control {
         };
         self.recorder.begin_episode(start).map_err(|e| e.to_string())?;
         self.k = 0;
-        let (ego, traffic) = (self.env.world().ego.pose, traffic_of(self.env.world()));
+        let (ego, traffic) = (self.env.world().ego.pose, traffic_boxes(self.env.world()));
         let episode = self.saved.len() as u32 + 1;
         self.publish(|s| {
             s.live.episode = episode;
@@ -686,19 +676,14 @@ impl Control {
         let ai_controls = Controls::from_action(f64::from(ai[0]), f64::from(ai[1]));
         let substeps = self.cfg.task.scenario.rates.substeps();
         let (mut human_sum, mut raw_sum, mut any_intervention) = ([0.0f64; 2], [0.0f64; 4], false);
-        let mut me = std::mem::replace(&mut self.input, Box::new(Idle));
+        let mut me = std::mem::replace(&mut self.input, Box::new(NoInput));
         let (t0, speed, dt) = (self.t0, self.cfg.speed, self.dt());
         let (status, rule, cmd_rx) = (Arc::clone(&self.status), self.cfg.takeover, &self.cmd_rx);
         let (ticks, intervening, last, stop) = (&mut self.ticks, &mut self.intervening, &mut self.last, &self.stop);
         let step = self.env.step_live(|_, world| {
             *ticks += 1;
             let t = *ticks as f64 * dt;
-            if speed > 0.0 {
-                let due = Duration::from_secs_f64(t / speed);
-                if let Some(w) = due.checked_sub(t0.elapsed()) {
-                    std::thread::sleep(w);
-                }
-            }
+            wait_for_slot(t0, t, speed);
             let f = me.poll(t);
             for c in f.commands.iter().copied().chain(cmd_rx.try_iter()) {
                 if c == Command::End {
@@ -743,7 +728,7 @@ impl Control {
         self.recorder.push(frame_for_step(self.k, dt_c, obs, pose, &step, src)).map_err(|e| e.to_string())?;
         self.k += 1;
         let info = step.info;
-        let traffic = traffic_of(self.env.world());
+        let traffic = traffic_boxes(self.env.world());
         self.publish(|s| {
             s.live.phase = Phase::Driving;
             s.live.recording = true;
@@ -794,17 +779,6 @@ impl Control {
             }
         }
         Ok(())
-    }
-}
-
-struct Idle;
-
-impl InputSource for Idle {
-    fn describe(&self) -> String {
-        String::new()
-    }
-    fn poll(&mut self, _t_s: f64) -> InputFrame {
-        InputFrame::default()
     }
 }
 

@@ -19,9 +19,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{self, Receiver, Sender};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
-use super::{ActionSources, dataset_spec, frame_for_step, world_pose};
+use super::{ActionSources, NoInput, dataset_spec, frame_for_step, traffic_boxes, wait_for_slot, world_pose};
 use crate::dataset::{EpisodeKind, EpisodeStart, Recorder, RecorderEvent};
 use crate::env::{DrivingEnv, Env, Outcome};
 use crate::input::ffb::{FfbInput, ForceFeedback};
@@ -289,11 +289,6 @@ fn step_wall_s(cfg: &LiveConfig) -> f64 {
     if cfg.speed > 0.0 { dt / cfg.speed } else { 0.0 }
 }
 
-fn traffic_of(world: &World) -> Vec<OrientedBox> {
-    let mut t = world.traffic.clone();
-    (0..t.cars.len()).map(|i| t.footprint(&world.town, i)).collect()
-}
-
 struct Loop {
     cfg: LiveConfig,
     env: DrivingEnv,
@@ -381,14 +376,7 @@ impl Loop {
     /// window's commands; returns the commands.
     fn tick(&mut self) -> Vec<Command> {
         self.ticks += 1;
-        if self.cfg.speed > 0.0 {
-            let due = Duration::from_secs_f64(self.session_time() / self.cfg.speed);
-            let now = self.t0.elapsed();
-            match due.checked_sub(now) {
-                Some(wait) => std::thread::sleep(wait),
-                None => self.max_lag_s = self.max_lag_s.max((now - due).as_secs_f64()),
-            }
-        }
+        self.max_lag_s = self.max_lag_s.max(wait_for_slot(self.t0, self.session_time(), self.cfg.speed));
         let frame = self.input.0.poll(self.session_time());
         let mut cmds = frame.commands.clone();
         cmds.extend(self.rx.try_iter());
@@ -431,7 +419,7 @@ impl Loop {
     fn reset_episode(&mut self) {
         self.obs = self.env.reset(self.cfg.seed + u64::from(self.k));
         let ego = self.env.world().ego.pose;
-        let traffic = traffic_of(self.env.world());
+        let traffic = traffic_boxes(self.env.world());
         self.publish(|s| {
             s.ego = [ego; 2];
             s.traffic = traffic;
@@ -592,14 +580,7 @@ impl Loop {
             self.env.step_live(|_, world: &World| {
                 *ticks += 1;
                 let t = *ticks as f64 * dt;
-                if speed > 0.0 {
-                    let due = Duration::from_secs_f64(t / speed);
-                    let now = t0.elapsed();
-                    match due.checked_sub(now) {
-                        Some(wait) => std::thread::sleep(wait),
-                        None => *max_lag = max_lag.max((now - due).as_secs_f64()),
-                    }
-                }
+                *max_lag = max_lag.max(wait_for_slot(t0, t, speed));
                 let f = me.poll(t);
                 pending.extend(f.commands.iter().copied());
                 pending.extend(rx.try_iter());
@@ -641,7 +622,7 @@ impl Loop {
         self.recorder.push(frame_for_step(self.episode_step, dt_control, obs, pose, &step, src)).map_err(|e| e.to_string())?;
         self.episode_step += 1;
         let info = step.info;
-        let (ego, traffic) = (self.env.world().ego.pose, traffic_of(self.env.world()));
+        let (ego, traffic) = (self.env.world().ego.pose, traffic_boxes(self.env.world()));
         let prev = match self.status.lock() {
             Ok(s) => s.ego[1],
             Err(p) => p.into_inner().ego[1],
@@ -703,17 +684,5 @@ impl Loop {
             }
         }
         Ok(LiveSummary { saved: self.saved, ticks: self.ticks, max_lag_s: self.max_lag_s, log: self.log })
-    }
-}
-
-/// Stands in for the input while a control step borrows it.
-struct NoInput;
-
-impl InputSource for NoInput {
-    fn describe(&self) -> String {
-        String::new()
-    }
-    fn poll(&mut self, _t_s: f64) -> InputFrame {
-        InputFrame::default()
     }
 }

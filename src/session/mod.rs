@@ -98,6 +98,43 @@ pub fn frame_for_step(
     }
 }
 
+/// Real-time pacing: sleeps until simulated time `t_s` is due at `speed`
+/// simulated seconds per wall-clock second from `t0` (0 or less runs flat
+/// out). Returns how late the slot already was, s (0 when on time).
+pub(crate) fn wait_for_slot(t0: Instant, t_s: f64, speed: f64) -> f64 {
+    if speed <= 0.0 {
+        return 0.0;
+    }
+    let due = Duration::from_secs_f64(t_s / speed);
+    let now = t0.elapsed();
+    match due.checked_sub(now) {
+        Some(wait) => {
+            std::thread::sleep(wait);
+            0.0
+        }
+        None => (now - due).as_secs_f64(),
+    }
+}
+
+/// The traffic cars' footprints, from a shared view of the world (for the
+/// live loops' status, which cannot borrow the world mutably).
+pub(crate) fn traffic_boxes(world: &World) -> Vec<crate::sim::OrientedBox> {
+    let mut t = world.traffic.clone();
+    (0..t.cars.len()).map(|i| t.footprint(&world.town, i)).collect()
+}
+
+/// Stands in for a live loop's input while a control step borrows it.
+pub(crate) struct NoInput;
+
+impl crate::input::InputSource for NoInput {
+    fn describe(&self) -> String {
+        String::new()
+    }
+    fn poll(&mut self, _t_s: f64) -> crate::input::InputFrame {
+        crate::input::InputFrame::default()
+    }
+}
+
 /// A scripted driver's "device": its action as steering and pedal values.
 #[must_use]
 pub fn scripted_raw_input(action: [f32; 2]) -> [f32; 4] {
@@ -150,11 +187,8 @@ pub fn record_demonstration(
         let next_obs = step.obs.clone();
         recorder.push(frame_for_step(k, dt, obs, pose, &step, src))?;
         k += 1;
-        if let Some(speed) = pace.filter(|s| *s > 0.0) {
-            let due = Duration::from_secs_f64(f64::from(k) * dt / speed);
-            if let Some(wait) = due.checked_sub(t0.elapsed()) {
-                std::thread::sleep(wait);
-            }
+        if let Some(speed) = pace {
+            wait_for_slot(t0, f64::from(k) * dt, speed);
         }
         if done {
             let outcome = step.info.outcome.unwrap_or(Outcome::Timeout);
