@@ -116,46 +116,59 @@ impl ReplayBuffer {
         self.len = (self.len + 1).min(self.capacity);
     }
 
-    /// Serialises the buffer (little-endian; magic `UNARPLY2`).
+    /// Serialises the buffer (little-endian; magic `UNARPLY3`). Only the
+    /// filled rows are written: the ring fills rows `0..len` before it wraps,
+    /// so a checkpoint of a short run is small whatever the capacity.
     #[must_use]
     pub fn to_bytes(&self) -> Vec<u8> {
-        let mut out = Vec::with_capacity(56 + 4 * (self.obs.len() * 2 + self.action.len() + 2 * self.capacity + self.extra.len()));
-        out.extend_from_slice(b"UNARPLY2");
+        let rows = self.len;
+        let widths = [self.obs_dim, self.act_dim, 1, self.obs_dim, 1, self.extra_dim];
+        let mut out = Vec::with_capacity(56 + 4 * rows * widths.iter().sum::<usize>());
+        out.extend_from_slice(b"UNARPLY3");
         for v in [self.obs_dim, self.act_dim, self.capacity, self.len, self.next, self.extra_dim] {
             out.extend_from_slice(&(v as u64).to_le_bytes());
         }
-        for arr in [&self.obs, &self.action, &self.reward, &self.next_obs, &self.terminated, &self.extra] {
-            for v in arr.iter() {
+        for (arr, w) in [&self.obs, &self.action, &self.reward, &self.next_obs, &self.terminated, &self.extra].into_iter().zip(widths) {
+            for v in &arr[..rows * w] {
                 out.extend_from_slice(&v.to_le_bytes());
             }
         }
         out
     }
 
-    /// Reads what [`ReplayBuffer::to_bytes`] wrote.
+    /// Reads what [`ReplayBuffer::to_bytes`] wrote (and the older `UNARPLY2`
+    /// layout, which held every row up to the capacity).
     ///
     /// # Errors
     /// When the bytes are not a replay buffer (or are truncated).
     pub fn from_bytes(bytes: &[u8]) -> Result<Self, String> {
-        if bytes.get(..8) != Some(b"UNARPLY2".as_slice()) {
-            return Err("not a replay buffer".into());
-        }
+        let filled_only = match bytes.get(..8) {
+            Some(b"UNARPLY3") => true,
+            Some(b"UNARPLY2") => false,
+            _ => return Err("not a replay buffer".into()),
+        };
         let word = |i: usize| -> Result<usize, String> {
             let b = bytes.get(8 + 8 * i..16 + 8 * i).ok_or("truncated header")?;
             let v = u64::from_le_bytes(b.try_into().map_err(|_| "truncated header")?);
             usize::try_from(v).map_err(|_| "bad header".to_owned())
         };
         let (obs_dim, act_dim, capacity, len, next, extra_dim) = (word(0)?, word(1)?, word(2)?, word(3)?, word(4)?, word(5)?);
-        if len > capacity || next >= capacity.max(1) {
+        if capacity == 0 || len > capacity || next >= capacity || (len < capacity && next != len) {
             return Err("inconsistent header".into());
         }
-        let sizes = [capacity * obs_dim, capacity * act_dim, capacity, capacity * obs_dim, capacity, capacity * extra_dim];
+        let widths = [obs_dim, act_dim, 1, obs_dim, 1, extra_dim];
+        let rows = if filled_only { len } else { capacity };
         let mut at = 56;
         let mut arrays = Vec::with_capacity(6);
-        for n in sizes {
-            let end = at + 4 * n;
+        for w in widths {
+            let n = rows.checked_mul(w).ok_or("bad header")?;
+            let end = n.checked_mul(4).and_then(|b| b.checked_add(at)).ok_or("bad header")?;
             let raw = bytes.get(at..end).ok_or("truncated data")?;
-            arrays.push(raw.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect::<Vec<f32>>());
+            let mut arr = vec![0.0_f32; capacity.checked_mul(w).ok_or("bad header")?];
+            for (dst, c) in arr.iter_mut().zip(raw.chunks_exact(4)) {
+                *dst = f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
+            }
+            arrays.push(arr);
             at = end;
         }
         if at != bytes.len() {
@@ -227,6 +240,24 @@ mod tests {
         assert_eq!(ReplayBuffer::from_bytes(&bytes).unwrap(), b);
         assert!(ReplayBuffer::from_bytes(&bytes[..bytes.len() - 1]).is_err());
         assert!(ReplayBuffer::from_bytes(b"garbage").is_err());
+    }
+
+    #[test]
+    fn a_partly_filled_buffer_is_saved_without_its_empty_rows() {
+        let mut b = ReplayBuffer::with_extra(4, 2, 1, 100_000);
+        for k in 0..10 {
+            let v = k as f32;
+            b.push_with_extra(&[v; 4], &[v, -v], v, &[v + 1.0; 4], k == 9, &[v]);
+        }
+        let bytes = b.to_bytes();
+        assert_eq!(bytes.len(), 56 + 4 * 10 * (4 + 2 + 1 + 4 + 1 + 1), "ten rows, not the capacity");
+        let back = ReplayBuffer::from_bytes(&bytes).unwrap();
+        assert_eq!(back, b);
+        assert_eq!(back.capacity(), 100_000);
+        let mut c = back.clone();
+        c.push_with_extra(&[10.0; 4], &[10.0, -10.0], 10.0, &[11.0; 4], false, &[10.0]);
+        b.push_with_extra(&[10.0; 4], &[10.0, -10.0], 10.0, &[11.0; 4], false, &[10.0]);
+        assert_eq!(c, b, "a loaded buffer goes on filling where it left off");
     }
 
     #[test]
