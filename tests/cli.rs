@@ -246,6 +246,33 @@ fn fit_human_on_the_shipped_sample_saves_a_model_with_per_driver_errors() {
     assert!(dir.path().join("human/model.bpk").is_file() && dir.path().join("human/meta.json").is_file());
     assert_clean_error(&una(&["fit-human", "--demos", "nowhere"], dir.path()), "not a dataset");
     assert_clean_error(&una(&["fit-human", "--demos", "demos", "--drivers", "ghost", "--out", "h2"], dir.path()), "no human frames");
+
+    // Eq. 46's reference policy: a SAC run's actor (one Gaussian on the
+    // observation) or another human model; a mixture actor, a run on another
+    // observation layout and a missing folder are refused.
+    let short = ["--steps", "150", "--learning-starts", "100", "--eval-every", "0", "--eval-episodes", "1"];
+    for (method, out) in [("sac", "sac-run"), ("una-sac", "una-run")] {
+        let mut args = vec!["train", "--method", method, "--scenario", "t1-straight", "--out", out];
+        args.extend(short);
+        if method == "una-sac" {
+            args.extend(["--human", "human"]);
+        }
+        let o = una(&args, dir.path());
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    let mut pendulum = vec!["train", "--env", "pendulum", "--out", "pendulum-run"];
+    pendulum.extend(short);
+    assert!(una(&pendulum, dir.path()).status.success());
+    for init in ["sac-run", "human"] {
+        let o = una(&["fit-human", "--demos", "demos", "--max-epochs", "1", "--init", init, "--out", "h3", "--json"], dir.path());
+        assert!(o.status.success(), "{}", stderr(&o));
+        let doc: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+        assert_eq!(doc["meta"]["reference"], init);
+    }
+    let fit = |init: &str| una(&["fit-human", "--demos", "demos", "--max-epochs", "1", "--init", init, "--out", "h4"], dir.path());
+    assert_clean_error(&fit("una-run"), "mixture");
+    assert_clean_error(&fit("pendulum-run"), "observation layout");
+    assert_clean_error(&fit("nowhere"), "neither a human model");
 }
 
 #[test]

@@ -13,7 +13,7 @@ use una::drivers::{PERSONA_NAMES, run_episode};
 use una::env::{DrivingEnv, Outcome, observation_layout_hash};
 use una::session::{dataset_spec, record_demonstration};
 use una::train::device::training_device;
-use una::train::human::{HumanFitConfig, HumanFrames, HumanModel, read_demonstrations};
+use una::train::human::{HumanFitConfig, HumanFrames, HumanModel, read_demonstrations, reference_policy};
 
 fn record(dir: &std::path::Path, episodes: u64) {
     let tasks = vec![common::task("t1-straight"), common::task("t2-curve")];
@@ -55,6 +55,21 @@ fn a_model_fitted_on_the_demonstrations_drives_t1_on_its_own() {
     assert_eq!(model.predict(probe, 3), loaded.predict(probe, 3));
     let err = HumanModel::load(saved.path(), "0000000000000000", &device).unwrap_err();
     assert!(err.to_string().contains("observation layout"), "{err}");
+
+    // Eq. 46 with a given reference: a new model (another seed) initialised
+    // from the saved one starts where it ended, not where a fresh actor does.
+    let cfg = HumanFitConfig { seed: 77, ..HumanFitConfig::default() };
+    let mut warm = HumanModel::new(demos.obs_dim, &demos.observation_names, &hash, cfg.clone(), &device);
+    let fresh = warm.evaluate(&demos.validation).0;
+    warm.init_from(reference_policy(saved.path(), &hash, &device).unwrap(), "saved").unwrap();
+    assert_eq!(warm.predict(probe, 3), model.predict(probe, 3));
+    assert!((warm.evaluate(&demos.validation).0 - fitted).abs() < 1e-6 && fitted < 0.1 * fresh);
+    assert_eq!(warm.meta.reference.as_deref(), Some("saved"));
+    let mut small = HumanModel::new(demos.obs_dim - 1, &demos.observation_names, &hash, cfg, &device);
+    let err = small.init_from(warm.network().clone(), "saved").unwrap_err();
+    assert!(err.to_string().contains("maps"), "{err}");
+    let err = reference_policy(dir.path(), &hash, &device).unwrap_err();
+    assert!(err.to_string().contains("neither a human model"), "{err}");
 
     // The model as the only driver.
     let task = common::task("t1-straight");

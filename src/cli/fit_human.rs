@@ -6,7 +6,7 @@ use clap::Args;
 
 use super::args::{DeviceArgs, JsonArgs, OutArgs, SeedArgs};
 use crate::env::observation_layout_hash;
-use crate::train::human::{HumanFitConfig, HumanModel, read_demonstrations};
+use crate::train::human::{HumanFitConfig, HumanModel, read_demonstrations, reference_policy};
 
 /// Arguments of `una fit-human`.
 #[derive(Debug, Clone, Args)]
@@ -19,6 +19,11 @@ pub struct FitHumanArgs {
     drivers: Vec<String>,
     #[command(flatten)]
     seed: SeedArgs,
+    /// Start from this reference policy (Eq. 46) instead of a fresh actor: a
+    /// human model folder, or a training run whose actor is one Gaussian on
+    /// the observation (sac, una-k1, ula-sac).
+    #[arg(long, value_name = "DIR")]
+    init: Option<PathBuf>,
     /// Most epochs (early stopping usually ends sooner).
     #[arg(long, default_value_t = 60)]
     max_epochs: usize,
@@ -44,6 +49,10 @@ pub fn run(a: &FitHumanArgs) -> anyhow::Result<()> {
     let cfg = HumanFitConfig { seed: a.seed.seed, max_epochs: a.max_epochs, ..HumanFitConfig::default() };
     let out = a.out.dir("human");
     let mut model = HumanModel::new(demos.obs_dim, &demos.observation_names, &here, cfg, &device);
+    if let Some(init) = &a.init {
+        let reference = reference_policy(init, &here, &device)?;
+        model.init_from(reference, &init.display().to_string())?;
+    }
     let quiet = a.json.json;
     model.fit(&demos, |epoch, train, val| {
         if !quiet {

@@ -264,6 +264,12 @@ impl Agent {
         self.method
     }
 
+    /// The actor.
+    #[must_use]
+    pub fn actor(&self) -> &MixtureActor {
+        &self.actor
+    }
+
     /// Updates done.
     #[must_use]
     pub fn updates(&self) -> u64 {

@@ -193,6 +193,10 @@ pub struct HumanModelMeta {
     pub validation_loss_per_driver: BTreeMap<String, f64>,
     /// Frames it was trained on, including later updates.
     pub frames_seen: u64,
+    /// Where the network started (Eq. 46): `None` for a freshly initialised
+    /// actor, else the reference policy it was copied from.
+    #[serde(default)]
+    pub reference: Option<String>,
 }
 
 /// Why a human model could not be fitted, saved or loaded.
@@ -268,9 +272,39 @@ impl HumanModel {
                 validation_loss: f64::NAN,
                 validation_loss_per_driver: BTreeMap::new(),
                 frames_seen: 0,
+                reference: None,
             },
             rng,
         }
+    }
+
+    /// Starts the network from a reference policy (Eq. 46) instead of the
+    /// fresh actor; `source` names it in the metadata. The hidden size
+    /// becomes the reference's.
+    ///
+    /// # Errors
+    /// When the reference does not map this model's observation to two actions.
+    pub fn init_from(&mut self, reference: GaussianActor, source: &str) -> Result<(), HumanModelError> {
+        let (inputs, hidden, actions) = reference.shape();
+        if inputs != self.obs_dim || actions != 2 {
+            return Err(HumanModelError::File {
+                path: source.into(),
+                message: format!(
+                    "the reference policy maps {inputs} inputs to {actions} actions; the human model maps the {}-entry observation to 2",
+                    self.obs_dim
+                ),
+            });
+        }
+        self.net = reference;
+        self.meta.config.hidden = hidden;
+        self.meta.reference = Some(source.to_owned());
+        Ok(())
+    }
+
+    /// The network (the policy `π_φ`).
+    #[must_use]
+    pub fn network(&self) -> &GaussianActor {
+        &self.net
     }
 
     fn input(&self, obs: &[f32], rows: usize) -> Tensor<2> {
@@ -438,6 +472,39 @@ impl super::agent::HumanSource for HumanModel {
     fn actions(&self, obs: &[f32], rows: usize) -> Vec<f32> {
         self.predict(obs, rows)
     }
+}
+
+/// The reference policy of Eq. 46 from `path`: another human model's
+/// network (a folder with a human model's `meta.json`), or the actor of a
+/// driving run (`runs/X`) whose actor is one Gaussian on the plain
+/// observation (`sac`, `una-k1`, `ula-sac`; not a mixture, nor `hil-sac` or
+/// `rpl-sac`, whose actors also read the human's action).
+///
+/// # Errors
+/// When `path` is neither, or its observation layout differs from this build's.
+pub fn reference_policy(path: &Path, observation_layout_hash: &str, device: &Device) -> Result<GaussianActor, HumanModelError> {
+    let err = |m: String| HumanModelError::File { path: path.to_owned(), message: m };
+    let human_meta = path.join("meta.json");
+    if human_meta.is_file() {
+        return Ok(HumanModel::load(path, observation_layout_hash, device)?.net);
+    }
+    let dir = ["checkpoint", "checkpoint.old"]
+        .iter()
+        .map(|c| path.join(c))
+        .find(|c| c.join("meta.json").is_file())
+        .ok_or_else(|| err("neither a human model (no meta.json) nor a training run (no checkpoint)".into()))?;
+    let meta = super::checkpoint::read_meta(&dir).map_err(|e| err(e.to_string()))?;
+    if !meta.env_fingerprint.contains(&format!(":obs-{observation_layout_hash}:")) {
+        return Err(err(format!(
+            "was trained on {}, not on this build's observation layout {observation_layout_hash}",
+            meta.env_fingerprint
+        )));
+    }
+    let (agent, _) = super::checkpoint::load_agent(path, &meta.env_fingerprint, device).map_err(|e| err(e.to_string()))?;
+    if agent.state_dim() != meta.obs_dim {
+        return Err(err(format!("{}'s actor also reads the human's action; it cannot stand for the human", meta.config.method)));
+    }
+    agent.actor().to_gaussian().ok_or_else(|| err(format!("{}'s actor is a mixture of components, not one Gaussian", meta.config.method)))
 }
 
 /// The optimiser and RNG of a human model inside a training checkpoint.

@@ -25,6 +25,12 @@ impl Trunk {
         Self { l1: LinearConfig::new(input, hidden).init(device), l2: LinearConfig::new(hidden, hidden).init(device) }
     }
 
+    /// Input features.
+    #[must_use]
+    pub fn inputs(&self) -> usize {
+        self.l1.weight.val().dims()[0]
+    }
+
     /// Forward.
     #[must_use]
     pub fn forward(&self, x: Tensor<2>) -> Tensor<2> {
@@ -69,6 +75,13 @@ impl GaussianActor {
         }
     }
 
+    /// `(inputs, hidden units, actions)` of this actor.
+    #[must_use]
+    pub fn shape(&self) -> (usize, usize, usize) {
+        let [hidden, act_dim] = self.mean.weight.val().dims();
+        (self.trunk.inputs(), hidden, act_dim)
+    }
+
     /// Pre-squash mean and clamped log-std, each `[batch, act_dim]`.
     #[must_use]
     pub fn forward(&self, obs: Tensor<2>) -> (Tensor<2>, Tensor<2>) {
@@ -109,6 +122,13 @@ impl MixtureActor {
     #[must_use]
     pub fn components(&self) -> usize {
         self.components
+    }
+
+    /// This actor as a plain Gaussian actor (the same parameters), when it
+    /// has one component: a reference policy for the human model (Eq. 46).
+    #[must_use]
+    pub fn to_gaussian(&self) -> Option<GaussianActor> {
+        (self.components == 1).then(|| GaussianActor { trunk: self.trunk.clone(), mean: self.mean.clone(), log_std: self.log_std.clone() })
     }
 
     /// The mixture for a batch of inputs; log-stds clamped to `[−5, 2]`.
