@@ -372,3 +372,53 @@ fn una_sac_trains_with_corrections_and_evaluates_with_the_reference_rows() {
         "nowhere",
     );
 }
+
+/// The binary re-executes itself once with glibc's malloc settings for
+/// training (see `src/main.rs`); a `GLIBC_TUNABLES` of the user's own stays.
+#[cfg(all(target_os = "linux", target_env = "gnu"))]
+#[test]
+fn the_binary_runs_with_its_malloc_settings_unless_the_user_has_their_own() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    for (own, expect) in
+        [(None, "glibc.malloc.mmap_threshold=33554432"), (Some("glibc.malloc.top_pad=1048576"), "glibc.malloc.top_pad=1048576")]
+    {
+        // A real-time recording runs long enough to be looked at.
+        let mut c = Command::new(env!("CARGO_BIN_EXE_una"));
+        c.args([
+            "record",
+            "--headless",
+            "--scenario",
+            "t1-straight",
+            "--driver",
+            "steady",
+            "--episodes",
+            "1",
+            "--speed",
+            "1",
+            "--out",
+            "rec",
+        ]);
+        c.current_dir(dir.path()).env("UNA_ASSETS", Path::new(env!("CARGO_MANIFEST_DIR")).join("assets"));
+        match own {
+            Some(v) => c.env("GLIBC_TUNABLES", v),
+            None => c.env_remove("GLIBC_TUNABLES"),
+        };
+        let mut child = c.stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().expect("spawn una");
+        let environ = format!("/proc/{}/environ", child.id());
+        let mut seen = None;
+        for _ in 0..100 {
+            std::thread::sleep(std::time::Duration::from_millis(50));
+            let env = std::fs::read(&environ).unwrap_or_default();
+            let vars: Vec<String> = env.split(|b| *b == 0).map(|v| String::from_utf8_lossy(v).into_owned()).collect();
+            // glibc may cut the value at its first separator once parsed.
+            if let Some(v) = vars.iter().find_map(|v| v.strip_prefix("GLIBC_TUNABLES=")) {
+                seen = Some(v.to_owned());
+                break;
+            }
+        }
+        let _ = child.kill();
+        let _ = child.wait();
+        let seen = seen.expect("the running una has GLIBC_TUNABLES");
+        assert!(seen.starts_with(expect), "GLIBC_TUNABLES={seen}, expected {expect}…");
+    }
+}

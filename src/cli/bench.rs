@@ -396,7 +396,15 @@ fn update(assets: &Assets, b: &UpdateBenchArgs) -> anyhow::Result<()> {
 
     // PyTorch, the same update, in the same run.
     let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("bench/sac_update_torch.py");
-    let (torch, note) = match std::process::Command::new(&b.python).arg(&script).arg(b.updates.to_string()).arg("2").output() {
+    let (torch, note) = match std::process::Command::new(&b.python)
+        .arg(&script)
+        .arg(b.updates.to_string())
+        .arg("2")
+        // PyTorch runs with glibc's defaults, as its users run it (una's own
+        // malloc settings are in main.rs).
+        .env_remove("GLIBC_TUNABLES")
+        .output()
+    {
         Ok(o) if o.status.success() => {
             let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_default();
             (v["updates_per_s"].as_f64(), "PyTorch, 2 threads".to_owned())

@@ -144,6 +144,190 @@ impl std::fmt::Debug for Agent {
     }
 }
 
+/// The return-variance estimator (SPEC.md "Critics and the moment
+/// network") on gradient-free network copies; see [`Agent::estimator`].
+struct Estimator {
+    critic: TwinCritic,
+    variance: VarianceNets,
+    uncertainty: Uncertainty,
+    plain: Device,
+}
+
+impl Estimator {
+    /// `Var(s, a)` of the configured estimator, `[N, 1]`.
+    fn variance_of(&self, state: Tensor<2>, action: Tensor<2>) -> Tensor<2> {
+        let x = Tensor::cat(vec![state.inner(), action.inner()], 1);
+        match self.uncertainty {
+            Uncertainty::Moment => {
+                let q = self.critic.q1.forward(x.clone()).add(self.critic.q2.forward(x.clone())).mul_scalar(0.5);
+                match &self.variance.net {
+                    Some(m) => m.forward(x).sub(q.square()).clamp_min(0.0).detach(),
+                    None => q.zeros_like(),
+                }
+            }
+            Uncertainty::DoubleQ => self.critic.q1.forward(x.clone()).sub(self.critic.q2.forward(x)).square().mul_scalar(0.5).detach(),
+            Uncertainty::Ensemble => {
+                let qs: Vec<Tensor<2>> = self.variance.ensemble.iter().map(|c| c.forward(x.clone())).collect();
+                if qs.is_empty() {
+                    return Tensor::zeros([x.dims()[0], 1], &self.plain);
+                }
+                Tensor::cat(qs, 1).var_bias(1).detach()
+            }
+            Uncertainty::VarianceTd => match &self.variance.net {
+                Some(v) => burn::tensor::activation::softplus(v.forward(x), 1.0).detach(),
+                None => Tensor::zeros([x.dims()[0], 1], &self.plain),
+            },
+        }
+    }
+
+    /// `(π_h, V_ai, V_h)` at `state` (Eq. 20–22) with the running scale `V̄_h`.
+    fn human_gaussian(
+        &self,
+        state: &Tensor<2>,
+        a_ai: Tensor<2>,
+        a_h: Tensor<2>,
+        scale: Option<f64>,
+        cfg: &super::mixture::SigmaHConfig,
+    ) -> (HumanGaussian, Tensor<2>, Tensor<2>) {
+        let n = state.dims()[0];
+        let v = self.variance_of(Tensor::cat(vec![state.clone(), state.clone()], 0), Tensor::cat(vec![a_ai, a_h.clone()], 0));
+        let v_ai = v.clone().slice([0..n, 0..1]);
+        let v_h = v.slice([n..2 * n, 0..1]);
+        let var = human_variance(v_h.clone(), v_ai.clone(), scale, cfg);
+        (HumanGaussian { u_h: atanh_clipped(a_h.inner()), var }, v_ai, v_h)
+    }
+}
+
+/// What an update's own thread produced, before it is assigned.
+struct Updated {
+    critic: TwinCritic,
+    actor: MixtureActor,
+    temperature: Temperature,
+    stats: UpdateStats,
+}
+
+/// The variance estimator's step, run on another core beside the critics'
+/// (moment network, `variance-td` or the ensemble; SPEC.md Eq. 16–19).
+struct VarianceJob {
+    uncertainty: Uncertainty,
+    nets: VarianceNets,
+    target: Option<Critic>,
+    opt: ModuleOptimizer,
+    gamma: f32,
+    /// `[s, a]`.
+    x: Tensor<2>,
+    /// `[s', a']`.
+    next: Tensor<2>,
+    reward: Tensor<2>,
+    not_done: Tensor<2>,
+    cost_next: Tensor<2>,
+    q_next: Tensor<2>,
+    soft: Tensor<2>,
+    y: Tensor<2>,
+    q_hat: Tensor<2>,
+}
+
+/// A [`VarianceJob`]'s result: the loss, the stepped networks (none when the
+/// loss is not finite) and the optimiser.
+struct VarianceStep {
+    loss: f64,
+    nets: Option<VarianceNets>,
+    opt: ModuleOptimizer,
+}
+
+impl VarianceJob {
+    fn run(mut self, lr: f64) -> VarianceStep {
+        let (gamma, not_done, reward) = (self.gamma, self.not_done, self.reward);
+        let loss = match self.uncertainty {
+            Uncertainty::Moment => self.nets.net.as_ref().zip(self.target.as_ref()).map(|(m, mt)| {
+                // Eq. 18 made consistent with Q (SPEC.md):
+                // y_M = r² + 2γ(1−t)·r·(Q̄' − c') + γ²(1−t)·(M̄' − 2c'Q̄' + c'²).
+                let m_next = mt.forward(self.next.clone());
+                let second =
+                    m_next.sub(self.cost_next.clone().mul(self.q_next.clone()).mul_scalar(2.0)).add(self.cost_next.clone().square());
+                let y_m = reward
+                    .clone()
+                    .square()
+                    .add(not_done.clone().mul(reward.clone()).mul(self.soft.clone()).mul_scalar(2.0 * gamma))
+                    .add(not_done.clone().mul(second).mul_scalar(gamma * gamma))
+                    .detach();
+                m.forward(self.x.clone()).sub(y_m).square().mean()
+            }),
+            Uncertainty::VarianceTd => self.nets.net.as_ref().zip(self.target.as_ref()).map(|(v, vt)| {
+                let delta = self.y.clone().sub(self.q_hat.clone());
+                let v_next = burn::tensor::activation::softplus(vt.forward(self.next.clone()), 1.0);
+                let target = delta.square().add(not_done.clone().mul(v_next).mul_scalar(gamma * gamma)).detach();
+                burn::tensor::activation::softplus(v.forward(self.x.clone()), 1.0).sub(target).square().mean()
+            }),
+            Uncertainty::Ensemble => {
+                let losses: Vec<Tensor<1>> =
+                    self.nets.ensemble.iter().map(|c| c.forward(self.x.clone()).sub(self.y.clone()).square().mean()).collect();
+                losses.into_iter().reduce(Tensor::add)
+            }
+            Uncertainty::DoubleQ => None,
+        };
+        let Some(loss) = loss else {
+            return VarianceStep { loss: 0.0, nets: None, opt: self.opt };
+        };
+        let value = scalar(&loss);
+        if !value.is_finite() {
+            return VarianceStep { loss: value, nets: None, opt: self.opt };
+        }
+        let grads = GradientsParams::from_grads(loss.backward(), &self.nets);
+        let nets = self.opt.step(lr, self.nets, grads);
+        VarianceStep { loss: value, nets: Some(nets), opt: self.opt }
+    }
+}
+
+/// σ_h at the batch states `s` for UNA's actor loss, computed on another
+/// core while the critics update: from the pre-update actor's own sample
+/// (with the uniform and normal draws the agent's RNG gave, in its order)
+/// and the pre-update estimator.
+struct SigmaJob {
+    actor: MixtureActor,
+    estimator: Estimator,
+    obs: Tensor<2>,
+    a_h: Tensor<2>,
+    uniforms: Vec<f32>,
+    normals: Vec<f32>,
+    scale: Option<f64>,
+    cfg: super::mixture::SigmaHConfig,
+}
+
+impl SigmaJob {
+    fn run(self) -> (HumanGaussian, Tensor<2>, Tensor<2>) {
+        let m = self.actor.forward(self.obs.clone());
+        let [b, k, d] = m.mean.dims();
+        let plain = &self.estimator.plain;
+        let choice = choose_components(&to_vec(m.log_w.clone().exp()), k, &self.uniforms);
+        let oh = Agent::one_hot(&choice, k, plain);
+        let mean = pick(m.mean, oh.clone());
+        let std = pick(m.log_std.exp(), oh);
+        let eps = Tensor::from_data(TensorData::new(self.normals, [b, d]), plain);
+        let a_ai = mean.add(std.mul(eps)).tanh();
+        self.estimator.human_gaussian(&self.obs, a_ai, self.a_h, self.scale, &self.cfg)
+    }
+}
+
+/// A component per row from the weights `w` (`[B, K]` flat) and one uniform
+/// draw per row.
+fn choose_components(w: &[f32], k: usize, uniforms: &[f32]) -> Vec<usize> {
+    uniforms
+        .iter()
+        .enumerate()
+        .map(|(r, x)| {
+            let mut acc = 0.0;
+            for c in 0..k {
+                acc += w[r * k + c];
+                if *x < acc {
+                    return c;
+                }
+            }
+            k - 1
+        })
+        .collect()
+}
+
 /// `log N(u; μ, σ)` summed over actions minus the tanh correction, from the
 /// standard-normal draw `eps` (`(u − μ)/σ = eps`). `[batch, 1]`.
 fn squashed_log_prob(eps: Tensor<2>, log_std: Tensor<2>, action: Tensor<2>) -> Tensor<2> {
@@ -359,19 +543,8 @@ impl Agent {
     fn draw_components(&mut self, log_w: Tensor<2>) -> Vec<usize> {
         let [b, k] = log_w.dims();
         let w = to_vec(log_w.exp());
-        (0..b)
-            .map(|r| {
-                let x: f32 = self.rng.random();
-                let mut acc = 0.0;
-                for c in 0..k {
-                    acc += w[r * k + c];
-                    if x < acc {
-                        return c;
-                    }
-                }
-                k - 1
-            })
-            .collect()
+        let uniforms: Vec<f32> = (0..b).map(|_| self.rng.random()).collect();
+        choose_components(&w, k, &uniforms)
     }
 
     fn argmax_rows(log_w: Tensor<2>) -> Vec<usize> {
@@ -393,44 +566,25 @@ impl Agent {
 
     /// `Var(s, a)` of the configured estimator, `[N, 1]`, on the plain
     /// device (no autodiff).
-    fn variance_of(&self, state: Tensor<2>, action: Tensor<2>) -> Tensor<2> {
-        let x = Tensor::cat(vec![state.inner(), action.inner()], 1);
-        match self.shared.uncertainty {
-            Uncertainty::Moment => {
-                let critic = self.critic.valid();
-                let q = critic.q1.forward(x.clone()).add(critic.q2.forward(x.clone())).mul_scalar(0.5);
-                match &self.variance.net {
-                    Some(m) => m.valid().forward(x).sub(q.square()).clamp_min(0.0).detach(),
-                    None => q.zeros_like(),
-                }
-            }
-            Uncertainty::DoubleQ => {
-                let critic = self.critic.valid();
-                critic.q1.forward(x.clone()).sub(critic.q2.forward(x)).square().mul_scalar(0.5).detach()
-            }
-            Uncertainty::Ensemble => {
-                let qs: Vec<Tensor<2>> = self.variance.ensemble.iter().map(|c| c.valid().forward(x.clone())).collect();
-                if qs.is_empty() {
-                    return Tensor::zeros([x.dims()[0], 1], &self.plain);
-                }
-                Tensor::cat(qs, 1).var_bias(1).detach()
-            }
-            Uncertainty::VarianceTd => match &self.variance.net {
-                Some(v) => burn::tensor::activation::softplus(v.valid().forward(x), 1.0).detach(),
-                None => Tensor::zeros([x.dims()[0], 1], &self.plain),
-            },
+    /// Gradient-free copies of the critics and the variance estimator on
+    /// the plain device: what `Var` and σ_h need, movable to another thread.
+    fn estimator(&self) -> Estimator {
+        Estimator {
+            critic: self.critic.valid(),
+            variance: self.variance.valid(),
+            uncertainty: self.shared.uncertainty,
+            plain: self.plain.clone(),
         }
+    }
+
+    fn variance_of(&self, state: Tensor<2>, action: Tensor<2>) -> Tensor<2> {
+        self.estimator().variance_of(state, action)
     }
 
     /// The human's Gaussian at states whose AI actions are `a_ai` and human
     /// actions `a_h` (both `[N, d]`): `(π_h, V_ai, V_h)`.
     fn human_gaussian(&self, state: &Tensor<2>, a_ai: Tensor<2>, a_h: Tensor<2>) -> (HumanGaussian, Tensor<2>, Tensor<2>) {
-        let n = state.dims()[0];
-        let v = self.variance_of(Tensor::cat(vec![state.clone(), state.clone()], 0), Tensor::cat(vec![a_ai, a_h.clone()], 0));
-        let v_ai = v.clone().slice([0..n, 0..1]);
-        let v_h = v.slice([n..2 * n, 0..1]);
-        let var = human_variance(v_h.clone(), v_ai.clone(), self.variance_scale, &self.shared.sigma_h);
-        (HumanGaussian { u_h: atanh_clipped(a_h.inner()), var }, v_ai, v_h)
+        self.estimator().human_gaussian(state, a_ai, a_h, self.variance_scale, &self.shared.sigma_h)
     }
 
     /// A sample of the AI's mixture per row, `[N, d]` (pre-squash), or the
@@ -676,7 +830,6 @@ impl Agent {
         let not_done = self.matrix(&batch.terminated, b, 1).neg().add_scalar(1.0);
         self.updates += 1;
         let mut stats = UpdateStats::default();
-        let gamma = self.cfg.gamma;
 
         // The human's action at s (una-*: the actor loss's π_h) and at s'
         // (una-*, ula-sac: the executed-action rule in the TD target).
@@ -695,6 +848,83 @@ impl Agent {
         // Critic target (Eq. 34): y = r + γ(1 − term)(min Q̄(s', a') − c').
         let (a_next, cost_next) = self.next_action(&next_obs, human_next, &mut stats);
         let (a_next, cost_next) = (a_next.autodiff(), cost_next.autodiff());
+        // una-*: σ_h at s, from the networks as they are now, goes to the
+        // other core at once (its draws taken here, where the RNG always gave them).
+        let sigma_job = self.method.is_una().then(|| {
+            let a_h = human_now.clone().unwrap_or_else(|| Tensor::zeros([b, d], &self.device));
+            self.sigma_job(&obs, a_h)
+        });
+        let variance_wanted = self.method.uses_uncertainty() && self.shared.uncertainty != Uncertainty::DoubleQ;
+        let lr = self.cfg.learning_rate;
+        std::thread::scope(|scope| {
+            let (job_tx, job_rx) = std::sync::mpsc::channel::<VarianceJob>();
+            let (sigma_tx, sigma_rx) = std::sync::mpsc::channel();
+            // The other core: σ_h at s, then the variance estimator's step
+            // (its gradient touches nothing else; SPEC.md lets it run beside the critics').
+            let helper = (sigma_job.is_some() || variance_wanted).then(|| {
+                scope.spawn(move || {
+                    if let Some(job) = sigma_job {
+                        let _ = sigma_tx.send(job.run());
+                    }
+                    job_rx.recv().ok().map(|job| job.run(lr))
+                })
+            });
+            let main = self.update_main(
+                &obs,
+                &action,
+                &reward,
+                &next_obs,
+                &not_done,
+                a_next,
+                cost_next,
+                variance_wanted,
+                &job_tx,
+                sigma_rx,
+                stats,
+            );
+            drop(job_tx);
+            let variance = helper.map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)));
+            self.finish_update(main, variance.flatten())
+        })
+    }
+
+    /// An owned σ_h-at-s job for the batch states `obs` and human actions `a_h`.
+    fn sigma_job(&mut self, obs: &Tensor<2>, a_h: Tensor<2>) -> SigmaJob {
+        let b = obs.dims()[0];
+        let uniforms: Vec<f32> = (0..b).map(|_| self.rng.random()).collect();
+        let normals = Self::normal_vec(&mut self.rng, b * self.act_dim);
+        SigmaJob {
+            actor: self.actor.valid(),
+            estimator: self.estimator(),
+            obs: obs.clone().inner(),
+            a_h: a_h.inner(),
+            uniforms,
+            normals,
+            scale: self.variance_scale,
+            cfg: self.shared.sigma_h.clone(),
+        }
+    }
+
+    /// The update's own thread: critic target and step, the variance
+    /// estimator's job handed to `jobs`, actor and temperature steps. Nothing
+    /// is assigned to `self` yet but `V̄_h` (see [`Agent::finish_update`]).
+    #[allow(clippy::too_many_arguments)]
+    fn update_main(
+        &mut self,
+        obs: &Tensor<2>,
+        action: &Tensor<2>,
+        reward: &Tensor<2>,
+        next_obs: &Tensor<2>,
+        not_done: &Tensor<2>,
+        a_next: Tensor<2>,
+        cost_next: Tensor<2>,
+        variance_wanted: bool,
+        jobs: &std::sync::mpsc::Sender<VarianceJob>,
+        sigma: std::sync::mpsc::Receiver<(HumanGaussian, Tensor<2>, Tensor<2>)>,
+        mut stats: UpdateStats,
+    ) -> Result<Updated, UpdateError> {
+        let b = obs.dims()[0];
+        let gamma = self.cfg.gamma;
         let (tq1, tq2) = self.critic_target.forward(next_obs.clone(), a_next.clone());
         let q_next = tq1.min_pair(tq2);
         let soft = q_next.clone().sub(cost_next.clone());
@@ -705,50 +935,30 @@ impl Agent {
         stats.critic_loss = scalar(&critic_loss);
         check("critic", stats.critic_loss, self.updates)?;
 
-        // The variance estimator (its gradient touches nothing else).
-        let x = Tensor::cat(vec![obs.clone(), action.clone()], 1);
-        let variance_loss = match self.shared.uncertainty {
-            _ if !self.method.uses_uncertainty() => None,
-            Uncertainty::Moment => self.variance.net.as_ref().zip(self.variance_target.as_ref()).map(|(m, mt)| {
-                // Eq. 18 made consistent with Q (SPEC.md):
-                // y_M = r² + 2γ(1−t)·r·(Q̄' − c') + γ²(1−t)·(M̄' − 2c'Q̄' + c'²).
-                let m_next = mt.forward(Tensor::cat(vec![next_obs.clone(), a_next.clone()], 1));
-                let second = m_next.sub(cost_next.clone().mul(q_next.clone()).mul_scalar(2.0)).add(cost_next.clone().square());
-                let y_m = reward
-                    .clone()
-                    .square()
-                    .add(not_done.clone().mul(reward.clone()).mul(soft.clone()).mul_scalar(2.0 * gamma))
-                    .add(not_done.clone().mul(second).mul_scalar(gamma * gamma))
-                    .detach();
-                m.forward(x.clone()).sub(y_m).square().mean()
-            }),
-            Uncertainty::VarianceTd => self.variance.net.as_ref().zip(self.variance_target.as_ref()).map(|(v, vt)| {
-                let delta = y.clone().sub(q_hat.clone());
-                let v_next = burn::tensor::activation::softplus(vt.forward(Tensor::cat(vec![next_obs.clone(), a_next.clone()], 1)), 1.0);
-                let target = delta.square().add(not_done.clone().mul(v_next).mul_scalar(gamma * gamma)).detach();
-                burn::tensor::activation::softplus(v.forward(x.clone()), 1.0).sub(target).square().mean()
-            }),
-            Uncertainty::Ensemble => {
-                let losses: Vec<Tensor<1>> =
-                    self.variance.ensemble.iter().map(|c| c.forward(x.clone()).sub(y.clone()).square().mean()).collect();
-                losses.into_iter().reduce(Tensor::add)
+        if variance_wanted {
+            let job = VarianceJob {
+                uncertainty: self.shared.uncertainty,
+                nets: self.variance.clone(),
+                target: self.variance_target.clone(),
+                opt: std::mem::replace(&mut self.variance_opt, AdamConfig::new().with_epsilon(1e-8).init()),
+                gamma,
+                x: Tensor::cat(vec![obs.clone(), action.clone()], 1),
+                next: Tensor::cat(vec![next_obs.clone(), a_next], 1),
+                reward: reward.clone(),
+                not_done: not_done.clone(),
+                cost_next,
+                q_next,
+                soft,
+                y: y.clone(),
+                q_hat,
+            };
+            if let Err(std::sync::mpsc::SendError(job)) = jobs.send(job) {
+                self.variance_opt = job.opt;
             }
-            Uncertainty::DoubleQ => None,
-        };
-        if let Some(l) = &variance_loss {
-            stats.variance_loss = scalar(l);
-            check("variance", stats.variance_loss, self.updates)?;
         }
 
         let grads = GradientsParams::from_grads(critic_loss.backward(), &self.critic);
         let critic = self.critic_opt.step(self.cfg.learning_rate, self.critic.clone(), grads);
-        let variance = match variance_loss {
-            Some(l) => {
-                let grads = GradientsParams::from_grads(l.backward(), &self.variance);
-                Some(self.variance_opt.step(self.cfg.learning_rate, self.variance.clone(), grads))
-            }
-            None => None,
-        };
 
         // Actor and temperatures. The actor's loss goes through a
         // gradient-free copy of the updated critics: the gradient reaches the
@@ -757,7 +967,14 @@ impl Agent {
         let alphas = self.temperature.log_alpha.val().exp().detach();
         let critic_fixed = critic.clone().no_grad();
         let (actor_loss, temp_factor) = if self.method.is_una() {
-            self.una_actor_loss(&obs, &critic_fixed, human_now.unwrap_or_else(|| Tensor::zeros([b, d], &self.device)), &alphas, &mut stats)
+            let m = self.actor.forward(obs.clone());
+            // Only a panic of the helper leaves this empty; joining it then
+            // resumes that panic before this error could be seen.
+            let (hg, v_ai, v_h) =
+                sigma.recv().map_err(|_| UpdateError::NonFinite { what: "σ_h", value: f64::NAN, update: self.updates })?;
+            note_sigma(&mut stats, &hg.var, &v_ai, &v_h, &self.shared.sigma_h);
+            self.note_scale(&v_h);
+            self.una_actor_loss(obs, m, &critic_fixed, &hg, &alphas, &mut stats)
         } else {
             let eps = self.normal(b);
             let m = self.actor.forward(obs.clone());
@@ -787,10 +1004,27 @@ impl Agent {
         // Keep log α in [−10, 2] (SPEC.md).
         let clamped = temperature.log_alpha.val().clamp(-10.0, 2.0).detach().require_grad();
         temperature.log_alpha = Param::initialized(temperature.log_alpha.id, clamped);
+        Ok(Updated { critic, actor, temperature, stats })
+    }
 
+    /// Takes the variance estimator's result back and, when every loss was
+    /// finite, assigns the updated networks and targets.
+    fn finish_update(&mut self, main: Result<Updated, UpdateError>, variance: Option<VarianceStep>) -> Result<UpdateStats, UpdateError> {
+        let mut new_variance = None;
+        let mut variance_loss = None;
+        if let Some(v) = variance {
+            self.variance_opt = v.opt;
+            variance_loss = Some(v.loss);
+            new_variance = v.nets;
+        }
+        let Updated { critic, actor, temperature, mut stats } = main?;
+        if let Some(l) = variance_loss {
+            stats.variance_loss = l;
+            check("variance", l, self.updates)?;
+        }
         self.critic_target = self.critic_target.polyak(&critic, self.cfg.tau);
         self.critic = critic;
-        if let Some(v) = variance {
+        if let Some(v) = new_variance {
             if let (Some(t), Some(n)) = (&self.variance_target, &v.net) {
                 self.variance_target = Some(t.polyak(n, self.cfg.tau));
             }
@@ -815,25 +1049,21 @@ impl Agent {
         }
     }
 
-    /// UNA's actor loss at the batch states `obs` (see [`una_actor_objective`]);
-    /// σ_h at `s` from the AI's own detached sample, which also updates `V̄_h`.
+    /// UNA's actor loss at the batch states `obs` (see [`una_actor_objective`])
+    /// on the actor's mixture `m` there, with the human's Gaussian `hg` at `s`
+    /// (σ_h from the AI's own detached sample, computed beforehand).
     fn una_actor_loss(
         &mut self,
         obs: &Tensor<2>,
+        m: Mixture,
         critic: &TwinCritic,
-        a_h: Tensor<2>,
+        hg: &HumanGaussian,
         alphas: &Tensor<1>,
         stats: &mut UpdateStats,
     ) -> (Tensor<1>, Vec<f32>) {
         let b = obs.dims()[0];
-        let m = self.actor.forward(obs.clone());
         let k = m.mean.dims()[1];
-        let m_det = Mixture { log_w: m.log_w.clone().detach(), mean: m.mean.clone().detach(), log_std: m.log_std.clone().detach() };
-        let a_ai = self.ai_sample(&m_det, false).tanh();
-        let (hg, v_ai, v_h) = self.human_gaussian(obs, a_ai, a_h);
-        note_sigma(stats, &hg.var, &v_ai, &v_h, &self.shared.sigma_h);
-        self.note_scale(&v_h);
-        let hg = HumanGaussian { u_h: hg.u_h.autodiff(), var: hg.var.autodiff() };
+        let hg = HumanGaussian { u_h: hg.u_h.clone().autodiff(), var: hg.var.clone().autodiff() };
         let eps = self.normal3(b, k);
         let states = obs.clone().repeat_dim(0, k);
         let q_of = |acts: Tensor<2>| {

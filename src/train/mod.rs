@@ -34,3 +34,44 @@ pub use sac::{SacConfig, UpdateError, UpdateStats};
 pub fn driving_fingerprint(task: &crate::sim::Task) -> String {
     format!("driving:{}:obs-{:016x}:task-{:016x}", task.scenario.name, crate::env::observation_layout_hash(), task.fingerprint())
 }
+
+/// How much lower than its parent a background trainer thread runs (Linux
+/// nice levels, capped at 19).
+pub const BACKGROUND_NICE: i32 = 10;
+
+/// Lowers the calling thread's scheduling priority by [`BACKGROUND_NICE`]
+/// (on Linux a thread has its own nice value): a trainer in a worker thread
+/// then takes only the CPU that the real-time control loop and the window
+/// leave it, instead of an equal share. Returns the thread's new nice value,
+/// or `None` where the platform has no per-thread priority or refuses.
+pub fn run_in_background() -> Option<i32> {
+    #[cfg(target_os = "linux")]
+    {
+        let tid = rustix::thread::gettid();
+        let now = rustix::process::getpriority_process(Some(tid)).ok()?;
+        let want = (now + BACKGROUND_NICE).min(19);
+        rustix::process::setpriority_process(Some(tid), want).ok()?;
+        Some(want)
+    }
+    #[cfg(not(target_os = "linux"))]
+    None
+}
+
+#[cfg(test)]
+mod tests {
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn a_background_thread_runs_at_a_lower_priority_than_its_parent() {
+        let parent = rustix::process::getpriority_process(Some(rustix::thread::gettid())).unwrap_or(0);
+        let (set, read) = std::thread::spawn(|| {
+            let set = super::run_in_background();
+            (set, rustix::process::getpriority_process(Some(rustix::thread::gettid())).ok())
+        })
+        .join()
+        .unwrap_or_default();
+        assert_eq!(set, Some((parent + super::BACKGROUND_NICE).min(19)));
+        assert_eq!(read, set, "the thread's own nice value changed");
+        let after = rustix::process::getpriority_process(Some(rustix::thread::gettid())).unwrap_or(0);
+        assert_eq!(after, parent, "the calling thread's priority is untouched");
+    }
+}
