@@ -168,9 +168,12 @@ fn replay_shows_a_recorded_episode_with_its_input_bars() {
 fn codrive_shows_who_is_in_control_and_records_the_takeover() {
     let dir = tempfile::tempdir().unwrap();
     let run = common::tiny_una_run(dir.path());
-    // The driver steers right from 0.5 s to 2.5 s of the session (G29 raw values).
+    // The driver steers right from 0.5 s of the session on (G29 raw values).
+    // The script's clock is the session's, which also runs while the car
+    // waits for a late co-driver (the trainer yields the CPU to the window
+    // and the control loop), so the hold lasts well past the screenshot.
     let script = dir.path().join("takeover.csv");
-    std::fs::write(&script, "t_s,event,code,value\n0,axis,ABS_X,32767\n0.5,axis,ABS_X,47000\n2.5,axis,ABS_X,32767\n").unwrap();
+    std::fs::write(&script, "t_s,event,code,value\n0,axis,ABS_X,32767\n0.5,axis,ABS_X,47000\n30,axis,ABS_X,32767\n").unwrap();
     let out_dir = dir.path().join("session");
     let shot = dir.path().join("codrive.png");
     let stats = dir.path().join("frames.json");

@@ -87,7 +87,13 @@ impl Blit {
             multiview_mask: None,
             cache: None,
         });
-        let sampler = device.create_sampler(&wgpu::SamplerDescriptor { label: Some("una blit"), ..Default::default() });
+        // Linear: a scene rendered below the window's resolution is scaled up smoothly.
+        let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("una blit"),
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            ..Default::default()
+        });
         Self { pipeline, layout, sampler, srgb_window: target.is_srgb() }
     }
 }
@@ -116,6 +122,20 @@ pub struct SceneView {
     renderer: Renderer,
     blit: Blit,
     texture: Option<SceneTexture>,
+    scale: f32,
+}
+
+/// The 3D view's resolution relative to the window's: `UNA_RENDER_SCALE`
+/// (0.25 … 1) when set, else 1 on a GPU and 0.5 on a software rasteriser,
+/// where the scene's pixels are most of a frame's cost (the HUD stays at full
+/// resolution).
+#[must_use]
+pub fn render_scale(adapter: &wgpu::Adapter) -> f32 {
+    match std::env::var("UNA_RENDER_SCALE").ok().and_then(|v| v.trim().parse::<f32>().ok()) {
+        Some(v) if v.is_finite() => v.clamp(0.25, 1.0),
+        _ if adapter.get_info().device_type == wgpu::DeviceType::Cpu => 0.5,
+        _ => 1.0,
+    }
 }
 
 impl std::fmt::Debug for SceneView {
@@ -131,7 +151,7 @@ impl SceneView {
         let samples = samples_for_adapter(&rs.adapter, SCENE_FORMAT);
         let mut renderer = Renderer::new(&rs.device, SCENE_FORMAT, samples);
         renderer.set_task(&rs.device, task);
-        Self { renderer, blit: Blit::new(&rs.device, rs.target_format), texture: None }
+        Self { renderer, blit: Blit::new(&rs.device, rs.target_format), texture: None, scale: render_scale(&rs.adapter) }
     }
 
     fn ensure_texture(&mut self, rs: &egui_wgpu::RenderState, size: [u32; 2]) {
@@ -163,9 +183,10 @@ impl SceneView {
     }
 
     /// Draws `frame` from `view` into `rect` of `ui` (at the screen's pixel
-    /// density); the HUD and anything else painted later lies over it.
+    /// density times [`render_scale`]); the HUD and anything else painted
+    /// later lies over it.
     pub fn paint(&mut self, ui: &egui::Ui, rs: &egui_wgpu::RenderState, rect: egui::Rect, view: View, frame: &FrameState) {
-        let ppp = ui.ctx().pixels_per_point();
+        let ppp = ui.ctx().pixels_per_point() * self.scale;
         let size = [((rect.width() * ppp).round() as u32).clamp(16, 8192), ((rect.height() * ppp).round() as u32).clamp(16, 8192)];
         self.ensure_texture(rs, size);
         let Some(t) = &self.texture else { return };

@@ -35,11 +35,18 @@ pub fn driving_fingerprint(task: &crate::sim::Task) -> String {
     format!("driving:{}:obs-{:016x}:task-{:016x}", task.scenario.name, crate::env::observation_layout_hash(), task.fingerprint())
 }
 
-/// How much lower than its parent a background trainer thread runs (Linux
-/// nice levels, capped at 19).
+/// How much lower than its parent a background trainer thread runs by
+/// default (Linux nice levels, capped at 19); `UNA_TRAINER_NICE=0…19` sets it.
 pub const BACKGROUND_NICE: i32 = 10;
 
-/// Lowers the calling thread's scheduling priority by [`BACKGROUND_NICE`]
+/// The nice increment of background trainers: `UNA_TRAINER_NICE` or
+/// [`BACKGROUND_NICE`].
+#[must_use]
+pub fn background_nice() -> i32 {
+    std::env::var("UNA_TRAINER_NICE").ok().and_then(|v| v.trim().parse::<i32>().ok()).map_or(BACKGROUND_NICE, |n| n.clamp(0, 19))
+}
+
+/// Lowers the calling thread's scheduling priority by [`background_nice`]
 /// (on Linux a thread has its own nice value): a trainer in a worker thread
 /// then takes only the CPU that the real-time control loop and the window
 /// leave it, instead of an equal share. Returns the thread's new nice value,
@@ -49,7 +56,7 @@ pub fn run_in_background() -> Option<i32> {
     {
         let tid = rustix::thread::gettid();
         let now = rustix::process::getpriority_process(Some(tid)).ok()?;
-        let want = (now + BACKGROUND_NICE).min(19);
+        let want = (now + background_nice()).min(19);
         rustix::process::setpriority_process(Some(tid), want).ok()?;
         Some(want)
     }
@@ -69,7 +76,7 @@ mod tests {
         })
         .join()
         .unwrap_or_default();
-        assert_eq!(set, Some((parent + super::BACKGROUND_NICE).min(19)));
+        assert_eq!(set, Some((parent + super::background_nice()).min(19)));
         assert_eq!(read, set, "the thread's own nice value changed");
         let after = rustix::process::getpriority_process(Some(rustix::thread::gettid())).unwrap_or(0);
         assert_eq!(after, parent, "the calling thread's priority is untouched");
