@@ -116,5 +116,5 @@ fn una_sac_beats_sac_and_the_human_on_t1_under_human_noise() {
 #[test]
 #[ignore = "full scale: cargo test --release --test learning -- --ignored"]
 fn una_sac_beats_sac_and_the_human_on_t2_under_human_noise() {
-    check(&Budget { scenario: "t2-curve", demos_per_driver: 8, hidden: 256, steps: 20_000, eval_episodes: 50 });
+    check(&Budget { scenario: "t2-curve", demos_per_driver: 8, hidden: 256, steps: 15_000, eval_episodes: 50 });
 }

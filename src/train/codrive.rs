@@ -106,7 +106,7 @@ pub fn spawn(t: CodriveTraining, link: LiveLink) -> Result<JoinHandle<Result<Opt
     std::thread::Builder::new()
         .name("una-codrive-train".into())
         .spawn(move || {
-            // The 100 Hz control loop and the window come first.
+            // UNA_TRAINER_NICE levels below the control loop and the window.
             let _ = super::run_in_background();
             let r = train(&t, &link);
             if let Ok(mut s) = link.status().lock() {
