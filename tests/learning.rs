@@ -3,7 +3,9 @@
 //! clamp in under half of the steps.
 //!
 //! Fast tier: `t1-straight`, small networks (2×64), 3,000 steps. The issue's
-//! full check on `t2-curve` is `cargo test --release --test learning -- --ignored`.
+//! full check on `t2-curve` (2×256, 15,000 steps: una-sac has converged there
+//! while SAC alone has not; at 20,000 SAC reaches the target too) is
+//! `cargo test --test learning -- --ignored` (about 25 min).
 
 #![allow(clippy::expect_used, clippy::unwrap_used)] // test code: a failed expect is a failed test
 
@@ -114,7 +116,7 @@ fn una_sac_beats_sac_and_the_human_on_t1_under_human_noise() {
 }
 
 #[test]
-#[ignore = "full scale: cargo test --release --test learning -- --ignored"]
+#[ignore = "full scale: cargo test --test learning -- --ignored"]
 fn una_sac_beats_sac_and_the_human_on_t2_under_human_noise() {
     check(&Budget { scenario: "t2-curve", demos_per_driver: 8, hidden: 256, steps: 15_000, eval_episodes: 50 });
 }
