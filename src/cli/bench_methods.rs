@@ -16,9 +16,12 @@ use crate::train::{ActOptions, Agent, Batch, METHODS, Method, SacConfig, SharedC
 /// Arguments of `una bench methods`.
 #[derive(Debug, Clone, Args)]
 pub struct MethodsBenchArgs {
-    /// Environment steps timed per method (after 10 of warm-up).
+    /// Environment steps timed per method (after 10 of warm-up), spread over the rounds.
     #[arg(long, default_value_t = 100)]
     steps: usize,
+    /// Rounds: every method is timed in each, one after another.
+    #[arg(long, default_value_t = 5)]
+    rounds: usize,
     /// The uncertainty estimator of the methods with σ_h.
     #[arg(long, default_value = "moment", value_parser = ["moment", "ensemble", "double-q", "variance-td"])]
     uncertainty: String,
@@ -33,6 +36,8 @@ struct MethodRow {
     update_ms: f64,
     step_ms: f64,
     ratio_vs_sac: f64,
+    ratio_min: f64,
+    ratio_max: f64,
 }
 
 /// A batch of uniform values in [−1, 1) (no terminal states), the fixed
@@ -50,67 +55,116 @@ pub(super) fn random_batch(rng: &mut rand_chacha::ChaCha8Rng, n: usize, state_di
     }
 }
 
-fn measure(method: Method, shared: &SharedControlConfig, human: &HumanModel, steps: usize) -> anyhow::Result<(f64, f64)> {
-    let device = training_device();
-    let (obs_dim, act_dim) = (crate::env::OBS_DIM, 2);
-    let cfg = SacConfig::default();
-    let mut agent = Agent::with_method(method, obs_dim, act_dim, cfg.clone(), shared.clone(), 1, &device);
-    let sd = agent.state_dim();
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
-    let batch = random_batch(&mut rng, cfg.batch_size, sd, act_dim);
-    let obs: Vec<f32> = (0..obs_dim).map(|_| rng.random_range(-1.0..1.0)).collect();
-    let a_h = [0.1f32, 0.3];
-    let human_src: Option<&dyn crate::train::HumanSource> = method.has_human().then_some(human as &dyn crate::train::HumanSource);
-    for _ in 0..10 {
-        agent.act(&obs, Some(&a_h), ActOptions::default());
-        agent.update(&batch, human_src)?;
-    }
-    let t = Instant::now();
-    for _ in 0..steps {
-        // Acting includes the human model's action, as in training.
-        if method.has_human() {
-            std::hint::black_box(human.predict(&obs, 1));
-        }
-        std::hint::black_box(agent.act(&obs, Some(&a_h), ActOptions::default()));
-    }
-    let act = t.elapsed().as_secs_f64() * 1e3 / steps as f64;
-    let t = Instant::now();
-    for _ in 0..steps {
-        agent.update(&batch, human_src)?;
-    }
-    let update = t.elapsed().as_secs_f64() * 1e3 / steps as f64;
-    Ok((act, update))
+/// One method's agent with its fixed batch, timed in rounds.
+struct Timed<'h> {
+    method: Method,
+    agent: Agent,
+    batch: Batch,
+    obs: Vec<f32>,
+    human: &'h HumanModel,
 }
 
-/// Runs `una bench methods`.
+impl<'h> Timed<'h> {
+    /// The agent of `method` at the paper's sizes, warmed up by 10 steps.
+    fn new(method: Method, shared: &SharedControlConfig, human: &'h HumanModel) -> anyhow::Result<Self> {
+        let device = training_device();
+        let (obs_dim, act_dim) = (crate::env::OBS_DIM, 2);
+        let cfg = SacConfig::default();
+        let agent = Agent::with_method(method, obs_dim, act_dim, cfg.clone(), shared.clone(), 1, &device);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let batch = random_batch(&mut rng, cfg.batch_size, agent.state_dim(), act_dim);
+        let obs: Vec<f32> = (0..obs_dim).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let mut t = Self { method, agent, batch, obs, human };
+        t.time(10)?;
+        Ok(t)
+    }
+
+    /// Mean act and update times over `steps` steps, ms.
+    fn time(&mut self, steps: usize) -> anyhow::Result<(f64, f64)> {
+        let a_h = [0.1f32, 0.3];
+        let human_src: Option<&dyn crate::train::HumanSource> =
+            self.method.has_human().then_some(self.human as &dyn crate::train::HumanSource);
+        let t = Instant::now();
+        for _ in 0..steps {
+            // Acting includes the human model's action, as in training.
+            if self.method.has_human() {
+                std::hint::black_box(self.human.predict(&self.obs, 1));
+            }
+            std::hint::black_box(self.agent.act(&self.obs, Some(&a_h), ActOptions::default()));
+        }
+        let act = t.elapsed().as_secs_f64() * 1e3 / steps as f64;
+        let t = Instant::now();
+        for _ in 0..steps {
+            self.agent.update(&self.batch, human_src)?;
+        }
+        let update = t.elapsed().as_secs_f64() * 1e3 / steps as f64;
+        Ok((act, update))
+    }
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n == 0 {
+        f64::NAN
+    } else if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// Runs `una bench methods`: every method timed in each of `--rounds`
+/// rounds, one after another, so that a machine whose speed drifts meets
+/// every method alike; the ratio is the median over rounds of the ratio
+/// within a round.
 pub fn run(b: &MethodsBenchArgs) -> anyhow::Result<()> {
     anyhow::ensure!(b.steps > 0, "--steps must be at least 1");
+    anyhow::ensure!(b.rounds > 0, "--rounds must be at least 1");
     let shared = SharedControlConfig {
         uncertainty: Uncertainty::parse(&b.uncertainty).map_err(anyhow::Error::msg)?,
         ..SharedControlConfig::default()
     };
     let names: Vec<String> = crate::env::observation::OBS_FIELDS.iter().map(|f| f.name.to_owned()).collect();
     let human = HumanModel::new(crate::env::OBS_DIM, &names, "bench", HumanFitConfig::default(), &training_device());
-    let mut rows = Vec::new();
-    let (sac_act, sac_update) = measure(Method::Sac, &shared, &human, b.steps)?;
-    let sac_step = sac_act + sac_update;
-    for m in METHODS {
-        let (act, update) = if m == Method::Sac { (sac_act, sac_update) } else { measure(m, &shared, &human, b.steps)? };
-        rows.push(MethodRow {
-            method: m.as_str(),
-            act_ms: act,
-            update_ms: update,
-            step_ms: act + update,
-            ratio_vs_sac: (act + update) / sac_step,
-        });
+    let mut timed = METHODS.iter().map(|m| Timed::new(*m, &shared, &human)).collect::<anyhow::Result<Vec<_>>>()?;
+    let sac = METHODS.iter().position(|m| *m == Method::Sac).unwrap_or(0);
+    let per_round = b.steps.div_ceil(b.rounds);
+    // [method][round] = (act, update)
+    let mut times = vec![Vec::with_capacity(b.rounds); timed.len()];
+    for _ in 0..b.rounds {
+        for (t, out) in timed.iter_mut().zip(times.iter_mut()) {
+            out.push(t.time(per_round)?);
+        }
     }
+    let step = |m: usize, r: usize| times[m][r].0 + times[m][r].1;
+    let rows: Vec<MethodRow> = (0..timed.len())
+        .map(|m| {
+            let ratios: Vec<f64> = (0..b.rounds).map(|r| step(m, r) / step(sac, r)).collect();
+            MethodRow {
+                method: METHODS[m].as_str(),
+                act_ms: median(times[m].iter().map(|t| t.0).collect()),
+                update_ms: median(times[m].iter().map(|t| t.1).collect()),
+                step_ms: median((0..b.rounds).map(|r| step(m, r)).collect()),
+                ratio_vs_sac: median(ratios.clone()),
+                ratio_min: ratios.iter().copied().fold(f64::INFINITY, f64::min),
+                ratio_max: ratios.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+            }
+        })
+        .collect();
     if b.json.json {
-        println!("{}", serde_json::to_string(&serde_json::json!({ "uncertainty": b.uncertainty, "rows": rows }))?);
+        println!("{}", serde_json::to_string(&serde_json::json!({ "uncertainty": b.uncertainty, "rounds": b.rounds, "rows": rows }))?);
     } else {
-        println!("training cost per environment step (act + 1 update, batch 256, 2x256), uncertainty {}:", b.uncertainty);
-        println!("{:<9} {:>9} {:>10} {:>9} {:>8}", "method", "act ms", "update ms", "step ms", "vs sac");
+        println!(
+            "training cost per environment step (act + 1 update, batch 256, 2x256), uncertainty {}, medians of {} rounds:",
+            b.uncertainty, b.rounds
+        );
+        println!("{:<9} {:>9} {:>10} {:>9} {:>8} {:>15}", "method", "act ms", "update ms", "step ms", "vs sac", "range vs sac");
         for r in &rows {
-            println!("{:<9} {:>9.2} {:>10.2} {:>9.2} {:>7.2}x", r.method, r.act_ms, r.update_ms, r.step_ms, r.ratio_vs_sac);
+            println!(
+                "{:<9} {:>9.2} {:>10.2} {:>9.2} {:>7.2}x {:>7.2}–{:.2}x",
+                r.method, r.act_ms, r.update_ms, r.step_ms, r.ratio_vs_sac, r.ratio_min, r.ratio_max
+            );
         }
     }
     Ok(())

@@ -198,6 +198,26 @@ impl Estimator {
     }
 }
 
+/// A piece of an update for the helper thread; it sends its own result.
+type Job = Box<dyn FnOnce() + Send>;
+
+/// Where an update's jobs run: on the helper thread when there is one,
+/// else at once on the calling thread.
+struct Jobs(Option<std::sync::mpsc::Sender<Job>>);
+
+impl Jobs {
+    fn run(&self, job: Job) {
+        match &self.0 {
+            Some(tx) => {
+                if let Err(std::sync::mpsc::SendError(job)) = tx.send(job) {
+                    job();
+                }
+            }
+            None => job(),
+        }
+    }
+}
+
 /// What an update's own thread produced, before it is assigned.
 struct Updated {
     critic: TwinCritic,
@@ -587,6 +607,21 @@ impl Agent {
         self.estimator().human_gaussian(state, a_ai, a_h, self.variance_scale, &self.shared.sigma_h)
     }
 
+    /// [`Agent::human_gaussian`] with `V(s, a_h)` computed by `jobs` (the
+    /// helper thread) while this thread computes `V(s, a_ai)`.
+    fn human_gaussian_on(&self, state: &Tensor<2>, a_ai: Tensor<2>, a_h: Tensor<2>, jobs: &Jobs) -> (HumanGaussian, Tensor<2>, Tensor<2>) {
+        let (tx, rx) = std::sync::mpsc::channel();
+        let (estimator, s, h) = (self.estimator(), state.clone(), a_h.clone());
+        jobs.run(Box::new(move || {
+            let _ = tx.send(estimator.variance_of(s, h));
+        }));
+        let v_ai = self.variance_of(state.clone(), a_ai);
+        // Empty only if the helper panicked; joining it resumes that panic.
+        let v_h = rx.recv().unwrap_or_else(|_| v_ai.zeros_like());
+        let var = human_variance(v_h.clone(), v_ai.clone(), self.variance_scale, &self.shared.sigma_h);
+        (HumanGaussian { u_h: atanh_clipped(a_h.inner()), var }, v_ai, v_h)
+    }
+
     /// A sample of the AI's mixture per row, `[N, d]` (pre-squash), or the
     /// mean of its heaviest component when `deterministic`.
     fn ai_sample(&mut self, m: &Mixture, deterministic: bool) -> Tensor<2> {
@@ -726,7 +761,13 @@ impl Agent {
     /// The executed-action rule at `s'` for a batch and its entropy cost
     /// `c' = α·log π(a'|s')`: `(a', c')`, both constants on the plain device. `human_next` is
     /// the human's action at `s'` (`[B, d]`) for `una-*` and `ula-sac`.
-    fn next_action(&mut self, next: &Tensor<2>, human_next: Option<Tensor<2>>, stats: &mut UpdateStats) -> (Tensor<2>, Tensor<2>) {
+    fn next_action(
+        &mut self,
+        next: &Tensor<2>,
+        human_next: Option<Tensor<2>>,
+        stats: &mut UpdateStats,
+        jobs: &Jobs,
+    ) -> (Tensor<2>, Tensor<2>) {
         let b = next.dims()[0];
         let d = self.act_dim;
         let plain = self.plain.clone();
@@ -745,7 +786,7 @@ impl Agent {
                     (Method::UlaSac, Some(a_h)) => {
                         // ULA's σ_h statistics and V̄_h come from this batch at s′
                         // (its actor trains with the plain SAC loss, no σ_h at s).
-                        let (hg, v_ai, v_h) = self.human_gaussian(next, a_ai.clone(), a_h.clone());
+                        let (hg, v_ai, v_h) = self.human_gaussian_on(next, a_ai.clone(), a_h.clone(), jobs);
                         note_sigma(stats, &hg.var, &v_ai, &v_h, &self.shared.sigma_h);
                         self.note_scale(&v_h);
                         let var_ai = log_std.mul_scalar(2.0).exp();
@@ -762,7 +803,7 @@ impl Agent {
                 let a_h = human_next.unwrap_or_else(|| Tensor::zeros([b, d], &plain));
                 let a_ai = self.ai_sample(&m, false).tanh();
                 // σ_h statistics are taken at s, in the actor loss.
-                let (hg, _, _) = self.human_gaussian(next, a_ai, a_h);
+                let (hg, _, _) = self.human_gaussian_on(next, a_ai, a_h, jobs);
                 let fused = m.fuse(&hg);
                 let choice = self.draw_components(fused.log_w.clone());
                 let oh = Self::one_hot(&choice, k, &plain);
@@ -845,30 +886,37 @@ impl Agent {
             _ => (None, None),
         };
 
-        // Critic target (Eq. 34): y = r + γ(1 − term)(min Q̄(s', a') − c').
-        let (a_next, cost_next) = self.next_action(&next_obs, human_next, &mut stats);
-        let (a_next, cost_next) = (a_next.autodiff(), cost_next.autodiff());
-        // una-*: σ_h at s, from the networks as they are now, goes to the
-        // other core at once (its draws taken here, where the RNG always gave them).
-        let sigma_job = self.method.is_una().then(|| {
-            let a_h = human_now.clone().unwrap_or_else(|| Tensor::zeros([b, d], &self.device));
-            self.sigma_job(&obs, a_h)
-        });
         let variance_wanted = self.method.uses_uncertainty() && self.shared.uncertainty != Uncertainty::DoubleQ;
         let lr = self.cfg.learning_rate;
         std::thread::scope(|scope| {
-            let (job_tx, job_rx) = std::sync::mpsc::channel::<VarianceJob>();
-            let (sigma_tx, sigma_rx) = std::sync::mpsc::channel();
-            // The other core: σ_h at s, then the variance estimator's step
-            // (its gradient touches nothing else; SPEC.md lets it run beside the critics').
-            let helper = (sigma_job.is_some() || variance_wanted).then(|| {
+            // The other core, for the methods with σ_h: half of σ_h at s′,
+            // σ_h at s, and the variance estimator's step (its gradient
+            // touches nothing else; SPEC.md lets it run beside the critics'),
+            // each handed over as soon as its inputs exist.
+            let (job_tx, job_rx) = std::sync::mpsc::channel::<Job>();
+            let helper = self.method.uses_uncertainty().then(|| {
                 scope.spawn(move || {
-                    if let Some(job) = sigma_job {
-                        let _ = sigma_tx.send(job.run());
+                    for job in job_rx {
+                        job();
                     }
-                    job_rx.recv().ok().map(|job| job.run(lr))
                 })
             });
+            let jobs = Jobs(helper.as_ref().map(|_| job_tx));
+
+            // Critic target (Eq. 34): y = r + γ(1 − term)(min Q̄(s', a') − c').
+            let (a_next, cost_next) = self.next_action(&next_obs, human_next, &mut stats, &jobs);
+            let (a_next, cost_next) = (a_next.autodiff(), cost_next.autodiff());
+            // una-*: σ_h at s, from the networks as they are now (its draws
+            // taken here, where the RNG always gave them).
+            let (sigma_tx, sigma_rx) = std::sync::mpsc::channel();
+            if self.method.is_una() {
+                let a_h = human_now.clone().unwrap_or_else(|| Tensor::zeros([b, d], &self.device));
+                let job = self.sigma_job(&obs, a_h);
+                jobs.run(Box::new(move || {
+                    let _ = sigma_tx.send(job.run());
+                }));
+            }
+            let (variance_tx, variance_rx) = std::sync::mpsc::channel();
             let main = self.update_main(
                 &obs,
                 &action,
@@ -877,14 +925,15 @@ impl Agent {
                 &not_done,
                 a_next,
                 cost_next,
-                variance_wanted,
-                &job_tx,
+                variance_wanted.then_some((&jobs, variance_tx, lr)),
                 sigma_rx,
                 stats,
             );
-            drop(job_tx);
-            let variance = helper.map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)));
-            self.finish_update(main, variance.flatten())
+            drop(jobs);
+            if let Some(h) = helper {
+                h.join().unwrap_or_else(|e| std::panic::resume_unwind(e));
+            }
+            self.finish_update(main, variance_rx.try_recv().ok())
         })
     }
 
@@ -918,8 +967,7 @@ impl Agent {
         not_done: &Tensor<2>,
         a_next: Tensor<2>,
         cost_next: Tensor<2>,
-        variance_wanted: bool,
-        jobs: &std::sync::mpsc::Sender<VarianceJob>,
+        variance: Option<(&Jobs, std::sync::mpsc::Sender<VarianceStep>, f64)>,
         sigma: std::sync::mpsc::Receiver<(HumanGaussian, Tensor<2>, Tensor<2>)>,
         mut stats: UpdateStats,
     ) -> Result<Updated, UpdateError> {
@@ -935,7 +983,7 @@ impl Agent {
         stats.critic_loss = scalar(&critic_loss);
         check("critic", stats.critic_loss, self.updates)?;
 
-        if variance_wanted {
+        if let Some((jobs, result, lr)) = variance {
             let job = VarianceJob {
                 uncertainty: self.shared.uncertainty,
                 nets: self.variance.clone(),
@@ -952,9 +1000,9 @@ impl Agent {
                 y: y.clone(),
                 q_hat,
             };
-            if let Err(std::sync::mpsc::SendError(job)) = jobs.send(job) {
-                self.variance_opt = job.opt;
-            }
+            jobs.run(Box::new(move || {
+                let _ = result.send(job.run(lr));
+            }));
         }
 
         let grads = GradientsParams::from_grads(critic_loss.backward(), &self.critic);
