@@ -116,9 +116,11 @@ pub fn run(assets: &Assets, a: &BenchArgs) -> anyhow::Result<()> {
     }
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
+/// The median of the benchmarks' repetitions (the upper one of an even
+/// count; NaN when there are none).
+pub(super) fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
+    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
 }
 
 /// A deterministic, cheap action sequence that keeps the car on the move.

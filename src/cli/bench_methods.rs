@@ -9,6 +9,7 @@ use rand::{Rng, SeedableRng};
 use serde::Serialize;
 
 use super::args::JsonArgs;
+use super::bench::median;
 use crate::train::device::training_device;
 use crate::train::human::{HumanFitConfig, HumanModel};
 use crate::train::{ActOptions, Agent, Batch, METHODS, Method, SacConfig, SharedControlConfig, Uncertainty};
@@ -99,18 +100,6 @@ impl<'h> Timed<'h> {
         }
         let update = t.elapsed().as_secs_f64() * 1e3 / steps as f64;
         Ok((act, update))
-    }
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n == 0 {
-        f64::NAN
-    } else if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
     }
 }
 

@@ -50,11 +50,6 @@ struct Row {
 const SOFTWARE_GOAL_MS: f64 = 16.0;
 const GPU_GOAL_MS: f64 = 2.0;
 
-fn median_ms(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
-}
-
 /// Runs `una bench render`.
 pub fn run(assets: &Assets, b: &RenderBenchArgs) -> anyhow::Result<()> {
     anyhow::ensure!(b.frames > 0, "--frames must be at least 1");
@@ -88,7 +83,7 @@ pub fn run(assets: &Assets, b: &RenderBenchArgs) -> anyhow::Result<()> {
                 }
             }
             let stats: crate::render::FrameStats = stats;
-            Ok((median_ms(times), stats.triangles, stats.draws))
+            Ok((super::bench::median(times), stats.triangles, stats.draws))
         };
         for view in View::ALL {
             let (clear_ms, _, _) = time(&mut target, false, view, false)?;

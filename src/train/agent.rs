@@ -317,16 +317,21 @@ struct SigmaJob {
 impl SigmaJob {
     fn run(self) -> (HumanGaussian, Tensor<2>, Tensor<2>) {
         let m = self.actor.forward(self.obs.clone());
-        let [b, k, d] = m.mean.dims();
-        let plain = &self.estimator.plain;
-        let choice = choose_components(&to_vec(m.log_w.clone().exp()), k, &self.uniforms);
-        let oh = Agent::one_hot(&choice, k, plain);
-        let mean = pick(m.mean, oh.clone());
-        let std = pick(m.log_std.exp(), oh);
-        let eps = Tensor::from_data(TensorData::new(self.normals, [b, d]), plain);
-        let a_ai = mean.add(std.mul(eps)).tanh();
+        let a_ai = sample_with(&m, &self.uniforms, self.normals).tanh();
         self.estimator.human_gaussian(&self.obs, a_ai, self.a_h, self.scale, &self.cfg)
     }
+}
+
+/// One sample of the mixture `m` per row, `[N, d]` (pre-squash), from the
+/// draws of [`Agent::sample_draws`].
+fn sample_with(m: &Mixture, uniforms: &[f32], normals: Vec<f32>) -> Tensor<2> {
+    let [b, k, d] = m.mean.dims();
+    let dev = m.mean.device();
+    let choice = choose_components(&to_vec(m.log_w.clone().exp()), k, uniforms);
+    let oh = Agent::one_hot(&choice, k, &dev);
+    let mean = pick(m.mean.clone(), oh.clone());
+    let std = pick(m.log_std.clone().exp(), oh);
+    mean.add(std.mul(Tensor::from_data(TensorData::new(normals, [b, d]), &dev)))
 }
 
 /// A component per row from the weights `w` (`[B, K]` flat) and one uniform
@@ -625,16 +630,21 @@ impl Agent {
     /// A sample of the AI's mixture per row, `[N, d]` (pre-squash), or the
     /// mean of its heaviest component when `deterministic`.
     fn ai_sample(&mut self, m: &Mixture, deterministic: bool) -> Tensor<2> {
-        let [b, k, _] = m.mean.dims();
-        let dev = m.mean.device();
-        let choice = if deterministic { Self::argmax_rows(m.log_w.clone()) } else { self.draw_components(m.log_w.clone()) };
-        let oh = Self::one_hot(&choice, k, &dev);
-        let mean = pick(m.mean.clone(), oh.clone());
         if deterministic {
-            return mean;
+            let [_, k, _] = m.mean.dims();
+            let oh = Self::one_hot(&Self::argmax_rows(m.log_w.clone()), k, &m.mean.device());
+            return pick(m.mean.clone(), oh);
         }
-        let std = pick(m.log_std.clone().exp(), oh);
-        mean.add(std.mul(self.normal_on(&dev, b)))
+        let (uniforms, normals) = self.sample_draws(m.mean.dims()[0]);
+        sample_with(m, &uniforms, normals)
+    }
+
+    /// The draws of one mixture sample per row, in the RNG's order: a
+    /// uniform per row (the component), then `d` normals per row.
+    fn sample_draws(&mut self, rows: usize) -> (Vec<f32>, Vec<f32>) {
+        let uniforms: Vec<f32> = (0..rows).map(|_| self.rng.random()).collect();
+        let normals = Self::normal_vec(&mut self.rng, rows * self.act_dim);
+        (uniforms, normals)
     }
 
     fn noise(&mut self, rows: usize, cols: usize, std: f32) -> Tensor<2> {
@@ -939,9 +949,7 @@ impl Agent {
 
     /// An owned σ_h-at-s job for the batch states `obs` and human actions `a_h`.
     fn sigma_job(&mut self, obs: &Tensor<2>, a_h: Tensor<2>) -> SigmaJob {
-        let b = obs.dims()[0];
-        let uniforms: Vec<f32> = (0..b).map(|_| self.rng.random()).collect();
-        let normals = Self::normal_vec(&mut self.rng, b * self.act_dim);
+        let (uniforms, normals) = self.sample_draws(obs.dims()[0]);
         SigmaJob {
             actor: self.actor.valid(),
             estimator: self.estimator(),

@@ -129,7 +129,7 @@ where
 }
 
 /// The checkpoint folder to load: `checkpoint/`, else `checkpoint.old/`.
-fn locate(out: &Path) -> Result<PathBuf, TrainError> {
+pub(super) fn locate(out: &Path) -> Result<PathBuf, TrainError> {
     for name in ["checkpoint", "checkpoint.old"] {
         let p = out.join(name);
         if p.join("meta.json").is_file() {

@@ -488,11 +488,8 @@ pub fn reference_policy(path: &Path, observation_layout_hash: &str, device: &Dev
     if human_meta.is_file() {
         return Ok(HumanModel::load(path, observation_layout_hash, device)?.net);
     }
-    let dir = ["checkpoint", "checkpoint.old"]
-        .iter()
-        .map(|c| path.join(c))
-        .find(|c| c.join("meta.json").is_file())
-        .ok_or_else(|| err("neither a human model (no meta.json) nor a training run (no checkpoint)".into()))?;
+    let dir = super::checkpoint::locate(path)
+        .map_err(|_| err("neither a human model (no meta.json) nor a training run (no checkpoint)".into()))?;
     let meta = super::checkpoint::read_meta(&dir).map_err(|e| err(e.to_string()))?;
     if !meta.env_fingerprint.contains(&format!(":obs-{observation_layout_hash}:")) {
         return Err(err(format!(
