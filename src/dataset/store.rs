@@ -172,7 +172,12 @@ impl Store {
         if !root.join("meta/info.json").is_file() {
             return Err(DatasetError::NotADataset(root.to_owned()));
         }
-        let mut store = Self::read_meta(root, Some(Self::lock(root)?))?;
+        Self::open_locked(root, Self::lock(root)?)
+    }
+
+    /// [`Store::open`] under a lock already taken.
+    fn open_locked(root: &Path, lock: File) -> Result<Self, DatasetError> {
+        let mut store = Self::read_meta(root, Some(lock))?;
         store.clean_leftovers()?;
         store.recover_journals()?;
         store.repair_derived()?;
@@ -219,15 +224,20 @@ impl Store {
     /// As [`Store::open`], plus [`DatasetError::Mismatch`] when the existing
     /// dataset was recorded with another observation, rate or scenario.
     pub fn create_or_open(root: &Path, spec: &DatasetSpec) -> Result<Self, DatasetError> {
-        if !root.join("meta/info.json").is_file() {
+        // One lock from creation to the open store: taking it a second time
+        // could fail while a process forked meanwhile (by any thread) still
+        // shares the first one until it execs.
+        let lock = if root.join("meta/info.json").is_file() {
+            Self::lock(root)?
+        } else {
             std::fs::create_dir_all(root.join("meta")).map_err(io_err(root))?;
             let lock = Self::lock(root)?;
             let info = spec.new_info();
             let bytes = serde_json::to_vec_pretty(&info).map_err(|e| corrupt(root, e.to_string()))?;
             write_atomic(&root.join("meta/info.json"), &bytes)?;
-            drop(lock);
-        }
-        let mut store = Self::open(root)?;
+            lock
+        };
+        let mut store = Self::open_locked(root, lock)?;
         store.check_compatible(spec)?;
         if store.add_scenarios(spec) {
             // On disk before any journal exists: recovering an episode of a
