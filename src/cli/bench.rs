@@ -46,9 +46,13 @@ enum BenchWhat {
 
 #[derive(Debug, Clone, Args)]
 struct UpdateBenchArgs {
-    /// Updates timed (after 20 of warm-up).
+    /// Updates timed per round (after 20 of warm-up).
     #[arg(long, default_value_t = 300)]
     updates: usize,
+    /// Rounds, each timing burn and then PyTorch; the ratio reported is the
+    /// median of the ratios within a round (the machine's speed drifts).
+    #[arg(long, default_value_t = 5)]
+    rounds: usize,
     /// Environment steps of the training-loop measurement (0 skips it).
     #[arg(long, default_value_t = 1_500)]
     loop_steps: u64,
@@ -369,11 +373,41 @@ struct UpdateBenchReport {
     batch_size: usize,
     hidden: usize,
     obs_dim: usize,
+    rounds: usize,
+    /// Median over the rounds.
     updates_per_s: f64,
+    /// Median over the rounds.
     torch_updates_per_s: Option<f64>,
+    /// Median of the rounds' ratios.
     ratio_vs_torch: Option<f64>,
+    /// Lowest and highest ratio of a round.
+    ratio_range: Option<(f64, f64)>,
     torch_note: String,
     training_loop_env_steps_per_s: Option<f64>,
+}
+
+/// Updates per second of `bench/sac_update_torch.py` on two threads, and
+/// what ran (or why it did not).
+fn torch_update_rate(python: &str, script: &std::path::Path, updates: usize) -> (Option<f64>, String) {
+    match std::process::Command::new(python)
+        .arg(script)
+        .arg(updates.to_string())
+        .arg("2")
+        // PyTorch runs with glibc's defaults, as its users run it (una's own
+        // malloc settings are in main.rs).
+        .env_remove("GLIBC_TUNABLES")
+        .output()
+    {
+        Ok(o) if o.status.success() => {
+            let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_default();
+            match v["updates_per_s"].as_f64() {
+                Some(r) => (Some(r), "PyTorch, 2 threads".to_owned()),
+                None => (None, "PyTorch comparison skipped: the script printed no updates_per_s".to_owned()),
+            }
+        }
+        Ok(o) => (None, format!("PyTorch comparison skipped: {}", String::from_utf8_lossy(&o.stderr).lines().last().unwrap_or("failed"))),
+        Err(e) => (None, format!("PyTorch comparison skipped: cannot run {python}: {e}")),
+    }
 }
 
 fn update(assets: &Assets, b: &UpdateBenchArgs) -> anyhow::Result<()> {
@@ -390,30 +424,33 @@ fn update(assets: &Assets, b: &UpdateBenchArgs) -> anyhow::Result<()> {
     for _ in 0..20 {
         sac.update(&batch, None)?;
     }
-    let start = Instant::now();
-    for _ in 0..b.updates {
-        sac.update(&batch, None)?;
-    }
-    let updates_per_s = b.updates as f64 / start.elapsed().as_secs_f64();
-
-    // PyTorch, the same update, in the same run.
     let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("bench/sac_update_torch.py");
-    let (torch, note) = match std::process::Command::new(&b.python)
-        .arg(&script)
-        .arg(b.updates.to_string())
-        .arg("2")
-        // PyTorch runs with glibc's defaults, as its users run it (una's own
-        // malloc settings are in main.rs).
-        .env_remove("GLIBC_TUNABLES")
-        .output()
-    {
-        Ok(o) if o.status.success() => {
-            let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_default();
-            (v["updates_per_s"].as_f64(), "PyTorch, 2 threads".to_owned())
+    let (mut ours, mut theirs, mut ratios) = (Vec::new(), Vec::new(), Vec::new());
+    let mut note = String::new();
+    for _ in 0..b.rounds.max(1) {
+        let start = Instant::now();
+        for _ in 0..b.updates {
+            sac.update(&batch, None)?;
         }
-        Ok(o) => (None, format!("PyTorch comparison skipped: {}", String::from_utf8_lossy(&o.stderr).lines().last().unwrap_or("failed"))),
-        Err(e) => (None, format!("PyTorch comparison skipped: cannot run {}: {e}", b.python)),
-    };
+        let rate = b.updates as f64 / start.elapsed().as_secs_f64();
+        ours.push(rate);
+        // PyTorch, the same update, in the same round (skipped for good
+        // once it cannot run).
+        if !note.is_empty() && theirs.is_empty() {
+            continue;
+        }
+        let (torch, why) = torch_update_rate(&b.python, &script, b.updates);
+        note = why;
+        if let Some(t) = torch {
+            theirs.push(t);
+            ratios.push(rate / t);
+        }
+    }
+    let updates_per_s = median(ours);
+    let torch = (!theirs.is_empty()).then(|| median(theirs));
+    let ratio_range =
+        (!ratios.is_empty()).then(|| (ratios.iter().copied().fold(f64::INFINITY, f64::min), ratios.iter().copied().fold(0.0, f64::max)));
+    let ratio = (!ratios.is_empty()).then(|| median(ratios));
 
     // The whole loop: acting, environment, one update per step.
     let loop_rate = if b.loop_steps > 0 {
@@ -439,9 +476,11 @@ fn update(assets: &Assets, b: &UpdateBenchArgs) -> anyhow::Result<()> {
         batch_size: cfg.batch_size,
         hidden: cfg.hidden,
         obs_dim,
+        rounds: b.rounds.max(1),
         updates_per_s,
         torch_updates_per_s: torch,
-        ratio_vs_torch: torch.map(|t| updates_per_s / t),
+        ratio_vs_torch: ratio,
+        ratio_range,
         torch_note: note,
         training_loop_env_steps_per_s: loop_rate,
     };
@@ -449,11 +488,13 @@ fn update(assets: &Assets, b: &UpdateBenchArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string(&report)?);
     } else {
         println!(
-            "SAC update (batch {}, 2x{} ReLU, obs {}): {:.1} updates/s (burn flex)",
-            report.batch_size, report.hidden, report.obs_dim, report.updates_per_s
+            "SAC update (batch {}, 2x{} ReLU, obs {}): {:.1} updates/s (burn flex; median of {} rounds)",
+            report.batch_size, report.hidden, report.obs_dim, report.updates_per_s, report.rounds
         );
-        match (report.torch_updates_per_s, report.ratio_vs_torch) {
-            (Some(t), Some(r)) => println!("{}: {t:.1} updates/s; ratio burn/torch {r:.2}", report.torch_note),
+        match (report.torch_updates_per_s, report.ratio_vs_torch, report.ratio_range) {
+            (Some(t), Some(r), Some((lo, hi))) => {
+                println!("{}: {t:.1} updates/s; ratio burn/torch {r:.2} (median within a round; range {lo:.2}-{hi:.2})", report.torch_note);
+            }
             _ => println!("{}", report.torch_note),
         }
         if let Some(l) = report.training_loop_env_steps_per_s {

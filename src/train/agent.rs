@@ -124,7 +124,11 @@ pub struct Agent {
     variance_target: Option<Critic>,
     temperature: Temperature,
     actor_opt: ModuleOptimizer,
+    /// Adam of the first critic (`critic_opt.bpk`; checkpoints from before
+    /// the critics were stepped on two cores hold both critics' states there).
     critic_opt: ModuleOptimizer,
+    /// Adam of the second critic (`critic2_opt.bpk`).
+    critic2_opt: ModuleOptimizer,
     temperature_opt: ModuleOptimizer,
     variance_opt: ModuleOptimizer,
     rng: ChaCha8Rng,
@@ -216,11 +220,88 @@ impl Jobs {
             None => job(),
         }
     }
+
+    /// Runs `f` as a job; [`Pending::wait`] gives its result.
+    fn spawn<T: Send + 'static>(&self, f: impl FnOnce() -> T + Send + 'static) -> Pending<T> {
+        let (tx, rx) = std::sync::mpsc::channel();
+        self.run(Box::new(move || {
+            let _ = tx.send(f());
+        }));
+        Pending(rx)
+    }
+}
+
+/// The result of a job handed to [`Jobs::spawn`].
+struct Pending<T>(std::sync::mpsc::Receiver<T>);
+
+impl<T> Pending<T> {
+    /// The job's result, or `fallback` when the helper panicked before
+    /// sending it (joining the helper then resumes that panic, so the
+    /// fallback is never seen).
+    fn wait_or(self, fallback: impl FnOnce() -> T) -> T {
+        self.0.recv().unwrap_or_else(|_| fallback())
+    }
+}
+
+/// Both critics' values for `x` (`[N, state + action]`): `Q2` computed by
+/// `jobs` (the helper thread) while this thread computes `Q1`.
+fn twin_forward_on(q1: &Critic, q2: &Critic, x: Tensor<2>, jobs: &Jobs) -> (Tensor<2>, Tensor<2>) {
+    let (c2, x2) = (q2.clone(), x.clone());
+    let second = jobs.spawn(move || c2.forward(x2));
+    let first = q1.forward(x);
+    let second = second.wait_or(|| first.zeros_like());
+    (first, second)
+}
+
+/// One critic's squared TD error against `y` and its parameters' gradients
+/// (none when the loss is not finite): `(loss, Q(s, a) detached, grads)`.
+fn critic_step_grads(critic: &Critic, x: Tensor<2>, y: Tensor<2>) -> (f64, Tensor<2>, Option<GradientsParams>) {
+    let q = critic.forward(x);
+    let loss = q.clone().sub(y).square().mean();
+    let value = scalar(&loss);
+    let grads = value.is_finite().then(|| GradientsParams::from_grads(loss.backward(), critic));
+    (value, q.detach(), grads)
+}
+
+/// `Q(s, a)` of a gradient-free critic and its gradient with respect to the
+/// actions `a` (`[N, 1]` and `[N, d]`, both on the plain device).
+fn q_and_action_grad(critic: &Critic, states: Tensor<2>, acts: Tensor<2>) -> (Tensor<2>, Tensor<2>) {
+    let leaf = acts.detach().require_grad();
+    let q = critic.forward(Tensor::cat(vec![states, leaf.clone()], 1));
+    let grads = q.clone().sum().backward();
+    let q = q.detach().inner();
+    let grad = leaf.grad(&grads).unwrap_or_else(|| leaf.detach().inner().zeros_like());
+    (q, grad)
+}
+
+/// `min(Q1, Q2)(s, a)` `[N, 1]` of gradient-free critics, for an actor
+/// loss: its value is the twin minimum and its gradient reaches the actions
+/// `acts` (and through them the actor) exactly as backpropagating through
+/// `min_pair` of both critics would. Each critic runs its own forward and
+/// backward pass to the actions, `Q2`'s on `jobs` (the helper thread), so
+/// the two cores share the actor loss's critic evaluation.
+fn twin_min_for_actor(critic: &TwinCritic, states: &Tensor<2>, acts: Tensor<2>, jobs: &Jobs) -> Tensor<2> {
+    let fixed = acts.clone().detach();
+    let (c2, s2, a2) = (critic.q2.clone(), states.clone(), fixed.clone());
+    let second = jobs.spawn(move || q_and_action_grad(&c2, s2, a2));
+    let (q1, g1) = q_and_action_grad(&critic.q1, states.clone(), fixed.clone());
+    let (q2, g2) = second.wait_or(|| (q1.zeros_like(), g1.zeros_like()));
+    // min_pair's rule: Q2 where Q2 < Q1, else Q1.
+    let take_second = q2.clone().lower(q1.clone());
+    let d = g1.dims()[1];
+    let q_min = q1.mask_where(take_second.clone(), q2);
+    let grad = g1.mask_where(take_second.repeat_dim(1, d), g2);
+    // Value q_min (acts − fixed is zero); gradient `grad` with respect to acts.
+    Tensor::from_inner(q_min).add(acts.sub(fixed).mul(Tensor::from_inner(grad)).sum_dim(1))
 }
 
 /// What an update's own thread produced, before it is assigned.
 struct Updated {
     critic: TwinCritic,
+    /// The second critic's optimiser after its step.
+    critic2_opt: ModuleOptimizer,
+    /// The target critics moved toward `critic` (Polyak), on the helper.
+    critic_target: Pending<TwinCritic>,
     actor: MixtureActor,
     temperature: Temperature,
     stats: UpdateStats,
@@ -299,26 +380,36 @@ impl VarianceJob {
     }
 }
 
-/// σ_h at the batch states `s` for UNA's actor loss, computed on another
-/// core while the critics update: from the pre-update actor's own sample
-/// (with the uniform and normal draws the agent's RNG gave, in its order)
-/// and the pre-update estimator.
+/// σ_h at the batch states `s` for UNA's actor loss, from the pre-update
+/// actor's own sample (with the uniform and normal draws the agent's RNG
+/// gave, in its order) and the pre-update estimator: `V(s, a_ai)` on the
+/// helper ([`SigmaJob::ai`]) while the update's thread computes `V(s, a_h)`.
 struct SigmaJob {
-    actor: MixtureActor,
-    estimator: Estimator,
-    obs: Tensor<2>,
+    ai: SigmaAi,
+    /// The human's actions at `s` (plain).
     a_h: Tensor<2>,
-    uniforms: Vec<f32>,
-    normals: Vec<f32>,
-    scale: Option<f64>,
-    cfg: super::mixture::SigmaHConfig,
 }
 
-impl SigmaJob {
-    fn run(self) -> (HumanGaussian, Tensor<2>, Tensor<2>) {
-        let m = self.actor.forward(self.obs.clone());
+/// `V(s, a_ai)` of a [`SigmaJob`].
+struct SigmaAi {
+    /// The actor's mixture at `obs` (gradient-free), from the update's
+    /// actor pass.
+    mixture: std::sync::mpsc::Receiver<Mixture>,
+    estimator: Estimator,
+    obs: Tensor<2>,
+    uniforms: Vec<f32>,
+    normals: Vec<f32>,
+}
+
+impl SigmaAi {
+    fn run(self) -> Tensor<2> {
+        // Empty only if the actor pass panicked; joining the helper then
+        // resumes that panic.
+        let Ok(m) = self.mixture.recv() else {
+            return self.obs.zeros_like().slice([0..self.obs.dims()[0], 0..1]);
+        };
         let a_ai = sample_with(&m, &self.uniforms, self.normals).tanh();
-        self.estimator.human_gaussian(&self.obs, a_ai, self.a_h, self.scale, &self.cfg)
+        self.estimator.variance_of(self.obs, a_ai)
     }
 }
 
@@ -452,6 +543,7 @@ impl Agent {
             temperature,
             actor_opt: adam.init(),
             critic_opt: adam.init(),
+            critic2_opt: adam.init(),
             temperature_opt: adam.init(),
             variance_opt: adam.init(),
             rng,
@@ -803,7 +895,7 @@ impl Agent {
                         let lambda = var_ai.clone().div(var_ai.add(hg.var));
                         lambda.clone().mul(a_h).add(lambda.neg().add_scalar(1.0).mul(a_ai))
                     }
-                    (Method::HilSac, _) => self.hil_batch(next, a_ai),
+                    (Method::HilSac, _) => self.hil_batch(next, a_ai, jobs),
                     _ => a_ai,
                 };
                 (a.detach(), cost)
@@ -830,7 +922,7 @@ impl Agent {
     /// HIL's selection rule for a batch whose states end in `a_h`, with
     /// the actor's samples `a_pi` (`[B, d]`) as the first of the policy
     /// candidates. `[B, d]`, detached.
-    fn hil_batch(&mut self, state: &Tensor<2>, a_pi: Tensor<2>) -> Tensor<2> {
+    fn hil_batch(&mut self, state: &Tensor<2>, a_pi: Tensor<2>, jobs: &Jobs) -> Tensor<2> {
         let plain = self.plain.clone();
         let [b, s] = state.dims();
         let d = self.act_dim;
@@ -850,7 +942,9 @@ impl Agent {
         cands.push(a_h.clone());
         let n = cands.len();
         let all = Tensor::cat(cands, 0);
-        let (q1, q2) = self.critic.valid().forward(state.clone().repeat_dim(0, n), all.clone());
+        let critic = self.critic.valid();
+        let x = Tensor::cat(vec![state.clone().repeat_dim(0, n), all.clone()], 1);
+        let (q1, q2) = twin_forward_on(&critic.q1, &critic.q2, x, jobs);
         let q = to_vec(q1.min_pair(q2));
         let c = to_vec(all);
         let h = to_vec(a_h);
@@ -899,33 +993,44 @@ impl Agent {
         let variance_wanted = self.method.uses_uncertainty() && self.shared.uncertainty != Uncertainty::DoubleQ;
         let lr = self.cfg.learning_rate;
         std::thread::scope(|scope| {
-            // The other core, for the methods with σ_h: half of σ_h at s′,
-            // σ_h at s, and the variance estimator's step (its gradient
-            // touches nothing else; SPEC.md lets it run beside the critics'),
-            // each handed over as soon as its inputs exist.
+            // The other core: the second critic's passes (its target, its
+            // step's forward and backward, its evaluation in the actor
+            // loss), and for the methods with σ_h half of σ_h at s′, σ_h at s
+            // and the variance estimator's step (its gradient touches nothing
+            // else; SPEC.md lets it run beside the critics'), each handed
+            // over as soon as its inputs exist.
             let (job_tx, job_rx) = std::sync::mpsc::channel::<Job>();
-            let helper = self.method.uses_uncertainty().then(|| {
-                scope.spawn(move || {
-                    for job in job_rx {
-                        job();
-                    }
-                })
+            let helper = scope.spawn(move || {
+                for job in job_rx {
+                    job();
+                }
             });
-            let jobs = Jobs(helper.as_ref().map(|_| job_tx));
+            let jobs = Jobs(Some(job_tx));
+
+            // The actor's pass at s for its loss (the autodiff graph is
+            // built there and run backward here); una-* also takes its
+            // values for σ_h at s.
+            let (mixture_tx, mixture_rx) = std::sync::mpsc::channel();
+            let (actor, o, una) = (self.actor.clone(), obs.clone(), self.method.is_una());
+            let actor_pass = jobs.spawn(move || {
+                let m = actor.forward(o);
+                if una {
+                    let plain =
+                        Mixture { log_w: m.log_w.clone().inner(), mean: m.mean.clone().inner(), log_std: m.log_std.clone().inner() };
+                    let _ = mixture_tx.send(plain);
+                }
+                m
+            });
 
             // Critic target (Eq. 34): y = r + γ(1 − term)(min Q̄(s', a') − c').
             let (a_next, cost_next) = self.next_action(&next_obs, human_next, &mut stats, &jobs);
             let (a_next, cost_next) = (a_next.autodiff(), cost_next.autodiff());
             // una-*: σ_h at s, from the networks as they are now (its draws
             // taken here, where the RNG always gave them).
-            let (sigma_tx, sigma_rx) = std::sync::mpsc::channel();
-            if self.method.is_una() {
+            let sigma = self.method.is_una().then(|| {
                 let a_h = human_now.clone().unwrap_or_else(|| Tensor::zeros([b, d], &self.device));
-                let job = self.sigma_job(&obs, a_h);
-                jobs.run(Box::new(move || {
-                    let _ = sigma_tx.send(job.run());
-                }));
-            }
+                self.sigma_job(&obs, a_h, mixture_rx)
+            });
             let (variance_tx, variance_rx) = std::sync::mpsc::channel();
             let main = self.update_main(
                 &obs,
@@ -935,31 +1040,23 @@ impl Agent {
                 &not_done,
                 a_next,
                 cost_next,
-                variance_wanted.then_some((&jobs, variance_tx, lr)),
-                sigma_rx,
+                &jobs,
+                actor_pass,
+                variance_wanted.then_some((variance_tx, lr)),
+                sigma,
                 stats,
             );
             drop(jobs);
-            if let Some(h) = helper {
-                h.join().unwrap_or_else(|e| std::panic::resume_unwind(e));
-            }
+            helper.join().unwrap_or_else(|e| std::panic::resume_unwind(e));
             self.finish_update(main, variance_rx.try_recv().ok())
         })
     }
 
     /// An owned σ_h-at-s job for the batch states `obs` and human actions `a_h`.
-    fn sigma_job(&mut self, obs: &Tensor<2>, a_h: Tensor<2>) -> SigmaJob {
+    fn sigma_job(&mut self, obs: &Tensor<2>, a_h: Tensor<2>, mixture: std::sync::mpsc::Receiver<Mixture>) -> SigmaJob {
         let (uniforms, normals) = self.sample_draws(obs.dims()[0]);
-        SigmaJob {
-            actor: self.actor.valid(),
-            estimator: self.estimator(),
-            obs: obs.clone().inner(),
-            a_h: a_h.inner(),
-            uniforms,
-            normals,
-            scale: self.variance_scale,
-            cfg: self.shared.sigma_h.clone(),
-        }
+        let ai = SigmaAi { mixture, estimator: self.estimator(), obs: obs.clone().inner(), uniforms, normals };
+        SigmaJob { ai, a_h: a_h.inner() }
     }
 
     /// The update's own thread: critic target and step, the variance
@@ -975,31 +1072,83 @@ impl Agent {
         not_done: &Tensor<2>,
         a_next: Tensor<2>,
         cost_next: Tensor<2>,
-        variance: Option<(&Jobs, std::sync::mpsc::Sender<VarianceStep>, f64)>,
-        sigma: std::sync::mpsc::Receiver<(HumanGaussian, Tensor<2>, Tensor<2>)>,
+        jobs: &Jobs,
+        actor_pass: Pending<Mixture>,
+        variance: Option<(std::sync::mpsc::Sender<VarianceStep>, f64)>,
+        sigma: Option<SigmaJob>,
         mut stats: UpdateStats,
     ) -> Result<Updated, UpdateError> {
         let b = obs.dims()[0];
         let gamma = self.cfg.gamma;
-        let (tq1, tq2) = self.critic_target.forward(next_obs.clone(), a_next.clone());
+        let next = Tensor::cat(vec![next_obs.clone(), a_next], 1);
+        let (tq1, tq2) = twin_forward_on(&self.critic_target.q1, &self.critic_target.q2, next.clone(), jobs);
         let q_next = tq1.min_pair(tq2);
         let soft = q_next.clone().sub(cost_next.clone());
         let y = reward.clone().add(not_done.clone().mul(soft.clone()).mul_scalar(gamma)).detach();
-        let (q1, q2) = self.critic.forward(obs.clone(), action.clone());
-        let q_hat = q1.clone().add(q2.clone()).mul_scalar(0.5).detach();
-        let critic_loss = q1.sub(y.clone()).square().mean().add(q2.sub(y.clone()).square().mean());
-        stats.critic_loss = scalar(&critic_loss);
+        // Each critic's loss, forward and backward on its own core.
+        let x = Tensor::cat(vec![obs.clone(), action.clone()], 1);
+        // The second critic steps a copy of its optimiser: it is kept only
+        // when every loss of the update is finite.
+        let (c2, x2, y2, mut opt2, lr) = (self.critic.q2.clone(), x.clone(), y.clone(), self.critic2_opt.clone(), self.cfg.learning_rate);
+        let second = jobs.spawn(move || {
+            let (loss, q, grads) = critic_step_grads(&c2, x2, y2);
+            let stepped = grads.map(|g| opt2.step(lr, c2, g));
+            (loss, q, stepped, opt2)
+        });
+        // una-*: V(s, a_ai) for σ_h at s, queued behind the second critic's step.
+        let sigma = sigma.map(|SigmaJob { ai, a_h }| (jobs.spawn(move || ai.run()), a_h));
+        let (loss1, q1, grads1) = critic_step_grads(&self.critic.q1, x.clone(), y.clone());
+        let (loss2, q2, stepped2, critic2_opt) = second.wait_or(|| (f64::NAN, q1.clone(), None, self.critic2_opt.clone()));
+        let q_hat = q1.add(q2).mul_scalar(0.5);
+        stats.critic_loss = loss1 + loss2;
         check("critic", stats.critic_loss, self.updates)?;
 
-        if let Some((jobs, result, lr)) = variance {
+        let (Some(grads1), Some(q2_new)) = (grads1, stepped2) else {
+            return Err(UpdateError::NonFinite { what: "critic", value: f64::NAN, update: self.updates });
+        };
+        let critic = TwinCritic { q1: self.critic_opt.step(self.cfg.learning_rate, self.critic.q1.clone(), grads1), q2: q2_new };
+
+        // Actor and temperatures. The actor's loss goes through a
+        // gradient-free copy of the updated critics: the gradient reaches the
+        // actions (and the actor) without computing the critics' weight
+        // gradients, which nothing would use.
+        let alphas = self.temperature.log_alpha.val().exp().detach();
+        let critic_fixed = critic.clone().no_grad();
+        let m = actor_pass.wait_or(|| self.actor.forward(obs.clone()));
+        let (actor_loss, temp_factor) = if self.method.is_una() {
+            // σ_h at s from the networks as they were before this update
+            // (none of them is assigned before finish_update).
+            let (v_ai, a_h) = sigma.ok_or(UpdateError::NonFinite { what: "σ_h", value: f64::NAN, update: self.updates })?;
+            let v_h = self.variance_of(obs.clone().inner(), a_h.clone());
+            let v_ai = v_ai.wait_or(|| v_h.zeros_like());
+            let var = human_variance(v_h.clone(), v_ai.clone(), self.variance_scale, &self.shared.sigma_h);
+            let hg = HumanGaussian { u_h: atanh_clipped(a_h), var };
+            note_sigma(&mut stats, &hg.var, &v_ai, &v_h, &self.shared.sigma_h);
+            self.note_scale(&v_h);
+            self.una_actor_loss(obs, m, &critic_fixed, &hg, jobs, &mut stats)
+        } else {
+            let eps = self.normal(b);
+            let (mean, log_std) = (component(&m.mean, 0), component(&m.log_std, 0));
+            let act = mean.add(log_std.clone().exp().mul(eps.clone())).tanh();
+            let logp = squashed_log_prob(eps, log_std, act.clone());
+            let q = twin_min_for_actor(&critic_fixed, obs, act, jobs);
+            let alpha = alphas.clone().reshape([1, 1]);
+            let loss = logp.clone().mul(alpha).sub(q).mean();
+            let logp_mean = scalar(&logp.mean());
+            stats.entropy = -logp_mean;
+            (loss, vec![-(logp_mean as f32 + self.target_entropy())])
+        };
+        // The variance estimator's step, queued behind the actor loss's
+        // critic pass (it is needed only when the update is assigned).
+        if let Some((result, lr)) = variance {
             let job = VarianceJob {
                 uncertainty: self.shared.uncertainty,
                 nets: self.variance.clone(),
                 target: self.variance_target.clone(),
                 opt: std::mem::replace(&mut self.variance_opt, AdamConfig::new().with_epsilon(1e-8).init()),
                 gamma,
-                x: Tensor::cat(vec![obs.clone(), action.clone()], 1),
-                next: Tensor::cat(vec![next_obs.clone(), a_next], 1),
+                x,
+                next,
                 reward: reward.clone(),
                 not_done: not_done.clone(),
                 cost_next,
@@ -1013,39 +1162,11 @@ impl Agent {
             }));
         }
 
-        let grads = GradientsParams::from_grads(critic_loss.backward(), &self.critic);
-        let critic = self.critic_opt.step(self.cfg.learning_rate, self.critic.clone(), grads);
-
-        // Actor and temperatures. The actor's loss goes through a
-        // gradient-free copy of the updated critics: the gradient reaches the
-        // actions (and the actor) without computing the critics' weight
-        // gradients, which nothing would use.
-        let alphas = self.temperature.log_alpha.val().exp().detach();
-        let critic_fixed = critic.clone().no_grad();
-        let (actor_loss, temp_factor) = if self.method.is_una() {
-            let m = self.actor.forward(obs.clone());
-            // Only a panic of the helper leaves this empty; joining it then
-            // resumes that panic before this error could be seen.
-            let (hg, v_ai, v_h) =
-                sigma.recv().map_err(|_| UpdateError::NonFinite { what: "σ_h", value: f64::NAN, update: self.updates })?;
-            note_sigma(&mut stats, &hg.var, &v_ai, &v_h, &self.shared.sigma_h);
-            self.note_scale(&v_h);
-            self.una_actor_loss(obs, m, &critic_fixed, &hg, &alphas, &mut stats)
-        } else {
-            let eps = self.normal(b);
-            let m = self.actor.forward(obs.clone());
-            let (mean, log_std) = (component(&m.mean, 0), component(&m.log_std, 0));
-            let act = mean.add(log_std.clone().exp().mul(eps.clone())).tanh();
-            let logp = squashed_log_prob(eps, log_std, act.clone());
-            let (aq1, aq2) = critic_fixed.forward(obs.clone(), act);
-            let alpha = alphas.clone().reshape([1, 1]);
-            let loss = logp.clone().mul(alpha).sub(aq1.min_pair(aq2)).mean();
-            let logp_mean = scalar(&logp.mean());
-            stats.entropy = -logp_mean;
-            (loss, vec![-(logp_mean as f32 + self.target_entropy())])
-        };
         stats.actor_loss = scalar(&actor_loss);
         check("actor", stats.actor_loss, self.updates)?;
+        // The targets' Polyak step on the other core, beside the actor's backward pass.
+        let (target, online, tau) = (self.critic_target.clone(), critic.clone(), self.cfg.tau);
+        let critic_target = jobs.spawn(move || target.polyak(&online, tau));
         let mut grads = actor_loss.backward();
         let actor_grads = GradientsParams::from_module(&mut grads, &self.actor);
         let actor = self.actor_opt.step(self.cfg.learning_rate, self.actor.clone(), actor_grads);
@@ -1060,7 +1181,7 @@ impl Agent {
         // Keep log α in [−10, 2] (SPEC.md).
         let clamped = temperature.log_alpha.val().clamp(-10.0, 2.0).detach().require_grad();
         temperature.log_alpha = Param::initialized(temperature.log_alpha.id, clamped);
-        Ok(Updated { critic, actor, temperature, stats })
+        Ok(Updated { critic, critic2_opt, critic_target, actor, temperature, stats })
     }
 
     /// Takes the variance estimator's result back and, when every loss was
@@ -1073,13 +1194,14 @@ impl Agent {
             variance_loss = Some(v.loss);
             new_variance = v.nets;
         }
-        let Updated { critic, actor, temperature, mut stats } = main?;
+        let Updated { critic, critic2_opt, critic_target, actor, temperature, mut stats } = main?;
         if let Some(l) = variance_loss {
             stats.variance_loss = l;
             check("variance", l, self.updates)?;
         }
-        self.critic_target = self.critic_target.polyak(&critic, self.cfg.tau);
+        self.critic_target = critic_target.wait_or(|| self.critic_target.polyak(&critic, self.cfg.tau));
         self.critic = critic;
+        self.critic2_opt = critic2_opt;
         if let Some(v) = new_variance {
             if let (Some(t), Some(n)) = (&self.variance_target, &v.net) {
                 self.variance_target = Some(t.polyak(n, self.cfg.tau));
@@ -1114,7 +1236,7 @@ impl Agent {
         m: Mixture,
         critic: &TwinCritic,
         hg: &HumanGaussian,
-        alphas: &Tensor<1>,
+        jobs: &Jobs,
         stats: &mut UpdateStats,
     ) -> (Tensor<1>, Vec<f32>) {
         let b = obs.dims()[0];
@@ -1122,11 +1244,8 @@ impl Agent {
         let hg = HumanGaussian { u_h: hg.u_h.clone().autodiff(), var: hg.var.clone().autodiff() };
         let eps = self.normal3(b, k);
         let states = obs.clone().repeat_dim(0, k);
-        let q_of = |acts: Tensor<2>| {
-            let (q1, q2) = critic.forward(states.clone(), acts);
-            q1.min_pair(q2)
-        };
-        let o = una_actor_objective(&m, &hg, eps, &to_vec(alphas.clone()), self.target_entropy(), q_of);
+        let q_of = |acts: Tensor<2>| twin_min_for_actor(critic, &states, acts, jobs);
+        let o = una_actor_objective(&m, &hg, eps, &self.alphas(), self.target_entropy(), q_of);
         stats.entropy = -o.own_log_prob;
         if k > 1 {
             stats.weights = to_vec(m.log_w.detach().exp().mean_dim(0)).into_iter().map(f64::from).collect();
@@ -1163,6 +1282,7 @@ impl Agent {
         }
         self.actor_opt.save(dir.join("actor_opt.bpk")).map_err(|e| err("actor_opt.bpk", &e))?;
         self.critic_opt.save(dir.join("critic_opt.bpk")).map_err(|e| err("critic_opt.bpk", &e))?;
+        self.critic2_opt.save(dir.join("critic2_opt.bpk")).map_err(|e| err("critic2_opt.bpk", &e))?;
         self.temperature_opt.save(dir.join("temperature_opt.bpk")).map_err(|e| err("temperature_opt.bpk", &e))?;
         self.variance_opt.save(dir.join("variance_opt.bpk")).map_err(|e| err("variance_opt.bpk", &e))?;
         Ok(AgentState {
@@ -1192,6 +1312,9 @@ impl Agent {
         let adam = AdamConfig::new().with_epsilon(1e-8);
         self.actor_opt = adam.init().load(dir.join("actor_opt.bpk")).map_err(|e| err("actor_opt.bpk", &e))?;
         self.critic_opt = adam.init().load(dir.join("critic_opt.bpk")).map_err(|e| err("critic_opt.bpk", &e))?;
+        // An older checkpoint keeps both critics' Adam states in critic_opt.bpk.
+        let second = ["critic2_opt.bpk", "critic_opt.bpk"].into_iter().find(|f| dir.join(f).is_file()).unwrap_or("critic2_opt.bpk");
+        self.critic2_opt = adam.init().load(dir.join(second)).map_err(|e| err(second, &e))?;
         self.temperature_opt = adam.init().load(dir.join("temperature_opt.bpk")).map_err(|e| err("temperature_opt.bpk", &e))?;
         self.variance_opt = adam.init().load(dir.join("variance_opt.bpk")).map_err(|e| err("variance_opt.bpk", &e))?;
         self.rng = state.rng;
@@ -1313,4 +1436,55 @@ pub fn hil_select(q: &[f32], cands: &[f32], a_h: &[f32], tolerance: f32) -> usiz
         }
     }
     best.0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Runs `f` with a [`Jobs`] whose jobs run on a helper thread.
+    fn with_helper<T>(f: impl FnOnce(&Jobs) -> T) -> T {
+        std::thread::scope(|scope| {
+            let (tx, rx) = std::sync::mpsc::channel::<Job>();
+            let helper = scope.spawn(move || {
+                for job in rx {
+                    job();
+                }
+            });
+            let out = f(&Jobs(Some(tx)));
+            helper.join().expect("helper");
+            out
+        })
+    }
+
+    #[test]
+    fn the_split_twin_minimum_has_the_value_and_action_gradient_of_min_pair() {
+        let device = super::super::device::training_device();
+        device.seed(7);
+        let (n, s, d) = (64, 5, 2);
+        let critic = TwinCritic::new(s, d, 32, &device).no_grad();
+        let states = Tensor::<2>::random([n, s], burn::tensor::Distribution::Normal(0.0, 1.0), &device);
+        let raw = Tensor::<2>::random([n, d], burn::tensor::Distribution::Uniform(-1.0, 1.0), &device);
+        let weights = Tensor::<2>::random([n, 1], burn::tensor::Distribution::Uniform(0.5, 1.5), &device);
+
+        // Reference: backpropagation through min_pair of both critics.
+        let leaf = raw.clone().require_grad();
+        let acts = leaf.clone().tanh();
+        let (q1, q2) = critic.forward(states.clone(), acts);
+        let reference = q1.min_pair(q2);
+        let grads = reference.clone().mul(weights.clone()).sum().backward();
+        let expected = to_vec(leaf.grad(&grads).expect("gradient"));
+
+        let (value, got) = with_helper(|jobs| {
+            let leaf = raw.clone().require_grad();
+            let q = twin_min_for_actor(&critic, &states, leaf.clone().tanh(), jobs);
+            let grads = q.clone().mul(weights.clone()).sum().backward();
+            (to_vec(q), to_vec(leaf.grad(&grads).expect("gradient")))
+        });
+        assert_eq!(value, to_vec(reference), "the value is the twin minimum, bit for bit");
+        assert_eq!(got.len(), expected.len());
+        let worst = got.iter().zip(&expected).map(|(a, b)| (a - b).abs() / b.abs().max(1e-3)).fold(0.0f32, f32::max);
+        assert!(worst < 1e-4, "largest relative gradient difference {worst}");
+        assert!(expected.iter().any(|g| g.abs() > 1e-4), "the test's gradient is not trivially zero");
+    }
 }
