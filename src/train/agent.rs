@@ -135,6 +135,8 @@ pub struct Agent {
     noise_rng: ChaCha8Rng,
     updates: u64,
     variance_scale: Option<f64>,
+    /// The update's helper thread (started by the first update).
+    helper: Option<Helper>,
 }
 
 impl std::fmt::Debug for Agent {
@@ -231,6 +233,79 @@ impl Jobs {
     }
 }
 
+/// The thread that runs an update's jobs in order, beside the updating
+/// thread. Started by the agent's first update (so that it shares that
+/// thread's priority), kept for the agent's life, stopped when the agent is
+/// dropped. A job's panic is resumed on the updating thread.
+struct Helper {
+    tx: Option<std::sync::mpsc::Sender<Job>>,
+    panic: std::sync::Arc<std::sync::Mutex<Option<Box<dyn std::any::Any + Send>>>>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Helper {
+    fn start() -> std::io::Result<Self> {
+        let (tx, rx) = std::sync::mpsc::channel::<Job>();
+        let panic = std::sync::Arc::new(std::sync::Mutex::new(None));
+        let slot = std::sync::Arc::clone(&panic);
+        let thread = std::thread::Builder::new().name("una-update".into()).spawn(move || {
+            while let Some(job) = next_job(&rx) {
+                if let Err(payload) = std::panic::catch_unwind(std::panic::AssertUnwindSafe(job))
+                    && let Ok(mut s) = slot.lock()
+                {
+                    s.get_or_insert(payload);
+                }
+            }
+        })?;
+        Ok(Self { tx: Some(tx), panic, thread: Some(thread) })
+    }
+
+    fn jobs(&self) -> Jobs {
+        Jobs(self.tx.clone())
+    }
+
+    /// Waits until every job queued so far has run; resumes a job's panic.
+    fn settle(&self, jobs: &Jobs) {
+        jobs.spawn(|| ()).wait_or(|| ());
+        if let Some(payload) = self.panic.lock().ok().and_then(|mut s| s.take()) {
+            std::panic::resume_unwind(payload);
+        }
+    }
+}
+
+/// How long a waiting thread of an update keeps its core (spinning) before
+/// it sleeps: an update hands work between its two threads every few
+/// hundred microseconds, and a thread that sleeps each time is often woken
+/// on its partner's core, so that both share one.
+const SPIN: std::time::Duration = std::time::Duration::from_micros(1500);
+
+/// The next message of `rx`, spinning for [`SPIN`] before sleeping; `None`
+/// when every sender is gone.
+fn recv_spinning<T>(rx: &std::sync::mpsc::Receiver<T>) -> Option<T> {
+    let start = std::time::Instant::now();
+    loop {
+        match rx.try_recv() {
+            Ok(v) => return Some(v),
+            Err(std::sync::mpsc::TryRecvError::Disconnected) => return None,
+            Err(std::sync::mpsc::TryRecvError::Empty) if start.elapsed() < SPIN => std::thread::yield_now(),
+            Err(std::sync::mpsc::TryRecvError::Empty) => return rx.recv().ok(),
+        }
+    }
+}
+
+fn next_job(rx: &std::sync::mpsc::Receiver<Job>) -> Option<Job> {
+    recv_spinning(rx)
+}
+
+impl Drop for Helper {
+    fn drop(&mut self) {
+        self.tx.take();
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
 /// The result of a job handed to [`Jobs::spawn`].
 struct Pending<T>(std::sync::mpsc::Receiver<T>);
 
@@ -239,7 +314,7 @@ impl<T> Pending<T> {
     /// sending it (joining the helper then resumes that panic, so the
     /// fallback is never seen).
     fn wait_or(self, fallback: impl FnOnce() -> T) -> T {
-        self.0.recv().unwrap_or_else(|_| fallback())
+        recv_spinning(&self.0).unwrap_or_else(fallback)
     }
 }
 
@@ -413,6 +488,72 @@ impl SigmaAi {
     }
 }
 
+/// The actor's forward passes at the batch states for its loss, built on
+/// the helper while the update's thread computes the critic target.
+#[allow(clippy::large_enum_variant, reason = "made and moved once per update")]
+enum ActorPass {
+    /// The whole batch on the actor itself (UNA's loss, or a batch of one row).
+    Whole(Mixture),
+    /// SAC's loss in two halves of the batch: the first on the actor itself
+    /// (run backward on the update's thread), the second on a fork of it
+    /// with its own autodiff leaves and the same parameter ids (run backward
+    /// on the helper).
+    Halves(Halves),
+}
+
+/// The two halves of [`ActorPass::Halves`].
+struct Halves {
+    first: Mixture,
+    second: Mixture,
+    fork: MixtureActor,
+}
+
+impl ActorPass {
+    fn new(actor: &MixtureActor, obs: &Tensor<2>, halves: bool, device: &Device) -> Self {
+        let [b, s] = obs.dims();
+        if !halves || b < 2 {
+            return Self::Whole(actor.forward(obs.clone()));
+        }
+        let fork = actor.clone().fork(device);
+        let h = b / 2;
+        let (first, second) = (actor.forward(obs.clone().slice([0..h, 0..s])), fork.forward(obs.clone().slice([h..b, 0..s])));
+        Self::Halves(Halves { first, second, fork })
+    }
+}
+
+/// SAC's actor loss `α·log π(a|s) − min Q(s, a)` over some rows of a batch
+/// of `b` (`m` and `eps` are those rows'), summed and divided by `b` so
+/// that the parts add up to the batch mean, and `Σ log π` over the rows.
+/// `critic` is gradient-free: the gradient reaches the actor through the
+/// actions only.
+fn sac_actor_part(m: &Mixture, critic: &TwinCritic, obs: Tensor<2>, eps: Tensor<2>, alpha: Tensor<2>, b: usize) -> (Tensor<1>, f64) {
+    let (mean, log_std) = (component(&m.mean, 0), component(&m.log_std, 0));
+    let act = mean.add(log_std.clone().exp().mul(eps.clone())).tanh();
+    let logp = squashed_log_prob(eps, log_std, act.clone());
+    let (q1, q2) = critic.forward(obs, act);
+    let loss = logp.clone().mul(alpha).sub(q1.min_pair(q2)).sum().div_scalar(b as f32);
+    (loss, scalar(&logp.sum()))
+}
+
+/// Adds the gradients `from` into `into`, parameter by parameter (the two
+/// halves of a batch's actor loss).
+struct AddGradients<'a> {
+    into: &'a mut GradientsParams,
+    from: GradientsParams,
+}
+
+impl burn::module::ModuleVisitor for AddGradients<'_> {
+    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+        if let Some(g) = self.from.remove::<D>(param.id) {
+            let sum = match self.into.remove::<D>(param.id) {
+                Some(h) => h.add(g),
+                None => g,
+            };
+            self.into.register(param.id, sum);
+        }
+    }
+}
+
 /// One sample of the mixture `m` per row, `[N, d]` (pre-squash), from the
 /// draws of [`Agent::sample_draws`].
 fn sample_with(m: &Mixture, uniforms: &[f32], normals: Vec<f32>) -> Tensor<2> {
@@ -550,6 +691,7 @@ impl Agent {
             noise_rng,
             updates: 0,
             variance_scale: None,
+            helper: None,
         }
     }
 
@@ -992,34 +1134,30 @@ impl Agent {
 
         let variance_wanted = self.method.uses_uncertainty() && self.shared.uncertainty != Uncertainty::DoubleQ;
         let lr = self.cfg.learning_rate;
-        std::thread::scope(|scope| {
+        {
             // The other core: the second critic's passes (its target, its
-            // step's forward and backward, its evaluation in the actor
-            // loss), and for the methods with σ_h half of σ_h at s′, σ_h at s
-            // and the variance estimator's step (its gradient touches nothing
-            // else; SPEC.md lets it run beside the critics'), each handed
-            // over as soon as its inputs exist.
-            let (job_tx, job_rx) = std::sync::mpsc::channel::<Job>();
-            let helper = scope.spawn(move || {
-                for job in job_rx {
-                    job();
-                }
-            });
-            let jobs = Jobs(Some(job_tx));
+            // step's forward and backward), half of the actor loss, the
+            // targets' Polyak step, and for the methods with σ_h half of σ_h
+            // at s′, V(s, a_ai) and the variance estimator's step (its
+            // gradient touches nothing else; SPEC.md lets it run beside the
+            // critics'), each handed over as soon as its inputs exist.
+            if self.helper.is_none() {
+                self.helper = Helper::start().ok();
+            }
+            let jobs = self.helper.as_ref().map_or(Jobs(None), Helper::jobs);
 
-            // The actor's pass at s for its loss (the autodiff graph is
-            // built there and run backward here); una-* also takes its
-            // values for σ_h at s.
+            // The actor's pass at s for its loss (the autodiff graphs are
+            // built there); una-* also takes its values for σ_h at s.
             let (mixture_tx, mixture_rx) = std::sync::mpsc::channel();
-            let (actor, o, una) = (self.actor.clone(), obs.clone(), self.method.is_una());
+            let (actor, o, una, dev) = (self.actor.clone(), obs.clone(), self.method.is_una(), self.device.clone());
             let actor_pass = jobs.spawn(move || {
-                let m = actor.forward(o);
-                if una {
+                let pass = ActorPass::new(&actor, &o, !una, &dev);
+                if let ActorPass::Whole(m) = &pass {
                     let plain =
                         Mixture { log_w: m.log_w.clone().inner(), mean: m.mean.clone().inner(), log_std: m.log_std.clone().inner() };
                     let _ = mixture_tx.send(plain);
                 }
-                m
+                pass
             });
 
             // Critic target (Eq. 34): y = r + γ(1 − term)(min Q̄(s', a') − c').
@@ -1046,10 +1184,11 @@ impl Agent {
                 sigma,
                 stats,
             );
-            drop(jobs);
-            helper.join().unwrap_or_else(|e| std::panic::resume_unwind(e));
+            if let Some(h) = &self.helper {
+                h.settle(&jobs);
+            }
             self.finish_update(main, variance_rx.try_recv().ok())
-        })
+        }
     }
 
     /// An owned σ_h-at-s job for the batch states `obs` and human actions `a_h`.
@@ -1073,7 +1212,7 @@ impl Agent {
         a_next: Tensor<2>,
         cost_next: Tensor<2>,
         jobs: &Jobs,
-        actor_pass: Pending<Mixture>,
+        actor_pass: Pending<ActorPass>,
         variance: Option<(std::sync::mpsc::Sender<VarianceStep>, f64)>,
         sigma: Option<SigmaJob>,
         mut stats: UpdateStats,
@@ -1114,38 +1253,15 @@ impl Agent {
         // gradients, which nothing would use.
         let alphas = self.temperature.log_alpha.val().exp().detach();
         let critic_fixed = critic.clone().no_grad();
-        let m = actor_pass.wait_or(|| self.actor.forward(obs.clone()));
-        let (actor_loss, temp_factor) = if self.method.is_una() {
-            // σ_h at s from the networks as they were before this update
-            // (none of them is assigned before finish_update).
-            let (v_ai, a_h) = sigma.ok_or(UpdateError::NonFinite { what: "σ_h", value: f64::NAN, update: self.updates })?;
-            let v_h = self.variance_of(obs.clone().inner(), a_h.clone());
-            let v_ai = v_ai.wait_or(|| v_h.zeros_like());
-            let var = human_variance(v_h.clone(), v_ai.clone(), self.variance_scale, &self.shared.sigma_h);
-            let hg = HumanGaussian { u_h: atanh_clipped(a_h), var };
-            note_sigma(&mut stats, &hg.var, &v_ai, &v_h, &self.shared.sigma_h);
-            self.note_scale(&v_h);
-            self.una_actor_loss(obs, m, &critic_fixed, &hg, jobs, &mut stats)
-        } else {
-            let eps = self.normal(b);
-            let (mean, log_std) = (component(&m.mean, 0), component(&m.log_std, 0));
-            let act = mean.add(log_std.clone().exp().mul(eps.clone())).tanh();
-            let logp = squashed_log_prob(eps, log_std, act.clone());
-            let q = twin_min_for_actor(&critic_fixed, obs, act, jobs);
-            let alpha = alphas.clone().reshape([1, 1]);
-            let loss = logp.clone().mul(alpha).sub(q).mean();
-            let logp_mean = scalar(&logp.mean());
-            stats.entropy = -logp_mean;
-            (loss, vec![-(logp_mean as f32 + self.target_entropy())])
-        };
-        // The variance estimator's step, queued behind the actor loss's
-        // critic pass (it is needed only when the update is assigned).
-        if let Some((result, lr)) = variance {
+        // The variance estimator's step (its optimiser moves in when it is
+        // queued, behind the actor loss's work on the helper; it is needed
+        // only when the update is assigned).
+        let mut variance = variance.map(|(result, lr)| {
             let job = VarianceJob {
                 uncertainty: self.shared.uncertainty,
                 nets: self.variance.clone(),
                 target: self.variance_target.clone(),
-                opt: std::mem::replace(&mut self.variance_opt, AdamConfig::new().with_epsilon(1e-8).init()),
+                opt: AdamConfig::new().init(),
                 gamma,
                 x,
                 next,
@@ -1157,18 +1273,73 @@ impl Agent {
                 y: y.clone(),
                 q_hat,
             };
-            jobs.run(Box::new(move || {
-                let _ = result.send(job.run(lr));
-            }));
-        }
-
-        stats.actor_loss = scalar(&actor_loss);
+            (job, result, lr)
+        });
+        let pass = actor_pass.wait_or(|| ActorPass::new(&self.actor, obs, !self.method.is_una(), &self.device));
+        let (actor_value, actor_grads, temp_factor, critic_target) = match pass {
+            ActorPass::Whole(m) if self.method.is_una() => {
+                // σ_h at s from the networks as they were before this update
+                // (none of them is assigned before finish_update).
+                let (v_ai, a_h) = sigma.ok_or(UpdateError::NonFinite { what: "σ_h", value: f64::NAN, update: self.updates })?;
+                let v_h = self.variance_of(obs.clone().inner(), a_h.clone());
+                let v_ai = v_ai.wait_or(|| v_h.zeros_like());
+                let var = human_variance(v_h.clone(), v_ai.clone(), self.variance_scale, &self.shared.sigma_h);
+                let hg = HumanGaussian { u_h: atanh_clipped(a_h), var };
+                note_sigma(&mut stats, &hg.var, &v_ai, &v_h, &self.shared.sigma_h);
+                self.note_scale(&v_h);
+                let (loss, factors) = self.una_actor_loss(obs, m, &critic_fixed, &hg, jobs, &mut stats);
+                let critic_target = self.queue_after_actor(jobs, &critic, variance.take());
+                let value = scalar(&loss);
+                let grads =
+                    if value.is_finite() { GradientsParams::from_grads(loss.backward(), &self.actor) } else { GradientsParams::new() };
+                (value, grads, factors, critic_target)
+            }
+            ActorPass::Whole(m) => {
+                // SAC's loss on the whole batch (a batch of one row).
+                let eps = self.normal(b);
+                let alpha = alphas.clone().reshape([1, 1]);
+                let (loss, logp_sum) = sac_actor_part(&m, &critic_fixed, obs.clone(), eps, alpha, b);
+                let critic_target = self.queue_after_actor(jobs, &critic, variance.take());
+                let value = scalar(&loss);
+                let grads =
+                    if value.is_finite() { GradientsParams::from_grads(loss.backward(), &self.actor) } else { GradientsParams::new() };
+                stats.entropy = -logp_sum / b as f64;
+                (value, grads, vec![-((logp_sum / b as f64) as f32 + self.target_entropy())], critic_target)
+            }
+            ActorPass::Halves(halves) => {
+                let Halves { first, second, fork } = halves;
+                // SAC's actor loss on two cores: each half of the batch runs
+                // its forward pass (built on the helper at the start), both
+                // critics and its backward pass on its own core, and the
+                // gradients add up to the whole batch's.
+                let eps = self.normal(b);
+                let alpha = alphas.clone().reshape([1, 1]);
+                let (h, sd, d) = (b / 2, obs.dims()[1], self.act_dim);
+                let (c2, o2, e2, a2) =
+                    (critic_fixed.clone(), obs.clone().slice([h..b, 0..sd]), eps.clone().slice([h..b, 0..d]), alpha.clone());
+                let second_half = jobs.spawn(move || {
+                    let (loss, logp_sum) = sac_actor_part(&second, &c2, o2, e2, a2, b);
+                    let value = scalar(&loss);
+                    let grads = value.is_finite().then(|| GradientsParams::from_grads(loss.backward(), &fork));
+                    (value, logp_sum, grads, fork)
+                });
+                let critic_target = self.queue_after_actor(jobs, &critic, variance.take());
+                let (loss, logp_sum) =
+                    sac_actor_part(&first, &critic_fixed, obs.clone().slice([0..h, 0..sd]), eps.slice([0..h, 0..d]), alpha, b);
+                let value = scalar(&loss);
+                let mut grads =
+                    if value.is_finite() { GradientsParams::from_grads(loss.backward(), &self.actor) } else { GradientsParams::new() };
+                let (value2, logp_sum2, grads2, fork) = second_half.wait_or(|| (f64::NAN, f64::NAN, None, self.actor.clone()));
+                if let Some(g) = grads2 {
+                    fork.visit(&mut AddGradients { into: &mut grads, from: g });
+                }
+                let logp_mean = (logp_sum + logp_sum2) / b as f64;
+                stats.entropy = -logp_mean;
+                (value + value2, grads, vec![-(logp_mean as f32 + self.target_entropy())], critic_target)
+            }
+        };
+        stats.actor_loss = actor_value;
         check("actor", stats.actor_loss, self.updates)?;
-        // The targets' Polyak step on the other core, beside the actor's backward pass.
-        let (target, online, tau) = (self.critic_target.clone(), critic.clone(), self.cfg.tau);
-        let critic_target = jobs.spawn(move || target.polyak(&online, tau));
-        let mut grads = actor_loss.backward();
-        let actor_grads = GradientsParams::from_module(&mut grads, &self.actor);
         let actor = self.actor_opt.step(self.cfg.learning_rate, self.actor.clone(), actor_grads);
 
         // Temperatures: L(log α_k) = −log α_k · sg(log π_k + H_target).
@@ -1214,6 +1385,26 @@ impl Agent {
         stats.alpha = mean_of(&alphas);
         stats.alphas = alphas.iter().map(|a| f64::from(*a)).collect();
         Ok(stats)
+    }
+
+    /// Queues, behind the actor loss's work on the helper, the targets'
+    /// Polyak step toward the stepped `critic` and the variance estimator's
+    /// step (its optimiser moves in now and comes back in finish_update).
+    fn queue_after_actor(
+        &mut self,
+        jobs: &Jobs,
+        critic: &TwinCritic,
+        variance: Option<(VarianceJob, std::sync::mpsc::Sender<VarianceStep>, f64)>,
+    ) -> Pending<TwinCritic> {
+        let (target, online, tau) = (self.critic_target.clone(), critic.clone(), self.cfg.tau);
+        let polyak = jobs.spawn(move || target.polyak(&online, tau));
+        if let Some((mut job, result, lr)) = variance {
+            job.opt = std::mem::replace(&mut self.variance_opt, AdamConfig::new().with_epsilon(1e-8).init());
+            jobs.run(Box::new(move || {
+                let _ = result.send(job.run(lr));
+            }));
+        }
+        polyak
     }
 
     fn note_scale(&mut self, v_h: &Tensor<2>) {
