@@ -1648,6 +1648,68 @@ mod tests {
         })
     }
 
+    /// Every float parameter's gradient in `grads`, in the module's order.
+    struct Collect<'a>(&'a GradientsParams, Vec<f32>);
+
+    impl burn::module::ModuleVisitor for Collect<'_> {
+        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+            if let Some(g) = self.0.get::<D>(param.id) {
+                self.1.extend(to_vec(g));
+            }
+        }
+    }
+
+    #[test]
+    fn sac_actor_loss_in_two_halves_has_the_whole_batch_gradient() {
+        let device = super::super::device::training_device();
+        device.seed(11);
+        let (b, s, d) = (32, 6, 2);
+        let actor = MixtureActor::new(s, d, 1, 32, &device);
+        let critic = TwinCritic::new(s, d, 32, &device).no_grad();
+        let obs = Tensor::<2>::random([b, s], burn::tensor::Distribution::Normal(0.0, 1.0), &device);
+        let eps = Tensor::<2>::random([b, d], burn::tensor::Distribution::Normal(0.0, 1.0), &device);
+        let alpha = Tensor::<2>::from_floats([[0.3]], &device);
+
+        let m = actor.forward(obs.clone());
+        let (loss, logp) = sac_actor_part(&m, &critic, obs.clone(), eps.clone(), alpha.clone(), b);
+        let whole = GradientsParams::from_grads(loss.backward(), &actor);
+        let mut expected = Collect(&whole, Vec::new());
+        actor.visit(&mut expected);
+
+        let ActorPass::Halves(Halves { first, second, fork }) = ActorPass::new(&actor, &obs, true, &device) else {
+            panic!("a batch of 32 is split in halves");
+        };
+        let h = b / 2;
+        let (l1, p1) = sac_actor_part(&first, &critic, obs.clone().slice([0..h, 0..s]), eps.clone().slice([0..h, 0..d]), alpha.clone(), b);
+        let (l2, p2) = sac_actor_part(&second, &critic, obs.clone().slice([h..b, 0..s]), eps.clone().slice([h..b, 0..d]), alpha, b);
+        let (v1, v2) = (scalar(&l1), scalar(&l2));
+        let mut grads = GradientsParams::from_grads(l1.backward(), &actor);
+        let g2 = GradientsParams::from_grads(l2.backward(), &fork);
+        fork.visit(&mut AddGradients { into: &mut grads, from: g2 });
+        let mut got = Collect(&grads, Vec::new());
+        actor.visit(&mut got);
+
+        assert!((v1 + v2 - scalar(&loss)).abs() < 1e-5, "the halves' losses add up to the batch mean");
+        assert!((p1 + p2 - logp).abs() < 1e-3, "and their log-densities to the batch's");
+        assert_eq!(got.1.len(), expected.1.len(), "every parameter has a gradient");
+        let worst = got.1.iter().zip(&expected.1).map(|(a, e)| (a - e).abs()).fold(0.0f32, f32::max);
+        let scale = expected.1.iter().map(|e| e.abs()).fold(0.0f32, f32::max);
+        assert!(scale > 1e-4 && worst < 1e-5 * scale.max(1.0), "largest gradient difference {worst} (scale {scale})");
+    }
+
+    #[test]
+    fn a_helper_job_that_panics_resumes_its_panic_on_the_updating_thread() {
+        let helper = Helper::start().expect("helper thread");
+        let jobs = helper.jobs();
+        let lost = jobs.spawn(|| -> u32 { panic!("a job's own panic") });
+        let after = jobs.spawn(|| 7u32);
+        assert_eq!(lost.wait_or(|| 0), 0, "the panicked job's result falls back");
+        assert_eq!(after.wait_or(|| 0), 7, "later jobs still run");
+        let settled = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| helper.settle(&jobs)));
+        let payload = settled.expect_err("settle resumes the panic");
+        assert_eq!(payload.downcast_ref::<&str>(), Some(&"a job's own panic"));
+    }
+
     #[test]
     fn the_split_twin_minimum_has_the_value_and_action_gradient_of_min_pair() {
         let device = super::super::device::training_device();
