@@ -87,6 +87,7 @@ fn measure(assets: &Assets, dir: &std::path::Path, seconds: f64, load: bool) -> 
             let device = crate::train::device::training_device();
             let fp = crate::train::driving_fingerprint(&task);
             let mut t = Trainer::new(cfg, env, &fp, None, &device, RunParts::default()).map_err(|e| e.to_string())?;
+            t.agent_mut().set_update_threads(crate::train::background_update_threads());
             while !stop.load(Ordering::SeqCst) {
                 t.step().map_err(|e| e.to_string())?;
                 if let Ok(mut n) = trained.lock() {

@@ -137,6 +137,8 @@ pub struct Agent {
     variance_scale: Option<f64>,
     /// The update's helper thread (started by the first update).
     helper: Option<Helper>,
+    /// Threads an update runs on: 2 (with the helper) or 1.
+    update_threads: usize,
 }
 
 impl std::fmt::Debug for Agent {
@@ -692,6 +694,7 @@ impl Agent {
             updates: 0,
             variance_scale: None,
             helper: None,
+            update_threads: 2,
         }
     }
 
@@ -705,6 +708,14 @@ impl Agent {
     #[must_use]
     pub fn method(&self) -> Method {
         self.method
+    }
+
+    /// Runs the updates on `threads` threads: 2 (the default: the update's
+    /// own and a helper) or 1 (every job in turn on the calling thread; the
+    /// same numbers). A trainer beside a real-time loop on a two-core
+    /// machine may leave the other core to it.
+    pub fn set_update_threads(&mut self, threads: usize) {
+        self.update_threads = threads.clamp(1, 2);
     }
 
     /// The actor.
@@ -1141,7 +1152,9 @@ impl Agent {
             // at s′, V(s, a_ai) and the variance estimator's step (its
             // gradient touches nothing else; SPEC.md lets it run beside the
             // critics'), each handed over as soon as its inputs exist.
-            if self.helper.is_none() {
+            if self.update_threads < 2 {
+                self.helper = None;
+            } else if self.helper.is_none() {
                 self.helper = Helper::start().ok();
             }
             let jobs = self.helper.as_ref().map_or(Jobs(None), Helper::jobs);
@@ -1695,6 +1708,56 @@ mod tests {
         let worst = got.1.iter().zip(&expected.1).map(|(a, e)| (a - e).abs()).fold(0.0f32, f32::max);
         let scale = expected.1.iter().map(|e| e.abs()).fold(0.0f32, f32::max);
         assert!(scale > 1e-4 && worst < 1e-5 * scale.max(1.0), "largest gradient difference {worst} (scale {scale})");
+    }
+
+    /// A fixed human for the update tests: a smooth function of the state.
+    struct TestHuman;
+
+    impl HumanSource for TestHuman {
+        fn actions(&self, obs: &[f32], rows: usize) -> Vec<f32> {
+            let cols = obs.len() / rows.max(1);
+            (0..rows).flat_map(|r| [(obs[r * cols] * 0.7).tanh(), (obs[r * cols + 1] - 0.2).tanh()]).collect()
+        }
+    }
+
+    #[test]
+    fn an_update_on_one_thread_gives_the_same_numbers_as_on_two() {
+        use rand::Rng;
+        let device = super::super::device::training_device();
+        let (obs_dim, d, n) = (6, 2, 32);
+        let cfg = SacConfig { hidden: 32, batch_size: n, ..SacConfig::default() };
+        for method in [Method::Sac, Method::UnaSac, Method::UlaSac, Method::HilSac] {
+            let make = || Agent::with_method(method, obs_dim, d, cfg.clone(), SharedControlConfig::default(), 3, &device);
+            // The same agent twice (through a checkpoint: other tests draw
+            // from the device's RNG at the same time).
+            let (mut two, mut one) = (make(), make());
+            let dir = tempfile::tempdir().expect("temp dir");
+            let state = two.save(dir.path()).expect("save");
+            one.load(dir.path(), state).expect("load");
+            one.set_update_threads(1);
+            let sd = two.state_dim();
+            let mut rng = ChaCha8Rng::seed_from_u64(5);
+            let mut v = |len: usize| -> Vec<f32> { (0..len).map(|_| rng.random_range(-1.0f32..1.0)).collect() };
+            for _ in 0..3 {
+                let batch = Batch {
+                    size: n,
+                    obs: v(n * sd),
+                    action: v(n * d),
+                    reward: v(n),
+                    next_obs: v(n * sd),
+                    terminated: vec![0.0; n],
+                    extra: Vec::new(),
+                };
+                let human = method.has_human().then_some(&TestHuman as &dyn HumanSource);
+                let a = two.update(&batch, human).expect("two threads");
+                let b = one.update(&batch, human).expect("one thread");
+                let json = |s: &UpdateStats| serde_json::to_string(s).unwrap_or_default();
+                assert_eq!(json(&a), json(&b), "{method:?}: the same update statistics");
+            }
+            let (state, action) = (vec![0.1f32; sd], vec![0.2f32, -0.3]);
+            assert_eq!(two.q_value(&state, &action), one.q_value(&state, &action), "{method:?}: the same critics");
+            assert!(two.helper.is_some() && one.helper.is_none(), "the two-thread agent has its helper, the other none");
+        }
     }
 
     #[test]

@@ -67,6 +67,7 @@ fn train(t: &CodriveTraining, link: &LiveLink) -> Result<Option<EvalRecord>, Str
     let mut trainer = Trainer::new(cfg, LiveEnv::Live(link.clone()), &driving_fingerprint(&task), Some(&t.out), &device, parts)
         .map_err(|e| e.to_string())?;
     *trainer.agent_mut() = agent;
+    trainer.agent_mut().set_update_threads(super::background_update_threads());
     while trainer.steps_done() < t.steps && !link.stopping() {
         let r = trainer.step().map_err(|e| e.to_string())?;
         let acted = trainer.last_acted().cloned();

@@ -45,6 +45,15 @@ pub fn background_nice() -> i32 {
     std::env::var("UNA_TRAINER_NICE").ok().and_then(|v| v.trim().parse::<i32>().ok()).map_or(0, |n| n.clamp(0, 19))
 }
 
+/// Threads of a background trainer's updates (`una codrive`'s, `una bench
+/// input`'s): `UNA_TRAINER_THREADS=1|2`, by default 2 (see
+/// [`agent::Agent::set_update_threads`]; measured in `docs/benchmarks.md`,
+/// "The app").
+#[must_use]
+pub fn background_update_threads() -> usize {
+    std::env::var("UNA_TRAINER_THREADS").ok().and_then(|v| v.trim().parse::<usize>().ok()).map_or(2, |n| n.clamp(1, 2))
+}
+
 /// Lowers the calling thread's scheduling priority by [`background_nice`].
 pub fn run_in_background() -> Option<i32> {
     lower_thread_priority(background_nice())
