@@ -5,7 +5,7 @@
 //! Fast tier: `t1-straight`, small networks (2×64), 3,000 steps. The issue's
 //! full check on `t2-curve` (2×256, 15,000 steps: una-sac has converged there
 //! while SAC alone has not; at 20,000 SAC reaches the target too) is
-//! `cargo test --test learning -- --ignored` (about 12 min on an idle 2-core machine).
+//! `cargo test --test learning -- --ignored` (about 8 min on an idle 2-core machine).
 
 #![allow(clippy::expect_used, clippy::unwrap_used)] // test code: a failed expect is a failed test
 
