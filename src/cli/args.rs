@@ -77,7 +77,7 @@ pub struct JsonArgs {
 /// `--device NAME`: where tensors are computed.
 #[derive(Debug, Clone, Args)]
 pub struct DeviceArgs {
-    /// Compute device (this build: cpu).
+    /// Compute device: cpu, or wgpu in a build with the `gpu` feature.
     #[arg(long, default_value = "cpu")]
     pub device: String,
 }

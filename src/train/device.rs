@@ -1,8 +1,17 @@
 //! The one place the compute device is chosen. The default is burn's `flex`,
 //! the fastest CPU backend measured on the project's machines (see
-//! `docs/benchmarks.md`), with autodiff for training.
+//! `docs/benchmarks.md`), with autodiff for training. A build with the `gpu`
+//! feature also offers burn's `wgpu` backend (Vulkan, Metal or DirectX 12:
+//! `--device wgpu`), for machines with a GPU.
 
 use burn::tensor::Device;
+
+/// The devices `--device` accepts in this build.
+#[cfg(feature = "gpu")]
+pub const DEVICES: &str = "cpu, wgpu";
+/// The devices `--device` accepts in this build.
+#[cfg(not(feature = "gpu"))]
+pub const DEVICES: &str = "cpu";
 
 /// The training device: `flex` (CPU) with autodiff.
 #[must_use]
@@ -13,10 +22,66 @@ pub fn training_device() -> Device {
 /// Parses a `--device` name.
 ///
 /// # Errors
-/// When the name is not a device this build supports.
+/// When the name is not a device this build supports, or (`wgpu`) when no
+/// adapter comes up.
 pub fn parse_device(name: &str) -> Result<Device, String> {
     match name {
         "cpu" | "flex" => Ok(training_device()),
-        other => Err(format!("unknown device '{other}' (this build supports: cpu)")),
+        "wgpu" | "gpu" => gpu_device(),
+        other => Err(format!("unknown device '{other}' (this build supports: {DEVICES})")),
+    }
+}
+
+/// burn's `wgpu` device on the best adapter wgpu finds (a high-power GPU
+/// first; `CUBECL_WGPU_DEFAULT_DEVICE` overrides it), with autodiff. The
+/// device starts lazily and panics where no adapter exists, so a first
+/// tensor is made here, under a quiet panic hook, to turn that into an error.
+#[cfg(feature = "gpu")]
+fn gpu_device() -> Result<Device, String> {
+    let device = Device::wgpu(burn::tensor::DeviceKind::DefaultDevice).autodiff();
+    let probe = device.clone();
+    let hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(|_| {}));
+    let ok = std::panic::catch_unwind(move || {
+        let t = burn::tensor::Tensor::<1>::from_floats([1.0f32, 2.0], &probe).mul_scalar(2.0);
+        t.into_data().to_vec::<f32>().ok()
+    });
+    std::panic::set_hook(hook);
+    match ok {
+        Ok(Some(v)) if v == [2.0, 4.0] => Ok(device),
+        Ok(_) => Err("device 'wgpu': the adapter computed a wrong test value".to_owned()),
+        Err(e) => {
+            let why = e
+                .downcast_ref::<String>()
+                .map(String::as_str)
+                .or_else(|| e.downcast_ref::<&str>().copied())
+                .unwrap_or("no adapter")
+                .lines()
+                .next()
+                .unwrap_or("no adapter")
+                .to_owned();
+            Err(format!("device 'wgpu' did not start: {why}"))
+        }
+    }
+}
+
+#[cfg(not(feature = "gpu"))]
+fn gpu_device() -> Result<Device, String> {
+    Err("device 'wgpu' needs a build with the `gpu` feature (cargo build --release --features gpu)".to_owned())
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn an_unknown_device_is_refused_with_the_names_this_build_knows() {
+        let e = super::parse_device("tpu").err().unwrap_or_default();
+        assert!(e.contains("'tpu'") && e.contains(super::DEVICES), "{e}");
+    }
+
+    #[cfg(not(feature = "gpu"))]
+    #[test]
+    fn wgpu_without_the_gpu_feature_says_how_to_build_it() {
+        let e = super::parse_device("wgpu").err().unwrap_or_default();
+        assert!(e.contains("--features gpu"), "{e}");
     }
 }
