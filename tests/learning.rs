@@ -2,10 +2,13 @@
 //! human-only row at the same small budget under HN noise, with σ_h at a
 //! clamp in under half of the steps.
 //!
-//! Fast tier: `t1-straight`, small networks (2×64), 3,000 steps. The issue's
-//! full check on `t2-curve` (2×256, 15,000 steps: una-sac has converged there
-//! while SAC alone has not; at 20,000 SAC reaches the target too) is
-//! `cargo test --test learning -- --ignored` (about 8 min on an idle 2-core machine).
+//! Fast tier: `t2-curve` at reduced scale (2×64 networks, 9,500 steps: at
+//! 8,500–9,500 una-sac succeeds in 85–95% of the test episodes and SAC alone
+//! in none; from 10,000 SAC gets there too) and `t1-straight` (2×64, 3,000
+//! steps). The full check on `t2-curve` (2×256, 15,000 steps: una-sac has
+//! converged there while SAC alone has not; at 20,000 SAC reaches the target
+//! too) is `cargo test --test learning -- --ignored` (about 8 min on an idle
+//! 2-core machine).
 
 #![allow(clippy::expect_used, clippy::unwrap_used)] // test code: a failed expect is a failed test
 
@@ -108,6 +111,13 @@ fn check(b: &Budget) {
     assert!(rate(&u) >= rate(&hu) && u.return_mean > 1.1 * hu.return_mean, "{report}");
     let clamped = share_at_clamp(&u);
     assert!(clamped < 0.5, "σ_h at a clamp in {:.0}% of the steps; {report}", 100.0 * clamped);
+}
+
+#[test]
+fn una_sac_beats_sac_and_the_human_on_t2_at_reduced_scale_under_human_noise() {
+    // Measured 2026-12-15: una-sac 95% (return 304.0), human-only 60% (221.9),
+    // sac 0% (48.4) of 20 episodes.
+    check(&Budget { scenario: "t2-curve", demos_per_driver: 3, hidden: 64, steps: 9_500, eval_episodes: 20 });
 }
 
 #[test]
