@@ -60,6 +60,8 @@ struct UpdateBenchArgs {
     #[arg(long, default_value = "python3")]
     python: String,
     #[command(flatten)]
+    device: super::args::DeviceArgs,
+    #[command(flatten)]
     json: JsonArgs,
 }
 
@@ -411,11 +413,10 @@ fn torch_update_rate(python: &str, script: &std::path::Path, updates: usize) -> 
 }
 
 fn update(assets: &Assets, b: &UpdateBenchArgs) -> anyhow::Result<()> {
-    use crate::train::device::training_device;
     use crate::train::{Agent, SacConfig};
     use rand::SeedableRng;
     anyhow::ensure!(b.updates > 0, "--updates must be at least 1");
-    let device = training_device();
+    let device = b.device.device()?;
     let (obs_dim, act_dim) = (crate::env::OBS_DIM, 2);
     let cfg = SacConfig::default();
     let mut sac = Agent::new(obs_dim, act_dim, cfg.clone(), 1, &device);
@@ -488,8 +489,8 @@ fn update(assets: &Assets, b: &UpdateBenchArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string(&report)?);
     } else {
         println!(
-            "SAC update (batch {}, 2x{} ReLU, obs {}): {:.1} updates/s (burn flex; median of {} rounds)",
-            report.batch_size, report.hidden, report.obs_dim, report.updates_per_s, report.rounds
+            "SAC update (batch {}, 2x{} ReLU, obs {}): {:.1} updates/s (burn, device {}; median of {} rounds)",
+            report.batch_size, report.hidden, report.obs_dim, report.updates_per_s, b.device.device, report.rounds
         );
         match (report.torch_updates_per_s, report.ratio_vs_torch, report.ratio_range) {
             (Some(t), Some(r), Some((lo, hi))) => {

@@ -225,7 +225,7 @@ impl Jobs {
         }
     }
 
-    /// Runs `f` as a job; [`Pending::wait`] gives its result.
+    /// Runs `f` as a job; [`Pending::wait_or`] gives its result.
     fn spawn<T: Send + 'static>(&self, f: impl FnOnce() -> T + Send + 'static) -> Pending<T> {
         let (tx, rx) = std::sync::mpsc::channel();
         self.run(Box::new(move || {
@@ -251,7 +251,7 @@ impl Helper {
         let panic = std::sync::Arc::new(std::sync::Mutex::new(None));
         let slot = std::sync::Arc::clone(&panic);
         let thread = std::thread::Builder::new().name("una-update".into()).spawn(move || {
-            while let Some(job) = next_job(&rx) {
+            while let Some(job) = recv_spinning(&rx) {
                 if let Err(payload) = std::panic::catch_unwind(std::panic::AssertUnwindSafe(job))
                     && let Ok(mut s) = slot.lock()
                 {
@@ -295,10 +295,6 @@ fn recv_spinning<T>(rx: &std::sync::mpsc::Receiver<T>) -> Option<T> {
     }
 }
 
-fn next_job(rx: &std::sync::mpsc::Receiver<Job>) -> Option<Job> {
-    recv_spinning(rx)
-}
-
 impl Drop for Helper {
     fn drop(&mut self) {
         self.tx.take();
@@ -312,9 +308,9 @@ impl Drop for Helper {
 struct Pending<T>(std::sync::mpsc::Receiver<T>);
 
 impl<T> Pending<T> {
-    /// The job's result, or `fallback` when the helper panicked before
-    /// sending it (joining the helper then resumes that panic, so the
-    /// fallback is never seen).
+    /// The job's result, or `fallback` when the job panicked before sending
+    /// it (the update's [`Helper::settle`] then resumes that panic, so the
+    /// fallback is never assigned).
     fn wait_or(self, fallback: impl FnOnce() -> T) -> T {
         recv_spinning(&self.0).unwrap_or_else(fallback)
     }
@@ -480,7 +476,7 @@ struct SigmaAi {
 
 impl SigmaAi {
     fn run(self) -> Tensor<2> {
-        // Empty only if the actor pass panicked; joining the helper then
+        // Empty only if the actor pass panicked; the update's settle then
         // resumes that panic.
         let Ok(m) = self.mixture.recv() else {
             return self.obs.zeros_like().slice([0..self.obs.dims()[0], 0..1]);
@@ -860,14 +856,10 @@ impl Agent {
     /// [`Agent::human_gaussian`] with `V(s, a_h)` computed by `jobs` (the
     /// helper thread) while this thread computes `V(s, a_ai)`.
     fn human_gaussian_on(&self, state: &Tensor<2>, a_ai: Tensor<2>, a_h: Tensor<2>, jobs: &Jobs) -> (HumanGaussian, Tensor<2>, Tensor<2>) {
-        let (tx, rx) = std::sync::mpsc::channel();
         let (estimator, s, h) = (self.estimator(), state.clone(), a_h.clone());
-        jobs.run(Box::new(move || {
-            let _ = tx.send(estimator.variance_of(s, h));
-        }));
+        let second = jobs.spawn(move || estimator.variance_of(s, h));
         let v_ai = self.variance_of(state.clone(), a_ai);
-        // Empty only if the helper panicked; joining it resumes that panic.
-        let v_h = rx.recv().unwrap_or_else(|_| v_ai.zeros_like());
+        let v_h = second.wait_or(|| v_ai.zeros_like());
         let var = human_variance(v_h.clone(), v_ai.clone(), self.variance_scale, &self.shared.sigma_h);
         (HumanGaussian { u_h: atanh_clipped(a_h.inner()), var }, v_ai, v_h)
     }
