@@ -1753,6 +1753,36 @@ mod tests {
     }
 
     #[test]
+    fn a_checkpoint_from_before_the_second_critics_optimiser_still_loads() {
+        let device = super::super::device::training_device();
+        let cfg = SacConfig { hidden: 16, batch_size: 8, ..SacConfig::default() };
+        let mut agent = Agent::new(4, 2, cfg.clone(), 1, &device);
+        let batch = Batch {
+            size: 8,
+            obs: vec![0.1; 32],
+            action: vec![0.2; 16],
+            reward: vec![1.0; 8],
+            next_obs: vec![0.3; 32],
+            terminated: vec![0.0; 8],
+            extra: Vec::new(),
+        };
+        agent.update(&batch, None).expect("update");
+        let dir = tempfile::tempdir().expect("temp dir");
+        let state = agent.save(dir.path()).expect("save");
+        assert!(dir.path().join("critic2_opt.bpk").is_file());
+        // An older checkpoint: both critics' Adam states in critic_opt.bpk only.
+        std::fs::remove_file(dir.path().join("critic2_opt.bpk")).expect("remove");
+        let mut old = Agent::new(4, 2, cfg, 1, &device);
+        old.load(dir.path(), state).expect("an older checkpoint loads");
+        assert!(old.update(&batch, None).is_ok(), "and trains on");
+        let missing = tempfile::tempdir().expect("temp dir");
+        let e = Agent::new(4, 2, SacConfig { hidden: 16, ..SacConfig::default() }, 1, &device)
+            .load(missing.path(), agent.save(dir.path()).expect("save"))
+            .expect_err("an empty folder is refused");
+        assert!(e.contains("actor.bpk"), "{e}");
+    }
+
+    #[test]
     fn a_helper_job_that_panics_resumes_its_panic_on_the_updating_thread() {
         let helper = Helper::start().expect("helper thread");
         let jobs = helper.jobs();
