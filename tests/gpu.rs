@@ -4,7 +4,7 @@
 //! where the machine has no GPU: `mesa-vulkan-drivers`).
 #![cfg(feature = "gpu")]
 
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use una::train::device::{parse_device, training_device};
 use una::train::{Agent, Batch, SacConfig};
 
@@ -26,17 +26,8 @@ fn sac_updates_on_wgpu_match_the_cpu() {
     on_gpu.load(dir.path(), state).expect("the CPU agent loads onto wgpu");
 
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
-    let mut v = |len: usize| -> Vec<f32> { (0..len).map(|_| rng.random_range(-1.0f32..1.0)).collect() };
     for update in 0..3 {
-        let batch = Batch {
-            size: n,
-            obs: v(n * obs),
-            action: v(n * act),
-            reward: v(n),
-            next_obs: v(n * obs),
-            terminated: vec![0.0; n],
-            extra: Vec::new(),
-        };
+        let batch = Batch::uniform(&mut rng, n, obs, act);
         let a = on_cpu.update(&batch, None).expect("cpu update");
         let b = on_gpu.update(&batch, None).expect("wgpu update");
         close(a.critic_loss, b.critic_loss, &format!("critic loss, update {update}"));

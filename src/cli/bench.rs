@@ -421,13 +421,13 @@ fn update(assets: &Assets, b: &UpdateBenchArgs) -> anyhow::Result<()> {
     let cfg = SacConfig::default();
     let mut sac = Agent::new(obs_dim, act_dim, cfg.clone(), 1, &device);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
-    let batch = super::bench_methods::random_batch(&mut rng, cfg.batch_size, obs_dim, act_dim);
+    let batch = crate::train::Batch::uniform(&mut rng, cfg.batch_size, obs_dim, act_dim);
     for _ in 0..20 {
         sac.update(&batch, None)?;
     }
     let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("bench/sac_update_torch.py");
     let (mut ours, mut theirs, mut ratios) = (Vec::new(), Vec::new(), Vec::new());
-    let mut note = String::new();
+    let (mut note, mut torch_runs) = (String::new(), true);
     for _ in 0..b.rounds.max(1) {
         let start = Instant::now();
         for _ in 0..b.updates {
@@ -437,14 +437,17 @@ fn update(assets: &Assets, b: &UpdateBenchArgs) -> anyhow::Result<()> {
         ours.push(rate);
         // PyTorch, the same update, in the same round (skipped for good
         // once it cannot run).
-        if !note.is_empty() && theirs.is_empty() {
+        if !torch_runs {
             continue;
         }
         let (torch, why) = torch_update_rate(&b.python, &script, b.updates);
         note = why;
-        if let Some(t) = torch {
-            theirs.push(t);
-            ratios.push(rate / t);
+        match torch {
+            Some(t) => {
+                theirs.push(t);
+                ratios.push(rate / t);
+            }
+            None => torch_runs = false,
         }
     }
     let updates_per_s = median(ours);

@@ -41,21 +41,6 @@ struct MethodRow {
     ratio_max: f64,
 }
 
-/// A batch of uniform values in [−1, 1) (no terminal states), the fixed
-/// input of the update benchmarks.
-pub(super) fn random_batch(rng: &mut rand_chacha::ChaCha8Rng, n: usize, state_dim: usize, act_dim: usize) -> Batch {
-    let mut v = |len: usize| -> Vec<f32> { (0..len).map(|_| rng.random_range(-1.0..1.0)).collect() };
-    Batch {
-        size: n,
-        obs: v(n * state_dim),
-        action: v(n * act_dim),
-        reward: v(n),
-        next_obs: v(n * state_dim),
-        terminated: vec![0.0; n],
-        extra: Vec::new(),
-    }
-}
-
 /// One method's agent with its fixed batch, timed in rounds.
 struct Timed<'h> {
     method: Method,
@@ -73,7 +58,7 @@ impl<'h> Timed<'h> {
         let cfg = SacConfig::default();
         let agent = Agent::with_method(method, obs_dim, act_dim, cfg.clone(), shared.clone(), 1, &device);
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
-        let batch = random_batch(&mut rng, cfg.batch_size, agent.state_dim(), act_dim);
+        let batch = Batch::uniform(&mut rng, cfg.batch_size, agent.state_dim(), act_dim);
         let obs: Vec<f32> = (0..obs_dim).map(|_| rng.random_range(-1.0..1.0)).collect();
         let mut t = Self { method, agent, batch, obs, human };
         t.time(10)?;

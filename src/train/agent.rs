@@ -533,6 +533,14 @@ fn sac_actor_part(m: &Mixture, critic: &TwinCritic, obs: Tensor<2>, eps: Tensor<
     (loss, scalar(&logp.sum()))
 }
 
+/// A loss's value and the gradients of `module`'s parameters (none when the
+/// loss is not finite: the update then stops before any step).
+fn loss_and_grads<M: Module>(loss: Tensor<1>, module: &M) -> (f64, GradientsParams) {
+    let value = scalar(&loss);
+    let grads = if value.is_finite() { GradientsParams::from_grads(loss.backward(), module) } else { GradientsParams::new() };
+    (value, grads)
+}
+
 /// Adds the gradients `from` into `into`, parameter by parameter (the two
 /// halves of a batch's actor loss).
 struct AddGradients<'a> {
@@ -1137,63 +1145,60 @@ impl Agent {
 
         let variance_wanted = self.method.uses_uncertainty() && self.shared.uncertainty != Uncertainty::DoubleQ;
         let lr = self.cfg.learning_rate;
-        {
-            // The other core: the second critic's passes (its target, its
-            // step's forward and backward), half of the actor loss, the
-            // targets' Polyak step, and for the methods with σ_h half of σ_h
-            // at s′, V(s, a_ai) and the variance estimator's step (its
-            // gradient touches nothing else; SPEC.md lets it run beside the
-            // critics'), each handed over as soon as its inputs exist.
-            if self.update_threads < 2 {
-                self.helper = None;
-            } else if self.helper.is_none() {
-                self.helper = Helper::start().ok();
-            }
-            let jobs = self.helper.as_ref().map_or(Jobs(None), Helper::jobs);
-
-            // The actor's pass at s for its loss (the autodiff graphs are
-            // built there); una-* also takes its values for σ_h at s.
-            let (mixture_tx, mixture_rx) = std::sync::mpsc::channel();
-            let (actor, o, una, dev) = (self.actor.clone(), obs.clone(), self.method.is_una(), self.device.clone());
-            let actor_pass = jobs.spawn(move || {
-                let pass = ActorPass::new(&actor, &o, !una, &dev);
-                if let ActorPass::Whole(m) = &pass {
-                    let plain =
-                        Mixture { log_w: m.log_w.clone().inner(), mean: m.mean.clone().inner(), log_std: m.log_std.clone().inner() };
-                    let _ = mixture_tx.send(plain);
-                }
-                pass
-            });
-
-            // Critic target (Eq. 34): y = r + γ(1 − term)(min Q̄(s', a') − c').
-            let (a_next, cost_next) = self.next_action(&next_obs, human_next, &mut stats, &jobs);
-            let (a_next, cost_next) = (a_next.autodiff(), cost_next.autodiff());
-            // una-*: σ_h at s, from the networks as they are now (its draws
-            // taken here, where the RNG always gave them).
-            let sigma = self.method.is_una().then(|| {
-                let a_h = human_now.clone().unwrap_or_else(|| Tensor::zeros([b, d], &self.device));
-                self.sigma_job(&obs, a_h, mixture_rx)
-            });
-            let (variance_tx, variance_rx) = std::sync::mpsc::channel();
-            let main = self.update_main(
-                &obs,
-                &action,
-                &reward,
-                &next_obs,
-                &not_done,
-                a_next,
-                cost_next,
-                &jobs,
-                actor_pass,
-                variance_wanted.then_some((variance_tx, lr)),
-                sigma,
-                stats,
-            );
-            if let Some(h) = &self.helper {
-                h.settle(&jobs);
-            }
-            self.finish_update(main, variance_rx.try_recv().ok())
+        // The other core: the second critic's passes (its target, its
+        // step's forward and backward), half of the actor loss, the
+        // targets' Polyak step, and for the methods with σ_h half of σ_h
+        // at s′, V(s, a_ai) and the variance estimator's step (its
+        // gradient touches nothing else; SPEC.md lets it run beside the
+        // critics'), each handed over as soon as its inputs exist.
+        if self.update_threads < 2 {
+            self.helper = None;
+        } else if self.helper.is_none() {
+            self.helper = Helper::start().ok();
         }
+        let jobs = self.helper.as_ref().map_or(Jobs(None), Helper::jobs);
+
+        // The actor's pass at s for its loss (the autodiff graphs are
+        // built there); una-* also takes its values for σ_h at s.
+        let (mixture_tx, mixture_rx) = std::sync::mpsc::channel();
+        let (actor, o, una, dev) = (self.actor.clone(), obs.clone(), self.method.is_una(), self.device.clone());
+        let actor_pass = jobs.spawn(move || {
+            let pass = ActorPass::new(&actor, &o, !una, &dev);
+            if let ActorPass::Whole(m) = &pass {
+                let plain = Mixture { log_w: m.log_w.clone().inner(), mean: m.mean.clone().inner(), log_std: m.log_std.clone().inner() };
+                let _ = mixture_tx.send(plain);
+            }
+            pass
+        });
+
+        // Critic target (Eq. 34): y = r + γ(1 − term)(min Q̄(s', a') − c').
+        let (a_next, cost_next) = self.next_action(&next_obs, human_next, &mut stats, &jobs);
+        let (a_next, cost_next) = (a_next.autodiff(), cost_next.autodiff());
+        // una-*: σ_h at s, from the networks as they are now (its draws
+        // taken here, where the RNG always gave them).
+        let sigma = self.method.is_una().then(|| {
+            let a_h = human_now.clone().unwrap_or_else(|| Tensor::zeros([b, d], &self.device));
+            self.sigma_job(&obs, a_h, mixture_rx)
+        });
+        let (variance_tx, variance_rx) = std::sync::mpsc::channel();
+        let main = self.update_main(
+            &obs,
+            &action,
+            &reward,
+            &next_obs,
+            &not_done,
+            a_next,
+            cost_next,
+            &jobs,
+            actor_pass,
+            variance_wanted.then_some((variance_tx, lr)),
+            sigma,
+            stats,
+        );
+        if let Some(h) = &self.helper {
+            h.settle(&jobs);
+        }
+        self.finish_update(main, variance_rx.try_recv().ok())
     }
 
     /// An owned σ_h-at-s job for the batch states `obs` and human actions `a_h`.
@@ -1294,9 +1299,7 @@ impl Agent {
                 self.note_scale(&v_h);
                 let (loss, factors) = self.una_actor_loss(obs, m, &critic_fixed, &hg, jobs, &mut stats);
                 let critic_target = self.queue_after_actor(jobs, &critic, variance.take());
-                let value = scalar(&loss);
-                let grads =
-                    if value.is_finite() { GradientsParams::from_grads(loss.backward(), &self.actor) } else { GradientsParams::new() };
+                let (value, grads) = loss_and_grads(loss, &self.actor);
                 (value, grads, factors, critic_target)
             }
             ActorPass::Whole(m) => {
@@ -1305,11 +1308,8 @@ impl Agent {
                 let alpha = alphas.clone().reshape([1, 1]);
                 let (loss, logp_sum) = sac_actor_part(&m, &critic_fixed, obs.clone(), eps, alpha, b);
                 let critic_target = self.queue_after_actor(jobs, &critic, variance.take());
-                let value = scalar(&loss);
-                let grads =
-                    if value.is_finite() { GradientsParams::from_grads(loss.backward(), &self.actor) } else { GradientsParams::new() };
-                stats.entropy = -logp_sum / b as f64;
-                (value, grads, vec![-((logp_sum / b as f64) as f32 + self.target_entropy())], critic_target)
+                let (value, grads) = loss_and_grads(loss, &self.actor);
+                (value, grads, self.sac_entropy(&mut stats, logp_sum / b as f64), critic_target)
             }
             ActorPass::Halves(halves) => {
                 let Halves { first, second, fork } = halves;
@@ -1324,23 +1324,17 @@ impl Agent {
                     (critic_fixed.clone(), obs.clone().slice([h..b, 0..sd]), eps.clone().slice([h..b, 0..d]), alpha.clone());
                 let second_half = jobs.spawn(move || {
                     let (loss, logp_sum) = sac_actor_part(&second, &c2, o2, e2, a2, b);
-                    let value = scalar(&loss);
-                    let grads = value.is_finite().then(|| GradientsParams::from_grads(loss.backward(), &fork));
+                    let (value, grads) = loss_and_grads(loss, &fork);
                     (value, logp_sum, grads, fork)
                 });
                 let critic_target = self.queue_after_actor(jobs, &critic, variance.take());
                 let (loss, logp_sum) =
                     sac_actor_part(&first, &critic_fixed, obs.clone().slice([0..h, 0..sd]), eps.slice([0..h, 0..d]), alpha, b);
-                let value = scalar(&loss);
-                let mut grads =
-                    if value.is_finite() { GradientsParams::from_grads(loss.backward(), &self.actor) } else { GradientsParams::new() };
-                let (value2, logp_sum2, grads2, fork) = second_half.wait_or(|| (f64::NAN, f64::NAN, None, self.actor.clone()));
-                if let Some(g) = grads2 {
-                    fork.visit(&mut AddGradients { into: &mut grads, from: g });
-                }
-                let logp_mean = (logp_sum + logp_sum2) / b as f64;
-                stats.entropy = -logp_mean;
-                (value + value2, grads, vec![-(logp_mean as f32 + self.target_entropy())], critic_target)
+                let (value, mut grads) = loss_and_grads(loss, &self.actor);
+                let (value2, logp_sum2, grads2, fork) =
+                    second_half.wait_or(|| (f64::NAN, f64::NAN, GradientsParams::new(), self.actor.clone()));
+                fork.visit(&mut AddGradients { into: &mut grads, from: grads2 });
+                (value + value2, grads, self.sac_entropy(&mut stats, (logp_sum + logp_sum2) / b as f64), critic_target)
             }
         };
         stats.actor_loss = actor_value;
@@ -1410,6 +1404,13 @@ impl Agent {
             }));
         }
         polyak
+    }
+
+    /// SAC's entropy statistic and temperature factor from the batch's mean
+    /// `log π`.
+    fn sac_entropy(&self, stats: &mut UpdateStats, logp_mean: f64) -> Vec<f32> {
+        stats.entropy = -logp_mean;
+        vec![-(logp_mean as f32 + self.target_entropy())]
     }
 
     fn note_scale(&mut self, v_h: &Tensor<2>) {
@@ -1714,7 +1715,6 @@ mod tests {
 
     #[test]
     fn an_update_on_one_thread_gives_the_same_numbers_as_on_two() {
-        use rand::Rng;
         let device = super::super::device::training_device();
         let (obs_dim, d, n) = (6, 2, 32);
         let cfg = SacConfig { hidden: 32, batch_size: n, ..SacConfig::default() };
@@ -1729,17 +1729,8 @@ mod tests {
             one.set_update_threads(1);
             let sd = two.state_dim();
             let mut rng = ChaCha8Rng::seed_from_u64(5);
-            let mut v = |len: usize| -> Vec<f32> { (0..len).map(|_| rng.random_range(-1.0f32..1.0)).collect() };
             for _ in 0..3 {
-                let batch = Batch {
-                    size: n,
-                    obs: v(n * sd),
-                    action: v(n * d),
-                    reward: v(n),
-                    next_obs: v(n * sd),
-                    terminated: vec![0.0; n],
-                    extra: Vec::new(),
-                };
+                let batch = Batch::uniform(&mut rng, n, sd, d);
                 let human = method.has_human().then_some(&TestHuman as &dyn HumanSource);
                 let a = two.update(&batch, human).expect("two threads");
                 let b = one.update(&batch, human).expect("one thread");
@@ -1757,15 +1748,7 @@ mod tests {
         let device = super::super::device::training_device();
         let cfg = SacConfig { hidden: 16, batch_size: 8, ..SacConfig::default() };
         let mut agent = Agent::new(4, 2, cfg.clone(), 1, &device);
-        let batch = Batch {
-            size: 8,
-            obs: vec![0.1; 32],
-            action: vec![0.2; 16],
-            reward: vec![1.0; 8],
-            next_obs: vec![0.3; 32],
-            terminated: vec![0.0; 8],
-            extra: Vec::new(),
-        };
+        let batch = Batch::uniform(&mut ChaCha8Rng::seed_from_u64(2), 8, 4, 2);
         agent.update(&batch, None).expect("update");
         let dir = tempfile::tempdir().expect("temp dir");
         let state = agent.save(dir.path()).expect("save");

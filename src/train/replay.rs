@@ -25,6 +25,24 @@ pub struct Batch {
     pub extra: Vec<f32>,
 }
 
+impl Batch {
+    /// A batch of `n` rows of uniform values in [−1, 1) (no terminal
+    /// states): the fixed input of the update benchmarks and tests.
+    #[must_use]
+    pub fn uniform(rng: &mut ChaCha8Rng, n: usize, state_dim: usize, act_dim: usize) -> Self {
+        let mut v = |len: usize| -> Vec<f32> { (0..len).map(|_| rng.random_range(-1.0f32..1.0)).collect() };
+        Self {
+            size: n,
+            obs: v(n * state_dim),
+            action: v(n * act_dim),
+            reward: v(n),
+            next_obs: v(n * state_dim),
+            terminated: vec![0.0; n],
+            extra: Vec::new(),
+        }
+    }
+}
+
 /// A ring of `(s, a, r, s', terminated)` plus `extra_dim` optional floats
 /// per step (a method's human action, uncertainty values, …).
 #[derive(Debug, Clone, PartialEq)]
