@@ -44,7 +44,7 @@ fn gpu_device() -> Result<Device, String> {
     std::panic::set_hook(Box::new(|_| {}));
     let ok = std::panic::catch_unwind(move || {
         let t = burn::tensor::Tensor::<1>::from_floats([1.0f32, 2.0], &probe).mul_scalar(2.0);
-        t.into_data().to_vec::<f32>().ok()
+        t.into_data().try_to_vec::<f32>().ok()
     });
     std::panic::set_hook(hook);
     match ok {
