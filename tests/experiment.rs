@@ -234,6 +234,80 @@ fn an_experiment_killed_mid_way_and_rerun_matches_one_that_ran_through() {
     assert_eq!(std::fs::read_to_string(whole.join("report.md")).unwrap(), std::fs::read_to_string(cut.join("report.md")).unwrap());
 }
 
+/// The processes `pid` has started (every thread's children).
+fn children(pid: u32) -> Vec<u32> {
+    let Ok(tasks) = std::fs::read_dir(format!("/proc/{pid}/task")) else { return Vec::new() };
+    tasks
+        .filter_map(|t| std::fs::read_to_string(t.ok()?.path().join("children")).ok())
+        .flat_map(|c| c.split_whitespace().filter_map(|p| p.parse().ok()).collect::<Vec<u32>>())
+        .collect()
+}
+
+/// Whether `pid` still runs (a zombie no longer does).
+fn running(pid: u32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .ok()
+        .and_then(|s| s.rsplit_once(')').map(|(_, rest)| rest.trim_start().chars().next() != Some('Z')))
+        .unwrap_or(false)
+}
+
+#[cfg(target_os = "linux")]
+#[test]
+fn the_runs_of_an_experiment_that_is_killed_alone_stop_with_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("tiny.toml");
+    std::fs::write(&cfg, TINY).unwrap();
+    let out = dir.path().join("out");
+    // Killed on its own (not its process group, unlike Ctrl-C) while a run trains.
+    let mut child = una_cmd(&["experiment", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let first = out.join("runs/t1-straight/sac-moment/s1");
+    let start = Instant::now();
+    let runs = loop {
+        let kids = children(child.id());
+        if first.join("config.json").is_file() && !kids.is_empty() {
+            break kids;
+        }
+        assert!(child.try_wait().unwrap().is_none(), "the experiment finished before it could be killed");
+        assert!(start.elapsed() < Duration::from_secs(300), "timed out waiting for the first run");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    child.kill().unwrap();
+    let _ = child.wait();
+    let start = Instant::now();
+    while runs.iter().any(|p| running(*p)) {
+        assert!(start.elapsed() < Duration::from_secs(20), "the experiment's runs {runs:?} kept running after it was killed");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(!first.join("done.json").exists());
+}
+
+#[test]
+fn a_run_whose_experiment_has_ended_does_not_start() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("paper");
+    let mut c = una_cmd(&["experiment", "--emit", "slurm", "--out", out.to_str().unwrap()]);
+    // Not this process's parent: the test is.
+    let o = c.env("UNA_EXPERIMENT_PID", "1").output().unwrap();
+    #[cfg(target_os = "linux")]
+    {
+        assert_clean_error(&o, "the experiment that started this process (process 1");
+        assert!(!out.exists(), "it ran");
+    }
+    let o = una_cmd(&["experiment", "--emit", "slurm", "--out", out.to_str().unwrap()])
+        .env("UNA_EXPERIMENT_PID", std::process::id().to_string())
+        .output()
+        .unwrap();
+    ok(&o);
+    assert_clean_error(
+        &una_cmd(&["experiment", "--emit", "slurm"]).env("UNA_EXPERIMENT_PID", "x").output().unwrap(),
+        "is not a process id",
+    );
+}
+
 #[test]
 fn emit_slurm_writes_a_valid_array_of_every_run() {
     let dir = tempfile::tempdir().unwrap();

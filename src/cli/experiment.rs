@@ -57,12 +57,49 @@ struct Setup {
 }
 
 impl Setup {
-    /// A `una` child process with the experiment's assets.
+    /// A `una` child process with the experiment's assets, tied to this
+    /// process ([`PARENT_ENV`]).
     fn una(&self) -> Command {
         let mut c = Command::new(&self.exe);
-        c.arg("--assets").arg(&self.assets);
+        c.arg("--assets").arg(&self.assets).env(PARENT_ENV, std::process::id().to_string());
         c
     }
+}
+
+/// How `una experiment` tells its `una train`, `una eval`, `una record` and
+/// `una fit-human` processes its process id: a child started with it dies
+/// with the experiment ([`die_with_experiment`]) — killed, crashed or
+/// stopped — instead of training on unseen while a re-run of the experiment
+/// starts the same run in the same folder.
+pub const PARENT_ENV: &str = "UNA_EXPERIMENT_PID";
+
+/// Ties this process to the experiment named by [`PARENT_ENV`], if any: on
+/// Linux the kernel kills it when that process ends (the parent-death
+/// signal), and a process whose experiment has already ended does not start.
+///
+/// # Errors
+/// A [`PARENT_ENV`] that is not a process id, or names a process that is
+/// not this one's parent (the experiment ended before the child started).
+pub fn die_with_experiment() -> anyhow::Result<()> {
+    let Some(value) = std::env::var_os(PARENT_ENV) else { return Ok(()) };
+    let pid: i32 = value
+        .to_str()
+        .and_then(|v| v.trim().parse().ok())
+        .filter(|p| *p > 0)
+        .with_context(|| format!("{PARENT_ENV}={value:?} is not a process id"))?;
+    #[cfg(target_os = "linux")]
+    {
+        rustix::process::set_parent_process_death_signal(Some(rustix::process::Signal::Kill))
+            .with_context(|| format!("{PARENT_ENV}: cannot ask to end with the experiment (process {pid})"))?;
+        // After the signal is set, so that an experiment ending in between is seen.
+        let parent = rustix::process::getppid().map(|p| p.as_raw_nonzero().get());
+        if parent != Some(pid) {
+            bail!("the experiment that started this process (process {pid}, {PARENT_ENV}) has ended: not starting");
+        }
+    }
+    #[cfg(not(target_os = "linux"))]
+    let _ = pid;
+    Ok(())
 }
 
 fn s(p: &Path) -> String {

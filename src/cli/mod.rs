@@ -87,6 +87,7 @@ pub enum Command {
 /// # Errors
 /// Any failure, as one chain of context that `main` prints on one line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
+    experiment::die_with_experiment()?;
     let assets = crate::config::Assets::locate(cli.assets.as_deref())?;
     match cli.command {
         Command::Sim(a) => sim::run(&assets, &a),
