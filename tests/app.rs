@@ -218,6 +218,16 @@ fn codrive_shows_who_is_in_control_and_records_the_takeover() {
     let [pr, pg, pb, _] = PANEL_COLOUR.to_srgba_unmultiplied();
     let dash = share(&img, 12, 140, 380, 460, |p| near(p, [pr / 2, pg / 2, pb / 2], 40) || p[0] < 60 && p[1] < 60 && p[2] < 70);
     assert!(dash > 0.3, "the dashboard panel: {dash:.2}");
+    // Its curves, drawn into a layer of their own: tick labels and grid
+    // lines in the plots' area, not an empty (or undrawn, black) rectangle.
+    let light = share(&img, 30, 200, 370, 500, |p| p[0] > 100 && p[1] > 100 && p[2] > 100);
+    assert!(light > 0.005, "the dashboard's plots: {light:.4}");
+    // Drawn when an episode ends (and at the start), not every frame.
+    let episodes: usize =
+        stdout.split("interventions in ").nth(1).and_then(|t| t.split(" of ").nth(1)?.split(' ').next()?.parse().ok()).unwrap();
+    let redraws: usize =
+        stdout.split("dashboard curves drawn ").nth(1).and_then(|t| t.split(' ').next()?.parse().ok()).expect("the redraw count");
+    assert!((1..=episodes + 2).contains(&redraws), "the curves were drawn {redraws} times for {episodes} episodes:\n{stdout}");
     let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
     assert!(s["frames"].as_u64().unwrap_or(0) > 0, "{s}");
 }

@@ -140,6 +140,33 @@ fn the_hud_shows_the_drive() {
 }
 
 #[test]
+fn a_long_message_after_a_short_one_stays_on_one_line() {
+    let message = std::sync::Arc::new(std::sync::Mutex::new("go".to_owned()));
+    let shown = std::sync::Arc::clone(&message);
+    let mut h = Harness::builder().with_size(egui::vec2(1280.0, 720.0)).build_ui(move |ui| {
+        let mut s = status(Phase::Driving);
+        s.message = shown.lock().unwrap().clone();
+        let hud = HudData {
+            driver: "ann".into(),
+            scenario: "t1-straight".into(),
+            view: "driver".into(),
+            status: s,
+            max_wheel_angle_deg: 40.0,
+            authority: None,
+        };
+        let rect = ui.max_rect();
+        hud_ui(ui, rect, &hud);
+    });
+    h.run();
+    let short = h.get_by_label("go").rect();
+    *message.lock().unwrap() = "episode with seed 1000006: the co-driver drives, take over any time".to_owned();
+    h.run();
+    let long = h.get_by_label_contains("episode with seed 1000006").rect();
+    assert!(long.height() < 1.5 * short.height(), "wrapped: {long:?} (one line: {short:?})");
+    assert!(long.width() > 5.0 * short.width(), "{long:?}");
+}
+
+#[test]
 fn the_hud_counts_down_pauses_and_shows_outcomes() {
     let h = hud_harness(status(Phase::Countdown(2.4)));
     assert!(h.query_by_label("3").is_some(), "2.4 s left shows 3");

@@ -14,7 +14,8 @@ use egui::{Color32, RichText};
 use egui_plot::{Legend, Line, Plot};
 
 use super::drive::{interpolated_frame, next_view};
-use super::hud::{HudData, PANEL_COLOUR, hud_ui};
+use super::hud::{HudData, hud_ui};
+use super::layer::CachedLayer;
 use super::scene::{SceneView, paint_views, request_screenshot};
 use crate::input::Command;
 use crate::input::keyboard::KeyboardShared;
@@ -38,6 +39,9 @@ pub struct CodriveResult {
     pub screenshot_saved: bool,
     /// Frame times.
     pub frame_times: super::FrameTimes,
+    /// How many times the dashboard's curves were drawn (once per finished
+    /// episode, and when the window's size changes; copied in between).
+    pub dashboard_redraws: u64,
 }
 
 /// Points of one curve: `(episode, value)` for finite values.
@@ -58,8 +62,19 @@ fn rolling_success(status: &CodriveStatus) -> Vec<[f64; 2]> {
     out
 }
 
-/// The dashboard: training progress and live curves per episode.
+/// The dashboard's background (opaque: its plots are a cached layer).
+pub const DASHBOARD_COLOUR: Color32 = Color32::from_rgb(10, 12, 20);
+const PLOT_WIDTH: f32 = 360.0;
+const PLOT_HEIGHT: f32 = 110.0;
+
+/// The dashboard: training progress, then the live curves per episode.
 pub fn dashboard_ui(ui: &mut egui::Ui, status: &CodriveStatus) {
+    dashboard_header_ui(ui, status);
+    dashboard_plots_ui(ui, status);
+}
+
+/// The dashboard's first lines: training progress (changes every step).
+pub fn dashboard_header_ui(ui: &mut egui::Ui, status: &CodriveStatus) {
     ui.label(RichText::new(format!("Training step {} of {}", status.train_steps, status.train_steps_total)).color(Color32::WHITE).strong());
     ui.label(
         RichText::new(format!(
@@ -73,15 +88,30 @@ pub fn dashboard_ui(ui: &mut egui::Ui, status: &CodriveStatus) {
     if let Some(e) = &status.train_error {
         ui.label(RichText::new(format!("training stopped: {e}")).color(Color32::from_rgb(230, 80, 60)));
     }
+}
+
+/// The size of [`dashboard_plots_ui`]'s drawing in `ui`'s style.
+#[must_use]
+pub fn dashboard_plots_size(ui: &egui::Ui) -> egui::Vec2 {
+    egui::vec2(PLOT_WIDTH, 3.0 * PLOT_HEIGHT + 2.0 * ui.spacing().item_spacing.y)
+}
+
+/// The dashboard's curves, one point per finished episode (they change only
+/// when an episode ends: the window draws them as a cached layer).
+pub fn dashboard_plots_ui(ui: &mut egui::Ui, status: &CodriveStatus) {
     let plot = |ui: &mut egui::Ui, id: &str, lines: Vec<(&str, Vec<[f64; 2]>)>| {
-        Plot::new(id).height(110.0).width(360.0).legend(Legend::default()).allow_drag(false).allow_zoom(false).allow_scroll(false).show(
-            ui,
-            |p| {
+        Plot::new(id)
+            .height(PLOT_HEIGHT)
+            .width(PLOT_WIDTH)
+            .legend(Legend::default())
+            .allow_drag(false)
+            .allow_zoom(false)
+            .allow_scroll(false)
+            .show(ui, |p| {
                 for (name, pts) in lines {
                     p.line(Line::new(name, pts));
                 }
-            },
-        );
+            });
     };
     plot(ui, "plot-return", vec![("return", curve(status, |e| Some(e.episode_return)))]);
     plot(
@@ -124,6 +154,7 @@ pub struct CodriveWindow {
 pub struct CodriveApp {
     w: Option<CodriveWindow>,
     scene: Option<(SceneView, SceneView)>,
+    plots: Option<CachedLayer>,
     view: View,
     view_presses: u32,
     dashboard: bool,
@@ -141,6 +172,7 @@ impl CodriveApp {
         Self {
             w: Some(w),
             scene: None,
+            plots: None,
             view,
             view_presses: 0,
             dashboard: true,
@@ -162,6 +194,7 @@ impl CodriveApp {
             Err(p) => p.into_inner(),
         };
         r.status = Some(status);
+        r.dashboard_redraws = self.plots.as_ref().map_or(0, CachedLayer::redraws);
         match trained {
             Ok(e) => r.eval = e,
             Err(e) => r.error = Some(e),
@@ -212,6 +245,7 @@ impl eframe::App for CodriveApp {
         self.view_presses = status.live.view_presses;
         let Some(rs) = frame.wgpu_render_state() else { return };
         let (main, inset) = self.scene.get_or_insert_with(|| (SceneView::new(rs, &w.task), SceneView::new(rs, &w.task)));
+        let plots = self.plots.get_or_insert_with(|| CachedLayer::new(rs));
         let fs = interpolated_frame(&status.live, Instant::now());
         let view = self.view;
         let mut rect = egui::Rect::NOTHING;
@@ -239,7 +273,12 @@ impl eframe::App for CodriveApp {
                 .fixed_pos(rect.left_top() + egui::vec2(12.0, 130.0))
                 .order(egui::Order::Foreground)
                 .show(&ctx, |ui| {
-                    egui::Frame::new().fill(PANEL_COLOUR).inner_margin(8.0).corner_radius(6.0).show(ui, |ui| dashboard_ui(ui, &status))
+                    egui::Frame::new().fill(DASHBOARD_COLOUR).inner_margin(8.0).corner_radius(6.0).show(ui, |ui| {
+                        dashboard_header_ui(ui, &status);
+                        let (r, _) = ui.allocate_exact_size(dashboard_plots_size(ui), egui::Sense::hover());
+                        let key = status.episodes.len() as u64;
+                        plots.show(ui, rs, r, key, DASHBOARD_COLOUR, |ui| dashboard_plots_ui(ui, &status));
+                    })
                 });
         }
         if let Some((path, _)) =

@@ -139,13 +139,15 @@ pub fn hud_ui(ui: &mut egui::Ui, rect: egui::Rect, hud: &HudData) {
                 });
             });
         });
-    // Bottom left: the last event.
+    // Bottom left: the last event, on one line (an area pinned by its
+    // bottom corner is laid out in the width it had the frame before, so a
+    // wrapping label would keep the width of the shortest message).
     egui::Area::new(egui::Id::unique("hud-message"))
         .pivot(Align2::LEFT_BOTTOM)
         .fixed_pos(rect.left_bottom() + egui::vec2(12.0, -12.0))
         .order(egui::Order::Foreground)
         .show(&ctx, |ui| {
-            ui.label(RichText::new(&s.message).color(Color32::LIGHT_GRAY).background_color(PANEL_COLOUR));
+            ui.add(egui::Label::new(RichText::new(&s.message).color(Color32::LIGHT_GRAY).background_color(PANEL_COLOUR)).extend());
         });
     if let Some((text, colour)) = centre_notice(s) {
         let size = if matches!(s.phase, Phase::Countdown(_)) { 96.0 } else { 36.0 };

@@ -14,6 +14,7 @@ pub mod drive;
 pub mod home;
 pub mod hud;
 pub mod inputs;
+pub mod layer;
 pub mod replay;
 pub mod scene;
 

@@ -13,21 +13,24 @@ use crate::render::gpu::samples_for_adapter;
 use crate::render::{FrameState, Renderer, Target, View};
 use crate::sim::Task;
 
-/// The scene texture's format: rendered as sRGB; copied to the window
+/// The format of the textures the blit copies (the scene, cached egui
+/// layers): rendered as sRGB; copied to the window
 /// through an sRGB view (decoded, re-encoded by an sRGB window) or a plain
 /// view (the bytes as they are, for egui's usual non-sRGB window).
-const SCENE_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
+pub(super) const TEXTURE_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
 const RAW_VIEW_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
 
-struct SceneTexture {
-    size: [u32; 2],
-    render_view: wgpu::TextureView,
+/// A texture drawn into (through `render_view`, as sRGB) and copied into
+/// the window by a [`Blit`] (through `bind_group`).
+pub(super) struct BlitTexture {
+    pub(super) size: [u32; 2],
+    pub(super) render_view: wgpu::TextureView,
     bind_group: wgpu::BindGroup,
     _texture: wgpu::Texture,
 }
 
 /// The copy into the window: a pipeline for the window's format.
-struct Blit {
+pub(super) struct Blit {
     pipeline: wgpu::RenderPipeline,
     layout: wgpu::BindGroupLayout,
     sampler: wgpu::Sampler,
@@ -35,7 +38,7 @@ struct Blit {
 }
 
 impl Blit {
-    fn new(device: &wgpu::Device, target: wgpu::TextureFormat) -> Self {
+    pub(super) fn new(device: &wgpu::Device, target: wgpu::TextureFormat) -> Self {
         let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("una blit"),
             source: wgpu::ShaderSource::Wgsl(include_str!("blit.wgsl").into()),
@@ -96,6 +99,38 @@ impl Blit {
         });
         Self { pipeline, layout, sampler, srgb_window: target.is_srgb() }
     }
+
+    /// A texture of `size` pixels in [`TEXTURE_FORMAT`] for this blit to copy.
+    pub(super) fn texture(&self, device: &wgpu::Device, size: [u32; 2], label: &str) -> BlitTexture {
+        let texture = device.create_texture(&wgpu::TextureDescriptor {
+            label: Some(label),
+            size: wgpu::Extent3d { width: size[0], height: size[1], depth_or_array_layers: 1 },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: TEXTURE_FORMAT,
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING,
+            view_formats: &[RAW_VIEW_FORMAT],
+        });
+        let render_view = texture.create_view(&wgpu::TextureViewDescriptor::default());
+        let sample_format = if self.srgb_window { TEXTURE_FORMAT } else { RAW_VIEW_FORMAT };
+        let sample_view = texture.create_view(&wgpu::TextureViewDescriptor { format: Some(sample_format), ..Default::default() });
+        let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some(label),
+            layout: &self.layout,
+            entries: &[
+                wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(&sample_view) },
+                wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::Sampler(&self.sampler) },
+            ],
+        });
+        BlitTexture { size, render_view, bind_group, _texture: texture }
+    }
+
+    /// Paints `texture` into `rect` of `ui`, opaque, inside egui's pass.
+    pub(super) fn paint(&self, ui: &egui::Ui, rect: egui::Rect, texture: &BlitTexture) {
+        let cb = BlitCallback { pipeline: self.pipeline.clone(), bind_group: texture.bind_group.clone() };
+        ui.painter().add(egui_wgpu::Callback::new_paint_callback(rect, cb));
+    }
 }
 
 /// Draws the blit inside egui's render pass.
@@ -121,7 +156,7 @@ impl egui_wgpu::CallbackTrait for BlitCallback {
 pub struct SceneView {
     renderer: Renderer,
     blit: Blit,
-    texture: Option<SceneTexture>,
+    texture: Option<BlitTexture>,
     scale: f32,
 }
 
@@ -148,8 +183,8 @@ impl SceneView {
     /// A view of `task` on the window's device.
     #[must_use]
     pub fn new(rs: &egui_wgpu::RenderState, task: &Arc<Task>) -> Self {
-        let samples = samples_for_adapter(&rs.adapter, SCENE_FORMAT);
-        let mut renderer = Renderer::new(&rs.device, SCENE_FORMAT, samples);
+        let samples = samples_for_adapter(&rs.adapter, TEXTURE_FORMAT);
+        let mut renderer = Renderer::new(&rs.device, TEXTURE_FORMAT, samples);
         renderer.set_task(&rs.device, task);
         Self { renderer, blit: Blit::new(&rs.device, rs.target_format), texture: None, scale: render_scale(&rs.adapter) }
     }
@@ -158,28 +193,7 @@ impl SceneView {
         if self.texture.as_ref().is_some_and(|t| t.size == size) {
             return;
         }
-        let texture = rs.device.create_texture(&wgpu::TextureDescriptor {
-            label: Some("una scene"),
-            size: wgpu::Extent3d { width: size[0], height: size[1], depth_or_array_layers: 1 },
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format: SCENE_FORMAT,
-            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING,
-            view_formats: &[RAW_VIEW_FORMAT],
-        });
-        let render_view = texture.create_view(&wgpu::TextureViewDescriptor::default());
-        let sample_format = if self.blit.srgb_window { SCENE_FORMAT } else { RAW_VIEW_FORMAT };
-        let sample_view = texture.create_view(&wgpu::TextureViewDescriptor { format: Some(sample_format), ..Default::default() });
-        let bind_group = rs.device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("una blit"),
-            layout: &self.blit.layout,
-            entries: &[
-                wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(&sample_view) },
-                wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::Sampler(&self.blit.sampler) },
-            ],
-        });
-        self.texture = Some(SceneTexture { size, render_view, bind_group, _texture: texture });
+        self.texture = Some(self.blit.texture(&rs.device, size, "una scene"));
     }
 
     /// Draws `frame` from `view` into `rect` of `ui` (at the screen's pixel
@@ -193,8 +207,7 @@ impl SceneView {
         let mut encoder = rs.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("una scene") });
         self.renderer.encode(&rs.device, &rs.queue, &mut encoder, Target { view: &t.render_view, size: (size[0], size[1]) }, view, frame);
         rs.queue.submit([encoder.finish()]);
-        let cb = BlitCallback { pipeline: self.blit.pipeline.clone(), bind_group: t.bind_group.clone() };
-        ui.painter().add(egui_wgpu::Callback::new_paint_callback(rect, cb));
+        self.blit.paint(ui, rect, t);
     }
 }
 

@@ -335,10 +335,11 @@ pub fn run_codrive(assets: &Assets, a: &CodriveArgs) -> anyhow::Result<()> {
             s.episodes.len()
         );
         println!(
-            "the co-driver's next action was at most {:.1} ms late; frames drawn {} (slowest {:.1} ms)",
+            "the co-driver's next action was at most {:.1} ms late; frames drawn {} (slowest {:.1} ms); dashboard curves drawn {} time(s)",
             s.worst_wait_ms,
             r.frame_times.frames.len(),
-            r.frame_times.worst_ms()
+            r.frame_times.worst_ms(),
+            r.dashboard_redraws
         );
     }
     if let Some(e) = &r.eval {

@@ -1,0 +1,151 @@
+//! An egui layer drawn into a texture of its own only when what it shows
+//! changes, and copied into the window every frame by the scene's opaque
+//! blit. For panels that change rarely but cost a software rasteriser much
+//! of a frame to draw: the co-driving dashboard's plots (grid lines, tick
+//! labels, legends, filled backgrounds) took lavapipe ~15 ms of every frame
+//! (`docs/benchmarks.md`, "The app"); drawn once per finished episode and
+//! copied, they cost one opaque rectangle a frame.
+//!
+//! The layer has its own [`egui::Context`] (with the window's style) and
+//! its own `egui_wgpu` renderer on the window's device. It shows pixels, so
+//! it takes no input: what it draws must not need any (plots without drag,
+//! zoom or hover).
+
+use eframe::egui_wgpu;
+
+use super::scene::{Blit, BlitTexture, TEXTURE_FORMAT};
+
+/// A cached egui layer; see the module's documentation.
+pub struct CachedLayer {
+    ctx: egui::Context,
+    renderer: egui_wgpu::Renderer,
+    blit: Blit,
+    texture: Option<BlitTexture>,
+    drawn: Option<(u64, [u32; 2])>,
+    redraws: u64,
+}
+
+impl std::fmt::Debug for CachedLayer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("CachedLayer").field("drawn", &self.drawn).field("redraws", &self.redraws).finish_non_exhaustive()
+    }
+}
+
+impl CachedLayer {
+    /// A layer on the window's device.
+    #[must_use]
+    pub fn new(rs: &egui_wgpu::RenderState) -> Self {
+        Self {
+            ctx: egui::Context::default(),
+            renderer: egui_wgpu::Renderer::new(&rs.device, TEXTURE_FORMAT, egui_wgpu::RendererOptions::default()),
+            blit: Blit::new(&rs.device, rs.target_format),
+            texture: None,
+            drawn: None,
+            redraws: 0,
+        }
+    }
+
+    /// How many times the layer has been drawn into its texture.
+    #[must_use]
+    pub fn redraws(&self) -> u64 {
+        self.redraws
+    }
+
+    /// Shows the layer in `rect` of `ui`: `draw` fills it, on `background`,
+    /// when `key` or the rectangle's size in pixels differs from the last
+    /// time it was drawn; otherwise the last drawing is copied.
+    pub fn show(
+        &mut self,
+        ui: &egui::Ui,
+        rs: &egui_wgpu::RenderState,
+        rect: egui::Rect,
+        key: u64,
+        background: egui::Color32,
+        draw: impl FnMut(&mut egui::Ui),
+    ) {
+        let ppp = ui.ctx().pixels_per_point();
+        let size = [((rect.width() * ppp).round() as u32).clamp(1, 8192), ((rect.height() * ppp).round() as u32).clamp(1, 8192)];
+        if self.drawn != Some((key, size)) {
+            self.redraw(ui.ctx(), rs, ppp, size, background, draw);
+            self.drawn = Some((key, size));
+        }
+        if let Some(t) = &self.texture {
+            self.blit.paint(ui, rect, t);
+        }
+    }
+
+    fn redraw(
+        &mut self,
+        window: &egui::Context,
+        rs: &egui_wgpu::RenderState,
+        ppp: f32,
+        size: [u32; 2],
+        background: egui::Color32,
+        mut draw: impl FnMut(&mut egui::Ui),
+    ) {
+        if self.texture.as_ref().is_none_or(|t| t.size != size) {
+            self.texture = Some(self.blit.texture(&rs.device, size, "una cached layer"));
+        }
+        let Some(t) = &self.texture else { return };
+        self.ctx.set_global_style(window.global_style());
+        let points = egui::vec2(size[0] as f32 / ppp, size[1] as f32 / ppp);
+        let mut input = egui::RawInput {
+            screen_rect: Some(egui::Rect::from_min_size(egui::Pos2::ZERO, points)),
+            max_texture_side: Some(rs.device.limits().max_texture_dimension_2d as usize),
+            ..Default::default()
+        };
+        input.viewports.entry(egui::ViewportId::ROOT).or_default().native_pixels_per_point = Some(ppp);
+        let out = self.ctx.run_ui(input, |ui| {
+            egui::Frame::NONE.fill(background).show(ui, |ui| {
+                ui.set_min_size(points);
+                draw(ui);
+            });
+        });
+        let egui::FullOutput { shapes, mut textures_delta, pixels_per_point, .. } = out;
+        let jobs = self.ctx.tessellate(shapes, pixels_per_point);
+        for (id, deltas) in &textures_delta.set {
+            for delta in deltas {
+                self.renderer.update_texture(&rs.device, &rs.queue, *id, delta);
+            }
+        }
+        let screen = egui_wgpu::ScreenDescriptor { size_in_pixels: size, pixels_per_point };
+        let mut encoder = rs.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("una cached layer") });
+        let mut commands = self.renderer.update_buffers(&rs.device, &rs.queue, &mut encoder, &jobs, &screen);
+        {
+            // Linear, as the sRGB texture's clear colour is given.
+            let clear = egui::Rgba::from(background);
+            let mut pass = encoder
+                .begin_render_pass(&wgpu::RenderPassDescriptor {
+                    label: Some("una cached layer"),
+                    color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                        view: &t.render_view,
+                        depth_slice: None,
+                        resolve_target: None,
+                        ops: wgpu::Operations {
+                            load: wgpu::LoadOp::Clear(wgpu::Color {
+                                r: f64::from(clear.r()),
+                                g: f64::from(clear.g()),
+                                b: f64::from(clear.b()),
+                                a: 1.0,
+                            }),
+                            store: wgpu::StoreOp::Store,
+                        },
+                    })],
+                    depth_stencil_attachment: None,
+                    timestamp_writes: None,
+                    occlusion_query_set: None,
+                    multiview_mask: None,
+                })
+                .forget_lifetime();
+            self.renderer.render(&mut pass, &jobs, &screen);
+        }
+        commands.push(encoder.finish());
+        rs.queue.submit(commands);
+        for id in &textures_delta.free {
+            self.renderer.free_texture(id);
+        }
+        // Applied above (epaint checks that none is dropped unapplied).
+        textures_delta.clear();
+        self.redraws += 1;
+    }
+}
