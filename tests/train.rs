@@ -250,3 +250,64 @@ fn a_diverging_run_stops_with_a_clear_error_and_keeps_its_last_good_checkpoint()
     let t = Trainer::resume(cfg, env, "nan", dir.path(), &device, RunParts::default()).unwrap();
     assert_eq!(t.steps_done(), kept);
 }
+
+/// The pendulum as an environment on its own clock: `start_step` takes the
+/// action, `finish_step` steps with it.
+#[derive(Debug, Clone)]
+struct Clocked {
+    env: Pendulum,
+    action: Option<Vec<f32>>,
+    started: std::sync::Arc<std::sync::atomic::AtomicU64>,
+}
+
+impl Env for Clocked {
+    type Info = ();
+    fn observation_dim(&self) -> usize {
+        self.env.observation_dim()
+    }
+    fn action_dim(&self) -> usize {
+        self.env.action_dim()
+    }
+    fn reset(&mut self, seed: u64) -> Vec<f32> {
+        self.env.reset(seed)
+    }
+    fn step(&mut self, action: &[f32]) -> una::env::Step<()> {
+        self.env.step(action)
+    }
+    fn start_step(&mut self, action: &[f32]) -> bool {
+        self.started.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+        self.action = Some(action.to_vec());
+        true
+    }
+    fn finish_step(&mut self) -> Option<una::env::Step<()>> {
+        let a = self.action.take()?;
+        Some(self.env.step(&a))
+    }
+}
+
+#[test]
+fn an_environment_on_its_own_clock_gets_the_updates_while_it_steps() {
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicU64, Ordering};
+    let device = training_device();
+    let cfg = config(400, 5, small_sac());
+    let clocked = |started: &Arc<AtomicU64>| Clocked { env: Pendulum::new(), action: None, started: Arc::clone(started) };
+    let run = |env: Clocked| {
+        let mut t = Trainer::new(cfg.clone(), env, "pendulum-v1", None, &device, RunParts::default()).unwrap();
+        let e = train(&mut t, |_, _| {}).unwrap().unwrap();
+        (t.updates_done(), e.mean_return)
+    };
+    let started = Arc::new(AtomicU64::new(0));
+    let (updates, pipelined) = run(clocked(&started));
+    // Every training step went through start/finish (the evaluation's
+    // episodes step a copy of the environment with `step`).
+    assert_eq!(started.load(Ordering::SeqCst), 400);
+    assert_eq!(run(clocked(&Arc::new(AtomicU64::new(0)))), (updates, pipelined), "the same seed trains the same");
+    let mut t = Trainer::new(cfg.clone(), Pendulum::new(), "pendulum-v1", None, &device, RunParts::default()).unwrap();
+    let whole = train(&mut t, |_, _| {}).unwrap().unwrap().mean_return;
+    assert_eq!(t.updates_done(), updates, "as many updates as stepping in turn");
+    assert!(pipelined.is_finite());
+    // The updates ran before the step's transition was stored, so they
+    // sampled other batches than the in-turn trainer's.
+    assert_ne!(pipelined, whole, "the updates did not run between start_step and finish_step");
+}

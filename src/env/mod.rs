@@ -49,6 +49,22 @@ pub trait Env {
     /// Applies an action (entries outside `[-1, 1]` are clamped, non-finite
     /// entries count as 0) and advances one control step.
     fn step(&mut self, action: &[f32]) -> Step<Self::Info>;
+
+    /// For an environment that runs on its own clock (the live car of
+    /// `una codrive`, whose control step lasts 50 ms of real time): starts
+    /// the step with `action` and returns true, and [`Env::finish_step`]
+    /// waits for its result. The trainer does the step's gradient updates in
+    /// between, so that the next action is ready when the step ends. The
+    /// default returns false: the trainer calls [`Env::step`].
+    fn start_step(&mut self, action: &[f32]) -> bool {
+        let _ = action;
+        false
+    }
+
+    /// The result of the step [`Env::start_step`] started (`None` where none was).
+    fn finish_step(&mut self) -> Option<Step<Self::Info>> {
+        None
+    }
 }
 
 /// How a driving episode ended.

@@ -11,10 +11,12 @@
 //! otherwise, and records every shared-control episode into a corrections
 //! dataset (`kind = correction`, per-frame `intervention`). The training
 //! thread (`crate::train::codrive`) runs the ordinary [`crate::train`]
-//! trainer on a [`LiveEnv`]: each `step` hands the co-driver's action to the
-//! control thread and gets the control step's result back; between steps it
-//! does its gradient updates, and after each episode with takeovers the
-//! run's human model learns from them. The control thread never waits for
+//! trainer on a [`LiveEnv`]: each step hands the co-driver's action to the
+//! control thread ([`Env::start_step`]), does its gradient updates while the
+//! car drives that control step, and then gets the step's result back
+//! ([`Env::finish_step`]), so that only acting lies between a control step's
+//! end and the next action; after each episode with takeovers the run's
+//! human model learns from them. The control thread never waits for
 //! the trainer: if the next action is late, the car keeps the last one for
 //! those physics steps (the wait is measured and shown).
 
@@ -182,6 +184,9 @@ pub struct LiveLink {
     interventions: Arc<Mutex<Vec<InterventionFrame>>>,
     stop: Arc<AtomicBool>,
     task: Arc<Task>,
+    /// An action was handed to the control thread and its step's result is
+    /// still to be received ([`Env::start_step`]).
+    pending: bool,
 }
 
 impl std::fmt::Debug for LiveLink {
@@ -277,19 +282,33 @@ impl Env for LiveEnv {
     }
 
     fn step(&mut self, action: &[f32]) -> Step<DrivingInfo> {
-        match self {
-            Self::Headless(e) => e.step(action),
-            Self::Live(l) => {
-                let a = [action.first().copied().unwrap_or(0.0), action.get(1).copied().unwrap_or(0.0)];
-                if l.tx.send(ToControl::Act(a)).is_err() {
-                    return stopped_step(crate::env::observation::OBS_DIM);
-                }
-                match l.recv() {
-                    Some(FromControl::Stepped(s)) => *s,
-                    _ => stopped_step(crate::env::observation::OBS_DIM),
-                }
-            }
+        if self.start_step(action) {
+            self.finish_step().unwrap_or_else(|| stopped_step(crate::env::observation::OBS_DIM))
+        } else if let Self::Headless(e) = self {
+            e.step(action)
+        } else {
+            stopped_step(crate::env::observation::OBS_DIM)
         }
+    }
+
+    /// Live: hands the action to the control thread, which applies it at its
+    /// next control step; the trainer updates while the car drives it.
+    fn start_step(&mut self, action: &[f32]) -> bool {
+        let Self::Live(l) = self else { return false };
+        let a = [action.first().copied().unwrap_or(0.0), action.get(1).copied().unwrap_or(0.0)];
+        l.pending = l.tx.send(ToControl::Act(a)).is_ok();
+        true
+    }
+
+    fn finish_step(&mut self) -> Option<Step<DrivingInfo>> {
+        let Self::Live(l) = self else { return None };
+        if !std::mem::take(&mut l.pending) {
+            return Some(stopped_step(crate::env::observation::OBS_DIM));
+        }
+        Some(match l.recv() {
+            Some(FromControl::Stepped(s)) => *s,
+            _ => stopped_step(crate::env::observation::OBS_DIM),
+        })
     }
 }
 
@@ -423,6 +442,7 @@ impl CodriveSession {
             interventions: Arc::clone(&interventions),
             stop: Arc::clone(&stop),
             task: Arc::clone(&cfg.task),
+            pending: false,
         };
         let (s2, stop2) = (Arc::clone(&status), Arc::clone(&stop));
         let handle = std::thread::Builder::new()

@@ -757,7 +757,16 @@ where
             self.interventions_total += 1;
             self.sums.interventions += 1;
         }
-        let s = self.env.step(&action);
+        // An environment on its own clock drives the step while the updates
+        // run (they then sample the replay without this step's transition).
+        let pipelined = self.env.start_step(&action);
+        let s = if pipelined {
+            self.update(self.step + 1)?;
+            self.env.finish_step()
+        } else {
+            None
+        };
+        let s = s.unwrap_or_else(|| self.env.step(&action));
         let who = SharedStep { human: a_h.as_deref().map(as2), ai: as2(&acted.ai_action), intervention: takeover.is_some(), takeover };
         if let Some(c) = self.corrections.as_mut() {
             c.record(self.obs.clone(), &s, who).map_err(|e| TrainError::Corrections(e.to_string()))?;
@@ -777,14 +786,8 @@ where
         self.step += 1;
         self.episode_return += s.reward;
         self.episode_len += 1;
-        if (self.step as usize) >= self.cfg.sac.learning_starts {
-            for _ in 0..self.cfg.sac.updates_per_step {
-                self.replay.sample_into(self.cfg.sac.batch_size, &mut self.rng, &mut self.batch);
-                let human = self.human.as_ref().map(|h| h as &dyn HumanSource);
-                let u = self.agent.update(&self.batch, human).map_err(|source| TrainError::NonFinite { step: self.step, source })?;
-                add_stats(&mut self.sums.updates, &u);
-                self.sums.update_count += 1;
-            }
+        if !pipelined {
+            self.update(self.step)?;
         }
         let mut report = StepReport { episode: None, eval: None };
         if s.terminated || s.truncated {
@@ -810,6 +813,22 @@ where
             self.save_checkpoint()?;
         }
         Ok(report)
+    }
+
+    /// The gradient updates of environment step `step` (counted from 1),
+    /// once `learning_starts` steps are done and the replay holds data.
+    fn update(&mut self, step: u64) -> Result<(), TrainError> {
+        if (step as usize) < self.cfg.sac.learning_starts || self.replay.is_empty() {
+            return Ok(());
+        }
+        for _ in 0..self.cfg.sac.updates_per_step {
+            self.replay.sample_into(self.cfg.sac.batch_size, &mut self.rng, &mut self.batch);
+            let human = self.human.as_ref().map(|h| h as &dyn HumanSource);
+            let u = self.agent.update(&self.batch, human).map_err(|source| TrainError::NonFinite { step, source })?;
+            add_stats(&mut self.sums.updates, &u);
+            self.sums.update_count += 1;
+        }
+        Ok(())
     }
 
     /// What the agent's last act produced (for a live display).
