@@ -232,6 +232,19 @@ fn an_experiment_killed_mid_way_and_rerun_matches_one_that_ran_through() {
         assert!(x == y, "{name} differs after the interruption");
     }
     assert_eq!(std::fs::read_to_string(whole.join("report.md")).unwrap(), std::fs::read_to_string(cut.join("report.md")).unwrap());
+    // The timelines: one invocation that ran both runs; two, the second
+    // starting with the first run finished and running the other.
+    let events = |dir: &Path| -> Vec<serde_json::Value> {
+        std::fs::read_to_string(dir.join("timeline.jsonl")).unwrap().lines().filter_map(|l| serde_json::from_str(l).ok()).collect()
+    };
+    let kinds = |e: &[serde_json::Value]| e.iter().map(|v| v["event"].as_str().unwrap().to_owned()).collect::<Vec<_>>();
+    assert_eq!(kinds(&events(&whole)), ["start", "run", "run", "end"]);
+    let e = events(&cut);
+    let starts: Vec<&serde_json::Value> = e.iter().filter(|v| v["event"] == "start").collect();
+    assert_eq!(starts.len(), 2, "{e:?}");
+    assert_eq!(starts[1]["finished"], 1);
+    assert_eq!(kinds(&e).last().map(String::as_str), Some("end"));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("over 2 invocation(s)"), "{}", String::from_utf8_lossy(&o.stderr));
 }
 
 /// The processes `pid` has started (every thread's children).

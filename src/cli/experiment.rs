@@ -213,6 +213,56 @@ fn fmt_duration(s: f64) -> String {
     if s >= 3600 { format!("{}h{:02}m", s / 3600, s % 3600 / 60) } else { format!("{}m{:02}s", s / 60, s % 60) }
 }
 
+/// The experiment's timeline (`timeline.jsonl` in its folder): one line per
+/// event — an invocation's `start` (with `jobs` and the runs already
+/// finished), each run it finished (`run`, with its seconds) or saw fail
+/// (`failed`), and its `end` — so that the wall time of a grid that was
+/// interrupted and resumed is the sum of its invocations' spans.
+struct Timeline {
+    path: PathBuf,
+}
+
+fn unix_s() -> f64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64())
+}
+
+impl Timeline {
+    /// Appends one event; a timeline that cannot be written is a warning
+    /// (the runs themselves are what must not be lost).
+    fn note(&self, event: &str, fields: serde_json::Value) {
+        let mut line = serde_json::json!({ "event": event, "unix_s": unix_s() });
+        if let (Some(l), serde_json::Value::Object(f)) = (line.as_object_mut(), fields) {
+            l.extend(f);
+        }
+        let write = || -> std::io::Result<()> {
+            use std::io::Write;
+            let mut f = std::fs::OpenOptions::new().create(true).append(true).open(&self.path)?;
+            writeln!(f, "{line}")
+        };
+        if let Err(e) = write() {
+            tracing::warn!("{}: {e}", self.path.display());
+        }
+    }
+}
+
+/// The wall time of the grid over every invocation in a timeline's text:
+/// each `start` to its `end`, or to its last event where it was cut off.
+/// Returns the seconds and the number of invocations.
+fn timeline_wall_s(text: &str) -> (f64, usize) {
+    let (mut total, mut invocations, mut span): (f64, usize, Option<(f64, f64)>) = (0.0, 0, None);
+    for v in text.lines().filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok()) {
+        let Some(t) = v["unix_s"].as_f64() else { continue };
+        if v["event"] == "start" {
+            total += span.map_or(0.0, |(a, b)| b - a);
+            invocations += 1;
+            span = Some((t, t));
+        } else if let Some((a, _)) = span {
+            span = Some((a, t));
+        }
+    }
+    (total + span.map_or(0.0, |(a, b)| b - a), invocations)
+}
+
 /// Runs every unfinished run with `jobs` at once; returns the failures.
 fn run_grid(st: &Arc<Setup>, jobs: usize) -> Vec<String> {
     let runs = st.cfg.runs();
@@ -221,6 +271,8 @@ fn run_grid(st: &Arc<Setup>, jobs: usize) -> Vec<String> {
         runs.into_iter().filter(|r| status(&st.layout.run(r), r, st.cfg.steps, st.cfg.eval_episodes) != RunStatus::Done).collect();
     let already = total - todo.len();
     eprintln!("{total} runs: {already} finished, {} to run, {} at once", todo.len(), jobs.max(1));
+    let timeline = Timeline { path: st.layout.root.join("timeline.jsonl") };
+    timeline.note("start", serde_json::json!({ "jobs": jobs.max(1), "runs": total, "finished": already }));
     let queue = Arc::new(Mutex::new(todo));
     let (tx, rx) = mpsc::channel::<(String, anyhow::Result<f64>)>();
     let workers: Vec<_> = (0..jobs.max(1))
@@ -245,6 +297,7 @@ fn run_grid(st: &Arc<Setup>, jobs: usize) -> Vec<String> {
         done += 1;
         match result {
             Ok(sec) => {
+                timeline.note("run", serde_json::json!({ "id": id, "seconds": sec }));
                 busy_s += sec;
                 let finished_here = done - already - failures.len();
                 let left = total - done;
@@ -257,6 +310,7 @@ fn run_grid(st: &Arc<Setup>, jobs: usize) -> Vec<String> {
                 );
             }
             Err(e) => {
+                timeline.note("failed", serde_json::json!({ "id": id }));
                 eprintln!("[{done}/{total}] {id} FAILED: {e:#}");
                 failures.push(format!("{id}: {e:#}"));
             }
@@ -265,7 +319,14 @@ fn run_grid(st: &Arc<Setup>, jobs: usize) -> Vec<String> {
     for w in workers {
         let _ = w.join();
     }
-    eprintln!("grid finished in {}", fmt_duration(started.elapsed().as_secs_f64()));
+    timeline.note("end", serde_json::json!({ "wall_s": started.elapsed().as_secs_f64() }));
+    let (all, invocations) = std::fs::read_to_string(&timeline.path).map_or((0.0, 0), |t| timeline_wall_s(&t));
+    eprintln!(
+        "grid finished in {} (the whole grid: {} over {invocations} invocation(s), {})",
+        fmt_duration(started.elapsed().as_secs_f64()),
+        fmt_duration(all),
+        timeline.path.display()
+    );
     failures
 }
 
@@ -475,4 +536,27 @@ pub fn run(assets: &Assets, a: &ExperimentArgs) -> anyhow::Result<()> {
         bail!("{} run(s) failed (the report covers the others): {}", failures.len(), failures.join("; "));
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::timeline_wall_s;
+
+    #[test]
+    fn the_grid_s_wall_time_adds_the_spans_of_its_invocations() {
+        // Cut off after its last run at 150, resumed at 1000, finished at 1100.
+        let text = [
+            r#"{"event":"start","unix_s":100.0,"jobs":2}"#,
+            r#"{"event":"run","unix_s":130.0,"id":"a","seconds":30.0}"#,
+            r#"{"event":"run","unix_s":150.0,"id":"b","seconds":50.0}"#,
+            "not json (a line cut by the kill)",
+            r#"{"event":"start","unix_s":1000.0,"jobs":2}"#,
+            r#"{"event":"failed","unix_s":1040.0,"id":"c"}"#,
+            r#"{"event":"end","unix_s":1100.0,"wall_s":100.0}"#,
+            r#"{"event":"start","unix_s":2000.0,"jobs":1}"#,
+        ]
+        .join("\n");
+        assert_eq!(timeline_wall_s(&text), (50.0 + 100.0, 3));
+        assert_eq!(timeline_wall_s(""), (0.0, 0));
+    }
 }
