@@ -101,15 +101,19 @@ fn status(phase: Phase) -> LiveStatus {
     }
 }
 
-fn hud_harness(s: LiveStatus) -> Harness<'static> {
-    let hud = HudData {
+fn hud_data(s: LiveStatus) -> HudData {
+    HudData {
         driver: "ann".into(),
         scenario: "t1-straight".into(),
         view: "driver".into(),
         status: s,
         max_wheel_angle_deg: 40.0,
         authority: None,
-    };
+    }
+}
+
+fn hud_harness(s: LiveStatus) -> Harness<'static> {
+    let hud = hud_data(s);
     let mut h = Harness::builder().with_size(egui::vec2(1280.0, 720.0)).build_ui(move |ui| {
         let rect = ui.max_rect();
         hud_ui(ui, rect, &hud);
@@ -146,14 +150,7 @@ fn a_long_message_after_a_short_one_stays_on_one_line() {
     let mut h = Harness::builder().with_size(egui::vec2(1280.0, 720.0)).build_ui(move |ui| {
         let mut s = status(Phase::Driving);
         s.message = shown.lock().unwrap().clone();
-        let hud = HudData {
-            driver: "ann".into(),
-            scenario: "t1-straight".into(),
-            view: "driver".into(),
-            status: s,
-            max_wheel_angle_deg: 40.0,
-            authority: None,
-        };
+        let hud = hud_data(s);
         let rect = ui.max_rect();
         hud_ui(ui, rect, &hud);
     });
@@ -299,7 +296,7 @@ fn replay_controls_play_step_and_scrub() {
 
 #[test]
 fn the_dashboard_shows_training_progress() {
-    use una::app::codrive::dashboard_ui;
+    use una::app::codrive::{dashboard_header_ui, dashboard_plots_ui};
     use una::session::codrive::{Authority, CodriveStatus, EpisodePoint};
     let ep = |k: u64, r: f64| EpisodePoint {
         episode: k,
@@ -323,7 +320,10 @@ fn the_dashboard_shows_training_progress() {
         train_error: None,
         train_done: false,
     };
-    let mut h = Harness::builder().with_size(egui::vec2(500.0, 600.0)).build_ui(move |ui| dashboard_ui(ui, &status));
+    let mut h = Harness::builder().with_size(egui::vec2(500.0, 600.0)).build_ui(move |ui| {
+        dashboard_header_ui(ui, &status);
+        dashboard_plots_ui(ui, &status);
+    });
     h.run();
     assert!(h.query_by_label("Training step 40 of 100").is_some());
     assert!(h.query_by_label_contains("Episodes 3 · co-driver waited at most 12 ms").is_some());

@@ -67,12 +67,6 @@ pub const DASHBOARD_COLOUR: Color32 = Color32::from_rgb(10, 12, 20);
 const PLOT_WIDTH: f32 = 360.0;
 const PLOT_HEIGHT: f32 = 110.0;
 
-/// The dashboard: training progress, then the live curves per episode.
-pub fn dashboard_ui(ui: &mut egui::Ui, status: &CodriveStatus) {
-    dashboard_header_ui(ui, status);
-    dashboard_plots_ui(ui, status);
-}
-
 /// The dashboard's first lines: training progress (changes every step).
 pub fn dashboard_header_ui(ui: &mut egui::Ui, status: &CodriveStatus) {
     ui.label(RichText::new(format!("Training step {} of {}", status.train_steps, status.train_steps_total)).color(Color32::WHITE).strong());

@@ -95,12 +95,8 @@ impl CachedLayer {
             ..Default::default()
         };
         input.viewports.entry(egui::ViewportId::ROOT).or_default().native_pixels_per_point = Some(ppp);
-        let out = self.ctx.run_ui(input, |ui| {
-            egui::Frame::NONE.fill(background).show(ui, |ui| {
-                ui.set_min_size(points);
-                draw(ui);
-            });
-        });
+        // The render pass clears the texture to `background`.
+        let out = self.ctx.run_ui(input, |ui| draw(ui));
         let egui::FullOutput { shapes, mut textures_delta, pixels_per_point, .. } = out;
         let jobs = self.ctx.tessellate(shapes, pixels_per_point);
         for (id, deltas) in &textures_delta.set {
