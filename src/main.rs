@@ -13,27 +13,63 @@ use clap::Parser;
 #[cfg(all(target_os = "linux", target_env = "gnu"))]
 const MALLOC_TUNABLES: &str = "glibc.malloc.mmap_threshold=33554432:glibc.malloc.trim_threshold=268435456:glibc.malloc.top_pad=67108864";
 
+/// Where `XDG_RUNTIME_DIR` is not set (a container, CI, a service), the
+/// Wayland client library under Mesa's Vulkan and EGL drivers prints "error:
+/// XDG_RUNTIME_DIR is invalid or not set in the environment." twice whenever
+/// a graphics adapter is opened, which reads as a failure of `una`. As the
+/// XDG base-directory specification asks of an application then, the binary
+/// uses a private replacement: `$TMPDIR/una-runtime-UID`, mode 0700 and this
+/// user's own. `None` where the variable is set, or no such folder can be had.
+#[cfg(all(target_os = "linux", target_env = "gnu"))]
+fn private_runtime_dir() -> Option<std::path::PathBuf> {
+    use std::os::unix::fs::{DirBuilderExt, MetadataExt};
+    if std::env::var_os("XDG_RUNTIME_DIR").is_some() {
+        return None;
+    }
+    let uid = rustix::process::getuid().as_raw();
+    let dir = std::env::temp_dir().join(format!("una-runtime-{uid}"));
+    if let Err(e) = std::fs::DirBuilder::new().mode(0o700).create(&dir)
+        && e.kind() != std::io::ErrorKind::AlreadyExists
+    {
+        return None;
+    }
+    let meta = std::fs::symlink_metadata(&dir).ok()?;
+    (meta.is_dir() && meta.uid() == uid && meta.mode() & 0o777 == 0o700).then_some(dir)
+}
+
 /// glibc reads its tunables only when a process starts, so the binary runs
 /// itself again, once, with [`MALLOC_TUNABLES`] set (the same process: `exec`
-/// keeps its id, arguments and open files). A `GLIBC_TUNABLES` of the user's
-/// own is left alone, and where `exec` fails the run goes on as it is.
+/// keeps its id, arguments and open files), and with the
+/// [`private_runtime_dir`] where it lacks one. A `GLIBC_TUNABLES` or
+/// `XDG_RUNTIME_DIR` of the user's own is left alone, and where `exec` fails
+/// the run goes on as it is.
 #[cfg(all(target_os = "linux", target_env = "gnu"))]
-fn tune_malloc() {
+fn reexec_tuned() {
     use std::os::unix::process::CommandExt;
-    if std::env::var_os("GLIBC_TUNABLES").is_some() {
+    let tune = std::env::var_os("GLIBC_TUNABLES").is_none();
+    let runtime = private_runtime_dir();
+    if !tune && runtime.is_none() {
         return;
     }
     let mut args = std::env::args_os();
     let arg0 = args.next().unwrap_or_default();
+    let mut cmd = std::process::Command::new("/proc/self/exe");
+    cmd.arg0(arg0).args(args);
+    if tune {
+        cmd.env("GLIBC_TUNABLES", MALLOC_TUNABLES);
+    }
+    if let Some(dir) = runtime {
+        cmd.env("XDG_RUNTIME_DIR", dir);
+    }
     // Returns only when it failed.
-    let _ = std::process::Command::new("/proc/self/exe").arg0(arg0).args(args).env("GLIBC_TUNABLES", MALLOC_TUNABLES).exec();
+    let _ = cmd.exec();
 }
 
 #[cfg(not(all(target_os = "linux", target_env = "gnu")))]
-fn tune_malloc() {}
+fn reexec_tuned() {}
 
 fn main() -> ExitCode {
-    tune_malloc();
+    reexec_tuned();
     let cli = una::cli::Cli::parse();
     let level = match cli.verbose {
         0 => "warn",

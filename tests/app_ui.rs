@@ -326,5 +326,6 @@ fn the_dashboard_shows_training_progress() {
     });
     h.run();
     assert!(h.query_by_label("Training step 40 of 100").is_some());
-    assert!(h.query_by_label_contains("Episodes 3 · co-driver waited at most 12 ms").is_some());
+    assert!(h.query_by_label("Episodes 3 · 3 physics steps held").is_some());
+    assert!(h.query_by_label("co-driver waited at most 12 ms").is_some());
 }

@@ -256,3 +256,46 @@ fn una_render_writes_a_png_of_the_requested_size_and_refuses_bad_input() {
     assert_clean_error(&o, "no graphics adapter matches UNA_ADAPTER='no-such-gpu'");
     assert!(!dir.path().join("x.png").exists());
 }
+
+#[test]
+fn without_a_runtime_dir_the_binary_makes_a_private_one_and_mesa_stays_quiet() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = tempfile::tempdir().unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let render = |runtime: Option<&Path>| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_una"));
+        c.args(["render", "--width", "64", "--height", "48", "--out", "x.png"])
+            .current_dir(dir.path())
+            .env("UNA_ASSETS", Path::new(env!("CARGO_MANIFEST_DIR")).join("assets"))
+            .env("TMPDIR", tmp.path());
+        match runtime {
+            Some(r) => c.env("XDG_RUNTIME_DIR", r),
+            None => c.env_remove("XDG_RUNTIME_DIR"),
+        };
+        c.output().unwrap()
+    };
+    let private = || {
+        std::fs::read_dir(tmp.path())
+            .unwrap()
+            .filter_map(Result::ok)
+            .filter(|e| e.file_name().to_string_lossy().starts_with("una-runtime-"))
+            .map(|e| e.path())
+            .collect::<Vec<_>>()
+    };
+    // The user's own runtime folder is left alone.
+    let own = tempfile::tempdir().unwrap();
+    let o = render(Some(own.path()));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(private().is_empty(), "made one beside the user's own: {:?}", private());
+    // Without one, Mesa's "XDG_RUNTIME_DIR is invalid or not set" lines do not appear.
+    for _ in 0..2 {
+        let o = render(None);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(o.status.success(), "{err}");
+        assert!(!err.contains("XDG_RUNTIME_DIR"), "{err}");
+        let made = private();
+        assert_eq!(made.len(), 1, "{made:?}");
+        let mode = std::fs::metadata(&made[0]).unwrap().permissions().mode();
+        assert_eq!(mode & 0o777, 0o700, "{mode:o}");
+    }
+}

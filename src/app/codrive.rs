@@ -70,15 +70,10 @@ const PLOT_HEIGHT: f32 = 110.0;
 /// The dashboard's first lines: training progress (changes every step).
 pub fn dashboard_header_ui(ui: &mut egui::Ui, status: &CodriveStatus) {
     ui.label(RichText::new(format!("Training step {} of {}", status.train_steps, status.train_steps_total)).color(Color32::WHITE).strong());
-    ui.label(
-        RichText::new(format!(
-            "Episodes {} · co-driver waited at most {:.0} ms · {} physics steps held",
-            status.episodes.len(),
-            status.worst_wait_ms,
-            status.held_ticks
-        ))
-        .color(Color32::LIGHT_GRAY),
-    );
+    // Two short lines: one would wrap mid-phrase in the plots' width.
+    let grey = |text: String| RichText::new(text).color(Color32::LIGHT_GRAY);
+    ui.label(grey(format!("Episodes {} · {} physics steps held", status.episodes.len(), status.held_ticks)));
+    ui.label(grey(format!("co-driver waited at most {:.0} ms", status.worst_wait_ms)));
     if let Some(e) = &status.train_error {
         ui.label(RichText::new(format!("training stopped: {e}")).color(Color32::from_rgb(230, 80, 60)));
     }

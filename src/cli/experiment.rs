@@ -5,7 +5,7 @@
 //! `--emit slurm` writes a job-array script instead; `--collect DIR` builds
 //! the figures and the report from run folders wherever they ran.
 
-use std::collections::VecDeque;
+use std::collections::{HashMap, VecDeque};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::sync::{Arc, Mutex, mpsc};
@@ -263,6 +263,29 @@ fn timeline_wall_s(text: &str) -> (f64, usize) {
     (total + span.map_or(0.0, |(a, b)| b - a), invocations)
 }
 
+/// What a run costs is set by its method and estimator (the two tasks cost
+/// about the same), so the ETA groups runs by this.
+fn run_kind(spec: &RunSpec) -> String {
+    format!("{}-{}", spec.method, spec.uncertainty)
+}
+
+/// Projected seconds until every run left is done. A run costs the mean
+/// seconds of the finished runs of its kind, or of all finished runs where
+/// none of its kind has finished yet; a running one, less the seconds it has
+/// run. `jobs` run at once, and the grid cannot end before its longest run
+/// left. `finished` and `left` are `(kind, seconds)`; `None` before any run
+/// has finished.
+fn eta_s(finished: &[(String, f64)], left: &[(String, f64)], jobs: usize) -> Option<f64> {
+    let mean = |kind: Option<&str>| {
+        let xs: Vec<f64> = finished.iter().filter(|(k, _)| kind.is_none_or(|want| k == want)).map(|(_, s)| *s).collect();
+        (!xs.is_empty()).then(|| xs.iter().sum::<f64>() / xs.len() as f64)
+    };
+    let overall = mean(None)?;
+    let rest: Vec<f64> = left.iter().map(|(kind, ran)| (mean(Some(kind)).unwrap_or(overall) - ran).max(0.0)).collect();
+    let longest = rest.iter().copied().fold(0.0, f64::max);
+    Some((rest.iter().sum::<f64>() / jobs.max(1) as f64).max(longest))
+}
+
 /// Runs every unfinished run with `jobs` at once; returns the failures.
 fn run_grid(st: &Arc<Setup>, jobs: usize) -> Vec<String> {
     let runs = st.cfg.runs();
@@ -270,18 +293,24 @@ fn run_grid(st: &Arc<Setup>, jobs: usize) -> Vec<String> {
     let todo: VecDeque<RunSpec> =
         runs.into_iter().filter(|r| status(&st.layout.run(r), r, st.cfg.steps, st.cfg.eval_episodes) != RunStatus::Done).collect();
     let already = total - todo.len();
+    // The seconds of the runs finished before (their markers hold them), for the ETA.
+    let mut finished: Vec<(String, f64)> = runs_done(st);
     eprintln!("{total} runs: {already} finished, {} to run, {} at once", todo.len(), jobs.max(1));
     let timeline = Timeline { path: st.layout.root.join("timeline.jsonl") };
     timeline.note("start", serde_json::json!({ "jobs": jobs.max(1), "runs": total, "finished": already }));
     let queue = Arc::new(Mutex::new(todo));
+    let running: Arc<Mutex<HashMap<String, (String, Instant)>>> = Arc::default();
     let (tx, rx) = mpsc::channel::<(String, anyhow::Result<f64>)>();
     let workers: Vec<_> = (0..jobs.max(1))
         .map(|_| {
-            let (st, queue, tx) = (Arc::clone(st), Arc::clone(&queue), tx.clone());
+            let (st, queue, running, tx) = (Arc::clone(st), Arc::clone(&queue), Arc::clone(&running), tx.clone());
             std::thread::spawn(move || {
                 loop {
                     let next = queue.lock().ok().and_then(|mut q| q.pop_front());
                     let Some(spec) = next else { break };
+                    if let Ok(mut r) = running.lock() {
+                        r.insert(spec.id.clone(), (run_kind(&spec), Instant::now()));
+                    }
                     let result = run_one(&st, &spec);
                     if tx.send((spec.id.clone(), result)).is_err() {
                         break;
@@ -292,22 +321,22 @@ fn run_grid(st: &Arc<Setup>, jobs: usize) -> Vec<String> {
         .collect();
     drop(tx);
     let started = Instant::now();
-    let (mut done, mut failures, mut busy_s) = (already, Vec::new(), 0.0);
+    let (mut done, mut failures) = (already, Vec::new());
     for (id, result) in rx {
         done += 1;
+        let kind = running.lock().ok().and_then(|mut r| r.remove(&id)).map(|(k, _)| k);
         match result {
             Ok(sec) => {
                 timeline.note("run", serde_json::json!({ "id": id, "seconds": sec }));
-                busy_s += sec;
-                let finished_here = done - already - failures.len();
-                let left = total - done;
-                let running = left.min(jobs.max(1));
-                let eta = busy_s / finished_here.max(1) as f64 * left as f64 / jobs.max(1) as f64;
-                eprintln!(
-                    "[{done}/{total} done, {running} running, {} left, ETA {}] {id} in {sec:.1} s",
-                    left.saturating_sub(running),
-                    fmt_duration(eta)
-                );
+                finished.push((kind.unwrap_or_default(), sec));
+                let mut left: Vec<(String, f64)> =
+                    running.lock().map(|r| r.values().map(|(k, t)| (k.clone(), t.elapsed().as_secs_f64())).collect()).unwrap_or_default();
+                let now_running = left.len();
+                if let Ok(q) = queue.lock() {
+                    left.extend(q.iter().map(|r| (run_kind(r), 0.0)));
+                }
+                let eta = eta_s(&finished, &left, jobs).map_or_else(|| "–".to_owned(), fmt_duration);
+                eprintln!("[{done}/{total} done, {now_running} running, {} left, ETA {eta}] {id} in {sec:.1} s", left.len() - now_running,);
             }
             Err(e) => {
                 timeline.note("failed", serde_json::json!({ "id": id }));
@@ -328,6 +357,20 @@ fn run_grid(st: &Arc<Setup>, jobs: usize) -> Vec<String> {
         timeline.path.display()
     );
     failures
+}
+
+/// `(kind, seconds)` of every run of the grid that has finished, from the
+/// markers in their folders.
+fn runs_done(st: &Setup) -> Vec<(String, f64)> {
+    st.cfg
+        .runs()
+        .iter()
+        .filter_map(|spec| {
+            let text = std::fs::read_to_string(Layout::done_marker(&st.layout.run(spec))).ok()?;
+            let marker: DoneMarker = serde_json::from_str(&text).ok()?;
+            (marker.spec == *spec && marker.seconds > 0.0).then(|| (run_kind(spec), marker.seconds))
+        })
+        .collect()
 }
 
 /// Builds every figure and `report.md` in `out` from the runs under `runs_root`.
@@ -540,7 +583,22 @@ pub fn run(assets: &Assets, a: &ExperimentArgs) -> anyhow::Result<()> {
 
 #[cfg(test)]
 mod tests {
-    use super::timeline_wall_s;
+    use super::{eta_s, timeline_wall_s};
+
+    #[test]
+    fn the_eta_prices_each_run_left_by_the_finished_runs_of_its_kind() {
+        let f = |k: &str, s: f64| (k.to_owned(), s);
+        let finished = [f("sac", 100.0), f("sac", 200.0), f("hil", 500.0)];
+        // A sac run queued (150), a hil run 100 s in (400 more), a kind not seen yet (the mean, 800/3).
+        let left = [f("sac", 0.0), f("hil", 100.0), f("ens", 0.0)];
+        let eta = eta_s(&finished, &left, 2).unwrap();
+        assert!((eta - (150.0 + 400.0 + 800.0 / 3.0) / 2.0).abs() < 1e-9, "{eta}");
+        // One long run left: the grid waits for it, whatever the jobs.
+        assert_eq!(eta_s(&finished, &[f("hil", 0.0)], 2), Some(500.0));
+        // A run past its kind's mean has nothing left, not a negative time.
+        assert_eq!(eta_s(&finished, &[f("sac", 900.0)], 1), Some(0.0));
+        assert_eq!(eta_s(&[], &left, 2), None);
+    }
 
     #[test]
     fn the_grid_s_wall_time_adds_the_spans_of_its_invocations() {
