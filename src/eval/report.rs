@@ -117,6 +117,31 @@ pub fn spearman(x: &[f64], y: &[f64]) -> Option<(f64, f64, f64)> {
     Some((rho, (z - 1.96 * se).tanh(), (z + 1.96 * se).tanh()))
 }
 
+/// Spearman's partial rank correlation of `x` and `y` at a given `z` (the
+/// rank correlations combined: `(ρxy − ρxz·ρyz) / √((1 − ρxz²)(1 − ρyz²))`)
+/// and its 95% interval (Fisher z with one variable controlled).
+#[must_use]
+pub fn partial_spearman(x: &[f64], y: &[f64], z: &[f64]) -> Option<(f64, f64, f64)> {
+    let rows: Vec<(f64, f64, f64)> = x
+        .iter()
+        .zip(y)
+        .zip(z)
+        .map(|((a, b), c)| (*a, *b, *c))
+        .filter(|(a, b, c)| a.is_finite() && b.is_finite() && c.is_finite())
+        .collect();
+    let n = rows.len();
+    if n < 5 {
+        return None;
+    }
+    let col = |f: fn(&(f64, f64, f64)) -> f64| rows.iter().map(f).collect::<Vec<_>>();
+    let (x, y, z) = (col(|r| r.0), col(|r| r.1), col(|r| r.2));
+    let (rxy, rxz, ryz) = (spearman(&x, &y)?.0, spearman(&x, &z)?.0, spearman(&y, &z)?.0);
+    let rho = ((rxy - rxz * ryz) / ((1.0 - rxz * rxz) * (1.0 - ryz * ryz)).sqrt()).clamp(-0.999_999, 0.999_999);
+    let zf = rho.atanh();
+    let se = 1.0 / ((n as f64 - 4.0).max(1.0)).sqrt();
+    Some((rho, (zf - 1.96 * se).tanh(), (zf + 1.96 * se).tanh()))
+}
+
 /// Final training return of a run: the mean return of the episodes in its
 /// last 10% of steps (or its last episode).
 fn final_value(r: &RunData, value: TrainValue) -> f64 {
@@ -293,12 +318,29 @@ pub fn claims(inp: &ReportInputs<'_>) -> Vec<Claim> {
         let col = |f: fn(&super::figures::EvalStep) -> f64| steps.iter().map(|s| f(s)).collect::<Vec<_>>();
         let sigma = col(|s| s.sigma_h);
         let fmt = |r: Option<(f64, f64, f64)>| r.map_or("n/a".to_owned(), |(r, lo, hi)| format!("{r:.2} [{lo:.2}, {hi:.2}]"));
-        let e = spearman(&col(|s| s.v_ai), &sigma);
+        let (v_ai, v_h) = (col(|s| s.v_ai), col(|s| s.v_h));
+        let e = spearman(&v_ai, &sigma);
+        // Eq. 22 lowers σ_h as V_ai rises at a given V_h; where the two
+        // variances rise and fall together, σ_h (∝ √v_h) can follow them up.
+        let at_v_h = partial_spearman(&v_ai, &sigma, &v_h);
+        let together = spearman(&v_ai, &v_h);
+        let below = |r: Option<(f64, f64, f64)>| r.is_some_and(|r| r.2 < 0.0);
         out.push(Claim {
             id: 'e',
             text: "σ_h shrinks when V_ai is high",
-            verdict: e.map_or(Verdict::NoData, |(_, _, hi)| if hi < 0.0 { Verdict::Reproduced } else { Verdict::NotReproduced }),
-            evidence: format!("Spearman ρ(V_ai, σ_h) = {} over {} noise-free evaluation steps of una-sac (95% interval, Fisher z); reproduced when the interval is below 0", fmt(e), steps.len()),
+            verdict: match e {
+                None => Verdict::NoData,
+                Some(_) if below(e) => Verdict::Reproduced,
+                Some(_) if below(at_v_h) => Verdict::Partly,
+                Some(_) => Verdict::NotReproduced,
+            },
+            evidence: format!(
+                "Spearman ρ(V_ai, σ_h) = {} over {} noise-free evaluation steps of una-sac (95% interval, Fisher z; reproduced when below 0); partial ρ(V_ai, σ_h) at a given V_h = {} (partly when only this is below 0); ρ(V_ai, V_h) = {}: Eq. 22's σ_h² = σ_ref²·v_h·exp(−β·v_ai/v_h) grows with v_h, so where the two variances move together σ_h follows them",
+                fmt(e),
+                steps.len(),
+                fmt(at_v_h),
+                fmt(together)
+            ),
         });
         let fh = spearman(&sigma, &col(|s| s.s_human));
         let fa = spearman(&sigma, &col(|s| s.s_ai));
@@ -483,6 +525,20 @@ mod tests {
         let y: Vec<f64> = x.iter().map(|v| -v * v).collect();
         let (rho, lo, hi) = spearman(&x, &y).unwrap();
         assert!((rho + 1.0).abs() < 1e-5 && lo <= rho && hi >= rho && hi < 0.0);
+        // y falls with x at a given z, though both rise with z: the marginal
+        // correlation is positive, the partial one negative.
+        let noise = |i: f64, k: f64| ((i * k).sin() * 43_758.545).fract() * 5.0;
+        let z: Vec<f64> = (0..300).map(f64::from).collect();
+        let x: Vec<f64> = z.iter().map(|&v| v + noise(v, 12.9898)).collect();
+        let y: Vec<f64> = z.iter().zip(&x).map(|(&v, &xv)| v - (xv - v)).collect();
+        assert!(spearman(&x, &y).unwrap().1 > 0.9);
+        let (p, plo, phi) = partial_spearman(&x, &y, &z).unwrap();
+        assert!(p < -0.5 && plo <= p && p <= phi && phi < 0.0, "{p} [{plo}, {phi}]");
+        // With y's own noise, independent of x's, nothing is left at a given z.
+        let y2: Vec<f64> = z.iter().map(|&v| v + noise(v, 78.233)).collect();
+        let (p2, lo2, hi2) = partial_spearman(&x, &y2, &z).unwrap();
+        assert!(p2.abs() < 0.2 && lo2 < 0.0 && hi2 > 0.0, "{p2} [{lo2}, {hi2}]");
+        assert_eq!(partial_spearman(&x[..4], &y[..4], &z[..4]), None);
         assert_eq!(Verdict::of(2, 2), Verdict::Reproduced);
         assert_eq!(Verdict::of(1, 2), Verdict::Partly);
         assert_eq!(Verdict::of(0, 2), Verdict::NotReproduced);
