@@ -5,7 +5,8 @@
 //! controller with its sign flipped, −1,700 on its own) drives σ_h up, so
 //! that arbitration leans on the AI and the result approaches SAC's — is the
 //! ignored test below, which **fails today**: the bad human's σ_h comes out
-//! lower than the good one's (see the README's Tests section).
+//! lower than the good one's, for the sign-flipped controller and for an
+//! erratic one alike (see the README's Tests section).
 
 #![allow(clippy::expect_used, clippy::unwrap_used)] // test code: a failed expect is a failed test
 
@@ -17,6 +18,21 @@ use una::train::{HumanSource, Method, SacConfig};
 /// The synthetic human: torque in [−2, 2] as an action in [−1, 1].
 struct Controller {
     sign: f32,
+}
+
+/// An erratic human: full torque one way or the other, as a hash of the
+/// state (deterministic, like a learned human model, and useless).
+struct Erratic;
+
+impl HumanSource for Erratic {
+    fn actions(&self, obs: &[f32], rows: usize) -> Vec<f32> {
+        (0..rows)
+            .map(|i| {
+                let h = (obs[3 * i] * 12.9898 + obs[3 * i + 1] * 78.233 + obs[3 * i + 2] * 37.719).sin() * 43_758.545;
+                if h.fract().abs() < 0.5 { 1.0 } else { -1.0 }
+            })
+            .collect()
+    }
 }
 
 impl HumanSource for Controller {
@@ -45,14 +61,14 @@ struct Result {
     mean_sigma_h: f64,
 }
 
-fn run(method: Method, human: Option<Controller>) -> Result {
+fn run(method: Method, human: Option<Box<dyn HumanSource + Send>>) -> Result {
     let dir = tempfile::tempdir().unwrap();
     let sac = SacConfig { hidden: 64, batch_size: 64, learning_starts: 500, ..SacConfig::default() };
     let mut cfg = TrainConfig::new("pendulum", method, STEPS, 1);
     cfg.eval_episodes = 10;
     cfg.checkpoint_every = 0;
     cfg.sac = sac;
-    let parts = RunParts { human: human.map(|h| TrainHuman::Source(Box::new(h))), ..RunParts::default() };
+    let parts = RunParts { human: human.map(TrainHuman::Source), ..RunParts::default() };
     let mut t = Trainer::new(cfg, Pendulum::new(), "pendulum-v1", Some(dir.path()), &training_device(), parts).unwrap();
     let eval_return = train(&mut t, |_, _| {}).unwrap().unwrap().mean_return;
     let metrics = std::fs::read_to_string(dir.path().join("metrics.csv")).unwrap();
@@ -78,21 +94,23 @@ fn summary(sac: &Result, good: Option<&Result>, bad: Option<&Result>) -> String 
 #[test]
 fn a_good_human_makes_una_sac_learn_faster_than_sac() {
     let sac = run(Method::Sac, None);
-    let good = run(Method::UnaSac, Some(Controller { sign: 1.0 }));
+    let good = run(Method::UnaSac, Some(Box::new(Controller { sign: 1.0 })));
     let s = summary(&sac, Some(&good), None);
     // Measured 2026-12-14: sac −1059, una-sac with the good human −198.
     assert!(good.eval_return > sac.eval_return + 300.0 && good.eval_return > -400.0, "{s}");
 }
 
 #[test]
-#[ignore = "fails today (σ_h does not rise for a consistently bad human): cargo test --release --test una_pendulum -- --ignored"]
+#[ignore = "fails today (σ_h does not rise for a bad human, consistently wrong or erratic): cargo test --release --test una_pendulum -- --ignored"]
 fn a_bad_human_raises_sigma_h_and_una_sac_approaches_sac() {
     let sac = run(Method::Sac, None);
-    let good = run(Method::UnaSac, Some(Controller { sign: 1.0 }));
-    let bad = run(Method::UnaSac, Some(Controller { sign: -1.0 }));
-    let s = summary(&sac, Some(&good), Some(&bad));
-    // A bad human is trusted less …
-    assert!(bad.mean_sigma_h > 1.5 * good.mean_sigma_h, "{s}");
-    // … and the result is SAC's, not the bad human's (−1,700 alone).
-    assert!((bad.eval_return - sac.eval_return).abs() < 400.0 && bad.eval_return > -1_400.0, "{s}");
+    let good = run(Method::UnaSac, Some(Box::new(Controller { sign: 1.0 })));
+    // Measured 2026-12-15: σ_h 0.084 with the erratic human, 0.188 with the good one.
+    for bad in [run(Method::UnaSac, Some(Box::new(Controller { sign: -1.0 }))), run(Method::UnaSac, Some(Box::new(Erratic)))] {
+        let s = summary(&sac, Some(&good), Some(&bad));
+        // A bad human is trusted less …
+        assert!(bad.mean_sigma_h > 1.5 * good.mean_sigma_h, "{s}");
+        // … and the result is SAC's, not the bad human's.
+        assert!((bad.eval_return - sac.eval_return).abs() < 400.0 && bad.eval_return > -1_400.0, "{s}");
+    }
 }
