@@ -371,6 +371,12 @@ fn una_sac_trains_with_corrections_and_evaluates_with_the_reference_rows() {
         ),
         "nowhere",
     );
+    // sac trains without a human, but the one it names is its evaluation's.
+    assert_clean_error(
+        &una(&["train", "--method", "sac", "--scenario", "t1-straight", "--human", "nowhere", "--steps", "10", "--out", "w"], dir.path()),
+        "nowhere",
+    );
+    assert!(!dir.path().join("w").exists(), "a run folder was left behind");
 }
 
 /// The binary re-executes itself once with glibc's malloc settings for

@@ -120,6 +120,11 @@ pub fn driving_parts(
     let mut parts = RunParts::default();
     if !cfg.method.has_human() {
         anyhow::ensure!(cfg.corrections.corrector.is_none(), "sac has no human: --corrections needs another method");
+        // Not used in training, but the run's config keeps it as the human
+        // that `una eval` pairs with this run: a wrong path fails now.
+        if let Some(path) = &cfg.human_model {
+            HumanModel::load(path, &format!("{:016x}", observation_layout_hash()), device)?;
+        }
         return Ok(parts);
     }
     let path = cfg.human_model.as_deref().ok_or_else(|| anyhow::anyhow!("method {} needs --human MODEL_DIR", cfg.method))?;
