@@ -180,15 +180,13 @@ fn a_checkpoint_is_refused_by_a_mismatching_run() {
     assert!(e.contains("does not match") && e.contains("environment"), "{e}");
     let mut other = cfg.clone();
     other.seed = 4;
-    assert!(
-        err(Trainer::resume(other, Pendulum::new(), "pendulum-v1", dir.path(), &device, RunParts::default()))
-            .contains("configuration differs")
-    );
+    let e = err(Trainer::resume(other, Pendulum::new(), "pendulum-v1", dir.path(), &device, RunParts::default()));
+    assert!(e.contains("configuration differs: seed: 3 in the checkpoint, 4 here"), "{e}");
+    // A nested field is named by its path in config.json.
     let mut other = cfg.clone();
     other.sac.hidden = 64;
-    assert!(
-        err(Trainer::resume(other, Pendulum::new(), "pendulum-v1", dir.path(), &device, RunParts::default())).contains("does not match")
-    );
+    let e = err(Trainer::resume(other, Pendulum::new(), "pendulum-v1", dir.path(), &device, RunParts::default()));
+    assert!(e.contains("does not match") && e.contains("sac.hidden: 32 in the checkpoint, 64 here"), "{e}");
     let empty = tempfile::tempdir().unwrap();
     assert!(
         err(Trainer::resume(cfg.clone(), Pendulum::new(), "pendulum-v1", empty.path(), &device, RunParts::default()))

@@ -165,6 +165,39 @@ pub fn read_meta(dir: &Path) -> Result<CheckpointMeta, TrainError> {
     serde_json::from_value(value).map_err(|e| ck_err(&p, format!("corrupt: {e}")))
 }
 
+/// What differs between the checkpoint's configuration and this run's, as
+/// `field: VALUE in the checkpoint, VALUE here` for up to three fields
+/// (nested ones by their path, as in `config.json`).
+fn config_differences(checkpoint: &TrainConfig, here: &TrainConfig) -> String {
+    fn walk(path: &str, a: &serde_json::Value, b: &serde_json::Value, out: &mut Vec<String>) {
+        match (a, b) {
+            (serde_json::Value::Object(x), serde_json::Value::Object(y)) => {
+                let mut keys: Vec<&String> = x.keys().chain(y.keys()).collect();
+                keys.sort();
+                keys.dedup();
+                for k in keys {
+                    let null = serde_json::Value::Null;
+                    let sub = if path.is_empty() { k.clone() } else { format!("{path}.{k}") };
+                    walk(&sub, x.get(k).unwrap_or(&null), y.get(k).unwrap_or(&null), out);
+                }
+            }
+            _ if a != b => out.push(format!("{path}: {a} in the checkpoint, {b} here")),
+            _ => {}
+        }
+    }
+    let (Ok(a), Ok(b)) = (serde_json::to_value(checkpoint), serde_json::to_value(here)) else {
+        return "(the configurations cannot be compared)".to_owned();
+    };
+    let mut out = Vec::new();
+    walk("", &a, &b, &mut out);
+    let more = out.len().saturating_sub(3);
+    out.truncate(3);
+    if more > 0 {
+        out.push(format!("and {more} more"));
+    }
+    out.join("; ")
+}
+
 /// Loads the checkpoint of `out` into a freshly built trainer; returns its step.
 pub(super) fn load<E: Env + Clone>(t: &mut Trainer<E>, out: &Path, device: &burn::tensor::Device) -> Result<u64, TrainError>
 where
@@ -182,10 +215,7 @@ where
     let mut same = meta.config.clone();
     same.steps = t.cfg.steps;
     if same != t.cfg {
-        return Err(mismatch(format!(
-            "the configuration differs (checkpoint: method {}, seed {}, env {})",
-            meta.config.method, meta.config.seed, meta.config.env
-        )));
+        return Err(mismatch(format!("the configuration differs: {}", config_differences(&same, &t.cfg))));
     }
     if meta.step > t.cfg.steps {
         return Err(mismatch(format!("the checkpoint is at step {}, beyond --steps {}", meta.step, t.cfg.steps)));
