@@ -369,12 +369,14 @@ fn una_sac_trains_with_corrections_and_evaluates_with_the_reference_rows() {
             &["train", "--method", "una-sac", "--scenario", "t1-straight", "--human", "nowhere", "--steps", "10", "--out", "z"],
             dir.path(),
         ),
-        "nowhere",
+        "nowhere: no such human model folder",
     );
+    // A folder that is not a human model (here: a run folder) says so.
+    assert_clean_error(&una(&["eval", "--run", "una", "--human", "una", "--episodes", "1"], dir.path()), "una: not a human model");
     // sac trains without a human, but the one it names is its evaluation's.
     assert_clean_error(
         &una(&["train", "--method", "sac", "--scenario", "t1-straight", "--human", "nowhere", "--steps", "10", "--out", "w"], dir.path()),
-        "nowhere",
+        "nowhere: no such human model folder",
     );
     assert!(!dir.path().join("w").exists(), "a run folder was left behind");
 }

@@ -445,6 +445,11 @@ impl HumanModel {
     pub fn load(dir: &Path, observation_layout_hash: &str, device: &Device) -> Result<Self, HumanModelError> {
         let meta_path = dir.join("meta.json");
         let err = |p: &Path, m: String| HumanModelError::File { path: p.to_owned(), message: m };
+        if !meta_path.is_file() {
+            let what =
+                if dir.is_dir() { "not a human model (no meta.json; make one with `una fit-human`)" } else { "no such human model folder" };
+            return Err(err(dir, what.into()));
+        }
         let text = std::fs::read_to_string(&meta_path).map_err(|e| err(&meta_path, e.to_string()))?;
         let meta: HumanModelMeta = serde_json::from_str(&text).map_err(|e| err(&meta_path, format!("corrupt: {e}")))?;
         if meta.format != HUMAN_MODEL_FORMAT {
