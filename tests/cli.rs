@@ -246,6 +246,10 @@ fn fit_human_on_the_shipped_sample_saves_a_model_with_per_driver_errors() {
     assert!(dir.path().join("human/model.bpk").is_file() && dir.path().join("human/meta.json").is_file());
     assert_clean_error(&una(&["fit-human", "--demos", "nowhere"], dir.path()), "not a dataset");
     assert_clean_error(&una(&["fit-human", "--demos", "demos", "--drivers", "ghost", "--out", "h2"], dir.path()), "no human frames");
+    // An output that cannot be written fails before the fit (no epoch printed).
+    std::fs::write(dir.path().join("file"), "").expect("write");
+    let o = una(&["fit-human", "--demos", "demos", "--max-epochs", "3", "--out", "file/sub"], dir.path());
+    assert_clean_error(&o, "file/sub: cannot create the output folder");
 
     // Eq. 46's reference policy: a SAC run's actor (one Gaussian on the
     // observation) or another human model; a mixture actor, a run on another
