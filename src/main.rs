@@ -76,8 +76,13 @@ fn main() -> ExitCode {
         1 => "info",
         _ => "debug",
     };
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(format!("{level},wgpu=warn,wgpu_core=warn,wgpu_hal=warn,naga=warn")));
+    // winit warns about every X server without a desktop's settings (Xvfb:
+    // "error setting XSETTINGS", a "certifiably insane" 0 mm screen): noise
+    // unless more output was asked for.
+    let winit = if cli.verbose == 0 { "error" } else { level };
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
+        tracing_subscriber::EnvFilter::new(format!("{level},wgpu=warn,wgpu_core=warn,wgpu_hal=warn,naga=warn,winit={winit}"))
+    });
     tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).init();
     match una::cli::run(cli) {
         Ok(()) => ExitCode::SUCCESS,

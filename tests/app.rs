@@ -89,8 +89,11 @@ fn the_app_drives_records_and_shows_the_hud_and_the_road() {
         dir.path(),
     );
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "una drive failed: {}\n{stdout}", String::from_utf8_lossy(&out.stderr));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "una drive failed: {stderr}\n{stdout}");
     assert!(stdout.contains("saved 1 episode(s)"), "{stdout}");
+    // A clean drive logs no warnings or errors (Xvfb's quirks stay quiet).
+    assert!(!stderr.contains("WARN") && !stderr.to_lowercase().contains("error"), "{stderr}");
     // The dataset: `una dataset validate` accepts it, and it holds the drive.
     let v = una().args(["dataset", "validate", data.to_str().unwrap()]).output().unwrap();
     assert!(v.status.success(), "{}", String::from_utf8_lossy(&v.stderr));
