@@ -328,7 +328,9 @@ fn run_grid(st: &Arc<Setup>, jobs: usize) -> Vec<String> {
         match result {
             Ok(sec) => {
                 timeline.note("run", serde_json::json!({ "id": id, "seconds": sec }));
-                finished.push((kind.unwrap_or_default(), sec));
+                if sec > 0.0 {
+                    finished.push((kind.unwrap_or_default(), sec));
+                }
                 let mut left: Vec<(String, f64)> =
                     running.lock().map(|r| r.values().map(|(k, t)| (k.clone(), t.elapsed().as_secs_f64())).collect()).unwrap_or_default();
                 let now_running = left.len();
@@ -336,7 +338,7 @@ fn run_grid(st: &Arc<Setup>, jobs: usize) -> Vec<String> {
                     left.extend(q.iter().map(|r| (run_kind(r), 0.0)));
                 }
                 let eta = eta_s(&finished, &left, jobs).map_or_else(|| "–".to_owned(), fmt_duration);
-                eprintln!("[{done}/{total} done, {now_running} running, {} left, ETA {eta}] {id} in {sec:.1} s", left.len() - now_running,);
+                eprintln!("[{done}/{total} done, {now_running} running, {} left, ETA {eta}] {id} in {sec:.1} s", left.len() - now_running);
             }
             Err(e) => {
                 timeline.note("failed", serde_json::json!({ "id": id }));
