@@ -59,6 +59,9 @@ const STEPS: u64 = 3_000;
 struct Result {
     eval_return: f64,
     mean_sigma_h: f64,
+    /// Means over the episodes of V_ai and V_h (the ratio that sets σ_h).
+    mean_v_ai: f64,
+    mean_v_h: f64,
 }
 
 fn run(method: Method, human: Option<Box<dyn HumanSource + Send>>) -> Result {
@@ -74,19 +77,28 @@ fn run(method: Method, human: Option<Box<dyn HumanSource + Send>>) -> Result {
     let metrics = std::fs::read_to_string(dir.path().join("metrics.csv")).unwrap();
     let mut lines = metrics.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let col = header.iter().position(|h| *h == "sigma_h").unwrap();
-    let sig: Vec<f64> = lines.filter_map(|l| l.split(',').nth(col).and_then(|v| v.parse::<f64>().ok())).filter(|v| v.is_finite()).collect();
-    let mean_sigma_h = if sig.is_empty() { f64::NAN } else { sig.iter().sum::<f64>() / sig.len() as f64 };
-    Result { eval_return, mean_sigma_h }
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    let mean_of = |name: &str| {
+        let col = header.iter().position(|h| *h == name).unwrap();
+        let v: Vec<f64> = rows.iter().filter_map(|r| r.get(col).and_then(|v| v.parse::<f64>().ok())).filter(|v| v.is_finite()).collect();
+        if v.is_empty() { f64::NAN } else { v.iter().sum::<f64>() / v.len() as f64 }
+    };
+    Result { eval_return, mean_sigma_h: mean_of("sigma_h"), mean_v_ai: mean_of("v_ai"), mean_v_h: mean_of("v_h") }
 }
 
 fn summary(sac: &Result, good: Option<&Result>, bad: Option<&Result>) -> String {
     let mut s = format!("after {STEPS} steps: sac {:.0}", sac.eval_return);
     if let Some(g) = good {
-        s += &format!("; una-sac with the good human {:.0} (σ_h {:.3})", g.eval_return, g.mean_sigma_h);
+        s += &format!(
+            "; una-sac with the good human {:.0} (σ_h {:.3}, V_ai {:.3}, V_h {:.3})",
+            g.eval_return, g.mean_sigma_h, g.mean_v_ai, g.mean_v_h
+        );
     }
     if let Some(b) = bad {
-        s += &format!("; with the bad human {:.0} (σ_h {:.3})", b.eval_return, b.mean_sigma_h);
+        s += &format!(
+            "; with the bad human {:.0} (σ_h {:.3}, V_ai {:.3}, V_h {:.3})",
+            b.eval_return, b.mean_sigma_h, b.mean_v_ai, b.mean_v_h
+        );
     }
     s
 }
