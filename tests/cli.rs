@@ -250,6 +250,12 @@ fn fit_human_on_the_shipped_sample_saves_a_model_with_per_driver_errors() {
     std::fs::write(dir.path().join("file"), "").expect("write");
     let o = una(&["fit-human", "--demos", "demos", "--max-epochs", "3", "--out", "file/sub"], dir.path());
     assert_clean_error(&o, "file/sub: cannot create the output folder");
+    // No epochs would save the unfitted model as if it were fitted.
+    assert_clean_error(
+        &una(&["fit-human", "--demos", "demos", "--max-epochs", "0", "--out", "h0"], dir.path()),
+        "--max-epochs must be at least 1",
+    );
+    assert!(!dir.path().join("h0").exists(), "nothing is saved");
 
     // Eq. 46's reference policy: a SAC run's actor (one Gaussian on the
     // observation) or another human model; a mixture actor, a run on another

@@ -4,7 +4,7 @@
 //!
 //! Fast tier: `t2-curve` at reduced scale (2×64 networks, 9,500 steps: at
 //! 8,500–9,500 una-sac succeeds in 85–95% of the test episodes and SAC alone
-//! in none; from 10,000 SAC gets there too) and `t1-straight` (2×64, 3,000
+//! in none; from 10,000 SAC gets there too) and `t1-straight` (2×64, 4,500
 //! steps). The full check on `t2-curve` (2×256, 15,000 steps: una-sac has
 //! converged there while SAC alone has not; at 20,000 SAC reaches the target
 //! too) is `cargo test --test learning -- --ignored` (about 8 min on an idle
@@ -122,7 +122,11 @@ fn una_sac_beats_sac_and_the_human_on_t2_at_reduced_scale_under_human_noise() {
 
 #[test]
 fn una_sac_beats_sac_and_the_human_on_t1_under_human_noise() {
-    check(&Budget { scenario: "t1-straight", demos_per_driver: 3, hidden: 64, steps: 3_000, eval_episodes: 10 });
+    // Measured 2026-12-15 (Intel Xeon) for training seeds 1, 2, 3: una-sac
+    // 100%, 100%, 60% (returns 404.5, 435.4, 314.4), human-only 50% (207.3),
+    // sac 0%, 0%, 0% of 10 episodes. At 3,000 steps una-sac had converged
+    // for one seed of three; at 6,000 SAC alone got there for one.
+    check(&Budget { scenario: "t1-straight", demos_per_driver: 3, hidden: 64, steps: 4_500, eval_episodes: 10 });
 }
 
 #[test]

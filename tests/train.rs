@@ -309,3 +309,35 @@ fn an_environment_on_its_own_clock_gets_the_updates_while_it_steps() {
     // sampled other batches than the in-turn trainer's.
     assert_ne!(pipelined, whole, "the updates did not run between start_step and finish_step");
 }
+
+#[test]
+fn networks_built_on_two_threads_at_once_start_from_their_seeds_parameters() {
+    use una::train::human::{HumanFitConfig, HumanModel};
+    // burn draws initial parameters from one generator per process; an agent
+    // and a human model built side by side (two tests, the app's trainer)
+    // must each get the parameters their seed gives them alone.
+    let device = training_device();
+    let cfg = SacConfig { hidden: 128, ..SacConfig::default() };
+    let names: Vec<String> = (0..24).map(|i| format!("o{i}")).collect();
+    let (state, action) = (vec![0.1f32; 24], vec![0.2f32, -0.3]);
+    let agent = || Agent::new(24, 2, cfg.clone(), 1, &device).q_value(&state, &action);
+    let human = || {
+        let fit = HumanFitConfig { hidden: 128, ..HumanFitConfig::default() };
+        HumanModel::new(24, &names, "layout", fit, &device).predict(&state, 1)
+    };
+    let (agent_alone, human_alone) = (agent(), human());
+    let start = std::sync::Barrier::new(2);
+    let (agents, humans) = std::thread::scope(|s| {
+        let a = s.spawn(|| {
+            start.wait();
+            (0..6).map(|_| agent()).collect::<Vec<_>>()
+        });
+        let h = s.spawn(|| {
+            start.wait();
+            (0..6).map(|_| human()).collect::<Vec<_>>()
+        });
+        (a.join().unwrap(), h.join().unwrap())
+    });
+    assert!(agents.iter().all(|q| q.to_bits() == agent_alone.to_bits()), "agents: {agents:?} vs {agent_alone}");
+    assert!(humans.iter().all(|a| *a == human_alone), "human models: {humans:?} vs {human_alone:?}");
+}

@@ -37,6 +37,7 @@ pub struct FitHumanArgs {
 
 /// Runs `una fit-human`.
 pub fn run(a: &FitHumanArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(a.max_epochs > 0, "--max-epochs must be at least 1");
     let device = a.device.device()?;
     let here = format!("{:016x}", observation_layout_hash());
     let demos = read_demonstrations(&a.demos, &a.drivers, HumanFitConfig::default().validation_every)?;

@@ -29,6 +29,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
+use super::device::{materialize, seeded};
 use super::method::{Method, SharedControlConfig, Uncertainty};
 use super::mixture::{
     HumanGaussian, LOG_SQRT_2PI, Mixture, arbitration_log_prob, at_clamp, atanh_clipped, human_variance, tanh_correction,
@@ -646,26 +647,30 @@ impl Agent {
         seed: u64,
         device: &Device,
     ) -> Self {
-        device.seed(seed);
         let state_dim = if method.augments_state() { obs_dim + act_dim } else { obs_dim };
         let k = method.components(&shared);
-        let actor = MixtureActor::new(state_dim, act_dim, k, cfg.hidden, device);
-        let critic = TwinCritic::new(state_dim, act_dim, cfg.hidden, device);
-        let critic_target = critic.clone().fork(device).no_grad();
-        let variance = if method.uses_uncertainty() {
-            match shared.uncertainty {
-                Uncertainty::Moment | Uncertainty::VarianceTd => {
-                    VarianceNets { net: Some(Critic::new(state_dim, act_dim, cfg.hidden, device)), ensemble: Vec::new() }
+        let (actor, critic, variance) = seeded(device, seed, || {
+            let actor = materialize(MixtureActor::new(state_dim, act_dim, k, cfg.hidden, device));
+            let critic = materialize(TwinCritic::new(state_dim, act_dim, cfg.hidden, device));
+            let variance = if method.uses_uncertainty() {
+                match shared.uncertainty {
+                    Uncertainty::Moment | Uncertainty::VarianceTd => {
+                        VarianceNets { net: Some(materialize(Critic::new(state_dim, act_dim, cfg.hidden, device))), ensemble: Vec::new() }
+                    }
+                    Uncertainty::Ensemble => VarianceNets {
+                        net: None,
+                        ensemble: (0..shared.ensemble_size.max(2))
+                            .map(|_| materialize(Critic::new(state_dim, act_dim, cfg.hidden, device)))
+                            .collect(),
+                    },
+                    Uncertainty::DoubleQ => VarianceNets { net: None, ensemble: Vec::new() },
                 }
-                Uncertainty::Ensemble => VarianceNets {
-                    net: None,
-                    ensemble: (0..shared.ensemble_size.max(2)).map(|_| Critic::new(state_dim, act_dim, cfg.hidden, device)).collect(),
-                },
-                Uncertainty::DoubleQ => VarianceNets { net: None, ensemble: Vec::new() },
-            }
-        } else {
-            VarianceNets { net: None, ensemble: Vec::new() }
-        };
+            } else {
+                VarianceNets { net: None, ensemble: Vec::new() }
+            };
+            (actor, critic, variance)
+        });
+        let critic_target = critic.clone().fork(device).no_grad();
         let variance_target = variance.net.as_ref().map(|n| n.clone().fork(device).no_grad());
         let temperature = Temperature::new(cfg.initial_alpha, k, device);
         let adam = AdamConfig::new().with_epsilon(1e-8);
@@ -1668,12 +1673,15 @@ mod tests {
     #[test]
     fn sac_actor_loss_in_two_halves_has_the_whole_batch_gradient() {
         let device = super::super::device::training_device();
-        device.seed(11);
         let (b, s, d) = (32, 6, 2);
-        let actor = MixtureActor::new(s, d, 1, 32, &device);
-        let critic = TwinCritic::new(s, d, 32, &device).no_grad();
-        let obs = Tensor::<2>::random([b, s], burn::tensor::Distribution::Normal(0.0, 1.0), &device);
-        let eps = Tensor::<2>::random([b, d], burn::tensor::Distribution::Normal(0.0, 1.0), &device);
+        let (actor, critic, obs, eps) = seeded(&device, 11, || {
+            (
+                materialize(MixtureActor::new(s, d, 1, 32, &device)),
+                materialize(TwinCritic::new(s, d, 32, &device)).no_grad(),
+                Tensor::<2>::random([b, s], burn::tensor::Distribution::Normal(0.0, 1.0), &device),
+                Tensor::<2>::random([b, d], burn::tensor::Distribution::Normal(0.0, 1.0), &device),
+            )
+        });
         let alpha = Tensor::<2>::from_floats([[0.3]], &device);
 
         let m = actor.forward(obs.clone());
@@ -1781,12 +1789,15 @@ mod tests {
     #[test]
     fn the_split_twin_minimum_has_the_value_and_action_gradient_of_min_pair() {
         let device = super::super::device::training_device();
-        device.seed(7);
         let (n, s, d) = (64, 5, 2);
-        let critic = TwinCritic::new(s, d, 32, &device).no_grad();
-        let states = Tensor::<2>::random([n, s], burn::tensor::Distribution::Normal(0.0, 1.0), &device);
-        let raw = Tensor::<2>::random([n, d], burn::tensor::Distribution::Uniform(-1.0, 1.0), &device);
-        let weights = Tensor::<2>::random([n, 1], burn::tensor::Distribution::Uniform(0.5, 1.5), &device);
+        let (critic, states, raw, weights) = seeded(&device, 7, || {
+            (
+                materialize(TwinCritic::new(s, d, 32, &device)).no_grad(),
+                Tensor::<2>::random([n, s], burn::tensor::Distribution::Normal(0.0, 1.0), &device),
+                Tensor::<2>::random([n, d], burn::tensor::Distribution::Uniform(-1.0, 1.0), &device),
+                Tensor::<2>::random([n, 1], burn::tensor::Distribution::Uniform(0.5, 1.5), &device),
+            )
+        });
 
         // Reference: backpropagation through min_pair of both critics.
         let leaf = raw.clone().require_grad();

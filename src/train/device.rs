@@ -4,7 +4,42 @@
 //! feature also offers burn's `wgpu` backend (Vulkan, Metal or DirectX 12:
 //! `--device wgpu`), for machines with a GPU.
 
-use burn::tensor::Device;
+use std::sync::{Mutex, PoisonError};
+
+use burn::module::{Module, ModuleVisitor, Param};
+use burn::tensor::{Device, Tensor};
+
+/// Held while a network's parameters are drawn (see [`seeded`]).
+static INIT: Mutex<()> = Mutex::new(());
+
+/// Seeds the device's random generator with `seed` and runs `init` (which
+/// creates networks, whose parameters burn draws from that generator, and
+/// [`materialize`]s them) while no other thread of the process can draw
+/// from it.
+///
+/// burn's generator is one per process: two threads that seed it and build
+/// their networks at the same moment (two tests, an app's trainer beside its
+/// human model) would interleave their draws and start from parameters that
+/// differ from run to run.
+pub fn seeded<T>(device: &Device, seed: u64, init: impl FnOnce() -> T) -> T {
+    let _drawing = INIT.lock().unwrap_or_else(PoisonError::into_inner);
+    device.seed(seed);
+    init()
+}
+
+/// Draws `module`'s parameters now. burn initialises a parameter lazily, on
+/// its first use, which for a network built inside [`seeded`] would be after
+/// the generator has been handed on.
+pub fn materialize<M: Module>(module: M) -> M {
+    struct Draw;
+    impl ModuleVisitor for Draw {
+        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+            drop(param.val());
+        }
+    }
+    module.visit(&mut Draw);
+    module
+}
 
 /// The devices `--device` accepts in this build.
 #[cfg(feature = "gpu")]
