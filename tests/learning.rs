@@ -115,8 +115,9 @@ fn check(b: &Budget) {
 
 #[test]
 fn una_sac_beats_sac_and_the_human_on_t2_at_reduced_scale_under_human_noise() {
-    // Measured 2026-12-15: una-sac 95% (return 304.0), human-only 60% (221.9),
-    // sac 0% (48.4) of 20 episodes.
+    // Measured 2026-12-15 (Intel Xeon, parameters drawn under `seeded`):
+    // una-sac 80% (return 303.2), human-only 60% (221.9), sac 0% (47.5) of 20
+    // episodes; before, on an AMD EPYC, una-sac 95% (304.0), sac 0% (48.4).
     check(&Budget { scenario: "t2-curve", demos_per_driver: 3, hidden: 64, steps: 9_500, eval_episodes: 20 });
 }
 
