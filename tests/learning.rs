@@ -3,7 +3,7 @@
 //! clamp in under half of the steps.
 //!
 //! Fast tier: `t2-curve` at reduced scale (2×64 networks, 9,500 steps: at
-//! 8,500–9,500 una-sac succeeds in 85–95% of the test episodes and SAC alone
+//! 8,500–9,500 una-sac succeeds in 80–95% of the test episodes and SAC alone
 //! in none; from 10,000 SAC gets there too) and `t1-straight` (2×64, 4,500
 //! steps). The full check on `t2-curve` (2×256, 15,000 steps: una-sac has
 //! converged there while SAC alone has not; at 20,000 SAC reaches the target
