@@ -190,8 +190,26 @@ fn an_experiment_killed_mid_way_and_rerun_matches_one_that_ran_through() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = dir.path().join("tiny.toml");
     std::fs::write(&cfg, TINY).unwrap();
+    // The uninterrupted experiment is stopped (SIGSTOP of its process group,
+    // as `kill -STOP` or Ctrl-Z would) for 4 s once its first run is done:
+    // the same results, and the stop counted nowhere.
     let whole = dir.path().join("whole");
-    ok(&una(&["experiment", "--config", cfg.to_str().unwrap(), "--out", whole.to_str().unwrap()]));
+    let mut cmd = una_cmd(&["experiment", "--config", cfg.to_str().unwrap(), "--out", whole.to_str().unwrap()]);
+    std::os::unix::process::CommandExt::process_group(&mut cmd, 0);
+    let child = cmd.stdout(std::process::Stdio::null()).stderr(std::process::Stdio::piped()).spawn().unwrap();
+    let start = Instant::now();
+    while !whole.join("runs/t1-straight/sac-moment/s1/done.json").is_file() {
+        assert!(start.elapsed() < Duration::from_secs(300), "timed out waiting for the first run");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let group = format!("-{}", child.id());
+    assert!(Command::new("kill").args(["-s", "STOP", "--", &group]).status().unwrap().success());
+    std::thread::sleep(Duration::from_secs(4));
+    assert!(Command::new("kill").args(["-s", "CONT", "--", &group]).status().unwrap().success());
+    let o = child.wait_with_output().unwrap();
+    ok(&o);
+    let stderr = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert!(stderr.contains("not counting 0m0"), "the stop is reported: {stderr}");
 
     // The same experiment, killed (with its children, as Ctrl-C would) while
     // the second run trains, after the first run has finished.
@@ -238,7 +256,26 @@ fn an_experiment_killed_mid_way_and_rerun_matches_one_that_ran_through() {
         std::fs::read_to_string(dir.join("timeline.jsonl")).unwrap().lines().filter_map(|l| serde_json::from_str(l).ok()).collect()
     };
     let kinds = |e: &[serde_json::Value]| e.iter().map(|v| v["event"].as_str().unwrap().to_owned()).collect::<Vec<_>>();
-    assert_eq!(kinds(&events(&whole)), ["start", "run", "run", "end"]);
+    let w = events(&whole);
+    let stops: Vec<f64> = w.iter().filter(|v| v["event"] == "stopped").filter_map(|v| v["seconds"].as_f64()).collect();
+    assert!(stops.len() == 1 && (3.0..30.0).contains(&stops[0]), "one stop of about 4 s: {w:?}");
+    let unwatched: Vec<serde_json::Value> = w.iter().filter(|v| v["event"] != "stopped").cloned().collect();
+    assert_eq!(kinds(&unwatched), ["start", "run", "run", "end"]);
+    // Its running time is its span less the stop, within the watch's tick.
+    let (first, last) = (&w[0], &w[w.len() - 1]);
+    let span = last["unix_s"].as_f64().unwrap() - first["unix_s"].as_f64().unwrap();
+    let running = last["running_s"].as_f64().unwrap();
+    assert!((span - stops[0] - running).abs() < 1.0, "span {span} s, stopped {} s, running {running} s", stops[0]);
+    // Nor does the run that was stopped: it ran from the first run's end
+    // (one job) to its own.
+    let second: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(whole.join("runs/t1-straight/una-sac-moment/s1/done.json")).unwrap()).unwrap();
+    let at = |id: &str| w.iter().find(|v| v["id"] == id).unwrap();
+    let (one, two) = (at("t1-straight/sac-moment/s1"), at("t1-straight/una-sac-moment/s1"));
+    let its_span = two["unix_s"].as_f64().unwrap() - one["unix_s"].as_f64().unwrap();
+    let seconds = second["seconds"].as_f64().unwrap();
+    assert!(seconds < its_span - stops[0] + 1.0 && seconds > its_span - stops[0] - 1.0, "{seconds} s of {its_span} s");
+    assert_eq!(two["seconds"], second["seconds"]);
     let e = events(&cut);
     let starts: Vec<&serde_json::Value> = e.iter().filter(|v| v["event"] == "start").collect();
     assert_eq!(starts.len(), 2, "{e:?}");

@@ -8,8 +8,9 @@
 use std::collections::{HashMap, VecDeque};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, mpsc};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
 use clap::Args;
@@ -159,7 +160,7 @@ fn run_one(st: &Setup, spec: &RunSpec) -> anyhow::Result<f64> {
     let cfg = &st.cfg;
     let dir = st.layout.run(spec);
     let log = dir.with_extension("log");
-    let started = Instant::now();
+    let started = Running::now();
     let state = status(&dir, spec, cfg.steps, cfg.eval_episodes);
     if state == RunStatus::Done {
         return Ok(0.0);
@@ -202,7 +203,7 @@ fn run_one(st: &Setup, spec: &RunSpec) -> anyhow::Result<f64> {
     c.args(["--noise", &cfg.noise.join(","), "--noise-std", &cfg.noise_std.to_string()]);
     c.arg("--human").arg(&human).arg("--out").arg(&eval_dir);
     run_child(c, &log, &format!("evaluating {}", spec.id))?;
-    let seconds = started.elapsed().as_secs_f64();
+    let seconds = started.seconds();
     let marker = DoneMarker { spec: spec.clone(), steps: cfg.steps, eval_episodes: cfg.eval_episodes, seconds };
     crate::dataset::store::write_atomic(&Layout::done_marker(&dir), serde_json::to_string_pretty(&marker)?.as_bytes())?;
     Ok(seconds)
@@ -217,9 +218,71 @@ fn fmt_duration(s: f64) -> String {
 /// event — an invocation's `start` (with `jobs` and the runs already
 /// finished), each run it finished (`run`, with its seconds) or saw fail
 /// (`failed`), and its `end` — so that the wall time of a grid that was
-/// interrupted and resumed is the sum of its invocations' spans.
+/// interrupted and resumed is the sum of its invocations' spans. Each event
+/// also has `running_s`, the invocation's seconds so far less the time it
+/// was stopped (`stopped` events; see [`Running`]).
+#[derive(Clone)]
 struct Timeline {
     path: PathBuf,
+    started: Running,
+}
+
+/// Milliseconds this process has spent stopped (`kill -STOP`, a shell's
+/// Ctrl-Z, a paused container) since [`watch_for_stops`] began.
+static STOPPED_MS: AtomicU64 = AtomicU64::new(0);
+
+/// How often the stop watch looks at the clock.
+const TICK: Duration = Duration::from_millis(250);
+
+/// A tick this much later than due was a stop, not a busy machine.
+const STOP_GAP: Duration = Duration::from_secs(2);
+
+/// A stopwatch of running time: wall time since it started, less the time
+/// the process was stopped meanwhile. A grid paused for an hour (`kill
+/// -STOP` of its process group, then `-CONT`) does not count that hour in
+/// its runs' seconds, its ETA or its wall time.
+#[derive(Clone, Copy)]
+struct Running {
+    since: Instant,
+    stopped_ms: u64,
+}
+
+impl Running {
+    fn now() -> Self {
+        Self { since: Instant::now(), stopped_ms: STOPPED_MS.load(Ordering::Relaxed) }
+    }
+
+    fn seconds(&self) -> f64 {
+        let stopped = STOPPED_MS.load(Ordering::Relaxed).saturating_sub(self.stopped_ms);
+        (self.since.elapsed().as_secs_f64() - stopped as f64 / 1e3).max(0.0)
+    }
+}
+
+/// The stop in a gap of `gap` between two looks at the clock due [`TICK`]
+/// apart, if it was one.
+fn stop_in(gap: Duration) -> Option<Duration> {
+    (gap > TICK + STOP_GAP).then(|| gap.saturating_sub(TICK))
+}
+
+/// Watches for stops of this process until the returned sender is dropped,
+/// adding them to [`STOPPED_MS`] and noting each in `timeline`.
+fn watch_for_stops(timeline: Timeline) -> mpsc::Sender<()> {
+    let (tx, rx) = mpsc::channel::<()>();
+    let watch = move || {
+        let mut last = Instant::now();
+        while let Err(mpsc::RecvTimeoutError::Timeout) = rx.recv_timeout(TICK) {
+            let now = Instant::now();
+            if let Some(stop) = stop_in(now.duration_since(last)) {
+                STOPPED_MS.fetch_add(u64::try_from(stop.as_millis()).unwrap_or(u64::MAX), Ordering::Relaxed);
+                timeline.note("stopped", serde_json::json!({ "seconds": stop.as_secs_f64() }));
+            }
+            last = now;
+        }
+    };
+    if let Err(e) = std::thread::Builder::new().name("stop-watch".into()).spawn(watch) {
+        tracing::warn!("no stop watch ({e}): a stopped grid's pause will count as running time");
+    }
+    tx
 }
 
 fn unix_s() -> f64 {
@@ -230,7 +293,7 @@ impl Timeline {
     /// Appends one event; a timeline that cannot be written is a warning
     /// (the runs themselves are what must not be lost).
     fn note(&self, event: &str, fields: serde_json::Value) {
-        let mut line = serde_json::json!({ "event": event, "unix_s": unix_s() });
+        let mut line = serde_json::json!({ "event": event, "unix_s": unix_s(), "running_s": self.started.seconds() });
         if let (Some(l), serde_json::Value::Object(f)) = (line.as_object_mut(), fields) {
             l.extend(f);
         }
@@ -246,21 +309,27 @@ impl Timeline {
 }
 
 /// The wall time of the grid over every invocation in a timeline's text:
-/// each `start` to its `end`, or to its last event where it was cut off.
-/// Returns the seconds and the number of invocations.
+/// each `start` to its `end`, or to its last event where it was cut off —
+/// its last `running_s` (time stopped left out), or where its events have
+/// none (older timelines) the span of their `unix_s`. Returns the seconds
+/// and the number of invocations.
 fn timeline_wall_s(text: &str) -> (f64, usize) {
-    let (mut total, mut invocations, mut span): (f64, usize, Option<(f64, f64)>) = (0.0, 0, None);
+    // The invocation so far: its first and last unix_s, its last running_s.
+    let mut current: Option<(f64, f64, Option<f64>)> = None;
+    let seconds = |c: Option<(f64, f64, Option<f64>)>| c.map_or(0.0, |(a, b, running)| running.unwrap_or(b - a));
+    let (mut total, mut invocations) = (0.0, 0);
     for v in text.lines().filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok()) {
         let Some(t) = v["unix_s"].as_f64() else { continue };
+        let running = v["running_s"].as_f64();
         if v["event"] == "start" {
-            total += span.map_or(0.0, |(a, b)| b - a);
+            total += seconds(current);
             invocations += 1;
-            span = Some((t, t));
-        } else if let Some((a, _)) = span {
-            span = Some((a, t));
+            current = Some((t, t, running));
+        } else if let Some((a, _, before)) = current {
+            current = Some((a, t, running.or(before)));
         }
     }
-    (total + span.map_or(0.0, |(a, b)| b - a), invocations)
+    (total + seconds(current), invocations)
 }
 
 /// What a run costs is set by its method and estimator (the two tasks cost
@@ -296,10 +365,11 @@ fn run_grid(st: &Arc<Setup>, jobs: usize) -> Vec<String> {
     // The seconds of the runs finished before (their markers hold them), for the ETA.
     let mut finished: Vec<(String, f64)> = runs_done(st);
     eprintln!("{total} runs: {already} finished, {} to run, {} at once", todo.len(), jobs.max(1));
-    let timeline = Timeline { path: st.layout.root.join("timeline.jsonl") };
+    let timeline = Timeline { path: st.layout.root.join("timeline.jsonl"), started: Running::now() };
     timeline.note("start", serde_json::json!({ "jobs": jobs.max(1), "runs": total, "finished": already }));
+    let _watching = watch_for_stops(timeline.clone());
     let queue = Arc::new(Mutex::new(todo));
-    let running: Arc<Mutex<HashMap<String, (String, Instant)>>> = Arc::default();
+    let running: Arc<Mutex<HashMap<String, (String, Running)>>> = Arc::default();
     let (tx, rx) = mpsc::channel::<(String, anyhow::Result<f64>)>();
     let workers: Vec<_> = (0..jobs.max(1))
         .map(|_| {
@@ -309,7 +379,7 @@ fn run_grid(st: &Arc<Setup>, jobs: usize) -> Vec<String> {
                     let next = queue.lock().ok().and_then(|mut q| q.pop_front());
                     let Some(spec) = next else { break };
                     if let Ok(mut r) = running.lock() {
-                        r.insert(spec.id.clone(), (run_kind(&spec), Instant::now()));
+                        r.insert(spec.id.clone(), (run_kind(&spec), Running::now()));
                     }
                     let result = run_one(&st, &spec);
                     if tx.send((spec.id.clone(), result)).is_err() {
@@ -320,7 +390,7 @@ fn run_grid(st: &Arc<Setup>, jobs: usize) -> Vec<String> {
         })
         .collect();
     drop(tx);
-    let started = Instant::now();
+    let started = timeline.started;
     let (mut done, mut failures) = (already, Vec::new());
     for (id, result) in rx {
         done += 1;
@@ -332,7 +402,7 @@ fn run_grid(st: &Arc<Setup>, jobs: usize) -> Vec<String> {
                     finished.push((kind.unwrap_or_default(), sec));
                 }
                 let mut left: Vec<(String, f64)> =
-                    running.lock().map(|r| r.values().map(|(k, t)| (k.clone(), t.elapsed().as_secs_f64())).collect()).unwrap_or_default();
+                    running.lock().map(|r| r.values().map(|(k, t)| (k.clone(), t.seconds())).collect()).unwrap_or_default();
                 let now_running = left.len();
                 if let Ok(q) = queue.lock() {
                     left.extend(q.iter().map(|r| (run_kind(r), 0.0)));
@@ -350,11 +420,13 @@ fn run_grid(st: &Arc<Setup>, jobs: usize) -> Vec<String> {
     for w in workers {
         let _ = w.join();
     }
-    timeline.note("end", serde_json::json!({ "wall_s": started.elapsed().as_secs_f64() }));
+    timeline.note("end", serde_json::json!({ "wall_s": started.seconds() }));
     let (all, invocations) = std::fs::read_to_string(&timeline.path).map_or((0.0, 0), |t| timeline_wall_s(&t));
+    let stopped = STOPPED_MS.load(Ordering::Relaxed).saturating_sub(started.stopped_ms) as f64 / 1e3;
+    let not_counted = if stopped > 0.0 { format!(", not counting {} stopped", fmt_duration(stopped)) } else { String::new() };
     eprintln!(
-        "grid finished in {} (the whole grid: {} over {invocations} invocation(s), {})",
-        fmt_duration(started.elapsed().as_secs_f64()),
+        "grid finished in {}{not_counted} (the whole grid: {} over {invocations} invocation(s), {})",
+        fmt_duration(started.seconds()),
         fmt_duration(all),
         timeline.path.display()
     );
@@ -618,5 +690,34 @@ mod tests {
         .join("\n");
         assert_eq!(timeline_wall_s(&text), (50.0 + 100.0, 3));
         assert_eq!(timeline_wall_s(""), (0.0, 0));
+    }
+
+    #[test]
+    fn the_grid_s_wall_time_leaves_out_the_time_it_was_stopped() {
+        // An older invocation without running_s (a span of 50 s), then one
+        // stopped for 60 s of its 100 (the stop watch's event, then its
+        // end), then one cut off (its last running_s counts).
+        let text = [
+            r#"{"event":"start","unix_s":100.0}"#,
+            r#"{"event":"end","unix_s":150.0}"#,
+            r#"{"event":"start","unix_s":1000.0,"running_s":0.0}"#,
+            r#"{"event":"stopped","unix_s":1070.0,"running_s":10.0,"seconds":60.0}"#,
+            r#"{"event":"run","unix_s":1090.0,"running_s":30.0,"id":"a","seconds":30.0}"#,
+            r#"{"event":"end","unix_s":1100.0,"running_s":40.0}"#,
+            r#"{"event":"start","unix_s":2000.0,"running_s":0.0}"#,
+            r#"{"event":"run","unix_s":2030.0,"running_s":25.0,"id":"b","seconds":25.0}"#,
+            r#"{"event":"start-of-a-line-cut-by-a-kill","unix_s":2040.0}"#,
+        ]
+        .join("\n");
+        assert_eq!(timeline_wall_s(&text), (50.0 + 40.0 + 25.0, 3));
+    }
+
+    #[test]
+    fn a_tick_late_by_more_than_the_gap_is_a_stop() {
+        use super::{STOP_GAP, TICK, stop_in};
+        use std::time::Duration;
+        assert_eq!(stop_in(TICK), None);
+        assert_eq!(stop_in(TICK + STOP_GAP), None, "a busy machine's late tick");
+        assert_eq!(stop_in(Duration::from_secs(10) + TICK), Some(Duration::from_secs(10)));
     }
 }
