@@ -259,7 +259,7 @@ fn an_experiment_killed_mid_way_and_rerun_matches_one_that_ran_through() {
     let w = events(&whole);
     let stops: Vec<f64> = w.iter().filter(|v| v["event"] == "stopped").filter_map(|v| v["seconds"].as_f64()).collect();
     assert!(stops.len() == 1 && (3.0..30.0).contains(&stops[0]), "one stop of about 4 s: {w:?}");
-    let unwatched: Vec<serde_json::Value> = w.iter().filter(|v| v["event"] != "stopped").cloned().collect();
+    let unwatched: Vec<serde_json::Value> = w.iter().filter(|v| v["event"] != "stopped" && v["event"] != "alive").cloned().collect();
     assert_eq!(kinds(&unwatched), ["start", "run", "run", "end"]);
     // Its running time is its span less the stop, within the watch's tick.
     let (first, last) = (&w[0], &w[w.len() - 1]);

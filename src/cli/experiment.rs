@@ -217,8 +217,9 @@ fn fmt_duration(s: f64) -> String {
 /// The experiment's timeline (`timeline.jsonl` in its folder): one line per
 /// event — an invocation's `start` (with `jobs` and the runs already
 /// finished), each run it finished (`run`, with its seconds) or saw fail
-/// (`failed`), and its `end` — so that the wall time of a grid that was
-/// interrupted and resumed is the sum of its invocations' spans. Each event
+/// (`failed`), a sign of life every minute (`alive`), and its `end` — so that
+/// the wall time of a grid that was interrupted and resumed is the sum of
+/// its invocations' spans. Each event
 /// also has `running_s`, the invocation's seconds so far less the time it
 /// was stopped (`stopped` events; see [`Running`]).
 #[derive(Clone)]
@@ -236,6 +237,10 @@ const TICK: Duration = Duration::from_millis(250);
 
 /// A tick this much later than due was a stop, not a busy machine.
 const STOP_GAP: Duration = Duration::from_secs(2);
+
+/// How often the stop watch notes that the grid is still running (`alive`),
+/// so that an invocation killed mid-run still has its span to within this.
+const ALIVE: Duration = Duration::from_secs(60);
 
 /// A stopwatch of running time: wall time since it started, less the time
 /// the process was stopped meanwhile. A grid paused for an hour (`kill
@@ -265,16 +270,21 @@ fn stop_in(gap: Duration) -> Option<Duration> {
 }
 
 /// Watches for stops of this process until the returned sender is dropped,
-/// adding them to [`STOPPED_MS`] and noting each in `timeline`.
+/// adding them to [`STOPPED_MS`] and noting each in `timeline`, and notes
+/// every [`ALIVE`] that the grid still runs.
 fn watch_for_stops(timeline: Timeline) -> mpsc::Sender<()> {
     let (tx, rx) = mpsc::channel::<()>();
     let watch = move || {
-        let mut last = Instant::now();
+        let (mut last, mut noted) = (Instant::now(), Instant::now());
         while let Err(mpsc::RecvTimeoutError::Timeout) = rx.recv_timeout(TICK) {
             let now = Instant::now();
             if let Some(stop) = stop_in(now.duration_since(last)) {
                 STOPPED_MS.fetch_add(u64::try_from(stop.as_millis()).unwrap_or(u64::MAX), Ordering::Relaxed);
                 timeline.note("stopped", serde_json::json!({ "seconds": stop.as_secs_f64() }));
+            }
+            if now.duration_since(noted) >= ALIVE {
+                timeline.note("alive", serde_json::json!({}));
+                noted = now;
             }
             last = now;
         }
@@ -300,7 +310,8 @@ impl Timeline {
         let write = || -> std::io::Result<()> {
             use std::io::Write;
             let mut f = std::fs::OpenOptions::new().create(true).append(true).open(&self.path)?;
-            writeln!(f, "{line}")
+            // One write per line: the stop watch notes from its own thread.
+            f.write_all(format!("{line}\n").as_bytes())
         };
         if let Err(e) = write() {
             tracing::warn!("{}: {e}", self.path.display());
