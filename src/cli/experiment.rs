@@ -269,10 +269,10 @@ fn stop_in(gap: Duration) -> Option<Duration> {
     (gap > TICK + STOP_GAP).then(|| gap.saturating_sub(TICK))
 }
 
-/// Watches for stops of this process until the returned sender is dropped,
-/// adding them to [`STOPPED_MS`] and noting each in `timeline`, and notes
-/// every [`ALIVE`] that the grid still runs.
-fn watch_for_stops(timeline: Timeline) -> mpsc::Sender<()> {
+/// Watches for stops of this process until [`StopWatch::end`], adding them
+/// to [`STOPPED_MS`] and noting each in `timeline`, and notes every
+/// [`ALIVE`] that the grid still runs.
+fn watch_for_stops(timeline: Timeline) -> StopWatch {
     let (tx, rx) = mpsc::channel::<()>();
     let watch = move || {
         let (mut last, mut noted) = (Instant::now(), Instant::now());
@@ -289,10 +289,28 @@ fn watch_for_stops(timeline: Timeline) -> mpsc::Sender<()> {
             last = now;
         }
     };
-    if let Err(e) = std::thread::Builder::new().name("stop-watch".into()).spawn(watch) {
-        tracing::warn!("no stop watch ({e}): a stopped grid's pause will count as running time");
+    let thread = std::thread::Builder::new()
+        .name("stop-watch".into())
+        .spawn(watch)
+        .inspect_err(|e| tracing::warn!("no stop watch ({e}): a stopped grid's pause will count as running time"))
+        .ok();
+    StopWatch { tx, thread }
+}
+
+/// The running stop watch of [`watch_for_stops`].
+struct StopWatch {
+    tx: mpsc::Sender<()>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl StopWatch {
+    /// Stops the watch and waits for it, so that it notes nothing after this.
+    fn end(self) {
+        drop(self.tx);
+        if let Some(t) = self.thread {
+            let _ = t.join();
+        }
     }
-    tx
 }
 
 fn unix_s() -> f64 {
@@ -378,7 +396,7 @@ fn run_grid(st: &Arc<Setup>, jobs: usize) -> Vec<String> {
     eprintln!("{total} runs: {already} finished, {} to run, {} at once", todo.len(), jobs.max(1));
     let timeline = Timeline { path: st.layout.root.join("timeline.jsonl"), started: Running::now() };
     timeline.note("start", serde_json::json!({ "jobs": jobs.max(1), "runs": total, "finished": already }));
-    let _watching = watch_for_stops(timeline.clone());
+    let watch = watch_for_stops(timeline.clone());
     let queue = Arc::new(Mutex::new(todo));
     let running: Arc<Mutex<HashMap<String, (String, Running)>>> = Arc::default();
     let (tx, rx) = mpsc::channel::<(String, anyhow::Result<f64>)>();
@@ -431,6 +449,7 @@ fn run_grid(st: &Arc<Setup>, jobs: usize) -> Vec<String> {
     for w in workers {
         let _ = w.join();
     }
+    watch.end();
     timeline.note("end", serde_json::json!({ "wall_s": started.seconds() }));
     let (all, invocations) = std::fs::read_to_string(&timeline.path).map_or((0.0, 0), |t| timeline_wall_s(&t));
     let stopped = STOPPED_MS.load(Ordering::Relaxed).saturating_sub(started.stopped_ms) as f64 / 1e3;
