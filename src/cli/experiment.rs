@@ -257,9 +257,14 @@ impl Running {
         Self { since: Instant::now(), stopped_ms: STOPPED_MS.load(Ordering::Relaxed) }
     }
 
+    /// Seconds since it started, less [`Running::stopped_s`].
     fn seconds(&self) -> f64 {
-        let stopped = STOPPED_MS.load(Ordering::Relaxed).saturating_sub(self.stopped_ms);
-        (self.since.elapsed().as_secs_f64() - stopped as f64 / 1e3).max(0.0)
+        (self.since.elapsed().as_secs_f64() - self.stopped_s()).max(0.0)
+    }
+
+    /// Seconds the process was stopped since it started.
+    fn stopped_s(&self) -> f64 {
+        STOPPED_MS.load(Ordering::Relaxed).saturating_sub(self.stopped_ms) as f64 / 1e3
     }
 }
 
@@ -452,7 +457,7 @@ fn run_grid(st: &Arc<Setup>, jobs: usize) -> Vec<String> {
     watch.end();
     timeline.note("end", serde_json::json!({ "wall_s": started.seconds() }));
     let (all, invocations) = std::fs::read_to_string(&timeline.path).map_or((0.0, 0), |t| timeline_wall_s(&t));
-    let stopped = STOPPED_MS.load(Ordering::Relaxed).saturating_sub(started.stopped_ms) as f64 / 1e3;
+    let stopped = started.stopped_s();
     let not_counted = if stopped > 0.0 { format!(", not counting {} stopped", fmt_duration(stopped)) } else { String::new() };
     eprintln!(
         "grid finished in {}{not_counted} (the whole grid: {} over {invocations} invocation(s), {})",
