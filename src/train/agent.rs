@@ -29,7 +29,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
-use super::device::{materialize, seeded};
+use super::device::seeded;
 use super::method::{Method, SharedControlConfig, Uncertainty};
 use super::mixture::{
     HumanGaussian, LOG_SQRT_2PI, Mixture, arbitration_log_prob, at_clamp, atanh_clipped, human_variance, tanh_correction,
@@ -650,18 +650,16 @@ impl Agent {
         let state_dim = if method.augments_state() { obs_dim + act_dim } else { obs_dim };
         let k = method.components(&shared);
         let (actor, critic, variance) = seeded(device, seed, || {
-            let actor = materialize(MixtureActor::new(state_dim, act_dim, k, cfg.hidden, device));
-            let critic = materialize(TwinCritic::new(state_dim, act_dim, cfg.hidden, device));
+            let actor = MixtureActor::new(state_dim, act_dim, k, cfg.hidden, device);
+            let critic = TwinCritic::new(state_dim, act_dim, cfg.hidden, device);
             let variance = if method.uses_uncertainty() {
                 match shared.uncertainty {
                     Uncertainty::Moment | Uncertainty::VarianceTd => {
-                        VarianceNets { net: Some(materialize(Critic::new(state_dim, act_dim, cfg.hidden, device))), ensemble: Vec::new() }
+                        VarianceNets { net: Some(Critic::new(state_dim, act_dim, cfg.hidden, device)), ensemble: Vec::new() }
                     }
                     Uncertainty::Ensemble => VarianceNets {
                         net: None,
-                        ensemble: (0..shared.ensemble_size.max(2))
-                            .map(|_| materialize(Critic::new(state_dim, act_dim, cfg.hidden, device)))
-                            .collect(),
+                        ensemble: (0..shared.ensemble_size.max(2)).map(|_| Critic::new(state_dim, act_dim, cfg.hidden, device)).collect(),
                     },
                     Uncertainty::DoubleQ => VarianceNets { net: None, ensemble: Vec::new() },
                 }
@@ -1676,8 +1674,8 @@ mod tests {
         let (b, s, d) = (32, 6, 2);
         let (actor, critic, obs, eps) = seeded(&device, 11, || {
             (
-                materialize(MixtureActor::new(s, d, 1, 32, &device)),
-                materialize(TwinCritic::new(s, d, 32, &device)).no_grad(),
+                MixtureActor::new(s, d, 1, 32, &device),
+                TwinCritic::new(s, d, 32, &device).no_grad(),
                 Tensor::<2>::random([b, s], burn::tensor::Distribution::Normal(0.0, 1.0), &device),
                 Tensor::<2>::random([b, d], burn::tensor::Distribution::Normal(0.0, 1.0), &device),
             )
@@ -1792,7 +1790,7 @@ mod tests {
         let (n, s, d) = (64, 5, 2);
         let (critic, states, raw, weights) = seeded(&device, 7, || {
             (
-                materialize(TwinCritic::new(s, d, 32, &device)).no_grad(),
+                TwinCritic::new(s, d, 32, &device).no_grad(),
                 Tensor::<2>::random([n, s], burn::tensor::Distribution::Normal(0.0, 1.0), &device),
                 Tensor::<2>::random([n, d], burn::tensor::Distribution::Uniform(-1.0, 1.0), &device),
                 Tensor::<2>::random([n, 1], burn::tensor::Distribution::Uniform(0.5, 1.5), &device),

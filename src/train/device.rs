@@ -13,9 +13,9 @@ use burn::tensor::{Device, Tensor};
 static INIT: Mutex<()> = Mutex::new(());
 
 /// Seeds the device's random generator with `seed` and runs `init` (which
-/// creates networks, whose parameters burn draws from that generator, and
-/// [`materialize`]s them) while no other thread of the process can draw
-/// from it.
+/// creates networks, whose parameters burn draws from that generator: the
+/// layers of `train::nets` are [`materialize`]d as they are built) while no
+/// other thread of the process can draw from it.
 ///
 /// burn's generator is one per process: two threads that seed it and build
 /// their networks at the same moment (two tests, an app's trainer beside its

@@ -250,8 +250,7 @@ impl HumanModel {
     fn with_mask(obs_dim: usize, masked_indices: Vec<usize>, observation_layout_hash: &str, cfg: HumanFitConfig, device: &Device) -> Self {
         let mask: Vec<f32> = (0..obs_dim).map(|i| if masked_indices.contains(&i) { 0.0 } else { 1.0 }).collect();
         let input_mask = matrix(&mask, 1, obs_dim, device);
-        let net =
-            super::device::seeded(device, cfg.seed, || super::device::materialize(GaussianActor::new(obs_dim, 2, cfg.hidden, device)));
+        let net = super::device::seeded(device, cfg.seed, || GaussianActor::new(obs_dim, 2, cfg.hidden, device));
         let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
         rng.set_stream(5);
         Self {

@@ -6,6 +6,11 @@ use burn::nn::{Linear, LinearConfig};
 use burn::tensor::activation::relu;
 use burn::tensor::{Device, Tensor};
 
+/// A linear layer whose parameters are drawn now, not on first use (see
+/// [`super::device::seeded`]).
+fn linear(inputs: usize, outputs: usize, device: &Device) -> Linear {
+    super::device::materialize(LinearConfig::new(inputs, outputs).init(device))
+}
 /// Log-std bounds of the actor (SPEC.md).
 pub const LOG_STD_MIN: f32 = -5.0;
 /// Upper log-std bound.
@@ -22,7 +27,7 @@ impl Trunk {
     /// A trunk from `input` to `hidden` features.
     #[must_use]
     pub fn new(input: usize, hidden: usize, device: &Device) -> Self {
-        Self { l1: LinearConfig::new(input, hidden).init(device), l2: LinearConfig::new(hidden, hidden).init(device) }
+        Self { l1: linear(input, hidden, device), l2: linear(hidden, hidden, device) }
     }
 
     /// Input features.
@@ -68,11 +73,7 @@ impl GaussianActor {
     /// An actor from `obs_dim` to `act_dim`.
     #[must_use]
     pub fn new(obs_dim: usize, act_dim: usize, hidden: usize, device: &Device) -> Self {
-        Self {
-            trunk: Trunk::new(obs_dim, hidden, device),
-            mean: LinearConfig::new(hidden, act_dim).init(device),
-            log_std: LinearConfig::new(hidden, act_dim).init(device),
-        }
+        Self { trunk: Trunk::new(obs_dim, hidden, device), mean: linear(hidden, act_dim, device), log_std: linear(hidden, act_dim, device) }
     }
 
     /// `(inputs, hidden units, actions)` of this actor.
@@ -110,9 +111,9 @@ impl MixtureActor {
         let k = components.max(1);
         Self {
             trunk: Trunk::new(input, hidden, device),
-            mean: LinearConfig::new(hidden, k * act_dim).init(device),
-            log_std: LinearConfig::new(hidden, k * act_dim).init(device),
-            logits: (k > 1).then(|| LinearConfig::new(hidden, k).init(device)),
+            mean: linear(hidden, k * act_dim, device),
+            log_std: linear(hidden, k * act_dim, device),
+            logits: (k > 1).then(|| linear(hidden, k, device)),
             components: k,
             act_dim,
         }
@@ -158,7 +159,7 @@ impl Critic {
     /// A critic for the given sizes.
     #[must_use]
     pub fn new(obs_dim: usize, act_dim: usize, hidden: usize, device: &Device) -> Self {
-        Self { trunk: Trunk::new(obs_dim + act_dim, hidden, device), out: LinearConfig::new(hidden, 1).init(device) }
+        Self { trunk: Trunk::new(obs_dim + act_dim, hidden, device), out: linear(hidden, 1, device) }
     }
 
     /// `Q(s, a)`, `[batch, 1]`.
