@@ -6,7 +6,10 @@
 //! that arbitration leans on the AI and the result approaches SAC's — is the
 //! ignored test below, which **fails today**: the bad human's σ_h comes out
 //! lower than the good one's, for the sign-flipped controller and for an
-//! erratic one alike (see the README's Tests section).
+//! erratic one alike. The other estimators raise it a little (1.1–1.5×),
+//! but under every one the result is the bad human's own: σ_h, scaled by the
+//! running mean of V_h, stays near σ_ref whoever the human is (see the
+//! README's Tests section).
 
 #![allow(clippy::expect_used, clippy::unwrap_used)] // test code: a failed expect is a failed test
 
