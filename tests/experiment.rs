@@ -101,6 +101,15 @@ fn quick_experiment_writes_every_figure_and_the_report_and_collect_reproduces_it
     for method in ["una-sac", "una-k1", "sac", "ula-sac", "hil-sac", "rpl-sac"] {
         assert!(report.contains(&format!("\n| {method} |")), "{method} row");
     }
+    // How far training leaned on the corrector: a share for the methods
+    // with a human, none for sac, and its relation to evaluation success.
+    assert!(report.contains("| final takeover share |"));
+    let final_row =
+        |method: &str| report.lines().find(|l| l.starts_with(&format!("| t1-straight | {method} | moment |"))).unwrap().to_owned();
+    assert!(final_row("sac").ends_with("| – |"), "{}", final_row("sac"));
+    assert!(final_row("una-sac").ends_with("% |"), "{}", final_row("una-sac"));
+    assert!(report.contains("## Corrections in training, none in evaluation"));
+    assert!(report.contains("- t1-straight: over the 10 runs with a corrector"), "five methods with a human × two seeds");
     // 48 runs, each with its config, metrics, checkpoint and evaluation.
     let runs: Vec<PathBuf> = glob_done(&out.join("runs"));
     assert_eq!(runs.len(), 6 * 2 * 2 + 3 * 2 * 2 * 2);

@@ -25,6 +25,9 @@ pub struct TrainEpisode {
     pub ret: f64,
     /// Distance driven, m.
     pub distance_m: f64,
+    /// Share of its steps the corrector drove (NaN where the metrics lack
+    /// the column).
+    pub takeover: f64,
 }
 
 /// One evaluation episode of a run's `eval/episodes.csv`.
@@ -116,12 +119,14 @@ impl RunData {
         let metrics = dir.join("metrics.csv");
         let (h, rows) = csv(&metrics)?;
         let (cs, cr, cd) = (col(&h, "step", &metrics)?, col(&h, "return", &metrics)?, col(&h, "distance_m", &metrics)?);
+        let ci = h.iter().position(|c| c == "intervention_rate");
         let train = rows
             .iter()
             .map(|r| TrainEpisode {
                 step: r.get(cs).and_then(|s| s.parse().ok()).unwrap_or(0),
                 ret: num(r.get(cr)),
                 distance_m: num(r.get(cd)),
+                takeover: num(ci.and_then(|c| r.get(c))),
             })
             .collect();
         let eval_json = dir.join("eval/eval.json");
@@ -876,7 +881,7 @@ mod tests {
 
     #[test]
     fn resample_carries_forward_and_box_stats_are_quartiles() {
-        let e = |step, ret| TrainEpisode { step, ret, distance_m: 0.0 };
+        let e = |step, ret| TrainEpisode { step, ret, distance_m: 0.0, takeover: 0.0 };
         let c = resample(&[e(150, 1.0), e(160, 3.0), e(550, 5.0)], 1000, 10, |e| e.ret);
         assert!(c[0].is_nan());
         assert_eq!((c[1], c[4], c[5], c[9]), (2.0, 2.0, 5.0, 5.0));

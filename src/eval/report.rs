@@ -488,7 +488,7 @@ pub fn render(inp: &ReportInputs<'_>, claims: &[Claim]) -> String {
     }
     let _ = writeln!(
         md,
-        "\n## Final training return and distance (Fig. 4, 5), mean ± 95% t-interval over seeds\n\n| task | method | estimator | seeds | final return | final distance m |\n|---|---|---|---|---|---|"
+        "\n## Final training return and distance (Fig. 4, 5), mean ± 95% t-interval over seeds\n\n| task | method | estimator | seeds | final return | final distance m | final takeover share |\n|---|---|---|---|---|---|---|"
     );
     let mut groups: Vec<(String, String, String)> = inp
         .main
@@ -508,9 +508,60 @@ pub fn render(inp: &ReportInputs<'_>, claims: &[Claim]) -> String {
             .collect();
         let ret = mean_ci(&runs.iter().map(|r| final_value(r, |x| x.ret)).collect::<Vec<_>>());
         let dist = mean_ci(&runs.iter().map(|r| final_value(r, |x| x.distance_m)).collect::<Vec<_>>());
-        let _ = writeln!(md, "| {t} | {m} | {e} | {} | {} | {} |", runs.len(), fmt_ci(ret), fmt_ci(dist));
+        let share =
+            if corrected(&m) { mean_ci(&runs.iter().map(|r| final_value(r, |x| x.takeover)).collect::<Vec<_>>()).0 } else { f64::NAN };
+        let share = if share.is_finite() { format!("{:.0}%", 100.0 * share) } else { "–".to_owned() };
+        let _ = writeln!(md, "| {t} | {m} | {e} | {} | {} | {} | {share} |", runs.len(), fmt_ci(ret), fmt_ci(dist));
     }
+    md.push_str(&corrections_section(inp));
     md
+}
+
+/// Whether a method's training runs had the corrector (every method with a human).
+fn corrected(method: &str) -> bool {
+    crate::train::Method::parse(method).is_ok_and(crate::train::Method::has_human)
+}
+
+/// The runs of `task` with a corrector: `(final takeover share, noise-free
+/// evaluation success of the method's own row)` for each.
+#[must_use]
+pub fn takeover_and_success(runs: &[&RunData], task: &str) -> Vec<(f64, f64)> {
+    runs.iter()
+        .filter(|r| r.spec.scenario == task && corrected(&r.spec.method))
+        .filter_map(|r| {
+            let success = r.rows.iter().find(|row| row.row == r.spec.method && row.noise == crate::eval::Noise::None)?.success_rate?;
+            let share = final_value(r, |x| x.takeover);
+            share.is_finite().then_some((share, success))
+        })
+        .collect()
+}
+
+/// Training ran with online corrections and evaluation without: how far the
+/// final training numbers lean on the corrector, per task.
+fn corrections_section(inp: &ReportInputs<'_>) -> String {
+    let mut lines = Vec::new();
+    for task in inp.scenarios {
+        let pairs = takeover_and_success(&inp.main, task);
+        if !pairs.iter().any(|p| p.0 > 0.0) {
+            continue;
+        }
+        let (x, y): (Vec<f64>, Vec<f64>) = pairs.iter().copied().unzip();
+        let rho = spearman(&x, &y).map_or_else(
+            || "too few runs for a rank correlation".to_owned(),
+            |(r, lo, hi)| format!("Spearman ρ = {r:.2} [{lo:.2}, {hi:.2}]"),
+        );
+        lines.push(format!(
+            "- {task}: over the {} runs with a corrector, the final takeover share and the noise-free evaluation success: {rho}",
+            pairs.len()
+        ));
+    }
+    if lines.is_empty() {
+        return String::new();
+    }
+    format!(
+        "\n## Corrections in training, none in evaluation\n\nEvery method with a human trains with the scripted corrector taking over when the car leaves its comfort envelope, and is evaluated without it (SPEC.md). The training returns and distances above include the steps the corrector drove: the final takeover share is the share of those steps over the last 10% of training. A run that still leans on the corrector there can look good in training and fail in evaluation.\n\n{}\n",
+        lines.join("\n")
+    )
 }
 
 #[cfg(test)]
