@@ -559,7 +559,7 @@ fn corrections_section(inp: &ReportInputs<'_>) -> String {
         return String::new();
     }
     format!(
-        "\n## Corrections in training, none in evaluation\n\nEvery method with a human trains with the scripted corrector taking over when the car leaves its comfort envelope, and is evaluated without it (SPEC.md). The training returns and distances above include the steps the corrector drove: the final takeover share is the share of those steps over the last 10% of training. A run that still leans on the corrector there can look good in training and fail in evaluation.\n\n{}\n",
+        "\n## Corrections in training, none in evaluation\n\nEvery method with a human trains with the scripted corrector taking over when the car leaves its comfort envelope, and is evaluated without it (SPEC.md). The training returns and distances above include the steps the corrector drove: the final takeover share is the mean, over the episodes of the last 10% of training, of the share of their steps the corrector drove. A run that still leans on the corrector there can look good in training and fail in evaluation.\n\n{}\n",
         lines.join("\n")
     )
 }
