@@ -88,7 +88,7 @@ fn trained_rows(method: Method, b: &Budget, human: Option<HumanModel>, eval_huma
         .collect()
 }
 
-fn share_at_clamp(rows: &[&Row]) -> f64 {
+fn share_at_clamp(rows: &[Row]) -> f64 {
     let cfg = SigmaHConfig::default();
     let (mut n, mut at) = (0usize, 0usize);
     for s in rows.iter().flat_map(|row| row.results.iter()).flat_map(|r| r.log.iter()).filter(|s| s.sigma_h.is_finite()) {
@@ -139,7 +139,7 @@ fn check(b: &Budget) {
     // the human alone.
     assert!(u_rate >= s_rate + 0.3, "{report}");
     assert!(u_rate >= hu_rate && u_ret > 1.1 * hu_ret, "{report}");
-    let clamped = share_at_clamp(&u.iter().collect::<Vec<_>>());
+    let clamped = share_at_clamp(&u);
     assert!(clamped < 0.5, "σ_h at a clamp in {:.0}% of the steps; {report}", 100.0 * clamped);
 }
 

@@ -509,7 +509,7 @@ pub fn render(inp: &ReportInputs<'_>, claims: &[Claim]) -> String {
         let ret = mean_ci(&runs.iter().map(|r| final_value(r, |x| x.ret)).collect::<Vec<_>>());
         let dist = mean_ci(&runs.iter().map(|r| final_value(r, |x| x.distance_m)).collect::<Vec<_>>());
         let share =
-            if corrected(&m) { mean_ci(&runs.iter().map(|r| final_value(r, |x| x.takeover)).collect::<Vec<_>>()).0 } else { f64::NAN };
+            if corrected(&m) { mean_std(&runs.iter().map(|r| final_value(r, |x| x.takeover)).collect::<Vec<_>>()).0 } else { f64::NAN };
         let share = if share.is_finite() { format!("{:.0}%", 100.0 * share) } else { "–".to_owned() };
         let _ = writeln!(md, "| {t} | {m} | {e} | {} | {} | {} | {share} |", runs.len(), fmt_ci(ret), fmt_ci(dist));
     }
@@ -524,8 +524,7 @@ fn corrected(method: &str) -> bool {
 
 /// The runs of `task` with a corrector: `(final takeover share, noise-free
 /// evaluation success of the method's own row)` for each.
-#[must_use]
-pub fn takeover_and_success(runs: &[&RunData], task: &str) -> Vec<(f64, f64)> {
+fn takeover_and_success(runs: &[&RunData], task: &str) -> Vec<(f64, f64)> {
     runs.iter()
         .filter(|r| r.spec.scenario == task && corrected(&r.spec.method))
         .filter_map(|r| {

@@ -11,6 +11,7 @@ use burn::tensor::{Device, Tensor};
 fn linear(inputs: usize, outputs: usize, device: &Device) -> Linear {
     super::device::materialize(LinearConfig::new(inputs, outputs).init(device))
 }
+
 /// Log-std bounds of the actor (SPEC.md).
 pub const LOG_STD_MIN: f32 = -5.0;
 /// Upper log-std bound.
