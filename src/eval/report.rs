@@ -278,9 +278,10 @@ pub fn claims(inp: &ReportInputs<'_>) -> Vec<Claim> {
                 t.check(s < bar, format_args!("{task} {}: sac {:.0}% (bar {:.0}%)", noise_label(noise), 100.0 * s, 100.0 * bar));
             }
             let sac = final_over_seeds(&inp.main, task, "sac", ret).0;
-            if sac.is_finite() {
-                let lowest =
-                    others("sac").iter().map(|m| final_over_seeds(&inp.main, task, m, ret).0).filter(|v| v.is_finite()).all(|v| v >= sac);
+            let rest: Vec<f64> =
+                others("sac").iter().map(|m| final_over_seeds(&inp.main, task, m, ret).0).filter(|v| v.is_finite()).collect();
+            if sac.is_finite() && !rest.is_empty() {
+                let lowest = rest.iter().all(|&v| v >= sac);
                 t.check(
                     lowest,
                     format_args!("{task}: sac final return {sac:.1} {} of all methods", if lowest { "lowest" } else { "not the lowest" }),
@@ -295,16 +296,14 @@ pub fn claims(inp: &ReportInputs<'_>) -> Vec<Claim> {
         for task in inp.scenarios {
             for noise in inp.noises {
                 let Some(u) = success_rate(inp.table, task, "una-sac", noise) else { continue };
-                let best_other =
-                    others("una-sac").iter().filter_map(|m| success_rate(inp.table, task, m, noise)).fold(f64::NEG_INFINITY, f64::max);
+                // Only against methods that were evaluated here: with none, there is nothing to be highest among.
+                let Some(best_other) = others("una-sac").iter().filter_map(|m| success_rate(inp.table, task, m, noise)).reduce(f64::max)
+                else {
+                    continue;
+                };
                 t.check(
                     u >= best_other,
-                    format_args!(
-                        "{task} {}: una-sac {:.0}% vs best other {:.0}%",
-                        noise_label(noise),
-                        100.0 * u,
-                        100.0 * best_other.max(0.0)
-                    ),
+                    format_args!("{task} {}: una-sac {:.0}% vs best other {:.0}%", noise_label(noise), 100.0 * u, 100.0 * best_other),
                 );
             }
         }
@@ -364,8 +363,9 @@ pub fn claims(inp: &ReportInputs<'_>) -> Vec<Claim> {
                 mean_std(&v).0
             };
             let u = surv("una-sac");
-            if u.is_finite() {
-                let fewest = others("una-sac").iter().map(|m| surv(m)).filter(|v| v.is_finite()).all(|v| v >= u);
+            let rest: Vec<f64> = others("una-sac").iter().map(|m| surv(m)).filter(|v| v.is_finite()).collect();
+            if u.is_finite() && !rest.is_empty() {
+                let fewest = rest.iter().all(|&v| v >= u);
                 t.check(
                     fewest,
                     format_args!(
@@ -513,7 +513,54 @@ pub fn render(inp: &ReportInputs<'_>, claims: &[Claim]) -> String {
         let share = if share.is_finite() { format!("{:.0}%", 100.0 * share) } else { "–".to_owned() };
         let _ = writeln!(md, "| {t} | {m} | {e} | {} | {} | {} | {share} |", runs.len(), fmt_ci(ret), fmt_ci(dist));
     }
+    md.push_str(&per_seed_section(inp));
     md.push_str(&corrections_section(inp));
+    md
+}
+
+/// Each run on its own: the noise-free evaluation success of the method's own
+/// row and, for a method with a corrector, the final takeover share. A mean
+/// over seeds can hide seeds that all succeed next to seeds that all fail.
+fn per_seed_section(inp: &ReportInputs<'_>) -> String {
+    let runs: Vec<&RunData> = inp.main.iter().chain(&inp.estimator).copied().collect();
+    let mut seeds: Vec<u64> = runs.iter().map(|r| r.spec.seed).collect();
+    seeds.sort_unstable();
+    seeds.dedup();
+    if seeds.is_empty() {
+        return String::new();
+    }
+    let mut md = "\n## Per seed: noise-free evaluation success / final takeover share\n\n| task | method | estimator |".to_owned();
+    for s in &seeds {
+        let _ = write!(md, " seed {s} |");
+    }
+    md.push_str("\n|---|---|---|");
+    md.push_str(&"---|".repeat(seeds.len()));
+    md.push('\n');
+    let mut groups: Vec<(&str, &str, &str)> =
+        runs.iter().map(|r| (r.spec.scenario.as_str(), r.spec.method.as_str(), r.spec.uncertainty.as_str())).collect();
+    groups.sort_unstable();
+    groups.dedup();
+    for (t, m, e) in groups {
+        let _ = write!(md, "| {t} | {m} | {e} |");
+        for &seed in &seeds {
+            let run = runs.iter().find(|r| r.spec.scenario == t && r.spec.method == m && r.spec.uncertainty == e && r.spec.seed == seed);
+            let cell = run.map_or_else(
+                || "–".to_owned(),
+                |r| {
+                    let success = r
+                        .rows
+                        .iter()
+                        .find(|row| row.row == m && row.noise == crate::eval::Noise::None)
+                        .and_then(|row| row.success_rate)
+                        .map_or_else(|| "–".to_owned(), |v| format!("{:.0}%", 100.0 * v));
+                    let share = final_value(r, |x| x.takeover);
+                    if corrected(m) && share.is_finite() { format!("{success} / {:.0}%", 100.0 * share) } else { success }
+                },
+            );
+            let _ = write!(md, " {cell} |");
+        }
+        md.push('\n');
+    }
     md
 }
 
@@ -565,6 +612,7 @@ fn corrections_section(inp: &ReportInputs<'_>) -> String {
 
 #[cfg(test)]
 mod tests {
+    use super::super::figures::TrainEpisode;
     use super::*;
 
     #[test]
@@ -593,5 +641,80 @@ mod tests {
         assert_eq!(Verdict::of(1, 2), Verdict::Partly);
         assert_eq!(Verdict::of(0, 2), Verdict::NotReproduced);
         assert_eq!(Verdict::of(0, 0), Verdict::NoData);
+    }
+
+    fn run(method: &str, seed: u64, success: f64) -> RunData {
+        let spec = crate::eval::experiment::RunSpec {
+            id: format!("t1-straight/{method}-moment/s{seed}"),
+            scenario: "t1-straight".into(),
+            method: method.into(),
+            uncertainty: "moment".into(),
+            seed,
+            estimator_study: false,
+        };
+        let row = crate::eval::Row {
+            row: method.into(),
+            noise: crate::eval::Noise::None,
+            episodes: 10,
+            success_rate: Some(success),
+            return_mean: 100.0 * success,
+            return_std: 1.0,
+            distance_mean_m: Some(190.0),
+            survival_steps: Some(400.0),
+            smoothness: 0.99,
+            sigma_h: None,
+            s_human: None,
+            s_ai: None,
+            results: Vec::new(),
+        };
+        let train = (1..=10).map(|i| TrainEpisode { step: 100 * i, ret: 10.0 * success, distance_m: 190.0, takeover: 0.25 }).collect();
+        RunData {
+            spec,
+            dir: std::path::PathBuf::new(),
+            steps: 1000,
+            train,
+            rows: vec![row],
+            episodes: Vec::new(),
+            steps_log: Vec::new(),
+            trajectory: Vec::new(),
+        }
+    }
+
+    fn report_of(runs: &[RunData]) -> (Vec<Claim>, String) {
+        let main: Vec<&RunData> = runs.iter().collect();
+        let table = super::super::figures::eval_table(&main);
+        let (methods, scenarios) = (["una-sac".to_owned(), "sac".to_owned()], ["t1-straight".to_owned()]);
+        let noises = ["none".to_owned()];
+        let inp = ReportInputs {
+            name: "t",
+            main,
+            estimator: Vec::new(),
+            methods: &methods,
+            scenarios: &scenarios,
+            noises: &noises,
+            estimators: &[],
+            table: &table,
+            figures: &[],
+        };
+        let claims = claims(&inp);
+        let md = render(&inp, &claims);
+        (claims, md)
+    }
+
+    #[test]
+    fn a_claim_against_no_other_method_has_no_data() {
+        let verdict = |c: &[Claim], id: char| c.iter().find(|c| c.id == id).unwrap().verdict;
+        // una-sac alone: "highest success" and "best final return" compare with nothing.
+        let (alone, _) = report_of(&[run("una-sac", 1, 0.5)]);
+        assert_eq!(verdict(&alone, 'd'), Verdict::NoData);
+        assert_eq!(verdict(&alone, 'a'), Verdict::NoData);
+        // With sac better, una-sac is not the highest.
+        let (both, md) = report_of(&[run("una-sac", 1, 0.5), run("una-sac", 2, 0.0), run("sac", 1, 1.0)]);
+        assert_eq!(verdict(&both, 'd'), Verdict::NotReproduced);
+        assert_eq!(verdict(&both, 'a'), Verdict::NotReproduced);
+        // The per-seed table shows what the mean hides, with the takeover
+        // share for the corrected method only.
+        assert!(md.contains("| t1-straight | una-sac | moment | 50% / 25% | 0% / 25% |"), "{md}");
+        assert!(md.contains("| t1-straight | sac | moment | 100% | – |"), "{md}");
     }
 }
