@@ -110,8 +110,8 @@ fn quick_experiment_writes_every_figure_and_the_report_and_collect_reproduces_it
     assert!(final_row("una-sac").ends_with("% |"), "{}", final_row("una-sac"));
     assert!(report.contains("## Corrections in training, none in evaluation"));
     assert!(report.contains("- t1-straight: over the 10 runs with a corrector"), "five methods with a human × two seeds");
-    // Every run on its own line of the per-seed table: success, and the
-    // takeover share where there is a corrector.
+    // Every run on its own line of the per-seed table: success, and its AI
+    // alone's and the takeover share where there is a human.
     assert!(report.contains("| task | method | estimator | seed 1 | seed 2 |"));
     let seed_rows: Vec<&str> =
         report.split("## Per seed").nth(1).unwrap().lines().filter(|l| l.starts_with("| t1-") || l.starts_with("| t2-")).collect();
@@ -119,7 +119,7 @@ fn quick_experiment_writes_every_figure_and_the_report_and_collect_reproduces_it
     let sac_seeds = seed_rows.iter().find(|l| l.starts_with("| t2-curve | sac | moment |")).unwrap();
     assert_eq!(sac_seeds.matches('%').count(), 2, "success only: {sac_seeds}");
     let una_seeds = seed_rows.iter().find(|l| l.starts_with("| t2-curve | una-sac | double-q |")).unwrap();
-    assert_eq!(una_seeds.matches('%').count(), 4, "success and takeover share: {una_seeds}");
+    assert_eq!(una_seeds.matches('%').count(), 6, "success, its AI alone's and the takeover share: {una_seeds}");
     // 48 runs, each with its config, metrics, checkpoint and evaluation.
     let runs: Vec<PathBuf> = glob_done(&out.join("runs"));
     assert_eq!(runs.len(), 6 * 2 * 2 + 3 * 2 * 2 * 2);

@@ -518,9 +518,20 @@ pub fn render(inp: &ReportInputs<'_>, claims: &[Claim]) -> String {
     md
 }
 
-/// Each run on its own: the noise-free evaluation success of the method's own
-/// row and, for a method with a corrector, the final takeover share. A mean
-/// over seeds can hide seeds that all succeed next to seeds that all fail.
+/// The noise-free evaluation success of one row (`method`, `ai-only`, …) of a run.
+fn row_success(r: &RunData, row: &str) -> Option<f64> {
+    r.rows.iter().find(|x| x.row == row && x.noise == crate::eval::Noise::None).and_then(|x| x.success_rate)
+}
+
+fn pct(v: Option<f64>) -> String {
+    v.map_or_else(|| "–".to_owned(), |v| format!("{:.0}%", 100.0 * v))
+}
+
+/// Each run on its own: the noise-free evaluation success of the method, of
+/// its trained actor alone (the AI-only row) and, for a method with a
+/// corrector, the final takeover share. A mean over seeds can hide seeds that
+/// all succeed next to seeds that all fail, and shared control that only
+/// passes its AI through.
 fn per_seed_section(inp: &ReportInputs<'_>) -> String {
     let runs: Vec<&RunData> = inp.main.iter().chain(&inp.estimator).copied().collect();
     let mut seeds: Vec<u64> = runs.iter().map(|r| r.spec.seed).collect();
@@ -529,7 +540,7 @@ fn per_seed_section(inp: &ReportInputs<'_>) -> String {
     if seeds.is_empty() {
         return String::new();
     }
-    let mut md = "\n## Per seed: noise-free evaluation success / final takeover share\n\n| task | method | estimator |".to_owned();
+    let mut md = "\n## Per seed: noise-free evaluation success / its AI alone / final takeover share\n\nEach cell: the method's success, the success of its trained actor driving alone (AI-only row), and the final takeover share of training (methods with a human; `sac` is its AI alone).\n\n| task | method | estimator |".to_owned();
     for s in &seeds {
         let _ = write!(md, " seed {s} |");
     }
@@ -540,26 +551,46 @@ fn per_seed_section(inp: &ReportInputs<'_>) -> String {
         runs.iter().map(|r| (r.spec.scenario.as_str(), r.spec.method.as_str(), r.spec.uncertainty.as_str())).collect();
     groups.sort_unstable();
     groups.dedup();
-    for (t, m, e) in groups {
+    let mut rescue = Vec::new();
+    for &(t, m, e) in &groups {
         let _ = write!(md, "| {t} | {m} | {e} |");
+        let of_group: Vec<&RunData> =
+            runs.iter().copied().filter(|r| r.spec.scenario == t && r.spec.method == m && r.spec.uncertainty == e).collect();
         for &seed in &seeds {
-            let run = runs.iter().find(|r| r.spec.scenario == t && r.spec.method == m && r.spec.uncertainty == e && r.spec.seed == seed);
-            let cell = run.map_or_else(
+            let cell = of_group.iter().find(|r| r.spec.seed == seed).map_or_else(
                 || "–".to_owned(),
                 |r| {
-                    let success = r
-                        .rows
-                        .iter()
-                        .find(|row| row.row == m && row.noise == crate::eval::Noise::None)
-                        .and_then(|row| row.success_rate)
-                        .map_or_else(|| "–".to_owned(), |v| format!("{:.0}%", 100.0 * v));
+                    let success = pct(row_success(r, m));
+                    if !corrected(m) {
+                        return success;
+                    }
                     let share = final_value(r, |x| x.takeover);
-                    if corrected(m) && share.is_finite() { format!("{success} / {:.0}%", 100.0 * share) } else { success }
+                    let share = if share.is_finite() { format!("{:.0}%", 100.0 * share) } else { "–".to_owned() };
+                    format!("{success} / {} / {share}", pct(row_success(r, "ai-only")))
                 },
             );
             let _ = write!(md, " {cell} |");
         }
         md.push('\n');
+        if corrected(m) {
+            let pairs: Vec<(f64, f64)> = of_group.iter().filter_map(|r| Some((row_success(r, m)?, row_success(r, "ai-only")?))).collect();
+            let failing: Vec<f64> = pairs.iter().filter(|p| p.1 < 0.5).map(|p| p.0).collect();
+            if !failing.is_empty() {
+                rescue.push(format!(
+                    "- {t}, {m} ({e}): its AI alone failed (under 50%) in {} of {} runs; shared control succeeded (90% or more) in {} of those",
+                    failing.len(),
+                    pairs.len(),
+                    failing.iter().filter(|&&v| v >= 0.9).count()
+                ));
+            }
+        }
+    }
+    if !rescue.is_empty() {
+        let _ = write!(
+            md,
+            "\nWhere the AI alone fails, shared control with a good human should still succeed; a method whose success follows its AI-only row passes its AI through:\n\n{}\n",
+            rescue.join("\n")
+        );
     }
     md
 }
@@ -643,7 +674,7 @@ mod tests {
         assert_eq!(Verdict::of(0, 0), Verdict::NoData);
     }
 
-    fn run(method: &str, seed: u64, success: f64) -> RunData {
+    fn run(method: &str, seed: u64, success: f64, ai: f64) -> RunData {
         let spec = crate::eval::experiment::RunSpec {
             id: format!("t1-straight/{method}-moment/s{seed}"),
             scenario: "t1-straight".into(),
@@ -673,7 +704,7 @@ mod tests {
             dir: std::path::PathBuf::new(),
             steps: 1000,
             train,
-            rows: vec![row],
+            rows: vec![row.clone(), crate::eval::Row { row: "ai-only".into(), success_rate: Some(ai), ..row }],
             episodes: Vec::new(),
             steps_log: Vec::new(),
             trajectory: Vec::new(),
@@ -705,16 +736,21 @@ mod tests {
     fn a_claim_against_no_other_method_has_no_data() {
         let verdict = |c: &[Claim], id: char| c.iter().find(|c| c.id == id).unwrap().verdict;
         // una-sac alone: "highest success" and "best final return" compare with nothing.
-        let (alone, _) = report_of(&[run("una-sac", 1, 0.5)]);
+        let (alone, _) = report_of(&[run("una-sac", 1, 0.5, 0.0)]);
         assert_eq!(verdict(&alone, 'd'), Verdict::NoData);
         assert_eq!(verdict(&alone, 'a'), Verdict::NoData);
         // With sac better, una-sac is not the highest.
-        let (both, md) = report_of(&[run("una-sac", 1, 0.5), run("una-sac", 2, 0.0), run("sac", 1, 1.0)]);
+        let (both, md) = report_of(&[run("una-sac", 1, 0.5, 0.4), run("una-sac", 2, 0.0, 0.0), run("sac", 1, 1.0, 1.0)]);
         assert_eq!(verdict(&both, 'd'), Verdict::NotReproduced);
         assert_eq!(verdict(&both, 'a'), Verdict::NotReproduced);
         // The per-seed table shows what the mean hides, with the takeover
         // share for the corrected method only.
-        assert!(md.contains("| t1-straight | una-sac | moment | 50% / 25% | 0% / 25% |"), "{md}");
+        assert!(md.contains("| t1-straight | una-sac | moment | 50% / 40% / 25% | 0% / 0% / 25% |"), "{md}");
         assert!(md.contains("| t1-straight | sac | moment | 100% | – |"), "{md}");
+        assert!(
+            md.contains("- t1-straight, una-sac (moment): its AI alone failed (under 50%) in 2 of 2 runs; shared control succeeded (90% or more) in 0 of those"),
+            "{md}"
+        );
+        assert!(!md.contains("- t1-straight, sac"), "sac has no shared control: {md}");
     }
 }
