@@ -340,11 +340,15 @@ fn una_sac_trains_with_corrections_and_evaluates_with_the_reference_rows() {
         ["none", "hn"].iter().flat_map(|n| ["una-sac", "human-only", "ai-only"].map(|r| (r.to_owned(), (*n).to_owned()))).collect();
     assert_eq!(rows, want);
     assert!(doc["rows"][0]["success_rate"].is_number() && doc["rows"][0]["sigma_h"].is_number());
+    // Who held authority: the human's weight in una-sac's executed mean, a share.
+    let weight = doc["rows"][0]["human_weight"].as_f64().expect("human weight of the una-sac row");
+    assert!(weight > 0.0 && weight < 1.0, "{weight}");
+    assert!(doc["rows"][1]["human_weight"].is_null(), "the human-only row blends nothing");
     for f in ["eval.json", "eval.md", "steps.csv", "episodes.csv"] {
         assert!(dir.path().join("una/eval").join(f).is_file(), "{f}");
     }
     let steps = std::fs::read_to_string(dir.path().join("una/eval/steps.csv")).expect("steps.csv");
-    assert!(steps.starts_with("row,noise,episode,step,v_ai,v_h,sigma_h,s_human,s_ai") && steps.lines().count() > 10);
+    assert!(steps.starts_with("row,noise,episode,step,v_ai,v_h,sigma_h,s_human,s_ai,human_weight,x_m,y_m") && steps.lines().count() > 10);
     assert!(steps.lines().any(|l| l.starts_with("una-sac,hn,")), "noise settings by their file names");
     let episodes = std::fs::read_to_string(dir.path().join("una/eval/episodes.csv")).expect("episodes.csv");
     assert!(episodes.starts_with("row,noise,episode,return,success,distance_m,steps,smoothness"));

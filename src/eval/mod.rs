@@ -128,6 +128,10 @@ pub struct Row {
     pub s_human: Option<f64>,
     /// Mean `S_ai`.
     pub s_ai: Option<f64>,
+    /// Mean human weight in the executed action (ULA's `λ`, UNA's fused
+    /// component's `σ_k² / (σ_k² + σ_h²)`); absent in files written before it.
+    #[serde(default)]
+    pub human_weight: Option<f64>,
     /// The episodes.
     #[serde(skip)]
     pub results: Vec<RolloutResult>,
@@ -160,7 +164,8 @@ impl Row {
             smoothness: results.iter().map(|r| r.smoothness).sum::<f64>() / n,
             sigma_h: finite_mean(steps.clone().map(|s| f64::from(s.sigma_h))),
             s_human: finite_mean(steps.clone().map(|s| f64::from(s.s_human))),
-            s_ai: finite_mean(steps.map(|s| f64::from(s.s_ai))),
+            s_ai: finite_mean(steps.clone().map(|s| f64::from(s.s_ai))),
+            human_weight: finite_mean(steps.map(|s| f64::from(s.human_weight))),
             results,
         }
     }
@@ -220,11 +225,11 @@ fn num(x: Option<f64>, digits: usize) -> String {
 #[must_use]
 pub fn table(rows: &[Row]) -> String {
     let mut s = String::from(
-        "| row | noise | success | return | distance m | survival steps | smoothness | σ_h | S-Human | S-AI |\n|---|---|---|---|---|---|---|---|---|---|\n",
+        "| row | noise | success | return | distance m | survival steps | smoothness | σ_h | S-Human | S-AI | human weight |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in rows {
         s.push_str(&format!(
-            "| {} | {} | {} | {:.1} ± {:.1} | {} | {} | {:.3} | {} | {} | {} |\n",
+            "| {} | {} | {} | {:.1} ± {:.1} | {} | {} | {:.3} | {} | {} | {} | {} |\n",
             r.row,
             r.noise.as_str(),
             pct(r.success_rate),
@@ -236,18 +241,19 @@ pub fn table(rows: &[Row]) -> String {
             num(r.sigma_h, 3),
             num(r.s_human, 3),
             num(r.s_ai, 3),
+            num(r.human_weight, 2),
         ));
     }
     s
 }
 
-/// Writes the per-step log of every row (`row,noise,episode,step,v_ai,v_h,sigma_h,s_human,s_ai`).
+/// Writes the per-step log of every row (`row,noise,episode,step,v_ai,v_h,sigma_h,s_human,s_ai,human_weight,x_m,y_m`).
 ///
 /// # Errors
 /// When the file cannot be written.
 pub fn write_steps(path: &Path, rows: &[Row]) -> std::io::Result<()> {
     let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
-    writeln!(w, "row,noise,episode,step,v_ai,v_h,sigma_h,s_human,s_ai,x_m,y_m")?;
+    writeln!(w, "row,noise,episode,step,v_ai,v_h,sigma_h,s_human,s_ai,human_weight,x_m,y_m")?;
     let f = |x: f32| if x.is_finite() { format!("{x:.6}") } else { String::new() };
     let m = |x: f32| if x.is_finite() { format!("{x:.3}") } else { String::new() };
     for r in rows {
@@ -255,7 +261,7 @@ pub fn write_steps(path: &Path, rows: &[Row]) -> std::io::Result<()> {
             for (t, s) in res.log.iter().enumerate() {
                 writeln!(
                     w,
-                    "{},{},{e},{t},{},{},{},{},{},{},{}",
+                    "{},{},{e},{t},{},{},{},{},{},{},{},{}",
                     r.row,
                     r.noise.name(),
                     f(s.v_ai),
@@ -263,6 +269,7 @@ pub fn write_steps(path: &Path, rows: &[Row]) -> std::io::Result<()> {
                     f(s.sigma_h),
                     f(s.s_human),
                     f(s.s_ai),
+                    f(s.human_weight),
                     m(s.x_m),
                     m(s.y_m)
                 )?;

@@ -696,6 +696,7 @@ mod tests {
             sigma_h: None,
             s_human: None,
             s_ai: None,
+            human_weight: None,
             results: Vec::new(),
         };
         let train = (1..=10).map(|i| TrainEpisode { step: 100 * i, ret: 10.0 * success, distance_m: 190.0, takeover: 0.25 }).collect();

@@ -79,6 +79,12 @@ pub struct Acted {
     pub weights: Vec<f32>,
     /// Fused weights `w̃` (UNA).
     pub fused_weights: Vec<f32>,
+    /// The human's weight in the executed action's mean (u-space), averaged
+    /// over action dimensions: ULA's `λ`; for UNA the executed fused
+    /// component's `σ_k² / (σ_k² + σ_h²)` (its mean is
+    /// `(σ_h²·μ_k + σ_k²·u_h) / (σ_k² + σ_h²)`). NaN where the method blends
+    /// no Gaussians (`sac`, `hil-sac`, `rpl-sac`).
+    pub human_weight: f32,
 }
 
 /// The agent's state besides its networks and optimisers.
@@ -908,7 +914,7 @@ impl Agent {
         let state = self.plain_matrix(&self.state(obs, Some(&h)), 1, self.state_dim);
         let plain = self.plain.clone();
         let mut m = self.actor.valid().forward(state.clone());
-        let mut out = Acted { sigma_h: f32::NAN, v_ai: f32::NAN, v_h: f32::NAN, ..Acted::default() };
+        let mut out = Acted { sigma_h: f32::NAN, v_ai: f32::NAN, v_h: f32::NAN, human_weight: f32::NAN, ..Acted::default() };
         let an = opts.ai_noise > 0.0;
         if opts.ai_only {
             let mut a = self.ai_sample(&m, opts.deterministic).tanh();
@@ -948,6 +954,7 @@ impl Agent {
                         let var_ai = to_vec(component(&m.log_std, 0).mul_scalar(2.0).exp());
                         out.lambda = var_ai.iter().map(|v| v / (v + var_h)).collect();
                         out.action = (0..d).map(|j| out.lambda[j] * h[j] + (1.0 - out.lambda[j]) * a_ai[j]).collect();
+                        out.human_weight = out.lambda.iter().sum::<f32>() / d as f32;
                         out.replay_action.clone_from(&out.action);
                         out.sigma_h = var_h.sqrt();
                         out.v_ai = to_vec(v_ai)[0];
@@ -972,6 +979,9 @@ impl Agent {
                 let choice =
                     if opts.deterministic { Self::argmax_rows(fused.log_w.clone()) } else { self.draw_components(fused.log_w.clone()) };
                 let oh = Self::one_hot(&choice, k, &plain);
+                let var_h = to_vec(hg.var.clone())[0];
+                let var_k = to_vec(pick(m.log_std.clone(), oh.clone()).mul_scalar(2.0).exp());
+                out.human_weight = var_k.iter().map(|v| v / (v + var_h)).sum::<f32>() / d as f32;
                 let mean = pick(fused.mean.clone(), oh.clone());
                 let u = if opts.deterministic { mean } else { mean.add(pick(fused.var.clone().sqrt(), oh).mul(self.normal_on(&plain, 1))) };
                 out.action = to_vec(u.tanh());
@@ -1746,6 +1756,37 @@ mod tests {
             let (state, action) = (vec![0.1f32; sd], vec![0.2f32, -0.3]);
             assert_eq!(two.q_value(&state, &action), one.q_value(&state, &action), "{method:?}: the same critics");
             assert!(two.helper.is_some() && one.helper.is_none(), "the two-thread agent has its helper, the other none");
+        }
+    }
+
+    #[test]
+    fn the_human_weight_is_the_humans_share_of_the_executed_mean() {
+        let device = super::super::device::training_device();
+        let cfg = SacConfig { hidden: 16, batch_size: 8, ..SacConfig::default() };
+        let obs = [0.3f32, -0.2, 0.1, 0.5, -0.4, 0.2];
+        let h = [0.6f32, -0.5];
+        let det = ActOptions { deterministic: true, ..ActOptions::default() };
+        for (method, u_space) in [(Method::UnaK1, true), (Method::UlaSac, false)] {
+            let mut agent = Agent::with_method(method, obs.len(), 2, cfg.clone(), SharedControlConfig::default(), 7, &device);
+            let acted = agent.act(&obs, Some(&h), det);
+            // Each dimension's weight on the human, read back from the
+            // executed action: UNA blends pre-squash means, ULA actions.
+            let space = |x: f32| if u_space { x.atanh() } else { x };
+            let weights: Vec<f32> =
+                (0..2).map(|j| (space(acted.action[j]) - space(acted.ai_action[j])) / (space(h[j]) - space(acted.ai_action[j]))).collect();
+            let mean = weights.iter().sum::<f32>() / 2.0;
+            assert!(
+                acted.human_weight > 0.0 && acted.human_weight < 1.0 && (acted.human_weight - mean).abs() < 1e-3,
+                "{method:?}: human weight {} against {weights:?} read back from the action",
+                acted.human_weight
+            );
+        }
+        let mut una = Agent::with_method(Method::UnaSac, obs.len(), 2, cfg.clone(), SharedControlConfig::default(), 7, &device);
+        let w = una.act(&obs, Some(&h), det).human_weight;
+        assert!(w > 0.0 && w < 1.0, "una-sac: {w}");
+        for method in [Method::Sac, Method::HilSac, Method::RplSac] {
+            let mut agent = Agent::with_method(method, obs.len(), 2, cfg.clone(), SharedControlConfig::default(), 7, &device);
+            assert!(agent.act(&obs, Some(&h), det).human_weight.is_nan(), "{method:?} blends no Gaussians");
         }
     }
 

@@ -58,6 +58,10 @@ pub struct StepLog {
     pub s_human: f32,
     /// `S_ai = 1 / (1 + ‖a − a_ai‖)`.
     pub s_ai: f32,
+    /// The human's weight in the executed action's mean
+    /// ([`Acted::human_weight`](super::agent::Acted::human_weight)).
+    #[serde(default = "nan")]
+    pub human_weight: f32,
     /// Where the vehicle is after the step (NaN without a map), m.
     pub x_m: f32,
     /// The other coordinate.
@@ -66,8 +70,20 @@ pub struct StepLog {
 
 impl StepLog {
     /// Nothing known.
-    pub const EMPTY: Self =
-        Self { v_ai: f32::NAN, v_h: f32::NAN, sigma_h: f32::NAN, s_human: f32::NAN, s_ai: f32::NAN, x_m: f32::NAN, y_m: f32::NAN };
+    pub const EMPTY: Self = Self {
+        v_ai: f32::NAN,
+        v_h: f32::NAN,
+        sigma_h: f32::NAN,
+        s_human: f32::NAN,
+        s_ai: f32::NAN,
+        human_weight: f32::NAN,
+        x_m: f32::NAN,
+        y_m: f32::NAN,
+    };
+}
+
+fn nan() -> f32 {
+    f32::NAN
 }
 
 /// What an episode came to.
@@ -156,6 +172,7 @@ where
                     sigma_h: acted.sigma_h,
                     s_human: s_h,
                     s_ai: similarity(&acted.action, &acted.ai_action),
+                    human_weight: acted.human_weight,
                     ..StepLog::EMPTY
                 };
                 (acted.action, log)
