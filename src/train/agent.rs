@@ -79,9 +79,9 @@ pub struct Acted {
     pub weights: Vec<f32>,
     /// Fused weights `w̃` (UNA).
     pub fused_weights: Vec<f32>,
-    /// The human's weight in the executed action's mean (u-space), averaged
-    /// over action dimensions: ULA's `λ`; for UNA the executed fused
-    /// component's `σ_k² / (σ_k² + σ_h²)` (its mean is
+    /// The human's weight in the executed action, averaged over action
+    /// dimensions: ULA's `λ` (it blends actions); for UNA the executed fused
+    /// component's `σ_k² / (σ_k² + σ_h²)` (it blends pre-squash means:
     /// `(σ_h²·μ_k + σ_k²·u_h) / (σ_k² + σ_h²)`). NaN where the method blends
     /// no Gaussians (`sac`, `hil-sac`, `rpl-sac`).
     pub human_weight: f32,
