@@ -6,6 +6,7 @@
 use std::fmt::Write as _;
 
 use super::figures::{EvalTable, RunData, mean_std, noise_label, resample, return_over_seeds, success_rate};
+use super::pct;
 
 /// A verdict on one claim.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
@@ -510,7 +511,7 @@ pub fn render(inp: &ReportInputs<'_>, claims: &[Claim]) -> String {
         let dist = mean_ci(&runs.iter().map(|r| final_value(r, |x| x.distance_m)).collect::<Vec<_>>());
         let share =
             if corrected(&m) { mean_std(&runs.iter().map(|r| final_value(r, |x| x.takeover)).collect::<Vec<_>>()).0 } else { f64::NAN };
-        let share = if share.is_finite() { format!("{:.0}%", 100.0 * share) } else { "–".to_owned() };
+        let share = pct(share.is_finite().then_some(share));
         let _ = writeln!(md, "| {t} | {m} | {e} | {} | {} | {} | {share} |", runs.len(), fmt_ci(ret), fmt_ci(dist));
     }
     md.push_str(&per_seed_section(inp));
@@ -521,10 +522,6 @@ pub fn render(inp: &ReportInputs<'_>, claims: &[Claim]) -> String {
 /// The noise-free evaluation success of one row (`method`, `ai-only`, …) of a run.
 fn row_success(r: &RunData, row: &str) -> Option<f64> {
     r.rows.iter().find(|x| x.row == row && x.noise == crate::eval::Noise::None).and_then(|x| x.success_rate)
-}
-
-fn pct(v: Option<f64>) -> String {
-    v.map_or_else(|| "–".to_owned(), |v| format!("{:.0}%", 100.0 * v))
 }
 
 /// Each run on its own: the noise-free evaluation success of the method, of
@@ -565,8 +562,7 @@ fn per_seed_section(inp: &ReportInputs<'_>) -> String {
                         return success;
                     }
                     let share = final_value(r, |x| x.takeover);
-                    let share = if share.is_finite() { format!("{:.0}%", 100.0 * share) } else { "–".to_owned() };
-                    format!("{success} / {} / {share}", pct(row_success(r, "ai-only")))
+                    format!("{success} / {} / {}", pct(row_success(r, "ai-only")), pct(share.is_finite().then_some(share)))
                 },
             );
             let _ = write!(md, " {cell} |");
@@ -606,7 +602,7 @@ fn takeover_and_success(runs: &[&RunData], task: &str) -> Vec<(f64, f64)> {
     runs.iter()
         .filter(|r| r.spec.scenario == task && corrected(&r.spec.method))
         .filter_map(|r| {
-            let success = r.rows.iter().find(|row| row.row == r.spec.method && row.noise == crate::eval::Noise::None)?.success_rate?;
+            let success = row_success(r, &r.spec.method)?;
             let share = final_value(r, |x| x.takeover);
             share.is_finite().then_some((share, success))
         })

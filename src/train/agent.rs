@@ -979,14 +979,14 @@ impl Agent {
                 let choice =
                     if opts.deterministic { Self::argmax_rows(fused.log_w.clone()) } else { self.draw_components(fused.log_w.clone()) };
                 let oh = Self::one_hot(&choice, k, &plain);
-                let var_h = to_vec(hg.var.clone())[0];
+                let var_h = to_vec(hg.var)[0];
                 let var_k = to_vec(pick(m.log_std.clone(), oh.clone()).mul_scalar(2.0).exp());
                 out.human_weight = var_k.iter().map(|v| v / (v + var_h)).sum::<f32>() / d as f32;
                 let mean = pick(fused.mean.clone(), oh.clone());
                 let u = if opts.deterministic { mean } else { mean.add(pick(fused.var.clone().sqrt(), oh).mul(self.normal_on(&plain, 1))) };
                 out.action = to_vec(u.tanh());
                 out.replay_action.clone_from(&out.action);
-                out.sigma_h = to_vec(hg.var)[0].sqrt();
+                out.sigma_h = var_h.sqrt();
                 out.v_ai = to_vec(v_ai)[0];
                 out.v_h = to_vec(v_h)[0];
                 out.weights = to_vec(m.log_w.exp());
