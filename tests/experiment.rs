@@ -216,8 +216,14 @@ fn an_experiment_killed_mid_way_and_rerun_matches_one_that_ran_through() {
     let mut cmd = una_cmd(&["experiment", "--config", cfg.to_str().unwrap(), "--out", whole.to_str().unwrap()]);
     std::os::unix::process::CommandExt::process_group(&mut cmd, 0);
     let child = cmd.stdout(std::process::Stdio::null()).stderr(std::process::Stdio::piped()).spawn().unwrap();
+    // Stopped once the timeline has the first run's end: its marker is
+    // written a moment before (by the worker, which then starts the second
+    // run), and a stop in between would fall outside the span measured below.
     let start = Instant::now();
-    while !whole.join("runs/t1-straight/sac-moment/s1/done.json").is_file() {
+    let noted = |dir: &Path, id: &str| {
+        std::fs::read_to_string(dir.join("timeline.jsonl")).is_ok_and(|t| t.lines().any(|l| l.contains(&format!("\"id\":\"{id}\""))))
+    };
+    while !noted(&whole, "t1-straight/sac-moment/s1") {
         assert!(start.elapsed() < Duration::from_secs(300), "timed out waiting for the first run");
         std::thread::sleep(Duration::from_millis(20));
     }
