@@ -103,11 +103,18 @@ fn quick_experiment_writes_every_figure_and_the_report_and_collect_reproduces_it
     }
     // How far training leaned on the corrector: a share for the methods
     // with a human, none for sac, and its relation to evaluation success.
-    assert!(report.contains("| final takeover share |"));
+    assert!(report.contains("| noise-free success | final takeover share |"));
     let final_row =
         |method: &str| report.lines().find(|l| l.starts_with(&format!("| t1-straight | {method} | moment |"))).unwrap().to_owned();
     assert!(final_row("sac").ends_with("| – |"), "{}", final_row("sac"));
     assert!(final_row("una-sac").ends_with("% |"), "{}", final_row("una-sac"));
+    // Each group's mean noise-free evaluation success beside its training
+    // numbers, the estimator study's included.
+    for row in [final_row("sac"), final_row("una-sac")] {
+        let cells: Vec<&str> = row.split('|').map(str::trim).collect();
+        assert!(cells[7].ends_with('%'), "noise-free success: {row}");
+    }
+    assert!(report.lines().any(|l| l.starts_with("| t2-curve | ula-sac | ensemble |") && l.matches('%').count() == 2), "{report}");
     assert!(report.contains("## Corrections in training, none in evaluation"));
     assert!(report.contains("- t1-straight: over the 10 runs with a corrector"), "five methods with a human × two seeds");
     // Every run on its own line of the per-seed table: success, and its AI

@@ -489,7 +489,7 @@ pub fn render(inp: &ReportInputs<'_>, claims: &[Claim]) -> String {
     }
     let _ = writeln!(
         md,
-        "\n## Final training return and distance (Fig. 4, 5), mean ± 95% t-interval over seeds\n\n| task | method | estimator | seeds | final return | final distance m | final takeover share |\n|---|---|---|---|---|---|---|"
+        "\n## Final training return and distance (Fig. 4, 5), mean ± 95% t-interval over seeds\n\n| task | method | estimator | seeds | final return | final distance m | noise-free success | final takeover share |\n|---|---|---|---|---|---|---|---|"
     );
     let mut groups: Vec<(String, String, String)> = inp
         .main
@@ -512,7 +512,12 @@ pub fn render(inp: &ReportInputs<'_>, claims: &[Claim]) -> String {
         let share =
             if corrected(&m) { mean_std(&runs.iter().map(|r| final_value(r, |x| x.takeover)).collect::<Vec<_>>()).0 } else { f64::NAN };
         let share = pct(share.is_finite().then_some(share));
-        let _ = writeln!(md, "| {t} | {m} | {e} | {} | {} | {} | {share} |", runs.len(), fmt_ci(ret), fmt_ci(dist));
+        // The evaluation next to training: the mean over seeds of the
+        // method's noise-free success (the estimator study's runs have no
+        // other table of it).
+        let success: Vec<f64> = runs.iter().filter_map(|r| row_success(r, &m)).collect();
+        let success = pct((!success.is_empty()).then(|| mean_std(&success).0));
+        let _ = writeln!(md, "| {t} | {m} | {e} | {} | {} | {} | {success} | {share} |", runs.len(), fmt_ci(ret), fmt_ci(dist));
     }
     md.push_str(&per_seed_section(inp));
     md.push_str(&corrections_section(inp));
