@@ -316,6 +316,52 @@ fn an_experiment_killed_mid_way_and_rerun_matches_one_that_ran_through() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("over 2 invocation(s)"), "{}", String::from_utf8_lossy(&o.stderr));
 }
 
+#[test]
+fn a_larger_budget_continues_finished_runs_from_their_checkpoints() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("tiny.toml");
+    let out = dir.path().join("out");
+    let run = |steps: u64| {
+        std::fs::write(&cfg, TINY.replace("steps = 900", &format!("steps = {steps}"))).unwrap();
+        let o = una(&["experiment", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+        ok(&o);
+        String::from_utf8_lossy(&o.stderr).into_owned()
+    };
+    run(400);
+    // A file of ours in each finished run: a run started over loses it
+    // with its folder, one continued keeps it.
+    let runs = ["runs/t1-straight/sac-moment/s1", "runs/t1-straight/una-sac-moment/s1"];
+    for r in runs {
+        std::fs::write(out.join(r).join("kept.txt"), "").unwrap();
+    }
+    let stderr = run(800);
+    assert!(stderr.contains("2 runs: 0 finished, 2 to run"), "{stderr}");
+    for r in runs {
+        let d = out.join(r);
+        assert!(d.join("kept.txt").is_file(), "{r} was started over, not continued");
+        let marker: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(d.join("done.json")).unwrap()).unwrap();
+        assert_eq!(marker["steps"], 800);
+        let meta: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(d.join("checkpoint/meta.json")).unwrap()).unwrap();
+        assert_eq!(meta["step"], 800);
+        // One training history: the final evaluations of both budgets (a
+        // run started over would have the second only), and the test
+        // episodes redone.
+        let metrics = std::fs::read_to_string(d.join("metrics.jsonl")).unwrap();
+        let evals: Vec<u64> = metrics
+            .lines()
+            .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+            .filter(|v| v["kind"] == "eval")
+            .filter_map(|v| v["record"]["step"].as_u64())
+            .collect();
+        assert_eq!(evals, [400, 800], "{r}");
+        assert!(d.join("eval/eval.json").is_file());
+    }
+    // A smaller budget than a run's starts it over.
+    let stderr = run(300);
+    assert!(stderr.contains("2 runs: 0 finished, 2 to run"), "{stderr}");
+    assert!(!out.join(runs[0]).join("kept.txt").exists());
+}
+
 /// The processes `pid` has started (every thread's children).
 fn children(pid: u32) -> Vec<u32> {
     let Ok(tasks) = std::fs::read_dir(format!("/proc/{pid}/task")) else { return Vec::new() };

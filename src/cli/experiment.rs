@@ -190,6 +190,13 @@ fn run_one(st: &Setup, spec: &RunSpec) -> anyhow::Result<f64> {
         c.arg("--out").arg(&dir);
         if matches!(state, RunStatus::Partial(_)) {
             c.arg("--resume");
+            // A run finished for a smaller budget is no longer finished: its
+            // marker goes before training continues, so that an interruption
+            // now leaves a half-trained run, resumed like any other.
+            let marker = Layout::done_marker(&dir);
+            if marker.exists() {
+                std::fs::remove_file(&marker).with_context(|| marker.display().to_string())?;
+            }
         }
         run_child(c, &log, &format!("training {}", spec.id))?;
     }

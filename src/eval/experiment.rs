@@ -240,7 +240,8 @@ impl Layout {
 pub enum RunStatus {
     /// Nothing there.
     Missing,
-    /// Training stopped at this step (a checkpoint exists): resume it.
+    /// Training stopped at this step (a checkpoint exists), or finished
+    /// there for a smaller `steps` than the experiment's now: resume it.
     Partial(u64),
     /// Trained to the end; the evaluation is missing or incomplete.
     Trained,
@@ -273,6 +274,12 @@ pub fn status(dir: &Path, spec: &RunSpec, steps: u64, eval_episodes: u32) -> Run
     if let Ok(text) = std::fs::read_to_string(Layout::done_marker(dir)) {
         return match serde_json::from_str::<DoneMarker>(&text) {
             Ok(m) if m.spec == *spec && m.steps == steps && m.eval_episodes == eval_episodes => RunStatus::Done,
+            // A finished run of a smaller budget continues from its last
+            // checkpoint (the trainer has no schedule tied to the total).
+            Ok(m) if m.spec == *spec && m.steps < steps => match crate::train::checkpoint::read_meta(&dir.join("checkpoint")) {
+                Ok(meta) if meta.step == m.steps => RunStatus::Partial(meta.step),
+                _ => RunStatus::Broken,
+            },
             _ => RunStatus::Broken,
         };
     }
