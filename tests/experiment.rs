@@ -327,7 +327,13 @@ fn a_larger_budget_continues_finished_runs_from_their_checkpoints() {
         ok(&o);
         String::from_utf8_lossy(&o.stderr).into_owned()
     };
-    run(400);
+    // Run in one folder, continued in another (a copied or moved
+    // experiment: its runs' checkpoints name the old folder's human model
+    // and demonstrations).
+    let first = dir.path().join("first");
+    std::fs::write(&cfg, TINY.replace("steps = 900", "steps = 400")).unwrap();
+    ok(&una(&["experiment", "--config", cfg.to_str().unwrap(), "--out", first.to_str().unwrap()]));
+    std::fs::rename(&first, &out).unwrap();
     // A file of ours in each finished run: a run started over loses it
     // with its folder, one continued keeps it.
     let runs = ["runs/t1-straight/sac-moment/s1", "runs/t1-straight/una-sac-moment/s1"];

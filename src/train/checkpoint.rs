@@ -214,6 +214,16 @@ where
     }
     let mut same = meta.config.clone();
     same.steps = t.cfg.steps;
+    // Where the human model and the demonstrations were read from is not
+    // part of the run (it trains its own copy of the model, in the
+    // checkpoint): a moved experiment folder resumes. Whether it has them
+    // must still match.
+    if same.human_model.is_some() == t.cfg.human_model.is_some() {
+        same.human_model.clone_from(&t.cfg.human_model);
+    }
+    if same.demos.is_some() == t.cfg.demos.is_some() {
+        same.demos.clone_from(&t.cfg.demos);
+    }
     if same != t.cfg {
         return Err(mismatch(format!("the configuration differs: {}", config_differences(&same, &t.cfg))));
     }
