@@ -321,18 +321,18 @@ fn a_larger_budget_continues_finished_runs_from_their_checkpoints() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = dir.path().join("tiny.toml");
     let out = dir.path().join("out");
-    let run = |steps: u64| {
+    let run_in = |steps: u64, out: &Path| {
         std::fs::write(&cfg, TINY.replace("steps = 900", &format!("steps = {steps}"))).unwrap();
         let o = una(&["experiment", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()]);
         ok(&o);
         String::from_utf8_lossy(&o.stderr).into_owned()
     };
+    let run = |steps: u64| run_in(steps, &out);
     // Run in one folder, continued in another (a copied or moved
     // experiment: its runs' checkpoints name the old folder's human model
     // and demonstrations).
     let first = dir.path().join("first");
-    std::fs::write(&cfg, TINY.replace("steps = 900", "steps = 400")).unwrap();
-    ok(&una(&["experiment", "--config", cfg.to_str().unwrap(), "--out", first.to_str().unwrap()]));
+    run_in(400, &first);
     std::fs::rename(&first, &out).unwrap();
     // A file of ours in each finished run: a run started over loses it
     // with its folder, one continued keeps it.

@@ -272,16 +272,14 @@ pub fn status(dir: &Path, spec: &RunSpec, steps: u64, eval_episodes: u32) -> Run
         return RunStatus::Missing;
     }
     if let Ok(text) = std::fs::read_to_string(Layout::done_marker(dir)) {
-        return match serde_json::from_str::<DoneMarker>(&text) {
-            Ok(m) if m.spec == *spec && m.steps == steps && m.eval_episodes == eval_episodes => RunStatus::Done,
-            // A finished run of a smaller budget continues from its last
-            // checkpoint (the trainer has no schedule tied to the total).
-            Ok(m) if m.spec == *spec && m.steps < steps => match crate::train::checkpoint::read_meta(&dir.join("checkpoint")) {
-                Ok(meta) if meta.step == m.steps => RunStatus::Partial(meta.step),
-                _ => RunStatus::Broken,
-            },
-            _ => RunStatus::Broken,
-        };
+        match serde_json::from_str::<DoneMarker>(&text) {
+            Ok(m) if m.spec == *spec && m.steps == steps && m.eval_episodes == eval_episodes => return RunStatus::Done,
+            // A finished run of a smaller budget is a half-trained one of
+            // this budget: it continues from its last checkpoint (the
+            // trainer has no schedule tied to the total).
+            Ok(m) if m.spec == *spec && m.steps < steps => {}
+            _ => return RunStatus::Broken,
+        }
     }
     match crate::train::checkpoint::read_meta(&dir.join("checkpoint")) {
         Ok(meta) if meta.step == steps => RunStatus::Trained,

@@ -509,9 +509,9 @@ pub fn render(inp: &ReportInputs<'_>, claims: &[Claim]) -> String {
             .collect();
         let ret = mean_ci(&runs.iter().map(|r| final_value(r, |x| x.ret)).collect::<Vec<_>>());
         let dist = mean_ci(&runs.iter().map(|r| final_value(r, |x| x.distance_m)).collect::<Vec<_>>());
-        let share =
-            if corrected(&m) { mean_std(&runs.iter().map(|r| final_value(r, |x| x.takeover)).collect::<Vec<_>>()).0 } else { f64::NAN };
-        let share = pct(share.is_finite().then_some(share));
+        let share = pct(corrected(&m)
+            .then(|| mean_std(&runs.iter().map(|r| final_value(r, |x| x.takeover)).collect::<Vec<_>>()).0)
+            .filter(|s| s.is_finite()));
         // The evaluation next to training: the mean over seeds of the
         // method's noise-free success (the estimator study's runs have no
         // other table of it).

@@ -643,7 +643,8 @@ where
     }
 
     /// Continues the run whose checkpoint is in `out/checkpoint`, to
-    /// `cfg.steps` steps. Everything else in `cfg` must match the run. The
+    /// `cfg.steps` steps. Everything else in `cfg` must match the run, but
+    /// for where the human model and demonstrations are read from. The
     /// checkpoint's copy of the human model replaces the one in `parts`;
     /// the corrections hook must have been opened keeping the checkpoint's
     /// episodes ([`corrections_in_checkpoint`]).
