@@ -1,6 +1,6 @@
 //! `una experiment`: the `--quick` grid produces every figure and the report;
 //! an experiment killed mid-way and re-run ends with the same results as one
-//! that ran through; `--emit slurm` writes a valid job array; `--collect` on
+//! that ran through; a changed experiment file redoes what it touches; `--emit slurm` writes a valid job array; `--collect` on
 //! copied run folders reproduces the report; bad input is a clean error.
 
 #![allow(clippy::expect_used, clippy::unwrap_used)] // test code: a failed expect is a failed test
@@ -366,6 +366,57 @@ fn a_larger_budget_continues_finished_runs_from_their_checkpoints() {
     let stderr = run(300);
     assert!(stderr.contains("2 runs: 0 finished, 2 to run"), "{stderr}");
     assert!(!out.join(runs[0]).join("kept.txt").exists());
+}
+
+#[test]
+fn a_changed_experiment_file_redoes_what_the_change_touches_and_keeps_the_rest() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("tiny.toml");
+    let out = dir.path().join("out");
+    let (sac, una_sac) = (out.join("runs/t1-straight/sac-moment/s1"), out.join("runs/t1-straight/una-sac-moment/s1"));
+    let run = |toml: &str| {
+        std::fs::write(&cfg, toml).unwrap();
+        let o = una(&["experiment", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+        ok(&o);
+        String::from_utf8_lossy(&o.stderr).into_owned()
+    };
+    // A file of ours in a run: a run started over loses it with its folder.
+    let mark = |run: &Path| std::fs::write(run.join("kept.txt"), "").unwrap();
+    let kept = |run: &Path| run.join("kept.txt").is_file();
+    let read = |p: PathBuf| std::fs::read_to_string(p).unwrap();
+    let base = TINY.replace("steps = 900", "steps = 300");
+    run(&base);
+    mark(&sac);
+    mark(&una_sac);
+    let (sac_metrics, sac_eval) = (read(sac.join("metrics.csv")), read(sac.join("eval/eval.json")));
+
+    // Other evaluation settings redo sac's evaluation only; another
+    // corrector starts una-sac over (sac has no human to be corrected).
+    let changed = base.replace("noise_std = 0.05", "noise_std = 0.2").replace("corrector = \"steady\"", "corrector = \"none\"");
+    let stderr = run(&changed);
+    assert!(stderr.contains("2 runs: 0 finished, 2 to run"), "{stderr}");
+    assert!(kept(&sac) && !kept(&una_sac), "sac kept, una-sac started over");
+    assert_eq!(read(sac.join("metrics.csv")), sac_metrics, "sac was not trained again");
+    assert_ne!(read(sac.join("eval/eval.json")), sac_eval, "sac was evaluated again");
+    let marker: serde_json::Value = serde_json::from_str(&read(sac.join("done.json"))).unwrap();
+    assert_eq!(marker["evaluation"]["noise_std"], 0.2);
+    let training: serde_json::Value = serde_json::from_str(&read(una_sac.join("training.json"))).unwrap();
+    assert_eq!(training["corrector"], "none");
+
+    // Other demonstrations: recorded again, a new human model, una-sac over.
+    mark(&una_sac);
+    let stderr = run(&changed.replace("demos_per_driver = 1\neval_episodes = 2", "demos_per_driver = 2\neval_episodes = 2"));
+    assert!(stderr.contains("recording 2 demonstrations per scripted driver"), "{stderr}");
+    assert!(stderr.contains("2 runs: 1 finished, 1 to run"), "{stderr}");
+    assert!(kept(&sac) && !kept(&una_sac));
+
+    // Other networks: both over.
+    mark(&una_sac);
+    let stderr = run(&changed
+        .replace("hidden = 32", "hidden = 16")
+        .replace("demos_per_driver = 1\neval_episodes = 2", "demos_per_driver = 2\neval_episodes = 2"));
+    assert!(stderr.contains("2 runs: 0 finished, 2 to run"), "{stderr}");
+    assert!(!kept(&sac) && !kept(&una_sac));
 }
 
 /// The processes `pid` has started (every thread's children).

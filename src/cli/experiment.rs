@@ -16,7 +16,7 @@ use anyhow::{Context, bail};
 use clap::Args;
 
 use crate::config::Assets;
-use crate::eval::experiment::{DoneMarker, ExperimentConfig, Layout, RunSpec, RunStatus, status};
+use crate::eval::experiment::{DemosMarker, DoneMarker, ExperimentConfig, Layout, RunSpec, RunStatus, status};
 use crate::eval::figures::{self, Fig4, Fig5, Fig6, Fig7, Fig8, Fig9, RunData};
 use crate::eval::report::{self, ReportInputs};
 
@@ -127,20 +127,29 @@ fn run_child(mut cmd: Command, log: &Path, what: &str) -> anyhow::Result<()> {
 fn prepare(st: &Setup) -> anyhow::Result<()> {
     for task in &st.cfg.scenarios {
         let demos = st.layout.demos(task);
-        let recorded = demos.with_extension("done");
+        let recorded = st.layout.demos_marker(task);
         let log = st.layout.root.join("prep").join(task).join("log.txt");
-        if !recorded.is_file() {
-            if demos.exists() {
-                std::fs::remove_dir_all(&demos).with_context(|| demos.display().to_string())?;
+        let human = st.layout.human(task);
+        let want = DemosMarker { demos_per_driver: st.cfg.demos_per_driver };
+        // An empty marker is an older version's (it held no count): taken to match.
+        let have = std::fs::read_to_string(&recorded)
+            .ok()
+            .map(|text| text.trim().is_empty() || serde_json::from_str::<DemosMarker>(&text).is_ok_and(|m| m == want));
+        if have != Some(true) {
+            // Other demonstrations make another human model (and the runs
+            // with a human start over: their training settings name the count).
+            for old in [&demos, &human] {
+                if old.exists() {
+                    std::fs::remove_dir_all(old).with_context(|| old.display().to_string())?;
+                }
             }
             eprintln!("{task}: recording {} demonstrations per scripted driver", st.cfg.demos_per_driver);
             let mut c = st.una();
             c.args(["record", "--headless", "--driver", "all", "--scenario", task, "--episodes"]);
             c.arg(st.cfg.demos_per_driver.to_string()).args(["--seed", "1", "--out"]).arg(&demos);
             run_child(c, &log, &format!("recording the {task} demonstrations"))?;
-            crate::dataset::store::write_atomic(&recorded, b"")?;
+            crate::dataset::store::write_atomic(&recorded, serde_json::to_string(&want)?.as_bytes())?;
         }
-        let human = st.layout.human(task);
         if !human.join("meta.json").is_file() {
             eprintln!("{task}: fitting the human model");
             let mut c = st.una();
@@ -161,12 +170,26 @@ fn run_one(st: &Setup, spec: &RunSpec) -> anyhow::Result<f64> {
     let dir = st.layout.run(spec);
     let log = dir.with_extension("log");
     let started = Running::now();
-    let state = status(&dir, spec, cfg.steps, cfg.eval_episodes);
+    let settings = cfg.settings(spec);
+    let state = status(&dir, spec, &settings);
     if state == RunStatus::Done {
         return Ok(0.0);
     }
     if state == RunStatus::Broken {
         std::fs::remove_dir_all(&dir).with_context(|| dir.display().to_string())?;
+    }
+    // A marker left from a smaller budget or other evaluation settings goes
+    // first, so that an interruption from here on leaves an unfinished run.
+    let marker = Layout::done_marker(&dir);
+    if marker.exists() {
+        std::fs::remove_file(&marker).with_context(|| marker.display().to_string())?;
+    }
+    // What it trains with, for the next invocation to compare (a folder of
+    // an older version has none and matched).
+    let training = Layout::training_settings(&dir);
+    if !training.is_file() {
+        std::fs::create_dir_all(&dir).with_context(|| dir.display().to_string())?;
+        crate::dataset::store::write_atomic(&training, serde_json::to_string_pretty(&settings.training)?.as_bytes())?;
     }
     let human = st.layout.human(&spec.scenario);
     if state != RunStatus::Trained {
@@ -190,13 +213,6 @@ fn run_one(st: &Setup, spec: &RunSpec) -> anyhow::Result<f64> {
         c.arg("--out").arg(&dir);
         if matches!(state, RunStatus::Partial(_)) {
             c.arg("--resume");
-            // A run finished for a smaller budget is no longer finished: its
-            // marker goes before training continues, so that an interruption
-            // now leaves a half-trained run, resumed like any other.
-            let marker = Layout::done_marker(&dir);
-            if marker.exists() {
-                std::fs::remove_file(&marker).with_context(|| marker.display().to_string())?;
-            }
         }
         run_child(c, &log, &format!("training {}", spec.id))?;
     }
@@ -211,8 +227,14 @@ fn run_one(st: &Setup, spec: &RunSpec) -> anyhow::Result<f64> {
     c.arg("--human").arg(&human).arg("--out").arg(&eval_dir);
     run_child(c, &log, &format!("evaluating {}", spec.id))?;
     let seconds = started.seconds();
-    let marker = DoneMarker { spec: spec.clone(), steps: cfg.steps, eval_episodes: cfg.eval_episodes, seconds };
-    crate::dataset::store::write_atomic(&Layout::done_marker(&dir), serde_json::to_string_pretty(&marker)?.as_bytes())?;
+    let done = DoneMarker {
+        spec: spec.clone(),
+        steps: settings.steps,
+        eval_episodes: settings.eval_episodes,
+        evaluation: Some(settings.evaluation),
+        seconds,
+    };
+    crate::dataset::store::write_atomic(&marker, serde_json::to_string_pretty(&done)?.as_bytes())?;
     Ok(seconds)
 }
 
@@ -401,7 +423,7 @@ fn run_grid(st: &Arc<Setup>, jobs: usize) -> Vec<String> {
     let runs = st.cfg.runs();
     let total = runs.len();
     let todo: VecDeque<RunSpec> =
-        runs.into_iter().filter(|r| status(&st.layout.run(r), r, st.cfg.steps, st.cfg.eval_episodes) != RunStatus::Done).collect();
+        runs.into_iter().filter(|r| status(&st.layout.run(r), r, &st.cfg.settings(r)) != RunStatus::Done).collect();
     let already = total - todo.len();
     // The seconds of the runs finished before (their markers hold them), for the ETA.
     let mut finished: Vec<(String, f64)> = runs_done(st);

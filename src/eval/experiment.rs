@@ -233,6 +233,18 @@ impl Layout {
     pub fn done_marker(run: &Path) -> PathBuf {
         run.join("done.json")
     }
+
+    /// The run's [`TrainingSettings`] (written before it first trains).
+    #[must_use]
+    pub fn training_settings(run: &Path) -> PathBuf {
+        run.join("training.json")
+    }
+
+    /// What the demonstrations of a task were recorded with (written once they are complete).
+    #[must_use]
+    pub fn demos_marker(&self, scenario: &str) -> PathBuf {
+        self.demos(scenario).with_extension("done")
+    }
 }
 
 /// How far a run got.
@@ -243,12 +255,85 @@ pub enum RunStatus {
     /// Training stopped at this step (a checkpoint exists), or finished
     /// there for a smaller `steps` than the experiment's now: resume it.
     Partial(u64),
-    /// Trained to the end; the evaluation is missing or incomplete.
+    /// Trained to the end; the evaluation is missing, incomplete or made
+    /// with other settings.
     Trained,
     /// Trained and evaluated, with the marker that says so for this spec.
     Done,
     /// Something is there that cannot be continued: start it over.
     Broken,
+}
+
+/// What a run's training depends on besides its spec and budget: the
+/// experiment file's settings as `una train` applies them (defaults filled
+/// in), kept in the run's folder so that a change in the file starts the run
+/// over instead of resuming or skipping it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainingSettings {
+    /// Steps before learning starts.
+    pub learning_starts: u64,
+    /// Hidden units of the networks.
+    pub hidden: usize,
+    /// Minibatch size.
+    pub batch_size: usize,
+    /// The scripted corrector (`none` for none); only for methods with a human.
+    pub corrector: Option<String>,
+    /// Demonstrations per scripted driver behind the human model; only for
+    /// methods with a human.
+    pub demos_per_driver: Option<u32>,
+}
+
+/// What a run's evaluation depends on besides its test-episode count.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvalSettings {
+    /// Seed of the first test episode.
+    pub seed: u64,
+    /// Noise settings.
+    pub noise: Vec<String>,
+    /// Noise standard deviation.
+    pub noise_std: f32,
+}
+
+/// Everything the experiment file decides about one run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunSettings {
+    /// Training steps.
+    pub steps: u64,
+    /// How it trains.
+    pub training: TrainingSettings,
+    /// Test episodes per row and noise setting.
+    pub eval_episodes: u32,
+    /// How it is evaluated.
+    pub evaluation: EvalSettings,
+}
+
+impl ExperimentConfig {
+    /// What this experiment file decides about the run `spec`.
+    #[must_use]
+    pub fn settings(&self, spec: &RunSpec) -> RunSettings {
+        let human = crate::train::Method::parse(&spec.method).is_ok_and(|m| m.has_human());
+        let defaults = crate::train::SacConfig::default();
+        RunSettings {
+            steps: self.steps,
+            training: TrainingSettings {
+                learning_starts: self.learning_starts,
+                hidden: self.hidden.unwrap_or(defaults.hidden),
+                batch_size: self.batch_size.unwrap_or(defaults.batch_size),
+                corrector: human.then(|| self.corrector.clone()),
+                demos_per_driver: human.then_some(self.demos_per_driver),
+            },
+            eval_episodes: self.eval_episodes,
+            evaluation: EvalSettings { seed: self.eval_seed, noise: self.noise.clone(), noise_std: self.noise_std },
+        }
+    }
+}
+
+/// What a task's demonstrations were recorded with (their marker, written
+/// once they are complete).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct DemosMarker {
+    /// Demonstrations per scripted driver.
+    pub demos_per_driver: u32,
 }
 
 /// What a finished run's marker holds: the spec and the settings it was run
@@ -261,29 +346,56 @@ pub struct DoneMarker {
     pub steps: u64,
     /// Test episodes.
     pub eval_episodes: u32,
+    /// How it was evaluated (absent in the markers of older versions,
+    /// which are taken to match).
+    #[serde(default)]
+    pub evaluation: Option<EvalSettings>,
     /// Seconds the training and evaluation took.
     pub seconds: f64,
 }
 
-/// The status of the run `spec` in `dir`, trained to `steps` with `eval_episodes`.
+/// The status of the run `spec` in `dir` under the experiment's `settings`.
+///
+/// A run trained with other [`TrainingSettings`] (its `training.json`), or
+/// finished for a larger budget, is [`RunStatus::Broken`]: it starts over. A
+/// run finished for a smaller budget continues from its last checkpoint. A
+/// run evaluated otherwise is [`RunStatus::Trained`]: only its evaluation is
+/// redone. A folder without `training.json` (made by an older version) is
+/// taken to match.
 #[must_use]
-pub fn status(dir: &Path, spec: &RunSpec, steps: u64, eval_episodes: u32) -> RunStatus {
+pub fn status(dir: &Path, spec: &RunSpec, settings: &RunSettings) -> RunStatus {
     if !dir.exists() {
         return RunStatus::Missing;
     }
+    match std::fs::read_to_string(Layout::training_settings(dir)) {
+        Ok(text) => match serde_json::from_str::<TrainingSettings>(&text) {
+            Ok(t) if t == settings.training => {}
+            _ => return RunStatus::Broken,
+        },
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+        Err(_) => return RunStatus::Broken,
+    }
     if let Ok(text) = std::fs::read_to_string(Layout::done_marker(dir)) {
         match serde_json::from_str::<DoneMarker>(&text) {
-            Ok(m) if m.spec == *spec && m.steps == steps && m.eval_episodes == eval_episodes => return RunStatus::Done,
+            Ok(m) if m.spec == *spec && m.steps == settings.steps => {
+                let evaluated =
+                    m.eval_episodes == settings.eval_episodes && m.evaluation.as_ref().is_none_or(|e| *e == settings.evaluation);
+                if evaluated {
+                    return RunStatus::Done;
+                }
+                // Trained as this experiment asks, evaluated otherwise: the
+                // checkpoint rule below finds it trained.
+            }
             // A finished run of a smaller budget is a half-trained one of
             // this budget: it continues from its last checkpoint (the
             // trainer has no schedule tied to the total).
-            Ok(m) if m.spec == *spec && m.steps < steps => {}
+            Ok(m) if m.spec == *spec && m.steps < settings.steps => {}
             _ => return RunStatus::Broken,
         }
     }
     match crate::train::checkpoint::read_meta(&dir.join("checkpoint")) {
-        Ok(meta) if meta.step == steps => RunStatus::Trained,
-        Ok(meta) if meta.step < steps => RunStatus::Partial(meta.step),
+        Ok(meta) if meta.step == settings.steps => RunStatus::Trained,
+        Ok(meta) if meta.step < settings.steps => RunStatus::Partial(meta.step),
         _ => RunStatus::Broken,
     }
 }
@@ -325,14 +437,54 @@ mod tests {
     #[test]
     fn status_follows_the_marker_and_the_checkpoint() {
         let dir = tempfile::tempdir().unwrap();
-        let spec = cfg().runs()[0].clone();
+        let c = cfg();
+        let spec = c.runs()[0].clone();
+        let settings = c.settings(&spec);
         let run = dir.path().join("r");
-        assert_eq!(status(&run, &spec, 100, 5), RunStatus::Missing);
+        assert_eq!(status(&run, &spec, &settings), RunStatus::Missing);
         std::fs::create_dir_all(&run).unwrap();
-        assert_eq!(status(&run, &spec, 100, 5), RunStatus::Broken);
-        let marker = DoneMarker { spec: spec.clone(), steps: 100, eval_episodes: 5, seconds: 1.0 };
+        assert_eq!(status(&run, &spec, &settings), RunStatus::Broken);
+        let marker = DoneMarker {
+            spec: spec.clone(),
+            steps: settings.steps,
+            eval_episodes: settings.eval_episodes,
+            evaluation: Some(settings.evaluation.clone()),
+            seconds: 1.0,
+        };
         std::fs::write(Layout::done_marker(&run), serde_json::to_string(&marker).unwrap()).unwrap();
-        assert_eq!(status(&run, &spec, 100, 5), RunStatus::Done);
-        assert_eq!(status(&run, &spec, 200, 5), RunStatus::Broken, "a changed experiment re-runs the run");
+        assert_eq!(status(&run, &spec, &settings), RunStatus::Done, "a folder without training.json is taken to match");
+        std::fs::write(Layout::training_settings(&run), serde_json::to_string(&settings.training).unwrap()).unwrap();
+        assert_eq!(status(&run, &spec, &settings), RunStatus::Done);
+        let more = RunSettings { steps: settings.steps * 2, ..settings.clone() };
+        assert_eq!(status(&run, &spec, &more), RunStatus::Broken, "no checkpoint to continue from");
+        // Other training settings start it over; other evaluation settings
+        // redo the evaluation of what is trained (here no checkpoint, so
+        // nothing is).
+        let mut wider = settings.clone();
+        wider.training.hidden *= 2;
+        assert_eq!(status(&run, &spec, &wider), RunStatus::Broken);
+        let mut noisier = settings.clone();
+        noisier.evaluation.noise_std *= 2.0;
+        assert_eq!(status(&run, &spec, &noisier), RunStatus::Broken, "not Done, and no checkpoint");
+        // An older version's marker (no evaluation settings) matches.
+        let old = serde_json::json!({ "spec": spec, "steps": settings.steps, "eval_episodes": settings.eval_episodes, "seconds": 1.0 });
+        std::fs::write(Layout::done_marker(&run), old.to_string()).unwrap();
+        assert_eq!(status(&run, &spec, &noisier), RunStatus::Done);
+    }
+
+    #[test]
+    fn a_run_s_settings_name_the_human_s_only_where_it_has_one() {
+        let mut c = cfg();
+        let runs = c.runs();
+        let sac = runs.iter().find(|r| r.method == "sac").unwrap();
+        let una = runs.iter().find(|r| r.method == "una-sac").unwrap();
+        let (s0, u0) = (c.settings(sac), c.settings(una));
+        assert_eq!(s0.training.corrector, None);
+        assert_eq!(u0.training.corrector.as_deref(), Some(c.corrector.as_str()));
+        assert_eq!(u0.training.hidden, crate::train::SacConfig::default().hidden, "defaults filled in");
+        c.corrector = "none".into();
+        c.demos_per_driver += 1;
+        assert_eq!(c.settings(sac), s0, "sac has no human: nothing changed for it");
+        assert_ne!(c.settings(una).training, u0.training);
     }
 }
