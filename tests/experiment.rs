@@ -337,6 +337,11 @@ fn a_larger_budget_continues_finished_runs_from_their_checkpoints() {
     // A file of ours in each finished run: a run started over loses it
     // with its folder, one continued keeps it.
     let runs = ["runs/t1-straight/sac-moment/s1", "runs/t1-straight/una-sac-moment/s1"];
+    let seconds = |r: &str| {
+        let marker: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join(r).join("done.json")).unwrap()).unwrap();
+        marker["seconds"].as_f64().unwrap()
+    };
+    let first_seconds: Vec<f64> = runs.iter().map(|r| seconds(r)).collect();
     for r in runs {
         std::fs::write(out.join(r).join("kept.txt"), "").unwrap();
     }
@@ -361,6 +366,10 @@ fn a_larger_budget_continues_finished_runs_from_their_checkpoints() {
             .collect();
         assert_eq!(evals, [400, 800], "{r}");
         assert!(d.join("eval/eval.json").is_file());
+    }
+    for (r, first) in runs.iter().zip(first_seconds) {
+        // The marker's seconds are the whole run's, both budgets.
+        assert!(seconds(r) > first, "{r}: {} s after {first} s", seconds(r));
     }
     // A smaller budget than a run's starts it over.
     let stderr = run(300);

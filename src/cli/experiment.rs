@@ -164,8 +164,15 @@ fn has_human(method: &str) -> bool {
     crate::train::Method::parse(method).is_ok_and(|m| m.has_human())
 }
 
+/// Seconds a run took: in this invocation, and in all (its marker's).
+#[derive(Debug, Clone, Copy)]
+struct Took {
+    now: f64,
+    total: f64,
+}
+
 /// Trains and evaluates one run, continuing whatever is there.
-fn run_one(st: &Setup, spec: &RunSpec) -> anyhow::Result<f64> {
+fn run_one(st: &Setup, spec: &RunSpec) -> anyhow::Result<Took> {
     let cfg = &st.cfg;
     let dir = st.layout.run(spec);
     let log = dir.with_extension("log");
@@ -173,14 +180,17 @@ fn run_one(st: &Setup, spec: &RunSpec) -> anyhow::Result<f64> {
     let settings = cfg.settings(spec);
     let state = status(&dir, spec, &settings);
     if state == RunStatus::Done {
-        return Ok(0.0);
+        return Ok(Took { now: 0.0, total: 0.0 });
     }
     if state == RunStatus::Broken {
         std::fs::remove_dir_all(&dir).with_context(|| dir.display().to_string())?;
     }
     // A marker left from a smaller budget or other evaluation settings goes
     // first, so that an interruption from here on leaves an unfinished run.
+    // Its seconds carry over into the new marker: a continued run's cost is
+    // the whole run's.
     let marker = Layout::done_marker(&dir);
+    let before = read_marker(&marker, spec).map_or(0.0, |m| m.seconds);
     if marker.exists() {
         std::fs::remove_file(&marker).with_context(|| marker.display().to_string())?;
     }
@@ -226,16 +236,22 @@ fn run_one(st: &Setup, spec: &RunSpec) -> anyhow::Result<f64> {
     c.args(["--noise", &cfg.noise.join(","), "--noise-std", &cfg.noise_std.to_string()]);
     c.arg("--human").arg(&human).arg("--out").arg(&eval_dir);
     run_child(c, &log, &format!("evaluating {}", spec.id))?;
-    let seconds = started.seconds();
+    let now = started.seconds();
     let done = DoneMarker {
         spec: spec.clone(),
         steps: settings.steps,
         eval_episodes: settings.eval_episodes,
         evaluation: Some(settings.evaluation),
-        seconds,
+        seconds: before + now,
     };
     crate::dataset::store::write_atomic(&marker, serde_json::to_string_pretty(&done)?.as_bytes())?;
-    Ok(seconds)
+    Ok(Took { now, total: done.seconds })
+}
+
+/// The marker of `spec` at `path`, if there is one for it.
+fn read_marker(path: &Path, spec: &RunSpec) -> Option<DoneMarker> {
+    let marker: DoneMarker = serde_json::from_str(&std::fs::read_to_string(path).ok()?).ok()?;
+    (marker.spec == *spec).then_some(marker)
 }
 
 fn fmt_duration(s: f64) -> String {
@@ -401,19 +417,42 @@ fn run_kind(spec: &RunSpec) -> String {
     format!("{}-{}", spec.method, spec.uncertainty)
 }
 
-/// Projected seconds until every run left is done. A run costs the mean
-/// seconds of the finished runs of its kind, or of all finished runs where
-/// none of its kind has finished yet; a running one, less the seconds it has
-/// run. `jobs` run at once, and the grid cannot end before its longest run
-/// left. `finished` and `left` are `(kind, seconds)`; `None` before any run
-/// has finished.
-fn eta_s(finished: &[(String, f64)], left: &[(String, f64)], jobs: usize) -> Option<f64> {
+/// A run not finished yet, for the ETA.
+#[derive(Debug, Clone)]
+struct Left {
+    kind: String,
+    /// The share of its training still to do: 1 for a run from scratch,
+    /// less for one continued from a checkpoint, 0 for one that only needs
+    /// its evaluation.
+    share: f64,
+    /// Seconds it has run in this invocation.
+    ran: f64,
+}
+
+impl Left {
+    fn new(spec: &RunSpec, state: RunStatus, steps: u64) -> Self {
+        let share = match state {
+            RunStatus::Partial(at) => steps.saturating_sub(at) as f64 / steps.max(1) as f64,
+            RunStatus::Trained | RunStatus::Done => 0.0,
+            RunStatus::Missing | RunStatus::Broken => 1.0,
+        };
+        Self { kind: run_kind(spec), share, ran: 0.0 }
+    }
+}
+
+/// Projected seconds until every run left is done. A whole run costs the
+/// mean seconds of the finished runs of its kind, or of all finished runs
+/// where none of its kind has finished yet; a run left, its share of that,
+/// less the seconds it has run. `jobs` run at once, and the grid cannot end
+/// before its longest run left. `finished` are `(kind, seconds of a whole
+/// run at this budget)`; `None` before any run has finished.
+fn eta_s(finished: &[(String, f64)], left: &[Left], jobs: usize) -> Option<f64> {
     let mean = |kind: Option<&str>| {
         let xs: Vec<f64> = finished.iter().filter(|(k, _)| kind.is_none_or(|want| k == want)).map(|(_, s)| *s).collect();
         (!xs.is_empty()).then(|| xs.iter().sum::<f64>() / xs.len() as f64)
     };
     let overall = mean(None)?;
-    let rest: Vec<f64> = left.iter().map(|(kind, ran)| (mean(Some(kind)).unwrap_or(overall) - ran).max(0.0)).collect();
+    let rest: Vec<f64> = left.iter().map(|l| (mean(Some(&l.kind)).unwrap_or(overall) * l.share - l.ran).max(0.0)).collect();
     let longest = rest.iter().copied().fold(0.0, f64::max);
     Some((rest.iter().sum::<f64>() / jobs.max(1) as f64).max(longest))
 }
@@ -422,27 +461,38 @@ fn eta_s(finished: &[(String, f64)], left: &[(String, f64)], jobs: usize) -> Opt
 fn run_grid(st: &Arc<Setup>, jobs: usize) -> Vec<String> {
     let runs = st.cfg.runs();
     let total = runs.len();
-    let todo: VecDeque<RunSpec> =
-        runs.into_iter().filter(|r| status(&st.layout.run(r), r, &st.cfg.settings(r)) != RunStatus::Done).collect();
+    let mut todo = VecDeque::new();
+    let mut shares = HashMap::new();
+    for r in runs {
+        let state = status(&st.layout.run(&r), &r, &st.cfg.settings(&r));
+        if state != RunStatus::Done {
+            shares.insert(r.id.clone(), Left::new(&r, state, st.cfg.steps));
+            todo.push_back(r);
+        }
+    }
+    let shares = Arc::new(shares);
     let already = total - todo.len();
-    // The seconds of the runs finished before (their markers hold them), for the ETA.
-    let mut finished: Vec<(String, f64)> = runs_done(st);
+    // The seconds of the runs finished before (their markers hold them), for
+    // the ETA; a run that finishes replaces its old marker's.
+    let mut finished = runs_done(st);
     eprintln!("{total} runs: {already} finished, {} to run, {} at once", todo.len(), jobs.max(1));
     let timeline = Timeline { path: st.layout.root.join("timeline.jsonl"), started: Running::now() };
     timeline.note("start", serde_json::json!({ "jobs": jobs.max(1), "runs": total, "finished": already }));
     let watch = watch_for_stops(timeline.clone());
     let queue = Arc::new(Mutex::new(todo));
-    let running: Arc<Mutex<HashMap<String, (String, Running)>>> = Arc::default();
-    let (tx, rx) = mpsc::channel::<(String, anyhow::Result<f64>)>();
+    let running: Arc<Mutex<HashMap<String, (Left, Running)>>> = Arc::default();
+    let (tx, rx) = mpsc::channel::<(String, anyhow::Result<Took>)>();
     let workers: Vec<_> = (0..jobs.max(1))
         .map(|_| {
-            let (st, queue, running, tx) = (Arc::clone(st), Arc::clone(&queue), Arc::clone(&running), tx.clone());
+            let (st, queue, running, shares, tx) =
+                (Arc::clone(st), Arc::clone(&queue), Arc::clone(&running), Arc::clone(&shares), tx.clone());
             std::thread::spawn(move || {
                 loop {
                     let next = queue.lock().ok().and_then(|mut q| q.pop_front());
                     let Some(spec) = next else { break };
                     if let Ok(mut r) = running.lock() {
-                        r.insert(spec.id.clone(), (run_kind(&spec), Running::now()));
+                        let left = shares.get(&spec.id).cloned().unwrap_or_else(|| Left::new(&spec, RunStatus::Missing, 1));
+                        r.insert(spec.id.clone(), (left, Running::now()));
                     }
                     let result = run_one(&st, &spec);
                     if tx.send((spec.id.clone(), result)).is_err() {
@@ -457,20 +507,21 @@ fn run_grid(st: &Arc<Setup>, jobs: usize) -> Vec<String> {
     let (mut done, mut failures) = (already, Vec::new());
     for (id, result) in rx {
         done += 1;
-        let kind = running.lock().ok().and_then(|mut r| r.remove(&id)).map(|(k, _)| k);
+        let kind = running.lock().ok().and_then(|mut r| r.remove(&id)).map(|(l, _)| l.kind);
         match result {
-            Ok(sec) => {
+            Ok(Took { now: sec, total }) => {
                 timeline.note("run", serde_json::json!({ "id": id, "seconds": sec }));
-                if sec > 0.0 {
-                    finished.push((kind.unwrap_or_default(), sec));
+                if total > 0.0 {
+                    finished.insert(id.clone(), (kind.unwrap_or_default(), total));
                 }
-                let mut left: Vec<(String, f64)> =
-                    running.lock().map(|r| r.values().map(|(k, t)| (k.clone(), t.seconds())).collect()).unwrap_or_default();
+                let mut left: Vec<Left> =
+                    running.lock().map(|r| r.values().map(|(l, t)| Left { ran: t.seconds(), ..l.clone() }).collect()).unwrap_or_default();
                 let now_running = left.len();
                 if let Ok(q) = queue.lock() {
-                    left.extend(q.iter().map(|r| (run_kind(r), 0.0)));
+                    left.extend(q.iter().filter_map(|r| shares.get(&r.id).cloned()));
                 }
-                let eta = eta_s(&finished, &left, jobs).map_or_else(|| "–".to_owned(), fmt_duration);
+                let prices: Vec<(String, f64)> = finished.values().cloned().collect();
+                let eta = eta_s(&prices, &left, jobs).map_or_else(|| "–".to_owned(), fmt_duration);
                 eprintln!("[{done}/{total} done, {now_running} running, {} left, ETA {eta}] {id} in {sec:.1} s", left.len() - now_running);
             }
             Err(e) => {
@@ -497,16 +548,17 @@ fn run_grid(st: &Arc<Setup>, jobs: usize) -> Vec<String> {
     failures
 }
 
-/// `(kind, seconds)` of every run of the grid that has finished, from the
-/// markers in their folders.
-fn runs_done(st: &Setup) -> Vec<(String, f64)> {
+/// `id → (kind, seconds)` of every run of the grid that has finished, from
+/// the markers in their folders, the seconds scaled to the experiment's
+/// budget (a run finished for half the steps costs half a run).
+fn runs_done(st: &Setup) -> HashMap<String, (String, f64)> {
     st.cfg
         .runs()
         .iter()
         .filter_map(|spec| {
-            let text = std::fs::read_to_string(Layout::done_marker(&st.layout.run(spec))).ok()?;
-            let marker: DoneMarker = serde_json::from_str(&text).ok()?;
-            (marker.spec == *spec && marker.seconds > 0.0).then(|| (run_kind(spec), marker.seconds))
+            let marker = read_marker(&Layout::done_marker(&st.layout.run(spec)), spec)?;
+            let whole = marker.seconds * st.cfg.steps as f64 / marker.steps.max(1) as f64;
+            (whole > 0.0).then(|| (spec.id.clone(), (run_kind(spec), whole)))
         })
         .collect()
 }
@@ -706,8 +758,8 @@ pub fn run(assets: &Assets, a: &ExperimentArgs) -> anyhow::Result<()> {
         return Ok(());
     }
     if let Some(spec) = one {
-        let sec = run_one(&st, spec)?;
-        println!("{} finished in {sec:.1} s", spec.id);
+        let took = run_one(&st, spec)?;
+        println!("{} finished in {:.1} s", spec.id, took.now);
         return Ok(());
     }
     let failures = run_grid(&st, a.jobs);
@@ -721,21 +773,24 @@ pub fn run(assets: &Assets, a: &ExperimentArgs) -> anyhow::Result<()> {
 
 #[cfg(test)]
 mod tests {
-    use super::{eta_s, timeline_wall_s};
+    use super::{Left, eta_s, timeline_wall_s};
 
     #[test]
     fn the_eta_prices_each_run_left_by_the_finished_runs_of_its_kind() {
         let f = |k: &str, s: f64| (k.to_owned(), s);
+        let l = |k: &str, share: f64, ran: f64| Left { kind: k.to_owned(), share, ran };
         let finished = [f("sac", 100.0), f("sac", 200.0), f("hil", 500.0)];
         // A sac run queued (150), a hil run 100 s in (400 more), a kind not seen yet (the mean, 800/3).
-        let left = [f("sac", 0.0), f("hil", 100.0), f("ens", 0.0)];
+        let left = [l("sac", 1.0, 0.0), l("hil", 1.0, 100.0), l("ens", 1.0, 0.0)];
         let eta = eta_s(&finished, &left, 2).unwrap();
         assert!((eta - (150.0 + 400.0 + 800.0 / 3.0) / 2.0).abs() < 1e-9, "{eta}");
         // One long run left: the grid waits for it, whatever the jobs.
-        assert_eq!(eta_s(&finished, &[f("hil", 0.0)], 2), Some(500.0));
+        assert_eq!(eta_s(&finished, &[l("hil", 1.0, 0.0)], 2), Some(500.0));
         // A run past its kind's mean has nothing left, not a negative time.
-        assert_eq!(eta_s(&finished, &[f("sac", 900.0)], 1), Some(0.0));
+        assert_eq!(eta_s(&finished, &[l("sac", 1.0, 900.0)], 1), Some(0.0));
         assert_eq!(eta_s(&[], &left, 2), None);
+        // A run continued from halfway costs half a run; one to evaluate only, nothing.
+        assert_eq!(eta_s(&finished, &[l("hil", 0.5, 0.0), l("sac", 0.0, 0.0)], 1), Some(250.0));
     }
 
     #[test]

@@ -350,7 +350,8 @@ pub struct DoneMarker {
     /// which are taken to match).
     #[serde(default)]
     pub evaluation: Option<EvalSettings>,
-    /// Seconds the training and evaluation took.
+    /// Seconds the training and evaluation took, over every invocation
+    /// that worked on it (a continued run's include its first budget's).
     pub seconds: f64,
 }
 
