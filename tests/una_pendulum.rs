@@ -5,11 +5,12 @@
 //! controller with its sign flipped, −1,700 on its own) drives σ_h up, so
 //! that arbitration leans on the AI and the result approaches SAC's — is the
 //! ignored test below, which **fails today**: the bad human's σ_h comes out
-//! lower than the good one's, for the sign-flipped controller and for an
-//! erratic one alike. The other estimators raise it a little (1.1–1.5×),
-//! but under every one the result is the bad human's own: σ_h, scaled by the
-//! running mean of V_h, stays near σ_ref whoever the human is (see the
-//! README's Tests section).
+//! lower than the good one's, for the sign-flipped controller, an erratic
+//! one and a passive one (no torque) alike. The other estimators raise it a
+//! little (1.1–1.5×), but under every one the result is the bad human's own,
+//! at 3k steps and at 20k, where SAC alone has learned the task: σ_h, scaled
+//! by the running mean of V_h, stays near σ_ref whoever the human is (see
+//! the README's Tests section).
 
 #![allow(clippy::expect_used, clippy::unwrap_used)] // test code: a failed expect is a failed test
 
@@ -26,6 +27,15 @@ struct Controller {
 /// An erratic human: full torque one way or the other, as a hash of the
 /// state (deterministic, like a learned human model, and useless).
 struct Erratic;
+
+/// A passive human: no torque, ever.
+struct Passive;
+
+impl HumanSource for Passive {
+    fn actions(&self, _obs: &[f32], rows: usize) -> Vec<f32> {
+        vec![0.0; rows]
+    }
+}
 
 impl HumanSource for Erratic {
     fn actions(&self, obs: &[f32], rows: usize) -> Vec<f32> {
@@ -57,7 +67,11 @@ impl HumanSource for Controller {
     }
 }
 
+/// The fast tier's budget: UNA-SAC with the good human has learned, SAC not yet.
 const STEPS: u64 = 3_000;
+/// The bad-human test's budget: SAC alone has learned the task (−198 after
+/// 20k steps, 2026-12-17), so "approaches SAC's" means reaching it.
+const LONG_STEPS: u64 = 20_000;
 
 struct Result {
     eval_return: f64,
@@ -67,10 +81,10 @@ struct Result {
     mean_v_h: f64,
 }
 
-fn run(method: Method, human: Option<Box<dyn HumanSource + Send>>) -> Result {
+fn run(steps: u64, method: Method, human: Option<Box<dyn HumanSource + Send>>) -> Result {
     let dir = tempfile::tempdir().unwrap();
     let sac = SacConfig { hidden: 64, batch_size: 64, learning_starts: 500, ..SacConfig::default() };
-    let mut cfg = TrainConfig::new("pendulum", method, STEPS, 1);
+    let mut cfg = TrainConfig::new("pendulum", method, steps, 1);
     cfg.eval_episodes = 10;
     cfg.checkpoint_every = 0;
     cfg.sac = sac;
@@ -89,8 +103,8 @@ fn run(method: Method, human: Option<Box<dyn HumanSource + Send>>) -> Result {
     Result { eval_return, mean_sigma_h: mean_of("sigma_h"), mean_v_ai: mean_of("v_ai"), mean_v_h: mean_of("v_h") }
 }
 
-fn summary(sac: &Result, good: Option<&Result>, bad: Option<&Result>) -> String {
-    let mut s = format!("after {STEPS} steps: sac {:.0}", sac.eval_return);
+fn summary(steps: u64, sac: &Result, good: Option<&Result>, bad: Option<&Result>) -> String {
+    let mut s = format!("after {steps} steps: sac {:.0}", sac.eval_return);
     if let Some(g) = good {
         s += &format!(
             "; una-sac with the good human {:.0} (σ_h {:.3}, V_ai {:.3}, V_h {:.3})",
@@ -108,24 +122,28 @@ fn summary(sac: &Result, good: Option<&Result>, bad: Option<&Result>) -> String 
 
 #[test]
 fn a_good_human_makes_una_sac_learn_faster_than_sac() {
-    let sac = run(Method::Sac, None);
-    let good = run(Method::UnaSac, Some(Box::new(Controller { sign: 1.0 })));
-    let s = summary(&sac, Some(&good), None);
+    let sac = run(STEPS, Method::Sac, None);
+    let good = run(STEPS, Method::UnaSac, Some(Box::new(Controller { sign: 1.0 })));
+    let s = summary(STEPS, &sac, Some(&good), None);
     // Measured 2026-12-14: sac −1059, una-sac with the good human −198.
     assert!(good.eval_return > sac.eval_return + 300.0 && good.eval_return > -400.0, "{s}");
 }
 
 #[test]
-#[ignore = "fails today (σ_h does not rise for a bad human, consistently wrong or erratic): cargo test --release --test una_pendulum -- --ignored"]
+#[ignore = "fails today (σ_h does not rise for a bad human, consistently wrong, erratic or passive): cargo test --release --test una_pendulum -- --ignored"]
 fn a_bad_human_raises_sigma_h_and_una_sac_approaches_sac() {
-    let sac = run(Method::Sac, None);
-    let good = run(Method::UnaSac, Some(Box::new(Controller { sign: 1.0 })));
-    // Measured 2026-12-15: σ_h 0.084 with the erratic human, 0.188 with the good one.
-    for bad in [run(Method::UnaSac, Some(Box::new(Controller { sign: -1.0 }))), run(Method::UnaSac, Some(Box::new(Erratic)))] {
-        let s = summary(&sac, Some(&good), Some(&bad));
+    let sac = run(LONG_STEPS, Method::Sac, None);
+    let good = run(LONG_STEPS, Method::UnaSac, Some(Box::new(Controller { sign: 1.0 })));
+    // Measured 2026-12-17 after 20k steps: sac −198, una-sac with the good
+    // human −197; with the sign-flipped human −1767, the erratic one −1231,
+    // the passive one −1339.
+    let bad_humans: [Box<dyn HumanSource + Send>; 3] = [Box::new(Controller { sign: -1.0 }), Box::new(Erratic), Box::new(Passive)];
+    for human in bad_humans {
+        let bad = run(LONG_STEPS, Method::UnaSac, Some(human));
+        let s = summary(LONG_STEPS, &sac, Some(&good), Some(&bad));
         // A bad human is trusted less …
         assert!(bad.mean_sigma_h > 1.5 * good.mean_sigma_h, "{s}");
         // … and the result is SAC's, not the bad human's.
-        assert!((bad.eval_return - sac.eval_return).abs() < 400.0 && bad.eval_return > -1_400.0, "{s}");
+        assert!(bad.eval_return > sac.eval_return - 300.0, "{s}");
     }
 }
