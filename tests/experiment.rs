@@ -375,6 +375,7 @@ fn a_larger_budget_continues_finished_runs_from_their_checkpoints() {
     let stderr = run(300);
     assert!(stderr.contains("2 runs: 0 finished, 2 to run"), "{stderr}");
     assert!(!out.join(runs[0]).join("kept.txt").exists());
+    assert!(out.join("replaced").join(runs[0]).join("1/kept.txt").is_file(), "kept aside");
 }
 
 #[test]
@@ -405,6 +406,9 @@ fn a_changed_experiment_file_redoes_what_the_change_touches_and_keeps_the_rest()
     let stderr = run(&changed);
     assert!(stderr.contains("2 runs: 0 finished, 2 to run"), "{stderr}");
     assert!(kept(&sac) && !kept(&una_sac), "sac kept, una-sac started over");
+    // What was started over is kept aside, not deleted.
+    let aside = |run: &str, n: u32| out.join("replaced/runs/t1-straight").join(run).join("s1").join(n.to_string());
+    assert!(aside("una-sac-moment", 1).join("kept.txt").is_file() && aside("una-sac-moment", 1).join("done.json").is_file());
     assert_eq!(read(sac.join("metrics.csv")), sac_metrics, "sac was not trained again");
     assert_ne!(read(sac.join("eval/eval.json")), sac_eval, "sac was evaluated again");
     let marker: serde_json::Value = serde_json::from_str(&read(sac.join("done.json"))).unwrap();
@@ -418,6 +422,9 @@ fn a_changed_experiment_file_redoes_what_the_change_touches_and_keeps_the_rest()
     assert!(stderr.contains("recording 2 demonstrations per scripted driver"), "{stderr}");
     assert!(stderr.contains("2 runs: 1 finished, 1 to run"), "{stderr}");
     assert!(kept(&sac) && !kept(&una_sac));
+    assert!(aside("una-sac-moment", 2).join("kept.txt").is_file());
+    let old_demos = out.join("replaced/prep/t1-straight/demos/1");
+    assert!(old_demos.is_dir() && out.join("replaced/prep/t1-straight/human/1/meta.json").is_file());
 
     // Other networks: both over.
     mark(&una_sac);
@@ -426,6 +433,7 @@ fn a_changed_experiment_file_redoes_what_the_change_touches_and_keeps_the_rest()
         .replace("demos_per_driver = 1\neval_episodes = 2", "demos_per_driver = 2\neval_episodes = 2"));
     assert!(stderr.contains("2 runs: 0 finished, 2 to run"), "{stderr}");
     assert!(!kept(&sac) && !kept(&una_sac));
+    assert!(aside("sac-moment", 1).join("kept.txt").is_file() && aside("una-sac-moment", 3).join("kept.txt").is_file());
 }
 
 /// The processes `pid` has started (every thread's children).

@@ -136,12 +136,19 @@ fn prepare(st: &Setup) -> anyhow::Result<()> {
             .ok()
             .map(|text| text.trim().is_empty() || serde_json::from_str::<DemosMarker>(&text).is_ok_and(|m| m == want));
         if have != Some(true) {
-            // Other demonstrations make another human model (and the runs
-            // with a human start over: their training settings name the count).
-            for old in [&demos, &human] {
-                if old.exists() {
-                    std::fs::remove_dir_all(old).with_context(|| old.display().to_string())?;
+            if have == Some(false) {
+                // Other demonstrations make another human model (and the runs
+                // with a human start over: their training settings name the
+                // count). What was there is kept aside.
+                for old in [&demos, &human] {
+                    if old.exists() {
+                        let to = set_aside(st, old)?;
+                        eprintln!("{task}: demonstrations of another count: {} kept in {}", old.display(), to.display());
+                    }
                 }
+            } else if demos.exists() {
+                // A recording cut off before its end.
+                std::fs::remove_dir_all(&demos).with_context(|| demos.display().to_string())?;
             }
             eprintln!("{task}: recording {} demonstrations per scripted driver", st.cfg.demos_per_driver);
             let mut c = st.una();
@@ -164,6 +171,18 @@ fn has_human(method: &str) -> bool {
     crate::train::Method::parse(method).is_ok_and(|m| m.has_human())
 }
 
+/// Moves `path`, inside the experiment folder, to a free folder under
+/// `replaced/` (so that starting it over loses nothing); returns where.
+fn set_aside(st: &Setup, path: &Path) -> anyhow::Result<PathBuf> {
+    let rel = path.strip_prefix(&st.layout.root).unwrap_or(path);
+    let to = st.layout.replaced(rel);
+    if let Some(parent) = to.parent() {
+        std::fs::create_dir_all(parent).with_context(|| parent.display().to_string())?;
+    }
+    std::fs::rename(path, &to).with_context(|| format!("moving {} to {}", path.display(), to.display()))?;
+    Ok(to)
+}
+
 /// Seconds a run took: in this invocation, and in all (its marker's).
 #[derive(Debug, Clone, Copy)]
 struct Took {
@@ -183,7 +202,14 @@ fn run_one(st: &Setup, spec: &RunSpec) -> anyhow::Result<Took> {
         return Ok(Took { now: 0.0, total: 0.0 });
     }
     if state == RunStatus::Broken {
-        std::fs::remove_dir_all(&dir).with_context(|| dir.display().to_string())?;
+        // A run trained with other settings (it has a checkpoint or a
+        // marker) is kept aside; anything else there is a start cut off.
+        if dir.join("checkpoint").exists() || Layout::done_marker(&dir).exists() {
+            let to = set_aside(st, &dir)?;
+            eprintln!("{}: trained with other settings; kept in {}, starting over", spec.id, to.display());
+        } else {
+            std::fs::remove_dir_all(&dir).with_context(|| dir.display().to_string())?;
+        }
     }
     // A marker left from a smaller budget or other evaluation settings goes
     // first, so that an interruption from here on leaves an unfinished run.

@@ -234,6 +234,15 @@ impl Layout {
         run.join("done.json")
     }
 
+    /// A free folder under `replaced/` for what was at `rel` (relative to
+    /// the root) before it was started over: `replaced/REL/N`, the first
+    /// free `N` from 1.
+    #[must_use]
+    pub fn replaced(&self, rel: &Path) -> PathBuf {
+        let base = self.root.join("replaced").join(rel);
+        (1_u64..).map(|n| base.join(n.to_string())).find(|p| !p.exists()).unwrap_or(base)
+    }
+
     /// The run's [`TrainingSettings`] (written before it first trains).
     #[must_use]
     pub fn training_settings(run: &Path) -> PathBuf {
