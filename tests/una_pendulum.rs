@@ -75,6 +75,8 @@ const LONG_STEPS: u64 = 20_000;
 
 struct Result {
     eval_return: f64,
+    /// The human's mean weight in the executed action, final evaluation.
+    human_weight: f64,
     mean_sigma_h: f64,
     /// Means over the episodes of V_ai and V_h (the ratio that sets σ_h).
     mean_v_ai: f64,
@@ -90,7 +92,8 @@ fn run(steps: u64, method: Method, human: Option<Box<dyn HumanSource + Send>>) -
     cfg.sac = sac;
     let parts = RunParts { human: human.map(TrainHuman::Source), ..RunParts::default() };
     let mut t = Trainer::new(cfg, Pendulum::new(), "pendulum-v1", Some(dir.path()), &training_device(), parts).unwrap();
-    let eval_return = train(&mut t, |_, _| {}).unwrap().unwrap().mean_return;
+    let last = train(&mut t, |_, _| {}).unwrap().unwrap();
+    let (eval_return, human_weight) = (last.mean_return, last.human_weight.unwrap_or(f64::NAN));
     let metrics = std::fs::read_to_string(dir.path().join("metrics.csv")).unwrap();
     let mut lines = metrics.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
@@ -100,21 +103,21 @@ fn run(steps: u64, method: Method, human: Option<Box<dyn HumanSource + Send>>) -
         let v: Vec<f64> = rows.iter().filter_map(|r| r.get(col).and_then(|v| v.parse::<f64>().ok())).filter(|v| v.is_finite()).collect();
         if v.is_empty() { f64::NAN } else { v.iter().sum::<f64>() / v.len() as f64 }
     };
-    Result { eval_return, mean_sigma_h: mean_of("sigma_h"), mean_v_ai: mean_of("v_ai"), mean_v_h: mean_of("v_h") }
+    Result { eval_return, human_weight, mean_sigma_h: mean_of("sigma_h"), mean_v_ai: mean_of("v_ai"), mean_v_h: mean_of("v_h") }
 }
 
 fn summary(steps: u64, sac: &Result, good: Option<&Result>, bad: Option<&Result>) -> String {
     let mut s = format!("after {steps} steps: sac {:.0}", sac.eval_return);
     if let Some(g) = good {
         s += &format!(
-            "; una-sac with the good human {:.0} (σ_h {:.3}, V_ai {:.3}, V_h {:.3})",
-            g.eval_return, g.mean_sigma_h, g.mean_v_ai, g.mean_v_h
+            "; una-sac with the good human {:.0} (σ_h {:.3}, V_ai {:.3}, V_h {:.3}, the human's weight {:.2})",
+            g.eval_return, g.mean_sigma_h, g.mean_v_ai, g.mean_v_h, g.human_weight
         );
     }
     if let Some(b) = bad {
         s += &format!(
-            "; with the bad human {:.0} (σ_h {:.3}, V_ai {:.3}, V_h {:.3})",
-            b.eval_return, b.mean_sigma_h, b.mean_v_ai, b.mean_v_h
+            "; with the bad human {:.0} (σ_h {:.3}, V_ai {:.3}, V_h {:.3}, the human's weight {:.2})",
+            b.eval_return, b.mean_sigma_h, b.mean_v_ai, b.mean_v_h, b.human_weight
         );
     }
     s
@@ -127,6 +130,9 @@ fn a_good_human_makes_una_sac_learn_faster_than_sac() {
     let s = summary(STEPS, &sac, Some(&good), None);
     // Measured 2026-12-14: sac −1059, una-sac with the good human −198.
     assert!(good.eval_return > sac.eval_return + 300.0 && good.eval_return > -400.0, "{s}");
+    // The final evaluation says how much the human drove (a weight of the
+    // blend: strictly between 0 and 1), and nothing for SAC, which blends none.
+    assert!(good.human_weight > 0.0 && good.human_weight < 1.0 && sac.human_weight.is_nan(), "{s}");
 }
 
 #[test]

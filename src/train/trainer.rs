@@ -290,6 +290,11 @@ pub struct EvalRecord {
     pub std_return: f64,
     /// Success rate, where the task has it.
     pub success_rate: Option<f64>,
+    /// The human's mean weight in the executed action
+    /// ([`Acted::human_weight`](super::agent::Acted::human_weight)), where
+    /// the method blends the human's Gaussian with the AI's.
+    #[serde(default)]
+    pub human_weight: Option<f64>,
 }
 
 /// What one call of [`Trainer::step`] did.
@@ -931,15 +936,21 @@ where
         let mut returns = Vec::with_capacity(n as usize);
         let mut successes = 0u32;
         let mut has_success = false;
+        let (mut weight_sum, mut weight_steps) = (0.0, 0u64);
+        let opts = RolloutOptions { keep_steps: true, ..RolloutOptions::default() };
         for k in 0..n {
             let seed = EVAL_SEED_BASE + u64::from(k);
             let r = match self.human.as_ref() {
                 Some(h) => {
                     let mut p = SourcePolicy(h);
-                    rollout(&mut self.eval_env, Driver::Shared(&mut self.agent, Some(&mut p)), seed, RolloutOptions::default())
+                    rollout(&mut self.eval_env, Driver::Shared(&mut self.agent, Some(&mut p)), seed, opts)
                 }
-                None => rollout(&mut self.eval_env, Driver::Shared(&mut self.agent, None), seed, RolloutOptions::default()),
+                None => rollout(&mut self.eval_env, Driver::Shared(&mut self.agent, None), seed, opts),
             };
+            for w in r.log.iter().map(|l| f64::from(l.human_weight)).filter(|w| w.is_finite()) {
+                weight_sum += w;
+                weight_steps += 1;
+            }
             if let Some(ok) = r.success {
                 has_success = true;
                 successes += u32::from(ok);
@@ -949,7 +960,13 @@ where
         let nf = f64::from(n);
         let mean = returns.iter().sum::<f64>() / nf;
         let std = (returns.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / nf).sqrt();
-        EvalRecord { step: self.step, mean_return: mean, std_return: std, success_rate: has_success.then(|| f64::from(successes) / nf) }
+        EvalRecord {
+            step: self.step,
+            mean_return: mean,
+            std_return: std,
+            success_rate: has_success.then(|| f64::from(successes) / nf),
+            human_weight: (weight_steps > 0).then(|| weight_sum / weight_steps as f64),
+        }
     }
 }
 
