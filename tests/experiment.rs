@@ -399,6 +399,12 @@ fn a_changed_experiment_file_redoes_what_the_change_touches_and_keeps_the_rest()
     mark(&sac);
     mark(&una_sac);
     let (sac_metrics, sac_eval) = (read(sac.join("metrics.csv")), read(sac.join("eval/eval.json")));
+    // A finished run of an older version has no training.json: taken to
+    // match, and given one, so that a change from now on is noticed.
+    std::fs::remove_file(sac.join("training.json")).unwrap();
+    let stderr = run(&base);
+    assert!(stderr.contains("2 runs: 2 finished, 0 to run"), "{stderr}");
+    assert!(sac.join("training.json").is_file());
 
     // Other evaluation settings redo sac's evaluation only; another
     // corrector starts una-sac over (sac has no human to be corrected).

@@ -16,7 +16,7 @@ use anyhow::{Context, bail};
 use clap::Args;
 
 use crate::config::Assets;
-use crate::eval::experiment::{DemosMarker, DoneMarker, ExperimentConfig, Layout, RunSpec, RunStatus, status};
+use crate::eval::experiment::{DemosMarker, DoneMarker, ExperimentConfig, Layout, RunSettings, RunSpec, RunStatus, status};
 use crate::eval::figures::{self, Fig4, Fig5, Fig6, Fig7, Fig8, Fig9, RunData};
 use crate::eval::report::{self, ReportInputs};
 
@@ -171,6 +171,17 @@ fn has_human(method: &str) -> bool {
     crate::train::Method::parse(method).is_ok_and(|m| m.has_human())
 }
 
+/// Writes the run's `training.json` where it has none: what it trains with,
+/// for the next invocation to compare. A folder of an older version has none
+/// and was taken to match, so it is pinned to these settings from now on.
+fn pin_training(dir: &Path, settings: &RunSettings) -> anyhow::Result<()> {
+    let path = Layout::training_settings(dir);
+    if !path.is_file() {
+        crate::dataset::store::write_atomic(&path, serde_json::to_string_pretty(&settings.training)?.as_bytes())?;
+    }
+    Ok(())
+}
+
 /// Moves `path`, inside the experiment folder, to a free folder under
 /// `replaced/` (so that starting it over loses nothing); returns where.
 fn set_aside(st: &Setup, path: &Path) -> anyhow::Result<PathBuf> {
@@ -199,6 +210,7 @@ fn run_one(st: &Setup, spec: &RunSpec) -> anyhow::Result<Took> {
     let settings = cfg.settings(spec);
     let state = status(&dir, spec, &settings);
     if state == RunStatus::Done {
+        pin_training(&dir, &settings)?;
         return Ok(Took { now: 0.0, total: 0.0 });
     }
     if state == RunStatus::Broken {
@@ -220,13 +232,8 @@ fn run_one(st: &Setup, spec: &RunSpec) -> anyhow::Result<Took> {
     if marker.exists() {
         std::fs::remove_file(&marker).with_context(|| marker.display().to_string())?;
     }
-    // What it trains with, for the next invocation to compare (a folder of
-    // an older version has none and matched).
-    let training = Layout::training_settings(&dir);
-    if !training.is_file() {
-        std::fs::create_dir_all(&dir).with_context(|| dir.display().to_string())?;
-        crate::dataset::store::write_atomic(&training, serde_json::to_string_pretty(&settings.training)?.as_bytes())?;
-    }
+    std::fs::create_dir_all(&dir).with_context(|| dir.display().to_string())?;
+    pin_training(&dir, &settings)?;
     let human = st.layout.human(&spec.scenario);
     if state != RunStatus::Trained {
         let mut c = st.una();
@@ -490,8 +497,13 @@ fn run_grid(st: &Arc<Setup>, jobs: usize) -> Vec<String> {
     let mut todo = VecDeque::new();
     let mut shares = HashMap::new();
     for r in runs {
-        let state = status(&st.layout.run(&r), &r, &st.cfg.settings(&r));
-        if state != RunStatus::Done {
+        let settings = st.cfg.settings(&r);
+        let state = status(&st.layout.run(&r), &r, &settings);
+        if state == RunStatus::Done {
+            if let Err(e) = pin_training(&st.layout.run(&r), &settings) {
+                eprintln!("{}: {e:#}", r.id);
+            }
+        } else {
             shares.insert(r.id.clone(), Left::new(&r, state, st.cfg.steps));
             todo.push_back(r);
         }
