@@ -440,6 +440,17 @@ fn a_changed_experiment_file_redoes_what_the_change_touches_and_keeps_the_rest()
     assert!(stderr.contains("2 runs: 0 finished, 2 to run"), "{stderr}");
     assert!(!kept(&sac) && !kept(&una_sac));
     assert!(aside("sac-moment", 1).join("kept.txt").is_file() && aside("una-sac-moment", 3).join("kept.txt").is_file());
+
+    // A method taken out of the file: its finished run stays on disk and out
+    // of the grid's report.
+    let report = || read(out.join("report.md"));
+    assert!(report().contains("2 main-grid runs"), "{}", report());
+    let stderr = run(&changed
+        .replace("hidden = 32", "hidden = 16")
+        .replace("demos_per_driver = 1\neval_episodes = 2", "demos_per_driver = 2\neval_episodes = 2")
+        .replace("methods = [\"sac\", \"una-sac\"]", "methods = [\"sac\"]"));
+    assert!(stderr.contains("1 runs: 1 finished, 0 to run") && stderr.contains("1 finished run(s)"), "{stderr}");
+    assert!(report().contains("1 main-grid runs") && una_sac.join("done.json").is_file(), "{}", report());
 }
 
 /// The processes `pid` has started (every thread's children).

@@ -601,11 +601,31 @@ fn runs_done(st: &Setup) -> HashMap<String, (String, f64)> {
         .collect()
 }
 
-/// Builds every figure and `report.md` in `out` from the runs under `runs_root`.
-fn build_report(assets: &Assets, cfg: &ExperimentConfig, runs_root: &Path, out: &Path) -> anyhow::Result<PathBuf> {
+/// Builds every figure and `report.md` in `out` from the runs under
+/// `runs_root`: all of them for `--collect`, only those of the grid (`only`)
+/// after running it, so that runs a changed experiment file no longer names
+/// (a seed, method or task taken out) stay out of its report.
+fn build_report(
+    assets: &Assets,
+    cfg: &ExperimentConfig,
+    runs_root: &Path,
+    out: &Path,
+    only: Option<&[RunSpec]>,
+) -> anyhow::Result<PathBuf> {
     #[cfg(not(feature = "render"))]
     let _ = assets;
-    let runs = figures::collect_runs(runs_root).map_err(anyhow::Error::msg)?;
+    let mut runs = figures::collect_runs(runs_root).map_err(anyhow::Error::msg)?;
+    if let Some(grid) = only {
+        let found = runs.len();
+        runs.retain(|r| grid.contains(&r.spec));
+        if runs.len() < found {
+            eprintln!(
+                "report: {} finished run(s) under {} that the experiment file does not name left out",
+                found - runs.len(),
+                runs_root.display()
+            );
+        }
+    }
     anyhow::ensure!(!runs.is_empty(), "{}: no finished runs (no done.json) to report on", runs_root.display());
     let main: Vec<&RunData> = runs.iter().filter(|r| !r.spec.estimator_study).collect();
     let estimator: Vec<&RunData> = runs.iter().filter(|r| r.spec.estimator_study).collect();
@@ -768,7 +788,7 @@ pub fn run(assets: &Assets, a: &ExperimentArgs) -> anyhow::Result<()> {
     if let Some(src) = &a.collect {
         anyhow::ensure!(src.is_dir(), "{}: not a folder", src.display());
         let out = a.out.clone().unwrap_or_else(|| src.clone());
-        let report = build_report(assets, &cfg, src, &out)?;
+        let report = build_report(assets, &cfg, src, &out, None)?;
         println!("report: {}", report.display());
         return Ok(());
     }
@@ -801,7 +821,7 @@ pub fn run(assets: &Assets, a: &ExperimentArgs) -> anyhow::Result<()> {
         return Ok(());
     }
     let failures = run_grid(&st, a.jobs);
-    let report = build_report(assets, &st.cfg, &out.join("runs"), &out)?;
+    let report = build_report(assets, &st.cfg, &out.join("runs"), &out, Some(&runs))?;
     println!("report: {}", report.display());
     if !failures.is_empty() {
         bail!("{} run(s) failed (the report covers the others): {}", failures.len(), failures.join("; "));
