@@ -5,12 +5,12 @@
 //! controller with its sign flipped, −1,700 on its own) drives σ_h up, so
 //! that arbitration leans on the AI and the result approaches SAC's — is the
 //! ignored test below, which **fails today**: the bad human's σ_h comes out
-//! lower than the good one's, for the sign-flipped controller, an erratic
-//! one and a passive one (no torque) alike. The other estimators raise it a
-//! little (1.1–1.5×), but under every one the result is the bad human's own,
-//! at 3k steps and at 20k, where SAC alone has learned the task: σ_h, scaled
-//! by the running mean of V_h, stays near σ_ref whoever the human is (see
-//! the README's Tests section).
+//! lower than the good one's for the sign-flipped controller and an erratic
+//! one, and only 1.27× higher for a passive one (no torque). The other
+//! estimators raise it a little (1.1–1.5×), but under every one the result is
+//! the bad human's own, at 3k steps and at 20k, where SAC alone has learned
+//! the task: σ_h, scaled by the running mean of V_h, stays near σ_ref
+//! whoever the human is (see the README's Tests section).
 
 #![allow(clippy::expect_used, clippy::unwrap_used)] // test code: a failed expect is a failed test
 
