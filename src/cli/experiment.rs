@@ -167,10 +167,6 @@ fn prepare(st: &Setup) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn has_human(method: &str) -> bool {
-    crate::train::Method::parse(method).is_ok_and(|m| m.has_human())
-}
-
 /// Writes the run's `training.json` where it has none: what it trains with,
 /// for the next invocation to compare. A folder of an older version has none
 /// and was taken to match, so it is pinned to these settings from now on.
@@ -247,7 +243,7 @@ fn run_one(st: &Setup, spec: &RunSpec) -> anyhow::Result<Took> {
         if let Some(b) = cfg.batch_size {
             c.args(["--batch-size", &b.to_string()]);
         }
-        if has_human(&spec.method) {
+        if spec.has_human() {
             c.arg("--human").arg(&human).arg("--demos").arg(st.layout.demos(&spec.scenario));
             if cfg.corrector != "none" {
                 c.args(["--corrections", &format!("scripted:{}", cfg.corrector)]);

@@ -114,6 +114,15 @@ pub struct RunSpec {
     pub estimator_study: bool,
 }
 
+impl RunSpec {
+    /// Whether its method has a human (the human model, demonstrations and
+    /// corrections).
+    #[must_use]
+    pub fn has_human(&self) -> bool {
+        crate::train::Method::parse(&self.method).is_ok_and(|m| m.has_human())
+    }
+}
+
 impl ExperimentConfig {
     /// The configuration with `--quick`'s settings applied.
     #[must_use]
@@ -320,7 +329,7 @@ impl ExperimentConfig {
     /// What this experiment file decides about the run `spec`.
     #[must_use]
     pub fn settings(&self, spec: &RunSpec) -> RunSettings {
-        let human = crate::train::Method::parse(&spec.method).is_ok_and(|m| m.has_human());
+        let human = spec.has_human();
         let defaults = crate::train::SacConfig::default();
         RunSettings {
             steps: self.steps,
