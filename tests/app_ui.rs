@@ -116,7 +116,7 @@ fn hud_harness(s: LiveStatus) -> Harness<'static> {
     let hud = hud_data(s);
     let mut h = Harness::builder().with_size(egui::vec2(1280.0, 720.0)).build_ui(move |ui| {
         let rect = ui.max_rect();
-        hud_ui(ui, rect, &hud);
+        hud_ui(ui, rect, &hud, None);
     });
     h.run();
     h
@@ -152,7 +152,7 @@ fn a_long_message_after_a_short_one_stays_on_one_line() {
         s.message = shown.lock().unwrap().clone();
         let hud = hud_data(s);
         let rect = ui.max_rect();
-        hud_ui(ui, rect, &hud);
+        hud_ui(ui, rect, &hud, None);
     });
     h.run();
     let short = h.get_by_label("go").rect();

@@ -86,7 +86,9 @@ fn every_view_of_both_tasks_matches_its_reference_snapshot() {
         let frame = FrameState::at_start(&task, 0);
         for view in View::ALL {
             let (img, stats) = target.render(&task, view, &frame).unwrap();
-            assert!(stats.triangles > 5_000, "{name} {view:?}: {} triangles", stats.triangles);
+            // The whole town is loaded; what the camera may see of it is drawn.
+            assert!(target.renderer().scene_triangles() > 5_000, "{name}: {} triangles", target.renderer().scene_triangles());
+            assert!(stats.triangles > 500, "{name} {view:?}: {} triangles drawn", stats.triangles);
             let path = snapshot_dir().join(format!("{name}-{}.png", view.as_str()));
             if bless {
                 img.save_png(&path).unwrap();
@@ -109,6 +111,36 @@ fn every_view_of_both_tasks_matches_its_reference_snapshot() {
         }
     }
     assert!(failures.is_empty(), "snapshots differ:\n{}", failures.join("\n"));
+}
+
+#[test]
+fn culling_draws_the_same_picture_with_fewer_triangles() {
+    // Every view of both tasks, at the start and halfway along the route:
+    // the picture with the unseen parts of the town skipped is the picture
+    // of the whole town, pixel for pixel.
+    let assets = assets();
+    let mut target = offscreen(SNAP_W, SNAP_H);
+    for name in ["t1-straight", "t2-curve"] {
+        let task = assets.task(name).unwrap();
+        let route = una::render::mesh::route_points(&task);
+        for ego in [task.start_pose, route[route.len() / 2]] {
+            let mut frame = FrameState::at_start(&task, 0);
+            frame.ego = ego;
+            for view in View::ALL {
+                target.renderer_mut().set_culling(false);
+                let (whole, all) = target.render(&task, view, &frame).unwrap();
+                target.renderer_mut().set_culling(true);
+                let (culled, drawn) = target.render(&task, view, &frame).unwrap();
+                assert!(whole.rgba == culled.rgba, "{name} {view:?} at {ego:?}: culling changed the picture");
+                assert!(
+                    drawn.triangles < all.triangles * 3 / 4,
+                    "{name} {view:?}: {} of {} triangles drawn with culling",
+                    drawn.triangles,
+                    all.triangles
+                );
+            }
+        }
+    }
 }
 
 /// Both tasks at their start (seed 0) drawn from `view` at 640×360, with

@@ -14,8 +14,8 @@ use egui::{Color32, RichText};
 use egui_plot::{Legend, Line, Plot};
 
 use super::drive::{interpolated_frame, next_view};
-use super::hud::{HudData, hud_ui};
-use super::layer::CachedLayer;
+use super::hud::{HudData, PANEL_OPAQUE_COLOUR, hud_ui};
+use super::layer::{CachedLayer, OpaqueFill};
 use super::scene::{SceneView, paint_views, request_screenshot};
 use crate::input::Command;
 use crate::input::keyboard::KeyboardShared;
@@ -142,8 +142,12 @@ pub struct CodriveWindow {
 /// The `una codrive` application.
 pub struct CodriveApp {
     w: Option<CodriveWindow>,
-    scene: Option<(SceneView, SceneView)>,
+    /// The main view, the inset and the HUD panels' opaque background
+    /// (software adapters).
+    scene: Option<(SceneView, SceneView, Option<OpaqueFill>)>,
     plots: Option<CachedLayer>,
+    /// The dashboard's background.
+    fill: Option<OpaqueFill>,
     view: View,
     view_presses: u32,
     dashboard: bool,
@@ -162,6 +166,7 @@ impl CodriveApp {
             w: Some(w),
             scene: None,
             plots: None,
+            fill: None,
             view,
             view_presses: 0,
             dashboard: true,
@@ -233,8 +238,11 @@ impl eframe::App for CodriveApp {
         }
         self.view_presses = status.live.view_presses;
         let Some(rs) = frame.wgpu_render_state() else { return };
-        let (main, inset) = self.scene.get_or_insert_with(|| (SceneView::new(rs, &w.task), SceneView::new(rs, &w.task)));
+        let (main, inset, panels) = self.scene.get_or_insert_with(|| {
+            (SceneView::new(rs, &w.task), SceneView::new(rs, &w.task), OpaqueFill::on_software(rs, PANEL_OPAQUE_COLOUR))
+        });
         let plots = self.plots.get_or_insert_with(|| CachedLayer::new(rs));
+        let fill = self.fill.get_or_insert_with(|| OpaqueFill::new(rs, DASHBOARD_COLOUR));
         let fs = interpolated_frame(&status.live, Instant::now());
         let view = self.view;
         let mut rect = egui::Rect::NOTHING;
@@ -252,7 +260,7 @@ impl eframe::App for CodriveApp {
             max_wheel_angle_deg: w.task.vehicle.max_wheel_angle_rad().to_degrees(),
             authority: Some(authority),
         };
-        hud_ui(ui, rect, &hud);
+        hud_ui(ui, rect, &hud, panels.as_ref());
         if status.intervening {
             ui.painter().rect_stroke(rect.shrink(3.0), 0.0, (6.0, Color32::YELLOW), egui::StrokeKind::Inside);
         }
@@ -262,12 +270,15 @@ impl eframe::App for CodriveApp {
                 .fixed_pos(rect.left_top() + egui::vec2(12.0, 130.0))
                 .order(egui::Order::Foreground)
                 .show(&ctx, |ui| {
-                    egui::Frame::new().fill(DASHBOARD_COLOUR).inner_margin(8.0).corner_radius(6.0).show(ui, |ui| {
+                    // The panel's background: opaque, under everything the panel holds.
+                    let background = ui.painter().add(egui::Shape::Noop);
+                    let panel = egui::Frame::new().inner_margin(8.0).show(ui, |ui| {
                         dashboard_header_ui(ui, &status);
                         let (r, _) = ui.allocate_exact_size(dashboard_plots_size(ui), egui::Sense::hover());
                         let key = status.episodes.len() as u64;
                         plots.show(ui, rs, r, key, DASHBOARD_COLOUR, |ui| dashboard_plots_ui(ui, &status));
-                    })
+                    });
+                    ui.painter().set(background, fill.shape(panel.response.rect));
                 });
         }
         if let Some((path, _)) =

@@ -11,8 +11,9 @@ use std::time::Instant;
 use eframe::egui_wgpu;
 
 use super::home::{DriverRoster, HomeAction, HomeState, home_ui};
-use super::hud::{HudData, hud_ui};
+use super::hud::{HudData, PANEL_OPAQUE_COLOUR, hud_ui};
 use super::inputs::{InputSpec, factory};
+use super::layer::OpaqueFill;
 use super::scene::{SceneView, paint_views, request_screenshot};
 use crate::config::Assets;
 use crate::input::Command;
@@ -76,6 +77,8 @@ struct Driving {
     view_presses: u32,
     scene: SceneView,
     inset: SceneView,
+    /// The HUD panels' opaque background (software adapters).
+    panels: Option<OpaqueFill>,
 }
 
 enum Screen {
@@ -173,6 +176,7 @@ impl DriveApp {
         let session = LiveSession::start(cfg, input)?;
         let scene = SceneView::new(rs, &task);
         let inset = SceneView::new(rs, &task);
+        let panels = OpaqueFill::on_software(rs, PANEL_OPAQUE_COLOUR);
         self.screen = Screen::Driving(Box::new(Driving {
             session,
             task,
@@ -181,6 +185,7 @@ impl DriveApp {
             view_presses: 0,
             scene,
             inset,
+            panels,
         }));
         Ok(())
     }
@@ -252,7 +257,7 @@ impl DriveApp {
             status,
             authority: None,
         };
-        hud_ui(ui, rect, &hud);
+        hud_ui(ui, rect, &hud, d.panels.as_ref());
         // The screenshot: once the first episode has been driven a while,
         // or at the end if it ended sooner.
         let driven = hud.status.episode_time_s >= self.opts.screenshot_at_s || hud.status.saved > 0;

@@ -7,6 +7,8 @@
 
 use egui::{Align2, Color32, FontId, RichText};
 
+use super::layer::OpaqueFill;
+
 use crate::session::live::{LiveStatus, PauseReason, Phase};
 
 /// The throttle bar's colour (tests look for it in screenshots).
@@ -51,12 +53,35 @@ pub fn centre_notice(status: &LiveStatus) -> Option<(String, Color32)> {
     }
 }
 
+/// The panels' colour where they are painted opaque ([`hud_ui`]'s `opaque`):
+/// [`PANEL_COLOUR`] without its transparency.
+pub const PANEL_OPAQUE_COLOUR: Color32 = Color32::from_rgb(13, 15, 25);
+
 fn panel() -> egui::Frame {
     egui::Frame::new().fill(PANEL_COLOUR).inner_margin(10.0).corner_radius(6.0)
 }
 
-/// Draws the HUD over `rect` (the 3D view's area).
-pub fn hud_ui(ui: &mut egui::Ui, rect: egui::Rect, hud: &HudData) {
+/// A HUD panel holding `add`: on egui's translucent fill, or on an opaque
+/// background painted by `opaque` (of [`PANEL_OPAQUE_COLOUR`]).
+fn show_panel(ui: &mut egui::Ui, opaque: Option<&OpaqueFill>, add: impl FnOnce(&mut egui::Ui)) {
+    match opaque {
+        Some(fill) => {
+            let background = ui.painter().add(egui::Shape::Noop);
+            let inner = panel().fill(Color32::TRANSPARENT).show(ui, add);
+            ui.painter().set(background, fill.shape(inner.response.rect));
+        }
+        None => {
+            panel().show(ui, add);
+        }
+    }
+}
+
+/// Draws the HUD over `rect` (the 3D view's area), its panels translucent,
+/// or opaque when `opaque` paints them: egui's blended fills cost a
+/// software rasteriser several milliseconds of every frame
+/// (`docs/benchmarks.md`, "The app"), so the windows pass one on a
+/// software adapter.
+pub fn hud_ui(ui: &mut egui::Ui, rect: egui::Rect, hud: &HudData, opaque: Option<&OpaqueFill>) {
     let s = &hud.status;
     let ctx = ui.ctx().clone();
     // Top left: episode, recording, time, driver.
@@ -64,7 +89,7 @@ pub fn hud_ui(ui: &mut egui::Ui, rect: egui::Rect, hud: &HudData) {
         .fixed_pos(rect.left_top() + egui::vec2(12.0, 12.0))
         .order(egui::Order::Foreground)
         .show(&ctx, |ui| {
-            panel().show(ui, |ui| {
+            show_panel(ui, opaque, |ui| {
                 ui.horizontal(|ui| {
                     let (dot, _) = ui.allocate_exact_size(egui::vec2(12.0, 12.0), egui::Sense::hover());
                     if s.recording {
@@ -92,7 +117,7 @@ pub fn hud_ui(ui: &mut egui::Ui, rect: egui::Rect, hud: &HudData) {
         .fixed_pos(rect.right_top() + egui::vec2(-12.0, 12.0))
         .order(egui::Order::Foreground)
         .show(&ctx, |ui| {
-            panel().show(ui, |ui| {
+            show_panel(ui, opaque, |ui| {
                 let dev = if s.connected { s.input.clone() } else { format!("{} — DISCONNECTED", s.input) };
                 ui.label(RichText::new(format!("Input: {dev}")).color(if s.connected { Color32::LIGHT_GRAY } else { Color32::YELLOW }));
                 ui.label(RichText::new(format!("View: {} (V to switch)", hud.view)).color(Color32::LIGHT_GRAY));
@@ -110,7 +135,7 @@ pub fn hud_ui(ui: &mut egui::Ui, rect: egui::Rect, hud: &HudData) {
         .fixed_pos(rect.center_bottom() + egui::vec2(0.0, -12.0))
         .order(egui::Order::Foreground)
         .show(&ctx, |ui| {
-            panel().show(ui, |ui| {
+            show_panel(ui, opaque, |ui| {
                 ui.horizontal(|ui| {
                     ui.label(RichText::new(format!("{:.0} km/h", s.speed_mps * 3.6)).size(28.0).color(Color32::WHITE).strong());
                     ui.add_space(12.0);
@@ -156,7 +181,7 @@ pub fn hud_ui(ui: &mut egui::Ui, rect: egui::Rect, hud: &HudData) {
             .fixed_pos(rect.center())
             .order(egui::Order::Foreground)
             .show(&ctx, |ui| {
-                panel().show(ui, |ui| {
+                show_panel(ui, opaque, |ui| {
                     ui.label(RichText::new(text).font(FontId::proportional(size)).color(colour).strong());
                 });
             });
@@ -167,7 +192,9 @@ pub fn hud_ui(ui: &mut egui::Ui, rect: egui::Rect, hud: &HudData) {
             .fixed_pos(rect.center_top() + egui::vec2(0.0, 60.0))
             .order(egui::Order::Foreground)
             .show(&ctx, |ui| {
-                panel().show(ui, |ui| ui.label(RichText::new(format!("error: {e}")).color(BRAKE_COLOUR).strong()));
+                show_panel(ui, opaque, |ui| {
+                    ui.label(RichText::new(format!("error: {e}")).color(BRAKE_COLOUR).strong());
+                });
             });
     }
 }

@@ -108,31 +108,7 @@ impl CachedLayer {
         let mut encoder = rs.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("una cached layer") });
         let mut commands = self.renderer.update_buffers(&rs.device, &rs.queue, &mut encoder, &jobs, &screen);
         {
-            // Linear, as the sRGB texture's clear colour is given.
-            let clear = egui::Rgba::from(background);
-            let mut pass = encoder
-                .begin_render_pass(&wgpu::RenderPassDescriptor {
-                    label: Some("una cached layer"),
-                    color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                        view: &t.render_view,
-                        depth_slice: None,
-                        resolve_target: None,
-                        ops: wgpu::Operations {
-                            load: wgpu::LoadOp::Clear(wgpu::Color {
-                                r: f64::from(clear.r()),
-                                g: f64::from(clear.g()),
-                                b: f64::from(clear.b()),
-                                a: 1.0,
-                            }),
-                            store: wgpu::StoreOp::Store,
-                        },
-                    })],
-                    depth_stencil_attachment: None,
-                    timestamp_writes: None,
-                    occlusion_query_set: None,
-                    multiview_mask: None,
-                })
-                .forget_lifetime();
+            let mut pass = clearing_pass(&mut encoder, &t.render_view, background).forget_lifetime();
             self.renderer.render(&mut pass, &jobs, &screen);
         }
         commands.push(encoder.finish());
@@ -143,5 +119,75 @@ impl CachedLayer {
         // Applied above (epaint checks that none is dropped unapplied).
         textures_delta.clear();
         self.redraws += 1;
+    }
+}
+
+/// A render pass on `view` (an sRGB texture of the blit's) that clears it
+/// to `colour`.
+fn clearing_pass<'a>(encoder: &'a mut wgpu::CommandEncoder, view: &'a wgpu::TextureView, colour: egui::Color32) -> wgpu::RenderPass<'a> {
+    // Linear, as the sRGB texture's clear colour is given.
+    let clear = egui::Rgba::from(colour);
+    encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+        label: Some("una cached layer"),
+        color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+            view,
+            depth_slice: None,
+            resolve_target: None,
+            ops: wgpu::Operations {
+                load: wgpu::LoadOp::Clear(wgpu::Color {
+                    r: f64::from(clear.r()),
+                    g: f64::from(clear.g()),
+                    b: f64::from(clear.b()),
+                    a: 1.0,
+                }),
+                store: wgpu::StoreOp::Store,
+            },
+        })],
+        depth_stencil_attachment: None,
+        timestamp_writes: None,
+        occlusion_query_set: None,
+        multiview_mask: None,
+    })
+}
+
+/// An opaque rectangle of one colour, painted by the scene's blit from a
+/// one-pixel texture. egui's own filled shapes are blended and sample its
+/// font texture at every pixel: on a software rasteriser the co-driving
+/// dashboard's opaque background alone, drawn by egui, cost ~8 ms of every
+/// frame (`docs/benchmarks.md`, "The app").
+pub struct OpaqueFill {
+    blit: Blit,
+    texture: BlitTexture,
+}
+
+impl std::fmt::Debug for OpaqueFill {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("OpaqueFill").finish_non_exhaustive()
+    }
+}
+
+impl OpaqueFill {
+    /// A fill of `colour` on the window's device.
+    #[must_use]
+    pub fn new(rs: &egui_wgpu::RenderState, colour: egui::Color32) -> Self {
+        let blit = Blit::new(&rs.device, rs.target_format);
+        let texture = blit.texture(&rs.device, [1, 1], "una opaque fill");
+        let mut encoder = rs.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("una opaque fill") });
+        drop(clearing_pass(&mut encoder, &texture.render_view, colour));
+        rs.queue.submit([encoder.finish()]);
+        Self { blit, texture }
+    }
+
+    /// A fill of `colour` where the window's adapter is a software
+    /// rasteriser (where egui's own fills are dear), else none.
+    #[must_use]
+    pub fn on_software(rs: &egui_wgpu::RenderState, colour: egui::Color32) -> Option<Self> {
+        (rs.adapter.get_info().device_type == wgpu::DeviceType::Cpu).then(|| Self::new(rs, colour))
+    }
+
+    /// The shape that fills `rect` (for a slot reserved in a painter's list
+    /// with [`egui::Painter::add`] before what lies over it).
+    pub fn shape(&self, rect: egui::Rect) -> egui::Shape {
+        self.blit.shape(rect, &self.texture)
     }
 }

@@ -128,8 +128,14 @@ impl Blit {
 
     /// Paints `texture` into `rect` of `ui`, opaque, inside egui's pass.
     pub(super) fn paint(&self, ui: &egui::Ui, rect: egui::Rect, texture: &BlitTexture) {
+        ui.painter().add(self.shape(rect, texture));
+    }
+
+    /// The shape that paints `texture` into `rect`, opaque (for a slot
+    /// reserved in a painter's list).
+    pub(super) fn shape(&self, rect: egui::Rect, texture: &BlitTexture) -> egui::Shape {
         let cb = BlitCallback { pipeline: self.pipeline.clone(), bind_group: texture.bind_group.clone() };
-        ui.painter().add(egui_wgpu::Callback::new_paint_callback(rect, cb));
+        egui_wgpu::Callback::new_paint_callback(rect, cb).into()
     }
 }
 

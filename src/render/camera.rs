@@ -147,6 +147,32 @@ impl Camera {
     }
 }
 
+impl Camera {
+    /// Whether any point of the box `min`–`max` can land in the frame: false
+    /// only when all eight corners lie beyond one and the same side of the
+    /// view volume (left, right, bottom, top, or in front of the near plane
+    /// or beyond the far one), so a box it rejects holds nothing visible.
+    #[must_use]
+    pub fn may_see(&self, min: [f32; 3], max: [f32; 3]) -> bool {
+        let mut outside = [true; 6];
+        for i in 0..8 {
+            let corner = Vector4::new(
+                if i & 1 == 0 { min[0] } else { max[0] },
+                if i & 2 == 0 { min[1] } else { max[1] },
+                if i & 4 == 0 { min[2] } else { max[2] },
+                1.0,
+            );
+            let c = self.clip_from_world * corner;
+            // wgpu's clip volume: −w ≤ x ≤ w, −w ≤ y ≤ w, 0 ≤ z ≤ w.
+            let beyond = [c.x < -c.w, c.x > c.w, c.y < -c.w, c.y > c.w, c.z < 0.0, c.z > c.w];
+            for (o, b) in outside.iter_mut().zip(beyond) {
+                *o &= b;
+            }
+        }
+        !outside.iter().any(|o| *o)
+    }
+}
+
 /// The ground rectangle the bird's-eye view must show: the route from start
 /// to target with a margin.
 #[must_use]
@@ -209,5 +235,35 @@ mod tests {
             c.z / c.w
         };
         assert!(depth(5.0) > depth(50.0) && depth(50.0) > 0.0 && depth(5.0) < 1.0);
+    }
+
+    #[test]
+    fn may_see_keeps_boxes_in_view_and_rejects_those_behind_or_aside() {
+        let assets = Assets::locate(None).unwrap();
+        let task = assets.task("t1-straight").unwrap();
+        let ego = task.start_pose;
+        let (c, s) = (ego.yaw_rad.cos() as f32, ego.yaw_rad.sin() as f32);
+        let (x, y) = (ego.x_m as f32, ego.y_m as f32);
+        // A 2 m box `d` m ahead and `l` m to the left of the car.
+        let at = |d: f32, l: f32| {
+            let (px, py) = (x + c * d - s * l, y + s * d + c * l);
+            ([px - 1.0, py - 1.0, 0.0], [px + 1.0, py + 1.0, 2.0])
+        };
+        for view in [View::Driver, View::Chase] {
+            let cam = Camera::new(view, &task, ego, 1280, 720);
+            let sees = |(lo, hi): ([f32; 3], [f32; 3])| cam.may_see(lo, hi);
+            assert!(sees(at(20.0, 0.0)) && sees(at(300.0, 5.0)), "{view:?}: ahead");
+            assert!(!sees(at(-40.0, 0.0)), "{view:?}: behind");
+            assert!(!sees(at(10.0, 60.0)) && !sees(at(10.0, -60.0)), "{view:?}: far to the side");
+            // A box around the eye itself is seen (it straddles every plane).
+            let e = cam.eye;
+            assert!(cam.may_see([e.x - 1.0, e.y - 1.0, e.z - 1.0], [e.x + 1.0, e.y + 1.0, e.z + 1.0]));
+        }
+        // The bird's-eye view sees the start and not a box 2 km away.
+        let bev = Camera::new(View::Bev, &task, ego, 1280, 720);
+        let (lo, hi) = at(0.0, 0.0);
+        assert!(bev.may_see(lo, hi));
+        let (lo, hi) = at(2000.0, 0.0);
+        assert!(!bev.may_see(lo, hi));
     }
 }

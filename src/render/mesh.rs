@@ -330,6 +330,50 @@ pub fn town_mesh(town: &Town) -> Mesh {
     mesh
 }
 
+/// A run of consecutive triangles of a mesh and the box around them, for
+/// culling: `indices[first_index .. first_index + index_count]`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Chunk {
+    /// First index of the run.
+    pub first_index: u32,
+    /// Indices in the run (three per triangle).
+    pub index_count: u32,
+    /// The box's lowest corner, metres.
+    pub min: [f32; 3],
+    /// Its highest corner.
+    pub max: [f32; 3],
+}
+
+/// Cuts `mesh`'s triangles, in their order, into runs whose boxes span at
+/// most `extent_m` across the ground (a triangle larger than that is a run
+/// of its own). Drawing the runs that a camera can see, in order, draws the
+/// same picture as the whole mesh: the order, which decides between
+/// coplanar surfaces, is kept.
+#[must_use]
+pub fn chunks(mesh: &Mesh, extent_m: f32) -> Vec<Chunk> {
+    let mut out: Vec<Chunk> = Vec::new();
+    for (t, tri) in mesh.indices.chunks_exact(3).enumerate() {
+        let (mut lo, mut hi) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
+        for &i in tri {
+            let p = mesh.vertices[i as usize].position;
+            for a in 0..3 {
+                lo[a] = lo[a].min(p[a]);
+                hi[a] = hi[a].max(p[a]);
+            }
+        }
+        let first_index = 3 * t as u32;
+        if let Some(c) = out.last_mut() {
+            let (min, max) = (std::array::from_fn(|a| c.min[a].min(lo[a])), std::array::from_fn(|a| c.max[a].max(hi[a])));
+            if max[0] - min[0] <= extent_m && max[1] - min[1] <= extent_m {
+                *c = Chunk { index_count: c.index_count + 3, min, max, ..*c };
+                continue;
+            }
+        }
+        out.push(Chunk { first_index, index_count: 3, min: lo, max: hi });
+    }
+    out
+}
+
 /// Radius of the start marker's disc, metres.
 pub const START_MARKER_RADIUS_M: f64 = 1.6;
 
@@ -464,5 +508,34 @@ mod tests {
         assert!(near(task.start_pose, palette::START));
         assert!(near(task.target_pose, palette::TARGET));
         assert!(route_points(&task).len() > 50);
+    }
+
+    #[test]
+    fn chunks_cover_every_triangle_in_order_in_boxes_that_hold_them() {
+        let assets = Assets::locate(None).unwrap();
+        for name in ["t1-straight", "t2-curve"] {
+            let task = assets.task(name).unwrap();
+            let mesh = town_mesh(&task.town);
+            let extent = 40.0;
+            let runs = chunks(&mesh, extent);
+            // Back to back from the first index to the last: every triangle once, in order.
+            let mut next = 0;
+            for c in &runs {
+                assert_eq!(c.first_index, next, "{name}: runs are consecutive");
+                assert!(c.index_count > 0 && c.index_count % 3 == 0);
+                next = c.first_index + c.index_count;
+                // Each vertex of the run inside its box, and the box no wider
+                // than the extent unless it holds a single larger triangle.
+                for &i in &mesh.indices[c.first_index as usize..next as usize] {
+                    let p = mesh.vertices[i as usize].position;
+                    assert!((0..3).all(|a| c.min[a] <= p[a] && p[a] <= c.max[a]), "{name}: {p:?} outside its run's box");
+                }
+                let wide = c.max[0] - c.min[0] > extent || c.max[1] - c.min[1] > extent;
+                assert!(!wide || c.index_count == 3, "{name}: a run of {} indices spans {:?}–{:?}", c.index_count, c.min, c.max);
+            }
+            assert_eq!(next as usize, mesh.indices.len(), "{name}: the runs end at the last index");
+            // Fine enough to cull (tens of runs at least), coarse enough to draw.
+            assert!(runs.len() > 20 && runs.len() < mesh.triangles() / 4, "{name}: {} runs of {} triangles", runs.len(), mesh.triangles());
+        }
     }
 }

@@ -80,6 +80,11 @@ impl Offscreen {
         &self.renderer
     }
 
+    /// The renderer, to change its settings ([`Renderer::set_culling`]).
+    pub fn renderer_mut(&mut self) -> &mut Renderer {
+        &mut self.renderer
+    }
+
     /// MSAA samples in use.
     #[must_use]
     pub fn samples(&self) -> u32 {

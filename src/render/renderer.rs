@@ -131,6 +131,8 @@ struct LoadedTask {
     /// Its fingerprint, computed once (it formats the whole town).
     fingerprint: u64,
     scene: GpuMesh,
+    /// The scene's triangles in runs with their boxes, for culling.
+    chunks: Vec<mesh::Chunk>,
     markers: GpuMesh,
 }
 
@@ -159,6 +161,8 @@ pub struct Renderer {
     trail: Option<GpuMesh>,
     task: Option<LoadedTask>,
     attachments: Option<Attachments>,
+    /// Whether the scene's runs the camera cannot see are skipped.
+    culling: bool,
 }
 
 impl std::fmt::Debug for Renderer {
@@ -288,6 +292,7 @@ impl Renderer {
             instance_capacity,
             trail: None,
             task: None,
+            culling: true,
             attachments: None,
         }
     }
@@ -314,9 +319,17 @@ impl Renderer {
         if self.task.as_ref().is_some_and(|t| Arc::ptr_eq(&t.task, task) || t.fingerprint == task.fingerprint()) {
             return;
         }
-        let scene = GpuMesh::new(device, "town", &mesh::town_mesh(&task.town));
+        let town = mesh::town_mesh(&task.town);
+        let scene = GpuMesh::new(device, "town", &town);
+        let chunks = mesh::chunks(&town, CHUNK_M);
         let markers = GpuMesh::new(device, "markers", &mesh::marker_mesh(task));
-        self.task = Some(LoadedTask { task: Arc::clone(task), fingerprint: task.fingerprint(), scene, markers });
+        self.task = Some(LoadedTask { task: Arc::clone(task), fingerprint: task.fingerprint(), scene, chunks, markers });
+    }
+
+    /// Whether to skip the parts of the scene the camera cannot see (on by
+    /// default; the picture is the same either way, only cheaper with it).
+    pub fn set_culling(&mut self, on: bool) {
+        self.culling = on;
     }
 
     /// Triangles of the static scene of the loaded task.
@@ -428,12 +441,23 @@ impl Renderer {
         pass.set_bind_group(0, &self.bind_group, &[]);
         pass.set_pipeline(&self.scene_pipeline);
         pass.set_vertex_buffer(1, self.instances.slice(..));
+        // The town: the runs of its triangles that the camera may see, in
+        // their order (whole without a camera or with culling off).
+        let town_runs: Vec<std::ops::Range<u32>> = match camera.filter(|_| self.culling) {
+            Some(cam) => visible_runs(&task.chunks, &cam),
+            None => std::iter::once(0..task.scene.index_count).collect(),
+        };
+        // Each mesh whole, but the town in its visible runs.
         let mut draw = |pass: &mut wgpu::RenderPass<'_>, mesh: &GpuMesh, instances: std::ops::Range<u32>| {
             pass.set_vertex_buffer(0, mesh.vertices.slice(..));
             pass.set_index_buffer(mesh.indices.slice(..), wgpu::IndexFormat::Uint32);
-            pass.draw_indexed(0..mesh.index_count, 0, instances.clone());
-            stats.triangles += mesh.index_count as usize / 3 * instances.len();
-            stats.draws += 1;
+            let whole = 0..mesh.index_count;
+            let runs = if std::ptr::eq(mesh, &task.scene) { town_runs.as_slice() } else { std::slice::from_ref(&whole) };
+            for run in runs {
+                pass.draw_indexed(run.clone(), 0, instances.clone());
+                stats.triangles += run.len() / 3 * instances.len();
+                stats.draws += 1;
+            }
         };
         // Roughly near to far, so that the depth test rejects hidden
         // fragments before they are shaded (it matters on software rasterisers).
@@ -470,6 +494,25 @@ impl Renderer {
         queue.submit([encoder.finish()]);
         stats
     }
+}
+
+/// How far across the ground one run of the town's triangles reaches at
+/// most, metres: small enough that a view skips most of a town it does not
+/// face, large enough that what it sees takes a few dozen draws.
+const CHUNK_M: f32 = 40.0;
+
+/// The index ranges of the `chunks` that `cam` may see, neighbours merged,
+/// in order.
+fn visible_runs(chunks: &[mesh::Chunk], cam: &Camera) -> Vec<std::ops::Range<u32>> {
+    let mut runs: Vec<std::ops::Range<u32>> = Vec::new();
+    for c in chunks.iter().filter(|c| cam.may_see(c.min, c.max)) {
+        let range = c.first_index..c.first_index + c.index_count;
+        match runs.last_mut() {
+            Some(last) if last.end == range.start => last.end = range.end,
+            _ => runs.push(range),
+        }
+    }
+    runs
 }
 
 fn normalized(v: [f32; 3], w: f32) -> [f32; 4] {
