@@ -38,7 +38,8 @@ impl CachedLayer {
         Self {
             ctx: egui::Context::default(),
             renderer: egui_wgpu::Renderer::new(&rs.device, TEXTURE_FORMAT, egui_wgpu::RendererOptions::default()),
-            blit: Blit::new(&rs.device, rs.target_format),
+            // Copied at its own size: every sample a texel's centre.
+            blit: Blit::new(&rs.device, rs.target_format, wgpu::FilterMode::Nearest),
             texture: None,
             drawn: None,
             redraws: 0,
@@ -170,7 +171,7 @@ impl OpaqueFill {
     /// A fill of `colour` on the window's device.
     #[must_use]
     pub fn new(rs: &egui_wgpu::RenderState, colour: egui::Color32) -> Self {
-        let blit = Blit::new(&rs.device, rs.target_format);
+        let blit = Blit::new(&rs.device, rs.target_format, wgpu::FilterMode::Nearest);
         let texture = blit.texture(&rs.device, [1, 1], "una opaque fill");
         let mut encoder = rs.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("una opaque fill") });
         drop(clearing_pass(&mut encoder, &texture.render_view, colour));

@@ -38,7 +38,10 @@ pub(super) struct Blit {
 }
 
 impl Blit {
-    pub(super) fn new(device: &wgpu::Device, target: wgpu::TextureFormat) -> Self {
+    /// A copy into windows of format `target`, sampling its textures with
+    /// `filter` (`Nearest` for a copy at the texture's own size, or to
+    /// scale up cheaply).
+    pub(super) fn new(device: &wgpu::Device, target: wgpu::TextureFormat, filter: wgpu::FilterMode) -> Self {
         let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("una blit"),
             source: wgpu::ShaderSource::Wgsl(include_str!("blit.wgsl").into()),
@@ -90,11 +93,10 @@ impl Blit {
             multiview_mask: None,
             cache: None,
         });
-        // Linear: a scene rendered below the window's resolution is scaled up smoothly.
         let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
             label: Some("una blit"),
-            mag_filter: wgpu::FilterMode::Linear,
-            min_filter: wgpu::FilterMode::Linear,
+            mag_filter: filter,
+            min_filter: filter,
             ..Default::default()
         });
         Self { pipeline, layout, sampler, srgb_window: target.is_srgb() }
@@ -179,6 +181,16 @@ pub fn render_scale(adapter: &wgpu::Adapter) -> f32 {
     }
 }
 
+/// How the 3D view is scaled up to the window: smoothly (`Linear`) on a GPU;
+/// on a software rasteriser, where it is drawn at half the window's
+/// resolution, each of its pixels becomes a 2×2 block (`Nearest`): a
+/// filtered copy of the whole window cost lavapipe 3 ms more of every frame
+/// (`docs/benchmarks.md`, "The app").
+#[must_use]
+pub fn upscale_filter(adapter: &wgpu::Adapter) -> wgpu::FilterMode {
+    if adapter.get_info().device_type == wgpu::DeviceType::Cpu { wgpu::FilterMode::Nearest } else { wgpu::FilterMode::Linear }
+}
+
 impl std::fmt::Debug for SceneView {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("SceneView").field("size", &self.texture.as_ref().map(|t| t.size)).finish_non_exhaustive()
@@ -192,7 +204,8 @@ impl SceneView {
         let samples = samples_for_adapter(&rs.adapter, TEXTURE_FORMAT);
         let mut renderer = Renderer::new(&rs.device, TEXTURE_FORMAT, samples);
         renderer.set_task(&rs.device, task);
-        Self { renderer, blit: Blit::new(&rs.device, rs.target_format), texture: None, scale: render_scale(&rs.adapter) }
+        let blit = Blit::new(&rs.device, rs.target_format, upscale_filter(&rs.adapter));
+        Self { renderer, blit, texture: None, scale: render_scale(&rs.adapter) }
     }
 
     fn ensure_texture(&mut self, rs: &egui_wgpu::RenderState, size: [u32; 2]) {
