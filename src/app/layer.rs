@@ -10,6 +10,9 @@
 //! its own `egui_wgpu` renderer on the window's device. It shows pixels, so
 //! it takes no input: what it draws must not need any (plots without drag,
 //! zoom or hover).
+//!
+//! [`OpaqueFill`], the same copy from a one-pixel texture, paints panel
+//! backgrounds that egui would otherwise blend pixel by pixel.
 
 use eframe::egui_wgpu;
 
@@ -129,7 +132,7 @@ fn clearing_pass<'a>(encoder: &'a mut wgpu::CommandEncoder, view: &'a wgpu::Text
     // Linear, as the sRGB texture's clear colour is given.
     let clear = egui::Rgba::from(colour);
     encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-        label: Some("una cached layer"),
+        label: Some("una layer clear"),
         color_attachments: &[Some(wgpu::RenderPassColorAttachment {
             view,
             depth_slice: None,

@@ -447,36 +447,36 @@ impl Renderer {
             Some(cam) => visible_runs(&task.chunks, &cam),
             None => std::iter::once(0..task.scene.index_count).collect(),
         };
-        // Each mesh whole, but the town in its visible runs.
-        let mut draw = |pass: &mut wgpu::RenderPass<'_>, mesh: &GpuMesh, instances: std::ops::Range<u32>| {
-            pass.set_vertex_buffer(0, mesh.vertices.slice(..));
-            pass.set_index_buffer(mesh.indices.slice(..), wgpu::IndexFormat::Uint32);
-            let whole = 0..mesh.index_count;
-            let runs = if std::ptr::eq(mesh, &task.scene) { town_runs.as_slice() } else { std::slice::from_ref(&whole) };
-            for run in runs {
-                pass.draw_indexed(run.clone(), 0, instances.clone());
-                stats.triangles += run.len() / 3 * instances.len();
-                stats.draws += 1;
-            }
-        };
+        // A mesh whole, or the runs of its indices given.
+        let mut draw =
+            |pass: &mut wgpu::RenderPass<'_>, mesh: &GpuMesh, runs: Option<&[std::ops::Range<u32>]>, instances: std::ops::Range<u32>| {
+                pass.set_vertex_buffer(0, mesh.vertices.slice(..));
+                pass.set_index_buffer(mesh.indices.slice(..), wgpu::IndexFormat::Uint32);
+                let whole = 0..mesh.index_count;
+                for run in runs.unwrap_or(std::slice::from_ref(&whole)) {
+                    pass.draw_indexed(run.clone(), 0, instances.clone());
+                    stats.triangles += run.len() / 3 * instances.len();
+                    stats.draws += 1;
+                }
+            };
         // Roughly near to far, so that the depth test rejects hidden
         // fragments before they are shaded (it matters on software rasterisers).
         if view == View::Driver {
-            draw(&mut pass, &self.dashboard, 1..2);
+            draw(&mut pass, &self.dashboard, None, 1..2);
         }
         if instances.len() > 2 {
-            draw(&mut pass, &self.car, 2..instances.len() as u32);
+            draw(&mut pass, &self.car, None, 2..instances.len() as u32);
         }
         if let Some(trail) = &self.trail {
-            draw(&mut pass, trail, 0..1);
+            draw(&mut pass, trail, None, 0..1);
         }
-        draw(&mut pass, &task.markers, 0..1);
-        draw(&mut pass, &task.scene, 0..1);
+        draw(&mut pass, &task.markers, None, 0..1);
+        draw(&mut pass, &task.scene, Some(&town_runs), 0..1);
         match view {
             View::Bev => {
                 // The bird's-eye view looks straight down at the ground: no sky.
                 pass.set_pipeline(&self.overlay_pipeline);
-                draw(&mut pass, &task.markers, 0..1);
+                draw(&mut pass, &task.markers, None, 0..1);
             }
             View::Driver | View::Chase => {
                 // The sky last, only where nothing was drawn (depth still cleared).
