@@ -273,7 +273,7 @@ fn replay_controls_play_step_and_scrub() {
     st.advance(1.0);
     assert_eq!(st.index(), 40);
     st.playing = false;
-    let mut h = Harness::builder().with_size(egui::vec2(800.0, 500.0)).build_ui_state(|ui, s: &mut ReplayState| replay_ui(ui, s), st);
+    let mut h = Harness::builder().with_size(egui::vec2(800.0, 500.0)).build_ui_state(|ui, s: &mut ReplayState| replay_ui(ui, s, None), st);
     h.run();
     assert!(h.query_by_label_contains("Frame 40 of").is_some());
     assert!(h.query_by_label("Recorded inputs (device)").is_some(), "the sample was recorded with device values");

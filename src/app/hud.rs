@@ -63,7 +63,7 @@ fn panel() -> egui::Frame {
 
 /// A HUD panel holding `add`: on egui's translucent fill, or on an opaque
 /// background painted by `opaque` (of [`PANEL_OPAQUE_COLOUR`]).
-fn show_panel(ui: &mut egui::Ui, opaque: Option<&OpaqueFill>, add: impl FnOnce(&mut egui::Ui)) {
+pub fn show_panel(ui: &mut egui::Ui, opaque: Option<&OpaqueFill>, add: impl FnOnce(&mut egui::Ui)) {
     match opaque {
         Some(fill) => {
             let background = ui.painter().add(egui::Shape::Noop);

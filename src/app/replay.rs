@@ -11,7 +11,8 @@ use std::time::Instant;
 
 use egui::{Color32, RichText};
 
-use super::hud::{BRAKE_COLOUR, PANEL_COLOUR, THROTTLE_COLOUR};
+use super::hud::{BRAKE_COLOUR, PANEL_OPAQUE_COLOUR, THROTTLE_COLOUR, show_panel};
+use super::layer::OpaqueFill;
 use super::scene::SceneView;
 use crate::dataset::{EpisodeMeta, Frame};
 use crate::render::{FrameState, View};
@@ -102,11 +103,13 @@ fn bar(ui: &mut egui::Ui, label: &str, value: f64, signed: bool, colour: Color32
     });
 }
 
-/// Draws the playback controls, the timeline and the input bars.
-pub fn replay_ui(ui: &mut egui::Ui, st: &mut ReplayState) {
+/// Draws the playback controls, the timeline and the input bars, on a
+/// translucent panel or an opaque one painted by `opaque` (see
+/// [`super::hud::hud_ui`]).
+pub fn replay_ui(ui: &mut egui::Ui, st: &mut ReplayState, opaque: Option<&OpaqueFill>) {
     let n = st.frames.len();
     let i = st.index();
-    egui::Frame::new().fill(PANEL_COLOUR).inner_margin(10.0).corner_radius(6.0).show(ui, |ui| {
+    show_panel(ui, opaque, |ui| {
         ui.label(
             RichText::new(format!(
                 "Episode {} · {} · {} · {} · seed {}",
@@ -193,7 +196,8 @@ pub struct ReplayOptions {
 pub struct ReplayApp {
     st: ReplayState,
     task: Arc<Task>,
-    scene: Option<SceneView>,
+    /// The 3D view and the panel's opaque background (software adapters).
+    scene: Option<(SceneView, Option<OpaqueFill>)>,
     last: Option<Instant>,
     screenshot: Option<(PathBuf, usize)>,
     asked: bool,
@@ -222,14 +226,16 @@ impl eframe::App for ReplayApp {
         egui::CentralPanel::default().frame(egui::Frame::NONE).show(ui, |ui| {
             let rect = ui.max_rect();
             if let Some(rs) = frame.wgpu_render_state() {
-                let scene = self.scene.get_or_insert_with(|| SceneView::new(rs, &self.task));
+                let (scene, _) =
+                    self.scene.get_or_insert_with(|| (SceneView::new(rs, &self.task), OpaqueFill::on_software(rs, PANEL_OPAQUE_COLOUR)));
                 scene.paint(ui, rs, rect, self.st.view, &self.st.frame_state(&self.task));
             }
+            let opaque = self.scene.as_ref().and_then(|(_, f)| f.as_ref());
             egui::Area::new(egui::Id::unique("replay-panel"))
                 .pivot(egui::Align2::LEFT_BOTTOM)
                 .fixed_pos(rect.left_bottom() + egui::vec2(12.0, -12.0))
                 .order(egui::Order::Foreground)
-                .show(&ctx, |ui| replay_ui(ui, &mut self.st));
+                .show(&ctx, |ui| replay_ui(ui, &mut self.st, opaque));
         });
         if let Some((path, at)) = self.screenshot.clone().filter(|(_, at)| !self.asked && self.st.index() >= *at) {
             self.asked = true;
