@@ -17,6 +17,7 @@
 use eframe::egui_wgpu;
 
 use super::scene::{Blit, BlitTexture, TEXTURE_FORMAT};
+use crate::render::gpu::is_software_adapter;
 
 /// A cached egui layer; see the module's documentation.
 pub struct CachedLayer {
@@ -186,7 +187,7 @@ impl OpaqueFill {
     /// rasteriser (where egui's own fills are dear), else none.
     #[must_use]
     pub fn on_software(rs: &egui_wgpu::RenderState, colour: egui::Color32) -> Option<Self> {
-        (rs.adapter.get_info().device_type == wgpu::DeviceType::Cpu).then(|| Self::new(rs, colour))
+        is_software_adapter(&rs.adapter).then(|| Self::new(rs, colour))
     }
 
     /// The shape that fills `rect` (for a slot reserved in a painter's list

@@ -9,7 +9,7 @@ use std::sync::Arc;
 
 use eframe::egui_wgpu;
 
-use crate::render::gpu::samples_for_adapter;
+use crate::render::gpu::{is_software_adapter, samples_for_adapter};
 use crate::render::{FrameState, Renderer, Target, View};
 use crate::sim::Task;
 
@@ -176,7 +176,7 @@ pub struct SceneView {
 pub fn render_scale(adapter: &wgpu::Adapter) -> f32 {
     match std::env::var("UNA_RENDER_SCALE").ok().and_then(|v| v.trim().parse::<f32>().ok()) {
         Some(v) if v.is_finite() => v.clamp(0.25, 1.0),
-        _ if adapter.get_info().device_type == wgpu::DeviceType::Cpu => 0.5,
+        _ if is_software_adapter(adapter) => 0.5,
         _ => 1.0,
     }
 }
@@ -188,7 +188,7 @@ pub fn render_scale(adapter: &wgpu::Adapter) -> f32 {
 /// (`docs/benchmarks.md`, "The app").
 #[must_use]
 pub fn upscale_filter(adapter: &wgpu::Adapter) -> wgpu::FilterMode {
-    if adapter.get_info().device_type == wgpu::DeviceType::Cpu { wgpu::FilterMode::Nearest } else { wgpu::FilterMode::Linear }
+    if is_software_adapter(adapter) { wgpu::FilterMode::Nearest } else { wgpu::FilterMode::Linear }
 }
 
 impl std::fmt::Debug for SceneView {

@@ -81,6 +81,13 @@ pub fn describe_adapter(info: &wgpu::AdapterInfo) -> String {
     describe(info)
 }
 
+/// Whether `adapter` is a software rasteriser (lavapipe, llvmpipe), where
+/// the app and the renderer take their cheaper paths.
+#[must_use]
+pub fn is_software_adapter(adapter: &wgpu::Adapter) -> bool {
+    adapter.get_info().device_type == wgpu::DeviceType::Cpu
+}
+
 /// The multisample count for `format` on `adapter`: `UNA_MSAA` when set and
 /// supported; else 4 on a GPU and 1 on a software rasteriser (4× MSAA
 /// costs lavapipe about 35 ms a 1280×720 frame on 2 cores, far over the
@@ -88,7 +95,7 @@ pub fn describe_adapter(info: &wgpu::AdapterInfo) -> String {
 #[must_use]
 pub fn samples_for_adapter(adapter: &wgpu::Adapter, format: wgpu::TextureFormat) -> u32 {
     let wanted = std::env::var(MSAA_ENV).ok().and_then(|v| v.trim().parse::<u32>().ok());
-    let software = adapter.get_info().device_type == wgpu::DeviceType::Cpu;
+    let software = is_software_adapter(adapter);
     supported_samples(adapter, format, wanted.unwrap_or(if software { 1 } else { 4 }))
 }
 
