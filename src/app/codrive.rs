@@ -15,11 +15,13 @@ use egui_plot::{Legend, Line, Plot};
 
 use super::drive::{interpolated_frame, next_view};
 use super::hud::{HudData, PANEL_OPAQUE_COLOUR, hud_ui};
-use super::layer::{CachedLayer, OpaqueFill};
+use super::layer::{LayerStack, OpaqueFill};
+use super::pacing::FramePacer;
 use super::scene::{SceneView, paint_views, request_screenshot};
 use crate::input::Command;
 use crate::input::keyboard::KeyboardShared;
 use crate::render::View;
+use crate::render::gpu::is_software_adapter;
 use crate::session::codrive::{CodriveSession, CodriveStatus};
 use crate::sim::Task;
 use crate::train::trainer::EvalRecord;
@@ -79,15 +81,24 @@ pub fn dashboard_header_ui(ui: &mut egui::Ui, status: &CodriveStatus) {
     }
 }
 
-/// The size of [`dashboard_plots_ui`]'s drawing in `ui`'s style.
-#[must_use]
-pub fn dashboard_plots_size(ui: &egui::Ui) -> egui::Vec2 {
-    egui::vec2(PLOT_WIDTH, 3.0 * PLOT_HEIGHT + 2.0 * ui.spacing().item_spacing.y)
-}
+/// The dashboard's plots, top to bottom (see [`dashboard_plot_ui`]).
+pub const DASHBOARD_PLOTS: usize = 3;
+
+/// The size of one of [`dashboard_plot_ui`]'s plots.
+pub const DASHBOARD_PLOT_SIZE: egui::Vec2 = egui::vec2(PLOT_WIDTH, PLOT_HEIGHT);
 
 /// The dashboard's curves, one point per finished episode (they change only
-/// when an episode ends: the window draws them as a cached layer).
+/// when an episode ends: the window draws each plot as a cached layer):
+/// every plot of [`dashboard_plot_ui`], top to bottom.
 pub fn dashboard_plots_ui(ui: &mut egui::Ui, status: &CodriveStatus) {
+    for i in 0..DASHBOARD_PLOTS {
+        dashboard_plot_ui(ui, status, i);
+    }
+}
+
+/// Plot `i` of the dashboard: 0 the return, 1 the success rate over the
+/// last ten episodes and the intervention rate, 2 σ_h, V_ai and V_h.
+pub fn dashboard_plot_ui(ui: &mut egui::Ui, status: &CodriveStatus, i: usize) {
     let plot = |ui: &mut egui::Ui, id: &str, lines: Vec<(&str, Vec<[f64; 2]>)>| {
         Plot::new(id)
             .height(PLOT_HEIGHT)
@@ -102,21 +113,23 @@ pub fn dashboard_plots_ui(ui: &mut egui::Ui, status: &CodriveStatus) {
                 }
             });
     };
-    plot(ui, "plot-return", vec![("return", curve(status, |e| Some(e.episode_return)))]);
-    plot(
-        ui,
-        "plot-rates",
-        vec![("success rate (last 10)", rolling_success(status)), ("intervention rate", curve(status, |e| Some(e.intervention_rate)))],
-    );
-    plot(
-        ui,
-        "plot-uncertainty",
-        vec![
-            ("σ_h", curve(status, |e| Some(e.sigma_h))),
-            ("V_ai", curve(status, |e| Some(e.v_ai))),
-            ("V_h", curve(status, |e| Some(e.v_h))),
-        ],
-    );
+    match i {
+        0 => plot(ui, "plot-return", vec![("return", curve(status, |e| Some(e.episode_return)))]),
+        1 => plot(
+            ui,
+            "plot-rates",
+            vec![("success rate (last 10)", rolling_success(status)), ("intervention rate", curve(status, |e| Some(e.intervention_rate)))],
+        ),
+        _ => plot(
+            ui,
+            "plot-uncertainty",
+            vec![
+                ("σ_h", curve(status, |e| Some(e.sigma_h))),
+                ("V_ai", curve(status, |e| Some(e.v_ai))),
+                ("V_h", curve(status, |e| Some(e.v_h))),
+            ],
+        ),
+    }
 }
 
 /// What `una codrive`'s window runs.
@@ -137,6 +150,8 @@ pub struct CodriveWindow {
     pub screenshot: Option<(PathBuf, f64)>,
     /// Close when training is done.
     pub exit_when_done: bool,
+    /// The frame-rate cap (`--max-fps`; see [`FramePacer::for_adapter`]).
+    pub max_fps: Option<f64>,
 }
 
 /// The `una codrive` application.
@@ -145,7 +160,7 @@ pub struct CodriveApp {
     /// The main view, the inset and the HUD panels' opaque background
     /// (software adapters).
     scene: Option<(SceneView, SceneView, Option<OpaqueFill>)>,
-    plots: Option<CachedLayer>,
+    plots: Option<LayerStack>,
     /// The dashboard's background.
     fill: Option<OpaqueFill>,
     view: View,
@@ -155,6 +170,8 @@ pub struct CodriveApp {
     shot_asked: bool,
     shot_saved: Arc<AtomicBool>,
     shot_error: Arc<Mutex<Option<String>>>,
+    /// Chosen for the adapter at the first frame.
+    pacer: Option<FramePacer>,
 }
 
 impl CodriveApp {
@@ -174,6 +191,7 @@ impl CodriveApp {
             shot_asked: false,
             shot_saved: Arc::new(AtomicBool::new(false)),
             shot_error: Arc::new(Mutex::new(None)),
+            pacer: None,
         }
     }
 
@@ -188,7 +206,7 @@ impl CodriveApp {
             Err(p) => p.into_inner(),
         };
         r.status = Some(status);
-        r.dashboard_redraws = self.plots.as_ref().map_or(0, CachedLayer::redraws);
+        r.dashboard_redraws = self.plots.as_ref().map_or(0, LayerStack::redraws);
         match trained {
             Ok(e) => r.eval = e,
             Err(e) => r.error = Some(e),
@@ -207,6 +225,9 @@ impl CodriveApp {
 impl eframe::App for CodriveApp {
     fn ui(&mut self, ui: &mut egui::Ui, frame: &mut eframe::Frame) {
         let ctx = ui.ctx().clone();
+        if let Some(p) = self.pacer.as_mut() {
+            p.frame_started(Instant::now());
+        }
         if let Ok(mut r) = self.result.lock() {
             r.frame_times.tick();
         }
@@ -241,7 +262,12 @@ impl eframe::App for CodriveApp {
         let (main, inset, panels) = self.scene.get_or_insert_with(|| {
             (SceneView::new(rs, &w.task), SceneView::new(rs, &w.task), OpaqueFill::on_software(rs, PANEL_OPAQUE_COLOUR))
         });
-        let plots = self.plots.get_or_insert_with(|| CachedLayer::new(rs));
+        let pacer = *self.pacer.get_or_insert_with(|| {
+            let mut p = FramePacer::for_adapter(w.max_fps, is_software_adapter(&rs.adapter));
+            p.frame_started(Instant::now());
+            p
+        });
+        let plots = self.plots.get_or_insert_with(|| LayerStack::new(rs, DASHBOARD_PLOTS));
         let fill = self.fill.get_or_insert_with(|| OpaqueFill::new(rs, DASHBOARD_COLOUR));
         let fs = interpolated_frame(&status.live, Instant::now());
         let view = self.view;
@@ -274,9 +300,10 @@ impl eframe::App for CodriveApp {
                     let background = ui.painter().add(egui::Shape::Noop);
                     let panel = egui::Frame::new().inner_margin(8.0).show(ui, |ui| {
                         dashboard_header_ui(ui, &status);
-                        let (r, _) = ui.allocate_exact_size(dashboard_plots_size(ui), egui::Sense::hover());
+                        let rects: Vec<egui::Rect> =
+                            (0..DASHBOARD_PLOTS).map(|_| ui.allocate_exact_size(DASHBOARD_PLOT_SIZE, egui::Sense::hover()).0).collect();
                         let key = status.episodes.len() as u64;
-                        plots.show(ui, rs, r, key, DASHBOARD_COLOUR, |ui| dashboard_plots_ui(ui, &status));
+                        plots.show(ui, rs, &rects, key, DASHBOARD_COLOUR, |i, ui| dashboard_plot_ui(ui, &status, i));
                     });
                     ui.painter().set(background, fill.shape(panel.response.rect));
                 });
@@ -297,7 +324,7 @@ impl eframe::App for CodriveApp {
                 ctx.send_viewport_cmd(egui::ViewportCommand::Close);
             }
         }
-        ctx.request_repaint();
+        pacer.request_next(&ctx);
     }
 
     fn on_exit(&mut self) {

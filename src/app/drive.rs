@@ -14,10 +14,12 @@ use super::home::{DriverRoster, HomeAction, HomeState, home_ui};
 use super::hud::{HudData, PANEL_OPAQUE_COLOUR, hud_ui};
 use super::inputs::{InputSpec, factory};
 use super::layer::OpaqueFill;
+use super::pacing::FramePacer;
 use super::scene::{SceneView, paint_views, request_screenshot};
 use crate::config::Assets;
 use crate::input::Command;
 use crate::input::keyboard::KeyboardShared;
+use crate::render::gpu::is_software_adapter;
 use crate::render::mesh::palette;
 use crate::render::{FrameState, View};
 use crate::session::live::{LiveConfig, LiveSession, LiveStatus, LiveSummary};
@@ -54,6 +56,9 @@ pub struct DriveOptions {
     pub exit_when_done: bool,
     /// The camera to start with.
     pub view: View,
+    /// The frame-rate cap while driving (`--max-fps`; see
+    /// [`FramePacer::for_adapter`]).
+    pub max_fps: Option<f64>,
 }
 
 /// How the app ended.
@@ -79,6 +84,7 @@ struct Driving {
     inset: SceneView,
     /// The HUD panels' opaque background (software adapters).
     panels: Option<OpaqueFill>,
+    pacer: FramePacer,
 }
 
 enum Screen {
@@ -177,6 +183,8 @@ impl DriveApp {
         let scene = SceneView::new(rs, &task);
         let inset = SceneView::new(rs, &task);
         let panels = OpaqueFill::on_software(rs, PANEL_OPAQUE_COLOUR);
+        let mut pacer = FramePacer::for_adapter(self.opts.max_fps, is_software_adapter(&rs.adapter));
+        pacer.frame_started(Instant::now());
         self.screen = Screen::Driving(Box::new(Driving {
             session,
             task,
@@ -186,6 +194,7 @@ impl DriveApp {
             scene,
             inset,
             panels,
+            pacer,
         }));
         Ok(())
     }
@@ -267,7 +276,7 @@ impl DriveApp {
             self.screenshot_errors = Some(Arc::clone(&errors));
             request_screenshot(&ctx, path, Arc::clone(&self.screenshot_saved), errors);
         }
-        ctx.request_repaint();
+        d.pacer.request_next(&ctx);
     }
 }
 
@@ -284,8 +293,11 @@ pub fn next_view(v: View) -> View {
 impl eframe::App for DriveApp {
     fn ui(&mut self, ui: &mut egui::Ui, frame: &mut eframe::Frame) {
         let ctx = ui.ctx().clone();
-        if let (Screen::Driving(_), Ok(mut r)) = (&self.screen, self.result.lock()) {
-            r.frame_times.tick();
+        if let Screen::Driving(d) = &mut self.screen {
+            d.pacer.frame_started(Instant::now());
+            if let Ok(mut r) = self.result.lock() {
+                r.frame_times.tick();
+            }
         }
         match &mut self.screen {
             Screen::Home(h) => {

@@ -127,6 +127,67 @@ impl CachedLayer {
     }
 }
 
+/// Cached layers that show the parts of one panel (the co-driving
+/// dashboard's plots), of which at most one is redrawn a frame: when `key`
+/// changes, the parts catch up one frame after another, so a software
+/// rasteriser pays for one part's drawing in each frame instead of for the
+/// whole panel's in one (which took that frame over 33 ms; `docs/benchmarks.md`,
+/// "The app"). A part not yet drawn at all stays empty until its turn.
+pub struct LayerStack {
+    layers: Vec<CachedLayer>,
+}
+
+impl std::fmt::Debug for LayerStack {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_list().entries(&self.layers).finish()
+    }
+}
+
+impl LayerStack {
+    /// `parts` layers on the window's device.
+    #[must_use]
+    pub fn new(rs: &egui_wgpu::RenderState, parts: usize) -> Self {
+        Self { layers: (0..parts).map(|_| CachedLayer::new(rs)).collect() }
+    }
+
+    /// How many times the panel has been drawn: the most of any part.
+    #[must_use]
+    pub fn redraws(&self) -> u64 {
+        self.layers.iter().map(CachedLayer::redraws).max().unwrap_or(0)
+    }
+
+    /// How many times each part has been drawn.
+    #[must_use]
+    pub fn part_redraws(&self) -> Vec<u64> {
+        self.layers.iter().map(CachedLayer::redraws).collect()
+    }
+
+    /// Shows part `i` in `rects[i]`, each drawn by `draw(i, ui)` on
+    /// `background`, as [`CachedLayer::show`] does, but redrawing at most one
+    /// part in this frame; the others show their last drawing until their turn.
+    pub fn show(
+        &mut self,
+        ui: &egui::Ui,
+        rs: &egui_wgpu::RenderState,
+        rects: &[egui::Rect],
+        key: u64,
+        background: egui::Color32,
+        mut draw: impl FnMut(usize, &mut egui::Ui),
+    ) {
+        let mut redrawn = false;
+        for (i, (layer, rect)) in self.layers.iter_mut().zip(rects).enumerate() {
+            let k = match layer.drawn.map(|d| d.0) {
+                Some(shown) if redrawn => shown,
+                None if redrawn => continue,
+                _ => key,
+            };
+            let before = layer.redraws;
+            layer.show(ui, rs, *rect, k, background, |ui| draw(i, ui));
+            redrawn |= layer.redraws != before;
+        }
+    }
+}
+
 /// A render pass on `view` (an sRGB texture of the blit's) that clears it
 /// to `colour`.
 fn clearing_pass<'a>(encoder: &'a mut wgpu::CommandEncoder, view: &'a wgpu::TextureView, colour: egui::Color32) -> wgpu::RenderPass<'a> {
@@ -194,5 +255,60 @@ impl OpaqueFill {
     /// with [`egui::Painter::add`] before what lies over it).
     pub fn shape(&self, rect: egui::Rect) -> egui::Shape {
         self.blit.shape(rect, &self.texture)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::render::gpu::Gpu;
+
+    /// The window's render state, on a headless device (lavapipe here).
+    fn render_state(gpu: &Gpu) -> egui_wgpu::RenderState {
+        egui_wgpu::RenderState {
+            adapter: gpu.adapter().clone(),
+            available_adapters: vec![gpu.adapter().clone()],
+            instance: gpu.instance().clone(),
+            device: gpu.device.clone(),
+            queue: gpu.queue.clone(),
+            target_format: TEXTURE_FORMAT,
+            renderer: std::sync::Arc::new(egui::mutex::RwLock::new(egui_wgpu::Renderer::new(
+                &gpu.device,
+                TEXTURE_FORMAT,
+                egui_wgpu::RendererOptions::default(),
+            ))),
+        }
+    }
+
+    #[test]
+    fn a_stack_redraws_one_part_a_frame_until_every_part_shows_the_key() {
+        let gpu = Gpu::headless().expect("a graphics adapter (lavapipe on CI)");
+        let rs = render_state(&gpu);
+        let mut stack = LayerStack::new(&rs, 3);
+        let ctx = egui::Context::default();
+        let rects: Vec<egui::Rect> =
+            (0..3).map(|i| egui::Rect::from_min_size(egui::pos2(0.0, 30.0 * i as f32), egui::vec2(80.0, 24.0))).collect();
+        let frame = |stack: &mut LayerStack, key: u64| {
+            let input = egui::RawInput {
+                screen_rect: Some(egui::Rect::from_min_size(egui::Pos2::ZERO, egui::vec2(100.0, 100.0))),
+                ..Default::default()
+            };
+            let mut out =
+                ctx.run_ui(input, |ui| stack.show(ui, &rs, &rects, key, egui::Color32::BLACK, |i, ui| drop(ui.label(format!("part {i}")))));
+            // This context's own font texture: no window here to upload it to.
+            out.textures_delta.clear();
+            stack.part_redraws()
+        };
+        assert_eq!(frame(&mut stack, 0), [1, 0, 0], "the first frame draws the first part only");
+        assert_eq!(frame(&mut stack, 0), [1, 1, 0]);
+        assert_eq!(frame(&mut stack, 0), [1, 1, 1]);
+        assert_eq!(frame(&mut stack, 0), [1, 1, 1], "nothing changed: nothing drawn");
+        assert_eq!(frame(&mut stack, 1), [2, 1, 1], "a new key: one part a frame");
+        assert_eq!(frame(&mut stack, 1), [2, 2, 1]);
+        assert_eq!(frame(&mut stack, 2), [3, 2, 1], "a newer key before the round ends: from the top again");
+        assert_eq!(frame(&mut stack, 2), [3, 3, 1]);
+        assert_eq!(frame(&mut stack, 2), [3, 3, 2], "the last part skips the key it missed");
+        assert_eq!(frame(&mut stack, 2), [3, 3, 2]);
+        assert_eq!(stack.redraws(), 3);
     }
 }

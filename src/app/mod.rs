@@ -15,6 +15,7 @@ pub mod home;
 pub mod hud;
 pub mod inputs;
 pub mod layer;
+pub mod pacing;
 pub mod replay;
 pub mod scene;
 

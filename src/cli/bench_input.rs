@@ -80,7 +80,7 @@ fn measure(assets: &Assets, dir: &std::path::Path, seconds: f64, load: bool) -> 
     let trainer = load.then(|| {
         let (stop, trained, task) = (Arc::clone(&stop), Arc::clone(&trained), Arc::clone(&task));
         std::thread::spawn(move || -> Result<(), String> {
-            // As `una codrive`'s trainer (UNA_TRAINER_NICE).
+            // As `una codrive`'s trainer (UNA_TRAINER_SCHED).
             let _ = crate::train::run_in_background();
             let cfg = TrainConfig::new("t1-straight", Method::Sac, u64::MAX / 2, 1);
             let env = DrivingEnv::new(Arc::clone(&task));

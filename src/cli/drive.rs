@@ -59,6 +59,11 @@ pub struct DriveArgs {
     /// Window size, logical pixels.
     #[arg(long, default_value = "1280x720", value_parser = parse_size)]
     size: [f32; 2],
+    /// Frame-rate cap of the window; 0 = none (the display's rate). By
+    /// default 40 on a software rasteriser (lavapipe), whose frames share the
+    /// CPU with the physics, the recorder and any training; none on a GPU.
+    #[arg(long, value_name = "FPS", value_parser = parse_max_fps)]
+    max_fps: Option<f64>,
     /// Write frame-time percentiles (JSON) here when the window closes.
     #[arg(long, value_name = "JSON")]
     frame_stats: Option<PathBuf>,
@@ -73,6 +78,14 @@ fn write_frame_stats(path: &std::path::Path, times: &crate::app::FrameTimes) -> 
         s.p50_ms, s.p99_ms, s.max_ms, s.over_33ms, s.frames
     );
     Ok(())
+}
+
+fn parse_max_fps(s: &str) -> Result<f64, String> {
+    s.trim()
+        .parse::<f64>()
+        .ok()
+        .filter(|f| (0.0..=1000.0).contains(f))
+        .ok_or_else(|| format!("'{s}' is not a frame rate from 0 (no cap) to 1000"))
 }
 
 fn parse_size(s: &str) -> Result<[f32; 2], String> {
@@ -112,6 +125,7 @@ pub fn run(assets: &Assets, a: &DriveArgs) -> anyhow::Result<()> {
         screenshot_at_s: a.screenshot_at,
         exit_when_done: a.exit_when_done,
         view: a.view,
+        max_fps: a.max_fps,
     };
     if let InputSpec::Script(file, profile) = &a.input {
         crate::input::script::ScriptedDevice::open(file)?;
@@ -272,6 +286,11 @@ pub struct CodriveArgs {
     /// Close the window when training is done.
     #[arg(long)]
     exit_when_done: bool,
+    /// Frame-rate cap of the window; 0 = none (the display's rate). By
+    /// default 40 on a software rasteriser (lavapipe), whose frames share the
+    /// CPU with the physics, the recorder and any training; none on a GPU.
+    #[arg(long, value_name = "FPS", value_parser = parse_max_fps)]
+    max_fps: Option<f64>,
     /// Write frame-time percentiles (JSON) here when the window closes.
     #[arg(long, value_name = "JSON")]
     frame_stats: Option<PathBuf>,
@@ -322,6 +341,7 @@ pub fn run_codrive(assets: &Assets, a: &CodriveArgs) -> anyhow::Result<()> {
         view: a.view,
         screenshot: a.screenshot.clone().map(|p| (p, a.screenshot_at)),
         exit_when_done: a.exit_when_done,
+        max_fps: a.max_fps,
     };
     let r = crate::app::run_codrive(window).map_err(anyhow::Error::msg)?;
     if let Some(s) = &r.status {
@@ -335,8 +355,9 @@ pub fn run_codrive(assets: &Assets, a: &CodriveArgs) -> anyhow::Result<()> {
             s.episodes.len()
         );
         println!(
-            "the co-driver's next action was at most {:.1} ms late; frames drawn {} (slowest {:.1} ms); dashboard curves drawn {} time(s)",
+            "the co-driver's next action was at most {:.1} ms late (the car kept its last action for {} physics step(s)); frames drawn {} (slowest {:.1} ms); dashboard curves drawn {} time(s)",
             s.worst_wait_ms,
+            s.held_ticks,
             r.frame_times.frames.len(),
             r.frame_times.worst_ms(),
             r.dashboard_redraws

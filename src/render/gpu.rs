@@ -22,7 +22,7 @@ pub struct Gpu {
     /// What was opened.
     pub info: wgpu::AdapterInfo,
     adapter: wgpu::Adapter,
-    _instance: wgpu::Instance,
+    instance: wgpu::Instance,
 }
 
 impl std::fmt::Debug for Gpu {
@@ -152,13 +152,25 @@ impl Gpu {
         // Errors are caught by error scopes where a caller can act on them;
         // anything else is logged instead of aborting the process.
         device.on_uncaptured_error(Arc::new(|e| tracing::error!("graphics error: {e}")));
-        Ok(Self { device, queue, info, adapter, _instance: instance })
+        Ok(Self { device, queue, info, adapter, instance })
     }
 
     /// The adapter in words: name, backend, kind.
     #[must_use]
     pub fn describe(&self) -> String {
         describe(&self.info)
+    }
+
+    /// The adapter the device was opened on.
+    #[must_use]
+    pub fn adapter(&self) -> &wgpu::Adapter {
+        &self.adapter
+    }
+
+    /// The instance the adapter belongs to.
+    #[must_use]
+    pub fn instance(&self) -> &wgpu::Instance {
+        &self.instance
     }
 
     /// Whether the adapter is a software rasteriser.

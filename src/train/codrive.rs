@@ -107,7 +107,7 @@ pub fn spawn(t: CodriveTraining, link: LiveLink) -> Result<JoinHandle<Result<Opt
     std::thread::Builder::new()
         .name("una-codrive-train".into())
         .spawn(move || {
-            // UNA_TRAINER_NICE levels below the control loop and the window.
+            // Below the control loop and the window (UNA_TRAINER_SCHED).
             let _ = super::run_in_background();
             let r = train(&t, &link);
             if let Ok(mut s) = link.status().lock() {

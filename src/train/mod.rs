@@ -35,11 +35,23 @@ pub fn driving_fingerprint(task: &crate::sim::Task) -> String {
     format!("driving:{}:obs-{:016x}:task-{:016x}", task.scenario.name, crate::env::observation_layout_hash(), task.fingerprint())
 }
 
-/// The nice increment of background trainers (`una codrive`'s, `una bench
-/// input`'s): `UNA_TRAINER_NICE=0…19`, by default 0. Measured on lavapipe
+/// How a background trainer (`una codrive`'s, `una bench input`'s) is
+/// scheduled: `UNA_TRAINER_SCHED=idle|normal`, by default `idle`. On Linux
+/// `idle` is the `SCHED_IDLE` policy: the trainer's threads run on the CPU
+/// time that nothing else wants, and the control loop, the window and the
+/// software rasteriser's threads take a core from them the moment they wake
+/// (a nice value only shares it out in proportion). Measured on lavapipe
+/// (`docs/benchmarks.md`, "The app"): with the window's frame-rate cap this
+/// is what keeps every frame of a co-driving session under 33 ms.
+#[must_use]
+pub fn background_idle() -> bool {
+    std::env::var("UNA_TRAINER_SCHED").map_or(true, |v| v.trim() != "normal")
+}
+
+/// The nice increment of background trainers under `UNA_TRAINER_SCHED=normal`:
+/// `UNA_TRAINER_NICE=0…19`, by default 0. Measured on lavapipe
 /// (`docs/benchmarks.md`, "The app"): +10 barely shortens the window's frames
-/// but makes the co-driver's actions up to three times later, so the trainer
-/// keeps an equal share unless asked.
+/// but makes the co-driver's actions up to three times later.
 #[must_use]
 pub fn background_nice() -> i32 {
     std::env::var("UNA_TRAINER_NICE").ok().and_then(|v| v.trim().parse::<i32>().ok()).map_or(0, |n| n.clamp(0, 19))
@@ -54,9 +66,45 @@ pub fn background_update_threads() -> usize {
     std::env::var("UNA_TRAINER_THREADS").ok().and_then(|v| v.trim().parse::<usize>().ok()).map_or(2, |n| n.clamp(1, 2))
 }
 
-/// Lowers the calling thread's scheduling priority by [`background_nice`].
-pub fn run_in_background() -> Option<i32> {
-    lower_thread_priority(background_nice())
+/// How [`run_in_background`] left the calling thread.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Background {
+    /// `SCHED_IDLE` (Linux).
+    Idle,
+    /// The normal policy at this nice value.
+    Nice(i32),
+    /// Unchanged: the platform has no per-thread priority, or refused.
+    Unchanged,
+}
+
+/// Moves the calling thread into the background as [`background_idle`] and
+/// [`background_nice`] say. Threads it starts afterwards inherit it (the
+/// agent's update helper is started by its first update for that reason).
+pub fn run_in_background() -> Background {
+    if background_idle() && set_idle_policy() {
+        return Background::Idle;
+    }
+    lower_thread_priority(background_nice()).map_or(Background::Unchanged, Background::Nice)
+}
+
+/// Puts the calling thread under the `SCHED_IDLE` policy (Linux; it cannot
+/// come back without privileges, so only a thread that stays in the
+/// background calls this). Returns whether the thread is now under it.
+pub fn set_idle_policy() -> bool {
+    #[cfg(target_os = "linux")]
+    {
+        use thread_priority::{NormalThreadSchedulePolicy, ThreadPriority, ThreadSchedulePolicy, unix};
+        let idle = ThreadSchedulePolicy::Normal(NormalThreadSchedulePolicy::Idle);
+        // The crate then resets the nice value to 0, which fails (and does not
+        // matter) for a thread that already runs at a higher one: the policy
+        // read back is what counts.
+        let _ = unix::set_thread_priority_and_policy(unix::thread_native_id(), ThreadPriority::Min, idle);
+        unix::thread_schedule_policy().is_ok_and(|p| p == idle)
+    }
+    #[cfg(not(target_os = "linux"))]
+    {
+        false
+    }
 }
 
 /// Lowers the calling thread's scheduling priority by `by` nice levels
@@ -82,6 +130,27 @@ pub fn lower_thread_priority(by: i32) -> Option<i32> {
 
 #[cfg(test)]
 mod tests {
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn an_idle_thread_and_the_threads_it_starts_run_under_sched_idle_and_its_parent_does_not() {
+        use thread_priority::{NormalThreadSchedulePolicy, ThreadSchedulePolicy, unix};
+        let idle = ThreadSchedulePolicy::Normal(NormalThreadSchedulePolicy::Idle);
+        let parent = unix::thread_schedule_policy().ok();
+        let (set, own, child) = std::thread::spawn(|| {
+            let set = super::set_idle_policy();
+            let own = unix::thread_schedule_policy().ok();
+            let child = std::thread::spawn(|| unix::thread_schedule_policy().ok()).join().ok().flatten();
+            (set, own, child)
+        })
+        .join()
+        .unwrap_or_default();
+        assert!(set, "SCHED_IDLE was refused");
+        assert_eq!(own, Some(idle));
+        assert_eq!(child, Some(idle), "a thread started by an idle thread inherits the policy");
+        assert_eq!(unix::thread_schedule_policy().ok(), parent, "the calling thread's policy is untouched");
+        assert_ne!(parent, Some(idle));
+    }
+
     #[cfg(target_os = "linux")]
     #[test]
     fn a_background_thread_runs_at_a_lower_priority_than_its_parent() {
