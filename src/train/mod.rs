@@ -41,8 +41,9 @@ pub fn driving_fingerprint(task: &crate::sim::Task) -> String {
 /// time that nothing else wants, and the control loop, the window and the
 /// software rasteriser's threads take a core from them the moment they wake
 /// (a nice value only shares it out in proportion). Measured on lavapipe
-/// (`docs/benchmarks.md`, "The app"): with the window's frame-rate cap this
-/// is what keeps every frame of a co-driving session under 33 ms.
+/// (`docs/benchmarks.md`, "The app"): with the window's frame-rate cap it
+/// takes a co-driving session's frames over 33 ms from 3–30% to 0–2.4%, and
+/// makes the co-driver's actions late more often when the machine is busy.
 #[must_use]
 pub fn background_idle() -> bool {
     std::env::var("UNA_TRAINER_SCHED").map_or(true, |v| v.trim() != "normal")
