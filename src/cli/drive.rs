@@ -59,6 +59,13 @@ pub struct DriveArgs {
     /// Window size, logical pixels.
     #[arg(long, default_value = "1280x720", value_parser = parse_size)]
     size: [f32; 2],
+    #[command(flatten)]
+    frames: FrameArgs,
+}
+
+/// The window's frame rate, shared by `una drive` and `una codrive`.
+#[derive(Debug, Clone, Args)]
+pub struct FrameArgs {
     /// Frame-rate cap of the window; 0 = none (the display's rate). By
     /// default 40 on a software rasteriser (lavapipe), whose frames share the
     /// CPU with the physics, the recorder and any training; none on a GPU.
@@ -69,15 +76,19 @@ pub struct DriveArgs {
     frame_stats: Option<PathBuf>,
 }
 
-/// Writes frame-time percentiles (after the first 2 s) as JSON.
-fn write_frame_stats(path: &std::path::Path, times: &crate::app::FrameTimes) -> anyhow::Result<()> {
-    let s = times.summary(2.0);
-    std::fs::write(path, serde_json::to_string_pretty(&s)?).with_context(|| format!("cannot write {}", path.display()))?;
-    println!(
-        "frame times: p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms, {} over 33 ms ({} frames)",
-        s.p50_ms, s.p99_ms, s.max_ms, s.over_33ms, s.frames
-    );
-    Ok(())
+impl FrameArgs {
+    /// Writes frame-time percentiles (after the first 2 s) as JSON, when
+    /// `--frame-stats` asks for them.
+    fn write_stats(&self, times: &crate::app::FrameTimes) -> anyhow::Result<()> {
+        let Some(path) = &self.frame_stats else { return Ok(()) };
+        let s = times.summary(2.0);
+        std::fs::write(path, serde_json::to_string_pretty(&s)?).with_context(|| format!("cannot write {}", path.display()))?;
+        println!(
+            "frame times: p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms, {} over 33 ms ({} frames)",
+            s.p50_ms, s.p99_ms, s.max_ms, s.over_33ms, s.frames
+        );
+        Ok(())
+    }
 }
 
 fn parse_max_fps(s: &str) -> Result<f64, String> {
@@ -125,7 +136,7 @@ pub fn run(assets: &Assets, a: &DriveArgs) -> anyhow::Result<()> {
         screenshot_at_s: a.screenshot_at,
         exit_when_done: a.exit_when_done,
         view: a.view,
-        max_fps: a.max_fps,
+        max_fps: a.frames.max_fps,
     };
     if let InputSpec::Script(file, profile) = &a.input {
         crate::input::script::ScriptedDevice::open(file)?;
@@ -150,9 +161,7 @@ pub fn run(assets: &Assets, a: &DriveArgs) -> anyhow::Result<()> {
     if let Some(p) = a.screenshot.as_ref().filter(|_| r.screenshot_saved) {
         println!("screenshot: {}", p.display());
     }
-    if let Some(p) = &a.frame_stats {
-        write_frame_stats(p, &r.frame_times)?;
-    }
+    a.frames.write_stats(&r.frame_times)?;
     if let Some(e) = r.error {
         bail!("{e}");
     }
@@ -286,14 +295,8 @@ pub struct CodriveArgs {
     /// Close the window when training is done.
     #[arg(long)]
     exit_when_done: bool,
-    /// Frame-rate cap of the window; 0 = none (the display's rate). By
-    /// default 40 on a software rasteriser (lavapipe), whose frames share the
-    /// CPU with the physics, the recorder and any training; none on a GPU.
-    #[arg(long, value_name = "FPS", value_parser = parse_max_fps)]
-    max_fps: Option<f64>,
-    /// Write frame-time percentiles (JSON) here when the window closes.
-    #[arg(long, value_name = "JSON")]
-    frame_stats: Option<PathBuf>,
+    #[command(flatten)]
+    frames: FrameArgs,
 }
 
 /// Runs `una codrive`.
@@ -341,7 +344,7 @@ pub fn run_codrive(assets: &Assets, a: &CodriveArgs) -> anyhow::Result<()> {
         view: a.view,
         screenshot: a.screenshot.clone().map(|p| (p, a.screenshot_at)),
         exit_when_done: a.exit_when_done,
-        max_fps: a.max_fps,
+        max_fps: a.frames.max_fps,
     };
     let r = crate::app::run_codrive(window).map_err(anyhow::Error::msg)?;
     if let Some(s) = &r.status {
@@ -366,9 +369,7 @@ pub fn run_codrive(assets: &Assets, a: &CodriveArgs) -> anyhow::Result<()> {
     if let Some(e) = &r.eval {
         println!("headless evaluation after the session: return {:.1} ± {:.1}", e.mean_return, e.std_return);
     }
-    if let Some(p) = &a.frame_stats {
-        write_frame_stats(p, &r.frame_times)?;
-    }
+    a.frames.write_stats(&r.frame_times)?;
     if let Some(p) = a.screenshot.as_ref().filter(|_| r.screenshot_saved) {
         println!("screenshot: {}", p.display());
     }

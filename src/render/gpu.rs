@@ -176,7 +176,7 @@ impl Gpu {
     /// Whether the adapter is a software rasteriser.
     #[must_use]
     pub fn is_software(&self) -> bool {
-        self.info.device_type == wgpu::DeviceType::Cpu
+        is_software_adapter(&self.adapter)
     }
 
     /// The multisample count to use for `format` ([`samples_for_adapter`]).
