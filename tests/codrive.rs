@@ -12,10 +12,11 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use una::dataset::Store;
+use una::env::Env;
 use una::input::profile::WheelProfile;
 use una::input::script::{ScriptedDevice, TimedEvent};
 use una::input::{DeviceInput, InputSource, RawEvent};
-use una::session::codrive::{CodriveConfig, CodriveSession, TakeoverRule};
+use una::session::codrive::{CodriveConfig, CodriveSession, LiveEnv, TakeoverRule};
 use una::train::codrive::{CodriveTraining, check_run, spawn};
 
 #[test]
@@ -85,4 +86,48 @@ fn a_live_takeover_is_recorded_and_trains_the_co_driver_and_the_human_model() {
     let first = &rows[0];
     assert!(first[rate].parse::<f64>().unwrap() > 0.05, "intervention rate {}", first[rate]);
     assert!(first[loss].parse::<f64>().is_ok_and(f64::is_finite), "the human model learned from the takeover: loss {}", first[loss]);
+}
+
+/// A co-driver that answers at once (no updates) drives every physics step:
+/// its action, sent before the next physics step is due, starts the next
+/// control step on schedule instead of the car holding the last action
+/// for a physics step first.
+#[test]
+fn an_action_in_time_drives_the_next_physics_step_without_a_held_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let task = common::task("t1-straight");
+    let ev = |code: u16, value: f64| TimedEvent { t_s: 0.0, event: RawEvent::Axis { code, value } };
+    let events = vec![ev(0, 32767.5), ev(1, 255.0), ev(2, 255.0), ev(5, 255.0)];
+    let profile = WheelProfile::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/wheels/g29.toml")).unwrap();
+    let input =
+        Box::new(move || Ok(Box::new(DeviceInput::new(ScriptedDevice::new("script".into(), events), profile)) as Box<dyn InputSource>));
+    let cfg = CodriveConfig {
+        task: Arc::clone(&task),
+        driver: "dana".into(),
+        countdown_s: 0.1,
+        speed: 1.0,
+        corrections: dir.path().join("corrections"),
+        takeover: TakeoverRule::default(),
+    };
+    let session = CodriveSession::start(cfg, input, "sac", 0).unwrap();
+    let steps = 30u64;
+    let mut env = LiveEnv::Live(session.link());
+    env.reset(3);
+    let t0 = Instant::now();
+    for _ in 0..steps {
+        let s = env.step(&[0.0, 0.4]);
+        assert!(!s.terminated && !s.truncated, "{:?}", s.info.outcome);
+    }
+    let wall = t0.elapsed().as_secs_f64();
+    let status = session.status();
+    session.stop().unwrap();
+    let substeps = u64::from(task.scenario.rates.substeps());
+    // Each control step's physics steps ran, at real time.
+    assert!(status.live.ticks >= steps * substeps, "{} physics steps", status.live.ticks);
+    assert!(wall >= 0.9 * steps as f64 * task.scenario.rates.control_dt_s(), "{wall} s");
+    // Waiting for the trainer until the next physics step is due, the car
+    // held the last action for none of them, or a stray one on a loaded
+    // machine; taking only what was already there (the old loop), it held
+    // one at every control step.
+    assert!(status.held_ticks * 4 <= steps, "{} physics steps held over {steps} control steps", status.held_ticks);
 }

@@ -16,9 +16,10 @@
 //! car drives that control step, and then gets the step's result back
 //! ([`Env::finish_step`]), so that only acting lies between a control step's
 //! end and the next action; after each episode with takeovers the run's
-//! human model learns from them. The control thread never waits for
-//! the trainer: if the next action is late, the car keeps the last one for
-//! those physics steps (the wait is measured and shown).
+//! human model learns from them. The control thread waits for the
+//! trainer's next action only until the next physics step is due: if it is
+//! late, the car keeps the last one for those physics steps (counted and
+//! shown, with the longest wait).
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -620,6 +621,16 @@ impl Control {
         self.stop.load(Ordering::SeqCst)
     }
 
+    /// The trainer's next order, waited for until the next physics step is
+    /// due: an action that comes in time drives that physics step (the
+    /// control step starts on schedule, from the observation the action was
+    /// computed on); only one that misses it makes the car hold the last
+    /// action for a physics step.
+    fn next_order(&self) -> Result<ToControl, RecvTimeoutError> {
+        let due = Duration::try_from_secs_f64((self.ticks + 1) as f64 * self.dt() / self.cfg.speed).unwrap_or(Duration::ZERO);
+        self.to_rx.recv_timeout(due.saturating_sub(self.t0.elapsed()))
+    }
+
     /// One physics step of waiting (countdown, pause, or the co-driver's
     /// action not there yet): the car keeps what it was doing.
     fn hold_tick(&mut self, phase: Phase, step_physics: bool) {
@@ -787,15 +798,15 @@ impl Control {
                     return Err(e.to_string());
                 }
             }
-            match self.to_rx.try_recv() {
+            match self.next_order() {
                 Ok(ToControl::Reset(seed)) => self.reset(seed)?,
                 Ok(ToControl::Act(a)) => self.act(a)?,
-                Err(mpsc::TryRecvError::Empty) => {
+                Err(RecvTimeoutError::Timeout) => {
                     // The co-driver's next action is late: the car keeps going.
                     let driving = self.recorder.in_episode();
                     self.hold_tick(if driving { Phase::Driving } else { Phase::Ready }, driving && self.paused.is_none());
                 }
-                Err(mpsc::TryRecvError::Disconnected) => break,
+                Err(RecvTimeoutError::Disconnected) => break,
             }
         }
         Ok(())
