@@ -315,6 +315,7 @@ fn the_dashboard_shows_training_progress() {
         episodes: vec![ep(0, -5.0), ep(1, 3.0), ep(2, 8.0)],
         train_steps: 40,
         train_steps_total: 100,
+        train_updates: 31,
         worst_wait_ms: 12.0,
         held_ticks: 3,
         train_error: None,
@@ -325,7 +326,7 @@ fn the_dashboard_shows_training_progress() {
         dashboard_plots_ui(ui, &status);
     });
     h.run();
-    assert!(h.query_by_label("Training step 40 of 100").is_some());
+    assert!(h.query_by_label("Training step 40 of 100 · 31 updates").is_some());
     assert!(h.query_by_label("Episodes 3 · 3 physics steps held").is_some());
     assert!(h.query_by_label("co-driver waited at most 12 ms").is_some());
 }

@@ -60,6 +60,8 @@ fn a_live_takeover_is_recorded_and_trains_the_co_driver_and_the_human_model() {
     assert!(trained.is_ok(), "{trained:?} {:?}", status.train_error);
     assert!(saw_intervention, "the HUD saw the takeover");
     assert_eq!(status.train_steps, 160);
+    // The updates ran in the background, one at a time, and were taken in.
+    assert!((1..=160).contains(&status.train_updates), "{} updates", status.train_updates);
     let saved = session.stop().unwrap();
     assert!(!saved.is_empty());
 

@@ -251,14 +251,16 @@ fn a_diverging_run_stops_with_a_clear_error_and_keeps_its_last_good_checkpoint()
 
 /// The pendulum as an environment on its own clock: `start_step` takes the
 /// action, `finish_step` steps with it.
-#[derive(Debug, Clone)]
-struct Clocked {
-    env: Pendulum,
+#[derive(Clone)]
+struct Clocked<E = Pendulum> {
+    env: E,
     action: Option<Vec<f32>>,
     started: std::sync::Arc<std::sync::atomic::AtomicU64>,
+    /// How long a step lasts on the clock.
+    lasts: std::time::Duration,
 }
 
-impl Env for Clocked {
+impl<E: Env<Info = ()>> Env for Clocked<E> {
     type Info = ();
     fn observation_dim(&self) -> usize {
         self.env.observation_dim()
@@ -279,6 +281,7 @@ impl Env for Clocked {
     }
     fn finish_step(&mut self) -> Option<una::env::Step<()>> {
         let a = self.action.take()?;
+        std::thread::sleep(self.lasts);
         Some(self.env.step(&a))
     }
 }
@@ -289,7 +292,12 @@ fn an_environment_on_its_own_clock_gets_the_updates_while_it_steps() {
     use std::sync::atomic::{AtomicU64, Ordering};
     let device = training_device();
     let cfg = config(400, 5, small_sac());
-    let clocked = |started: &Arc<AtomicU64>| Clocked { env: Pendulum::new(), action: None, started: Arc::clone(started) };
+    let clocked = |started: &Arc<AtomicU64>| Clocked {
+        env: Pendulum::new(),
+        action: None,
+        started: Arc::clone(started),
+        lasts: std::time::Duration::ZERO,
+    };
     let run = |env: Clocked| {
         let mut t = Trainer::new(cfg.clone(), env, "pendulum-v1", None, &device, RunParts::default()).unwrap();
         let e = train(&mut t, |_, _| {}).unwrap().unwrap();
@@ -308,6 +316,57 @@ fn an_environment_on_its_own_clock_gets_the_updates_while_it_steps() {
     // The updates ran before the step's transition was stored, so they
     // sampled other batches than the in-turn trainer's.
     assert_ne!(pipelined, whole, "the updates did not run between start_step and finish_step");
+}
+
+#[test]
+fn with_updates_in_the_background_the_trainer_acts_without_waiting_and_takes_every_update_in() {
+    use std::sync::Arc;
+    use std::sync::atomic::AtomicU64;
+    let device = training_device();
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(600, 5, SacConfig { hidden: 256, batch_size: 256, ..small_sac() });
+    // A step lasts a millisecond: an update, many.
+    let lasts = std::time::Duration::from_millis(1);
+    let env = Clocked { env: Pendulum::new(), action: None, started: Arc::new(AtomicU64::new(0)), lasts };
+    let mut t = Trainer::new(cfg.clone(), env, "pendulum-v1", Some(dir.path()), &device, RunParts::default()).unwrap();
+    // At the caller's priority: under the idle policy the tests running
+    // beside this one could leave the updates no CPU until the end.
+    t.update_in_background(true, false);
+    let e = train(&mut t, |_, _| {}).unwrap().unwrap();
+    assert!(e.mean_return.is_finite());
+    // In turn, the 501 steps from `learning_starts` on each take an update.
+    // Here an update outlasts a step, so steps went on while one ran and
+    // started none of their own.
+    let updates = t.updates_done();
+    assert!((1..500).contains(&updates), "{updates} updates in 501 steps with updates due");
+    // Every finished update was taken in: the checkpoint at the end holds them
+    // all, and the metrics their losses.
+    let meta = una::train::checkpoint::read_meta(&dir.path().join("checkpoint")).unwrap();
+    assert_eq!((meta.step, meta.agent.updates), (600, updates));
+    let metrics = std::fs::read_to_string(dir.path().join("metrics.csv")).unwrap();
+    let critic = metrics.lines().next().unwrap().split(',').position(|h| h == "critic_loss").unwrap();
+    let losses: Vec<f64> = metrics.lines().skip(1).filter_map(|r| r.split(',').nth(critic)?.parse().ok()).collect();
+    assert!(losses.iter().any(|l| l.is_finite()), "no episode's critic loss: {losses:?}");
+}
+
+#[test]
+fn a_background_update_that_diverges_stops_the_run_with_a_clear_error() {
+    use std::sync::Arc;
+    use std::sync::atomic::AtomicU64;
+    let device = training_device();
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = config(1000, 2, small_sac());
+    cfg.checkpoint_every = 100;
+    let env = NanAfter { inner: Pendulum::new(), steps: 0, from: 450 };
+    let lasts = std::time::Duration::from_millis(1);
+    let env = Clocked { env, action: None, started: Arc::new(AtomicU64::new(0)), lasts };
+    let mut t = Trainer::new(cfg, env, "nan", Some(dir.path()), &device, RunParts::default()).unwrap();
+    t.update_in_background(true, false);
+    let msg = train(&mut t, |_, _| {}).unwrap_err().to_string();
+    assert!(msg.contains("critic") && msg.contains("NaN"), "{msg}");
+    let kept = t.last_checkpoint().unwrap();
+    assert!((400..=t.steps_done()).contains(&kept), "checkpoint at {kept}, stopped at {}", t.steps_done());
+    assert_eq!(una::train::checkpoint::read_meta(&dir.path().join("checkpoint")).unwrap().step, kept);
 }
 
 #[test]

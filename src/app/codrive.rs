@@ -71,7 +71,11 @@ const PLOT_HEIGHT: f32 = 110.0;
 
 /// The dashboard's first lines: training progress (changes every step).
 pub fn dashboard_header_ui(ui: &mut egui::Ui, status: &CodriveStatus) {
-    ui.label(RichText::new(format!("Training step {} of {}", status.train_steps, status.train_steps_total)).color(Color32::WHITE).strong());
+    ui.label(
+        RichText::new(format!("Training step {} of {} · {} updates", status.train_steps, status.train_steps_total, status.train_updates))
+            .color(Color32::WHITE)
+            .strong(),
+    );
     // Two short lines: one would wrap mid-phrase in the plots' width.
     let grey = |text: String| RichText::new(text).color(Color32::LIGHT_GRAY);
     ui.label(grey(format!("Episodes {} · {} physics steps held", status.episodes.len(), status.held_ticks)));

@@ -349,9 +349,10 @@ pub fn run_codrive(assets: &Assets, a: &CodriveArgs) -> anyhow::Result<()> {
     let r = crate::app::run_codrive(window).map_err(anyhow::Error::msg)?;
     if let Some(s) = &r.status {
         println!(
-            "{} of {} training steps; {} correction episode(s) in {}; interventions in {} of {} episodes",
+            "{} of {} training steps ({} gradient updates); {} correction episode(s) in {}; interventions in {} of {} episodes",
             s.train_steps,
             s.train_steps_total,
+            s.train_updates,
             r.saved.len(),
             out.join("corrections").display(),
             s.episodes.iter().filter(|e| e.intervention_rate > 0.0).count(),

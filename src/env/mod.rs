@@ -32,8 +32,9 @@ pub struct Step<I> {
     pub info: I,
 }
 
-/// A seeded, episodic environment with continuous actions in `[-1, 1]^d`.
-pub trait Env {
+/// A seeded, episodic environment with continuous actions in `[-1, 1]^d`
+/// (`Send`: a co-driving trainer evaluates on a background thread).
+pub trait Env: Send {
     /// Environment-specific step details.
     type Info;
 

@@ -156,6 +156,10 @@ pub struct CodriveStatus {
     pub train_steps: u64,
     /// Training steps to do.
     pub train_steps_total: u64,
+    /// Gradient updates done in this session (fewer than steps when the machine is busy:
+    /// the updates run in the background and the co-driver does not wait
+    /// for them).
+    pub train_updates: u64,
     /// The longest the car waited for the co-driver's next action, ms.
     pub worst_wait_ms: f64,
     /// Physics steps the car held the last action for, waiting.
@@ -426,6 +430,7 @@ impl CodriveSession {
             episodes: Vec::new(),
             train_steps: 0,
             train_steps_total: train_steps,
+            train_updates: 0,
             worst_wait_ms: 0.0,
             held_ticks: 0,
             train_error: None,

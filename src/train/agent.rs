@@ -731,6 +731,53 @@ impl Agent {
         self.update_threads = threads.clamp(1, 2);
     }
 
+    /// A copy to update on another thread while this agent goes on acting
+    /// (a co-driving session's background updates, see
+    /// [`super::trainer::Trainer::update_in_background`]): the same
+    /// networks, optimiser states and counters (cheap: tensors are shared
+    /// until an update replaces them), the update's helper thread, and a
+    /// random stream of its own, drawn from this agent's.
+    #[must_use]
+    pub fn learner_copy(&mut self) -> Self {
+        let rng = ChaCha8Rng::seed_from_u64(self.rng.random::<u64>());
+        Self {
+            cfg: self.cfg.clone(),
+            shared: self.shared.clone(),
+            method: self.method,
+            device: self.device.clone(),
+            plain: self.plain.clone(),
+            obs_dim: self.obs_dim,
+            act_dim: self.act_dim,
+            state_dim: self.state_dim,
+            actor: self.actor.clone(),
+            critic: self.critic.clone(),
+            critic_target: self.critic_target.clone(),
+            variance: self.variance.clone(),
+            variance_target: self.variance_target.clone(),
+            temperature: self.temperature.clone(),
+            actor_opt: self.actor_opt.clone(),
+            critic_opt: self.critic_opt.clone(),
+            critic2_opt: self.critic2_opt.clone(),
+            temperature_opt: self.temperature_opt.clone(),
+            variance_opt: self.variance_opt.clone(),
+            rng,
+            noise_rng: self.noise_rng.clone(),
+            updates: self.updates,
+            variance_scale: self.variance_scale,
+            helper: self.helper.take(),
+            update_threads: self.update_threads,
+        }
+    }
+
+    /// Takes everything a [`Self::learner_copy`] learned (networks,
+    /// optimiser states, counters, the variance scale, the helper thread),
+    /// keeping this agent's own random streams for acting.
+    pub fn adopt(&mut self, mut learned: Self) {
+        std::mem::swap(&mut learned.rng, &mut self.rng);
+        std::mem::swap(&mut learned.noise_rng, &mut self.noise_rng);
+        *self = learned;
+    }
+
     /// The actor.
     #[must_use]
     pub fn actor(&self) -> &MixtureActor {

@@ -2,7 +2,12 @@
 //! [`crate::session::codrive`]): a trained run's agent keeps learning on the
 //! live car — the ordinary [`Trainer`] on a [`LiveEnv`] — while the driver's
 //! takeovers are its corrections and update the run's copy of the human
-//! model after each episode. The session is a new run folder: its
+//! model after each episode. This thread acts at normal priority, at once
+//! when a control step's result comes back; the gradient updates run on a
+//! thread of their own below it (`UNA_TRAINER_SCHED`,
+//! [`Trainer::update_in_background`]), as do the human model's updates and
+//! the evaluation, so that a busy machine gives the co-driver fewer updates
+//! rather than late actions. The session is a new run folder: its
 //! `config.json`, metrics, checkpoint and human model, started from the
 //! trained run's networks.
 
@@ -68,12 +73,17 @@ fn train(t: &CodriveTraining, link: &LiveLink) -> Result<Option<EvalRecord>, Str
         .map_err(|e| e.to_string())?;
     *trainer.agent_mut() = agent;
     trainer.agent_mut().set_update_threads(super::background_update_threads());
+    // This thread acts at normal priority, at once; the updates, the human
+    // model's and the evaluation run in the background.
+    trainer.update_in_background(true, true);
+    let updates_before = trainer.updates_done();
     while trainer.steps_done() < t.steps && !link.stopping() {
         let r = trainer.step().map_err(|e| e.to_string())?;
         let acted = trainer.last_acted().cloned();
         let step = trainer.steps_done();
         if let Ok(mut s) = link.status().lock() {
             s.train_steps = step;
+            s.train_updates = trainer.updates_done() - updates_before;
             if let Some(a) = acted {
                 s.authority.sigma_h = a.sigma_h;
                 s.authority.lambda = a.lambda;
@@ -95,6 +105,9 @@ fn train(t: &CodriveTraining, link: &LiveLink) -> Result<Option<EvalRecord>, Str
         }
     }
     trainer.save_checkpoint().map_err(|e| e.to_string())?;
+    if let Ok(mut s) = link.status().lock() {
+        s.train_updates = trainer.updates_done() - updates_before;
+    }
     Ok(trainer.last_eval())
 }
 
@@ -107,8 +120,6 @@ pub fn spawn(t: CodriveTraining, link: LiveLink) -> Result<JoinHandle<Result<Opt
     std::thread::Builder::new()
         .name("una-codrive-train".into())
         .spawn(move || {
-            // Below the control loop and the window (UNA_TRAINER_SCHED).
-            let _ = super::run_in_background();
             let r = train(&t, &link);
             if let Ok(mut s) = link.status().lock() {
                 s.train_done = r.is_ok();

@@ -216,6 +216,7 @@ pub enum HumanModelError {
 }
 
 /// The learned human.
+#[derive(Clone)]
 pub struct HumanModel {
     net: GaussianActor,
     input_mask: Tensor<2>,

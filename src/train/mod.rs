@@ -88,6 +88,24 @@ pub fn run_in_background() -> Background {
     lower_thread_priority(background_nice()).map_or(Background::Unchanged, Background::Nice)
 }
 
+/// Runs `f` on a thread of its own moved into the background
+/// ([`run_in_background`]) and waits for it: heavy work of a thread that
+/// must itself stay at normal priority (a co-driving trainer's thread acts
+/// on time; its human-model updates and evaluations run here). A panic in
+/// `f` goes on in the caller.
+///
+/// # Errors
+/// When no thread can be started.
+pub fn in_background<T: Send>(f: impl FnOnce() -> T + Send) -> std::io::Result<T> {
+    std::thread::scope(|s| {
+        let h = std::thread::Builder::new().name("una-background".into()).spawn_scoped(s, || {
+            let _ = run_in_background();
+            f()
+        })?;
+        Ok(h.join().unwrap_or_else(|p| std::panic::resume_unwind(p)))
+    })
+}
+
 /// Puts the calling thread under the `SCHED_IDLE` policy (Linux; it cannot
 /// come back without privileges, so only a thread that stays in the
 /// background calls this). Returns whether the thread is now under it.

@@ -17,6 +17,7 @@
 
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
+use std::thread::JoinHandle;
 use std::time::Instant;
 
 use rand::{Rng, SeedableRng};
@@ -158,6 +159,17 @@ impl std::fmt::Debug for TrainHuman {
         match self {
             Self::Model(m) => f.debug_tuple("Model").field(&m.meta.drivers).finish(),
             Self::Source(_) => f.write_str("Source"),
+        }
+    }
+}
+
+impl TrainHuman {
+    /// A copy for another thread (a learned model; `None` for a fixed
+    /// source, which may not be clonable).
+    fn try_clone(&self) -> Option<Self> {
+        match self {
+            Self::Model(m) => Some(Self::Model(m.clone())),
+            Self::Source(_) => None,
         }
     }
 }
@@ -525,6 +537,27 @@ where
     pub(super) last_checkpoint: Option<u64>,
     /// What the agent's last act produced (σ_h, λ, w̃ for a live display).
     pub(super) last_acted: Option<super::agent::Acted>,
+    /// Updates run on a thread of their own ([`Trainer::update_in_background`]).
+    pub(super) background: bool,
+    /// ... below normal priority, as do the human model's updates and the
+    /// evaluations.
+    pub(super) background_lowered: bool,
+    /// The update running there.
+    pub(super) learner: Option<JoinHandle<Learned>>,
+    /// The error of one that failed where it could not be returned.
+    pub(super) learner_error: Option<TrainError>,
+}
+
+/// What a background update hands back.
+pub(super) struct Learned {
+    agent: Box<Agent>,
+    /// The environment step it started at, and its updates' statistics.
+    step: u64,
+    result: Result<Vec<UpdateStats>, UpdateError>,
+}
+
+fn no_thread(e: std::io::Error) -> TrainError {
+    TrainError::Setup(format!("cannot start a background thread: {e}"))
 }
 
 /// The seed of training episode `k` of a run.
@@ -644,6 +677,10 @@ where
             last_eval: None,
             last_checkpoint: None,
             last_acted: None,
+            background: false,
+            background_lowered: false,
+            learner: None,
+            learner_error: None,
         })
     }
 
@@ -696,15 +733,39 @@ where
         self.agent.updates()
     }
 
-    /// The trained agent, ending the run.
+    /// The trained agent, ending the run (after a background update still
+    /// running; a failed one's networks are left out).
     #[must_use]
-    pub fn into_agent(self) -> Agent {
+    pub fn into_agent(mut self) -> Agent {
+        let _ = self.collect_update(true);
         self.agent
     }
 
-    /// The agent.
+    /// The agent (after a background update still running has been taken
+    /// in; a failed one is left out, and the next [`Self::step`] returns
+    /// its error).
     pub fn agent_mut(&mut self) -> &mut Agent {
+        if let Err(e) = self.collect_update(true) {
+            self.learner_error = Some(e);
+        }
         &mut self.agent
+    }
+
+    /// Runs the gradient updates on a thread of their own while this one
+    /// acts at once on the networks of the last finished update: for an
+    /// environment on a real-time clock ([`Env::start_step`]: a co-driving
+    /// session), whose next action must not wait for an update. A step
+    /// whose update would start while the last one is still running starts
+    /// none, so a busy machine gets fewer updates per step instead of late
+    /// actions. With `lowered`, that thread runs below normal priority
+    /// ([`super::run_in_background`]), and so do the human model's updates
+    /// and the evaluations, each on a thread of its own. Off by default (and
+    /// with a fixed human source, which cannot be copied to that thread):
+    /// the updates then run in each step, in order, and the run is
+    /// reproducible from its seed.
+    pub fn update_in_background(&mut self, on: bool, lowered: bool) {
+        self.background = on && self.human.as_ref().is_none_or(|h| h.try_clone().is_some());
+        self.background_lowered = self.background && lowered;
     }
 
     /// The run's human.
@@ -737,6 +798,10 @@ where
     /// [`TrainError::NonFinite`] when an update diverges; metrics,
     /// corrections and checkpoint I/O errors.
     pub fn step(&mut self) -> Result<StepReport, TrainError> {
+        if let Some(e) = self.learner_error.take() {
+            return Err(e);
+        }
+        self.collect_update(false)?;
         let a_dim = self.env.action_dim();
         let warm = (self.step as usize) < self.cfg.sac.learning_starts;
         let a_h = self.human_action.clone();
@@ -767,7 +832,11 @@ where
         // run (they then sample the replay without this step's transition).
         let pipelined = self.env.start_step(&action);
         let s = if pipelined {
-            self.update(self.step + 1)?;
+            if self.background {
+                self.start_update(self.step + 1)?;
+            } else {
+                self.update(self.step + 1)?;
+            }
             self.env.finish_step()
         } else {
             None
@@ -807,7 +876,8 @@ where
         }
         let due = self.step == self.cfg.steps || (self.cfg.eval_every > 0 && self.step.is_multiple_of(self.cfg.eval_every));
         if due {
-            let e = self.evaluate();
+            self.collect_update(true)?;
+            let e = if self.background_lowered { super::in_background(|| self.evaluate()).map_err(no_thread)? } else { self.evaluate() };
             if let Some(m) = self.metrics.as_mut() {
                 m.evaluation(&e)?;
             }
@@ -831,6 +901,65 @@ where
             self.replay.sample_into(self.cfg.sac.batch_size, &mut self.rng, &mut self.batch);
             let human = self.human.as_ref().map(|h| h as &dyn HumanSource);
             let u = self.agent.update(&self.batch, human).map_err(|source| TrainError::NonFinite { step, source })?;
+            add_stats(&mut self.sums.updates, &u);
+            self.sums.update_count += 1;
+        }
+        Ok(())
+    }
+
+    /// Starts the updates of environment step `step` on a thread of their
+    /// own ([`Self::update_in_background`]) unless the last ones still run.
+    fn start_update(&mut self, step: u64) -> Result<(), TrainError> {
+        if self.learner.is_some() || (step as usize) < self.cfg.sac.learning_starts || self.replay.is_empty() {
+            return Ok(());
+        }
+        let human = match self.human.as_ref().map(TrainHuman::try_clone) {
+            Some(None) => return self.update(step),
+            Some(h) => h,
+            None => None,
+        };
+        let batches: Vec<Batch> = (0..self.cfg.sac.updates_per_step)
+            .map(|_| {
+                let mut b = Batch::default();
+                self.replay.sample_into(self.cfg.sac.batch_size, &mut self.rng, &mut b);
+                b
+            })
+            .collect();
+        let mut agent = Box::new(self.agent.learner_copy());
+        let lowered = self.background_lowered;
+        let spawned = std::thread::Builder::new().name("una-learner".into()).spawn(move || {
+            if lowered {
+                let _ = super::run_in_background();
+            }
+            let mut stats = Vec::with_capacity(batches.len());
+            for b in &batches {
+                match agent.update(b, human.as_ref().map(|h| h as &dyn HumanSource)) {
+                    Ok(u) => stats.push(u),
+                    Err(e) => return Learned { agent, step, result: Err(e) },
+                }
+            }
+            Learned { agent, step, result: Ok(stats) }
+        });
+        match spawned {
+            Ok(h) => {
+                self.learner = Some(h);
+                Ok(())
+            }
+            // No thread to be had: this step's updates in line.
+            Err(_) => self.update(step),
+        }
+    }
+
+    /// Takes in the background update's networks and statistics once it
+    /// has finished (with `wait`, waiting for it).
+    fn collect_update(&mut self, wait: bool) -> Result<(), TrainError> {
+        let Some(h) = self.learner.take_if(|h| wait || h.is_finished()) else { return Ok(()) };
+        let learned = h.join().map_err(|_| TrainError::Setup("the background update panicked".to_owned()))?;
+        // A failed update's networks are not taken in: the agent keeps the
+        // last good ones.
+        let stats = learned.result.map_err(|source| TrainError::NonFinite { step: learned.step, source })?;
+        self.agent.adopt(*learned.agent);
+        for u in stats {
             add_stats(&mut self.sums.updates, &u);
             self.sums.update_count += 1;
         }
@@ -877,9 +1006,13 @@ where
             if !frames.is_empty() {
                 add_interventions(&mut self.human_frames, &frames);
                 if let Some(TrainHuman::Model(m)) = self.human.as_mut() {
-                    self.human_loss = m
-                        .update(&self.human_frames, self.cfg.corrections.human_updates)
-                        .map_err(|e| TrainError::Corrections(format!("human-model update: {e}")))?;
+                    let (frames, n) = (&self.human_frames, self.cfg.corrections.human_updates);
+                    let r = if self.background_lowered {
+                        super::in_background(|| m.update(frames, n)).map_err(no_thread)?
+                    } else {
+                        m.update(frames, n)
+                    };
+                    self.human_loss = r.map_err(|e| TrainError::Corrections(format!("human-model update: {e}")))?;
                 }
             }
         }
@@ -921,6 +1054,7 @@ where
     /// # Errors
     /// When the run has no folder or the files cannot be written.
     pub fn save_checkpoint(&mut self) -> Result<(), TrainError> {
+        self.collect_update(true)?;
         let out =
             self.out.clone().ok_or_else(|| TrainError::Checkpoint { path: PathBuf::from("."), message: "the run has no folder".into() })?;
         super::checkpoint::save(self, &out)?;
