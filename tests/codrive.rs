@@ -93,7 +93,7 @@ fn a_live_takeover_is_recorded_and_trains_the_co_driver_and_the_human_model() {
 /// A co-driver that answers at once (no updates) drives every physics step:
 /// its action, sent before the next physics step is due, starts the next
 /// control step on schedule instead of the car holding the last action
-/// for a physics step first.
+/// for a physics step first; after the session's last step the car stops.
 #[test]
 fn an_action_in_time_drives_the_next_physics_step_without_a_held_one() {
     let dir = tempfile::tempdir().unwrap();
@@ -111,8 +111,8 @@ fn an_action_in_time_drives_the_next_physics_step_without_a_held_one() {
         corrections: dir.path().join("corrections"),
         takeover: TakeoverRule::default(),
     };
-    let session = CodriveSession::start(cfg, input, "sac", 0).unwrap();
     let steps = 30u64;
+    let session = CodriveSession::start(cfg, input, "sac", steps).unwrap();
     let mut env = LiveEnv::Live(session.link());
     env.reset(3);
     let t0 = Instant::now();
@@ -121,8 +121,16 @@ fn an_action_in_time_drives_the_next_physics_step_without_a_held_one() {
         assert!(!s.terminated && !s.truncated, "{:?}", s.info.outcome);
     }
     let wall = t0.elapsed().as_secs_f64();
+    // After the session's last training step the car is parked (the trainer
+    // would evaluate and save now): no physics steps holding its action.
+    std::thread::sleep(Duration::from_millis(300));
     let status = session.status();
-    session.stop().unwrap();
+    assert_eq!(status.live.phase, una::session::live::Phase::Finished);
+    let saved = session.stop().unwrap();
+    assert_eq!(saved, vec![0]);
+    let store = Store::open_read(&dir.path().join("corrections")).unwrap();
+    let meta = &store.episodes()[0];
+    assert_eq!((meta.outcome.as_str(), meta.length), ("interrupted", steps));
     let substeps = u64::from(task.scenario.rates.substeps());
     // Each control step's physics steps ran, at real time.
     assert!(status.live.ticks >= steps * substeps, "{} physics steps", status.live.ticks);
@@ -130,6 +138,6 @@ fn an_action_in_time_drives_the_next_physics_step_without_a_held_one() {
     // Waiting for the trainer until the next physics step is due, the car
     // held the last action for none of them, or a stray one on a loaded
     // machine; taking only what was already there (the old loop), it held
-    // one at every control step.
+    // one at every control step (and, not parked, 30 more in the 300 ms).
     assert!(status.held_ticks * 4 <= steps, "{} physics steps held over {steps} control steps", status.held_ticks);
 }

@@ -173,6 +173,9 @@ pub struct CodriveStatus {
 enum ToControl {
     Reset(u64),
     Act([f32; 2]),
+    /// The session's last training step is driven: end the episode and
+    /// stop the car (the trainer evaluates and saves, headless).
+    Park,
 }
 
 enum FromControl {
@@ -192,6 +195,10 @@ pub struct LiveLink {
     /// An action was handed to the control thread and its step's result is
     /// still to be received ([`Env::start_step`]).
     pending: bool,
+    /// Actions handed over, and the session's training steps (after the
+    /// last one the car is parked).
+    acts: u64,
+    steps: u64,
 }
 
 impl std::fmt::Debug for LiveLink {
@@ -302,6 +309,10 @@ impl Env for LiveEnv {
         let Self::Live(l) = self else { return false };
         let a = [action.first().copied().unwrap_or(0.0), action.get(1).copied().unwrap_or(0.0)];
         l.pending = l.tx.send(ToControl::Act(a)).is_ok();
+        l.acts += 1;
+        if l.acts == l.steps {
+            let _ = l.tx.send(ToControl::Park);
+        }
         true
     }
 
@@ -449,6 +460,8 @@ impl CodriveSession {
             stop: Arc::clone(&stop),
             task: Arc::clone(&cfg.task),
             pending: false,
+            acts: 0,
+            steps: train_steps,
         };
         let (s2, stop2) = (Arc::clone(&status), Arc::clone(&stop));
         let handle = std::thread::Builder::new()
@@ -483,6 +496,7 @@ impl CodriveSession {
                     saved: Vec::new(),
                     paused: None,
                     waiting_since: None,
+                    parked: false,
                 };
                 let r = c.run();
                 c.input.set_force(0.0);
@@ -492,7 +506,8 @@ impl CodriveSession {
                 let mut saved = c.saved;
                 for ev in fin? {
                     match ev {
-                        RecorderEvent::Saved(m) => saved.push(m.episode_index),
+                        // Episodes ended in the loop are there already.
+                        RecorderEvent::Saved(m) if !saved.contains(&m.episode_index) => saved.push(m.episode_index),
                         RecorderEvent::Error(e) => return Err(e.to_string()),
                         _ => {}
                     }
@@ -581,6 +596,8 @@ struct Control {
     paused: Option<PauseReason>,
     /// When the last control step's result went to the trainer.
     waiting_since: Option<Instant>,
+    /// The session's training steps are all driven ([`ToControl::Park`]).
+    parked: bool,
 }
 
 impl Control {
@@ -793,6 +810,24 @@ impl Control {
         Ok(())
     }
 
+    /// After the session's last training step: the episode in progress is
+    /// kept as `interrupted` and the car stands until the session stops.
+    fn park(&mut self) -> Result<(), String> {
+        self.parked = true;
+        if self.recorder.in_episode() {
+            let idx = self.recorder.end_episode("interrupted").map_err(|e| e.to_string())?;
+            self.saved.push(idx);
+        }
+        let saved = self.saved.len() as u32;
+        self.publish(|s| {
+            s.live.phase = Phase::Finished;
+            s.live.recording = false;
+            s.live.saved = saved;
+            s.live.message = "training steps done: evaluating the co-driver headless and saving".to_owned();
+        });
+        Ok(())
+    }
+
     fn run(&mut self) -> Result<(), String> {
         self.t0 = Instant::now();
         let name = self.input.describe();
@@ -806,10 +841,18 @@ impl Control {
             match self.next_order() {
                 Ok(ToControl::Reset(seed)) => self.reset(seed)?,
                 Ok(ToControl::Act(a)) => self.act(a)?,
+                Ok(ToControl::Park) => self.park()?,
                 Err(RecvTimeoutError::Timeout) => {
                     // The co-driver's next action is late: the car keeps going.
                     let driving = self.recorder.in_episode();
-                    self.hold_tick(if driving { Phase::Driving } else { Phase::Ready }, driving && self.paused.is_none());
+                    let phase = if driving {
+                        Phase::Driving
+                    } else if self.parked {
+                        Phase::Finished
+                    } else {
+                        Phase::Ready
+                    };
+                    self.hold_tick(phase, driving && self.paused.is_none());
                 }
                 Err(RecvTimeoutError::Disconnected) => break,
             }
