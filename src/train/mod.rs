@@ -43,7 +43,9 @@ pub fn driving_fingerprint(task: &crate::sim::Task) -> String {
 /// (a nice value only shares it out in proportion). Measured on lavapipe
 /// (`docs/benchmarks.md`, "The app"): with the window's frame-rate cap it
 /// takes a co-driving session's frames over 33 ms from 3–30% to 0–2.4%, and
-/// makes the co-driver's actions late more often when the machine is busy.
+/// leaves a co-driving session fewer gradient updates when the machine is
+/// busy (the co-driver acts at normal priority and does not wait for them:
+/// [`trainer::Trainer::update_in_background`]).
 #[must_use]
 pub fn background_idle() -> bool {
     std::env::var("UNA_TRAINER_SCHED").map_or(true, |v| v.trim() != "normal")
