@@ -233,4 +233,9 @@ fn codrive_shows_who_is_in_control_and_records_the_takeover() {
     assert!((1..=episodes + 2).contains(&redraws), "the curves were drawn {redraws} times for {episodes} episodes:\n{stdout}");
     let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
     assert!(s["frames"].as_u64().unwrap_or(0) > 0, "{s}");
+    // The phases the frames fell in, for telling a slow frame's cause.
+    let marks: Vec<&str> = s["marks"].as_array().unwrap().iter().filter_map(|m| m["what"].as_str()).collect();
+    let last = marks.last().copied().unwrap_or_default();
+    assert!(marks.contains(&"episode 1: driving") && (last == "training done" || last.ends_with(": finished")), "{marks:?}");
+    assert_eq!(s["slow_frames"].as_array().map(Vec::len), s["over_33ms"].as_u64().map(|n| n as usize), "{s}");
 }

@@ -258,6 +258,10 @@ impl eframe::App for CodriveApp {
             self.dashboard = !self.dashboard;
         }
         let status = w.session.status();
+        if let Ok(mut r) = self.result.lock() {
+            let mark = if status.train_done { "training done".to_owned() } else { super::phase_mark(&status.live) };
+            r.frame_times.mark(&mark);
+        }
         for _ in 0..status.live.view_presses.saturating_sub(self.view_presses) {
             self.view = next_view(self.view);
         }

@@ -250,6 +250,9 @@ impl DriveApp {
         let Screen::Driving(d) = &mut self.screen else { return };
         let Some(rs) = frame.wgpu_render_state() else { return };
         let status = d.session.status();
+        if let Ok(mut r) = self.result.lock() {
+            r.frame_times.mark(&super::phase_mark(&status));
+        }
         // The view button (wheel) arrives as presses counted by the loop.
         let presses = status.view_presses.saturating_sub(d.view_presses);
         for _ in 0..presses {

@@ -176,24 +176,43 @@ pub fn run_codrive(w: codrive::CodriveWindow) -> Result<codrive::CodriveResult, 
     Ok(r)
 }
 
-/// Frame times of a window, for `--frame-stats`.
+/// Frame times of a window, for `--frame-stats`, with the moments the
+/// session changed phase, so that a slow frame can be told apart as one at
+/// an episode's end (the trainer's evaluation, the dashboard's redraw, the
+/// recorder's write) or one in the middle of driving.
 #[derive(Debug, Clone, Default)]
 pub struct FrameTimes {
     start: Option<std::time::Instant>,
     last: Option<std::time::Instant>,
-    /// `(seconds since the first frame, frame time in ms)`.
+    /// `(seconds since the first frame, frame time in ms)`; a frame's time
+    /// runs from its start to the next frame's.
     pub frames: Vec<(f64, f64)>,
+    /// `(seconds since the first frame, what changed)`, in order.
+    pub marks: Vec<(f64, String)>,
 }
 
 impl FrameTimes {
     /// Notes that a frame starts now.
     pub fn tick(&mut self) {
-        let now = std::time::Instant::now();
+        self.tick_at(std::time::Instant::now());
+    }
+
+    /// Notes that a frame started at `now`.
+    pub fn tick_at(&mut self, now: std::time::Instant) {
         let start = *self.start.get_or_insert(now);
         if let Some(l) = self.last {
             self.frames.push((now.duration_since(start).as_secs_f64(), now.duration_since(l).as_secs_f64() * 1e3));
         }
         self.last = Some(now);
+    }
+
+    /// Notes, at the frame that started last, that the session is now in
+    /// `what` — when it differs from the last mark (call it every frame).
+    pub fn mark(&mut self, what: &str) {
+        let (Some(start), Some(at)) = (self.start, self.last) else { return };
+        if self.marks.last().is_none_or(|m| m.1 != what) {
+            self.marks.push((at.duration_since(start).as_secs_f64(), what.to_owned()));
+        }
     }
 
     /// The slowest frame, ms.
@@ -203,12 +222,23 @@ impl FrameTimes {
     }
 
     /// Percentiles of the frames after the first `skip_s` seconds (shader
-    /// compilation and first uploads).
+    /// compilation and first uploads), and every frame among them over
+    /// 33 ms with the mark in force when it started.
     #[must_use]
     pub fn summary(&self, skip_s: f64) -> FrameSummary {
-        let mut v: Vec<f64> = self.frames.iter().filter(|f| f.0 >= skip_s).map(|f| f.1).collect();
+        let counted: Vec<(f64, f64)> = self.frames.iter().copied().filter(|f| f.0 >= skip_s).collect();
+        let mut v: Vec<f64> = counted.iter().map(|f| f.1).collect();
         v.sort_by(f64::total_cmp);
         let p = |q: f64| if v.is_empty() { f64::NAN } else { v[((v.len() - 1) as f64 * q).round() as usize] };
+        let slow_frames = counted
+            .iter()
+            .filter(|f| f.1 > 33.0)
+            .map(|&(end_s, ms)| {
+                let start_s = end_s - ms / 1e3;
+                let mark = self.marks.iter().rev().find(|m| m.0 <= start_s + 1e-9);
+                SlowFrame { start_s, ms, during: mark.map(|m| m.1.clone()), since_mark_s: mark.map(|m| start_s - m.0) }
+            })
+            .collect();
         FrameSummary {
             frames: v.len(),
             skipped_s: skip_s,
@@ -218,8 +248,48 @@ impl FrameTimes {
             p99_ms: p(0.99),
             max_ms: v.last().copied().unwrap_or(f64::NAN),
             over_33ms: v.iter().filter(|t| **t > 33.0).count(),
+            slow_frames,
+            marks: self.marks.iter().map(|m| Mark { at_s: m.0, what: m.1.clone() }).collect(),
         }
     }
+}
+
+/// The mark of a session's phase for [`FrameTimes::mark`]:
+/// `"episode 3: driving"`.
+#[must_use]
+pub fn phase_mark(s: &crate::session::live::LiveStatus) -> String {
+    use crate::session::live::Phase;
+    let what = match s.phase {
+        Phase::Ready => "ready",
+        Phase::Countdown(_) => "countdown",
+        Phase::Driving => "driving",
+        Phase::Paused(_) => "paused",
+        Phase::Outcome(..) => "outcome",
+        Phase::Finished => "finished",
+    };
+    format!("episode {}: {what}", s.episode)
+}
+
+/// A frame over 33 ms.
+#[derive(Debug, Clone, Serialize)]
+pub struct SlowFrame {
+    /// When it started, seconds since the first frame.
+    pub start_s: f64,
+    /// How long it took, ms.
+    pub ms: f64,
+    /// The session's phase when it started (the last mark).
+    pub during: Option<String>,
+    /// Seconds from that mark to the frame's start.
+    pub since_mark_s: Option<f64>,
+}
+
+/// A change of the session's phase.
+#[derive(Debug, Clone, Serialize)]
+pub struct Mark {
+    /// Seconds since the first frame.
+    pub at_s: f64,
+    /// What it changed to.
+    pub what: String,
 }
 
 /// Frame-time percentiles.
@@ -241,4 +311,50 @@ pub struct FrameSummary {
     pub max_ms: f64,
     /// Frames over 33 ms.
     pub over_33ms: usize,
+    /// Those frames, each with the phase it fell in.
+    pub slow_frames: Vec<SlowFrame>,
+    /// The session's phases, as they changed.
+    pub marks: Vec<Mark>,
+}
+
+#[cfg(test)]
+mod tests {
+    use std::time::{Duration, Instant};
+
+    use super::FrameTimes;
+
+    #[test]
+    fn a_slow_frame_is_reported_with_the_phase_it_started_in() {
+        let t0 = Instant::now();
+        let ms = |m: u64| t0 + Duration::from_millis(m);
+        let mut f = FrameTimes::default();
+        f.mark("before any frame");
+        assert!(f.marks.is_empty(), "a mark needs a frame to hang on");
+        // 3 s of 25 ms frames driving, then the episode ends and the next
+        // frame takes 80 ms; then 25 ms frames again.
+        let mut t = 0;
+        while t <= 3000 {
+            f.tick_at(ms(t));
+            f.mark("episode 1: driving");
+            t += 25;
+        }
+        f.tick_at(ms(t));
+        f.mark("episode 1: outcome");
+        t += 80;
+        for _ in 0..10 {
+            f.tick_at(ms(t));
+            f.mark("episode 1: outcome");
+            t += 25;
+        }
+        assert_eq!(f.marks.len(), 2, "a mark is kept only when it changes: {:?}", f.marks);
+        let s = f.summary(2.0);
+        assert_eq!(s.over_33ms, 1);
+        assert_eq!(s.slow_frames.len(), 1);
+        let slow = &s.slow_frames[0];
+        assert!((slow.ms - 80.0).abs() < 1e-6, "{slow:?}");
+        assert!((slow.start_s - 3.025).abs() < 1e-6, "{slow:?}");
+        assert_eq!(slow.during.as_deref(), Some("episode 1: outcome"));
+        assert!(slow.since_mark_s.is_some_and(|d| d.abs() < 1e-6), "{slow:?}");
+        assert!((s.max_ms - 80.0).abs() < 1e-6);
+    }
 }
