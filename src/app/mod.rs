@@ -230,15 +230,29 @@ impl FrameTimes {
         let mut v: Vec<f64> = counted.iter().map(|f| f.1).collect();
         v.sort_by(f64::total_cmp);
         let p = |q: f64| if v.is_empty() { f64::NAN } else { v[((v.len() - 1) as f64 * q).round() as usize] };
+        // The mark in force when a frame (its end time and length) started.
+        let mark_of = |end_s: f64, ms: f64| {
+            let start_s = end_s - ms / 1e3;
+            (start_s, self.marks.iter().rev().find(|m| m.0 <= start_s + 1e-9))
+        };
         let slow_frames = counted
             .iter()
             .filter(|f| f.1 > 33.0)
             .map(|&(end_s, ms)| {
-                let start_s = end_s - ms / 1e3;
-                let mark = self.marks.iter().rev().find(|m| m.0 <= start_s + 1e-9);
+                let (start_s, mark) = mark_of(end_s, ms);
                 SlowFrame { start_s, ms, during: mark.map(|m| m.1.clone()), since_mark_s: mark.map(|m| start_s - m.0) }
             })
             .collect();
+        let mut phases: Vec<PhaseFrames> = Vec::new();
+        for &(end_s, ms) in &counted {
+            let phase = phase_kind(mark_of(end_s, ms).1.map(|m| m.1.as_str()));
+            let i = phases.iter().position(|p| p.phase == phase).unwrap_or_else(|| {
+                phases.push(PhaseFrames { phase: phase.to_owned(), frames: 0, over_33ms: 0 });
+                phases.len() - 1
+            });
+            phases[i].frames += 1;
+            phases[i].over_33ms += usize::from(ms > 33.0);
+        }
         FrameSummary {
             frames: v.len(),
             skipped_s: skip_s,
@@ -248,6 +262,7 @@ impl FrameTimes {
             p99_ms: p(0.99),
             max_ms: v.last().copied().unwrap_or(f64::NAN),
             over_33ms: v.iter().filter(|t| **t > 33.0).count(),
+            phases,
             slow_frames,
             marks: self.marks.iter().map(|m| Mark { at_s: m.0, what: m.1.clone() }).collect(),
         }
@@ -268,6 +283,23 @@ pub fn phase_mark(s: &crate::session::live::LiveStatus) -> String {
         Phase::Finished => "finished",
     };
     format!("episode {}: {what}", s.episode)
+}
+
+/// What a mark says without its episode: `"driving"` for
+/// `"episode 3: driving"`; `"start"` before the first mark.
+fn phase_kind(mark: Option<&str>) -> &str {
+    mark.map_or("start", |m| m.rsplit(": ").next().unwrap_or(m))
+}
+
+/// The frames that started in one kind of phase (every episode's together).
+#[derive(Debug, Clone, Serialize)]
+pub struct PhaseFrames {
+    /// `"driving"`, `"countdown"`, `"outcome"`, `"training done"`, ….
+    pub phase: String,
+    /// Frames counted.
+    pub frames: usize,
+    /// Of them over 33 ms.
+    pub over_33ms: usize,
 }
 
 /// A frame over 33 ms.
@@ -311,7 +343,9 @@ pub struct FrameSummary {
     pub max_ms: f64,
     /// Frames over 33 ms.
     pub over_33ms: usize,
-    /// Those frames, each with the phase it fell in.
+    /// Frames and frames over 33 ms by kind of phase, in the order first seen.
+    pub phases: Vec<PhaseFrames>,
+    /// The frames over 33 ms, each with the phase it fell in.
     pub slow_frames: Vec<SlowFrame>,
     /// The session's phases, as they changed.
     pub marks: Vec<Mark>,
@@ -356,5 +390,10 @@ mod tests {
         assert_eq!(slow.during.as_deref(), Some("episode 1: outcome"));
         assert!(slow.since_mark_s.is_some_and(|d| d.abs() < 1e-6), "{slow:?}");
         assert!((s.max_ms - 80.0).abs() < 1e-6);
+        // Frames that end after the first 2 s: 42 driving (ending at 2.000 …
+        // 3.025 s), then the slow one and nine more at the outcome.
+        let phases: Vec<(&str, usize, usize)> = s.phases.iter().map(|p| (p.phase.as_str(), p.frames, p.over_33ms)).collect();
+        assert_eq!(phases, [("driving", 42, 0), ("outcome", 10, 1)]);
+        assert_eq!(s.frames, 52);
     }
 }

@@ -87,22 +87,12 @@ impl FrameArgs {
             "frame times: p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms, {} over 33 ms ({} frames)",
             s.p50_ms, s.p99_ms, s.max_ms, s.over_33ms, s.frames
         );
-        if !s.slow_frames.is_empty() {
-            println!("frames over 33 ms by phase: {}", slow_by_phase(&s.slow_frames));
+        if s.over_33ms > 0 {
+            let by: Vec<String> = s.phases.iter().map(|p| format!("{} of {} {}", p.over_33ms, p.frames, p.phase)).collect();
+            println!("frames over 33 ms by phase: {}", by.join(", "));
         }
         Ok(())
     }
-}
-
-/// `"3 driving, 1 outcome"`: slow frames counted by their phase, the
-/// episode left out.
-fn slow_by_phase(frames: &[crate::app::SlowFrame]) -> String {
-    let mut counts: std::collections::BTreeMap<&str, usize> = std::collections::BTreeMap::new();
-    for f in frames {
-        let phase = f.during.as_deref().map_or("start", |d| d.rsplit(": ").next().unwrap_or(d));
-        *counts.entry(phase).or_default() += 1;
-    }
-    counts.iter().map(|(p, n)| format!("{n} {p}")).collect::<Vec<_>>().join(", ")
 }
 
 fn parse_max_fps(s: &str) -> Result<f64, String> {
