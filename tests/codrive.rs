@@ -7,7 +7,7 @@
 
 mod common;
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -17,7 +17,26 @@ use una::input::profile::WheelProfile;
 use una::input::script::{ScriptedDevice, TimedEvent};
 use una::input::{DeviceInput, InputSource, RawEvent};
 use una::session::codrive::{CodriveConfig, CodriveSession, LiveEnv, TakeoverRule};
+use una::session::live::InputFactory;
+use una::sim::Task;
 use una::train::codrive::{CodriveTraining, check_run, spawn};
+
+/// A session driven by a replayed G29 script (`events`, raw values as the
+/// wheel reports them) for driver "dana", recording into `corrections`.
+fn g29_session(events: Vec<TimedEvent>, task: &Arc<Task>, countdown_s: f64, corrections: PathBuf) -> (InputFactory, CodriveConfig) {
+    let profile = WheelProfile::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/wheels/g29.toml")).unwrap();
+    let input: InputFactory =
+        Box::new(move || Ok(Box::new(DeviceInput::new(ScriptedDevice::new("script".into(), events), profile)) as Box<dyn InputSource>));
+    let cfg = CodriveConfig {
+        task: Arc::clone(task),
+        driver: "dana".into(),
+        countdown_s,
+        speed: 1.0,
+        corrections,
+        takeover: TakeoverRule::default(),
+    };
+    (input, cfg)
+}
 
 #[test]
 fn a_live_takeover_is_recorded_and_trains_the_co_driver_and_the_human_model() {
@@ -33,17 +52,7 @@ fn a_live_takeover_is_recorded_and_trains_the_co_driver_and_the_human_model() {
     let ev = |t: f64, code: u16, value: f64| TimedEvent { t_s: t, event: RawEvent::Axis { code, value } };
     let events =
         vec![ev(0.0, 0, 32767.5), ev(0.0, 2, 255.0), ev(1.0, 0, 52000.0), ev(1.0, 2, 60.0), ev(4.0, 0, 32767.5), ev(4.0, 2, 255.0)];
-    let profile = WheelProfile::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/wheels/g29.toml")).unwrap();
-    let input =
-        Box::new(move || Ok(Box::new(DeviceInput::new(ScriptedDevice::new("script".into(), events), profile)) as Box<dyn InputSource>));
-    let cfg = CodriveConfig {
-        task: Arc::clone(&task),
-        driver: "dana".into(),
-        countdown_s: 0.2,
-        speed: 1.0,
-        corrections: d.join("session/corrections"),
-        takeover: TakeoverRule::default(),
-    };
+    let (input, cfg) = g29_session(events, &task, 0.2, d.join("session/corrections"));
     let session = CodriveSession::start(cfg, input, "una-sac", 160).unwrap();
     let training = CodriveTraining { run: d.join("run"), out: d.join("session"), steps: 160, seed: 5, driver: "dana".into() };
     let worker = spawn(training, session.link()).unwrap();
@@ -100,17 +109,7 @@ fn an_action_in_time_drives_the_next_physics_step_without_a_held_one() {
     let task = common::task("t1-straight");
     let ev = |code: u16, value: f64| TimedEvent { t_s: 0.0, event: RawEvent::Axis { code, value } };
     let events = vec![ev(0, 32767.5), ev(1, 255.0), ev(2, 255.0), ev(5, 255.0)];
-    let profile = WheelProfile::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/wheels/g29.toml")).unwrap();
-    let input =
-        Box::new(move || Ok(Box::new(DeviceInput::new(ScriptedDevice::new("script".into(), events), profile)) as Box<dyn InputSource>));
-    let cfg = CodriveConfig {
-        task: Arc::clone(&task),
-        driver: "dana".into(),
-        countdown_s: 0.1,
-        speed: 1.0,
-        corrections: dir.path().join("corrections"),
-        takeover: TakeoverRule::default(),
-    };
+    let (input, cfg) = g29_session(events, &task, 0.1, dir.path().join("corrections"));
     let steps = 30u64;
     let session = CodriveSession::start(cfg, input, "sac", steps).unwrap();
     let mut env = LiveEnv::Live(session.link());
