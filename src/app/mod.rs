@@ -230,28 +230,23 @@ impl FrameTimes {
         let mut v: Vec<f64> = counted.iter().map(|f| f.1).collect();
         v.sort_by(f64::total_cmp);
         let p = |q: f64| if v.is_empty() { f64::NAN } else { v[((v.len() - 1) as f64 * q).round() as usize] };
-        // The mark in force when a frame (its end time and length) started.
-        let mark_of = |end_s: f64, ms: f64| {
-            let start_s = end_s - ms / 1e3;
-            (start_s, self.marks.iter().rev().find(|m| m.0 <= start_s + 1e-9))
-        };
-        let slow_frames = counted
-            .iter()
-            .filter(|f| f.1 > 33.0)
-            .map(|&(end_s, ms)| {
-                let (start_s, mark) = mark_of(end_s, ms);
-                SlowFrame { start_s, ms, during: mark.map(|m| m.1.clone()), since_mark_s: mark.map(|m| start_s - m.0) }
-            })
-            .collect();
+        // Each frame (its end time and length) with the mark in force when
+        // it started, counted by kind of phase; the slow ones listed.
         let mut phases: Vec<PhaseFrames> = Vec::new();
+        let mut slow_frames = Vec::new();
         for &(end_s, ms) in &counted {
-            let phase = phase_kind(mark_of(end_s, ms).1.map(|m| m.1.as_str()));
+            let start_s = end_s - ms / 1e3;
+            let mark = self.marks.iter().rev().find(|m| m.0 <= start_s + 1e-9);
+            let phase = phase_kind(mark.map(|m| m.1.as_str()));
             let i = phases.iter().position(|p| p.phase == phase).unwrap_or_else(|| {
                 phases.push(PhaseFrames { phase: phase.to_owned(), frames: 0, over_33ms: 0 });
                 phases.len() - 1
             });
             phases[i].frames += 1;
-            phases[i].over_33ms += usize::from(ms > 33.0);
+            if ms > 33.0 {
+                phases[i].over_33ms += 1;
+                slow_frames.push(SlowFrame { start_s, ms, during: mark.map(|m| m.1.clone()), since_mark_s: mark.map(|m| start_s - m.0) });
+            }
         }
         FrameSummary {
             frames: v.len(),
@@ -261,7 +256,7 @@ impl FrameTimes {
             p95_ms: p(0.95),
             p99_ms: p(0.99),
             max_ms: v.last().copied().unwrap_or(f64::NAN),
-            over_33ms: v.iter().filter(|t| **t > 33.0).count(),
+            over_33ms: slow_frames.len(),
             phases,
             slow_frames,
             marks: self.marks.iter().map(|m| Mark { at_s: m.0, what: m.1.clone() }).collect(),
