@@ -65,13 +65,13 @@ pub fn run(assets: &Assets, a: &EvalArgs) -> anyhow::Result<()> {
         noise_std: a.noise_std,
         stochastic: a.stochastic,
     };
-    let rows = if cfg.env == "pendulum" {
-        let (mut agent, _) = load_agent(&a.run, "pendulum-v1", &device)?;
+    let (rows, step) = if cfg.env == "pendulum" {
+        let (mut agent, meta) = load_agent(&a.run, "pendulum-v1", &device)?;
         let mut env = Pendulum::new();
-        noises.iter().flat_map(|n| evaluate(&mut env, &mut agent, None, cfg.method.as_str(), *n, &spec)).collect::<Vec<Row>>()
+        (noises.iter().flat_map(|n| evaluate(&mut env, &mut agent, None, cfg.method.as_str(), *n, &spec)).collect::<Vec<Row>>(), meta.step)
     } else {
         let task = assets.task(&cfg.env)?;
-        let (mut agent, _) = load_agent(&a.run, &super::train::driving_fingerprint(&task), &device)?;
+        let (mut agent, meta) = load_agent(&a.run, &super::train::driving_fingerprint(&task), &device)?;
         let mut human: Option<Box<dyn Policy>> = match (&a.driver, a.human.as_ref().or(cfg.human_model.as_ref())) {
             (Some(name), _) => {
                 let p = assets.persona(name)?;
@@ -95,12 +95,13 @@ pub fn run(assets: &Assets, a: &EvalArgs) -> anyhow::Result<()> {
             };
             rows.extend(evaluate(&mut env, &mut agent, h, cfg.method.as_str(), *n, &spec));
         }
-        rows
+        (rows, meta.step)
     };
     let out = a.out.clone().unwrap_or_else(|| a.run.join("eval"));
     std::fs::create_dir_all(&out).map_err(|e| anyhow::anyhow!("{}: {e}", out.display()))?;
     let report = serde_json::json!({
         "run": a.run,
+        "step": step,
         "method": cfg.method,
         "env": cfg.env,
         "spec": spec,

@@ -56,9 +56,90 @@ fn s(p: &Path) -> String {
     p.display().to_string()
 }
 
-fn trained_to(run: &Path) -> Option<u64> {
-    let meta = crate::train::checkpoint::read_meta(&run.join("checkpoint")).ok()?;
-    Some(meta.step)
+/// The step a run's checkpoint is at; `None` when it has none yet (a run
+/// that never reached its first checkpoint starts over). A checkpoint that
+/// cannot be read is an error: the run is left as it is.
+fn trained_to(run: &Path) -> anyhow::Result<Option<u64>> {
+    let dir = run.join("checkpoint");
+    if !dir.exists() {
+        return Ok(None);
+    }
+    let meta =
+        crate::train::checkpoint::read_meta(&dir).map_err(|e| anyhow::anyhow!("{e} (remove {} to train it afresh)", run.display()))?;
+    Ok(Some(meta.step))
+}
+
+/// What a pipeline folder's results were made with (`pipeline.json`). A
+/// rerun must ask for the same study — scenario, demonstrations, seed,
+/// learning start and corrector — or it would skip stages whose results
+/// belong to another; `steps` may grow (training resumes) and
+/// `eval_episodes` change (the evaluations are redone).
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+struct Settings {
+    scenario: String,
+    demos_per_driver: u32,
+    learning_starts: u64,
+    seed: u64,
+    corrector: String,
+    steps: u64,
+    eval_episodes: u32,
+}
+
+impl Settings {
+    fn of(a: &PipelineArgs) -> Self {
+        Self {
+            scenario: a.scenario.clone(),
+            demos_per_driver: a.demos_per_driver,
+            learning_starts: a.learning_starts,
+            seed: a.seed,
+            corrector: a.corrector.clone(),
+            steps: a.steps,
+            eval_episodes: a.eval_episodes,
+        }
+    }
+
+    /// The first setting of the study that differs from `other`'s, as
+    /// `(option, this, other)`.
+    fn differs_from(&self, other: &Self) -> Option<(&'static str, String, String)> {
+        let pairs = [
+            ("--scenario", self.scenario.clone(), other.scenario.clone()),
+            ("--demos-per-driver", self.demos_per_driver.to_string(), other.demos_per_driver.to_string()),
+            ("--learning-starts", self.learning_starts.to_string(), other.learning_starts.to_string()),
+            ("--seed", self.seed.to_string(), other.seed.to_string()),
+            ("--corrector", self.corrector.clone(), other.corrector.clone()),
+        ];
+        pairs.into_iter().find(|(_, x, y)| x != y)
+    }
+}
+
+/// Checks that `out` holds nothing or this study (its `pipeline.json`), and
+/// records `a`'s settings there.
+fn claim_folder(out: &Path, a: &PipelineArgs) -> anyhow::Result<()> {
+    let path = out.join("pipeline.json");
+    let now = Settings::of(a);
+    if path.is_file() {
+        let text = std::fs::read_to_string(&path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        let before: Settings =
+            serde_json::from_str(&text).map_err(|e| anyhow::anyhow!("{}: not a pipeline's settings: {e}", path.display()))?;
+        if let Some((opt, was, asked)) = before.differs_from(&now) {
+            anyhow::bail!(
+                "{} holds a study made with {opt} {was}, not {asked} ({}): pass --out to another folder, or remove this one to start over",
+                out.display(),
+                path.display()
+            );
+        }
+    }
+    crate::dataset::store::write_atomic(&path, serde_json::to_string_pretty(&now)?.as_bytes())?;
+    Ok(())
+}
+
+/// Whether `eval_dir` holds an evaluation of `run` as it is now (its last
+/// checkpoint's step) with `episodes` episodes a row.
+fn evaluated(eval_dir: &Path, run: &Path, episodes: u32) -> bool {
+    let Some(text) = std::fs::read_to_string(eval_dir.join("eval.json")).ok() else { return false };
+    let Some(v) = serde_json::from_str::<serde_json::Value>(&text).ok() else { return false };
+    let step = v["step"].as_u64();
+    step.is_some() && step == trained_to(run).ok().flatten() && v["spec"]["episodes"].as_u64() == Some(u64::from(episodes))
 }
 
 /// Runs `una pipeline`.
@@ -66,6 +147,7 @@ pub fn run(assets: &Assets, a: &PipelineArgs) -> anyhow::Result<()> {
     anyhow::ensure!(a.steps > a.learning_starts, "--steps must exceed --learning-starts");
     let out = &a.out;
     std::fs::create_dir_all(out).map_err(|e| anyhow::anyhow!("{}: {e}", out.display()))?;
+    claim_folder(out, a)?;
     let demos = out.join("demos");
     let human = out.join("models/human");
     let seed = a.seed.to_string();
@@ -98,7 +180,7 @@ pub fn run(assets: &Assets, a: &PipelineArgs) -> anyhow::Result<()> {
     for method in ["una-sac", "sac"] {
         let run = out.join("runs").join(method);
         runs.push((method, run.clone()));
-        let at = trained_to(&run);
+        let at = trained_to(&run)?;
         if at == Some(a.steps) {
             eprintln!("{method}: already trained to {} steps in {}", a.steps, run.display());
             continue;
@@ -124,7 +206,9 @@ pub fn run(assets: &Assets, a: &PipelineArgs) -> anyhow::Result<()> {
     for (method, run) in &runs {
         let eval_dir = out.join("eval").join(method);
         let json = eval_dir.join("eval.json");
-        if !json.is_file() {
+        if evaluated(&eval_dir, run, a.eval_episodes) {
+            eprintln!("{method}: already evaluated in {}", eval_dir.display());
+        } else {
             let mut args: Vec<String> = vec!["eval".into(), "--run".into(), s(run), "--episodes".into(), a.eval_episodes.to_string()];
             args.extend(["--human".into(), s(&human), "--out".into(), s(&eval_dir)]);
             stage(&args, assets)?;
@@ -132,12 +216,30 @@ pub fn run(assets: &Assets, a: &PipelineArgs) -> anyhow::Result<()> {
         let text = std::fs::read_to_string(&json).map_err(|e| anyhow::anyhow!("{}: {e}", json.display()))?;
         let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", json.display()))?;
         let rows: Vec<Row> = serde_json::from_value(v["rows"].clone()).map_err(|e| anyhow::anyhow!("{}: {e}", json.display()))?;
-        // The human-only row is the same for both methods: keep it once.
-        all_rows.extend(rows.into_iter().filter(|r| *method == "una-sac" || r.row != "human-only"));
+        all_rows.extend(comparison_rows(method, rows));
     }
     all_rows.sort_by_key(|r| r.noise as u8);
     let md = crate::eval::table(&all_rows);
     crate::dataset::store::write_atomic(&out.join("comparison.md"), md.as_bytes())?;
     println!("\n{md}\nwritten to {}", out.display());
     Ok(())
+}
+
+/// One method's evaluation rows as the comparison shows them: the
+/// human-only row is the same for every method (the same frozen human and
+/// seeds) and is kept with `una-sac`'s only; the AI-only row is named after
+/// its method (`ai-only (una-sac)`: the method's actor driving alone), and
+/// left out for a method without a human, where it is the method's own row.
+fn comparison_rows(method: &str, rows: Vec<Row>) -> Vec<Row> {
+    let has_human = crate::train::Method::parse(method).is_ok_and(crate::train::Method::has_human);
+    rows.into_iter()
+        .filter(|r| method == "una-sac" || r.row != "human-only")
+        .filter(|r| has_human || r.row != "ai-only")
+        .map(|mut r| {
+            if r.row == "ai-only" {
+                r.row = format!("ai-only ({method})");
+            }
+            r
+        })
+        .collect()
 }

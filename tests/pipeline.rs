@@ -1,0 +1,115 @@
+//! `una pipeline`, the README's main job, at a reduced scale (one
+//! demonstration per driver, 400 training steps, two test episodes a row):
+//! every stage runs and leaves its results, the comparison holds every row
+//! under every noise setting, a rerun skips every stage and prints the same
+//! table, a training stopped early and resumed gives the numbers of one run
+//! in one go, and a folder that holds another study or an unreadable
+//! checkpoint is refused with everything in it kept.
+#![allow(clippy::expect_used, clippy::unwrap_used)] // test code: a failed expect is a failed test
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn una(args: &[&str], cwd: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_una")).args(args).current_dir(cwd).output().expect("una runs")
+}
+
+fn pipeline(out: &str, steps: &str, extra: &[&str], cwd: &Path) -> Output {
+    let mut args =
+        vec!["pipeline", "--out", out, "--steps", steps, "--learning-starts", "200", "--demos-per-driver", "1", "--eval-episodes", "2"];
+    args.extend_from_slice(extra);
+    una(&args, cwd)
+}
+
+fn ok(o: &Output) -> String {
+    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert!(o.status.success(), "una pipeline failed: {err}");
+    err
+}
+
+fn read(p: &Path) -> String {
+    std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+fn json(p: &Path) -> serde_json::Value {
+    serde_json::from_str(&read(p)).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+#[test]
+fn the_pipeline_runs_every_stage_then_skips_them_resumes_to_the_same_numbers_and_keeps_what_it_refuses() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let cwd = dir.path();
+
+    // In one go.
+    let log = ok(&pipeline("a", "400", &[], cwd));
+    for stage in [
+        "una record",
+        "una fit-human",
+        "una train --method una-sac",
+        "una train --method sac",
+        "una eval --run a/runs/una-sac",
+        "una eval --run a/runs/sac",
+    ] {
+        assert!(log.contains(&format!("$ {stage}")), "stage '{stage}' did not run:\n{log}");
+    }
+    let a = cwd.join("a");
+    let table = read(&a.join("comparison.md"));
+    for noise in ["none", "HN", "AN", "HAN"] {
+        for row in ["una-sac", "human-only", "ai-only (una-sac)", "sac"] {
+            let n = table.lines().filter(|l| l.starts_with(&format!("| {row} | {noise} |"))).count();
+            assert_eq!(n, 1, "row '{row}' under {noise}: {n} times in\n{table}");
+        }
+    }
+    assert_eq!(table.lines().filter(|l| l.starts_with("| ")).count(), 1 + 16, "a header and 16 rows:\n{table}");
+    assert!(a.join("models/human/meta.json").is_file());
+    for m in ["una-sac", "sac"] {
+        assert!(a.join("runs").join(m).join("config.json").is_file(), "{m}'s run configuration");
+        let e = json(&a.join("eval").join(m).join("eval.json"));
+        assert_eq!(e["step"].as_u64(), Some(400), "{m} was evaluated at its last step");
+        assert_eq!(e["spec"]["episodes"].as_u64(), Some(2));
+    }
+    let settings = json(&a.join("pipeline.json"));
+    assert_eq!(settings["seed"].as_u64(), Some(1));
+    assert_eq!(settings["steps"].as_u64(), Some(400));
+
+    // Again: nothing to do, the same table.
+    let log = ok(&pipeline("a", "400", &[], cwd));
+    assert!(!log.contains("$ una "), "a finished pipeline ran a stage again:\n{log}");
+    for done in [
+        "already recorded",
+        "already fitted",
+        "una-sac: already trained",
+        "sac: already trained",
+        "una-sac: already evaluated",
+        "sac: already evaluated",
+    ] {
+        assert!(log.contains(done), "'{done}' missing:\n{log}");
+    }
+    assert_eq!(read(&a.join("comparison.md")), table, "a rerun changed the comparison");
+
+    // Stopped at 300 steps, then resumed to 400: the same numbers.
+    ok(&pipeline("b", "300", &[], cwd));
+    let log = ok(&pipeline("b", "400", &[], cwd));
+    assert_eq!(log.matches("--resume").count(), 2, "both trainings resume:\n{log}");
+    assert!(log.contains("$ una eval --run b/runs/una-sac"), "the stale evaluation was redone:\n{log}");
+    assert_eq!(read(&cwd.join("b/comparison.md")), table, "resumed training differs from one in one go");
+
+    // Another study in the same folder: refused, nothing touched.
+    let o = pipeline("a", "400", &["--seed", "2"], cwd);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(err.contains("--seed 1, not 2") && err.contains("pipeline.json"), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "one line: {err}");
+    assert_eq!(json(&a.join("pipeline.json"))["seed"].as_u64(), Some(1));
+    assert_eq!(read(&a.join("comparison.md")), table);
+
+    // An unreadable checkpoint: refused, the run kept as it was.
+    let meta = a.join("runs/una-sac/checkpoint/meta.json");
+    std::fs::write(&meta, b"{ truncated").expect("write");
+    let o = pipeline("a", "500", &[], cwd);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(err.contains("meta.json") && err.contains("to train it afresh"), "{err}");
+    assert!(a.join("runs/una-sac/metrics.csv").is_file(), "the run's metrics were removed");
+    assert_eq!(read(&meta), "{ truncated", "the checkpoint was touched");
+}
