@@ -112,12 +112,19 @@ impl Settings {
     }
 }
 
-/// Checks that `out` holds nothing or this study (its `pipeline.json`), and
-/// records `a`'s settings there.
+/// Whether any stage has left a result in `out` yet.
+fn holds_results(out: &Path) -> bool {
+    ["demos", "models", "runs", "eval"].iter().any(|d| out.join(d).exists())
+}
+
+/// Checks that `out` holds no results or this study's (its
+/// `pipeline.json`), and records `a`'s settings there. Settings that no
+/// stage got to use (a first invocation that failed at once, say on a
+/// misspelt scenario) are simply replaced.
 fn claim_folder(out: &Path, a: &PipelineArgs) -> anyhow::Result<()> {
     let path = out.join("pipeline.json");
     let now = Settings::of(a);
-    if path.is_file() {
+    if path.is_file() && holds_results(out) {
         let text = std::fs::read_to_string(&path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
         let before: Settings =
             serde_json::from_str(&text).map_err(|e| anyhow::anyhow!("{}: not a pipeline's settings: {e}", path.display()))?;
@@ -242,4 +249,44 @@ fn comparison_rows(method: &str, rows: Vec<Row>) -> Vec<Row> {
             r
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn args(out: &Path, seed: u64) -> PipelineArgs {
+        PipelineArgs {
+            out: out.to_path_buf(),
+            scenario: "t1-straight".into(),
+            demos_per_driver: 1,
+            steps: 400,
+            learning_starts: 200,
+            eval_episodes: 2,
+            seed,
+            corrector: "steady".into(),
+        }
+    }
+
+    #[test]
+    fn a_folder_is_refused_to_another_study_once_a_stage_has_left_results_there() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path();
+        claim_folder(out, &args(out, 1)).unwrap();
+        claim_folder(out, &args(out, 2)).unwrap();
+        assert_eq!(read_settings(out).seed, 2, "settings no stage used are replaced");
+        std::fs::create_dir_all(out.join("demos")).unwrap();
+        let e = claim_folder(out, &args(out, 3)).unwrap_err().to_string();
+        assert!(e.contains("--seed 2, not 3"), "{e}");
+        assert_eq!(read_settings(out).seed, 2, "the folder's settings are kept");
+        let mut more = args(out, 2);
+        more.steps = 800;
+        more.eval_episodes = 5;
+        claim_folder(out, &more).unwrap();
+        assert_eq!(read_settings(out), Settings::of(&more), "more steps and other test episodes are the same study");
+    }
+
+    fn read_settings(out: &Path) -> Settings {
+        serde_json::from_str(&std::fs::read_to_string(out.join("pipeline.json")).unwrap()).unwrap()
+    }
 }
