@@ -140,13 +140,15 @@ fn claim_folder(out: &Path, a: &PipelineArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Whether `eval_dir` holds an evaluation of `run` as it is now (its last
-/// checkpoint's step) with `episodes` episodes a row.
-fn evaluated(eval_dir: &Path, run: &Path, episodes: u32) -> bool {
-    let Some(text) = std::fs::read_to_string(eval_dir.join("eval.json")).ok() else { return false };
-    let Some(v) = serde_json::from_str::<serde_json::Value>(&text).ok() else { return false };
-    let step = v["step"].as_u64();
-    step.is_some() && step == trained_to(run).ok().flatten() && v["spec"]["episodes"].as_u64() == Some(u64::from(episodes))
+/// An evaluation's `eval.json`.
+fn read_eval(json: &Path) -> anyhow::Result<serde_json::Value> {
+    let text = std::fs::read_to_string(json).map_err(|e| anyhow::anyhow!("{}: {e}", json.display()))?;
+    serde_json::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", json.display()))
+}
+
+/// Whether an `eval.json` is of a run at `step` with `episodes` episodes a row.
+fn evaluates(v: &serde_json::Value, step: u64, episodes: u32) -> bool {
+    v["step"].as_u64() == Some(step) && v["spec"]["episodes"].as_u64() == Some(u64::from(episodes))
 }
 
 /// Runs `una pipeline`.
@@ -213,15 +215,19 @@ pub fn run(assets: &Assets, a: &PipelineArgs) -> anyhow::Result<()> {
     for (method, run) in &runs {
         let eval_dir = out.join("eval").join(method);
         let json = eval_dir.join("eval.json");
-        if evaluated(&eval_dir, run, a.eval_episodes) {
-            eprintln!("{method}: already evaluated in {}", eval_dir.display());
-        } else {
-            let mut args: Vec<String> = vec!["eval".into(), "--run".into(), s(run), "--episodes".into(), a.eval_episodes.to_string()];
-            args.extend(["--human".into(), s(&human), "--out".into(), s(&eval_dir)]);
-            stage(&args, assets)?;
-        }
-        let text = std::fs::read_to_string(&json).map_err(|e| anyhow::anyhow!("{}: {e}", json.display()))?;
-        let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", json.display()))?;
+        // Every run is at `a.steps` by now (trained or found so above).
+        let v = match read_eval(&json).ok().filter(|v| evaluates(v, a.steps, a.eval_episodes)) {
+            Some(v) => {
+                eprintln!("{method}: already evaluated in {}", eval_dir.display());
+                v
+            }
+            None => {
+                let mut args: Vec<String> = vec!["eval".into(), "--run".into(), s(run), "--episodes".into(), a.eval_episodes.to_string()];
+                args.extend(["--human".into(), s(&human), "--out".into(), s(&eval_dir)]);
+                stage(&args, assets)?;
+                read_eval(&json)?
+            }
+        };
         let rows: Vec<Row> = serde_json::from_value(v["rows"].clone()).map_err(|e| anyhow::anyhow!("{}: {e}", json.display()))?;
         all_rows.extend(comparison_rows(method, rows));
     }
