@@ -5,8 +5,8 @@
 //! model after each episode. This thread acts at normal priority, at once
 //! when a control step's result comes back; the gradient updates run on a
 //! thread of their own below it (`UNA_TRAINER_SCHED`,
-//! [`Trainer::update_in_background`]), as do the human model's updates and
-//! the evaluation, so that a busy machine gives the co-driver fewer updates
+//! [`Trainer::update_in_background`]), as do the human model's updates,
+//! the evaluation and the checkpoint's writing, so that a busy machine gives the co-driver fewer updates
 //! rather than late actions. The session is a new run folder: its
 //! `config.json`, metrics, checkpoint and human model, started from the
 //! trained run's networks.
@@ -104,7 +104,11 @@ fn train(t: &CodriveTraining, link: &LiveLink) -> Result<Option<EvalRecord>, Str
             }
         }
     }
-    trainer.save_checkpoint().map_err(|e| e.to_string())?;
+    // A session stopped early has not written its checkpoint yet; one that
+    // ran its steps wrote it in its last step.
+    if trainer.last_checkpoint() != Some(trainer.steps_done()) {
+        trainer.save_checkpoint().map_err(|e| e.to_string())?;
+    }
     if let Ok(mut s) = link.status().lock() {
         s.train_updates = trainer.updates_done() - updates_before;
     }

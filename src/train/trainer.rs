@@ -758,8 +758,9 @@ where
     /// whose update would start while the last one is still running starts
     /// none, so a busy machine gets fewer updates per step instead of late
     /// actions. With `lowered`, that thread runs below normal priority
-    /// ([`super::run_in_background`]), and so do the human model's updates
-    /// and the evaluations, each on a thread of its own. Off by default (and
+    /// ([`super::run_in_background`]), and so do the human model's updates,
+    /// the evaluations and the checkpoints' writing, each on a thread of its
+    /// own. Off by default (and
     /// with a fixed human source, which cannot be copied to that thread):
     /// the updates then run in each step, in order, and the run is
     /// reproducible from its seed.
@@ -1049,7 +1050,11 @@ where
     }
 
     /// Writes a checkpoint of everything into `out/checkpoint` (atomically:
-    /// the previous one stays valid until the new one is complete).
+    /// the previous one stays valid until the new one is complete). A
+    /// trainer whose updates run lowered ([`Self::update_in_background`])
+    /// writes it from a lowered thread too: the serialisation of every
+    /// network and optimiser state (≈ 35 ms of CPU at the paper's sizes)
+    /// would otherwise take a core from the window it runs beside.
     ///
     /// # Errors
     /// When the run has no folder or the files cannot be written.
@@ -1057,7 +1062,12 @@ where
         self.collect_update(true)?;
         let out =
             self.out.clone().ok_or_else(|| TrainError::Checkpoint { path: PathBuf::from("."), message: "the run has no folder".into() })?;
-        super::checkpoint::save(self, &out)?;
+        if self.background_lowered {
+            let this = &mut *self;
+            super::in_background(move || super::checkpoint::save(this, &out)).map_err(no_thread)??;
+        } else {
+            super::checkpoint::save(self, &out)?;
+        }
         self.last_checkpoint = Some(self.step);
         Ok(())
     }
