@@ -34,7 +34,7 @@ use super::method::{Method, SharedControlConfig, Uncertainty};
 use super::mixture::{
     HumanGaussian, LOG_SQRT_2PI, Mixture, arbitration_log_prob, at_clamp, atanh_clipped, human_variance, tanh_correction,
 };
-use super::nets::{Critic, MixtureActor, Temperature, TwinCritic};
+use super::nets::{Critic, MixtureActor, Temperature, TwinCritic, non_finite_parameters};
 use super::replay::Batch;
 use super::sac::{SacConfig, UpdateError, UpdateStats};
 
@@ -1574,6 +1574,16 @@ impl Agent {
         self.critic2_opt = adam.init().load(dir.join(second)).map_err(|e| err(second, &e))?;
         self.temperature_opt = adam.init().load(dir.join("temperature_opt.bpk")).map_err(|e| err("temperature_opt.bpk", &e))?;
         self.variance_opt = adam.init().load(dir.join("variance_opt.bpk")).map_err(|e| err("variance_opt.bpk", &e))?;
+        let finite =
+            |what: &str, n: usize| if n == 0 { Ok(()) } else { Err(err(what, &format!("holds {n} NaN or infinite parameter value(s)"))) };
+        finite("actor.bpk", non_finite_parameters(&self.actor))?;
+        finite("critic.bpk", non_finite_parameters(&self.critic))?;
+        finite("critic_target.bpk", non_finite_parameters(&self.critic_target))?;
+        finite("temperature.bpk", non_finite_parameters(&self.temperature))?;
+        finite("variance.bpk", non_finite_parameters(&self.variance))?;
+        if let Some(t) = &self.variance_target {
+            finite("variance_target.bpk", non_finite_parameters(t))?;
+        }
         self.rng = state.rng;
         self.noise_rng = state.noise_rng;
         self.updates = state.updates;
@@ -1835,6 +1845,33 @@ mod tests {
             let mut agent = Agent::with_method(method, obs.len(), 2, cfg.clone(), SharedControlConfig::default(), 7, &device);
             assert!(agent.act(&obs, Some(&h), det).human_weight.is_nan(), "{method:?} blends no Gaussians");
         }
+    }
+
+    /// Multiplies every float parameter by NaN.
+    struct Poison;
+
+    impl burn::module::ModuleMapper for Poison {
+        fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+            param.map(|t| t.mul_scalar(f32::NAN))
+        }
+    }
+
+    #[test]
+    fn a_checkpoint_whose_network_holds_nan_is_refused_naming_the_file() {
+        let device = super::super::device::training_device();
+        let cfg = SacConfig { hidden: 16, batch_size: 8, ..SacConfig::default() };
+        let agent = Agent::new(4, 2, cfg.clone(), 1, &device);
+        let dir = tempfile::tempdir().expect("temp dir");
+        let state = agent.save(dir.path()).expect("save");
+        assert_eq!(non_finite_parameters(&agent.critic), 0);
+        Agent::new(4, 2, cfg.clone(), 1, &device).load(dir.path(), state.clone()).expect("a sound checkpoint loads");
+        // The critics' file of a checkpoint gone bad (NaN values where the
+        // weights were: the evaluation would drive on NaN actions).
+        let poisoned = agent.critic.clone().map(&mut Poison);
+        assert_eq!(non_finite_parameters(&poisoned), poisoned.num_params());
+        poisoned.save_file(dir.path().join("critic.bpk")).expect("save");
+        let e = Agent::new(4, 2, cfg, 1, &device).load(dir.path(), state).expect_err("refused");
+        assert!(e.contains("critic.bpk") && e.contains("NaN"), "{e}");
     }
 
     #[test]

@@ -468,6 +468,10 @@ impl HumanModel {
         let mut m = Self::with_mask(meta.obs_dim, meta.masked_indices.clone(), observation_layout_hash, meta.config.clone(), device);
         let model = dir.join("model.bpk");
         m.net = m.net.clone().try_load_file(&model).map_err(|e| err(&model, e.to_string()))?;
+        let bad = super::nets::non_finite_parameters(&m.net);
+        if bad > 0 {
+            return Err(err(&model, format!("holds {bad} NaN or infinite parameter value(s)")));
+        }
         m.meta = meta;
         Ok(m)
     }
@@ -572,5 +576,37 @@ impl HumanFrames {
         for i in 0..other.len() {
             self.push_from(other, i, obs_dim);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::expect_used)]
+    use super::*;
+
+    /// Multiplies every float parameter by NaN.
+    struct Poison;
+
+    impl burn::module::ModuleMapper for Poison {
+        fn map_float<const D: usize>(&mut self, param: burn::module::Param<Tensor<D>>) -> burn::module::Param<Tensor<D>> {
+            param.map(|t| t.mul_scalar(f32::NAN))
+        }
+    }
+
+    #[test]
+    fn a_model_whose_network_holds_nan_is_refused_naming_the_file() {
+        let device = super::super::device::training_device();
+        let names: Vec<String> = (0..4).map(|i| format!("o{i}")).collect();
+        let fit = HumanFitConfig { hidden: 16, ..HumanFitConfig::default() };
+        let mut m = HumanModel::new(4, &names, "layout", fit, &device);
+        // As a fit leaves it (an unfitted model has no validation loss).
+        m.meta.validation_loss = 0.1;
+        let dir = tempfile::tempdir().expect("temp dir");
+        m.save(dir.path()).expect("save");
+        HumanModel::load(dir.path(), "layout", &device).expect("a sound model loads");
+        m.net = m.net.clone().map(&mut Poison);
+        m.save(dir.path()).expect("save");
+        let e = HumanModel::load(dir.path(), "layout", &device).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("model.bpk") && e.contains("NaN"), "{e}");
     }
 }

@@ -12,6 +12,24 @@ fn linear(inputs: usize, outputs: usize, device: &Device) -> Linear {
     super::device::materialize(LinearConfig::new(inputs, outputs).init(device))
 }
 
+/// How many of `module`'s parameter values are not finite (NaN or ±∞):
+/// a network loaded from a file holding any is unusable (its actions and
+/// values would be NaN, which the simulator would take as no input), so
+/// loads refuse it ([`super::agent::Agent::load`], the human model's).
+#[must_use]
+pub fn non_finite_parameters<M: Module>(module: &M) -> usize {
+    struct Count(usize);
+    impl burn::module::ModuleVisitor for Count {
+        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+            let values = param.val().into_data();
+            self.0 += values.iter::<f32>().filter(|v| !v.is_finite()).count();
+        }
+    }
+    let mut count = Count(0);
+    module.visit(&mut count);
+    count.0
+}
+
 /// Log-std bounds of the actor (SPEC.md).
 pub const LOG_STD_MIN: f32 = -5.0;
 /// Upper log-std bound.
