@@ -39,6 +39,22 @@ struct MethodRow {
     ratio_vs_sac: f64,
     ratio_min: f64,
     ratio_max: f64,
+    /// Both update threads' work per step (the arithmetic, without waits).
+    work_ms: f64,
+    /// `work_ms / update_ms`: how many of the two cores the update kept busy.
+    cores_busy: f64,
+    /// Work relative to `sac`'s in the same round (median).
+    work_vs_sac: f64,
+}
+
+/// One round of one method, per environment step, ms.
+#[derive(Debug, Clone, Copy)]
+struct Times {
+    act: f64,
+    /// The update's wall time.
+    update: f64,
+    /// CPU work of the update's two threads together (waits left out).
+    work: f64,
 }
 
 /// One method's agent with its fixed batch, timed in rounds.
@@ -66,7 +82,7 @@ impl<'h> Timed<'h> {
     }
 
     /// Mean act and update times over `steps` steps, ms.
-    fn time(&mut self, steps: usize) -> anyhow::Result<(f64, f64)> {
+    fn time(&mut self, steps: usize) -> anyhow::Result<Times> {
         let a_h = [0.1f32, 0.3];
         let human_src: Option<&dyn crate::train::HumanSource> =
             self.method.has_human().then_some(self.human as &dyn crate::train::HumanSource);
@@ -79,12 +95,18 @@ impl<'h> Timed<'h> {
             std::hint::black_box(self.agent.act(&self.obs, Some(&a_h), ActOptions::default()));
         }
         let act = t.elapsed().as_secs_f64() * 1e3 / steps as f64;
+        let before = self.agent.update_clock();
         let t = Instant::now();
         for _ in 0..steps {
             self.agent.update(&self.batch, human_src)?;
         }
-        let update = t.elapsed().as_secs_f64() * 1e3 / steps as f64;
-        Ok((act, update))
+        let wall = t.elapsed();
+        let after = self.agent.update_clock();
+        // Both threads' work: the update's own thread when it was not
+        // waiting for the helper, and the helper's jobs.
+        let work = wall.saturating_sub(after.waited.saturating_sub(before.waited)) + after.helper_busy.saturating_sub(before.helper_busy);
+        let per_step = |d: std::time::Duration| d.as_secs_f64() * 1e3 / steps as f64;
+        Ok(Times { act, update: per_step(wall), work: per_step(work) })
     }
 }
 
@@ -104,25 +126,28 @@ pub fn run(b: &MethodsBenchArgs) -> anyhow::Result<()> {
     let mut timed = METHODS.iter().map(|m| Timed::new(*m, &shared, &human)).collect::<anyhow::Result<Vec<_>>>()?;
     let sac = METHODS.iter().position(|m| *m == Method::Sac).unwrap_or(0);
     let per_round = b.steps.div_ceil(b.rounds);
-    // [method][round] = (act, update)
-    let mut times = vec![Vec::with_capacity(b.rounds); timed.len()];
+    // [method][round]
+    let mut times: Vec<Vec<Times>> = vec![Vec::with_capacity(b.rounds); timed.len()];
     for _ in 0..b.rounds {
         for (t, out) in timed.iter_mut().zip(times.iter_mut()) {
             out.push(t.time(per_round)?);
         }
     }
-    let step = |m: usize, r: usize| times[m][r].0 + times[m][r].1;
+    let step = |m: usize, r: usize| times[m][r].act + times[m][r].update;
     let rows: Vec<MethodRow> = (0..timed.len())
         .map(|m| {
             let ratios: Vec<f64> = (0..b.rounds).map(|r| step(m, r) / step(sac, r)).collect();
             MethodRow {
                 method: METHODS[m].as_str(),
-                act_ms: median(times[m].iter().map(|t| t.0).collect()),
-                update_ms: median(times[m].iter().map(|t| t.1).collect()),
+                act_ms: median(times[m].iter().map(|t| t.act).collect()),
+                update_ms: median(times[m].iter().map(|t| t.update).collect()),
                 step_ms: median((0..b.rounds).map(|r| step(m, r)).collect()),
                 ratio_vs_sac: median(ratios.clone()),
                 ratio_min: ratios.iter().copied().fold(f64::INFINITY, f64::min),
                 ratio_max: ratios.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+                work_ms: median(times[m].iter().map(|t| t.work).collect()),
+                cores_busy: median(times[m].iter().map(|t| t.work / t.update).collect()),
+                work_vs_sac: median((0..b.rounds).map(|r| times[m][r].work / times[sac][r].work).collect()),
             }
         })
         .collect();
@@ -133,13 +158,26 @@ pub fn run(b: &MethodsBenchArgs) -> anyhow::Result<()> {
             "training cost per environment step (act + 1 update, batch 256, 2x256), uncertainty {}, medians of {} rounds:",
             b.uncertainty, b.rounds
         );
-        println!("{:<9} {:>9} {:>10} {:>9} {:>8} {:>15}", "method", "act ms", "update ms", "step ms", "vs sac", "range vs sac");
+        println!(
+            "{:<9} {:>9} {:>10} {:>9} {:>8} {:>15} {:>9} {:>11} {:>12}",
+            "method", "act ms", "update ms", "step ms", "vs sac", "range vs sac", "work ms", "cores busy", "work vs sac"
+        );
         for r in &rows {
             println!(
-                "{:<9} {:>9.2} {:>10.2} {:>9.2} {:>7.2}x {:>7.2}–{:.2}x",
-                r.method, r.act_ms, r.update_ms, r.step_ms, r.ratio_vs_sac, r.ratio_min, r.ratio_max
+                "{:<9} {:>9.2} {:>10.2} {:>9.2} {:>7.2}x {:>7.2}–{:.2}x {:>9.2} {:>11.2} {:>11.2}x",
+                r.method,
+                r.act_ms,
+                r.update_ms,
+                r.step_ms,
+                r.ratio_vs_sac,
+                r.ratio_min,
+                r.ratio_max,
+                r.work_ms,
+                r.cores_busy,
+                r.work_vs_sac
             );
         }
+        println!("work: both update threads' CPU time without their waits for each other; cores busy: work / update time (of 2)");
     }
     Ok(())
 }

@@ -249,6 +249,9 @@ impl Jobs {
 struct Helper {
     tx: Option<std::sync::mpsc::Sender<Job>>,
     panic: std::sync::Arc<std::sync::Mutex<Option<Box<dyn std::any::Any + Send>>>>,
+    /// Nanoseconds spent running jobs (not waiting for them), for
+    /// [`Agent::update_clock`].
+    busy_ns: std::sync::Arc<std::sync::atomic::AtomicU64>,
     thread: Option<std::thread::JoinHandle<()>>,
 }
 
@@ -257,16 +260,21 @@ impl Helper {
         let (tx, rx) = std::sync::mpsc::channel::<Job>();
         let panic = std::sync::Arc::new(std::sync::Mutex::new(None));
         let slot = std::sync::Arc::clone(&panic);
+        let busy_ns = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+        let busy = std::sync::Arc::clone(&busy_ns);
         let thread = std::thread::Builder::new().name("una-update".into()).spawn(move || {
             while let Some(job) = recv_spinning(&rx) {
-                if let Err(payload) = std::panic::catch_unwind(std::panic::AssertUnwindSafe(job))
+                let start = std::time::Instant::now();
+                let ran = std::panic::catch_unwind(std::panic::AssertUnwindSafe(job));
+                busy.fetch_add(nanos(start.elapsed()), std::sync::atomic::Ordering::Relaxed);
+                if let Err(payload) = ran
                     && let Ok(mut s) = slot.lock()
                 {
                     s.get_or_insert(payload);
                 }
             }
         })?;
-        Ok(Self { tx: Some(tx), panic, thread: Some(thread) })
+        Ok(Self { tx: Some(tx), panic, busy_ns, thread: Some(thread) })
     }
 
     fn jobs(&self) -> Jobs {
@@ -319,8 +327,35 @@ impl<T> Pending<T> {
     /// it (the update's [`Helper::settle`] then resumes that panic, so the
     /// fallback is never assigned).
     fn wait_or(self, fallback: impl FnOnce() -> T) -> T {
-        recv_spinning(&self.0).unwrap_or_else(fallback)
+        let start = std::time::Instant::now();
+        let got = recv_spinning(&self.0);
+        WAITED_NS.with(|w| w.set(w.get().saturating_add(nanos(start.elapsed()))));
+        got.unwrap_or_else(fallback)
     }
+}
+
+std::thread_local! {
+    /// Nanoseconds this thread has spent waiting for its updates' helper
+    /// jobs, for [`Agent::update_clock`].
+    static WAITED_NS: std::cell::Cell<u64> = const { std::cell::Cell::new(0) };
+}
+
+fn nanos(d: std::time::Duration) -> u64 {
+    u64::try_from(d.as_nanos()).unwrap_or(u64::MAX)
+}
+
+/// Where an agent's updates have spent their time so far, for telling the
+/// arithmetic of an update from its two threads waiting on each other
+/// (`una bench methods`): take it before and after some updates on one
+/// thread; the update's own thread worked `wall − waited`, the helper
+/// `helper_busy`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct UpdateClock {
+    /// Time the calling thread spent waiting for helper jobs (spinning or
+    /// asleep).
+    pub waited: std::time::Duration,
+    /// Time the agent's helper thread spent running jobs.
+    pub helper_busy: std::time::Duration,
 }
 
 /// Both critics' values for `x` (`[N, state + action]`): `Q2` computed by
@@ -729,6 +764,17 @@ impl Agent {
     /// machine may leave the other core to it.
     pub fn set_update_threads(&mut self, threads: usize) {
         self.update_threads = threads.clamp(1, 2);
+    }
+
+    /// The update clock as it stands: the calling thread's waits and this
+    /// agent's helper's work ([`UpdateClock`]).
+    #[must_use]
+    pub fn update_clock(&self) -> UpdateClock {
+        let busy = self.helper.as_ref().map_or(0, |h| h.busy_ns.load(std::sync::atomic::Ordering::Relaxed));
+        UpdateClock {
+            waited: std::time::Duration::from_nanos(WAITED_NS.with(std::cell::Cell::get)),
+            helper_busy: std::time::Duration::from_nanos(busy),
+        }
     }
 
     /// A copy to update on another thread while this agent goes on acting
@@ -1845,6 +1891,23 @@ mod tests {
             let mut agent = Agent::with_method(method, obs.len(), 2, cfg.clone(), SharedControlConfig::default(), 7, &device);
             assert!(agent.act(&obs, Some(&h), det).human_weight.is_nan(), "{method:?} blends no Gaussians");
         }
+    }
+
+    #[test]
+    fn the_update_clock_counts_the_helpers_work_only_where_there_is_a_helper() {
+        let device = super::super::device::training_device();
+        let cfg = SacConfig { hidden: 16, batch_size: 8, ..SacConfig::default() };
+        let batch = Batch::uniform(&mut ChaCha8Rng::seed_from_u64(2), 8, 4, 2);
+        let mut two = Agent::new(4, 2, cfg.clone(), 1, &device);
+        let before = two.update_clock();
+        two.update(&batch, None).expect("update");
+        let after = two.update_clock();
+        assert!(after.helper_busy > before.helper_busy, "{before:?} → {after:?}");
+        assert!(after.waited >= before.waited);
+        let mut one = Agent::new(4, 2, cfg, 1, &device);
+        one.set_update_threads(1);
+        one.update(&batch, None).expect("update");
+        assert_eq!(one.update_clock().helper_busy, std::time::Duration::ZERO);
     }
 
     /// Multiplies every float parameter by NaN.
