@@ -83,7 +83,7 @@ fn trained_rows(method: Method, b: &Budget, human: Option<HumanModel>, eval_huma
                 t.step().unwrap();
             }
             let h: Option<&mut dyn una::drivers::Policy> = if with_human { Some(&mut *eval_human) } else { None };
-            evaluate(&mut env, t.agent_mut(), h, name, Noise::Hn, &spec)
+            evaluate(&mut env, t.agent_mut(), h, name, Noise::Hn, &spec).unwrap()
         })
         .collect()
 }

@@ -8,7 +8,7 @@ use super::args::{DeviceArgs, JsonArgs, SeedArgs};
 use crate::config::Assets;
 use crate::drivers::{Policy, ScriptedDriver};
 use crate::env::{DrivingEnv, Pendulum, observation_layout_hash};
-use crate::eval::{EvalSpec, Noise, Row, evaluate, table, write_episodes, write_steps};
+use crate::eval::{EvalSpec, Noise, evaluate, table, write_episodes, write_steps};
 use crate::train::checkpoint::load_agent;
 use crate::train::human::HumanModel;
 
@@ -68,7 +68,14 @@ pub fn run(assets: &Assets, a: &EvalArgs) -> anyhow::Result<()> {
     let (rows, step) = if cfg.env == "pendulum" {
         let (mut agent, meta) = load_agent(&a.run, "pendulum-v1", &device)?;
         let mut env = Pendulum::new();
-        (noises.iter().flat_map(|n| evaluate(&mut env, &mut agent, None, cfg.method.as_str(), *n, &spec)).collect::<Vec<Row>>(), meta.step)
+        let mut rows = Vec::new();
+        for n in &noises {
+            rows.extend(
+                evaluate(&mut env, &mut agent, None, cfg.method.as_str(), *n, &spec)
+                    .map_err(|e| anyhow::anyhow!("{}: {e}", a.run.display()))?,
+            );
+        }
+        (rows, meta.step)
     } else {
         let task = assets.task(&cfg.env)?;
         let (mut agent, meta) = load_agent(&a.run, &super::train::driving_fingerprint(&task), &device)?;
@@ -93,7 +100,10 @@ pub fn run(assets: &Assets, a: &EvalArgs) -> anyhow::Result<()> {
                 Some(b) => Some(b.as_mut()),
                 None => None,
             };
-            rows.extend(evaluate(&mut env, &mut agent, h, cfg.method.as_str(), *n, &spec));
+            rows.extend(
+                evaluate(&mut env, &mut agent, h, cfg.method.as_str(), *n, &spec)
+                    .map_err(|e| anyhow::anyhow!("{}: {e}", a.run.display()))?,
+            );
         }
         (rows, meta.step)
     };

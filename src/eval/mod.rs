@@ -173,6 +173,10 @@ impl Row {
 
 /// Runs `spec.episodes` episodes of each row (the method, human-only where
 /// there is a human, AI-only) under `noise`.
+///
+/// # Errors
+/// When a row's action is NaN or infinite at some step (a network or a
+/// human policy gone bad): which row, episode seed and step.
 pub fn evaluate<E: Env>(
     env: &mut E,
     agent: &mut Agent,
@@ -180,7 +184,7 @@ pub fn evaluate<E: Env>(
     method_name: &str,
     noise: Noise,
     spec: &EvalSpec,
-) -> Vec<Row>
+) -> Result<Vec<Row>, String>
 where
     E::Info: EpisodeInfo,
 {
@@ -195,14 +199,21 @@ where
     let mut shared = Vec::new();
     let mut ai = Vec::new();
     let mut alone = Vec::new();
+    let finite = |row: &str, r: RolloutResult, seed: u64| match r.non_finite_step {
+        Some(step) => Err(format!(
+            "{row} ({}): the action is NaN or infinite at step {step} of the evaluation episode with seed {seed}",
+            noise.as_str()
+        )),
+        None => Ok(r),
+    };
     for k in 0..spec.episodes {
         let seed = spec.seed + u64::from(k);
         let h = if uses_human { human.as_deref_mut() } else { None };
-        shared.push(rollout(env, Driver::Shared(agent, h), seed, opts));
+        shared.push(finite(method_name, rollout(env, Driver::Shared(agent, h), seed, opts), seed)?);
         let h = if uses_human { human.as_deref_mut() } else { None };
-        ai.push(rollout(env, Driver::Ai(agent, h), seed, opts));
+        ai.push(finite("ai-only", rollout(env, Driver::Ai(agent, h), seed, opts), seed)?);
         if let Some(h) = human.as_deref_mut() {
-            alone.push(rollout(env, Driver::Human(h), seed, opts));
+            alone.push(finite("human-only", rollout(env, Driver::Human(h), seed, opts), seed)?);
         }
     }
     rows.push(Row::from_results(method_name, noise, shared));
@@ -210,7 +221,7 @@ where
         rows.push(Row::from_results("human-only", noise, alone));
     }
     rows.push(Row::from_results("ai-only", noise, ai));
-    rows
+    Ok(rows)
 }
 
 fn pct(x: Option<f64>) -> String {
@@ -303,4 +314,37 @@ pub fn write_episodes(path: &Path, rows: &[Row]) -> std::io::Result<()> {
         }
     }
     w.flush()
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::expect_used)]
+    use super::*;
+
+    /// A human policy gone bad: NaN from its third step on.
+    struct NanAfter(u32);
+
+    impl Policy for NanAfter {
+        fn reset(&mut self, _seed: u64) {
+            self.0 = 0;
+        }
+        fn act(&mut self, _obs: &[f32]) -> [f32; 2] {
+            self.0 += 1;
+            if self.0 > 2 { [f32::NAN; 2] } else { [0.1; 2] }
+        }
+    }
+
+    #[test]
+    fn an_evaluation_whose_action_turns_nan_is_an_error_naming_the_row_episode_and_step() {
+        let device = crate::train::device::training_device();
+        let cfg = crate::train::SacConfig { hidden: 16, ..crate::train::SacConfig::default() };
+        let mut agent = Agent::new(3, 1, cfg, 1, &device);
+        let mut env = crate::env::pendulum::Pendulum::new();
+        let spec = EvalSpec { episodes: 2, ..EvalSpec::default() };
+        let rows = evaluate(&mut env, &mut agent, None, "sac", Noise::None, &spec).expect("a sound agent evaluates");
+        assert!(rows.iter().all(|r| r.results.iter().all(|e| e.non_finite_step.is_none())));
+        let mut bad = NanAfter(0);
+        let e = evaluate(&mut env, &mut agent, Some(&mut bad), "sac", Noise::None, &spec).expect_err("refused");
+        assert_eq!(e, "human-only (none): the action is NaN or infinite at step 2 of the evaluation episode with seed 1000");
+    }
 }

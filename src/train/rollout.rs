@@ -101,6 +101,11 @@ pub struct RolloutResult {
     pub smoothness: f64,
     /// Per-step log (when asked for).
     pub log: Vec<StepLog>,
+    /// The first control step whose action was NaN or infinite (the
+    /// simulator takes such an input as none, so the episode's numbers
+    /// mean nothing): a network gone bad. An evaluation refuses it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub non_finite_step: Option<u32>,
 }
 
 fn similarity(a: &[f32], b: &[f32]) -> f32 {
@@ -188,6 +193,9 @@ where
                 (a, StepLog { s_human: 1.0, ..StepLog::EMPTY })
             }
         };
+        if out.non_finite_step.is_none() && action.iter().any(|a| !a.is_finite()) {
+            out.non_finite_step = Some(out.steps);
+        }
         let s = env.step(&action);
         actions.extend_from_slice(&action);
         if opts.keep_steps {
