@@ -228,6 +228,52 @@ impl Env for NanAfter {
     }
 }
 
+/// Pendulum whose observations are NaN in the evaluation episodes only
+/// (their seeds), as a network gone bad in evaluation would act.
+#[derive(Clone)]
+struct NanInEvaluation {
+    inner: Pendulum,
+    nan: bool,
+}
+
+impl Env for NanInEvaluation {
+    type Info = ();
+    fn observation_dim(&self) -> usize {
+        3
+    }
+    fn action_dim(&self) -> usize {
+        1
+    }
+    fn reset(&mut self, seed: u64) -> Vec<f32> {
+        let base = una::train::trainer::EVAL_SEED_BASE;
+        self.nan = (base..base + 100).contains(&seed);
+        let obs = self.inner.reset(seed);
+        if self.nan { vec![f32::NAN; obs.len()] } else { obs }
+    }
+    fn step(&mut self, action: &[f32]) -> una::env::Step<()> {
+        let mut s = self.inner.step(action);
+        if self.nan {
+            s.obs.fill(f32::NAN);
+        }
+        s
+    }
+}
+
+#[test]
+fn an_evaluation_whose_action_turns_nan_stops_the_run_with_a_clear_error() {
+    let device = training_device();
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = config(300, 2, small_sac());
+    cfg.eval_every = 250;
+    cfg.checkpoint_every = 200;
+    let env = NanInEvaluation { inner: Pendulum::new(), nan: false };
+    let mut t = Trainer::new(cfg, env, "nan-eval", Some(dir.path()), &device, RunParts::default()).unwrap();
+    let msg = train(&mut t, |_, _| {}).unwrap_err().to_string();
+    assert!(msg.contains("at step 250") && msg.contains("NaN or infinite at step 0 of the evaluation episode with seed 1000000"), "{msg}");
+    // The last checkpoint before it is kept.
+    assert_eq!(una::train::checkpoint::read_meta(&dir.path().join("checkpoint")).unwrap().step, 200);
+}
+
 #[test]
 fn a_diverging_run_stops_with_a_clear_error_and_keeps_its_last_good_checkpoint() {
     let device = training_device();

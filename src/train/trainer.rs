@@ -240,6 +240,18 @@ pub enum TrainError {
     /// Recording a correction episode or updating the human model failed.
     #[error("online corrections: {0}")]
     Corrections(String),
+    /// The policy's action in an evaluation episode was NaN or infinite.
+    #[error(
+        "training stopped at step {step}: the policy's action is NaN or infinite at step {at} of the evaluation episode with seed {seed}"
+    )]
+    EvaluationNonFinite {
+        /// Environment step of the run.
+        step: u64,
+        /// The evaluation episode's seed.
+        seed: u64,
+        /// Its control step.
+        at: u32,
+    },
     /// A metrics file could not be written.
     #[error("{path}: {message}")]
     Io {
@@ -878,7 +890,7 @@ where
         let due = self.step == self.cfg.steps || (self.cfg.eval_every > 0 && self.step.is_multiple_of(self.cfg.eval_every));
         if due {
             self.collect_update(true)?;
-            let e = if self.background_lowered { super::in_background(|| self.evaluate()).map_err(no_thread)? } else { self.evaluate() };
+            let e = if self.background_lowered { super::in_background(|| self.evaluate()).map_err(no_thread)?? } else { self.evaluate()? };
             if let Some(m) = self.metrics.as_mut() {
                 m.evaluation(&e)?;
             }
@@ -1075,7 +1087,11 @@ where
     /// Runs the method's deterministic shared-control policy with the run's
     /// (current, frozen) human for the configured number of evaluation
     /// episodes, on fixed seeds (the same for every method and run).
-    pub fn evaluate(&mut self) -> EvalRecord {
+    ///
+    /// # Errors
+    /// [`TrainError::EvaluationNonFinite`] when an action of the policy is
+    /// NaN or infinite (the simulator would take it as no input).
+    pub fn evaluate(&mut self) -> Result<EvalRecord, TrainError> {
         let n = self.cfg.eval_episodes.max(1);
         let mut returns = Vec::with_capacity(n as usize);
         let mut successes = 0u32;
@@ -1091,6 +1107,9 @@ where
                 }
                 None => rollout(&mut self.eval_env, Driver::Shared(&mut self.agent, None), seed, opts),
             };
+            if let Some(at) = r.non_finite_step {
+                return Err(TrainError::EvaluationNonFinite { step: self.step, seed, at });
+            }
             for w in r.log.iter().map(|l| f64::from(l.human_weight)).filter(|w| w.is_finite()) {
                 weight_sum += w;
                 weight_steps += 1;
@@ -1104,13 +1123,13 @@ where
         let nf = f64::from(n);
         let mean = returns.iter().sum::<f64>() / nf;
         let std = (returns.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / nf).sqrt();
-        EvalRecord {
+        Ok(EvalRecord {
             step: self.step,
             mean_return: mean,
             std_return: std,
             success_rate: has_success.then(|| f64::from(successes) / nf),
             human_weight: (weight_steps > 0).then(|| weight_sum / weight_steps as f64),
-        }
+        })
     }
 }
 
