@@ -43,6 +43,13 @@ use super::sac::{SacConfig, UpdateError, UpdateStats};
 pub trait HumanSource {
     /// `[rows, act_dim]` actions in `[-1, 1]`, flat.
     fn actions(&self, obs: &[f32], rows: usize) -> Vec<f32>;
+
+    /// A copy of it that another thread can own, giving the same actions
+    /// (`None` where there is none): an update then computes the human's
+    /// actions on its helper thread while its own builds the actor's pass.
+    fn owned_copy(&self) -> Option<Box<dyn HumanSource + Send>> {
+        None
+    }
 }
 
 /// How to act.
@@ -1235,20 +1242,6 @@ impl Agent {
         self.updates += 1;
         let mut stats = UpdateStats::default();
 
-        // The human's action at s (una-*: the actor loss's π_h) and at s'
-        // (una-*, ula-sac: the executed-action rule in the TD target).
-        let (human_now, human_next) = match (self.method.uses_uncertainty(), human) {
-            (true, Some(h)) if self.method.is_una() => {
-                let mut both = batch.obs.clone();
-                both.extend_from_slice(&batch.next_obs);
-                let a = h.actions(&both, 2 * b);
-                (Some(self.matrix(&a[..b * d], b, d)), Some(self.matrix(&a[b * d..], b, d)))
-            }
-            (true, Some(h)) => (None, Some(self.matrix(&h.actions(&batch.next_obs, b), b, d))),
-            (true, None) => (None, Some(Tensor::zeros([b, d], &self.device))),
-            _ => (None, None),
-        };
-
         let variance_wanted = self.method.uses_uncertainty() && self.shared.uncertainty != Uncertainty::DoubleQ;
         let lr = self.cfg.learning_rate;
         // The other core: the second critic's passes (its target, its
@@ -1264,18 +1257,51 @@ impl Agent {
         }
         let jobs = self.helper.as_ref().map_or(Jobs(None), Helper::jobs);
 
+        // The human's action at s (una-*: the actor loss's π_h) and at s'
+        // (una-*, ula-sac: the executed-action rule in the TD target). For
+        // una-*, s and s′ in one pass, on the helper when the human can be
+        // handed over (while this thread builds the actor's pass below).
+        let una_human = (self.method.uses_uncertainty() && self.method.is_una()).then_some(human).flatten();
+        let both_obs = || {
+            let mut both = batch.obs.clone();
+            both.extend_from_slice(&batch.next_obs);
+            both
+        };
+        let handed = match (una_human, &jobs.0) {
+            (Some(h), Some(_)) => h.owned_copy().map(|h| {
+                let both = both_obs();
+                jobs.spawn(move || h.actions(&both, 2 * b))
+            }),
+            _ => None,
+        };
+
         // The actor's pass at s for its loss (the autodiff graphs are
-        // built there); una-* also takes its values for σ_h at s.
+        // built there); una-* also takes its values for σ_h at s. On the
+        // helper unless the helper computes the human's actions.
         let (mixture_tx, mixture_rx) = std::sync::mpsc::channel();
         let (actor, o, una, dev) = (self.actor.clone(), obs.clone(), self.method.is_una(), self.device.clone());
-        let actor_pass = jobs.spawn(move || {
+        let actor_job = move || {
             let pass = ActorPass::new(&actor, &o, !una, &dev);
             if let ActorPass::Whole(m) = &pass {
                 let plain = Mixture { log_w: m.log_w.clone().inner(), mean: m.mean.clone().inner(), log_std: m.log_std.clone().inner() };
                 let _ = mixture_tx.send(plain);
             }
             pass
-        });
+        };
+        let actor_pass = if handed.is_some() { Jobs(None).spawn(actor_job) } else { jobs.spawn(actor_job) };
+
+        let (human_now, human_next) = match (self.method.uses_uncertainty(), una_human, human) {
+            (true, Some(h), _) => {
+                let a = match handed {
+                    Some(pending) => pending.wait_or(|| h.actions(&both_obs(), 2 * b)),
+                    None => h.actions(&both_obs(), 2 * b),
+                };
+                (Some(self.matrix(&a[..b * d], b, d)), Some(self.matrix(&a[b * d..], b, d)))
+            }
+            (true, None, Some(h)) => (None, Some(self.matrix(&h.actions(&batch.next_obs, b), b, d))),
+            (true, None, None) => (None, Some(Tensor::zeros([b, d], &self.device))),
+            _ => (None, None),
+        };
 
         // Critic target (Eq. 34): y = r + γ(1 − term)(min Q̄(s', a') − c').
         let (a_next, cost_next) = self.next_action(&next_obs, human_next, &mut stats, &jobs);
@@ -1823,13 +1849,70 @@ mod tests {
     }
 
     /// A fixed human for the update tests: a smooth function of the state.
-    struct TestHuman;
+    /// It notes the name of each thread that asks it, and can be handed to
+    /// another thread (`ownable`) or not.
+    #[derive(Clone, Default)]
+    struct TestHuman {
+        ownable: bool,
+        asked_on: std::sync::Arc<std::sync::Mutex<Vec<String>>>,
+    }
+
+    impl TestHuman {
+        fn ownable() -> Self {
+            Self { ownable: true, ..Self::default() }
+        }
+
+        fn threads(&self) -> Vec<String> {
+            self.asked_on.lock().map(|v| v.clone()).unwrap_or_default()
+        }
+    }
 
     impl HumanSource for TestHuman {
         fn actions(&self, obs: &[f32], rows: usize) -> Vec<f32> {
+            if let Ok(mut v) = self.asked_on.lock() {
+                v.push(std::thread::current().name().unwrap_or("unnamed").to_owned());
+            }
             let cols = obs.len() / rows.max(1);
             (0..rows).flat_map(|r| [(obs[r * cols] * 0.7).tanh(), (obs[r * cols + 1] - 0.2).tanh()]).collect()
         }
+
+        fn owned_copy(&self) -> Option<Box<dyn HumanSource + Send>> {
+            self.ownable.then(|| Box::new(self.clone()) as Box<dyn HumanSource + Send>)
+        }
+    }
+
+    #[test]
+    fn una_hands_the_human_to_the_helper_where_it_can_with_the_same_numbers() {
+        let device = super::super::device::training_device();
+        let (obs_dim, d, n) = (6, 2, 32);
+        let cfg = SacConfig { hidden: 32, batch_size: n, ..SacConfig::default() };
+        let make = || Agent::with_method(Method::UnaSac, obs_dim, d, cfg.clone(), SharedControlConfig::default(), 4, &device);
+        let first = make();
+        let dir = tempfile::tempdir().expect("temp dir");
+        let state = first.save(dir.path()).expect("save");
+        // Two threads with a human that can be handed over, two threads
+        // with one that cannot, and one thread.
+        let (handed, kept, single) = (TestHuman::ownable(), TestHuman::default(), TestHuman::ownable());
+        let mut runs = Vec::new();
+        for (human, threads) in [(&handed, 2), (&kept, 2), (&single, 1)] {
+            let mut agent = make();
+            agent.load(dir.path(), state.clone()).expect("load");
+            agent.set_update_threads(threads);
+            let mut rng = ChaCha8Rng::seed_from_u64(9);
+            let stats: Vec<String> = (0..3)
+                .map(|_| {
+                    let batch = Batch::uniform(&mut rng, n, agent.state_dim(), d);
+                    serde_json::to_string(&agent.update(&batch, Some(human as &dyn HumanSource)).expect("update")).unwrap_or_default()
+                })
+                .collect();
+            runs.push(stats);
+        }
+        assert_eq!(runs[0], runs[1], "handing the human over changes no number");
+        assert_eq!(runs[0], runs[2], "nor does one thread");
+        let here = std::thread::current().name().unwrap_or("unnamed").to_owned();
+        assert_eq!(handed.threads(), vec!["una-update".to_owned(); 3], "the helper asked the handed-over human");
+        assert_eq!(kept.threads(), vec![here.clone(); 3], "the update's own thread asked the other");
+        assert_eq!(single.threads(), vec![here; 3], "one thread asks it itself");
     }
 
     #[test]
@@ -1848,9 +1931,10 @@ mod tests {
             one.set_update_threads(1);
             let sd = two.state_dim();
             let mut rng = ChaCha8Rng::seed_from_u64(5);
+            let human = TestHuman::ownable();
             for _ in 0..3 {
                 let batch = Batch::uniform(&mut rng, n, sd, d);
-                let human = method.has_human().then_some(&TestHuman as &dyn HumanSource);
+                let human = method.has_human().then_some(&human as &dyn HumanSource);
                 let a = two.update(&batch, human).expect("two threads");
                 let b = one.update(&batch, human).expect("one thread");
                 let json = |s: &UpdateStats| serde_json::to_string(s).unwrap_or_default();

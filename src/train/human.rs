@@ -481,6 +481,10 @@ impl super::agent::HumanSource for HumanModel {
     fn actions(&self, obs: &[f32], rows: usize) -> Vec<f32> {
         self.predict(obs, rows)
     }
+
+    fn owned_copy(&self) -> Option<Box<dyn super::agent::HumanSource + Send>> {
+        Some(Box::new(self.clone()))
+    }
 }
 
 /// The reference policy of Eq. 46 from `path`: another human model's

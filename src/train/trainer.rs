@@ -181,6 +181,13 @@ impl HumanSource for TrainHuman {
             Self::Source(s) => s.actions(obs, rows),
         }
     }
+
+    fn owned_copy(&self) -> Option<Box<dyn HumanSource + Send>> {
+        match self {
+            Self::Model(m) => m.owned_copy(),
+            Self::Source(s) => s.owned_copy(),
+        }
+    }
 }
 
 /// A [`HumanSource`] as a [`Policy`] (for evaluation rollouts).
