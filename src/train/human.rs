@@ -187,7 +187,9 @@ pub struct HumanModelMeta {
     pub drivers: Vec<String>,
     /// The fitting configuration.
     pub config: HumanFitConfig,
-    /// Final validation loss (mean squared action error).
+    /// Final validation loss (mean squared action error); NaN for a model
+    /// that was never fitted (written as `null`).
+    #[serde(deserialize_with = "nan_if_null")]
     pub validation_loss: f64,
     /// Validation loss per driver.
     pub validation_loss_per_driver: BTreeMap<String, f64>,
@@ -197,6 +199,12 @@ pub struct HumanModelMeta {
     /// actor, else the reference policy it was copied from.
     #[serde(default)]
     pub reference: Option<String>,
+}
+
+/// A number that JSON holds as `null` where it was NaN (serde_json writes
+/// NaN so).
+fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }
 
 /// Why a human model could not be fitted, saved or loaded.
@@ -598,13 +606,25 @@ mod tests {
     }
 
     #[test]
+    fn an_unfitted_model_saves_and_loads_with_no_validation_loss() {
+        let device = super::super::device::training_device();
+        let names: Vec<String> = (0..4).map(|i| format!("o{i}")).collect();
+        let m = HumanModel::new(4, &names, "layout", HumanFitConfig { hidden: 16, ..HumanFitConfig::default() }, &device);
+        let dir = tempfile::tempdir().expect("temp dir");
+        m.save(dir.path()).expect("save");
+        let text = std::fs::read_to_string(dir.path().join("meta.json")).expect("meta.json");
+        assert!(text.contains("\"validation_loss\": null"), "{text}");
+        let back = HumanModel::load(dir.path(), "layout", &device).expect("an unfitted model loads");
+        assert!(back.meta.validation_loss.is_nan());
+        assert_eq!(back.predict(&[0.1, 0.2, 0.3, 0.4], 1), m.predict(&[0.1, 0.2, 0.3, 0.4], 1));
+    }
+
+    #[test]
     fn a_model_whose_network_holds_nan_is_refused_naming_the_file() {
         let device = super::super::device::training_device();
         let names: Vec<String> = (0..4).map(|i| format!("o{i}")).collect();
         let fit = HumanFitConfig { hidden: 16, ..HumanFitConfig::default() };
         let mut m = HumanModel::new(4, &names, "layout", fit, &device);
-        // As a fit leaves it (an unfitted model has no validation loss).
-        m.meta.validation_loss = 0.1;
         let dir = tempfile::tempdir().expect("temp dir");
         m.save(dir.path()).expect("save");
         HumanModel::load(dir.path(), "layout", &device).expect("a sound model loads");
