@@ -242,6 +242,7 @@ fn profiles_validate_and_round_trip() {
 fn device_matching_by_ids_or_name() {
     let g29 = preset("g29").device;
     assert!(g29.matches(Some(0x046d), Some(0xc24f), "Logitech G29 Driving Force Racing Wheel"));
+    assert!(g29.matches(Some(0x046d), Some(0xc266), "Logitech G923 Racing Wheel for PlayStation and PC"));
     assert!(!g29.matches(Some(0x046d), Some(0xc262), "Logitech G920"));
     assert!(!g29.matches(None, None, "whatever"));
     assert!(preset("gamepad").device.matches(None, None, "Microsoft X-Box 360 pad"));
