@@ -9,7 +9,7 @@ use std::sync::{Arc, Mutex};
 
 use crate::input::gilrs_backend::{DeviceInfo, Devices, GilrsDevice};
 use crate::input::keyboard::{KeyboardInput, KeyboardShared};
-use crate::input::profile::{WheelProfile, find_profile, profile_files};
+use crate::input::profile::{WheelProfile, find_profile, matching_profile};
 use crate::input::script::ScriptedDevice;
 use crate::input::{DeviceInput, InputSource};
 use crate::session::live::InputFactory;
@@ -60,24 +60,32 @@ impl InputSpec {
 }
 
 /// The profile for a device: the one named, else the first whose device
-/// match fits, else `gamepad`.
+/// match fits (the user's own before the presets), else `gamepad`, with a
+/// line saying so when a device was there that no profile is for.
 ///
 /// # Errors
 /// When the named profile does not load.
-pub fn profile_for(assets_dir: &Path, named: Option<&str>, device: Option<&DeviceInfo>) -> Result<WheelProfile, String> {
+pub fn profile_for(assets_dir: &Path, named: Option<&str>, device: Option<&DeviceInfo>) -> Result<(WheelProfile, Option<String>), String> {
     if let Some(n) = named {
-        return find_profile(assets_dir, n).map(|(_, p)| p).map_err(|e| e.to_string());
+        return find_profile(assets_dir, n).map(|(_, p)| (p, None)).map_err(|e| e.to_string());
     }
-    if let Some(d) = device {
-        for (_, path) in profile_files(assets_dir) {
-            if let Ok(p) = WheelProfile::load(&path)
-                && p.device.matches(d.vendor_id, d.product_id, &d.name)
-            {
-                return Ok(p);
-            }
-        }
+    if let Some(d) = device
+        && let Some((_, p)) = matching_profile(assets_dir, d.vendor_id, d.product_id, &d.name)
+    {
+        return Ok((p, None));
     }
-    find_profile(assets_dir, "gamepad").map(|(_, p)| p).map_err(|e| e.to_string())
+    let fallback = find_profile(assets_dir, "gamepad").map(|(_, p)| p).map_err(|e| e.to_string())?;
+    let notice = device.map(|d| {
+        let ids = match (d.vendor_id, d.product_id) {
+            (Some(v), Some(p)) => format!(" ({v:04x}:{p:04x})"),
+            _ => String::new(),
+        };
+        format!(
+            "no wheel profile is for '{}'{ids}: reading it as {}; map it with `una calibrate` (then it is picked up by itself)",
+            d.name, fallback.name
+        )
+    });
+    Ok((fallback, notice))
 }
 
 /// Builds the factory the live loop calls on its thread. Files are read
@@ -93,7 +101,7 @@ pub fn factory(spec: &InputSpec, assets_dir: &Path, keyboard: &Arc<Mutex<Keyboar
         }
         InputSpec::Script(file, profile) => {
             let device = ScriptedDevice::open(file).map_err(|e| e.to_string())?;
-            let profile = profile_for(assets_dir, Some(profile), None)?;
+            let (profile, _) = profile_for(assets_dir, Some(profile), None)?;
             Ok(Box::new(move || Ok(Box::new(DeviceInput::new(device, profile)) as Box<dyn InputSource>)))
         }
         InputSpec::Wheel(named) => {
@@ -103,7 +111,10 @@ pub fn factory(spec: &InputSpec, assets_dir: &Path, keyboard: &Arc<Mutex<Keyboar
                 let devices = Devices::open().map_err(|e| e.to_string())?;
                 let list = devices.list();
                 let first = list.iter().find(|d| d.connected).cloned();
-                let profile = profile_for(&dir, named.as_deref(), first.as_ref())?;
+                let (profile, notice) = profile_for(&dir, named.as_deref(), first.as_ref())?;
+                if let Some(n) = notice {
+                    eprintln!("note: {n}");
+                }
                 let mut device = GilrsDevice::open(devices, profile.device.clone()).map_err(|e| e.to_string())?;
                 if profile.force_feedback.enabled {
                     device.enable_force();
@@ -117,6 +128,30 @@ pub fn factory(spec: &InputSpec, assets_dir: &Path, keyboard: &Arc<Mutex<Keyboar
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_device_no_profile_is_for_is_read_as_a_gamepad_and_said_so() {
+        let assets = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets");
+        let device = |name: &str, vendor: u16, product: u16| DeviceInfo {
+            id: 0,
+            name: name.into(),
+            vendor_id: Some(vendor),
+            product_id: Some(product),
+            connected: true,
+            axes: Vec::new(),
+            buttons: Vec::new(),
+            devpath: String::new(),
+            force_feedback: false,
+        };
+        let unknown = device("Acme Racing Wheel", 0xfffe, 0x0001);
+        let (p, notice) = profile_for(&assets, None, Some(&unknown)).expect("the fallback loads");
+        assert_eq!(p.name, "Gamepad (Xbox layout)");
+        let n = notice.unwrap_or_default();
+        assert!(n.contains("'Acme Racing Wheel' (fffe:0001)") && n.contains("una calibrate"), "{n}");
+        // Named, or no device at all: nothing to say.
+        assert!(profile_for(&assets, Some("t300rs"), Some(&unknown)).expect("t300rs").1.is_none());
+        assert!(profile_for(&assets, None, None).expect("gamepad").1.is_none());
+    }
 
     #[test]
     fn specs_parse() {

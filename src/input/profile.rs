@@ -332,8 +332,11 @@ pub fn user_profile_dir() -> Option<PathBuf> {
 /// the same name), then the shipped presets. `(name, path)`, sorted by name.
 #[must_use]
 pub fn profile_files(assets_dir: &Path) -> Vec<(String, PathBuf)> {
+    profile_files_in(user_profile_dir().into_iter().chain(std::iter::once(assets_dir.join("wheels"))))
+}
+
+fn profile_files_in(dirs: impl Iterator<Item = PathBuf>) -> Vec<(String, PathBuf)> {
     let mut out: Vec<(String, PathBuf)> = Vec::new();
-    let dirs = user_profile_dir().into_iter().chain(std::iter::once(assets_dir.join("wheels")));
     for dir in dirs {
         let Ok(rd) = std::fs::read_dir(&dir) else { continue };
         let mut here: Vec<(String, PathBuf)> = rd
@@ -347,6 +350,28 @@ pub fn profile_files(assets_dir: &Path) -> Vec<(String, PathBuf)> {
     }
     out.sort();
     out
+}
+
+/// The profile for a plugged-in device (USB ids and name) when one says it
+/// is for that device: the user's own (`una calibrate` records the device's
+/// ids) before the shipped presets, each folder's in name order.
+#[must_use]
+pub fn matching_profile(assets_dir: &Path, vendor: Option<u16>, product: Option<u16>, name: &str) -> Option<(PathBuf, WheelProfile)> {
+    matching_profile_in(user_profile_dir().as_deref(), assets_dir, vendor, product, name)
+}
+
+/// [`matching_profile`] with the user's folder given.
+#[must_use]
+pub fn matching_profile_in(
+    user_dir: Option<&Path>,
+    assets_dir: &Path,
+    vendor: Option<u16>,
+    product: Option<u16>,
+    name: &str,
+) -> Option<(PathBuf, WheelProfile)> {
+    let dirs = user_dir.map(Path::to_path_buf).into_iter().chain(std::iter::once(assets_dir.join("wheels")));
+    dirs.flat_map(|d| profile_files_in(std::iter::once(d)))
+        .find_map(|(_, path)| WheelProfile::load(&path).ok().filter(|p| p.device.matches(vendor, product, name)).map(|p| (path, p)))
 }
 
 /// Finds a profile by name (user folder, then `assets/wheels/`) or path.
