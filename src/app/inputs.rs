@@ -88,6 +88,21 @@ pub fn profile_for(assets_dir: &Path, named: Option<&str>, device: Option<&Devic
     Ok((fallback, notice))
 }
 
+/// The device to drive with among those gilrs lists: the first connected
+/// one that a profile names by its USB ids (a wheel with a preset or a
+/// calibration), else the first connected one a profile names at all (by
+/// its name, like a gamepad), else the first connected one — so a wheel is
+/// chosen over a gamepad plugged in beside it.
+#[must_use]
+pub fn pick_device<'a>(assets_dir: &Path, list: &'a [DeviceInfo]) -> Option<&'a DeviceInfo> {
+    let rank = |d: &DeviceInfo| match matching_profile(assets_dir, d.vendor_id, d.product_id, &d.name) {
+        Some((_, p)) if p.device.vendor_id.is_some() => 0,
+        Some(_) => 1,
+        None => 2,
+    };
+    list.iter().filter(|d| d.connected).min_by_key(|d| rank(d))
+}
+
 /// Builds the factory the live loop calls on its thread. Files are read
 /// here, so a bad script or profile is an error before the window opens.
 ///
@@ -110,7 +125,7 @@ pub fn factory(spec: &InputSpec, assets_dir: &Path, keyboard: &Arc<Mutex<Keyboar
             Ok(Box::new(move || {
                 let devices = Devices::open().map_err(|e| e.to_string())?;
                 let list = devices.list();
-                let first = list.iter().find(|d| d.connected).cloned();
+                let first = pick_device(&dir, &list).cloned();
                 let (profile, notice) = profile_for(&dir, named.as_deref(), first.as_ref())?;
                 if let Some(n) = notice {
                     eprintln!("note: {n}");
@@ -129,10 +144,8 @@ pub fn factory(spec: &InputSpec, assets_dir: &Path, keyboard: &Arc<Mutex<Keyboar
 mod tests {
     use super::*;
 
-    #[test]
-    fn a_device_no_profile_is_for_is_read_as_a_gamepad_and_said_so() {
-        let assets = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets");
-        let device = |name: &str, vendor: u16, product: u16| DeviceInfo {
+    fn device(name: &str, vendor: u16, product: u16) -> DeviceInfo {
+        DeviceInfo {
             id: 0,
             name: name.into(),
             vendor_id: Some(vendor),
@@ -142,7 +155,28 @@ mod tests {
             buttons: Vec::new(),
             devpath: String::new(),
             force_feedback: false,
-        };
+        }
+    }
+
+    #[test]
+    fn a_wheel_is_chosen_over_a_gamepad_beside_it() {
+        let assets = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets");
+        let pad = device("Microsoft X-Box 360 pad", 0x045e, 0x028e);
+        let odd = device("Acme Joystick", 0xfffe, 0x0002);
+        let mut g29 = device("Logitech G29 Driving Force Racing Wheel", 0x046d, 0xc24f);
+        let name = |list: &[DeviceInfo]| pick_device(&assets, list).map(|d| d.name.clone());
+        assert_eq!(name(&[odd.clone(), pad.clone(), g29.clone()]).as_deref(), Some(g29.name.as_str()));
+        assert_eq!(name(&[odd.clone(), pad.clone()]).as_deref(), Some(pad.name.as_str()));
+        assert_eq!(name(std::slice::from_ref(&odd)).as_deref(), Some(odd.name.as_str()));
+        // A wheel that is unplugged is not chosen.
+        g29.connected = false;
+        assert_eq!(name(&[g29, pad.clone()]).as_deref(), Some(pad.name.as_str()));
+        assert!(name(&[]).is_none());
+    }
+
+    #[test]
+    fn a_device_no_profile_is_for_is_read_as_a_gamepad_and_said_so() {
+        let assets = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets");
         let unknown = device("Acme Racing Wheel", 0xfffe, 0x0001);
         let (p, notice) = profile_for(&assets, None, Some(&unknown)).expect("the fallback loads");
         assert_eq!(p.name, "Gamepad (Xbox layout)");
