@@ -146,3 +146,50 @@ fn an_action_in_time_drives_the_next_physics_step_without_a_held_one() {
     // one at every control step (and, not parked, 30 more in the 300 ms).
     assert!(status.held_ticks * 4 <= steps, "{} physics steps held over {steps} control steps", status.held_ticks);
 }
+
+/// Force feedback while co-driving, as in `una drive`: the wheel is pulled
+/// toward the centre while the car drives (whoever has authority), never
+/// above the profile's cap and only by a ramp, and is free in the
+/// countdown, while the wheel is unplugged, after the last step and at the end.
+#[test]
+fn wheel_forces_centre_the_wheel_while_the_co_driver_drives_and_are_zero_otherwise() {
+    let dir = tempfile::tempdir().unwrap();
+    let task = common::task("t1-straight");
+    // The wheel rests a little right of centre (below the takeover
+    // threshold), pedals released; it is unplugged from 1.2 s to 1.6 s.
+    let ev = |t: f64, code: u16, value: f64| TimedEvent { t_s: t, event: RawEvent::Axis { code, value } };
+    let at_rest = |t: f64| vec![ev(t, 0, 32767.5 * 1.05), ev(t, 1, 255.0), ev(t, 2, 255.0), ev(t, 5, 255.0)];
+    let mut events = at_rest(0.0);
+    events.push(TimedEvent { t_s: 1.2, event: RawEvent::Disconnected });
+    events.push(TimedEvent { t_s: 1.6, event: RawEvent::Connected });
+    events.extend(at_rest(1.6));
+    let profile = WheelProfile::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/wheels/g29.toml")).unwrap();
+    let (cap, ramp) = (profile.force_feedback.max_force, profile.force_feedback.ramp_per_s);
+    let forces = common::Forces::default();
+    let input = common::force_recording_input(events, profile, &forces);
+    let (_, cfg) = g29_session(Vec::new(), &task, 0.3, dir.path().join("corrections"));
+    let steps = 50u64;
+    let session = CodriveSession::start(cfg, input, "sac", steps).unwrap();
+    let mut env = LiveEnv::Live(session.link());
+    env.reset(3);
+    for _ in 0..steps {
+        let s = env.step(&[0.0, 0.4]);
+        assert!(!s.terminated && !s.truncated, "{:?}", s.info.outcome);
+    }
+    std::thread::sleep(Duration::from_millis(200));
+    let status = session.status();
+    assert!(!status.intervening, "the wheel stayed below the takeover threshold");
+    session.stop().unwrap();
+    let f = forces.lock().unwrap().clone();
+    let during = |a: f64, b: f64| f.iter().filter(|(t, _)| *t > a && *t < b).map(|(_, x)| *x).collect::<Vec<_>>();
+    assert!(during(0.0, 0.3).iter().all(|x| *x == 0.0), "no force in the countdown");
+    let driving = during(0.8, 1.2);
+    assert!(!driving.is_empty() && driving.iter().all(|x| *x < -1e-3), "the wheel is pulled back left, toward the centre: {driving:?}");
+    assert!(during(1.22, 1.6).iter().all(|x| *x == 0.0), "zero while the wheel is gone");
+    let again = during(2.2, 2.6);
+    assert!(!again.is_empty() && again.iter().all(|x| *x < -1e-3), "centring again once it is back: {again:?}");
+    assert!(f.iter().all(|(_, x)| x.abs() <= cap + 1e-12), "never above the profile's cap");
+    let step = ramp * task.scenario.rates.physics_dt_s() + 1e-9;
+    assert!(f.windows(2).filter(|w| w[1].1.abs() > w[0].1.abs()).all(|w| (w[1].1 - w[0].1).abs() <= step), "force rises by a ramp");
+    assert_eq!(f.last().map(|x| x.1), Some(0.0), "zero at the end");
+}

@@ -191,26 +191,6 @@ fn real_time_pacing_holds_the_physics_rate() {
     assert!(s.ticks >= 60);
 }
 
-/// A scripted device that keeps every force the loop sends it.
-struct ForceRecorder {
-    inner: ScriptedDevice,
-    forces: Arc<std::sync::Mutex<Vec<(f64, f64)>>>,
-    t: f64,
-}
-
-impl una::input::RawDevice for ForceRecorder {
-    fn describe(&self) -> String {
-        "force recorder".into()
-    }
-    fn events(&mut self, t_s: f64, out: &mut Vec<RawEvent>) {
-        self.t = t_s;
-        self.inner.events(t_s, out);
-    }
-    fn set_force(&mut self, force: f64) {
-        self.forces.lock().unwrap().push((self.t, force));
-    }
-}
-
 #[test]
 fn wheel_forces_centre_the_wheel_while_driving_and_are_zero_otherwise() {
     let task = common::task("t1-straight");
@@ -225,12 +205,8 @@ fn wheel_forces_centre_the_wheel_while_driving_and_are_zero_otherwise() {
         ev(3.0, 0, 32767.5 + 32767.5 * 90.0 / 450.0),
         TimedEvent { t_s: 4.0, event: RawEvent::Button { code: 0x123, pressed: true } },
     ];
-    let forces = Arc::new(std::sync::Mutex::new(Vec::new()));
-    let f2 = Arc::clone(&forces);
-    let input: InputFactory = Box::new(move || {
-        let dev = ForceRecorder { inner: ScriptedDevice::new("s".into(), events), forces: f2, t: 0.0 };
-        Ok(Box::new(DeviceInput::new(dev, g29())) as Box<dyn InputSource>)
-    });
+    let forces = common::Forces::default();
+    let input = common::force_recording_input(events, g29(), &forces);
     let dir = tempfile::tempdir().unwrap();
     run(config(&task, &dir.path().join("d"), 1), input);
     let f = forces.lock().unwrap().clone();

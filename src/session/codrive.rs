@@ -32,7 +32,8 @@ use super::corrections::{CorrectionHook, InterventionFrame, SharedStep};
 use super::live::{InputFactory, LiveStatus, PauseReason, Phase};
 use super::{ActionSources, NoInput, dataset_spec, frame_for_step, traffic_boxes, wait_for_slot, world_pose};
 use crate::dataset::{DatasetError, EpisodeKind, EpisodeStart, Recorder, RecorderEvent};
-use crate::env::{DrivingEnv, DrivingInfo, Env, Step};
+use crate::env::{DrivingEnv, DrivingInfo, Env, Outcome, Step};
+use crate::input::ffb::{FfbInput, ForceFeedback};
 use crate::input::{Command, InputFrame, InputSource, MappedState};
 use crate::sim::{Controls, Task};
 
@@ -475,6 +476,7 @@ impl CodriveSession {
                         return Err(e);
                     }
                 };
+                let ffb = input.force_settings().map(ForceFeedback::new);
                 let mut c = Control {
                     cfg,
                     env,
@@ -497,8 +499,12 @@ impl CodriveSession {
                     paused: None,
                     waiting_since: None,
                     parked: false,
+                    ffb,
                 };
                 let r = c.run();
+                if let Some(f) = c.ffb.as_mut() {
+                    f.stop();
+                }
                 c.input.set_force(0.0);
                 c.stop.store(true, Ordering::SeqCst);
                 let fin = c.recorder.finish().map_err(|e| e.to_string());
@@ -598,6 +604,10 @@ struct Control {
     waiting_since: Option<Instant>,
     /// The session's training steps are all driven ([`ToControl::Park`]).
     parked: bool,
+    /// Wheel forces, where the input takes them (as in `una drive`:
+    /// self-centring while the car drives, a jolt on a crash or kerb strike,
+    /// zero in countdowns, pauses, after a disconnect and at the end).
+    ffb: Option<ForceFeedback>,
 }
 
 impl Control {
@@ -657,6 +667,19 @@ impl Control {
     /// action not there yet): the car keeps what it was doing.
     fn hold_tick(&mut self, phase: Phase, step_physics: bool) {
         self.tick();
+        // The car moves (waiting for the co-driver): the wheel centres; a
+        // jolt may finish; otherwise (countdown, pause) the wheel is free.
+        let dt = self.dt();
+        if let Some(f) = self.ffb.as_mut() {
+            let input = FfbInput {
+                speed_mps: self.env.world().ego.speed_mps(),
+                wheel_position: self.last.state.axes[0].position,
+                jolt: false,
+                active: (step_physics || f.jolting()) && self.paused.is_none() && self.last.connected,
+            };
+            let level = f.update(dt, input);
+            self.input.set_force(level);
+        }
         if step_physics {
             let c = if self.intervening { self.last.state.controls() } else { self.held };
             let before = self.env.world().ego.pose;
@@ -730,6 +753,7 @@ impl Control {
         let substeps = self.cfg.task.scenario.rates.substeps();
         let (mut human_sum, mut raw_sum, mut any_intervention) = ([0.0f64; 2], [0.0f64; 4], false);
         let mut me = std::mem::replace(&mut self.input, Box::new(NoInput));
+        let mut ffb = self.ffb.take();
         let (t0, speed, dt) = (self.t0, self.cfg.speed, self.dt());
         let (status, rule, cmd_rx) = (Arc::clone(&self.status), self.cfg.takeover, &self.cmd_rx);
         let (ticks, intervening, last, stop) = (&mut self.ticks, &mut self.intervening, &mut self.last, &self.stop);
@@ -752,6 +776,15 @@ impl Control {
                 *s += f64::from(r);
             }
             let c = if *intervening { human } else { ai_controls };
+            if let Some(ff) = ffb.as_mut() {
+                let input = FfbInput {
+                    speed_mps: world.ego.speed_mps(),
+                    wheel_position: f.state.axes[0].position,
+                    jolt: false,
+                    active: f.connected,
+                };
+                me.set_force(ff.update(dt, input));
+            }
             if let Ok(mut s) = status.lock() {
                 s.live.ego = [s.live.ego[1], world.ego.pose];
                 s.live.controls = c;
@@ -764,6 +797,7 @@ impl Control {
             c
         });
         self.input = me;
+        self.ffb = ffb;
         self.held = if self.intervening { self.last.state.controls() } else { ai_controls };
         let n = f64::from(substeps);
         let human = [(human_sum[0] / n) as f32, (human_sum[1] / n) as f32];
@@ -792,6 +826,15 @@ impl Control {
             s.live.traffic = traffic;
         });
         if step.terminated || step.truncated {
+            if matches!(info.outcome, Some(Outcome::Collision | Outcome::OffRoad))
+                && let Some(f) = self.ffb.as_mut()
+            {
+                // The crash or kerb strike is felt in the wheel.
+                let input =
+                    FfbInput { speed_mps: info.speed_mps, wheel_position: self.last.state.axes[0].position, jolt: true, active: true };
+                let level = f.update(dt, input);
+                self.input.set_force(level);
+            }
             let outcome = info.outcome.map_or("timeout", |o| o.as_str());
             let idx = self.recorder.end_episode(outcome).map_err(|e| e.to_string())?;
             self.saved.push(idx);

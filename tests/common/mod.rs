@@ -77,3 +77,40 @@ pub fn tiny_una_run(dir: &Path) -> PathBuf {
     ]);
     dir.join("run")
 }
+
+/// Every force an input source was sent: `(session time, force)`.
+pub type Forces = Arc<std::sync::Mutex<Vec<(f64, f64)>>>;
+
+/// A scripted device that keeps every force the loop sends it.
+pub struct ForceRecorder {
+    inner: una::input::script::ScriptedDevice,
+    forces: Forces,
+    t: f64,
+}
+
+impl una::input::RawDevice for ForceRecorder {
+    fn describe(&self) -> String {
+        "force recorder".into()
+    }
+    fn events(&mut self, t_s: f64, out: &mut Vec<una::input::RawEvent>) {
+        self.t = t_s;
+        self.inner.events(t_s, out);
+    }
+    fn set_force(&mut self, force: f64) {
+        self.forces.lock().expect("forces").push((self.t, force));
+    }
+}
+
+/// An input factory replaying `events` (raw values, read through
+/// `profile`) that records the forces sent to the wheel into `forces`.
+pub fn force_recording_input(
+    events: Vec<una::input::script::TimedEvent>,
+    profile: una::input::profile::WheelProfile,
+    forces: &Forces,
+) -> una::session::live::InputFactory {
+    let forces = Arc::clone(forces);
+    Box::new(move || {
+        let dev = ForceRecorder { inner: una::input::script::ScriptedDevice::new("s".into(), events), forces, t: 0.0 };
+        Ok(Box::new(una::input::DeviceInput::new(dev, profile)) as Box<dyn una::input::InputSource>)
+    })
+}
