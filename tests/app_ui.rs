@@ -208,7 +208,7 @@ fn g29_device() -> DeviceInfo {
 #[test]
 fn calibration_walks_through_and_saves_a_profile() {
     let dir = tempfile::tempdir().unwrap();
-    let opts = CalibrateOptions { base: None, name: "lab wheel".into(), out_dir: dir.path().to_owned() };
+    let opts = CalibrateOptions { base: None, name: "lab wheel".into(), out_dir: dir.path().to_owned(), assets_dir: None };
     let mut h = Harness::builder()
         .with_size(egui::vec2(1000.0, 700.0))
         .build_ui_state(|ui, s: &mut CalibrateState| calibrate_ui(ui, s), CalibrateState::new(vec![g29_device()], &opts));
@@ -223,6 +223,10 @@ fn calibration_walks_through_and_saves_a_profile() {
         h.run();
     };
     feed(&mut h, &[(0, 32767.0), (1, 255.0), (2, 255.0), (5, 255.0)]);
+    assert!(h.query_by_label_contains("No profile is for this device yet").is_some(), "nothing reads it yet");
+    h.state_mut().reads_as.insert(3, "Logitech G29 / G923 (PlayStation)".into());
+    h.run();
+    assert!(h.query_by_label_contains("through the profile \"Logitech G29 / G923 (PlayStation)\"").is_some(), "the preset that reads it");
     assert!(h.query_by_label_contains("Centre the wheel").is_some());
     assert!(h.query_by_label("ABS_X").is_none(), "axes are listed with padding");
     assert!(h.query_by_label_contains("ABS_RZ").is_some(), "every raw axis is shown live");

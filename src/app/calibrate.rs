@@ -4,7 +4,7 @@
 //! profile (TOML) in the user's config directory.
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 
 use egui::RichText;
@@ -13,7 +13,7 @@ use crate::input::calibrate::{Calibration, Step};
 use crate::input::codes::{abs_name, btn_name};
 use crate::input::gilrs_backend::{DeviceInfo, Devices};
 use crate::input::mapping::RawEvent;
-use crate::input::profile::{DeviceMatch, WheelProfile};
+use crate::input::profile::{DeviceMatch, WheelProfile, matching_profile};
 
 /// What `una calibrate` was asked to do.
 #[derive(Debug, Clone)]
@@ -24,6 +24,9 @@ pub struct CalibrateOptions {
     pub name: String,
     /// Folder it is saved in.
     pub out_dir: PathBuf,
+    /// Assets folder whose presets say which profile reads each device
+    /// today (none: not shown).
+    pub assets_dir: Option<PathBuf>,
 }
 
 /// The calibration screen's state (independent of the device backend).
@@ -51,6 +54,10 @@ pub struct CalibrateState {
     pub message: Option<String>,
     /// Where the profile was saved.
     pub saved: Option<PathBuf>,
+    /// By device id, the profile `--input wheel` reads that device through
+    /// today (a preset or the user's own); a device not here has none and
+    /// is read as a gamepad.
+    pub reads_as: BTreeMap<usize, String>,
 }
 
 impl CalibrateState {
@@ -70,6 +77,7 @@ impl CalibrateState {
             out_dir: opts.out_dir.clone(),
             message: None,
             saved: None,
+            reads_as: BTreeMap::new(),
         };
         s.restart();
         s
@@ -169,6 +177,12 @@ pub fn calibrate_ui(ui: &mut egui::Ui, st: &mut CalibrateState) {
             .response
             .labelled_by(l.id);
     });
+    if let Some(d) = st.device() {
+        match st.reads_as.get(&d.id) {
+            Some(p) => ui.label(format!("Today `--input wheel` reads this device through the profile \"{p}\".")),
+            None => ui.label("No profile is for this device yet: today `--input wheel` reads it as a gamepad."),
+        };
+    }
     if restart {
         st.axes.clear();
         st.restart();
@@ -236,6 +250,13 @@ pub struct CalibrateApp {
     devices: Option<Devices>,
     state: CalibrateState,
     saved: Arc<Mutex<Option<PathBuf>>>,
+    assets_dir: Option<PathBuf>,
+}
+
+/// By device id, the name of the profile that reads it today.
+fn reads_as(assets_dir: Option<&Path>, devices: &[DeviceInfo]) -> BTreeMap<usize, String> {
+    let Some(dir) = assets_dir else { return BTreeMap::new() };
+    devices.iter().filter_map(|d| matching_profile(dir, d.vendor_id, d.product_id, &d.name).map(|(_, p)| (d.id, p.name))).collect()
 }
 
 impl CalibrateApp {
@@ -245,10 +266,11 @@ impl CalibrateApp {
         let devices = Devices::open();
         let list = devices.as_ref().map(Devices::list).unwrap_or_default();
         let mut state = CalibrateState::new(list, &opts);
+        state.reads_as = reads_as(opts.assets_dir.as_deref(), &state.devices);
         if let Err(e) = &devices {
             state.message = Some(e.to_string());
         }
-        Self { devices: devices.ok(), state, saved }
+        Self { devices: devices.ok(), state, saved, assets_dir: opts.assets_dir }
     }
 }
 
@@ -258,6 +280,7 @@ impl eframe::App for CalibrateApp {
             for (id, ev) in d.poll() {
                 if matches!(ev, RawEvent::Connected | RawEvent::Disconnected) {
                     self.state.devices = d.list();
+                    self.state.reads_as = reads_as(self.assets_dir.as_deref(), &self.state.devices);
                     if self.state.selected.is_none() {
                         self.state.selected = self.state.devices.iter().find(|d| d.connected).map(|d| d.id);
                     }
@@ -270,5 +293,31 @@ impl eframe::App for CalibrateApp {
             s.clone_from(&self.state.saved);
         }
         ui.ctx().request_repaint_after(std::time::Duration::from_millis(16));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn each_device_is_shown_with_the_profile_that_reads_it() {
+        let assets = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets");
+        let device = |id: usize, name: &str, vendor: u16, product: u16| DeviceInfo {
+            id,
+            name: name.into(),
+            vendor_id: Some(vendor),
+            product_id: Some(product),
+            connected: true,
+            axes: Vec::new(),
+            buttons: Vec::new(),
+            devpath: String::new(),
+            force_feedback: false,
+        };
+        let list = [device(1, "Logitech G920 Driving Force Racing Wheel", 0x046d, 0xc262), device(2, "Acme Racing Wheel", 0xfffe, 0x0001)];
+        let r = reads_as(Some(&assets), &list);
+        assert_eq!(r.get(&1).map(String::as_str), Some("Logitech G920 / G923 (Xbox)"));
+        assert!(!r.contains_key(&2), "{r:?}");
+        assert!(reads_as(None, &list).is_empty());
     }
 }
