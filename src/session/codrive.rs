@@ -30,10 +30,10 @@ use std::time::{Duration, Instant};
 
 use super::corrections::{CorrectionHook, InterventionFrame, SharedStep};
 use super::live::{InputFactory, LiveStatus, PauseReason, Phase};
-use super::{ActionSources, NoInput, dataset_spec, frame_for_step, traffic_boxes, wait_for_slot, world_pose};
+use super::{ActionSources, NoInput, dataset_spec, frame_for_step, send_wheel_force, traffic_boxes, wait_for_slot, world_pose};
 use crate::dataset::{DatasetError, EpisodeKind, EpisodeStart, Recorder, RecorderEvent};
 use crate::env::{DrivingEnv, DrivingInfo, Env, Outcome, Step};
-use crate::input::ffb::{FfbInput, ForceFeedback};
+use crate::input::ffb::ForceFeedback;
 use crate::input::{Command, InputFrame, InputSource, MappedState};
 use crate::sim::{Controls, Task};
 
@@ -669,17 +669,10 @@ impl Control {
         self.tick();
         // The car moves (waiting for the co-driver): the wheel centres; a
         // jolt may finish; otherwise (countdown, pause) the wheel is free.
-        let dt = self.dt();
-        if let Some(f) = self.ffb.as_mut() {
-            let input = FfbInput {
-                speed_mps: self.env.world().ego.speed_mps(),
-                wheel_position: self.last.state.axes[0].position,
-                jolt: false,
-                active: (step_physics || f.jolting()) && self.paused.is_none() && self.last.connected,
-            };
-            let level = f.update(dt, input);
-            self.input.set_force(level);
-        }
+        let (dt, speed, wheel) = (self.dt(), self.env.world().ego.speed_mps(), self.last.state.axes[0].position);
+        let jolting = self.ffb.as_ref().is_some_and(ForceFeedback::jolting);
+        let active = (step_physics || jolting) && self.paused.is_none() && self.last.connected;
+        send_wheel_force(self.ffb.as_mut(), self.input.as_mut(), dt, speed, wheel, false, active);
         if step_physics {
             let c = if self.intervening { self.last.state.controls() } else { self.held };
             let before = self.env.world().ego.pose;
@@ -776,15 +769,7 @@ impl Control {
                 *s += f64::from(r);
             }
             let c = if *intervening { human } else { ai_controls };
-            if let Some(ff) = ffb.as_mut() {
-                let input = FfbInput {
-                    speed_mps: world.ego.speed_mps(),
-                    wheel_position: f.state.axes[0].position,
-                    jolt: false,
-                    active: f.connected,
-                };
-                me.set_force(ff.update(dt, input));
-            }
+            send_wheel_force(ffb.as_mut(), me.as_mut(), dt, world.ego.speed_mps(), f.state.axes[0].position, false, f.connected);
             if let Ok(mut s) = status.lock() {
                 s.live.ego = [s.live.ego[1], world.ego.pose];
                 s.live.controls = c;
@@ -826,14 +811,10 @@ impl Control {
             s.live.traffic = traffic;
         });
         if step.terminated || step.truncated {
-            if matches!(info.outcome, Some(Outcome::Collision | Outcome::OffRoad))
-                && let Some(f) = self.ffb.as_mut()
-            {
+            if matches!(info.outcome, Some(Outcome::Collision | Outcome::OffRoad)) {
                 // The crash or kerb strike is felt in the wheel.
-                let input =
-                    FfbInput { speed_mps: info.speed_mps, wheel_position: self.last.state.axes[0].position, jolt: true, active: true };
-                let level = f.update(dt, input);
-                self.input.set_force(level);
+                let wheel = self.last.state.axes[0].position;
+                send_wheel_force(self.ffb.as_mut(), self.input.as_mut(), dt, info.speed_mps, wheel, true, true);
             }
             let outcome = info.outcome.map_or("timeout", |o| o.as_str());
             let idx = self.recorder.end_episode(outcome).map_err(|e| e.to_string())?;

@@ -21,10 +21,10 @@ use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::Instant;
 
-use super::{ActionSources, NoInput, dataset_spec, frame_for_step, traffic_boxes, wait_for_slot, world_pose};
+use super::{ActionSources, NoInput, dataset_spec, frame_for_step, send_wheel_force, traffic_boxes, wait_for_slot, world_pose};
 use crate::dataset::{EpisodeKind, EpisodeStart, Recorder, RecorderEvent};
 use crate::env::{DrivingEnv, Env, Outcome};
-use crate::input::ffb::{FfbInput, ForceFeedback};
+use crate::input::ffb::ForceFeedback;
 use crate::input::{Command, ForceGuard, InputFrame, InputSource};
 use crate::sim::{Controls, OrientedBox, Pose2, Task, World};
 
@@ -383,17 +383,8 @@ impl Loop {
         self.last = frame;
         // Outside driving the wheel is free: no force (a jolt may finish).
         let jolting = matches!(self.phase, Phase::Outcome(..)) && self.ffb.as_ref().is_some_and(ForceFeedback::jolting);
-        let input = FfbInput {
-            speed_mps: self.env.world().ego.speed_mps(),
-            wheel_position: self.last.state.axes[0].position,
-            jolt: false,
-            active: jolting && self.last.connected,
-        };
-        let dt = self.dt();
-        if let Some(f) = self.ffb.as_mut() {
-            let level = f.update(dt, input);
-            self.input.0.set_force(level);
-        }
+        let (dt, speed, wheel) = (self.dt(), self.env.world().ego.speed_mps(), self.last.state.axes[0].position);
+        send_wheel_force(self.ffb.as_mut(), self.input.0.as_mut(), dt, speed, wheel, false, jolting && self.last.connected);
         cmds
     }
 
@@ -590,15 +581,7 @@ impl Loop {
                     *s += f64::from(r);
                 }
                 let controls = if f.connected { f.state.controls() } else { Controls::default() };
-                if let Some(ff) = ffb.as_mut() {
-                    let input = FfbInput {
-                        speed_mps: world.ego.speed_mps(),
-                        wheel_position: f.state.axes[0].position,
-                        jolt: false,
-                        active: f.connected,
-                    };
-                    me.set_force(ff.update(dt, input));
-                }
+                send_wheel_force(ffb.as_mut(), me.as_mut(), dt, world.ego.speed_mps(), f.state.axes[0].position, false, f.connected);
                 let before = world.ego.pose;
                 if let Ok(mut s) = status.lock() {
                     // The pose this step starts from; the step's result is published after it.
@@ -637,14 +620,10 @@ impl Loop {
         if step.terminated || step.truncated {
             let outcome = info.outcome.unwrap_or(Outcome::Timeout);
             let dt = self.dt();
-            if matches!(outcome, Outcome::Collision | Outcome::OffRoad)
-                && let Some(f) = self.ffb.as_mut()
-            {
+            if matches!(outcome, Outcome::Collision | Outcome::OffRoad) {
                 // The crash or kerb strike is felt in the wheel.
-                let input =
-                    FfbInput { speed_mps: info.speed_mps, wheel_position: self.last.state.axes[0].position, jolt: true, active: true };
-                let level = f.update(dt, input);
-                self.input.0.set_force(level);
+                let wheel = self.last.state.axes[0].position;
+                send_wheel_force(self.ffb.as_mut(), self.input.0.as_mut(), dt, info.speed_mps, wheel, true, true);
             }
             self.end_episode(outcome.as_str())?;
         } else if disconnected {

@@ -16,6 +16,8 @@ use crate::drivers::Policy;
 use crate::env::DrivingInfo;
 use crate::env::observation::OBS_FIELDS;
 use crate::env::{DrivingEnv, Env, Outcome, Step, observation_layout_hash};
+use crate::input::InputSource;
+use crate::input::ffb::{FfbInput, ForceFeedback};
 use crate::sim::{Task, World};
 
 /// The dataset spec for recording the given tasks.
@@ -113,6 +115,24 @@ pub(crate) fn wait_for_slot(t0: Instant, t_s: f64, speed: f64) -> f64 {
             0.0
         }
         None => (now - due).as_secs_f64(),
+    }
+}
+
+/// Advances the wheel's force feedback by `dt` and sends the force to
+/// `input` (nothing where the input takes no forces): self-centring at
+/// `speed_mps` for the wheel at `wheel_position` while `active`, plus a
+/// jolt starting now when `jolt`; zero at once when not `active`.
+pub(crate) fn send_wheel_force(
+    ffb: Option<&mut ForceFeedback>,
+    input: &mut dyn InputSource,
+    dt: f64,
+    speed_mps: f64,
+    wheel_position: f64,
+    jolt: bool,
+    active: bool,
+) {
+    if let Some(f) = ffb {
+        input.set_force(f.update(dt, FfbInput { speed_mps, wheel_position, jolt, active }));
     }
 }
 
