@@ -303,17 +303,7 @@ mod tests {
     #[test]
     fn each_device_is_shown_with_the_profile_that_reads_it() {
         let assets = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets");
-        let device = |id: usize, name: &str, vendor: u16, product: u16| DeviceInfo {
-            id,
-            name: name.into(),
-            vendor_id: Some(vendor),
-            product_id: Some(product),
-            connected: true,
-            axes: Vec::new(),
-            buttons: Vec::new(),
-            devpath: String::new(),
-            force_feedback: false,
-        };
+        let device = DeviceInfo::plugged;
         let list = [device(1, "Logitech G920 Driving Force Racing Wheel", 0x046d, 0xc262), device(2, "Acme Racing Wheel", 0xfffe, 0x0001)];
         let r = reads_as(Some(&assets), &list);
         assert_eq!(r.get(&1).map(String::as_str), Some("Logitech G920 / G923 (Xbox)"));

@@ -145,17 +145,7 @@ mod tests {
     use super::*;
 
     fn device(name: &str, vendor: u16, product: u16) -> DeviceInfo {
-        DeviceInfo {
-            id: 0,
-            name: name.into(),
-            vendor_id: Some(vendor),
-            product_id: Some(product),
-            connected: true,
-            axes: Vec::new(),
-            buttons: Vec::new(),
-            devpath: String::new(),
-            force_feedback: false,
-        }
+        DeviceInfo::plugged(0, name, vendor, product)
     }
 
     #[test]

@@ -35,6 +35,24 @@ pub struct DeviceInfo {
     pub force_feedback: bool,
 }
 
+#[cfg(test)]
+impl DeviceInfo {
+    /// A connected device with these ids and no axes or buttons (unit tests).
+    pub(crate) fn plugged(id: usize, name: &str, vendor_id: u16, product_id: u16) -> Self {
+        Self {
+            id,
+            name: name.into(),
+            vendor_id: Some(vendor_id),
+            product_id: Some(product_id),
+            connected: true,
+            axes: Vec::new(),
+            buttons: Vec::new(),
+            devpath: String::new(),
+            force_feedback: false,
+        }
+    }
+}
+
 /// Why gilrs could not start.
 #[derive(Debug, thiserror::Error)]
 #[error("cannot read input devices: {0}")]
