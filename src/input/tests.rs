@@ -91,6 +91,39 @@ fn g920_and_t300rs_pedals_are_where_those_wheels_put_them() {
 }
 
 #[test]
+fn g27_and_g25_raw_values_map_to_controls() {
+    let p = preset("g27");
+    let (start, pause, takeover) = (p.buttons.start, p.buttons.pause, p.buttons.takeover);
+    let mut m = Mapper::new(p);
+    // At rest as hid-lg4ff reports it: the 14-bit wheel centred, the three
+    // pedals at 255.
+    m.apply(axis(ABS_X, 8191.5));
+    for code in [ABS_Y, ABS_Z, ABS_RZ] {
+        m.apply(axis(code, 255.0));
+    }
+    assert_eq!(m.state().controls(), crate::sim::Controls::default());
+    // Throttle floored, brake untouched, clutch floored (recorded, not a control).
+    m.apply(axis(ABS_Z, 0.0));
+    m.apply(axis(ABS_Y, 0.0));
+    let c = m.state().controls();
+    assert!(close(c.throttle, 1.0) && c.brake == 0.0, "{c:?}");
+    assert!(close(f64::from(m.state().raw_input()[3]), 1.0), "clutch travel");
+    m.apply(axis(ABS_RZ, 0.0));
+    assert!(close(m.state().controls().brake, 1.0));
+    // 900° over 0–16383: a quarter turn left (90°) is a third of full steer;
+    // a value past the 14 bits (a glitch) is clamped to full right.
+    m.apply(axis(ABS_X, 8191.5 - 8191.5 * 90.0 / 450.0));
+    assert!(close(m.state().controls().steer, -90.0 / 270.0), "{}", m.state().controls().steer);
+    m.apply(axis(ABS_X, 65535.0));
+    assert_eq!(m.state().controls().steer, 1.0);
+    // Start and pause on the rim's top buttons (BTN_BASE, BTN_BASE2), the
+    // takeover on the left paddle, as the wheel numbers them.
+    assert_eq!((start.map(|b| b.0), pause.map(|b| b.0), takeover.map(|b| b.0)), (Some(0x126), Some(0x127), Some(0x125)));
+    assert_eq!(m.apply(RawEvent::Button { code: 0x126, pressed: true }), Some(Command::Start));
+    assert_eq!(m.apply(RawEvent::Button { code: 0x127, pressed: true }), Some(Command::Pause));
+}
+
+#[test]
 fn nan_and_out_of_range_values_never_reach_the_simulator() {
     let mut m = Mapper::new(preset("g29"));
     m.apply(axis(ABS_Z, 100.0));
@@ -199,7 +232,7 @@ fn scripts_round_trip_and_bad_lines_are_named() {
 #[test]
 fn profiles_validate_and_round_trip() {
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
-    for name in ["g29", "g920", "t300rs", "gamepad"] {
+    for name in ["g29", "g27", "g920", "t300rs", "gamepad"] {
         let p = preset(name);
         let path = dir.path().join(format!("{name}.toml"));
         if let Err(e) = p.save(&path) {
@@ -245,6 +278,10 @@ fn device_matching_by_ids_or_name() {
     assert!(g29.matches(Some(0x046d), Some(0xc266), "Logitech G923 Racing Wheel for PlayStation and PC"));
     assert!(!g29.matches(Some(0x046d), Some(0xc262), "Logitech G920"));
     assert!(!g29.matches(None, None, "whatever"));
+    let g27 = preset("g27").device;
+    assert!(g27.matches(Some(0x046d), Some(0xc29b), "G27 Racing Wheel"));
+    assert!(g27.matches(Some(0x046d), Some(0xc299), "G25 Racing Wheel"));
+    assert!(!g27.matches(Some(0x046d), Some(0xc294), "Driving Force EX"), "compatibility mode: another layout");
     assert!(preset("gamepad").device.matches(None, None, "Microsoft X-Box 360 pad"));
     assert!(!DeviceMatch::default().matches(Some(1), Some(2), "pad"));
 }
@@ -265,7 +302,7 @@ fn a_users_calibrated_profile_is_picked_for_its_device_before_the_preset() {
     let picked = matching_profile_in(Some(user.path()), &assets, g29_ids.0, g29_ids.1, g29_name).map(|(_, p)| p.name);
     assert_eq!(picked.as_deref(), Some("my wheel"));
     // A wheel nothing is for gets no profile (the app then reads it as a gamepad and says so).
-    assert!(matching_profile_in(Some(user.path()), &assets, Some(0x046d), Some(0xc29b), "Logitech G27 Racing Wheel").is_none());
+    assert!(matching_profile_in(Some(user.path()), &assets, Some(0x046d), Some(0xc29a), "Driving Force GT").is_none());
 }
 
 /// Walks the calibration with the raw values a G29 sends and checks that
@@ -326,7 +363,7 @@ fn calibrating_a_g29_gives_the_preset_mapping() {
 #[test]
 fn raw_values_invert_the_mapping() {
     use super::mapping::{pedal, pedal_raw, steering, steering_raw};
-    for name in ["g29", "g920", "t300rs", "gamepad"] {
+    for name in ["g29", "g27", "g920", "t300rs", "gamepad"] {
         let p = preset(name);
         for v in [-1.0, -0.7, -0.2, 0.0, 0.05, 0.3, 0.99, 1.0] {
             let back = steering(&p, steering_raw(&p, v)).map_or(f64::NAN, |r| r.value);
