@@ -227,6 +227,9 @@ fn calibration_walks_through_and_saves_a_profile() {
     h.state_mut().reads_as.insert(3, "Logitech G29 / G923 (PlayStation)".into());
     h.run();
     assert!(h.query_by_label_contains("through the profile \"Logitech G29 / G923 (PlayStation)\"").is_some(), "the preset that reads it");
+    h.state_mut().broken_profiles = Some("wheel profile /home/me/.config/una/wheels/old.toml:2:1: invalid table header".into());
+    h.run();
+    assert!(h.query_by_label_contains("old.toml:2:1: invalid table header").is_some(), "a profile that does not load is named");
     assert!(h.query_by_label_contains("Centre the wheel").is_some());
     assert!(h.query_by_label("ABS_X").is_none(), "axes are listed with padding");
     assert!(h.query_by_label_contains("ABS_RZ").is_some(), "every raw axis is shown live");

@@ -13,7 +13,7 @@ use crate::input::calibrate::{Calibration, Step};
 use crate::input::codes::{abs_name, btn_name};
 use crate::input::gilrs_backend::{DeviceInfo, Devices};
 use crate::input::mapping::RawEvent;
-use crate::input::profile::{DeviceMatch, WheelProfile, matching_profile};
+use crate::input::profile::{DeviceMatch, Profiles, WheelProfile, matching_profile};
 
 /// What `una calibrate` was asked to do.
 #[derive(Debug, Clone)]
@@ -58,6 +58,9 @@ pub struct CalibrateState {
     /// today (a preset or the user's own); a device not here has none and
     /// is read as a gamepad.
     pub reads_as: BTreeMap<usize, String>,
+    /// The user's profile files (or presets) that do not load, and where,
+    /// which `--input wheel` refuses to start with.
+    pub broken_profiles: Option<String>,
 }
 
 impl CalibrateState {
@@ -78,6 +81,7 @@ impl CalibrateState {
             message: None,
             saved: None,
             reads_as: BTreeMap::new(),
+            broken_profiles: None,
         };
         s.restart();
         s
@@ -183,6 +187,9 @@ pub fn calibrate_ui(ui: &mut egui::Ui, st: &mut CalibrateState) {
             None => ui.label("No profile is for this device yet: today `--input wheel` reads it as a gamepad."),
         };
     }
+    if let Some(b) = &st.broken_profiles {
+        ui.colored_label(ui.visuals().warn_fg_color, b);
+    }
     if restart {
         st.axes.clear();
         st.restart();
@@ -259,6 +266,17 @@ fn reads_as(assets_dir: Option<&Path>, devices: &[DeviceInfo]) -> BTreeMap<usize
     devices.iter().filter_map(|d| matching_profile(dir, d.vendor_id, d.product_id, &d.name).map(|(_, p)| (d.id, p.name))).collect()
 }
 
+/// What `--input wheel` would refuse: the profile files that do not load.
+fn broken_profiles_note(profiles: &Profiles) -> Option<String> {
+    let b = profiles.broken();
+    (!b.is_empty()).then(|| {
+        let list = b.iter().map(|e| format!("wheel profile {e}")).collect::<Vec<_>>().join("\n");
+        format!(
+            "{list}\n`--input wheel` (una drive, una codrive) stops at this until it is fixed or removed; saving a calibration under its name replaces it."
+        )
+    })
+}
+
 impl CalibrateApp {
     /// Opens the input system (a failure is shown, not fatal).
     #[must_use]
@@ -270,6 +288,7 @@ impl CalibrateApp {
         if let Err(e) = &devices {
             state.message = Some(e.to_string());
         }
+        state.broken_profiles = opts.assets_dir.as_deref().and_then(|dir| broken_profiles_note(&Profiles::load(dir)));
         Self { devices: devices.ok(), state, saved, assets_dir: opts.assets_dir }
     }
 }
@@ -288,7 +307,15 @@ impl eframe::App for CalibrateApp {
                 self.state.observe(id, ev);
             }
         }
+        let saved_before = self.state.saved.clone();
         egui::CentralPanel::default().show(ui, |ui| calibrate_ui(ui, &mut self.state));
+        if self.state.saved != saved_before
+            && let Some(dir) = self.assets_dir.as_deref()
+        {
+            // A new profile may be for the device, or may replace a broken one.
+            self.state.reads_as = reads_as(Some(dir), &self.state.devices);
+            self.state.broken_profiles = broken_profiles_note(&Profiles::load(dir));
+        }
         if let Ok(mut s) = self.saved.lock() {
             s.clone_from(&self.state.saved);
         }
@@ -309,5 +336,15 @@ mod tests {
         assert_eq!(r.get(&1).map(String::as_str), Some("Logitech G920 / G923 (Xbox)"));
         assert!(!r.contains_key(&2), "{r:?}");
         assert!(reads_as(None, &list).is_empty());
+    }
+
+    #[test]
+    fn a_broken_profile_is_named_on_the_calibrate_screen() {
+        let assets = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets");
+        let user = tempfile::tempdir().expect("temp dir");
+        assert_eq!(broken_profiles_note(&Profiles::load_in(Some(user.path()), &assets)), None);
+        std::fs::write(user.path().join("mine.toml"), "name = \"mine\"\n[steering\n").expect("write");
+        let note = broken_profiles_note(&Profiles::load_in(Some(user.path()), &assets)).unwrap_or_default();
+        assert!(note.contains("mine.toml:2:") && note.contains("replaces it"), "{note}");
     }
 }

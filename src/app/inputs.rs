@@ -9,7 +9,7 @@ use std::sync::{Arc, Mutex};
 
 use crate::input::gilrs_backend::{DeviceInfo, Devices, GilrsDevice};
 use crate::input::keyboard::{KeyboardInput, KeyboardShared};
-use crate::input::profile::{WheelProfile, find_profile, matching_profile};
+use crate::input::profile::{Profiles, WheelProfile, find_profile};
 use crate::input::script::ScriptedDevice;
 use crate::input::{DeviceInput, InputSource};
 use crate::session::live::InputFactory;
@@ -59,20 +59,26 @@ impl InputSpec {
     }
 }
 
-/// The profile for a device: the one named, else the first whose device
-/// match fits (the user's own before the presets), else `gamepad`, with a
-/// line saying so when a device was there that no profile is for.
+/// The profile for a device: the one named, else the first of `profiles`
+/// whose device match fits (the user's own before the presets), else
+/// `gamepad`, with a line saying so when a device was there that no profile
+/// is for.
 ///
 /// # Errors
 /// When the named profile does not load.
-pub fn profile_for(assets_dir: &Path, named: Option<&str>, device: Option<&DeviceInfo>) -> Result<(WheelProfile, Option<String>), String> {
+pub fn profile_for(
+    assets_dir: &Path,
+    profiles: &Profiles,
+    named: Option<&str>,
+    device: Option<&DeviceInfo>,
+) -> Result<(WheelProfile, Option<String>), String> {
     if let Some(n) = named {
         return find_profile(assets_dir, n).map(|(_, p)| (p, None)).map_err(|e| e.to_string());
     }
     if let Some(d) = device
-        && let Some((_, p)) = matching_profile(assets_dir, d.vendor_id, d.product_id, &d.name)
+        && let Some((_, p)) = profiles.matching(d.vendor_id, d.product_id, &d.name)
     {
-        return Ok((p, None));
+        return Ok((p.clone(), None));
     }
     let fallback = find_profile(assets_dir, "gamepad").map(|(_, p)| p).map_err(|e| e.to_string())?;
     let notice = device.map(|d| {
@@ -94,8 +100,8 @@ pub fn profile_for(assets_dir: &Path, named: Option<&str>, device: Option<&Devic
 /// its name, like a gamepad), else the first connected one — so a wheel is
 /// chosen over a gamepad plugged in beside it.
 #[must_use]
-pub fn pick_device<'a>(assets_dir: &Path, list: &'a [DeviceInfo]) -> Option<&'a DeviceInfo> {
-    let rank = |d: &DeviceInfo| match matching_profile(assets_dir, d.vendor_id, d.product_id, &d.name) {
+pub fn pick_device<'a>(profiles: &Profiles, list: &'a [DeviceInfo]) -> Option<&'a DeviceInfo> {
+    let rank = |d: &DeviceInfo| match profiles.matching(d.vendor_id, d.product_id, &d.name) {
         Some((_, p)) if p.device.vendor_id.is_some() => 0,
         Some(_) => 1,
         None => 2,
@@ -104,7 +110,10 @@ pub fn pick_device<'a>(assets_dir: &Path, list: &'a [DeviceInfo]) -> Option<&'a 
 }
 
 /// Builds the factory the live loop calls on its thread. Files are read
-/// here, so a bad script or profile is an error before the window opens.
+/// here, so a bad script or profile is an error before the window opens:
+/// for `wheel` without a name, any profile in the user's folder or the
+/// presets that does not load (a wheel must not be read, without a word,
+/// through a preset because its calibration broke).
 ///
 /// # Errors
 /// A missing or malformed script or profile.
@@ -116,17 +125,18 @@ pub fn factory(spec: &InputSpec, assets_dir: &Path, keyboard: &Arc<Mutex<Keyboar
         }
         InputSpec::Script(file, profile) => {
             let device = ScriptedDevice::open(file).map_err(|e| e.to_string())?;
-            let (profile, _) = profile_for(assets_dir, Some(profile), None)?;
+            let (profile, _) = profile_for(assets_dir, &Profiles::default(), Some(profile), None)?;
             Ok(Box::new(move || Ok(Box::new(DeviceInput::new(device, profile)) as Box<dyn InputSource>)))
         }
         InputSpec::Wheel(named) => {
             let named = named.clone();
             let dir = assets_dir.to_owned();
+            let profiles = usable_profiles(assets_dir, named.as_deref())?;
             Ok(Box::new(move || {
                 let devices = Devices::open().map_err(|e| e.to_string())?;
                 let list = devices.list();
-                let first = pick_device(&dir, &list).cloned();
-                let (profile, notice) = profile_for(&dir, named.as_deref(), first.as_ref())?;
+                let first = pick_device(&profiles, &list).cloned();
+                let (profile, notice) = profile_for(&dir, &profiles, named.as_deref(), first.as_ref())?;
                 if let Some(n) = notice {
                     eprintln!("note: {n}");
                 }
@@ -136,6 +146,30 @@ pub fn factory(spec: &InputSpec, assets_dir: &Path, keyboard: &Arc<Mutex<Keyboar
                 }
                 Ok(Box::new(DeviceInput::new(device, profile)) as Box<dyn InputSource>)
             }))
+        }
+    }
+}
+
+/// The profiles `--input wheel` picks from (none needed when a profile is
+/// named: that one is loaded on its own, and its errors are its own).
+///
+/// # Errors
+/// As [`all_usable`].
+fn usable_profiles(assets_dir: &Path, named: Option<&str>) -> Result<Profiles, String> {
+    if named.is_some() { Ok(Profiles::default()) } else { all_usable(Profiles::load(assets_dir)) }
+}
+
+/// `profiles` if every file of them loads.
+///
+/// # Errors
+/// The first profile file that does not load (where and what), and how
+/// many more.
+fn all_usable(profiles: Profiles) -> Result<Profiles, String> {
+    match profiles.broken() {
+        [] => Ok(profiles),
+        [first, rest @ ..] => {
+            let more = if rest.is_empty() { String::new() } else { format!(" (and {} more)", rest.len()) };
+            Err(format!("wheel profile {first}{more}: fix it, remove it, or name a profile with --input wheel:NAME"))
         }
     }
 }
@@ -154,7 +188,8 @@ mod tests {
         let pad = device("Microsoft X-Box 360 pad", 0x045e, 0x028e);
         let odd = device("Acme Joystick", 0xfffe, 0x0002);
         let mut g29 = device("Logitech G29 Driving Force Racing Wheel", 0x046d, 0xc24f);
-        let name = |list: &[DeviceInfo]| pick_device(&assets, list).map(|d| d.name.clone());
+        let profiles = Profiles::load_in(None, &assets);
+        let name = |list: &[DeviceInfo]| pick_device(&profiles, list).map(|d| d.name.clone());
         assert_eq!(name(&[odd.clone(), pad.clone(), g29.clone()]).as_deref(), Some(g29.name.as_str()));
         assert_eq!(name(&[odd.clone(), pad.clone()]).as_deref(), Some(pad.name.as_str()));
         assert_eq!(name(std::slice::from_ref(&odd)).as_deref(), Some(odd.name.as_str()));
@@ -168,13 +203,37 @@ mod tests {
     fn a_device_no_profile_is_for_is_read_as_a_gamepad_and_said_so() {
         let assets = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets");
         let unknown = device("Acme Racing Wheel", 0xfffe, 0x0001);
-        let (p, notice) = profile_for(&assets, None, Some(&unknown)).expect("the fallback loads");
+        let profiles = Profiles::load_in(None, &assets);
+        let (p, notice) = profile_for(&assets, &profiles, None, Some(&unknown)).expect("the fallback loads");
         assert_eq!(p.name, "Gamepad (Xbox layout)");
         let n = notice.unwrap_or_default();
         assert!(n.contains("'Acme Racing Wheel' (fffe:0001)") && n.contains("una calibrate"), "{n}");
         // Named, or no device at all: nothing to say.
-        assert!(profile_for(&assets, Some("t300rs"), Some(&unknown)).expect("t300rs").1.is_none());
-        assert!(profile_for(&assets, None, None).expect("gamepad").1.is_none());
+        assert!(profile_for(&assets, &profiles, Some("t300rs"), Some(&unknown)).expect("t300rs").1.is_none());
+        assert!(profile_for(&assets, &profiles, None, None).expect("gamepad").1.is_none());
+    }
+
+    #[test]
+    fn a_broken_profile_of_the_users_is_an_error_not_a_silent_preset() {
+        let assets = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets");
+        let user = tempfile::tempdir().expect("temp dir");
+        let g29 = device("Logitech G29 Driving Force Racing Wheel", 0x046d, 0xc24f);
+        let broken = user.path().join("my-g29.toml");
+        std::fs::write(&broken, "name = \"my g29\"\nrotation_deg = \"lots\"\n").expect("write");
+        let profiles = Profiles::load_in(Some(user.path()), &assets);
+        // The broken calibration is named, with where it breaks …
+        assert_eq!(profiles.broken().len(), 1);
+        let e = all_usable(profiles.clone()).expect_err("a broken profile is an error");
+        assert!(e.starts_with(&format!("wheel profile {}:2:", broken.display())) && e.contains("--input wheel:NAME"), "{e}");
+        assert!(!e.contains('\n'), "one line: {e}");
+        // … while the presets still load (the preset would have read the wheel).
+        assert_eq!(
+            profiles.matching(g29.vendor_id, g29.product_id, &g29.name).map(|(_, p)| p.name.as_str()),
+            Some("Logitech G29 / G923 (PlayStation)")
+        );
+        // Fixed, nothing is in the way.
+        std::fs::remove_file(&broken).expect("remove");
+        assert!(all_usable(Profiles::load_in(Some(user.path()), &assets)).is_ok());
     }
 
     #[test]

@@ -354,7 +354,8 @@ fn profile_files_in(dirs: impl Iterator<Item = PathBuf>) -> Vec<(String, PathBuf
 
 /// The profile for a plugged-in device (USB ids and name) when one says it
 /// is for that device: the user's own (`una calibrate` records the device's
-/// ids) before the shipped presets, each folder's in name order.
+/// ids) before the shipped presets, each folder's in name order. Files that
+/// do not load are passed over; [`Profiles`] names them.
 #[must_use]
 pub fn matching_profile(assets_dir: &Path, vendor: Option<u16>, product: Option<u16>, name: &str) -> Option<(PathBuf, WheelProfile)> {
     matching_profile_in(user_profile_dir().as_deref(), assets_dir, vendor, product, name)
@@ -369,9 +370,52 @@ pub fn matching_profile_in(
     product: Option<u16>,
     name: &str,
 ) -> Option<(PathBuf, WheelProfile)> {
-    let dirs = user_dir.map(Path::to_path_buf).into_iter().chain(std::iter::once(assets_dir.join("wheels")));
-    dirs.flat_map(|d| profile_files_in(std::iter::once(d)))
-        .find_map(|(_, path)| WheelProfile::load(&path).ok().filter(|p| p.device.matches(vendor, product, name)).map(|p| (path, p)))
+    Profiles::load_in(user_dir, assets_dir).matching(vendor, product, name).cloned()
+}
+
+/// Every profile a device can be read through, each file read once: the
+/// user's own (`$XDG_CONFIG_HOME/una/wheels/`), then the shipped presets,
+/// each folder's in name order. A file that does not load is kept aside
+/// with its error, so that a broken calibration is reported instead of the
+/// wheel being read, without a word, through a preset.
+#[derive(Debug, Clone, Default)]
+pub struct Profiles {
+    loaded: Vec<(PathBuf, WheelProfile)>,
+    broken: Vec<String>,
+}
+
+impl Profiles {
+    /// The user's profiles and the presets of `assets_dir`.
+    #[must_use]
+    pub fn load(assets_dir: &Path) -> Self {
+        Self::load_in(user_profile_dir().as_deref(), assets_dir)
+    }
+
+    /// [`Profiles::load`] with the user's folder given.
+    #[must_use]
+    pub fn load_in(user_dir: Option<&Path>, assets_dir: &Path) -> Self {
+        let mut out = Self::default();
+        let dirs = user_dir.map(Path::to_path_buf).into_iter().chain(std::iter::once(assets_dir.join("wheels")));
+        for (_, path) in dirs.flat_map(|d| profile_files_in(std::iter::once(d))) {
+            match WheelProfile::load(&path) {
+                Ok(p) => out.loaded.push((path, p)),
+                Err(e) => out.broken.push(e.to_string()),
+            }
+        }
+        out
+    }
+
+    /// The first profile for this device (USB ids and name).
+    #[must_use]
+    pub fn matching(&self, vendor: Option<u16>, product: Option<u16>, name: &str) -> Option<&(PathBuf, WheelProfile)> {
+        self.loaded.iter().find(|(_, p)| p.device.matches(vendor, product, name))
+    }
+
+    /// The files that did not load, each with what is wrong and where.
+    #[must_use]
+    pub fn broken(&self) -> &[String] {
+        &self.broken
+    }
 }
 
 /// Finds a profile by name (user folder, then `assets/wheels/`) or path.
