@@ -25,12 +25,13 @@ use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender};
 use std::sync::{Arc, Mutex};
-use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use super::corrections::{CorrectionHook, InterventionFrame, SharedStep};
 use super::live::{InputFactory, LiveStatus, PauseReason, Phase};
-use super::{ActionSources, NoInput, dataset_spec, frame_for_step, send_wheel_force, traffic_boxes, wait_for_slot, world_pose};
+use super::{
+    ActionSources, ControlThread, NoInput, dataset_spec, frame_for_step, send_wheel_force, traffic_boxes, wait_for_slot, world_pose,
+};
 use crate::dataset::{DatasetError, EpisodeKind, EpisodeStart, Recorder, RecorderEvent};
 use crate::env::{DrivingEnv, DrivingInfo, Env, Outcome, Step};
 use crate::input::ffb::ForceFeedback;
@@ -385,8 +386,7 @@ impl CorrectionHook<LiveEnv> for LiveCorrections {
 pub struct CodriveSession {
     status: Arc<Mutex<CodriveStatus>>,
     commands: Sender<Command>,
-    stop: Arc<AtomicBool>,
-    handle: Option<JoinHandle<Result<Vec<u64>, String>>>,
+    thread: ControlThread<Vec<u64>>,
     link: LiveLink,
 }
 
@@ -465,63 +465,60 @@ impl CodriveSession {
             steps: train_steps,
         };
         let (s2, stop2) = (Arc::clone(&status), Arc::clone(&stop));
-        let handle = std::thread::Builder::new()
-            .name("una-codrive-control".into())
-            .spawn(move || {
-                let input = match input() {
-                    Ok(i) => i,
-                    Err(e) => {
-                        stop2.store(true, Ordering::SeqCst);
-                        let _ = recorder.finish();
-                        return Err(e);
-                    }
-                };
-                let ffb = input.force_settings().map(ForceFeedback::new);
-                let mut c = Control {
-                    cfg,
-                    env,
-                    recorder,
-                    input,
-                    status: s2,
-                    to_rx,
-                    from_tx,
-                    cmd_rx,
-                    stop: stop2,
-                    interventions,
-                    ticks: 0,
-                    t0: Instant::now(),
-                    last: InputFrame { connected: true, ..InputFrame::default() },
-                    intervening: false,
-                    held: Controls::default(),
-                    obs: Vec::new(),
-                    k: 0,
-                    saved: Vec::new(),
-                    paused: None,
-                    waiting_since: None,
-                    parked: false,
-                    ffb,
-                };
-                let r = c.run();
-                if let Some(f) = c.ffb.as_mut() {
-                    f.stop();
+        let thread = ControlThread::spawn("una-codrive-control", stop, move || {
+            let input = match input() {
+                Ok(i) => i,
+                Err(e) => {
+                    stop2.store(true, Ordering::SeqCst);
+                    let _ = recorder.finish();
+                    return Err(e);
                 }
-                c.input.set_force(0.0);
-                c.stop.store(true, Ordering::SeqCst);
-                let fin = c.recorder.finish().map_err(|e| e.to_string());
-                r?;
-                let mut saved = c.saved;
-                for ev in fin? {
-                    match ev {
-                        // Episodes ended in the loop are there already.
-                        RecorderEvent::Saved(m) if !saved.contains(&m.episode_index) => saved.push(m.episode_index),
-                        RecorderEvent::Error(e) => return Err(e.to_string()),
-                        _ => {}
-                    }
+            };
+            let ffb = input.force_settings().map(ForceFeedback::new);
+            let mut c = Control {
+                cfg,
+                env,
+                recorder,
+                input,
+                status: s2,
+                to_rx,
+                from_tx,
+                cmd_rx,
+                stop: stop2,
+                interventions,
+                ticks: 0,
+                t0: Instant::now(),
+                last: InputFrame { connected: true, ..InputFrame::default() },
+                intervening: false,
+                held: Controls::default(),
+                obs: Vec::new(),
+                k: 0,
+                saved: Vec::new(),
+                paused: None,
+                waiting_since: None,
+                parked: false,
+                ffb,
+            };
+            let r = c.run();
+            if let Some(f) = c.ffb.as_mut() {
+                f.stop();
+            }
+            c.input.set_force(0.0);
+            c.stop.store(true, Ordering::SeqCst);
+            let fin = c.recorder.finish().map_err(|e| e.to_string());
+            r?;
+            let mut saved = c.saved;
+            for ev in fin? {
+                match ev {
+                    // Episodes ended in the loop are there already.
+                    RecorderEvent::Saved(m) if !saved.contains(&m.episode_index) => saved.push(m.episode_index),
+                    RecorderEvent::Error(e) => return Err(e.to_string()),
+                    _ => {}
                 }
-                Ok(saved)
-            })
-            .map_err(|e| format!("cannot start the control thread: {e}"))?;
-        Ok(Self { status, commands: cmd_tx, stop, handle: Some(handle), link })
+            }
+            Ok(saved)
+        })?;
+        Ok(Self { status, commands: cmd_tx, thread, link })
     }
 
     /// The link the training thread drives the car through.
@@ -546,13 +543,13 @@ impl CodriveSession {
 
     /// Asks everything to stop (the trainer finishes its step and saves).
     pub fn request_stop(&self) {
-        self.stop.store(true, Ordering::SeqCst);
+        self.thread.request_stop();
     }
 
     /// The control thread has ended.
     #[must_use]
     pub fn is_finished(&self) -> bool {
-        self.handle.as_ref().is_none_or(JoinHandle::is_finished)
+        self.thread.is_finished()
     }
 
     /// Stops the control thread (an episode in progress is kept as
@@ -560,22 +557,8 @@ impl CodriveSession {
     ///
     /// # Errors
     /// The error that stopped it.
-    pub fn stop(mut self) -> Result<Vec<u64>, String> {
-        self.stop.store(true, Ordering::SeqCst);
-        match self.handle.take().map(JoinHandle::join) {
-            Some(Ok(r)) => r,
-            Some(Err(_)) => Err("the control thread panicked".to_owned()),
-            None => Err("already stopped".to_owned()),
-        }
-    }
-}
-
-impl Drop for CodriveSession {
-    fn drop(&mut self) {
-        self.stop.store(true, Ordering::SeqCst);
-        if let Some(h) = self.handle.take() {
-            let _ = h.join();
-        }
+    pub fn stop(self) -> Result<Vec<u64>, String> {
+        self.thread.stop()
     }
 }
 

@@ -18,10 +18,11 @@ use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{self, Receiver, Sender};
 use std::sync::{Arc, Mutex};
-use std::thread::JoinHandle;
 use std::time::Instant;
 
-use super::{ActionSources, NoInput, dataset_spec, frame_for_step, send_wheel_force, traffic_boxes, wait_for_slot, world_pose};
+use super::{
+    ActionSources, ControlThread, NoInput, dataset_spec, frame_for_step, send_wheel_force, traffic_boxes, wait_for_slot, world_pose,
+};
 use crate::dataset::{EpisodeKind, EpisodeStart, Recorder, RecorderEvent};
 use crate::env::{DrivingEnv, Env, Outcome};
 use crate::input::ffb::ForceFeedback;
@@ -148,8 +149,7 @@ pub struct LiveSummary {
 pub struct LiveSession {
     status: Arc<Mutex<LiveStatus>>,
     tx: Sender<Command>,
-    stop: Arc<AtomicBool>,
-    handle: Option<JoinHandle<Result<LiveSummary, String>>>,
+    thread: ControlThread<LiveSummary>,
 }
 
 impl std::fmt::Debug for LiveSession {
@@ -179,34 +179,31 @@ impl LiveSession {
         let (tx, rx) = mpsc::channel();
         let stop = Arc::new(AtomicBool::new(false));
         let (s2, stop2) = (Arc::clone(&status), Arc::clone(&stop));
-        let handle = std::thread::Builder::new()
-            .name("una-control".into())
-            .spawn(move || {
-                let input = match input() {
-                    Ok(i) => i,
-                    Err(e) => {
-                        let _ = recorder.finish();
-                        if let Ok(mut s) = s2.lock() {
-                            s.phase = Phase::Finished;
-                            s.error = Some(e.clone());
-                        }
-                        return Err(e);
-                    }
-                };
-                let mut lp = Loop::new(cfg, env, recorder, input, Arc::clone(&s2), rx, stop2);
-                let r = lp.run();
-                let r = lp.close(r);
-                if let Ok(mut s) = s2.lock() {
-                    s.phase = Phase::Finished;
-                    s.recording = false;
-                    if let Err(e) = &r {
+        let thread = ControlThread::spawn("una-control", stop, move || {
+            let input = match input() {
+                Ok(i) => i,
+                Err(e) => {
+                    let _ = recorder.finish();
+                    if let Ok(mut s) = s2.lock() {
+                        s.phase = Phase::Finished;
                         s.error = Some(e.clone());
                     }
+                    return Err(e);
                 }
-                r
-            })
-            .map_err(|e| format!("cannot start the control thread: {e}"))?;
-        Ok(Self { status, tx, stop, handle: Some(handle) })
+            };
+            let mut lp = Loop::new(cfg, env, recorder, input, Arc::clone(&s2), rx, stop2);
+            let r = lp.run();
+            let r = lp.close(r);
+            if let Ok(mut s) = s2.lock() {
+                s.phase = Phase::Finished;
+                s.recording = false;
+                if let Err(e) = &r {
+                    s.error = Some(e.clone());
+                }
+            }
+            r
+        })?;
+        Ok(Self { status, tx, thread })
     }
 
     /// The latest status.
@@ -226,7 +223,7 @@ impl LiveSession {
     /// The session's thread has ended.
     #[must_use]
     pub fn is_finished(&self) -> bool {
-        self.handle.as_ref().is_none_or(JoinHandle::is_finished)
+        self.thread.is_finished()
     }
 
     /// Stops the session (an episode in progress is kept as
@@ -235,22 +232,8 @@ impl LiveSession {
     ///
     /// # Errors
     /// The error that stopped the session, or a failed write.
-    pub fn stop(mut self) -> Result<LiveSummary, String> {
-        self.stop.store(true, Ordering::SeqCst);
-        match self.handle.take().map(JoinHandle::join) {
-            Some(Ok(r)) => r,
-            Some(Err(_)) => Err("the control thread panicked".to_owned()),
-            None => Err("the session was already stopped".to_owned()),
-        }
-    }
-}
-
-impl Drop for LiveSession {
-    fn drop(&mut self) {
-        self.stop.store(true, Ordering::SeqCst);
-        if let Some(h) = self.handle.take() {
-            let _ = h.join();
-        }
+    pub fn stop(self) -> Result<LiveSummary, String> {
+        self.thread.stop()
     }
 }
 

@@ -9,6 +9,8 @@ pub mod live;
 
 use std::collections::BTreeMap;
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use crate::dataset::{DatasetError, DatasetSpec, EpisodeKind, EpisodeStart, Frame, Recorder, ScenarioEntry};
@@ -19,6 +21,64 @@ use crate::env::{DrivingEnv, Env, Outcome, Step, observation_layout_hash};
 use crate::input::InputSource;
 use crate::input::ffb::{FfbInput, ForceFeedback};
 use crate::sim::{Task, World};
+
+/// A session's control thread and the flag that asks it to stop, shared by
+/// `una drive`'s and `una codrive`'s sessions; dropping it stops the thread
+/// and waits for it (so that whatever it was writing is on disk).
+pub(crate) struct ControlThread<T> {
+    stop: Arc<AtomicBool>,
+    handle: Option<JoinHandle<Result<T, String>>>,
+}
+
+impl<T: Send + 'static> ControlThread<T> {
+    /// Runs `body` on a thread named `name`; `stop` is the flag it watches.
+    ///
+    /// # Errors
+    /// When no thread can be started.
+    pub(crate) fn spawn(
+        name: &str,
+        stop: Arc<AtomicBool>,
+        body: impl FnOnce() -> Result<T, String> + Send + 'static,
+    ) -> Result<Self, String> {
+        let handle =
+            std::thread::Builder::new().name(name.into()).spawn(body).map_err(|e| format!("cannot start the control thread: {e}"))?;
+        Ok(Self { stop, handle: Some(handle) })
+    }
+}
+
+impl<T> ControlThread<T> {
+    /// Asks the thread to stop, without waiting.
+    pub(crate) fn request_stop(&self) {
+        self.stop.store(true, Ordering::SeqCst);
+    }
+
+    /// The thread has ended.
+    pub(crate) fn is_finished(&self) -> bool {
+        self.handle.as_ref().is_none_or(JoinHandle::is_finished)
+    }
+
+    /// Stops the thread and returns what it returned.
+    ///
+    /// # Errors
+    /// The thread's own error, or that it panicked.
+    pub(crate) fn stop(mut self) -> Result<T, String> {
+        self.request_stop();
+        match self.handle.take().map(JoinHandle::join) {
+            Some(Ok(r)) => r,
+            Some(Err(_)) => Err("the control thread panicked".to_owned()),
+            None => Err("the session was already stopped".to_owned()),
+        }
+    }
+}
+
+impl<T> Drop for ControlThread<T> {
+    fn drop(&mut self) {
+        self.request_stop();
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+    }
+}
 
 /// The dataset spec for recording the given tasks.
 ///
