@@ -76,15 +76,21 @@ fn g920_and_t300rs_pedals_are_where_those_wheels_put_them() {
     assert!(close(g.state().controls().throttle, 1.0));
 
     let mut t = Mapper::new(preset("t300rs"));
-    // 0–65535 pedals at their maximum when released.
+    // 10-bit pedals (0–1023 under hid-tmff2 in the PS3 / PC mode) at their
+    // maximum when released.
     for code in [ABS_Y, ABS_Z, ABS_RZ] {
-        t.apply(axis(code, 65535.0));
+        t.apply(axis(code, 1023.0));
     }
     assert_eq!(t.state().controls(), crate::sim::Controls::default());
     t.apply(axis(ABS_RZ, 0.0));
+    t.apply(axis(ABS_Z, 511.5));
     t.apply(axis(ABS_X, 65535.0));
     let c = t.state().controls();
-    assert!(close(c.brake, 1.0) && c.steer == 1.0 && c.throttle == 0.0, "{c:?}");
+    assert!(close(c.brake, 1.0) && c.steer == 1.0 && close(c.throttle, (0.5 - 0.03) / 0.97), "{c:?}");
+    // Only the PS3 / PC mode is read through it: the PS4 mode lays the pedals out otherwise.
+    let ids = preset("t300rs").device;
+    assert!(ids.matches(Some(0x044f), Some(0xb66e), "Thrustmaster T300RS Racing wheel"));
+    assert!(!ids.matches(Some(0x044f), Some(0xb66d), "Thrustmaster T300RS Racing wheel"));
     // 1080° wheel, full steer at ±270°: 45° right = 1/6.
     t.apply(axis(ABS_X, 32767.5 + 32767.5 * 45.0 / 540.0));
     assert!(close(t.state().controls().steer, 45.0 / 270.0));
