@@ -199,44 +199,31 @@ fn a_checkpoint_is_refused_by_a_mismatching_run() {
     assert!(err(Trainer::resume(cfg, Pendulum::new(), "pendulum-v1", dir.path(), &device, RunParts::default())).contains("newer"));
 }
 
-/// Pendulum whose reward turns NaN from step `from` of the run on.
+/// Pendulum gone bad on purpose: its reward NaN from step `nan_reward_from`
+/// of the run on, and (with `nan_in_evaluation`) its observations NaN in the
+/// evaluation episodes only (their seeds), as a network gone bad in
+/// evaluation would act.
 #[derive(Clone)]
-struct NanAfter {
+struct Faulty {
     inner: Pendulum,
     steps: u64,
-    from: u64,
+    nan_reward_from: u64,
+    nan_in_evaluation: bool,
+    /// The episode under way is an evaluation episode.
+    evaluating: bool,
 }
 
-impl Env for NanAfter {
-    type Info = ();
-    fn observation_dim(&self) -> usize {
-        3
+impl Faulty {
+    fn nan_reward_from(step: u64) -> Self {
+        Self { inner: Pendulum::new(), steps: 0, nan_reward_from: step, nan_in_evaluation: false, evaluating: false }
     }
-    fn action_dim(&self) -> usize {
-        1
-    }
-    fn reset(&mut self, seed: u64) -> Vec<f32> {
-        self.inner.reset(seed)
-    }
-    fn step(&mut self, action: &[f32]) -> una::env::Step<()> {
-        self.steps += 1;
-        let mut s = self.inner.step(action);
-        if self.steps >= self.from {
-            s.reward = f64::NAN;
-        }
-        s
+
+    fn nan_in_evaluation() -> Self {
+        Self { nan_in_evaluation: true, ..Self::nan_reward_from(u64::MAX) }
     }
 }
 
-/// Pendulum whose observations are NaN in the evaluation episodes only
-/// (their seeds), as a network gone bad in evaluation would act.
-#[derive(Clone)]
-struct NanInEvaluation {
-    inner: Pendulum,
-    nan: bool,
-}
-
-impl Env for NanInEvaluation {
+impl Env for Faulty {
     type Info = ();
     fn observation_dim(&self) -> usize {
         3
@@ -246,13 +233,17 @@ impl Env for NanInEvaluation {
     }
     fn reset(&mut self, seed: u64) -> Vec<f32> {
         let base = una::train::trainer::EVAL_SEED_BASE;
-        self.nan = (base..base + 100).contains(&seed);
+        self.evaluating = (base..base + 100).contains(&seed);
         let obs = self.inner.reset(seed);
-        if self.nan { vec![f32::NAN; obs.len()] } else { obs }
+        if self.nan_in_evaluation && self.evaluating { vec![f32::NAN; obs.len()] } else { obs }
     }
     fn step(&mut self, action: &[f32]) -> una::env::Step<()> {
+        self.steps += 1;
         let mut s = self.inner.step(action);
-        if self.nan {
+        if self.steps >= self.nan_reward_from {
+            s.reward = f64::NAN;
+        }
+        if self.nan_in_evaluation && self.evaluating {
             s.obs.fill(f32::NAN);
         }
         s
@@ -266,7 +257,7 @@ fn an_evaluation_whose_action_turns_nan_stops_the_run_with_a_clear_error() {
     let mut cfg = config(300, 2, small_sac());
     cfg.eval_every = 250;
     cfg.checkpoint_every = 200;
-    let env = NanInEvaluation { inner: Pendulum::new(), nan: false };
+    let env = Faulty::nan_in_evaluation();
     let mut t = Trainer::new(cfg, env, "nan-eval", Some(dir.path()), &device, RunParts::default()).unwrap();
     let msg = train(&mut t, |_, _| {}).unwrap_err().to_string();
     assert!(msg.contains("at step 250") && msg.contains("NaN or infinite at step 0 of the evaluation episode with seed 1000000"), "{msg}");
@@ -280,7 +271,7 @@ fn a_diverging_run_stops_with_a_clear_error_and_keeps_its_last_good_checkpoint()
     let dir = tempfile::tempdir().unwrap();
     let mut cfg = config(1000, 2, small_sac());
     cfg.checkpoint_every = 100;
-    let env = NanAfter { inner: Pendulum::new(), steps: 0, from: 450 };
+    let env = Faulty::nan_reward_from(450);
     let mut t = Trainer::new(cfg.clone(), env, "nan", Some(dir.path()), &device, RunParts::default()).unwrap();
     let err = train(&mut t, |_, _| {}).unwrap_err();
     let msg = err.to_string();
@@ -290,7 +281,7 @@ fn a_diverging_run_stops_with_a_clear_error_and_keeps_its_last_good_checkpoint()
     let meta = una::train::checkpoint::read_meta(&dir.path().join("checkpoint")).unwrap();
     assert_eq!(meta.step, kept);
     // The kept checkpoint resumes.
-    let env = NanAfter { inner: Pendulum::new(), steps: 0, from: u64::MAX };
+    let env = Faulty::nan_reward_from(u64::MAX);
     let t = Trainer::resume(cfg, env, "nan", dir.path(), &device, RunParts::default()).unwrap();
     assert_eq!(t.steps_done(), kept);
 }
@@ -403,7 +394,7 @@ fn a_background_update_that_diverges_stops_the_run_with_a_clear_error() {
     let dir = tempfile::tempdir().unwrap();
     let mut cfg = config(1000, 2, small_sac());
     cfg.checkpoint_every = 100;
-    let env = NanAfter { inner: Pendulum::new(), steps: 0, from: 450 };
+    let env = Faulty::nan_reward_from(450);
     let lasts = std::time::Duration::from_millis(1);
     let env = Clocked { env, action: None, started: Arc::new(AtomicU64::new(0)), lasts };
     let mut t = Trainer::new(cfg, env, "nan", Some(dir.path()), &device, RunParts::default()).unwrap();
