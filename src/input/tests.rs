@@ -130,6 +130,27 @@ fn g27_and_g25_raw_values_map_to_controls() {
 }
 
 #[test]
+fn driving_force_pro_pedals_are_y_and_rz_as_the_kernel_rewrites_them() {
+    let p = preset("dfp");
+    assert!(p.clutch.is_none(), "two pedals");
+    assert!(p.device.matches(Some(0x046d), Some(0xc298), "Logitech Driving Force Pro"));
+    assert!(!p.device.matches(Some(0x046d), Some(0xc294), "Logitech Driving Force"), "compatibility mode: another layout");
+    let mut m = Mapper::new(p);
+    m.apply(axis(ABS_X, 8191.5));
+    m.apply(axis(ABS_Y, 255.0));
+    m.apply(axis(ABS_RZ, 255.0));
+    assert_eq!(m.state().controls(), crate::sim::Controls::default());
+    m.apply(axis(ABS_Y, 0.0));
+    m.apply(axis(ABS_RZ, 127.5));
+    m.apply(axis(ABS_X, 16383.0));
+    let c = m.state().controls();
+    assert!(close(c.throttle, 1.0) && close(c.brake, (0.5 - 0.03) / 0.97) && c.steer == 1.0, "{c:?}");
+    // ABS_Z is no pedal of this wheel.
+    m.apply(axis(ABS_Z, 0.0));
+    assert_eq!(m.state().controls(), c);
+}
+
+#[test]
 fn nan_and_out_of_range_values_never_reach_the_simulator() {
     let mut m = Mapper::new(preset("g29"));
     m.apply(axis(ABS_Z, 100.0));
@@ -238,7 +259,7 @@ fn scripts_round_trip_and_bad_lines_are_named() {
 #[test]
 fn profiles_validate_and_round_trip() {
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
-    for name in ["g29", "g27", "g920", "t300rs", "gamepad"] {
+    for name in ["g29", "g27", "dfp", "g920", "t300rs", "gamepad"] {
         let p = preset(name);
         let path = dir.path().join(format!("{name}.toml"));
         if let Err(e) = p.save(&path) {
@@ -369,7 +390,7 @@ fn calibrating_a_g29_gives_the_preset_mapping() {
 #[test]
 fn raw_values_invert_the_mapping() {
     use super::mapping::{pedal, pedal_raw, steering, steering_raw};
-    for name in ["g29", "g27", "g920", "t300rs", "gamepad"] {
+    for name in ["g29", "g27", "dfp", "g920", "t300rs", "gamepad"] {
         let p = preset(name);
         for v in [-1.0, -0.7, -0.2, 0.0, 0.05, 0.3, 0.99, 1.0] {
             let back = steering(&p, steering_raw(&p, v)).map_or(f64::NAN, |r| r.value);
