@@ -145,6 +145,31 @@ fn the_app_refuses_bad_input_before_opening_a_window() {
 }
 
 #[test]
+fn a_broken_wheel_profile_stops_input_wheel_with_a_line_naming_it() {
+    let dir = tempfile::tempdir().unwrap();
+    // A calibration of the user's that no longer loads.
+    let wheels = dir.path().join("una/wheels");
+    std::fs::create_dir_all(&wheels).unwrap();
+    std::fs::write(wheels.join("lab-g29.toml"), "name = \"lab g29\"\n[steering\n").unwrap();
+    let want = format!("wheel profile {}:2:", wheels.join("lab-g29.toml").display());
+    let run = common::tiny_una_run(dir.path());
+    let data = dir.path().join("demos");
+    let session = dir.path().join("session");
+    let cases: [Vec<&str>; 2] = [
+        vec!["drive", "--driver", "a", "--input", "wheel", "--autostart", "--exit-when-done", "--dataset", data.to_str().unwrap()],
+        vec!["codrive", "--run", run.to_str().unwrap(), "--out", session.to_str().unwrap(), "--driver", "a", "--input", "wheel"],
+    ];
+    for args in cases {
+        let out = in_xvfb(&args, dir.path());
+        let err = String::from_utf8_lossy(&out.stderr);
+        let line = err.lines().find(|l| l.starts_with("error: ")).unwrap_or_default();
+        assert!(!out.status.success() && line.contains(&want) && line.contains("--input wheel:NAME"), "{args:?}: {err}");
+    }
+    // Nothing was started: no dataset, no session.
+    assert!(!data.exists() && !session.exists());
+}
+
+#[test]
 fn replay_shows_a_recorded_episode_with_its_input_bars() {
     let dir = tempfile::tempdir().unwrap();
     let shot = dir.path().join("replay.png");
