@@ -4,7 +4,7 @@
 //! profile (TOML) in the user's config directory.
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 
 use egui::RichText;
@@ -13,7 +13,7 @@ use crate::input::calibrate::{Calibration, Step};
 use crate::input::codes::{abs_name, btn_name};
 use crate::input::gilrs_backend::{DeviceInfo, Devices};
 use crate::input::mapping::RawEvent;
-use crate::input::profile::{DeviceMatch, Profiles, WheelProfile, matching_profile};
+use crate::input::profile::{DeviceMatch, Profiles, WheelProfile};
 
 /// What `una calibrate` was asked to do.
 #[derive(Debug, Clone)]
@@ -258,12 +258,15 @@ pub struct CalibrateApp {
     state: CalibrateState,
     saved: Arc<Mutex<Option<PathBuf>>>,
     assets_dir: Option<PathBuf>,
+    /// The profile files as last read (at the start and after each save;
+    /// none without an assets folder).
+    profiles: Option<Profiles>,
 }
 
 /// By device id, the name of the profile that reads it today.
-fn reads_as(assets_dir: Option<&Path>, devices: &[DeviceInfo]) -> BTreeMap<usize, String> {
-    let Some(dir) = assets_dir else { return BTreeMap::new() };
-    devices.iter().filter_map(|d| matching_profile(dir, d.vendor_id, d.product_id, &d.name).map(|(_, p)| (d.id, p.name))).collect()
+fn reads_as(profiles: Option<&Profiles>, devices: &[DeviceInfo]) -> BTreeMap<usize, String> {
+    let Some(profiles) = profiles else { return BTreeMap::new() };
+    devices.iter().filter_map(|d| profiles.matching(d.vendor_id, d.product_id, &d.name).map(|(_, p)| (d.id, p.name.clone()))).collect()
 }
 
 /// What `--input wheel` would refuse: the profile files that do not load.
@@ -284,12 +287,20 @@ impl CalibrateApp {
         let devices = Devices::open();
         let list = devices.as_ref().map(Devices::list).unwrap_or_default();
         let mut state = CalibrateState::new(list, &opts);
-        state.reads_as = reads_as(opts.assets_dir.as_deref(), &state.devices);
         if let Err(e) = &devices {
             state.message = Some(e.to_string());
         }
-        state.broken_profiles = opts.assets_dir.as_deref().and_then(|dir| broken_profiles_note(&Profiles::load(dir)));
-        Self { devices: devices.ok(), state, saved, assets_dir: opts.assets_dir }
+        let mut app = Self { devices: devices.ok(), state, saved, assets_dir: opts.assets_dir, profiles: None };
+        app.reload_profiles();
+        app
+    }
+
+    /// Reads the profile files (again) and what follows from them: which
+    /// profile reads each device, and which files do not load.
+    fn reload_profiles(&mut self) {
+        self.profiles = self.assets_dir.as_deref().map(Profiles::load);
+        self.state.reads_as = reads_as(self.profiles.as_ref(), &self.state.devices);
+        self.state.broken_profiles = self.profiles.as_ref().and_then(broken_profiles_note);
     }
 }
 
@@ -299,7 +310,7 @@ impl eframe::App for CalibrateApp {
             for (id, ev) in d.poll() {
                 if matches!(ev, RawEvent::Connected | RawEvent::Disconnected) {
                     self.state.devices = d.list();
-                    self.state.reads_as = reads_as(self.assets_dir.as_deref(), &self.state.devices);
+                    self.state.reads_as = reads_as(self.profiles.as_ref(), &self.state.devices);
                     if self.state.selected.is_none() {
                         self.state.selected = self.state.devices.iter().find(|d| d.connected).map(|d| d.id);
                     }
@@ -309,12 +320,9 @@ impl eframe::App for CalibrateApp {
         }
         let saved_before = self.state.saved.clone();
         egui::CentralPanel::default().show(ui, |ui| calibrate_ui(ui, &mut self.state));
-        if self.state.saved != saved_before
-            && let Some(dir) = self.assets_dir.as_deref()
-        {
+        if self.state.saved != saved_before {
             // A new profile may be for the device, or may replace a broken one.
-            self.state.reads_as = reads_as(Some(dir), &self.state.devices);
-            self.state.broken_profiles = broken_profiles_note(&Profiles::load(dir));
+            self.reload_profiles();
         }
         if let Ok(mut s) = self.saved.lock() {
             s.clone_from(&self.state.saved);
@@ -325,6 +333,8 @@ impl eframe::App for CalibrateApp {
 
 #[cfg(test)]
 mod tests {
+    use std::path::Path;
+
     use super::*;
 
     #[test]
@@ -332,7 +342,7 @@ mod tests {
         let assets = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets");
         let device = DeviceInfo::plugged;
         let list = [device(1, "Logitech G920 Driving Force Racing Wheel", 0x046d, 0xc262), device(2, "Acme Racing Wheel", 0xfffe, 0x0001)];
-        let r = reads_as(Some(&assets), &list);
+        let r = reads_as(Some(&Profiles::load_in(None, &assets)), &list);
         assert_eq!(r.get(&1).map(String::as_str), Some("Logitech G920 / G923 (Xbox)"));
         assert!(!r.contains_key(&2), "{r:?}");
         assert!(reads_as(None, &list).is_empty());

@@ -125,7 +125,7 @@ pub fn factory(spec: &InputSpec, assets_dir: &Path, keyboard: &Arc<Mutex<Keyboar
         }
         InputSpec::Script(file, profile) => {
             let device = ScriptedDevice::open(file).map_err(|e| e.to_string())?;
-            let (profile, _) = profile_for(assets_dir, &Profiles::default(), Some(profile), None)?;
+            let (_, profile) = find_profile(assets_dir, profile).map_err(|e| e.to_string())?;
             Ok(Box::new(move || Ok(Box::new(DeviceInput::new(device, profile)) as Box<dyn InputSource>)))
         }
         InputSpec::Wheel(named) => {
@@ -150,13 +150,15 @@ pub fn factory(spec: &InputSpec, assets_dir: &Path, keyboard: &Arc<Mutex<Keyboar
     }
 }
 
-/// The profiles `--input wheel` picks from (none needed when a profile is
-/// named: that one is loaded on its own, and its errors are its own).
+/// The profiles `--input wheel` picks its device from (and, without a
+/// profile named, the device's profile: then every file must load; a named
+/// profile is loaded on its own, and its errors are its own).
 ///
 /// # Errors
 /// As [`all_usable`].
 fn usable_profiles(assets_dir: &Path, named: Option<&str>) -> Result<Profiles, String> {
-    if named.is_some() { Ok(Profiles::default()) } else { all_usable(Profiles::load(assets_dir)) }
+    let profiles = Profiles::load(assets_dir);
+    if named.is_some() { Ok(profiles) } else { all_usable(profiles) }
 }
 
 /// `profiles` if every file of them loads.

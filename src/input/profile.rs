@@ -352,27 +352,6 @@ fn profile_files_in(dirs: impl Iterator<Item = PathBuf>) -> Vec<(String, PathBuf
     out
 }
 
-/// The profile for a plugged-in device (USB ids and name) when one says it
-/// is for that device: the user's own (`una calibrate` records the device's
-/// ids) before the shipped presets, each folder's in name order. Files that
-/// do not load are passed over; [`Profiles`] names them.
-#[must_use]
-pub fn matching_profile(assets_dir: &Path, vendor: Option<u16>, product: Option<u16>, name: &str) -> Option<(PathBuf, WheelProfile)> {
-    matching_profile_in(user_profile_dir().as_deref(), assets_dir, vendor, product, name)
-}
-
-/// [`matching_profile`] with the user's folder given.
-#[must_use]
-pub fn matching_profile_in(
-    user_dir: Option<&Path>,
-    assets_dir: &Path,
-    vendor: Option<u16>,
-    product: Option<u16>,
-    name: &str,
-) -> Option<(PathBuf, WheelProfile)> {
-    Profiles::load_in(user_dir, assets_dir).matching(vendor, product, name).cloned()
-}
-
 /// Every profile a device can be read through, each file read once: the
 /// user's own (`$XDG_CONFIG_HOME/una/wheels/`), then the shipped presets,
 /// each folder's in name order. A file that does not load is kept aside

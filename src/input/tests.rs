@@ -5,7 +5,7 @@ use std::path::Path;
 
 use super::calibrate::{Calibration, Step};
 use super::mapping::{Command, Mapper, RawEvent};
-use super::profile::{DeviceMatch, WheelProfile, matching_profile_in};
+use super::profile::{DeviceMatch, Profiles, WheelProfile};
 use super::script::{ScriptedDevice, TimedEvent, parse, to_text};
 use super::{DeviceInput, InputSource};
 
@@ -319,17 +319,17 @@ fn a_users_calibrated_profile_is_picked_for_its_device_before_the_preset() {
     let (g29_ids, g29_name) = ((Some(0x046d), Some(0xc24f)), "Logitech G29 Driving Force Racing Wheel");
     let user = tempfile::tempdir().expect("temp dir");
     // No profile of the user's: the preset.
-    let picked = matching_profile_in(Some(user.path()), &assets, g29_ids.0, g29_ids.1, g29_name).map(|(_, p)| p.name);
+    let picked = Profiles::load_in(Some(user.path()), &assets).matching(g29_ids.0, g29_ids.1, g29_name).map(|(_, p)| p.name.clone());
     assert_eq!(picked.as_deref(), Some("Logitech G29 / G923 (PlayStation)"));
     // A calibration of the same wheel, under a name that sorts after the preset's.
     let mut mine = preset("g29");
     mine.name = "my wheel".into();
     mine.steering.deadzone = 0.05;
     mine.save(&user.path().join("zz-my-wheel.toml")).expect("save");
-    let picked = matching_profile_in(Some(user.path()), &assets, g29_ids.0, g29_ids.1, g29_name).map(|(_, p)| p.name);
+    let picked = Profiles::load_in(Some(user.path()), &assets).matching(g29_ids.0, g29_ids.1, g29_name).map(|(_, p)| p.name.clone());
     assert_eq!(picked.as_deref(), Some("my wheel"));
     // A wheel nothing is for gets no profile (the app then reads it as a gamepad and says so).
-    assert!(matching_profile_in(Some(user.path()), &assets, Some(0x046d), Some(0xc29a), "Driving Force GT").is_none());
+    assert!(Profiles::load_in(Some(user.path()), &assets).matching(Some(0x046d), Some(0xc29a), "Driving Force GT").is_none());
 }
 
 /// Walks the calibration with the raw values a G29 sends and checks that
