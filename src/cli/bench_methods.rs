@@ -26,6 +26,10 @@ pub struct MethodsBenchArgs {
     /// The uncertainty estimator of the methods with σ_h.
     #[arg(long, default_value = "moment", value_parser = ["moment", "ensemble", "double-q", "variance-td"])]
     uncertainty: String,
+    /// The methods to time, comma-separated (all by default); `sac`, the
+    /// baseline, is timed in every run whether named or not.
+    #[arg(long, value_delimiter = ',', value_parser = parse_method)]
+    methods: Vec<Method>,
     #[command(flatten)]
     json: JsonArgs,
 }
@@ -110,6 +114,16 @@ impl<'h> Timed<'h> {
     }
 }
 
+fn parse_method(name: &str) -> Result<Method, String> {
+    Method::parse(name)
+}
+
+/// The methods a run times, in `METHODS`' order: those named (all when
+/// none is), always with the baseline `sac`.
+fn selected_methods(named: &[Method]) -> Vec<Method> {
+    METHODS.into_iter().filter(|m| named.is_empty() || *m == Method::Sac || named.contains(m)).collect()
+}
+
 /// Runs `una bench methods`: every method timed in each of `--rounds`
 /// rounds, one after another, so that a machine whose speed drifts meets
 /// every method alike; the ratio is the median over rounds of the ratio
@@ -123,8 +137,9 @@ pub fn run(b: &MethodsBenchArgs) -> anyhow::Result<()> {
     };
     let names: Vec<String> = crate::env::observation::OBS_FIELDS.iter().map(|f| f.name.to_owned()).collect();
     let human = HumanModel::new(crate::env::OBS_DIM, &names, "bench", HumanFitConfig::default(), &training_device());
-    let mut timed = METHODS.iter().map(|m| Timed::new(*m, &shared, &human)).collect::<anyhow::Result<Vec<_>>>()?;
-    let sac = METHODS.iter().position(|m| *m == Method::Sac).unwrap_or(0);
+    let methods = selected_methods(&b.methods);
+    let mut timed = methods.iter().map(|m| Timed::new(*m, &shared, &human)).collect::<anyhow::Result<Vec<_>>>()?;
+    let sac = methods.iter().position(|m| *m == Method::Sac).unwrap_or(0);
     let per_round = b.steps.div_ceil(b.rounds);
     // [method][round]
     let mut times: Vec<Vec<Times>> = vec![Vec::with_capacity(b.rounds); timed.len()];
@@ -138,7 +153,7 @@ pub fn run(b: &MethodsBenchArgs) -> anyhow::Result<()> {
         .map(|m| {
             let ratios: Vec<f64> = (0..b.rounds).map(|r| step(m, r) / step(sac, r)).collect();
             MethodRow {
-                method: METHODS[m].as_str(),
+                method: methods[m].as_str(),
                 act_ms: median(times[m].iter().map(|t| t.act).collect()),
                 update_ms: median(times[m].iter().map(|t| t.update).collect()),
                 step_ms: median((0..b.rounds).map(|r| step(m, r)).collect()),
@@ -180,4 +195,18 @@ pub fn run(b: &MethodsBenchArgs) -> anyhow::Result<()> {
         println!("work: both update threads' CPU time without their waits for each other; cores busy: work / update time (of 2)");
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_baseline_is_timed_whichever_methods_are_named() {
+        assert_eq!(selected_methods(&[]), METHODS.to_vec());
+        assert_eq!(selected_methods(&[Method::UnaSac]), vec![Method::UnaSac, Method::Sac]);
+        assert_eq!(selected_methods(&[Method::Sac, Method::HilSac]), vec![Method::HilSac, Method::Sac]);
+        assert!(parse_method("una-sac").is_ok());
+        assert!(parse_method("una").unwrap_err().contains("una-sac"));
+    }
 }

@@ -407,33 +407,8 @@ impl CodriveSession {
         let recorder = Recorder::open(&cfg.corrections, &spec).map_err(|e| e.to_string())?;
         let mut env = DrivingEnv::new(Arc::clone(&cfg.task));
         env.reset(0);
-        let snap = env.world_mut().snapshot();
-        let live = LiveStatus {
-            phase: Phase::Ready,
-            episode: 1,
-            episodes: 0,
-            saved: 0,
-            recording: false,
-            last_outcome: None,
-            message: "waiting for the co-driver".to_owned(),
-            speed_mps: 0.0,
-            controls: Controls::default(),
-            lane_offset_m: 0.0,
-            episode_time_s: 0.0,
-            session_time_s: 0.0,
-            input: String::new(),
-            connected: true,
-            takeover: false,
-            ego: [snap.ego.pose; 2],
-            traffic: snap.traffic,
-            ego_half_extents_m: snap.ego_half_extents_m,
-            trail: Vec::new(),
-            published: Instant::now(),
-            step_wall_s: cfg.task.scenario.rates.physics_dt_s() / cfg.speed.max(1e-6),
-            ticks: 0,
-            view_presses: 0,
-            error: None,
-        };
+        let step_wall_s = cfg.task.scenario.rates.physics_dt_s() / cfg.speed.max(1e-6);
+        let live = LiveStatus::new(env.world_mut(), Phase::Ready, 0, "waiting for the co-driver".to_owned(), step_wall_s);
         let status = Arc::new(Mutex::new(CodriveStatus {
             live,
             intervening: false,

@@ -131,6 +131,40 @@ pub struct LiveStatus {
     pub error: Option<String>,
 }
 
+impl LiveStatus {
+    /// The status of a session before its first physics step: `world` as
+    /// reset, nothing recorded, the input not yet read.
+    pub(super) fn new(world: &mut World, phase: Phase, episodes: u32, message: String, step_wall_s: f64) -> Self {
+        let snap = world.snapshot();
+        Self {
+            phase,
+            episode: 1,
+            episodes,
+            saved: 0,
+            recording: false,
+            last_outcome: None,
+            message,
+            speed_mps: snap.ego.speed_mps(),
+            controls: Controls::default(),
+            lane_offset_m: 0.0,
+            episode_time_s: 0.0,
+            session_time_s: 0.0,
+            input: String::new(),
+            connected: true,
+            takeover: false,
+            ego: [snap.ego.pose; 2],
+            traffic: snap.traffic,
+            ego_half_extents_m: snap.ego_half_extents_m,
+            trail: Vec::new(),
+            published: Instant::now(),
+            step_wall_s,
+            ticks: 0,
+            view_presses: 0,
+            error: None,
+        }
+    }
+}
+
 /// How a session ended.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LiveSummary {
@@ -238,33 +272,8 @@ impl LiveSession {
 }
 
 fn initial_status(cfg: &LiveConfig, world: &mut World) -> LiveStatus {
-    let snap = world.snapshot();
-    LiveStatus {
-        phase: if cfg.autostart { Phase::Countdown(cfg.countdown_s) } else { Phase::Ready },
-        episode: 1,
-        episodes: cfg.episodes,
-        saved: 0,
-        recording: false,
-        last_outcome: None,
-        message: format!("recording into {}", cfg.dataset.display()),
-        speed_mps: snap.ego.speed_mps(),
-        controls: Controls::default(),
-        lane_offset_m: 0.0,
-        episode_time_s: 0.0,
-        session_time_s: 0.0,
-        input: String::new(),
-        connected: true,
-        takeover: false,
-        ego: [snap.ego.pose; 2],
-        traffic: snap.traffic,
-        ego_half_extents_m: snap.ego_half_extents_m,
-        trail: Vec::new(),
-        published: Instant::now(),
-        step_wall_s: step_wall_s(cfg),
-        ticks: 0,
-        view_presses: 0,
-        error: None,
-    }
+    let phase = if cfg.autostart { Phase::Countdown(cfg.countdown_s) } else { Phase::Ready };
+    LiveStatus::new(world, phase, cfg.episodes, format!("recording into {}", cfg.dataset.display()), step_wall_s(cfg))
 }
 
 fn step_wall_s(cfg: &LiveConfig) -> f64 {
