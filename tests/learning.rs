@@ -4,8 +4,8 @@
 //!
 //! Fast tier: `t2-curve` at reduced scale (2×64 networks, 9,500 steps: at
 //! 8,500–9,500 una-sac succeeds in 80–95% of the test episodes and SAC alone
-//! in none; from 10,000 SAC gets there too) and `t1-straight` (2×64, 4,500
-//! steps). The full check on `t2-curve` (2×256) evaluates both methods at
+//! in none; from 10,000 SAC gets there too) and `t1-straight` (2×64, the
+//! means over 5,000–6,000 steps). The full check on `t2-curve` (2×256) evaluates both methods at
 //! 6,000–10,000 steps along one run each and checks the means over those
 //! budgets: a single budget is a knife edge at this scale (una-sac fails
 //! every episode at 8,000 between 100% at 7,000 and 9,000, and SAC alone
@@ -153,11 +153,17 @@ fn una_sac_beats_sac_and_the_human_on_t2_at_reduced_scale_under_human_noise() {
 
 #[test]
 fn una_sac_beats_sac_and_the_human_on_t1_under_human_noise() {
-    // Measured 2026-12-15 (Intel Xeon) for training seeds 1, 2, 3: una-sac
-    // 100%, 100%, 60% (returns 404.5, 435.4, 314.4), human-only 50% (207.3),
-    // sac 0%, 0%, 0% of 10 episodes. At 3,000 steps una-sac had converged
-    // for one seed of three; at 6,000 SAC alone got there for one.
-    check(&Budget { scenario: "t1-straight", demos_per_driver: 3, hidden: 64, steps: &[4_500], eval_episodes: 10 });
+    // The means over 5,000, 5,500 and 6,000 steps of one run: a single
+    // budget is a knife edge here. Measured 2026-12-20 (AMD EPYC), training
+    // seed 1, 10 episodes at 3,000 … 6,000 steps every 500: with the
+    // matrix products' AVX-512 kernels (what this machine runs) una-sac
+    // 0/80/30/40/100/80/100% (returns 33.5 … 394.7), with the AVX2 ones
+    // (a CPU without AVX-512) 0/80/20/100/80/90/100% (27.2 … 406.2);
+    // human-only 50% (207.3) and sac 0% at every budget under both. Here:
+    // una-sac 93% (272.9) and 90% (340.3). Before (2026-12-15, Intel Xeon,
+    // AVX2 kernels, 4,500 steps alone) seeds 1, 2, 3 gave una-sac 100%,
+    // 100%, 60%, sac 0%; at 6,000 SAC alone got there for one seed of three.
+    check(&Budget { scenario: "t1-straight", demos_per_driver: 3, hidden: 64, steps: &[5_000, 5_500, 6_000], eval_episodes: 10 });
 }
 
 #[test]
