@@ -172,6 +172,9 @@ fn una_sac_beats_sac_and_the_human_on_t2_under_human_noise() {
     // Measured 2026-12-15 (Intel Xeon), 50 episodes at 6k/7k/8k/9k/10k steps:
     // una-sac 100/100/0/100/100% (mean return 256.1), human-only 50% (137.3),
     // sac 0/0/0/0/100%. At 15k (the single budget before) SAC alone had 100%.
+    // 2026-12-20 (AMD EPYC): the same with the AVX2 matrix kernels; with the
+    // AVX-512 ones una-sac 0/100/56/90/100% (mean 69%, return 211.8) and sac
+    // 0/0/0/98/100% (mean 40%): fails the 30-point margin by one point.
     check(&Budget {
         scenario: "t2-curve",
         demos_per_driver: 8,
