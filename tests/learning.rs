@@ -5,11 +5,11 @@
 //! Fast tier: `t2-curve` at reduced scale (2×64 networks, 9,500 steps: at
 //! 8,500–9,500 una-sac succeeds in 80–95% of the test episodes and SAC alone
 //! in none; from 10,000 SAC gets there too) and `t1-straight` (2×64, the
-//! means over 5,000–6,000 steps). The full check on `t2-curve` (2×256) evaluates both methods at
-//! 6,000–10,000 steps along one run each and checks the means over those
-//! budgets: a single budget is a knife edge at this scale (una-sac fails
-//! every episode at 8,000 between 100% at 7,000 and 9,000, and SAC alone
-//! converges from about 10,000). It is `cargo test --test learning --
+//! means over 5,000–6,000 steps). The full check on `t2-curve` (2×256)
+//! evaluates both methods at 6,000–10,000 steps along one run each and
+//! checks the means over those budgets: a single budget is a knife edge at
+//! this scale (una-sac fails every episode at 8,000 between 100% at 7,000
+//! and 9,000, and SAC alone converges from about 10,000). It is `cargo test --test learning --
 //! --ignored` (about 6 min on an idle 2-core machine).
 
 #![allow(clippy::expect_used, clippy::unwrap_used)] // test code: a failed expect is a failed test

@@ -28,7 +28,7 @@ pub struct MethodsBenchArgs {
     uncertainty: String,
     /// The methods to time, comma-separated (all by default); `sac`, the
     /// baseline, is timed in every run whether named or not.
-    #[arg(long, value_delimiter = ',', value_parser = parse_method)]
+    #[arg(long, value_delimiter = ',', value_parser = Method::parse)]
     methods: Vec<Method>,
     #[command(flatten)]
     json: JsonArgs,
@@ -112,10 +112,6 @@ impl<'h> Timed<'h> {
         let per_step = |d: std::time::Duration| d.as_secs_f64() * 1e3 / steps as f64;
         Ok(Times { act, update: per_step(wall), work: per_step(work) })
     }
-}
-
-fn parse_method(name: &str) -> Result<Method, String> {
-    Method::parse(name)
 }
 
 /// The methods a run times, in `METHODS`' order: those named (all when
@@ -206,7 +202,7 @@ mod tests {
         assert_eq!(selected_methods(&[]), METHODS.to_vec());
         assert_eq!(selected_methods(&[Method::UnaSac]), vec![Method::UnaSac, Method::Sac]);
         assert_eq!(selected_methods(&[Method::Sac, Method::HilSac]), vec![Method::HilSac, Method::Sac]);
-        assert!(parse_method("una-sac").is_ok());
-        assert!(parse_method("una").unwrap_err().contains("una-sac"));
+        assert!(Method::parse("una-sac").is_ok());
+        assert!(Method::parse("una").unwrap_err().contains("una-sac"));
     }
 }
