@@ -123,6 +123,7 @@ const PENDULUM_FAST_BAR: f64 = -400.0;
 fn sac_reaches_minus_200_on_pendulum_within_20k_steps_for_3_seeds() {
     for seed in 1..=3 {
         let r = pendulum_eval(20_000, seed);
+        eprintln!("seed {seed}: mean evaluation return {r:.1} after 20k steps");
         assert!(r >= -200.0, "seed {seed}: mean evaluation return {r:.1}");
     }
 }
