@@ -204,6 +204,9 @@ fn una_sac_beats_sac_and_the_human_on_t2_under_human_noise() {
     // 2026-12-15) and failed by one point with these (69% against 40%);
     // seeds 1–3 alone gave a margin of 25 points (59% against 34%), after
     // which the check was widened to five seeds, its bar unchanged.
+    // With the AVX2 kernels (the same machine, `x86-v4` off): una-sac 66%
+    // (188.8), human-only 50%, sac 11%, σ_h at a clamp in 26% of the steps;
+    // per seed una-sac 80/68/68/26/90%, sac 20/3/2/28/0%.
     check(&Budget {
         scenario: "t2-curve",
         demos_per_driver: 8,

@@ -5,7 +5,9 @@
 //! precision-weighted linear arbitration (Remark 3), σ_h falls as `V_ai`
 //! rises (Eq. 22); the actor loss's gradient matches finite differences;
 //! an actor update leaves the human model untouched; the moment network and
-//! `variance-td` recover a return variance known in closed form.
+//! `variance-td` recover a return variance known in closed form; and the
+//! backend's matrix product, on whichever kernels the CPU gets, agrees with
+//! an `f64` one at the networks' shapes.
 
 #![allow(clippy::expect_used, clippy::unwrap_used)] // test code: a failed expect is a failed test
 
@@ -348,4 +350,47 @@ fn ensemble_and_double_q_measure_disagreement_not_return_noise() {
         );
         assert!(c.final_variance < c.initial_variance, "{uncertainty:?}: {:.4} -> {:.4}", c.initial_variance, c.final_variance);
     }
+}
+
+/// The backend's matrix product (its AVX-512 kernels where the CPU has
+/// them, else AVX2/FMA ones) against an `f64` product at the networks'
+/// shapes — forward `[rows, in]·[in, out]` and the backward pass's
+/// transposed operands — within the worst-case bound of `f32` summation.
+#[test]
+fn the_matrix_product_matches_an_f64_reference_at_the_networks_shapes() {
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    // (rows, inner, cols): the first layer (a 26- or 28-wide state and
+    // action), the hidden layer, the heads, half batches, K = 3 stacked.
+    let shapes = [(256, 28, 256), (128, 26, 256), (768, 256, 256), (256, 256, 1), (64, 256, 6), (256, 256, 64), (1, 28, 256), (3, 256, 2)];
+    for (n, k, m) in shapes {
+        let a: Vec<f64> = (0..n * k).map(|_| rng.random_range(-2.0..2.0f64) as f32 as f64).collect();
+        let b: Vec<f64> = (0..k * m).map(|_| rng.random_range(-0.5..0.5f64) as f32 as f64).collect();
+        // Forward, then as the backward pass has it: (Aᵀ)ᵀ·B and A·(Bᵀ)ᵀ
+        // from transposed copies, so strided operands are exercised too.
+        let products = [
+            ("A·B", vals(t2(&a, n, k).matmul(t2(&b, k, m)))),
+            ("(Aᵀ)ᵀ·B", vals(t2(&transpose(&a, n, k), k, n).transpose().matmul(t2(&b, k, m)))),
+            ("A·(Bᵀ)ᵀ", vals(t2(&a, n, k).matmul(t2(&transpose(&b, k, m), m, k).transpose()))),
+        ];
+        for (what, got) in products {
+            assert_eq!(got.len(), n * m);
+            for i in 0..n {
+                for j in 0..m {
+                    let (exact, size) =
+                        (0..k).fold((0.0, 0.0), |(e, s), l| (e + a[i * k + l] * b[l * m + j], s + (a[i * k + l] * b[l * m + j]).abs()));
+                    let bound = (k as f64 + 1.0) * f64::from(f32::EPSILON) * size + 1e-30;
+                    let err = (got[i * m + j] - exact).abs();
+                    assert!(
+                        err <= bound,
+                        "{what} at [{n}, {k}]·[{k}, {m}], element ({i}, {j}): {} against {exact} (error {err:e}, bound {bound:e})",
+                        got[i * m + j]
+                    );
+                }
+            }
+        }
+    }
+}
+
+fn transpose(v: &[f64], rows: usize, cols: usize) -> Vec<f64> {
+    (0..cols * rows).map(|idx| v[(idx % rows) * cols + idx / rows]).collect()
 }
