@@ -2,10 +2,10 @@
 //! human-only row at the same small budget under HN noise, with σ_h at a
 //! clamp in under half of the steps.
 //!
-//! Fast tier: `t2-curve` at reduced scale (2×64 networks, 9,500 steps: at
-//! 8,500–9,500 una-sac succeeds in 80–95% of the test episodes and SAC alone
-//! in none; from 10,000 SAC gets there too) and `t1-straight` (2×64, the
-//! means over 5,000–6,000 steps). The full check on `t2-curve` (2×256)
+//! Fast tier: `t2-curve` at reduced scale (2×64 networks, the means over
+//! 8,500, 9,000 and 9,500 steps, where una-sac succeeds in 80–100% of the
+//! test episodes and SAC alone in 0–25%; from 10,000 SAC gets there too) and
+//! `t1-straight` (2×64, the means over 5,000–6,000 steps). The full check on `t2-curve` (2×256)
 //! trains both methods with five seeds, evaluates each run at 6,000–10,000
 //! steps and checks the means over every seed and budget: one run is a coin
 //! toss at this scale (una-sac fails every episode at 6,000 steps for three
@@ -160,10 +160,14 @@ fn check(b: &Budget) {
 
 #[test]
 fn una_sac_beats_sac_and_the_human_on_t2_at_reduced_scale_under_human_noise() {
-    // Measured 2026-12-15 (Intel Xeon, parameters drawn under `seeded`):
-    // una-sac 80% (return 303.2), human-only 60% (221.9), sac 0% (47.5) of 20
-    // episodes; before, on an AMD EPYC, una-sac 95% (304.0), sac 0% (48.4).
-    check(&Budget { scenario: "t2-curve", demos_per_driver: 3, hidden: 64, steps: &[9_500], seeds: &[1], eval_episodes: 20 });
+    // The means over three budgets of one run, as the other checks: one
+    // budget alone is a knife edge. Measured 2026-12-20 (AMD EPYC), 20
+    // episodes at 8,500 / 9,000 / 9,500 steps: with the AVX-512 matrix
+    // kernels una-sac 95/100/100% (mean return 301.9), sac 10/25/0%; with
+    // the AVX2 ones una-sac 100/100/80% (313.7), sac 0% throughout;
+    // human-only 60% (221.9). At 9,500 alone (the check before, 2026-12-15,
+    // Intel Xeon, AVX2) una-sac 80% (303.2), sac 0% (47.5).
+    check(&Budget { scenario: "t2-curve", demos_per_driver: 3, hidden: 64, steps: &[8_500, 9_000, 9_500], seeds: &[1], eval_episodes: 20 });
 }
 
 #[test]
