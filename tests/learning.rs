@@ -4,14 +4,15 @@
 //!
 //! Fast tier: `t2-curve` at reduced scale (2×64 networks, the means over
 //! 8,500, 9,000 and 9,500 steps, where una-sac succeeds in 80–100% of the
-//! test episodes and SAC alone in 0–25%; from 10,000 SAC gets there too) and
-//! `t1-straight` (2×64, the means over 5,000–6,000 steps). The full check on `t2-curve` (2×256)
-//! trains both methods with five seeds, evaluates each run at 6,000–10,000
-//! steps and checks the means over every seed and budget: one run is a coin
-//! toss at this scale (una-sac fails every episode at 6,000 steps for three
-//! seeds of five; SAC alone has 92% there with seed 2 and none at any budget
+//! test episodes and SAC alone in 0–25%; from 10,000 SAC gets there too)
+//! and `t1-straight` (2×64, the means over 5,000–6,000 steps). The full
+//! check on `t2-curve` (2×256) trains both methods with five seeds,
+//! evaluates each run at 6,000–10,000 steps and checks the means over every
+//! seed and budget: one run is a coin toss at this scale (with the AVX-512
+//! matrix kernels una-sac fails every episode at 6,000 steps for three seeds
+//! of five, and SAC alone has 92% there with seed 2 and none at any budget
 //! with seed 3). It is `cargo test --release --test learning -- --ignored`
-//! (about 12 min on an idle 2-core machine).
+//! (11 min on an idle 2-core machine with those kernels, 16 with AVX2 ones).
 
 #![allow(clippy::expect_used, clippy::unwrap_used)] // test code: a failed expect is a failed test
 
@@ -64,8 +65,8 @@ fn human_model(dir: &Path, b: &Budget) -> HumanModel {
     m
 }
 
-/// Trains `method` with `seed` up to the last of `b.steps` and evaluates it under HN
-/// at each (with `eval_human`, the frozen fitted model, as the human):
+/// Trains `method` with `seed` up to the last of `b.steps` and evaluates it
+/// under HN at each (with `eval_human`, the frozen fitted model, as the human):
 /// the evaluation rows at every budget. Evaluation acts deterministically
 /// and leaves the training run's random draws alone, so each budget's rows
 /// are those of a run trained for exactly that many steps.
