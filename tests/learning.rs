@@ -36,8 +36,8 @@ struct Budget {
     scenario: &'static str,
     demos_per_driver: u64,
     hidden: usize,
-    /// The budgets at which both methods are evaluated, along one training
-    /// run each; the claim is checked on the means over them.
+    /// The budgets at which both methods are evaluated, along each training
+    /// run; the claim is checked on the means over them.
     steps: &'static [u64],
     /// The training seeds: one run per method and seed, the claim checked
     /// on the means over every seed and budget.

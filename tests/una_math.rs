@@ -367,6 +367,14 @@ fn the_matrix_product_matches_an_f64_reference_at_the_networks_shapes() {
         let b: Vec<f64> = (0..k * m).map(|_| rng.random_range(-0.5..0.5f64) as f32 as f64).collect();
         // Forward, then as the backward pass has it: (Aᵀ)ᵀ·B and A·(Bᵀ)ᵀ
         // from transposed copies, so strided operands are exercised too.
+        // The f64 product and, per element, the sum of its terms' sizes
+        // (the scale of the f32 rounding bound), once per shape.
+        let (exact, size): (Vec<f64>, Vec<f64>) = (0..n * m)
+            .map(|idx| {
+                let (i, j) = (idx / m, idx % m);
+                (0..k).map(|l| a[i * k + l] * b[l * m + j]).fold((0.0, 0.0), |(e, s), t| (e + t, s + t.abs()))
+            })
+            .unzip();
         let products = [
             ("A·B", vals(t2(&a, n, k).matmul(t2(&b, k, m)))),
             ("(Aᵀ)ᵀ·B", vals(t2(&transpose(&a, n, k), k, n).transpose().matmul(t2(&b, k, m)))),
@@ -374,18 +382,17 @@ fn the_matrix_product_matches_an_f64_reference_at_the_networks_shapes() {
         ];
         for (what, got) in products {
             assert_eq!(got.len(), n * m);
-            for i in 0..n {
-                for j in 0..m {
-                    let (exact, size) =
-                        (0..k).fold((0.0, 0.0), |(e, s), l| (e + a[i * k + l] * b[l * m + j], s + (a[i * k + l] * b[l * m + j]).abs()));
-                    let bound = (k as f64 + 1.0) * f64::from(f32::EPSILON) * size + 1e-30;
-                    let err = (got[i * m + j] - exact).abs();
-                    assert!(
-                        err <= bound,
-                        "{what} at [{n}, {k}]·[{k}, {m}], element ({i}, {j}): {} against {exact} (error {err:e}, bound {bound:e})",
-                        got[i * m + j]
-                    );
-                }
+            for idx in 0..n * m {
+                let bound = (k as f64 + 1.0) * f64::from(f32::EPSILON) * size[idx] + 1e-30;
+                let err = (got[idx] - exact[idx]).abs();
+                assert!(
+                    err <= bound,
+                    "{what} at [{n}, {k}]·[{k}, {m}], element ({}, {}): {} against {} (error {err:e}, bound {bound:e})",
+                    idx / m,
+                    idx % m,
+                    got[idx],
+                    exact[idx]
+                );
             }
         }
     }
