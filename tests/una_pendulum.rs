@@ -10,7 +10,7 @@
 //! estimators raise it a little (1.1–1.5×), but under every one the result is
 //! the bad human's own, at 3k steps and at 20k, where SAC alone has learned
 //! the task: σ_h, scaled by the running mean of V_h, stays near σ_ref
-//! whoever the human is (see the README's Tests section).
+//! whoever the human is (see docs/findings.md).
 
 #![allow(clippy::expect_used, clippy::unwrap_used)] // test code: a failed expect is a failed test
 
