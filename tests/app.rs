@@ -138,10 +138,14 @@ fn the_app_refuses_bad_input_before_opening_a_window() {
         let first = err.lines().next().unwrap_or_default();
         assert!(!out.status.success() && first.starts_with("error: ") && first.contains(want), "{args:?}: {err}");
     }
-    // No display at all: a clear error, not a panic.
-    let out = una().args(["drive", "--driver", "a"]).env_remove("DISPLAY").env_remove("WAYLAND_DISPLAY").output().unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success() && err.contains("no display"), "{err}");
+    // No display at all: a clear error naming the headless way where there
+    // is one, not a panic.
+    for (args, want) in [(&["drive", "--driver", "a"][..], "`una record --headless`"), (&["calibrate"][..], "under `xvfb-run`")] {
+        let out = una().args(args).env("XDG_CONFIG_HOME", dir.path()).env_remove("DISPLAY").env_remove("WAYLAND_DISPLAY").output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        let first = err.lines().next().unwrap_or_default();
+        assert!(!out.status.success() && first.contains("no display") && first.ends_with(want), "{args:?}: {err}");
+    }
 }
 
 #[test]

@@ -219,8 +219,19 @@ fn train_writes_its_run_folder_refuses_to_overwrite_and_resumes() {
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("run/config.json")).expect("config")).expect("json");
     assert_eq!(config["sac"]["batch_size"], 256);
     assert_clean_error(&una(&[&base[..], &["--steps", "240"]].concat(), dir.path()), "pass --resume");
+    // A config.json gone bad does not stop a resume, which writes it whole
+    // again with the checkpoint's configuration and the new --steps.
+    std::fs::write(dir.path().join("run/config.json"), "{").expect("write");
     let o = una(&[&base[..], &["--steps", "240", "--resume"]].concat(), dir.path());
     assert!(o.status.success(), "{}", stderr(&o));
+    let config: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("run/config.json")).expect("config")).expect("json");
+    assert_eq!((config["steps"].as_u64(), config["sac"]["batch_size"].as_u64()), (Some(240), Some(256)));
+    assert_clean_error(
+        &una(&["train", "--env", "pendulum", "--steps", "1", "--eval-episodes", "0", "--out", "z"], dir.path()),
+        "--eval-episodes must be at least 1",
+    );
+    assert_clean_error(&una(&["train", "--steps", "1", "--out", "y"], dir.path()), "train takes one --scenario, not 2");
     assert_clean_error(&una(&["train", "--env", "pendulum", "--device", "tpu", "--steps", "1"], dir.path()), "unknown device 'tpu'");
     assert_clean_error(&una(&["train", "--scenario", "nowhere", "--steps", "1", "--out", "x"], dir.path()), "unknown scenario");
 }

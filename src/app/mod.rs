@@ -42,15 +42,25 @@ pub fn driving_keys(i: &egui::InputState) -> crate::input::keyboard::Keys {
 /// Refuses to open a window where there is no display to open it on (winit
 /// would fail with a less helpful message).
 ///
+/// `command` is the window's subcommand; the message names its headless
+/// counterpart where it has one.
+///
 /// # Errors
 /// When neither `DISPLAY` nor `WAYLAND_DISPLAY` is set.
-pub fn check_display() -> Result<(), String> {
+pub fn check_display(command: &str) -> Result<(), String> {
     let set = |v: &str| std::env::var_os(v).is_some_and(|x| !x.is_empty());
     if set("DISPLAY") || set("WAYLAND_DISPLAY") {
-        Ok(())
-    } else {
-        Err("no display to open a window on (DISPLAY is not set): run it in a desktop session, under `xvfb-run`, or headless with `una record --headless`".to_owned())
+        return Ok(());
     }
+    let headless = match command {
+        "drive" => ", or headless with `una record --headless`",
+        "codrive" => ", or headless with `una train --corrections scripted:<persona>`",
+        "replay" => ", or a frame as a PNG with `una render --dataset`",
+        _ => "",
+    };
+    Err(format!(
+        "una {command}: no display to open a window on (DISPLAY is not set): run it in a desktop session or under `xvfb-run`{headless}"
+    ))
 }
 
 /// Window options: the wgpu renderer on Vulkan or GL, the adapter picked as
@@ -92,7 +102,7 @@ pub fn native_options(title: &str, size: [f32; 2]) -> eframe::NativeOptions {
 /// # Errors
 /// No display, no graphics adapter, or a session that could not start.
 pub fn run_drive(opts: drive::DriveOptions, size: [f32; 2]) -> Result<drive::DriveResult, String> {
-    check_display()?;
+    check_display("drive")?;
     let result = Arc::new(Mutex::new(drive::DriveResult::default()));
     let r2 = Arc::clone(&result);
     eframe::run_native(
@@ -117,7 +127,7 @@ pub fn run_drive(opts: drive::DriveOptions, size: [f32; 2]) -> Result<drive::Dri
 /// # Errors
 /// No display or no graphics adapter.
 pub fn run_calibrate(opts: calibrate::CalibrateOptions) -> Result<Option<std::path::PathBuf>, String> {
-    check_display()?;
+    check_display("calibrate")?;
     let saved = Arc::new(Mutex::new(None));
     let s2 = Arc::clone(&saved);
     eframe::run_native(
@@ -139,7 +149,7 @@ pub fn run_calibrate(opts: calibrate::CalibrateOptions) -> Result<Option<std::pa
 /// # Errors
 /// No display, no graphics adapter, or a failed screenshot.
 pub fn run_replay(opts: replay::ReplayOptions) -> Result<bool, String> {
-    check_display()?;
+    check_display("replay")?;
     let saved = Arc::new(std::sync::atomic::AtomicBool::new(false));
     let error = Arc::new(Mutex::new(None));
     let (s2, e2) = (Arc::clone(&saved), Arc::clone(&error));
@@ -160,7 +170,7 @@ pub fn run_replay(opts: replay::ReplayOptions) -> Result<bool, String> {
 /// # Errors
 /// No display or no graphics adapter.
 pub fn run_codrive(w: codrive::CodriveWindow) -> Result<codrive::CodriveResult, String> {
-    check_display()?;
+    check_display("codrive")?;
     let result = Arc::new(Mutex::new(codrive::CodriveResult::default()));
     let r2 = Arc::clone(&result);
     eframe::run_native(

@@ -327,7 +327,7 @@ pub fn run_codrive(assets: &Assets, a: &CodriveArgs) -> anyhow::Result<()> {
         crate::input::script::ScriptedDevice::open(file)?;
         find_profile(assets.root(), profile)?;
     }
-    crate::app::check_display().map_err(anyhow::Error::msg)?;
+    crate::app::check_display("codrive").map_err(anyhow::Error::msg)?;
     let keyboard = std::sync::Arc::new(std::sync::Mutex::new(crate::input::keyboard::KeyboardShared::default()));
     let input = crate::app::inputs::factory(&a.input, assets.root(), &keyboard).map_err(anyhow::Error::msg)?;
     let cfg = CodriveConfig {

@@ -55,7 +55,7 @@ pub struct TrainArgs {
     /// Evaluation episodes (fixed seeds).
     #[arg(long, default_value_t = 10)]
     eval_episodes: u32,
-    /// Write a checkpoint every this many steps (and always at the end).
+    /// Write a checkpoint every this many steps, and always at the end (0: at the end only).
     #[arg(long, default_value_t = 5_000)]
     checkpoint_every: u64,
     /// Continue the run in --out from its last checkpoint, up to --steps.
@@ -83,6 +83,7 @@ fn config(a: &TrainArgs, env_name: &str) -> anyhow::Result<TrainConfig> {
     let method = Method::parse(&a.method).map_err(anyhow::Error::msg)?;
     let mut cfg = TrainConfig::new(env_name, method, a.steps, a.seed.seed);
     cfg.eval_every = a.eval_every;
+    anyhow::ensure!(a.eval_episodes >= 1, "--eval-episodes must be at least 1");
     cfg.eval_episodes = a.eval_episodes;
     cfg.checkpoint_every = a.checkpoint_every;
     if let Some(n) = a.learning_starts {
@@ -162,7 +163,12 @@ pub fn run(assets: &Assets, a: &TrainArgs) -> anyhow::Result<()> {
     let env_name = if a.env == "pendulum" {
         "pendulum".to_owned()
     } else {
-        anyhow::ensure!(a.scenarios.scenarios.len() == 1, "train takes one --scenario");
+        anyhow::ensure!(
+            a.scenarios.scenarios.len() == 1,
+            "train takes one --scenario, not {} ({}); e.g. --scenario t1-straight",
+            a.scenarios.scenarios.len(),
+            a.scenarios.scenarios.join(", ")
+        );
         a.scenarios.scenarios[0].clone()
     };
     let cfg = config(a, &env_name)?;

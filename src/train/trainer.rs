@@ -723,6 +723,12 @@ where
     ) -> Result<Self, TrainError> {
         let mut t = Self::fresh(cfg, env, env_fingerprint, Some(out), device, 1, parts)?;
         let step = super::checkpoint::load(&mut t, out, device)?;
+        // The configuration the checkpoint was just checked against, with
+        // this invocation's --steps: `config.json` says what the run is now
+        // (and is whole again should it have gone bad; `una eval` reads it).
+        let p = out.join("config.json");
+        let text = serde_json::to_string_pretty(&t.cfg).unwrap_or_default();
+        crate::dataset::store::write_atomic(&p, text.as_bytes()).map_err(|e| TrainError::Setup(e.to_string()))?;
         t.metrics = Some(Metrics::create(out, Some(step))?);
         t.started = (Instant::now(), step);
         Ok(t)
