@@ -563,6 +563,15 @@ fn bad_experiment_input_is_a_clean_error() {
     let bad = dir.path().join("bad.toml");
     std::fs::write(&bad, TINY.replace("\"sac\", \"una-sac\"", "\"sac\", \"td3\"")).unwrap();
     assert_clean_error(&una(&["experiment", "--config", bad.to_str().unwrap(), "--out", out.to_str().unwrap()]), "td3");
+    // Names only the assets know fail before anything is recorded or trained.
+    for (from, to, want) in
+        [("t1-straight", "t9-nowhere", "unknown scenario 't9-nowhere'"), ("\"steady\"", "\"nobody\"", "unknown driver 'nobody'")]
+    {
+        assert!(TINY.contains(from), "{from}");
+        std::fs::write(&bad, TINY.replace(from, to)).unwrap();
+        assert_clean_error(&una(&["experiment", "--config", bad.to_str().unwrap(), "--out", out.to_str().unwrap()]), want);
+        assert!(!out.join("prep").exists(), "nothing recorded for {to}");
+    }
     std::fs::write(&bad, "name = [").unwrap();
     assert_clean_error(&una(&["experiment", "--config", bad.to_str().unwrap(), "--out", out.to_str().unwrap()]), "bad.toml");
     let empty = dir.path().join("empty");

@@ -779,6 +779,14 @@ pub fn run(assets: &Assets, a: &ExperimentArgs) -> anyhow::Result<()> {
     let config_path = a.config.clone().unwrap_or_else(|| assets.root().join("experiments/paper.toml"));
     let full: ExperimentConfig = crate::config::load_toml(&config_path)?;
     full.validate(&config_path)?;
+    // Names that only the assets know, checked before anything is recorded
+    // or trained (a wrong one would otherwise fail every run that uses it).
+    for scenario in &full.scenarios {
+        assets.task(scenario).with_context(|| config_path.display().to_string())?;
+    }
+    if full.corrector != "none" {
+        assets.persona(&full.corrector).with_context(|| format!("{}: corrector", config_path.display()))?;
+    }
     let cfg = if a.quick { full.quick() } else { full };
     let stem = config_path.file_stem().map_or("experiment".to_owned(), |s| s.to_string_lossy().into_owned());
     if let Some(src) = &a.collect {

@@ -171,6 +171,12 @@ impl ExperimentConfig {
         if self.eval_episodes == 0 || self.quick.eval_episodes == 0 || self.demos_per_driver == 0 || self.quick.seeds.is_empty() {
             return bad("eval_episodes, demos_per_driver and the quick seeds must be at least 1".into());
         }
+        if !(self.noise_std.is_finite() && self.noise_std >= 0.0) {
+            return bad(format!("noise_std must be a number at least 0, not {}", self.noise_std));
+        }
+        if [self.hidden, self.batch_size, self.quick.hidden, self.quick.batch_size].contains(&Some(0)) {
+            return bad("hidden and batch_size must be at least 1 (also in [quick])".into());
+        }
         Ok(())
     }
 
@@ -451,6 +457,17 @@ mod tests {
         let mut c = cfg();
         c.estimators.push("magic".into());
         assert!(c.validate(Path::new("x.toml")).unwrap_err().to_string().contains("magic"));
+        for (change, want) in [
+            (&(|c: &mut ExperimentConfig| c.noise_std = -0.1) as &dyn Fn(&mut ExperimentConfig), "noise_std must be"),
+            (&|c: &mut ExperimentConfig| c.noise_std = f32::NAN, "noise_std must be"),
+            (&|c: &mut ExperimentConfig| c.quick.hidden = Some(0), "hidden and batch_size"),
+            (&|c: &mut ExperimentConfig| c.batch_size = Some(0), "hidden and batch_size"),
+        ] {
+            let mut c = cfg();
+            change(&mut c);
+            let e = c.validate(Path::new("x.toml")).unwrap_err().to_string();
+            assert!(e.starts_with("x.toml: ") && e.contains(want), "{e}");
+        }
     }
 
     #[test]
