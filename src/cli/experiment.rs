@@ -828,7 +828,9 @@ pub fn run(assets: &Assets, a: &ExperimentArgs) -> anyhow::Result<()> {
     let report = build_report(assets, &st.cfg, &out.join("runs"), &out, Some(&runs))?;
     println!("report: {}", report.display());
     if !failures.is_empty() {
-        bail!("{} run(s) failed (the report covers the others): {}", failures.len(), failures.join("; "));
+        // Each failure has had its own line (`FAILED`) as it happened.
+        let more = if failures.len() > 1 { format!(" (and {} more above)", failures.len() - 1) } else { String::new() };
+        bail!("{} run(s) failed (the report covers the others): {}{more}", failures.len(), failures[0]);
     }
     Ok(())
 }
