@@ -120,6 +120,17 @@ fn a_scenario_that_does_not_fit_its_town_is_a_clear_error() {
     assert_clean_error(&una(&["sim", "--scenario", "bad-road.toml"], dir.path()), "road 'block-z' is not in town 'town05'");
     std::fs::write(dir.path().join("bad-lane.toml"), shipped.replacen("lane = -1", "lane = -5", 1)).expect("write");
     assert_clean_error(&una(&["sim", "--scenario", "bad-lane.toml"], dir.path()), "lane -5 does not exist");
+    // Numbers that parse but mean nothing: a negative jitter or speed, an
+    // infinite IDM speed, a NaN reward weight.
+    for (from, to, want) in [
+        ("jitter_d_m = 0.3", "jitter_d_m = -0.3", "start.jitter_d_m = -0.3 must be a number at least 0"),
+        ("desired_speed_mps = 10.0", "desired_speed_mps = inf", "idm.desired_speed_mps = inf must be positive"),
+        ("speed_tolerance_mps = 4.0", "speed_tolerance_mps = nan", "reward.speed_tolerance_mps must be a finite number"),
+    ] {
+        assert!(shipped.contains(from), "{from}");
+        std::fs::write(dir.path().join("bad-number.toml"), shipped.replacen(from, to, 1)).expect("write");
+        assert_clean_error(&una(&["sim", "--scenario", "bad-number.toml"], dir.path()), want);
+    }
 }
 
 #[test]

@@ -84,6 +84,47 @@ fn check_s(town: &Town, road: usize, s_m: f64, what: &str) -> Result<(), Scenari
     Ok(())
 }
 
+/// The scenario's numbers that no road check covers: speeds, jitters, the
+/// IDM's parameters and the reward's weights must be finite, and those that
+/// are magnitudes not negative (or positive where they divide).
+fn check_numbers(sc: &Scenario) -> Result<(), ScenarioError> {
+    let at_least_0 = |v: f64, what: &str| {
+        if v.is_finite() && v >= 0.0 { Ok(()) } else { Err(ScenarioError::Invalid(format!("{what} = {v} must be a number at least 0"))) }
+    };
+    let positive = |v: f64, what: &str| {
+        if v.is_finite() && v > 0.0 { Ok(()) } else { Err(ScenarioError::Invalid(format!("{what} = {v} must be positive"))) }
+    };
+    let st = &sc.start;
+    at_least_0(st.speed_mps, "start.speed_mps")?;
+    at_least_0(st.jitter_s_m, "start.jitter_s_m")?;
+    at_least_0(st.jitter_d_m, "start.jitter_d_m")?;
+    at_least_0(st.jitter_heading_deg, "start.jitter_heading_deg")?;
+    if !sc.termination.off_road_margin_m.is_finite() {
+        return Err(ScenarioError::Invalid("termination.off_road_margin_m must be a number".into()));
+    }
+    let idm = &sc.idm;
+    positive(idm.desired_speed_mps, "idm.desired_speed_mps")?;
+    at_least_0(idm.time_headway_s, "idm.time_headway_s")?;
+    positive(idm.max_accel_mps2, "idm.max_accel_mps2")?;
+    positive(idm.comfortable_decel_mps2, "idm.comfortable_decel_mps2")?;
+    at_least_0(idm.min_gap_m, "idm.min_gap_m")?;
+    positive(idm.max_decel_mps2, "idm.max_decel_mps2")?;
+    for (i, t) in sc.traffic.iter().enumerate() {
+        at_least_0(t.speed_mps, &format!("traffic[{i}].speed_mps"))?;
+        at_least_0(t.jitter_s_m, &format!("traffic[{i}].jitter_s_m"))?;
+        if let Some(v) = t.desired_speed_mps {
+            positive(v, &format!("traffic[{i}].desired_speed_mps"))?;
+        }
+    }
+    // Every reward number, by name: JSON writes a NaN or infinite one as null.
+    if let Ok(serde_json::Value::Object(fields)) = serde_json::to_value(sc.reward) {
+        if let Some((name, _)) = fields.iter().find(|(_, v)| !v.is_number()) {
+            return Err(ScenarioError::Invalid(format!("reward.{name} must be a finite number")));
+        }
+    }
+    Ok(())
+}
+
 fn lane_s_at(town: &Town, lane: LaneId, s_m: f64) -> f64 {
     let road = &town.roads[lane.road];
     let (seg, t) = road.segment_at_s(s_m, 0);
@@ -117,6 +158,7 @@ impl Task {
         if !(scenario.target.radius_m.is_finite() && scenario.target.radius_m > 0.0) {
             return Err(ScenarioError::Invalid("target.radius_m must be positive".into()));
         }
+        check_numbers(&scenario)?;
         let road = road_of(&scenario.start.road)?;
         lane_ok(road, scenario.start.lane)?;
         check_s(&town, road, scenario.start.s_m, "start")?;
