@@ -88,3 +88,20 @@ fn tracking_a_moving_point_with_hints_never_disagrees() {
         assert!((proj.d_m - truth.d_m).abs() < 1e-9 && (proj.dist2_m2 - truth.dist2_m2).abs() < 1e-9);
     }
 }
+
+#[test]
+fn a_town_with_meaningless_numbers_is_refused_naming_them() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let shipped = std::fs::read_to_string(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/towns/town05.toml")).expect("read");
+    for (from, to, want) in [
+        ("kerb_width_m = 0.2", "kerb_width_m = -0.2", "cross-section: kerb_width_m = -0.2 must be a number at least 0"),
+        ("pavement_width_m = 3.0", "pavement_width_m = nan", "cross-section: pavement_width_m = NaN must be a number at least 0"),
+        ("start_m = [0.0, 0.0]", "start_m = [nan, 0.0]", "road 'block-a': start_m and heading_deg must be finite numbers"),
+    ] {
+        assert!(shipped.contains(from), "{from}");
+        let path = dir.path().join("town.toml");
+        std::fs::write(&path, shipped.replacen(from, to, 1)).expect("write");
+        let e = common::assets().town(path.to_str().expect("utf-8")).expect_err("refused").to_string();
+        assert!(e.starts_with(&path.display().to_string()) && e.ends_with(want), "{e}");
+    }
+}

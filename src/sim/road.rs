@@ -133,6 +133,9 @@ pub enum RoadError {
     /// The cross-section is unusable.
     #[error("cross-section: {0}")]
     BadCrossSection(String),
+    /// A road's start point or heading is not a finite number.
+    #[error("road '{0}': start_m and heading_deg must be finite numbers")]
+    BadPlacement(String),
 }
 
 /// Wraps an arc length onto a ring of the given length, `[0, length)`.
@@ -535,10 +538,19 @@ impl Town {
         if !(cs.lane_width_m.is_finite() && cs.lane_width_m > 0.0) || cs.lanes_per_direction == 0 {
             return Err(RoadError::BadCrossSection("lane_width_m must be positive and lanes_per_direction at least 1".into()));
         }
+        for (name, v) in [("kerb_width_m", cs.kerb_width_m), ("kerb_height_m", cs.kerb_height_m), ("pavement_width_m", cs.pavement_width_m)]
+        {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(RoadError::BadCrossSection(format!("{name} = {v} must be a number at least 0")));
+            }
+        }
         let mut roads = Vec::with_capacity(spec.roads.len());
         for r in &spec.roads {
             if roads.iter().any(|x: &Road| x.name == r.name) {
                 return Err(RoadError::DuplicateName(r.name.clone()));
+            }
+            if !(r.start_m.iter().all(|v| v.is_finite()) && r.heading_deg.is_finite()) {
+                return Err(RoadError::BadPlacement(r.name.clone()));
             }
             roads.push(Road::build(r, &cs)?);
         }
