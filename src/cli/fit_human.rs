@@ -66,8 +66,18 @@ pub fn run(a: &FitHumanArgs) -> anyhow::Result<()> {
     if quiet {
         println!("{}", serde_json::to_string(&serde_json::json!({ "out": out, "meta": model.meta }))?);
     } else {
+        // With fewer than `validation_every` episodes per driver there is no
+        // validation split, and the fit measures itself on the training frames.
+        let on = if demos.validation.is_empty() {
+            format!(
+                "no validation split (under {} episodes per driver), so the training frames'",
+                HumanFitConfig::default().validation_every
+            )
+        } else {
+            "validation".to_owned()
+        };
         println!(
-            "{} training and {} validation frames of {} driver(s); validation error (mean squared action error):",
+            "{} training and {} validation frames of {} driver(s); {on} error (mean squared action error):",
             demos.train.len(),
             demos.validation.len(),
             demos.drivers.len()
