@@ -117,10 +117,10 @@ fn check_numbers(sc: &Scenario) -> Result<(), ScenarioError> {
         }
     }
     // Every reward number, by name: JSON writes a NaN or infinite one as null.
-    if let Ok(serde_json::Value::Object(fields)) = serde_json::to_value(sc.reward) {
-        if let Some((name, _)) = fields.iter().find(|(_, v)| !v.is_number()) {
-            return Err(ScenarioError::Invalid(format!("reward.{name} must be a finite number")));
-        }
+    if let Ok(serde_json::Value::Object(fields)) = serde_json::to_value(sc.reward)
+        && let Some((name, _)) = fields.iter().find(|(_, v)| !v.is_number())
+    {
+        return Err(ScenarioError::Invalid(format!("reward.{name} must be a finite number")));
     }
     Ok(())
 }
