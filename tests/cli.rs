@@ -124,7 +124,7 @@ fn a_scenario_that_does_not_fit_its_town_is_a_clear_error() {
     // infinite IDM speed, a NaN reward weight.
     for (from, to, want) in [
         ("jitter_d_m = 0.3", "jitter_d_m = -0.3", "start.jitter_d_m = -0.3 must be a number at least 0"),
-        ("desired_speed_mps = 10.0", "desired_speed_mps = inf", "idm.desired_speed_mps = inf must be positive"),
+        ("desired_speed_mps = 10.0", "desired_speed_mps = inf", "idm.desired_speed_mps = inf must be a number at least 0"),
         ("speed_tolerance_mps = 4.0", "speed_tolerance_mps = nan", "reward.speed_tolerance_mps must be a finite number"),
     ] {
         assert!(shipped.contains(from), "{from}");

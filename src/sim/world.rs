@@ -86,7 +86,8 @@ fn check_s(town: &Town, road: usize, s_m: f64, what: &str) -> Result<(), Scenari
 
 /// The scenario's numbers that no road check covers: speeds, jitters, the
 /// IDM's parameters and the reward's weights must be finite, and those that
-/// are magnitudes not negative (or positive where they divide).
+/// are magnitudes not negative (or positive where they divide; a desired
+/// speed of 0 is a parked car).
 fn check_numbers(sc: &Scenario) -> Result<(), ScenarioError> {
     let at_least_0 = |v: f64, what: &str| {
         if v.is_finite() && v >= 0.0 { Ok(()) } else { Err(ScenarioError::Invalid(format!("{what} = {v} must be a number at least 0"))) }
@@ -103,7 +104,7 @@ fn check_numbers(sc: &Scenario) -> Result<(), ScenarioError> {
         return Err(ScenarioError::Invalid("termination.off_road_margin_m must be a number".into()));
     }
     let idm = &sc.idm;
-    positive(idm.desired_speed_mps, "idm.desired_speed_mps")?;
+    at_least_0(idm.desired_speed_mps, "idm.desired_speed_mps")?;
     at_least_0(idm.time_headway_s, "idm.time_headway_s")?;
     positive(idm.max_accel_mps2, "idm.max_accel_mps2")?;
     positive(idm.comfortable_decel_mps2, "idm.comfortable_decel_mps2")?;
@@ -113,7 +114,7 @@ fn check_numbers(sc: &Scenario) -> Result<(), ScenarioError> {
         at_least_0(t.speed_mps, &format!("traffic[{i}].speed_mps"))?;
         at_least_0(t.jitter_s_m, &format!("traffic[{i}].jitter_s_m"))?;
         if let Some(v) = t.desired_speed_mps {
-            positive(v, &format!("traffic[{i}].desired_speed_mps"))?;
+            at_least_0(v, &format!("traffic[{i}].desired_speed_mps"))?;
         }
     }
     // Every reward number, by name: JSON writes a NaN or infinite one as null.
