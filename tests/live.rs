@@ -79,6 +79,34 @@ fn replayed_wheel_input_records_the_drive_it_describes() {
 }
 
 #[test]
+fn a_frame_records_the_pedals_as_they_were_at_its_last_physics_step() {
+    let task = common::task("t1-straight");
+    let rates = task.scenario.rates;
+    let (dt, sub) = (rates.control_dt_s(), rates.physics_dt_s());
+    // The throttle alternates between 0 and 0.8 every control step, each
+    // change arriving 2.5 physics steps into the step: its first two
+    // physics steps apply the old value, the last three the new one.
+    let controls: Vec<Controls> = (0..40).map(|k| Controls::from_action(0.0, if k % 2 == 1 { 0.8 } else { 0.0 })).collect();
+    let events = from_controls(&g29(), COUNTDOWN_S + 2.5 * sub, dt, &controls);
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("demos");
+    run(config(&task, &data, 1), scripted(events));
+    let ep = Store::open_read(&data).unwrap().read_episode(0).unwrap();
+    assert!(ep.frames.len() > 40, "{} frames", ep.frames.len());
+    for (k, f) in ep.frames.iter().enumerate().take(40).skip(1) {
+        let throttle = f.raw_input.unwrap()[1];
+        // The executed action is the mean over the step's physics steps
+        // (0.6 of the new value); the device values are those of its last.
+        let (raw_ok, mean_ok) = if k % 2 == 1 {
+            (throttle > 0.75, (f.action[1] - 0.48).abs() < 0.03)
+        } else {
+            (throttle < 0.05, (f.action[1] - 0.32).abs() < 0.03)
+        };
+        assert!(raw_ok && mean_ok, "step {k}: raw throttle {throttle}, action {:?}", f.action);
+    }
+}
+
+#[test]
 fn a_disconnect_pauses_without_recording_and_resumes_when_the_wheel_is_back() {
     let task = common::task("t1-straight");
     let dt = task.scenario.rates.control_dt_s();

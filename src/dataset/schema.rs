@@ -58,7 +58,8 @@ pub struct Frame {
     pub vehicle: [f64; 7],
     /// Pose of every traffic car (x, y, yaw).
     pub traffic: Vec<[f64; 3]>,
-    /// The raw input device values ([`RAW_INPUT_NAMES`]), where there was a device.
+    /// The raw input device values ([`RAW_INPUT_NAMES`]) at the frame's last
+    /// physics step, where there was a device.
     pub raw_input: Option<[f32; 4]>,
 }
 

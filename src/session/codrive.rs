@@ -702,7 +702,7 @@ impl Control {
         let pose = world_pose(self.env.world_mut());
         let ai_controls = Controls::from_action(f64::from(ai[0]), f64::from(ai[1]));
         let substeps = self.cfg.task.scenario.rates.substeps();
-        let (mut human_sum, mut raw_sum, mut any_intervention) = ([0.0f64; 2], [0.0f64; 4], false);
+        let (mut human_sum, mut any_intervention) = ([0.0f64; 2], false);
         let mut me = std::mem::replace(&mut self.input, Box::new(NoInput));
         let mut ffb = self.ffb.take();
         let (t0, speed, dt) = (self.t0, self.cfg.speed, self.dt());
@@ -723,9 +723,6 @@ impl Control {
             any_intervention |= *intervening;
             human_sum[0] += human.steer;
             human_sum[1] += human.longitudinal();
-            for (s, r) in raw_sum.iter_mut().zip(f.state.raw_input()) {
-                *s += f64::from(r);
-            }
             let c = if *intervening { human } else { ai_controls };
             send_wheel_force(ffb.as_mut(), me.as_mut(), dt, world.ego.speed_mps(), f.state.axes[0].position, false, f.connected);
             if let Ok(mut s) = status.lock() {
@@ -748,7 +745,8 @@ impl Control {
             human: Some(human),
             ai: Some(ai),
             intervention: any_intervention,
-            raw_input: Some(raw_sum.map(|v| (v / n) as f32)),
+            // As SPEC.md records it: the device's values at the last sub-step.
+            raw_input: Some(self.last.state.raw_input()),
         };
         let obs = std::mem::replace(&mut self.obs, step.obs.clone());
         if any_intervention && let Ok(mut v) = self.interventions.lock() {

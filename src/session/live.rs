@@ -546,8 +546,6 @@ impl Loop {
     /// slot and applies the newest input.
     fn drive_step(&mut self) -> Result<(), String> {
         let pose = world_pose(self.env.world_mut());
-        let substeps = self.cfg.task.scenario.rates.substeps();
-        let mut raw_sum = [0.0f64; 4];
         let mut pending: Vec<Command> = Vec::new();
         let mut disconnected = false;
         // The closure cannot borrow `self` while `env` is borrowed: take what it needs.
@@ -568,10 +566,6 @@ impl Loop {
                 pending.extend(f.commands.iter().copied());
                 pending.extend(rx.try_iter());
                 disconnected |= !f.connected;
-                let raw = f.state.raw_input();
-                for (s, r) in raw_sum.iter_mut().zip(raw) {
-                    *s += f64::from(r);
-                }
                 let controls = if f.connected { f.state.controls() } else { Controls::default() };
                 send_wheel_force(ffb.as_mut(), me.as_mut(), dt, world.ego.speed_mps(), f.state.axes[0].position, false, f.connected);
                 let before = world.ego.pose;
@@ -588,8 +582,8 @@ impl Loop {
         };
         self.input.0 = me;
         self.ffb = ffb;
-        let n = f64::from(substeps);
-        let raw = raw_sum.map(|v| (v / n) as f32);
+        // As SPEC.md records it: the device's values at the last sub-step.
+        let raw = self.last.state.raw_input();
         let action = step.info.applied_action;
         let src = ActionSources { human: Some(action), ai: None, intervention: true, raw_input: Some(raw) };
         let dt_control = self.cfg.task.scenario.rates.control_dt_s();
