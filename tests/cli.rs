@@ -243,6 +243,40 @@ fn train_writes_its_run_folder_refuses_to_overwrite_and_resumes() {
         "--eval-episodes must be at least 1",
     );
     assert_clean_error(&una(&["train", "--steps", "1", "--out", "y"], dir.path()), "train takes one --scenario, not 2");
+    // An episode without updates (before learning starts) logs no losses,
+    // and sac, which has no σ_h, none at any step (blank in the CSV, null
+    // in the JSON lines), rather than zeros a plot would show.
+    let o = una(
+        &[
+            "train",
+            "--env",
+            "pendulum",
+            "--learning-starts",
+            "300",
+            "--steps",
+            "420",
+            "--eval-every",
+            "0",
+            "--eval-episodes",
+            "1",
+            "--out",
+            "warm",
+        ],
+        dir.path(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let csv = std::fs::read_to_string(dir.path().join("warm/metrics.csv")).expect("metrics");
+    let rows: Vec<Vec<&str>> = csv.lines().map(|l| l.split(',').collect()).collect();
+    let col = |name: &str| rows[0].iter().position(|h| *h == name).expect(name);
+    let (loss, alpha, sigma) = (col("critic_loss"), col("alpha"), col("sigma_h"));
+    assert_eq!(rows.len(), 3, "two episodes: {csv}");
+    assert_eq!((rows[1][loss], rows[1][alpha], rows[1][sigma]), ("", "", ""), "{csv}");
+    assert!(rows[2][loss].parse::<f64>().is_ok_and(f64::is_finite) && rows[2][sigma].is_empty(), "{csv}");
+    let first: serde_json::Value = serde_json::from_str(
+        std::fs::read_to_string(dir.path().join("warm/metrics.jsonl")).expect("jsonl").lines().next().expect("a line"),
+    )
+    .expect("json");
+    assert!(first["record"]["updates"]["critic_loss"].is_null() && first["record"]["sigma_h"].is_null(), "{first}");
     assert_clean_error(&una(&["train", "--env", "pendulum", "--device", "tpu", "--steps", "1"], dir.path()), "unknown device 'tpu'");
     assert_clean_error(&una(&["train", "--scenario", "nowhere", "--steps", "1", "--out", "x"], dir.path()), "unknown scenario");
 }

@@ -107,8 +107,12 @@ fn every_method_trains_on_t1_without_nan_and_its_checkpoint_resumes() {
         assert!(t.updates_done() > 0, "{method} updated");
         assert!(t.last_eval().is_some_and(|e| e.mean_return.is_finite()), "{method}: evaluated");
         drop(t);
-        for l in &column(&dir, "critic_loss") {
-            assert!(l.parse::<f64>().unwrap().is_finite(), "{method}: critic loss {l}");
+        // Blank for the episodes before learning starts (no update, no
+        // loss), then finite for every episode after.
+        let losses = column(&dir, "critic_loss");
+        let first = losses.iter().position(|l| !l.is_empty()).unwrap_or_else(|| panic!("{method}: no loss logged"));
+        for l in &losses[first..] {
+            assert!(l.parse::<f64>().is_ok_and(f64::is_finite), "{method}: critic loss {l}");
         }
         if method.uses_uncertainty() {
             let sigma = column(&dir, "sigma_h");

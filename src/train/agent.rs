@@ -65,8 +65,9 @@ pub struct ActOptions {
     pub ai_only: bool,
 }
 
-/// What one act produced.
-#[derive(Debug, Clone, PartialEq, Default)]
+/// What one act produced. Its default has no action and NaN statistics
+/// (an act without σ_h, `V_ai`, `V_h` or a human weight).
+#[derive(Debug, Clone, PartialEq)]
 pub struct Acted {
     /// The action that drives.
     pub action: Vec<f32>,
@@ -92,6 +93,23 @@ pub struct Acted {
     /// `(σ_h²·μ_k + σ_k²·u_h) / (σ_k² + σ_h²)`). NaN where the method blends
     /// no Gaussians (`sac`, `hil-sac`, `rpl-sac`).
     pub human_weight: f32,
+}
+
+impl Default for Acted {
+    fn default() -> Self {
+        Self {
+            action: Vec::new(),
+            replay_action: Vec::new(),
+            ai_action: Vec::new(),
+            sigma_h: f32::NAN,
+            v_ai: f32::NAN,
+            v_h: f32::NAN,
+            lambda: Vec::new(),
+            weights: Vec::new(),
+            fused_weights: Vec::new(),
+            human_weight: f32::NAN,
+        }
+    }
 }
 
 /// The agent's state besides its networks and optimisers.
@@ -1014,7 +1032,7 @@ impl Agent {
         let state = self.plain_matrix(&self.state(obs, Some(&h)), 1, self.state_dim);
         let plain = self.plain.clone();
         let mut m = self.actor.valid().forward(state.clone());
-        let mut out = Acted { sigma_h: f32::NAN, v_ai: f32::NAN, v_h: f32::NAN, human_weight: f32::NAN, ..Acted::default() };
+        let mut out = Acted::default();
         let an = opts.ai_noise > 0.0;
         if opts.ai_only {
             let mut a = self.ai_sample(&m, opts.deterministic).tanh();

@@ -380,8 +380,29 @@ fn add_stats(acc: &mut UpdateStats, u: &UpdateStats) {
     }
 }
 
+/// The means over an episode's `n` updates; with none (before learning
+/// starts) every statistic is NaN (blank in `metrics.csv`, null in
+/// `metrics.jsonl`), not a loss or temperature of 0.
 fn mean_stats(acc: &UpdateStats, n: u32) -> UpdateStats {
-    let nf = f64::from(n.max(1));
+    if n == 0 {
+        let nan = f64::NAN;
+        return UpdateStats {
+            critic_loss: nan,
+            actor_loss: nan,
+            alpha_loss: nan,
+            alpha: nan,
+            entropy: nan,
+            variance_loss: nan,
+            alphas: Vec::new(),
+            weights: Vec::new(),
+            sigma_h: nan,
+            sigma_h_at_min: nan,
+            sigma_h_at_max: nan,
+            v_ai: nan,
+            v_h: nan,
+        };
+    }
+    let nf = f64::from(n);
     UpdateStats {
         critic_loss: acc.critic_loss / nf,
         actor_loss: acc.actor_loss / nf,
@@ -476,18 +497,18 @@ impl Metrics {
         let u = &r.updates;
         writeln!(
             self.csv,
-            "{},{},{:.6},{},{},{},{:.6},{:.6},{:.6},{:.6},{:.6},{},{},{},{},{},{},{},{},{},{:.4},{},{},{:.1}",
+            "{},{},{:.6},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.4},{},{},{:.1}",
             r.step,
             r.episode,
             r.episode_return,
             r.length,
             success,
             r.distance_m.map_or(String::new(), |d| format!("{d:.2}")),
-            u.critic_loss,
-            u.actor_loss,
-            u.variance_loss,
-            u.entropy,
-            u.alpha,
+            opt_num(u.critic_loss),
+            opt_num(u.actor_loss),
+            opt_num(u.variance_loss),
+            opt_num(u.entropy),
+            opt_num(u.alpha),
             join(&u.alphas),
             join(&u.weights),
             join(&r.fused_weights),
