@@ -107,12 +107,15 @@ fn every_method_trains_on_t1_without_nan_and_its_checkpoint_resumes() {
         assert!(t.updates_done() > 0, "{method} updated");
         assert!(t.last_eval().is_some_and(|e| e.mean_return.is_finite()), "{method}: evaluated");
         drop(t);
-        // Blank for the episodes before learning starts (no update, no
-        // loss), then finite for every episode after.
-        let losses = column(&dir, "critic_loss");
-        let first = losses.iter().position(|l| !l.is_empty()).unwrap_or_else(|| panic!("{method}: no loss logged"));
-        for l in &losses[first..] {
-            assert!(l.parse::<f64>().is_ok_and(f64::is_finite), "{method}: critic loss {l}");
+        // Blank for an episode that ended before learning started (no
+        // update, no loss), finite for every episode with updates.
+        for (step, l) in column(&dir, "step").iter().zip(column(&dir, "critic_loss")) {
+            let step: u64 = step.parse().unwrap();
+            if step < 200 {
+                assert!(l.is_empty(), "{method}: an episode ending at step {step} has no updates, yet critic loss {l}");
+            } else {
+                assert!(l.parse::<f64>().is_ok_and(f64::is_finite), "{method}: critic loss {l} at step {step}");
+            }
         }
         if method.uses_uncertainty() {
             let sigma = column(&dir, "sigma_h");
