@@ -500,3 +500,56 @@ fn the_binary_runs_with_its_malloc_settings_unless_the_user_has_their_own() {
         assert!(seen.starts_with(expect), "GLIBC_TUNABLES={seen}, expected {expect}…");
     }
 }
+
+#[test]
+fn ctrl_c_while_training_writes_a_checkpoint_to_resume_from() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let args = [
+        "train",
+        "--env",
+        "pendulum",
+        "--learning-starts",
+        "100",
+        "--hidden",
+        "32",
+        "--batch-size",
+        "32",
+        "--eval-every",
+        "0",
+        "--eval-episodes",
+        "1",
+        "--checkpoint-every",
+        "0",
+        "--out",
+        "run",
+    ];
+    let child = Command::new(env!("CARGO_BIN_EXE_una"))
+        .args(args)
+        .args(["--steps", "1000000"])
+        .current_dir(dir.path())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("spawn una");
+    // Once an episode with updates is logged (no periodic checkpoint: 0
+    // means at the end only), as Ctrl-C would.
+    let metrics = dir.path().join("run/metrics.csv");
+    let t0 = std::time::Instant::now();
+    while std::fs::read_to_string(&metrics).map_or(0, |t| t.lines().count()) < 3 {
+        assert!(t0.elapsed().as_secs() < 120, "no episode logged");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    assert!(!dir.path().join("run/checkpoint").exists(), "no checkpoint before the signal");
+    assert!(Command::new("kill").args(["-s", "INT", &child.id().to_string()]).status().expect("kill").success());
+    let o = child.wait_with_output().expect("wait");
+    assert_clean_error(&o, "run the same command with --resume to continue");
+    let err = stderr(&o);
+    let step: u64 = err.split("interrupted at step ").nth(1).and_then(|r| r.split(':').next()).and_then(|n| n.parse().ok()).expect(&err);
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("run/checkpoint/meta.json")).expect("meta")).expect("json");
+    assert_eq!(meta["step"].as_u64(), Some(step), "the checkpoint is at the step the message names");
+    assert!(step >= 400, "two episodes were done: {step}");
+    let more = (step + 20).to_string();
+    let o = una(&[&args[..], &["--steps", &more, "--resume"]].concat(), dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+}

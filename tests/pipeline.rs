@@ -113,3 +113,34 @@ fn the_pipeline_runs_every_stage_then_skips_them_resumes_to_the_same_numbers_and
     assert!(a.join("runs/una-sac/metrics.csv").is_file(), "the run's metrics were removed");
     assert_eq!(read(&meta), "{ truncated", "the checkpoint was touched");
 }
+
+#[test]
+fn ctrl_c_in_the_training_stage_stops_with_a_checkpoint_and_says_how_to_go_on() {
+    let dir = tempfile::tempdir().unwrap();
+    let args =
+        ["pipeline", "--out", "p", "--steps", "1000000", "--learning-starts", "200", "--demos-per-driver", "1", "--eval-episodes", "1"];
+    let child = Command::new(env!("CARGO_BIN_EXE_una"))
+        .args(args)
+        .current_dir(dir.path())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // una-sac trains first; once an episode with updates is logged, Ctrl-C.
+    let metrics = dir.path().join("p/runs/una-sac/metrics.csv");
+    let t0 = std::time::Instant::now();
+    while std::fs::read_to_string(&metrics).map_or(0, |t| t.lines().filter(|l| l.split(',').nth(6).is_some_and(|v| !v.is_empty())).count())
+        < 2
+    {
+        assert!(t0.elapsed().as_secs() < 300, "no episode with updates logged");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    assert!(Command::new("kill").args(["-s", "INT", &child.id().to_string()]).status().unwrap().success());
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    let last = err.trim_end().lines().last().unwrap_or_default();
+    assert!(!o.status.success() && last.starts_with("error: interrupted at step "), "{err}");
+    assert!(last.ends_with("run the same una pipeline command again to go on from there"), "{last}");
+    let meta = json(&dir.path().join("p/runs/una-sac/checkpoint/meta.json"));
+    assert!(meta["step"].as_u64().is_some_and(|s| s > 200 && last.contains(&format!("step {s}:"))), "{meta} {last}");
+}

@@ -13,6 +13,7 @@ mod drive;
 mod eval;
 mod experiment;
 mod fit_human;
+mod interrupt;
 mod pipeline;
 mod record;
 #[cfg(feature = "render")]

@@ -2,6 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
+use anyhow::Context;
 use clap::Args;
 
 use super::args::{DeviceArgs, JsonArgs, OutArgs, ScenarioArgs, SeedArgs};
@@ -11,7 +12,7 @@ use crate::env::{DrivingEnv, Env, Pendulum, observation_layout_hash};
 use crate::session::corrections::DrivingCorrections;
 use crate::train::checkpoint::corrections_in_checkpoint;
 use crate::train::human::{HumanModel, read_demonstrations};
-use crate::train::trainer::{EpisodeInfo, EvalRecord, RunParts, TrainConfig, TrainHuman, Trainer, train};
+use crate::train::trainer::{EpisodeInfo, EvalRecord, RunParts, TrainConfig, TrainHuman, Trainer, train_until};
 use crate::train::{Method, Uncertainty};
 
 /// Arguments of `una train`.
@@ -235,22 +236,34 @@ where
     );
     let mut recent: std::collections::VecDeque<f64> = std::collections::VecDeque::new();
     bar.set_position(trainer.steps_done());
-    let result = train(&mut trainer, |step, r| {
-        if let Some(e) = &r.episode {
-            recent.push_back(e.episode_return);
-            if recent.len() > 10 {
-                recent.pop_front();
+    let interrupt = super::interrupt::Interrupt::arm().context("catching Ctrl-C")?;
+    let result = train_until(
+        &mut trainer,
+        || interrupt.requested(),
+        |step, r| {
+            if let Some(e) = &r.episode {
+                recent.push_back(e.episode_return);
+                if recent.len() > 10 {
+                    recent.pop_front();
+                }
+                let mean = recent.iter().sum::<f64>() / recent.len() as f64;
+                bar.set_message(format!("return {mean:.1} (last 10)"));
             }
-            let mean = recent.iter().sum::<f64>() / recent.len() as f64;
-            bar.set_message(format!("return {mean:.1} (last 10)"));
-        }
-        if let Some(e) = &r.eval {
-            bar.println(format!("step {step}: eval return {:.1} ± {:.1}", e.mean_return, e.std_return));
-        }
-        bar.set_position(step);
-    });
+            if let Some(e) = &r.eval {
+                bar.println(format!("step {step}: eval return {:.1} ± {:.1}", e.mean_return, e.std_return));
+            }
+            bar.set_position(step);
+        },
+    );
     bar.finish_and_clear();
     match result {
+        Ok(_) if trainer.steps_done() < steps => {
+            // Stopped by Ctrl-C or SIGTERM (a second one ends the process at once).
+            let step = trainer.steps_done();
+            trainer.save_checkpoint().map_err(|e| anyhow::anyhow!("interrupted at step {step}, and the checkpoint failed: {e}"))?;
+            drop(interrupt);
+            Err(super::interrupt::Interrupted { step, checkpoint: out.join("checkpoint") }.into())
+        }
         Ok(last) => Ok(last),
         Err(e) => {
             let kept = trainer

@@ -1175,11 +1175,26 @@ pub const EVAL_SEED_BASE: u64 = 1_000_000;
 ///
 /// # Errors
 /// As [`Trainer::step`].
-pub fn train<E: Env + Clone>(trainer: &mut Trainer<E>, mut progress: impl FnMut(u64, &StepReport)) -> Result<Option<EvalRecord>, TrainError>
+pub fn train<E: Env + Clone>(trainer: &mut Trainer<E>, progress: impl FnMut(u64, &StepReport)) -> Result<Option<EvalRecord>, TrainError>
 where
     E::Info: EpisodeInfo,
 {
-    while trainer.steps_done() < trainer.cfg.steps {
+    train_until(trainer, || false, progress)
+}
+
+/// [`train`], stopping early (between two steps) once `stop` says so.
+///
+/// # Errors
+/// As [`train`].
+pub fn train_until<E: Env + Clone>(
+    trainer: &mut Trainer<E>,
+    stop: impl Fn() -> bool,
+    mut progress: impl FnMut(u64, &StepReport),
+) -> Result<Option<EvalRecord>, TrainError>
+where
+    E::Info: EpisodeInfo,
+{
+    while trainer.steps_done() < trainer.cfg.steps && !stop() {
         let r = trainer.step()?;
         progress(trainer.steps_done(), &r);
     }
