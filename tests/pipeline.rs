@@ -3,8 +3,9 @@
 //! every stage runs and leaves its results, the comparison holds every row
 //! under every noise setting, a rerun skips every stage and prints the same
 //! table, a training stopped early and resumed gives the numbers of one run
-//! in one go, and a folder that holds another study or an unreadable
-//! checkpoint is refused with everything in it kept.
+//! in one go, a folder that holds another study or an unreadable
+//! checkpoint is refused with everything in it kept, and Ctrl-C in the
+//! training stage stops with a checkpoint and says how to go on.
 #![allow(clippy::expect_used, clippy::unwrap_used)] // test code: a failed expect is a failed test
 
 use std::path::Path;
