@@ -63,6 +63,17 @@ pub enum ConfigError {
     NoAssets(PathBuf),
 }
 
+/// Serialises an `f32` as the `f64` of its shortest decimal form: `0.05`,
+/// not the `0.05000000074505806` its widening gives where a value goes
+/// through `serde_json::Value` (an `eval.json`, an `experiment.json`).
+///
+/// # Errors
+/// The serialiser's.
+#[allow(clippy::trivially_copy_pass_by_ref, reason = "serde's serialize_with signature")]
+pub fn f32_shortest<S: serde::Serializer>(v: &f32, s: S) -> Result<S::Ok, S::Error> {
+    s.serialize_f64(v.to_string().parse().unwrap_or(f64::from(*v)))
+}
+
 /// Parses TOML text into `T`, reporting the line and column of any problem.
 ///
 /// # Errors

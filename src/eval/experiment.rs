@@ -69,6 +69,7 @@ pub struct ExperimentConfig {
     /// Noise settings of the evaluation.
     pub noise: Vec<String>,
     /// Noise standard deviation.
+    #[serde(serialize_with = "crate::config::f32_shortest")]
     pub noise_std: f32,
     /// Hidden units of the networks [default: the paper's 256].
     #[serde(default)]
@@ -315,6 +316,7 @@ pub struct EvalSettings {
     /// Noise settings.
     pub noise: Vec<String>,
     /// Noise standard deviation.
+    #[serde(serialize_with = "crate::config::f32_shortest")]
     pub noise_std: f32,
 }
 

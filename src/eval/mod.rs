@@ -90,6 +90,7 @@ pub struct EvalSpec {
     /// Seed of the first episode (`seed + k` for episode `k`).
     pub seed: u64,
     /// Noise standard deviation (5% of the action's maximum magnitude).
+    #[serde(serialize_with = "crate::config::f32_shortest")]
     pub noise_std: f32,
     /// Sample actions instead of the deterministic ones.
     pub stochastic: bool,
@@ -320,6 +321,15 @@ pub fn write_episodes(path: &Path, rows: &[Row]) -> std::io::Result<()> {
 mod tests {
     #![allow(clippy::expect_used)]
     use super::*;
+
+    #[test]
+    fn the_noise_std_reads_back_as_written_in_json_files() {
+        // eval.json goes through serde_json::Value, which widens an f32.
+        let v = serde_json::to_value(EvalSpec::default()).expect("json");
+        assert_eq!(v["noise_std"].as_f64(), Some(0.05), "{v}");
+        let back: EvalSpec = serde_json::from_value(v).expect("reads back");
+        assert_eq!(back, EvalSpec::default());
+    }
 
     /// A human policy gone bad: NaN from its third step on.
     struct NanAfter(u32);
