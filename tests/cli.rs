@@ -434,6 +434,10 @@ fn una_sac_trains_with_corrections_and_evaluates_with_the_reference_rows() {
     assert_clean_error(&una(&bad, dir.path()), "expected scripted:<persona>");
     assert_clean_error(&una(&["eval", "--run", "nowhere"], dir.path()), "is this a run folder");
     assert_clean_error(&una(&["eval", "--run", "una", "--noise", "loud"], dir.path()), "unknown noise setting");
+    for std in ["nan", "-0.1", "inf"] {
+        let arg = format!("--noise-std={std}");
+        assert_clean_error(&una(&["eval", "--run", "una", &arg], dir.path()), "--noise-std must be a number at least 0");
+    }
     assert_clean_error(
         &una(
             &["train", "--method", "una-sac", "--scenario", "t1-straight", "--human", "nowhere", "--steps", "10", "--out", "z"],

@@ -52,6 +52,7 @@ pub struct EvalArgs {
 /// training episodes).
 pub fn run(assets: &Assets, a: &EvalArgs) -> anyhow::Result<()> {
     anyhow::ensure!(a.episodes > 0, "--episodes must be at least 1");
+    anyhow::ensure!(a.noise_std.is_finite() && a.noise_std >= 0.0, "--noise-std must be a number at least 0, not {}", a.noise_std);
     let device = a.device.device()?;
     let noises = a.noise.iter().map(|n| Noise::parse(n)).collect::<Result<Vec<_>, _>>().map_err(anyhow::Error::msg)?;
     let cfg_path = a.run.join("config.json");
