@@ -57,9 +57,11 @@ pub fn run(a: &FitHumanArgs) -> anyhow::Result<()> {
         model.init_from(reference, &init.display().to_string())?;
     }
     let quiet = a.json.json;
+    // Without a validation split the fit measures itself on the training frames.
+    let measured = if demos.validation.is_empty() { "training frames after the epoch" } else { "validation" };
     model.fit(&demos, |epoch, train, val| {
         if !quiet {
-            eprintln!("epoch {epoch:>3}: train {train:.5}  validation {val:.5}");
+            eprintln!("epoch {epoch:>3}: train {train:.5}  {measured} {val:.5}");
         }
     })?;
     model.save(&out)?;
