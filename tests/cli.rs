@@ -141,6 +141,12 @@ fn bad_numbers_and_unwritable_outputs_are_clear_errors() {
     assert_clean_error(&una(&["sim", "--episodes", "1", "--out", "file/sub"], dir.path()), "cannot create the output folder");
     let o = una(&["sim", "--seed", "minus-one"], dir.path());
     assert!(!o.status.success() && !stderr(&o).contains("panicked"));
+    // The largest seed: episode k's seed + k wraps around instead of overflowing.
+    let max = u64::MAX.to_string();
+    for cmd in [&["sim", "--driver", "steady"][..], &["record", "--headless", "--drivers", "steady", "--out", "max-seed"][..]] {
+        let o = una(&[cmd, &["--scenario", "t1-straight", "--episodes", "2", "--seed", &max]].concat(), dir.path());
+        assert!(o.status.success(), "{cmd:?}: {}", stderr(&o));
+    }
 }
 
 #[test]

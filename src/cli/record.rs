@@ -127,7 +127,7 @@ pub fn run(assets: &Assets, a: &RecordArgs) -> anyhow::Result<()> {
             let mut driver =
                 ScriptedDriver::new(persona.clone(), rates.control_dt_s(), task.vehicle.wheelbase_m(), task.vehicle.max_wheel_angle_rad());
             for k in 0..a.episodes {
-                let seed = a.seed.seed + u64::from(k);
+                let seed = a.seed.seed.wrapping_add(u64::from(k));
                 bar.set_message(format!("{} · {}", task.scenario.name, persona.name));
                 record_demonstration(&mut env, &mut driver, &persona.name, &mut recorder, seed, a.speed)?;
                 bar.inc(1);

@@ -120,7 +120,7 @@ pub fn run(assets: &Assets, a: &SimArgs) -> anyhow::Result<()> {
                 ScriptedDriver::new(persona.clone(), rates.control_dt_s(), task.vehicle.wheelbase_m(), task.vehicle.max_wheel_angle_rad());
             let first = rows.len();
             for k in 0..a.episodes {
-                let seed = a.seed.seed + u64::from(k);
+                let seed = a.seed.seed.wrapping_add(u64::from(k));
                 let mut lines = String::new();
                 let s = run_episode(&mut env, &mut driver, seed, |action, step| {
                     if trace.is_some() {

@@ -208,7 +208,7 @@ where
         None => Ok(r),
     };
     for k in 0..spec.episodes {
-        let seed = spec.seed + u64::from(k);
+        let seed = spec.seed.wrapping_add(u64::from(k));
         let h = if uses_human { human.as_deref_mut() } else { None };
         shared.push(finite(method_name, rollout(env, Driver::Shared(agent, h), seed, opts), seed)?);
         let h = if uses_human { human.as_deref_mut() } else { None };

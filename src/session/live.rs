@@ -385,7 +385,7 @@ impl Loop {
     }
 
     fn start_episode(&mut self) -> Result<(), String> {
-        let seed = self.cfg.seed + u64::from(self.k);
+        let seed = self.cfg.seed.wrapping_add(u64::from(self.k));
         let start = EpisodeStart {
             driver: self.cfg.driver.clone(),
             scenario: self.cfg.task.scenario.name.clone(),
@@ -400,7 +400,7 @@ impl Loop {
     }
 
     fn reset_episode(&mut self) {
-        self.obs = self.env.reset(self.cfg.seed + u64::from(self.k));
+        self.obs = self.env.reset(self.cfg.seed.wrapping_add(u64::from(self.k)));
         let ego = self.env.world().ego.pose;
         let traffic = traffic_boxes(self.env.world());
         self.publish(|s| {
