@@ -157,6 +157,14 @@ fn bench_sim_runs_briefly_and_reports_json() {
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
     assert!(v[0]["env_steps_per_s"].as_f64().is_some_and(|x| x > 0.0));
     assert!(v[0]["baseline_brute_force_steps_per_s"].as_f64().is_some_and(|x| x > 0.0));
+    // Zero counts are refused, not measured as something else.
+    for (args, want) in [
+        (&["bench", "update", "--rounds", "0"][..], "--rounds must be at least 1"),
+        (&["bench", "methods", "--rounds", "0"][..], "--rounds must be at least 1"),
+        (&["bench", "sim", "--repeats", "0"][..], "--steps and --repeats must be at least 1"),
+    ] {
+        assert_clean_error(&una(args, dir.path()), want);
+    }
 }
 
 #[test]

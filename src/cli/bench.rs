@@ -416,6 +416,7 @@ fn update(assets: &Assets, b: &UpdateBenchArgs) -> anyhow::Result<()> {
     use crate::train::{Agent, SacConfig};
     use rand::SeedableRng;
     anyhow::ensure!(b.updates > 0, "--updates must be at least 1");
+    anyhow::ensure!(b.rounds > 0, "--rounds must be at least 1");
     let device = b.device.device()?;
     let (obs_dim, act_dim) = (crate::env::OBS_DIM, 2);
     let cfg = SacConfig::default();
@@ -428,7 +429,7 @@ fn update(assets: &Assets, b: &UpdateBenchArgs) -> anyhow::Result<()> {
     let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("bench/sac_update_torch.py");
     let (mut ours, mut theirs, mut ratios) = (Vec::new(), Vec::new(), Vec::new());
     let (mut note, mut torch_runs) = (String::new(), true);
-    for _ in 0..b.rounds.max(1) {
+    for _ in 0..b.rounds {
         let start = Instant::now();
         for _ in 0..b.updates {
             sac.update(&batch, None)?;
@@ -480,7 +481,7 @@ fn update(assets: &Assets, b: &UpdateBenchArgs) -> anyhow::Result<()> {
         batch_size: cfg.batch_size,
         hidden: cfg.hidden,
         obs_dim,
-        rounds: b.rounds.max(1),
+        rounds: b.rounds,
         updates_per_s,
         torch_updates_per_s: torch,
         ratio_vs_torch: ratio,
