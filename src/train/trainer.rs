@@ -393,13 +393,12 @@ fn mean_stats(acc: &UpdateStats, n: u32) -> UpdateStats {
             alpha: nan,
             entropy: nan,
             variance_loss: nan,
-            alphas: Vec::new(),
-            weights: Vec::new(),
             sigma_h: nan,
             sigma_h_at_min: nan,
             sigma_h_at_max: nan,
             v_ai: nan,
             v_h: nan,
+            ..UpdateStats::default()
         };
     }
     let nf = f64::from(n);
@@ -459,6 +458,19 @@ pub(super) struct Metrics {
     csv: std::io::BufWriter<std::fs::File>,
     jsonl: std::io::BufWriter<std::fs::File>,
     eval: std::io::BufWriter<std::fs::File>,
+}
+
+/// Writes the run's `config.json` in `dir` (atomically: a resume rewrites it).
+fn write_config(dir: &Path, cfg: &TrainConfig) -> Result<(), TrainError> {
+    let p = dir.join("config.json");
+    let text = serde_json::to_string_pretty(cfg).unwrap_or_default();
+    crate::dataset::store::write_atomic(&p, text.as_bytes()).map_err(|e| TrainError::Io {
+        path: p.clone(),
+        message: match e {
+            crate::dataset::DatasetError::Io { message, .. } => message,
+            other => other.to_string(),
+        },
+    })
 }
 
 fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> TrainError + '_ {
@@ -648,8 +660,7 @@ where
         let metrics = match out {
             Some(dir) => {
                 std::fs::create_dir_all(dir).map_err(io_err(dir))?;
-                let p = dir.join("config.json");
-                std::fs::write(&p, serde_json::to_string_pretty(&cfg).unwrap_or_default()).map_err(io_err(&p))?;
+                write_config(dir, &cfg)?;
                 if let Some(TrainHuman::Model(m)) = &parts.human {
                     let h = dir.join("human");
                     m.save(&h).map_err(|e| TrainError::Io { path: h.clone(), message: e.to_string() })?;
@@ -747,9 +758,7 @@ where
         // The configuration the checkpoint was just checked against, with
         // this invocation's --steps: `config.json` says what the run is now
         // (and is whole again should it have gone bad; `una eval` reads it).
-        let p = out.join("config.json");
-        let text = serde_json::to_string_pretty(&t.cfg).unwrap_or_default();
-        crate::dataset::store::write_atomic(&p, text.as_bytes()).map_err(|e| TrainError::Setup(e.to_string()))?;
+        write_config(out, &t.cfg)?;
         t.metrics = Some(Metrics::create(out, Some(step))?);
         t.started = (Instant::now(), step);
         Ok(t)
