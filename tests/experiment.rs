@@ -504,6 +504,82 @@ fn the_runs_of_an_experiment_that_is_killed_alone_stop_with_it() {
     assert!(!first.join("done.json").exists());
 }
 
+/// The step of the checkpoint in run folder `run`, if it has one.
+fn checkpoint_step(run: &Path) -> Option<u64> {
+    let text = std::fs::read_to_string(run.join("checkpoint/meta.json")).ok()?;
+    serde_json::from_str::<serde_json::Value>(&text).ok()?["step"].as_u64()
+}
+
+/// Episodes logged in run folder `run`.
+fn episodes(run: &Path) -> usize {
+    std::fs::read_to_string(run.join("metrics.csv")).map_or(0, |t| t.lines().count().saturating_sub(1))
+}
+
+#[cfg(target_os = "linux")]
+#[test]
+fn ctrl_c_or_sigterm_stops_the_grid_with_a_checkpoint_and_a_rerun_goes_on() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("tiny.toml");
+    // No periodic checkpoint: any checkpoint is the interrupt's.
+    std::fs::write(&cfg, TINY.replace("steps = 900", "steps = 3000").replace("checkpoint_every = 200", "checkpoint_every = 100000"))
+        .unwrap();
+    let out = dir.path().join("out");
+    let second = out.join("runs/t1-straight/una-sac-moment/s1");
+    let mut at = 0;
+    // Ctrl-C in a terminal (SIGINT to the experiment and its runs at once),
+    // then SIGTERM to the experiment alone (which passes it on), each once
+    // the second run has logged another episode.
+    for (signal, group) in [("INT", true), ("TERM", false)] {
+        let mut cmd = una_cmd(&["experiment", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+        std::os::unix::process::CommandExt::process_group(&mut cmd, 0);
+        let mut child = cmd.stdout(std::process::Stdio::null()).stderr(std::process::Stdio::piped()).spawn().unwrap();
+        let logged = episodes(&second);
+        let start = Instant::now();
+        while episodes(&second) <= logged {
+            assert!(child.try_wait().unwrap().is_none(), "the experiment finished before it could be interrupted");
+            assert!(start.elapsed() < Duration::from_secs(300), "timed out waiting for the second run");
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let target = if group { format!("-{}", child.id()) } else { child.id().to_string() };
+        assert!(Command::new("kill").args(["-s", signal, "--", &target]).status().unwrap().success());
+        let o = child.wait_with_output().unwrap();
+        let stderr = String::from_utf8_lossy(&o.stderr).into_owned();
+        assert!(!o.status.success(), "SIG{signal}: {stderr}");
+        assert_eq!(o.status.code(), Some(1), "SIG{signal}: a clean error, not a kill: {stderr}");
+        let last = stderr.lines().last().unwrap_or("");
+        assert!(
+            last.starts_with("error: interrupted: 1 of 2 runs finished, 1 stopped (t1-straight/una-sac-moment/s1)")
+                && last.contains("run the same una experiment command again"),
+            "SIG{signal}: {stderr}"
+        );
+        assert!(stderr.contains("t1-straight/una-sac-moment/s1 interrupted: interrupted at step "), "SIG{signal}: {stderr}");
+        assert!(!stderr.contains("--resume"), "the run's own advice is not the experiment's: {stderr}");
+        if group {
+            assert!(stderr.contains("[1/2 done, 1 running, 0 left"), "the first run's progress line: {stderr}");
+        } else {
+            assert!(stderr.contains("2 runs: 1 finished, 1 to run"), "{stderr}");
+        }
+        // The run wrote a checkpoint at its step, past the last one.
+        let step = checkpoint_step(&second).unwrap_or_else(|| panic!("SIG{signal}: no checkpoint: {stderr}"));
+        assert!(step > at && step < 3000, "SIG{signal}: checkpoint at {step}, the one before at {at}");
+        assert!(stderr.contains(&format!("interrupted at step {step}: a checkpoint is written in")), "{stderr}");
+        at = step;
+        assert!(!second.join("done.json").exists());
+        let timeline = std::fs::read_to_string(out.join("timeline.jsonl")).unwrap();
+        let events: Vec<serde_json::Value> = timeline.lines().filter_map(|l| serde_json::from_str(l).ok()).collect();
+        let end = events.iter().rev().find(|v| v["event"] != "alive").unwrap();
+        assert!(end["event"] == "end" && end["interrupted"] == true, "{timeline}");
+        assert!(events.iter().any(|v| v["event"] == "interrupted" && v["id"] == "t1-straight/una-sac-moment/s1"), "{timeline}");
+    }
+    // Run again, it goes on from the last checkpoint to the end.
+    let o = una(&["experiment", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    ok(&o);
+    assert!(second.join("done.json").is_file());
+    assert_eq!(checkpoint_step(&second), Some(3000));
+    let log = std::fs::read_to_string(second.with_extension("log")).unwrap();
+    assert_eq!(log.matches("interrupted at step").count(), 2, "{log}");
+}
+
 #[test]
 fn a_run_whose_experiment_has_ended_does_not_start() {
     let dir = tempfile::tempdir().unwrap();

@@ -4,11 +4,16 @@
 //! ones start over, so an interrupted experiment picks up where it stopped.
 //! `--emit slurm` writes a job-array script instead; `--collect DIR` builds
 //! the figures and the report from run folders wherever they ran.
+//!
+//! Ctrl-C (or SIGTERM) stops the grid without losing work: no new run
+//! starts, each run in training writes a checkpoint at its step and ends
+//! (the request is passed on to it), and the experiment ends with an error
+//! that says to run the same command again. A second signal ends it at once.
 
 use std::collections::{HashMap, VecDeque};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, mpsc};
 use std::time::{Duration, Instant};
 
@@ -55,9 +60,16 @@ struct Setup {
     layout: Layout,
     exe: PathBuf,
     assets: PathBuf,
+    /// Set by Ctrl-C or SIGTERM ([`super::interrupt::Interrupt::arm_on`]).
+    stop: Arc<AtomicBool>,
 }
 
 impl Setup {
+    /// Whether Ctrl-C or SIGTERM has asked the experiment to stop.
+    fn stopping(&self) -> bool {
+        self.stop.load(Ordering::SeqCst)
+    }
+
     /// A `una` child process with the experiment's assets, tied to this
     /// process ([`PARENT_ENV`]).
     fn una(&self) -> Command {
@@ -107,17 +119,72 @@ fn s(p: &Path) -> String {
     p.display().to_string()
 }
 
-/// Runs a child to completion with its output appended to `log`.
-fn run_child(mut cmd: Command, log: &Path, what: &str) -> anyhow::Result<()> {
+/// A step of the experiment that Ctrl-C or SIGTERM stopped, or kept from
+/// starting: not a failure (a re-run of the experiment continues it).
+#[derive(Debug, thiserror::Error)]
+#[error("{what}: stopped by the interrupt{}", if last.is_empty() { String::new() } else { format!(" ({last})") })]
+struct Stopped {
+    what: String,
+    /// The child's last line (a run in training names its checkpoint), if it ran.
+    last: String,
+}
+
+/// How often a waiting experiment looks whether it was asked to stop.
+const POLL: Duration = Duration::from_millis(50);
+
+/// The last line of a child's log that is not blank.
+fn last_line(log: &Path) -> String {
+    let text = std::fs::read_to_string(log).unwrap_or_default();
+    text.lines().rev().find(|l| !l.trim().is_empty()).unwrap_or("").trim().to_owned()
+}
+
+/// Asks a child to stop as the experiment was asked to: SIGTERM, which a
+/// run in training answers with a checkpoint. A child that has ended
+/// meanwhile is no error.
+fn pass_on_stop(child: &std::process::Child) {
+    #[cfg(target_os = "linux")]
+    if let Some(pid) = i32::try_from(child.id()).ok().and_then(rustix::process::Pid::from_raw) {
+        let _ = rustix::process::kill_process(pid, rustix::process::Signal::Term);
+    }
+    #[cfg(not(target_os = "linux"))]
+    let _ = child;
+}
+
+/// Runs a child to completion with its output appended to `log`. When the
+/// experiment is asked to stop, the child is asked too, and its end is
+/// [`Stopped`]; once asked, no child starts.
+fn run_child(st: &Setup, mut cmd: Command, log: &Path, what: &str) -> anyhow::Result<()> {
+    if st.stopping() {
+        return Err(Stopped { what: what.to_owned(), last: String::new() }.into());
+    }
     if let Some(dir) = log.parent() {
         std::fs::create_dir_all(dir).with_context(|| dir.display().to_string())?;
     }
     let file = std::fs::OpenOptions::new().create(true).append(true).open(log).with_context(|| log.display().to_string())?;
     let err = file.try_clone().with_context(|| log.display().to_string())?;
-    let status = cmd.stdin(Stdio::null()).stdout(file).stderr(err).status().with_context(|| format!("starting {what}"))?;
+    let mut child = cmd.stdin(Stdio::null()).stdout(file).stderr(err).spawn().with_context(|| format!("starting {what}"))?;
+    let mut passed_on = false;
+    let status = loop {
+        if let Some(status) = child.try_wait().with_context(|| format!("waiting for {what}"))? {
+            break status;
+        }
+        // Once only: a second signal to a run would end it before its
+        // checkpoint. (Ctrl-C in a terminal reaches the runs directly too;
+        // they take the repeat as the same request.)
+        if !passed_on && st.stopping() {
+            pass_on_stop(&child);
+            passed_on = true;
+        }
+        std::thread::sleep(POLL);
+    };
     if !status.success() {
-        let text = std::fs::read_to_string(log).unwrap_or_default();
-        let last = text.lines().rev().find(|l| !l.trim().is_empty()).unwrap_or("").trim().to_owned();
+        let last = last_line(log);
+        if st.stopping() {
+            // A run's own advice (`--resume`) is the experiment's to follow.
+            let said = last.strip_prefix("error: ").unwrap_or(&last);
+            let last = said.split_once("; run the same command").map_or(said, |(what, _)| what).to_owned();
+            return Err(Stopped { what: what.to_owned(), last }.into());
+        }
         bail!("{what} failed ({status}): {last} (log: {})", log.display());
     }
     Ok(())
@@ -154,14 +221,14 @@ fn prepare(st: &Setup) -> anyhow::Result<()> {
             let mut c = st.una();
             c.args(["record", "--headless", "--driver", "all", "--scenario", task, "--episodes"]);
             c.arg(st.cfg.demos_per_driver.to_string()).args(["--seed", "1", "--out"]).arg(&demos);
-            run_child(c, &log, &format!("recording the {task} demonstrations"))?;
+            run_child(st, c, &log, &format!("recording the {task} demonstrations"))?;
             crate::dataset::store::write_atomic(&recorded, serde_json::to_string(&want)?.as_bytes())?;
         }
         if !human.join("meta.json").is_file() {
             eprintln!("{task}: fitting the human model");
             let mut c = st.una();
             c.args(["fit-human", "--demos"]).arg(&demos).args(["--seed", "1", "--out"]).arg(&human);
-            run_child(c, &log, &format!("fitting the {task} human model"))?;
+            run_child(st, c, &log, &format!("fitting the {task} human model"))?;
         }
     }
     Ok(())
@@ -253,7 +320,7 @@ fn run_one(st: &Setup, spec: &RunSpec) -> anyhow::Result<Took> {
         if matches!(state, RunStatus::Partial(_)) {
             c.arg("--resume");
         }
-        run_child(c, &log, &format!("training {}", spec.id))?;
+        run_child(st, c, &log, &format!("training {}", spec.id))?;
     }
     // The evaluation is cheap next to training: a partial one starts over.
     let eval_dir = dir.join("eval");
@@ -264,7 +331,7 @@ fn run_one(st: &Setup, spec: &RunSpec) -> anyhow::Result<Took> {
     c.arg("eval").arg("--run").arg(&dir).args(["--episodes", &cfg.eval_episodes.to_string(), "--seed", &cfg.eval_seed.to_string()]);
     c.args(["--noise", &cfg.noise.join(","), "--noise-std", &cfg.noise_std.to_string()]);
     c.arg("--human").arg(&human).arg("--out").arg(&eval_dir);
-    run_child(c, &log, &format!("evaluating {}", spec.id))?;
+    run_child(st, c, &log, &format!("evaluating {}", spec.id))?;
     let now = started.seconds();
     let done = DoneMarker {
         spec: spec.clone(),
@@ -486,8 +553,21 @@ fn eta_s(finished: &[(String, f64)], left: &[Left], jobs: usize) -> Option<f64> 
     Some((rest.iter().sum::<f64>() / jobs.max(1) as f64).max(longest))
 }
 
-/// Runs every unfinished run with `jobs` at once; returns the failures.
-fn run_grid(st: &Arc<Setup>, jobs: usize) -> Vec<String> {
+/// What [`run_grid`] saw end otherwise than finished.
+#[derive(Debug, Default)]
+struct GridEnd {
+    /// Each failed run's id and error.
+    failures: Vec<String>,
+    /// The runs stopped by Ctrl-C or SIGTERM, with their last line.
+    stopped: Vec<String>,
+    /// Runs finished, of `total`.
+    done: usize,
+    total: usize,
+}
+
+/// Runs every unfinished run with `jobs` at once, until all have ended or
+/// the experiment is asked to stop.
+fn run_grid(st: &Arc<Setup>, jobs: usize) -> GridEnd {
     let runs = st.cfg.runs();
     let total = runs.len();
     let mut todo = VecDeque::new();
@@ -521,7 +601,7 @@ fn run_grid(st: &Arc<Setup>, jobs: usize) -> Vec<String> {
             let (st, queue, running, shares, tx) =
                 (Arc::clone(st), Arc::clone(&queue), Arc::clone(&running), Arc::clone(&shares), tx.clone());
             std::thread::spawn(move || {
-                loop {
+                while !st.stopping() {
                     let next = queue.lock().ok().and_then(|mut q| q.pop_front());
                     let Some(spec) = next else { break };
                     if let Ok(mut r) = running.lock() {
@@ -538,15 +618,21 @@ fn run_grid(st: &Arc<Setup>, jobs: usize) -> Vec<String> {
         .collect();
     drop(tx);
     let started = timeline.started;
-    let (mut done, mut failures) = (already, Vec::new());
+    let (mut done, mut failures, mut cut_off) = (already, Vec::new(), Vec::new());
     for (id, result) in rx {
-        done += 1;
         let kind = running.lock().ok().and_then(|mut r| r.remove(&id)).map(|(l, _)| l.kind);
+        if let Some(s) = result.as_ref().err().and_then(|e| e.downcast_ref::<Stopped>()) {
+            timeline.note("interrupted", serde_json::json!({ "id": id }));
+            eprintln!("[{done}/{total}] {id} interrupted{}", if s.last.is_empty() { String::new() } else { format!(": {}", s.last) });
+            cut_off.push(id);
+            continue;
+        }
+        done += 1;
         match result {
-            Ok(Took { now: sec, total }) => {
+            Ok(Took { now: sec, total: whole }) => {
                 timeline.note("run", serde_json::json!({ "id": id, "seconds": sec }));
-                if total > 0.0 {
-                    finished.insert(id.clone(), (kind.unwrap_or_default(), total));
+                if whole > 0.0 {
+                    finished.insert(id.clone(), (kind.unwrap_or_default(), whole));
                 }
                 let mut left: Vec<Left> =
                     running.lock().map(|r| r.values().map(|(l, t)| Left { ran: t.seconds(), ..l.clone() }).collect()).unwrap_or_default();
@@ -569,17 +655,25 @@ fn run_grid(st: &Arc<Setup>, jobs: usize) -> Vec<String> {
         let _ = w.join();
     }
     watch.end();
-    timeline.note("end", serde_json::json!({ "wall_s": started.seconds() }));
+    timeline.note("end", serde_json::json!({ "wall_s": started.seconds(), "interrupted": st.stopping() }));
     let (all, invocations) = std::fs::read_to_string(&timeline.path).map_or((0.0, 0), |t| timeline_wall_s(&t));
     let stopped = started.stopped_s();
     let not_counted = if stopped > 0.0 { format!(", not counting {} stopped", fmt_duration(stopped)) } else { String::new() };
     eprintln!(
-        "grid finished in {}{not_counted} (the whole grid: {} over {invocations} invocation(s), {})",
+        "grid {} {}{not_counted} (the whole grid: {} over {invocations} invocation(s), {})",
+        if st.stopping() { "stopped after" } else { "finished in" },
         fmt_duration(started.seconds()),
         fmt_duration(all),
         timeline.path.display()
     );
-    failures
+    GridEnd { failures, stopped: cut_off, done, total }
+}
+
+/// The error an experiment stopped by Ctrl-C or SIGTERM ends with.
+fn interrupted(what: &str) -> anyhow::Error {
+    anyhow::anyhow!(
+        "interrupted: {what}; run the same una experiment command again to go on from there (runs in training resume from the checkpoint they wrote)"
+    )
 }
 
 /// `id → (kind, seconds)` of every run of the grid that has finished, from
@@ -799,7 +893,14 @@ pub fn run(assets: &Assets, a: &ExperimentArgs) -> anyhow::Result<()> {
     let out = a.out.clone().unwrap_or_else(|| PathBuf::from("results").join(if a.quick { format!("{stem}-quick") } else { stem }));
     std::fs::create_dir_all(&out).with_context(|| out.display().to_string())?;
     let exe = std::env::current_exe().context("locating the una binary")?;
-    let st = Arc::new(Setup { cfg, config_path, layout: Layout { root: out.clone() }, exe, assets: assets.root().to_path_buf() });
+    let st = Arc::new(Setup {
+        cfg,
+        config_path,
+        layout: Layout { root: out.clone() },
+        exe,
+        assets: assets.root().to_path_buf(),
+        stop: Arc::default(),
+    });
     let record = serde_json::json!({ "config": st.cfg, "file": st.config_path, "quick": a.quick, "runs": st.cfg.runs() });
     crate::dataset::store::write_atomic(&out.join("experiment.json"), serde_json::to_string_pretty(&record)?.as_bytes())?;
     if a.emit.is_some() {
@@ -815,16 +916,34 @@ pub fn run(assets: &Assets, a: &ExperimentArgs) -> anyhow::Result<()> {
         },
         None => None,
     };
-    prepare(&st)?;
+    let interrupt = super::interrupt::Interrupt::arm_on(Arc::clone(&st.stop)).context("catching Ctrl-C")?;
+    let stopped = |e: anyhow::Error| match e.downcast_ref::<Stopped>() {
+        Some(s) => interrupted(&s.to_string()),
+        None => e,
+    };
+    prepare(&st).map_err(stopped)?;
     if a.prepare_only {
         return Ok(());
     }
     if let Some(spec) = one {
-        let took = run_one(&st, spec)?;
+        let took = run_one(&st, spec).map_err(stopped)?;
         println!("{} finished in {:.1} s", spec.id, took.now);
         return Ok(());
     }
-    let failures = run_grid(&st, a.jobs);
+    let end = run_grid(&st, a.jobs);
+    drop(interrupt);
+    if st.stopping() {
+        // The report waits for the next invocation: it is rebuilt then.
+        let mut what = format!("{} of {} runs finished, {} stopped", end.done, end.total, end.stopped.len());
+        if let Some(first) = end.stopped.first() {
+            what.push_str(&format!(" ({first}{})", if end.stopped.len() > 1 { ", …" } else { "" }));
+        }
+        if !end.failures.is_empty() {
+            what.push_str(&format!(", {} failed (above)", end.failures.len()));
+        }
+        return Err(interrupted(&what));
+    }
+    let failures = end.failures;
     let report = build_report(assets, &st.cfg, &out.join("runs"), &out, Some(&runs))?;
     println!("report: {}", report.display());
     if !failures.is_empty() {

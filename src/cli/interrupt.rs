@@ -3,6 +3,12 @@
 //! end with an error that says how to resume (so nothing since the last
 //! periodic checkpoint is lost); a second ends the process at once, with
 //! exit status 130. Outside the loop the signals keep their default action.
+//!
+//! `una experiment` arms the same handlers around its grid and passes the
+//! request on to its runs (SIGTERM), which then only ever checkpoint: a
+//! second signal ends the experiment, and its runs end with it (they are
+//! tied to it, [`super::experiment::PARENT_ENV`]), so that a run is never
+//! killed halfway through the checkpoint the first signal asked for.
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -24,12 +30,24 @@ impl Interrupt {
     /// # Errors
     /// When a handler cannot be installed.
     pub fn arm() -> std::io::Result<Self> {
-        let flag = Arc::new(AtomicBool::new(false));
+        Self::arm_on(Arc::new(AtomicBool::new(false)))
+    }
+
+    /// Catches SIGINT and SIGTERM until dropped, setting `flag` on the
+    /// first. A process started by `una experiment` leaves the second
+    /// signal to the experiment (see the module's note).
+    ///
+    /// # Errors
+    /// When a handler cannot be installed.
+    pub fn arm_on(flag: Arc<AtomicBool>) -> std::io::Result<Self> {
+        let under_experiment = std::env::var_os(super::experiment::PARENT_ENV).is_some();
         let mut ids = Vec::new();
         for sig in [SIGINT, SIGTERM] {
             // The shutdown first: it ends the process only once the flag is
             // set, which the next handler does on the first signal.
-            ids.push(signal_hook::flag::register_conditional_shutdown(sig, 130, Arc::clone(&flag))?);
+            if !under_experiment {
+                ids.push(signal_hook::flag::register_conditional_shutdown(sig, 130, Arc::clone(&flag))?);
+            }
             ids.push(signal_hook::flag::register(sig, Arc::clone(&flag))?);
         }
         Ok(Self { flag, ids })
