@@ -236,6 +236,27 @@ fn discard_and_rerecord_keep_indices_and_meta_consistent() {
 }
 
 #[test]
+fn keep_up_bounds_how_far_the_writer_lags_behind() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = dataset_spec(&tasks()).unwrap();
+    let mut rec = Recorder::open(dir.path(), &spec).unwrap();
+    let mut saved = 0;
+    for seed in 1..=6 {
+        drive_and_push(&mut rec, "t1-straight", seed, 40);
+        rec.keep_up(2).unwrap();
+        saved += rec.poll_events().iter().filter(|e| matches!(e, RecorderEvent::Saved(_))).count();
+        // Every episode but the last two calls' is on disk already.
+        let ended = usize::try_from(seed).unwrap();
+        assert!(saved >= ended.saturating_sub(2), "{saved} of {ended} episodes saved");
+        assert!(Store::open_read(dir.path()).map(|s| s.episodes().len()).unwrap_or(0) >= saved);
+    }
+    rec.keep_up(0).unwrap();
+    saved += rec.poll_events().iter().filter(|e| matches!(e, RecorderEvent::Saved(_))).count();
+    assert_eq!(saved, 6, "with nothing behind, all are saved");
+    rec.finish().unwrap();
+}
+
+#[test]
 fn appending_checks_features_and_a_second_writer_is_refused() {
     let dir = tempfile::tempdir().unwrap();
     let spec = dataset_spec(&tasks()).unwrap();

@@ -61,6 +61,10 @@ struct SavedLine {
     frames: u64,
 }
 
+/// Episodes the simulation may run ahead of the writer: enough to keep
+/// both busy, few enough that the frames waiting stay a few megabytes.
+const RECORD_AHEAD: usize = 4;
+
 /// Runs `una record`.
 pub fn run(assets: &Assets, a: &RecordArgs) -> anyhow::Result<()> {
     anyhow::ensure!(a.headless, "interactive recording at a wheel is `una drive`; pass --headless to record the scripted drivers");
@@ -130,6 +134,8 @@ pub fn run(assets: &Assets, a: &RecordArgs) -> anyhow::Result<()> {
                 let seed = a.seed.seed.wrapping_add(u64::from(k));
                 bar.set_message(format!("{} · {}", task.scenario.name, persona.name));
                 record_demonstration(&mut env, &mut driver, &persona.name, &mut recorder, seed, a.speed)?;
+                // The simulator outruns the disk: a bounded queue, not every frame in memory.
+                recorder.keep_up(RECORD_AHEAD)?;
                 bar.inc(1);
                 let events = recorder.poll_events();
                 report(events, &mut saved)?;

@@ -2,6 +2,7 @@
 //! thread as they happen (the caller never waits on disk), journalled, and
 //! committed as a Parquet episode when the episode ends.
 
+use std::collections::VecDeque;
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender};
@@ -48,6 +49,8 @@ pub struct Recorder {
     next_index: u64,
     current: Option<u64>,
     frames_in_episode: u64,
+    /// One mark per call of [`Recorder::keep_up`] not yet passed by the writer.
+    marks: VecDeque<Receiver<()>>,
 }
 
 impl Recorder {
@@ -74,6 +77,7 @@ impl Recorder {
             next_index,
             current: None,
             frames_in_episode: 0,
+            marks: VecDeque::new(),
         })
     }
 
@@ -184,6 +188,28 @@ impl Recorder {
         self.send(Msg::RemoveLast(last))?;
         self.next_index = last;
         Ok(last)
+    }
+
+    /// For a producer faster than the disk (headless recording), called once
+    /// per episode: waits until the writer has done everything asked before
+    /// the last `behind` calls, so that at most that many calls' worth of
+    /// frames wait in memory (without it, a long headless recording queues
+    /// every frame it has not written yet). The writer still works while
+    /// the producer makes the next `behind` episodes. The live loops never
+    /// call it: they never wait on disk.
+    ///
+    /// # Errors
+    /// When the writer thread has stopped.
+    pub fn keep_up(&mut self, behind: usize) -> Result<(), DatasetError> {
+        let (tx, rx) = mpsc::channel();
+        self.send(Msg::Barrier(tx))?;
+        self.marks.push_back(rx);
+        while self.marks.len() > behind {
+            if let Some(mark) = self.marks.pop_front() {
+                mark.recv().map_err(|_| DatasetError::Recorder("the writer thread has stopped".into()))?;
+            }
+        }
+        Ok(())
     }
 
     /// Events reported so far, without waiting.
