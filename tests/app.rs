@@ -268,3 +268,126 @@ fn codrive_shows_who_is_in_control_and_records_the_takeover() {
     assert!(marks.contains(&"episode 1: driving") && (last == "training done" || last.ends_with(": finished")), "{marks:?}");
     assert_eq!(s["slow_frames"].as_array().map(Vec::len), s["over_33ms"].as_u64().map(|n| n as usize), "{s}");
 }
+
+/// `una ARGS` in a fresh X server, started and left running.
+fn spawn_in_xvfb(args: &[&str], home: &Path) -> std::process::Child {
+    let mut c = Command::new("xvfb-run");
+    c.args(["-a", "-s", "-screen 0 1280x800x24", env!("CARGO_BIN_EXE_una")]).args(args);
+    c.env("XDG_RUNTIME_DIR", std::env::temp_dir())
+        .env("XDG_CONFIG_HOME", home)
+        .env("UNA_ASSETS", Path::new(env!("CARGO_MANIFEST_DIR")).join("assets"))
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped());
+    c.spawn().expect("xvfb-run runs (scripts/system-deps installs the xvfb package)")
+}
+
+/// The `una` process among `pid`'s descendants (xvfb-run starts it).
+fn una_below(pid: u32) -> Option<u32> {
+    let una = std::fs::canonicalize(env!("CARGO_BIN_EXE_una")).ok()?;
+    let mut todo = vec![pid];
+    while let Some(p) = todo.pop() {
+        if std::fs::read_link(format!("/proc/{p}/exe")).ok().as_ref() == Some(&una) {
+            return Some(p);
+        }
+        for t in std::fs::read_dir(format!("/proc/{p}/task")).into_iter().flatten().flatten() {
+            let kids = std::fs::read_to_string(t.path().join("children")).unwrap_or_default();
+            todo.extend(kids.split_whitespace().filter_map(|k| k.parse::<u32>().ok()));
+        }
+    }
+    None
+}
+
+/// Waits until `ready` holds, then sends SIGINT to the app (not to
+/// xvfb-run), as Ctrl-C in its terminal would; returns its output.
+fn interrupt_when(mut child: std::process::Child, ready: impl Fn() -> bool) -> std::process::Output {
+    let start = std::time::Instant::now();
+    while !ready() {
+        assert!(child.try_wait().unwrap().is_none(), "the app ended before it could be interrupted");
+        assert!(start.elapsed().as_secs() < 120, "timed out waiting for the app");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let pid = una_below(child.id()).expect("the app's process");
+    assert!(Command::new("kill").args(["-s", "INT", &pid.to_string()]).status().unwrap().success());
+    child.wait_with_output().unwrap()
+}
+
+#[test]
+fn ctrl_c_ends_a_drive_keeping_the_episode_in_progress() {
+    let dir = tempfile::tempdir().unwrap();
+    // The car stands (no throttle): the first episode runs to its timeout,
+    // far longer than the wait for its frames.
+    let script = dir.path().join("still.csv");
+    std::fs::write(&script, "t_s,event,code,value\n0,axis,ABS_X,32767\n").unwrap();
+    let data = dir.path().join("demos");
+    let input = format!("script:{}:g29", script.display());
+    let args = [
+        "drive",
+        "--driver",
+        "alice",
+        "--scenario",
+        "t1-straight",
+        "--episodes",
+        "3",
+        "--dataset",
+        data.to_str().unwrap(),
+        "--input",
+        &input,
+        "--autostart",
+        "--countdown",
+        "0.2",
+    ];
+    let journal = data.join(".journal/episode_000000.journal");
+    let out = interrupt_when(spawn_in_xvfb(&args, dir.path()), || std::fs::metadata(&journal).is_ok_and(|m| m.len() > 4096));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "a clean error: {stderr}\n{stdout}");
+    assert!(stderr.contains("error: interrupted: the session ended as Esc ends it"), "{stderr}");
+    assert!(stdout.contains("saved 1 episode(s)"), "{stdout}");
+    let v = una().args(["dataset", "validate", data.to_str().unwrap()]).output().unwrap();
+    assert!(v.status.success(), "{}", String::from_utf8_lossy(&v.stderr));
+    let store = Store::open_read(&data).unwrap();
+    let e = &store.episodes()[0];
+    assert_eq!(e.outcome, "interrupted");
+    assert!(e.length > 10, "{} frames", e.length);
+    assert!(!journal.exists(), "the episode was committed, not left to recovery");
+}
+
+#[test]
+fn ctrl_c_ends_a_codrive_session_with_its_checkpoint_and_corrections() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = common::tiny_una_run(dir.path());
+    let script = dir.path().join("hold.csv");
+    std::fs::write(&script, "t_s,event,code,value\n0,axis,ABS_X,32767\n").unwrap();
+    let out_dir = dir.path().join("session");
+    let input = format!("script:{}:g29", script.display());
+    let args = [
+        "codrive",
+        "--run",
+        run.to_str().unwrap(),
+        "--out",
+        out_dir.to_str().unwrap(),
+        "--driver",
+        "dana",
+        "--input",
+        &input,
+        "--steps",
+        "1000000",
+        "--countdown",
+        "0.2",
+    ];
+    let metrics = out_dir.join("metrics.csv");
+    let out = interrupt_when(spawn_in_xvfb(&args, dir.path()), || std::fs::read_to_string(&metrics).is_ok_and(|t| t.lines().count() >= 2));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "a clean error: {stderr}\n{stdout}");
+    assert!(
+        stderr.contains("error: interrupted at training step ") && stderr.contains(" of 1000000: the session ended as Esc ends it"),
+        "{stderr}"
+    );
+    let meta: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out_dir.join("checkpoint/meta.json")).unwrap()).unwrap();
+    let step = meta["step"].as_u64().unwrap();
+    assert!(step > 0 && step < 1_000_000, "the checkpoint at step {step}");
+    let store = Store::open_read(&out_dir.join("corrections")).unwrap();
+    store.validate().unwrap();
+    assert!(!store.episodes().is_empty(), "the corrections are saved");
+}

@@ -156,6 +156,9 @@ pub struct CodriveWindow {
     pub exit_when_done: bool,
     /// The frame-rate cap (`--max-fps`; see [`FramePacer::for_adapter`]).
     pub max_fps: Option<f64>,
+    /// Set from outside the window (Ctrl-C, SIGTERM): the session ends as
+    /// Esc ends it (training stops with a checkpoint, the corrections saved).
+    pub stop: Arc<AtomicBool>,
 }
 
 /// The `una codrive` application.
@@ -239,6 +242,7 @@ impl eframe::App for CodriveApp {
             egui::CentralPanel::default().show(ui, |ui| ui.heading("Session ended."));
             return;
         };
+        let stopping = w.stop.load(Ordering::SeqCst);
         let (keys, cmds, quit, toggle) = ctx.input(|i| {
             let keys = super::driving_keys(i);
             let cmds: Vec<Command> = [(egui::Key::Space, Command::Pause), (egui::Key::V, Command::View)]
@@ -326,9 +330,9 @@ impl eframe::App for CodriveApp {
         let shot_wanted = w.screenshot.is_some() && !self.shot_asked;
         let done = w.session.is_finished();
         let exit = w.exit_when_done;
-        if quit || (done && !shot_pending && !shot_wanted) {
+        if quit || stopping || (done && !shot_pending && !shot_wanted) {
             self.finish();
-            if quit || exit {
+            if quit || stopping || exit {
                 ctx.send_viewport_cmd(egui::ViewportCommand::Close);
             }
         }

@@ -59,6 +59,9 @@ pub struct DriveOptions {
     /// The frame-rate cap while driving (`--max-fps`; see
     /// [`FramePacer::for_adapter`]).
     pub max_fps: Option<f64>,
+    /// Set from outside the window (Ctrl-C, SIGTERM): the app ends as Esc
+    /// ends it, the episode in progress saved as `interrupted`.
+    pub stop: Arc<AtomicBool>,
 }
 
 /// How the app ended.
@@ -302,6 +305,10 @@ impl eframe::App for DriveApp {
                 r.frame_times.tick();
             }
         }
+        let stopping = self.opts.stop.load(Ordering::SeqCst);
+        if stopping && !matches!(self.screen, Screen::Driving(_)) {
+            ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+        }
         match &mut self.screen {
             Screen::Home(h) => {
                 let mut act = None;
@@ -332,10 +339,10 @@ impl eframe::App for DriveApp {
                 egui::CentralPanel::default().frame(egui::Frame::NONE).show(ui, |ui| self.driving_ui(ui, frame));
                 let shot_failed = self.screenshot_errors.as_ref().is_some_and(|e| e.lock().is_ok_and(|g| g.is_some()));
                 let shot_pending = self.screenshot_asked && !self.screenshot_saved.load(Ordering::SeqCst) && !shot_failed;
-                if quit || (finished && !shot_pending) {
+                if quit || stopping || (finished && !shot_pending) {
                     let Screen::Driving(d) = std::mem::replace(&mut self.screen, Screen::Done(String::new())) else { return };
                     self.finish(*d);
-                    if quit || self.opts.exit_when_done {
+                    if quit || stopping || self.opts.exit_when_done {
                         ctx.send_viewport_cmd(egui::ViewportCommand::Close);
                     }
                 }

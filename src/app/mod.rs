@@ -97,6 +97,39 @@ pub fn native_options(title: &str, size: [f32; 2]) -> eframe::NativeOptions {
     }
 }
 
+/// Wakes a window when `stop` is set from outside it (Ctrl-C, SIGTERM:
+/// [`drive::DriveOptions::stop`]), so that a screen that draws only on input
+/// (the home screen) sees it too. Ends when dropped.
+struct StopWaker {
+    ended: Arc<std::sync::atomic::AtomicBool>,
+}
+
+impl StopWaker {
+    fn start(ctx: egui::Context, stop: Arc<std::sync::atomic::AtomicBool>) -> Self {
+        use std::sync::atomic::Ordering;
+        let ended = Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let e2 = Arc::clone(&ended);
+        let watch = move || {
+            while !e2.load(Ordering::SeqCst) {
+                if stop.load(Ordering::SeqCst) {
+                    ctx.request_repaint();
+                }
+                std::thread::sleep(std::time::Duration::from_millis(50));
+            }
+        };
+        if let Err(e) = std::thread::Builder::new().name("stop-waker".into()).spawn(watch) {
+            tracing::warn!("no stop watch ({e}): Ctrl-C reaches an idle screen at its next input");
+        }
+        Self { ended }
+    }
+}
+
+impl Drop for StopWaker {
+    fn drop(&mut self) {
+        self.ended.store(true, std::sync::atomic::Ordering::SeqCst);
+    }
+}
+
 /// Runs `una drive` until its window closes.
 ///
 /// # Errors
@@ -105,16 +138,22 @@ pub fn run_drive(opts: drive::DriveOptions, size: [f32; 2]) -> Result<drive::Dri
     check_display("drive")?;
     let result = Arc::new(Mutex::new(drive::DriveResult::default()));
     let r2 = Arc::clone(&result);
+    let waker: Arc<Mutex<Option<StopWaker>>> = Arc::default();
+    let w2 = Arc::clone(&waker);
     eframe::run_native(
         "una drive",
         native_options("una drive", size),
         Box::new(move |cc| {
             let rs = cc.wgpu_render_state.as_ref().ok_or("the window has no wgpu renderer")?;
+            if let Ok(mut w) = w2.lock() {
+                *w = Some(StopWaker::start(cc.egui_ctx.clone(), Arc::clone(&opts.stop)));
+            }
             let app = drive::DriveApp::new(opts, rs, r2)?;
             Ok(Box::new(app))
         }),
     )
     .map_err(|e| format!("the window failed: {e}"))?;
+    drop(waker);
     let r = match result.lock() {
         Ok(g) => g.clone(),
         Err(p) => p.into_inner().clone(),
@@ -173,12 +212,20 @@ pub fn run_codrive(w: codrive::CodriveWindow) -> Result<codrive::CodriveResult, 
     check_display("codrive")?;
     let result = Arc::new(Mutex::new(codrive::CodriveResult::default()));
     let r2 = Arc::clone(&result);
+    let waker: Arc<Mutex<Option<StopWaker>>> = Arc::default();
+    let w2 = Arc::clone(&waker);
     eframe::run_native(
         "una codrive",
         native_options("una codrive", [1280.0, 720.0]),
-        Box::new(move |_cc| Ok(Box::new(codrive::CodriveApp::new(w, r2)))),
+        Box::new(move |cc| {
+            if let Ok(mut k) = w2.lock() {
+                *k = Some(StopWaker::start(cc.egui_ctx.clone(), Arc::clone(&w.stop)));
+            }
+            Ok(Box::new(codrive::CodriveApp::new(w, r2)))
+        }),
     )
     .map_err(|e| format!("the window failed: {e}"))?;
+    drop(waker);
     let r = match result.lock() {
         Ok(g) => g.clone(),
         Err(p) => p.into_inner().clone(),

@@ -141,12 +141,17 @@ pub fn run(assets: &Assets, a: &DriveArgs) -> anyhow::Result<()> {
         exit_when_done: a.exit_when_done,
         view: a.view,
         max_fps: a.frames.max_fps,
+        stop: std::sync::Arc::default(),
     };
     if let InputSpec::Script(file, profile) = &a.input {
         crate::input::script::ScriptedDevice::open(file)?;
         find_profile(assets.root(), profile)?;
     }
-    let r = crate::app::run_drive(opts, a.size).map_err(anyhow::Error::msg)?;
+    let stop = std::sync::Arc::clone(&opts.stop);
+    let interrupt = super::interrupt::Interrupt::arm_on(std::sync::Arc::clone(&stop)).context("catching Ctrl-C")?;
+    let r = crate::app::run_drive(opts, a.size).map_err(anyhow::Error::msg);
+    drop(interrupt);
+    let r = r?;
     if let Some(s) = &r.summary {
         let list: Vec<String> = s.saved.iter().map(u64::to_string).collect();
         println!(
@@ -168,6 +173,12 @@ pub fn run(assets: &Assets, a: &DriveArgs) -> anyhow::Result<()> {
     a.frames.write_stats(&r.frame_times)?;
     if let Some(e) = r.error {
         bail!("{e}");
+    }
+    if stop.load(std::sync::atomic::Ordering::SeqCst) {
+        bail!(
+            "interrupted: the session ended as Esc ends it; what it recorded is in {} (an episode in progress as 'interrupted')",
+            a.dataset.display()
+        );
     }
     if a.screenshot.is_some() && !r.screenshot_saved {
         bail!("the screenshot was not taken (the window closed first)");
@@ -351,8 +362,13 @@ pub fn run_codrive(assets: &Assets, a: &CodriveArgs) -> anyhow::Result<()> {
         screenshot: a.screenshot.clone().map(|p| (p, a.screenshot_at)),
         exit_when_done: a.exit_when_done,
         max_fps: a.frames.max_fps,
+        stop: std::sync::Arc::default(),
     };
-    let r = crate::app::run_codrive(window).map_err(anyhow::Error::msg)?;
+    let stop = std::sync::Arc::clone(&window.stop);
+    let interrupt = super::interrupt::Interrupt::arm_on(std::sync::Arc::clone(&stop)).context("catching Ctrl-C")?;
+    let r = crate::app::run_codrive(window).map_err(anyhow::Error::msg);
+    drop(interrupt);
+    let r = r?;
     if let Some(s) = &r.status {
         println!(
             "{} of {} training steps ({} gradient updates); {} correction episode(s) in {}; interventions in {} of {} episodes",
@@ -382,6 +398,13 @@ pub fn run_codrive(assets: &Assets, a: &CodriveArgs) -> anyhow::Result<()> {
     }
     if let Some(e) = r.error {
         bail!("{e}");
+    }
+    if stop.load(std::sync::atomic::Ordering::SeqCst) {
+        let at = r.status.as_ref().map_or(String::new(), |s| format!(" at training step {} of {}", s.train_steps, s.train_steps_total));
+        bail!(
+            "interrupted{at}: the session ended as Esc ends it; the co-driver's checkpoint, metrics, human model and corrections are in {}",
+            out.display()
+        );
     }
     Ok(())
 }

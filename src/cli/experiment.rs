@@ -881,6 +881,7 @@ pub fn run(assets: &Assets, a: &ExperimentArgs) -> anyhow::Result<()> {
     if full.corrector != "none" {
         assets.persona(&full.corrector).with_context(|| format!("{}: corrector", config_path.display()))?;
     }
+    anyhow::ensure!(a.jobs >= 1, "--jobs must be at least 1 (runs at once)");
     let cfg = if a.quick { full.quick() } else { full };
     let stem = config_path.file_stem().map_or("experiment".to_owned(), |s| s.to_string_lossy().into_owned());
     if let Some(src) = &a.collect {
