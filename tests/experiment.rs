@@ -555,7 +555,8 @@ fn ctrl_c_or_sigterm_stops_the_grid_with_a_checkpoint_and_a_rerun_goes_on() {
         assert!(stderr.contains("t1-straight/una-sac-moment/s1 interrupted: interrupted at step "), "SIG{signal}: {stderr}");
         assert!(!stderr.contains("--resume"), "the run's own advice is not the experiment's: {stderr}");
         if group {
-            assert!(stderr.contains("[1/2 done, 1 running, 0 left"), "the first run's progress line: {stderr}");
+            // (Whether the second run is running yet or still left is a race.)
+            assert!(stderr.contains("[1/2 done, "), "the first run's progress line: {stderr}");
         } else {
             assert!(stderr.contains("2 runs: 1 finished, 1 to run"), "{stderr}");
         }
