@@ -374,6 +374,9 @@ fn ctrl_c_ends_a_codrive_session_with_its_checkpoint_and_corrections() {
         "1000000",
         "--countdown",
         "0.2",
+        // Episodes of at most 45 / 4 s, however the tiny co-driver drives.
+        "--speed",
+        "4",
     ];
     let metrics = out_dir.join("metrics.csv");
     let out = interrupt_when(spawn_in_xvfb(&args, dir.path()), || std::fs::read_to_string(&metrics).is_ok_and(|t| t.lines().count() >= 2));
