@@ -22,14 +22,39 @@ fn una() -> Command {
     c
 }
 
-/// `una ARGS` in a fresh X server.
-fn in_xvfb(args: &[&str], home: &Path) -> std::process::Output {
+/// The command of `una ARGS` in a fresh X server.
+fn xvfb_command(args: &[&str], home: &Path) -> Command {
     let mut c = Command::new("xvfb-run");
     c.args(["-a", "-s", "-screen 0 1280x800x24", env!("CARGO_BIN_EXE_una")]).args(args);
     c.env("XDG_RUNTIME_DIR", std::env::temp_dir())
         .env("XDG_CONFIG_HOME", home)
         .env("UNA_ASSETS", Path::new(env!("CARGO_MANIFEST_DIR")).join("assets"));
-    c.output().expect("xvfb-run runs (scripts/system-deps installs the xvfb package)")
+    c
+}
+
+const NO_XVFB: &str = "xvfb-run runs (scripts/system-deps installs the xvfb package)";
+
+/// `una ARGS` in a fresh X server.
+fn in_xvfb(args: &[&str], home: &Path) -> std::process::Output {
+    xvfb_command(args, home).output().expect(NO_XVFB)
+}
+
+/// A tiny trained run to co-drive, a G29 script of `script` and the
+/// session's folder: `(dir, run, out, input)`.
+fn codrive_setup(script: &str) -> (tempfile::TempDir, std::path::PathBuf, std::path::PathBuf, String) {
+    let dir = tempfile::tempdir().unwrap();
+    let run = common::tiny_una_run(dir.path());
+    let file = dir.path().join("wheel.csv");
+    std::fs::write(&file, script).unwrap();
+    let out = dir.path().join("session");
+    let input = format!("script:{}:g29", file.display());
+    (dir, run, out, input)
+}
+
+/// `una codrive` of `run` into `out` with `input` for `steps` training steps.
+fn codrive_args<'a>(run: &'a Path, out: &'a Path, input: &'a str, steps: &'a str, countdown: &'a str) -> Vec<&'a str> {
+    let [run, out] = [run, out].map(|p| p.to_str().unwrap());
+    vec!["codrive", "--run", run, "--out", out, "--driver", "dana", "--input", input, "--steps", steps, "--countdown", countdown]
 }
 
 fn share(img: &Image, x0: u32, y0: u32, x1: u32, y1: u32, f: impl Fn([u8; 4]) -> bool) -> f64 {
@@ -198,43 +223,17 @@ fn replay_shows_a_recorded_episode_with_its_input_bars() {
 
 #[test]
 fn codrive_shows_who_is_in_control_and_records_the_takeover() {
-    let dir = tempfile::tempdir().unwrap();
-    let run = common::tiny_una_run(dir.path());
     // The driver steers right from 0.5 s of the session on (G29 raw values).
     // The script's clock is the session's, which also runs while the car
     // waits for a late co-driver (the trainer yields the CPU to the window
     // and the control loop), so the hold lasts well past the screenshot.
-    let script = dir.path().join("takeover.csv");
-    std::fs::write(&script, "t_s,event,code,value\n0,axis,ABS_X,32767\n0.5,axis,ABS_X,47000\n30,axis,ABS_X,32767\n").unwrap();
-    let out_dir = dir.path().join("session");
+    let (dir, run, out_dir, input) = codrive_setup("t_s,event,code,value\n0,axis,ABS_X,32767\n0.5,axis,ABS_X,47000\n30,axis,ABS_X,32767\n");
     let shot = dir.path().join("codrive.png");
     let stats = dir.path().join("frames.json");
-    let input = format!("script:{}:g29", script.display());
-    let out = in_xvfb(
-        &[
-            "codrive",
-            "--run",
-            run.to_str().unwrap(),
-            "--out",
-            out_dir.to_str().unwrap(),
-            "--driver",
-            "dana",
-            "--input",
-            &input,
-            "--steps",
-            "80",
-            "--countdown",
-            "0.3",
-            "--screenshot",
-            shot.to_str().unwrap(),
-            "--screenshot-at",
-            "1.2",
-            "--exit-when-done",
-            "--frame-stats",
-            stats.to_str().unwrap(),
-        ],
-        dir.path(),
-    );
+    let mut args = codrive_args(&run, &out_dir, &input, "80", "0.3");
+    args.extend(["--screenshot", shot.to_str().unwrap(), "--screenshot-at", "1.2", "--exit-when-done"]);
+    args.extend(["--frame-stats", stats.to_str().unwrap()]);
+    let out = in_xvfb(&args, dir.path());
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "una codrive failed: {}\n{stdout}", String::from_utf8_lossy(&out.stderr));
     assert!(stdout.contains("80 of 80 training steps"), "{stdout}");
@@ -271,14 +270,8 @@ fn codrive_shows_who_is_in_control_and_records_the_takeover() {
 
 /// `una ARGS` in a fresh X server, started and left running.
 fn spawn_in_xvfb(args: &[&str], home: &Path) -> std::process::Child {
-    let mut c = Command::new("xvfb-run");
-    c.args(["-a", "-s", "-screen 0 1280x800x24", env!("CARGO_BIN_EXE_una")]).args(args);
-    c.env("XDG_RUNTIME_DIR", std::env::temp_dir())
-        .env("XDG_CONFIG_HOME", home)
-        .env("UNA_ASSETS", Path::new(env!("CARGO_MANIFEST_DIR")).join("assets"))
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped());
-    c.spawn().expect("xvfb-run runs (scripts/system-deps installs the xvfb package)")
+    let mut c = xvfb_command(args, home);
+    c.stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::piped()).spawn().expect(NO_XVFB)
 }
 
 /// The `una` process among `pid`'s descendants (xvfb-run starts it).
@@ -320,22 +313,8 @@ fn ctrl_c_ends_a_drive_keeping_the_episode_in_progress() {
     std::fs::write(&script, "t_s,event,code,value\n0,axis,ABS_X,32767\n").unwrap();
     let data = dir.path().join("demos");
     let input = format!("script:{}:g29", script.display());
-    let args = [
-        "drive",
-        "--driver",
-        "alice",
-        "--scenario",
-        "t1-straight",
-        "--episodes",
-        "3",
-        "--dataset",
-        data.to_str().unwrap(),
-        "--input",
-        &input,
-        "--autostart",
-        "--countdown",
-        "0.2",
-    ];
+    let mut args = vec!["drive", "--driver", "alice", "--scenario", "t1-straight", "--episodes", "3"];
+    args.extend(["--dataset", data.to_str().unwrap(), "--input", &input, "--autostart", "--countdown", "0.2"]);
     let journal = data.join(".journal/episode_000000.journal");
     let out = interrupt_when(spawn_in_xvfb(&args, dir.path()), || std::fs::metadata(&journal).is_ok_and(|m| m.len() > 4096));
     let stdout = String::from_utf8_lossy(&out.stdout);
@@ -354,30 +333,10 @@ fn ctrl_c_ends_a_drive_keeping_the_episode_in_progress() {
 
 #[test]
 fn ctrl_c_ends_a_codrive_session_with_its_checkpoint_and_corrections() {
-    let dir = tempfile::tempdir().unwrap();
-    let run = common::tiny_una_run(dir.path());
-    let script = dir.path().join("hold.csv");
-    std::fs::write(&script, "t_s,event,code,value\n0,axis,ABS_X,32767\n").unwrap();
-    let out_dir = dir.path().join("session");
-    let input = format!("script:{}:g29", script.display());
-    let args = [
-        "codrive",
-        "--run",
-        run.to_str().unwrap(),
-        "--out",
-        out_dir.to_str().unwrap(),
-        "--driver",
-        "dana",
-        "--input",
-        &input,
-        "--steps",
-        "1000000",
-        "--countdown",
-        "0.2",
-        // Episodes of at most 45 / 4 s, however the tiny co-driver drives.
-        "--speed",
-        "4",
-    ];
+    let (dir, run, out_dir, input) = codrive_setup("t_s,event,code,value\n0,axis,ABS_X,32767\n");
+    let mut args = codrive_args(&run, &out_dir, &input, "1000000", "0.2");
+    // Episodes of at most 45 / 4 s, however the tiny co-driver drives.
+    args.extend(["--speed", "4"]);
     let metrics = out_dir.join("metrics.csv");
     let out = interrupt_when(spawn_in_xvfb(&args, dir.path()), || std::fs::read_to_string(&metrics).is_ok_and(|t| t.lines().count() >= 2));
     let stdout = String::from_utf8_lossy(&out.stdout);
