@@ -558,7 +558,7 @@ fn eta_s(finished: &[(String, f64)], left: &[Left], jobs: usize) -> Option<f64> 
 struct GridEnd {
     /// Each failed run's id and error.
     failures: Vec<String>,
-    /// The runs stopped by Ctrl-C or SIGTERM, with their last line.
+    /// The ids of the runs that Ctrl-C or SIGTERM stopped.
     stopped: Vec<String>,
     /// Runs finished, of `total`.
     done: usize,
