@@ -19,6 +19,7 @@ pub mod pacing;
 pub mod replay;
 pub mod scene;
 
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 
 use eframe::egui_wgpu;
@@ -101,13 +102,12 @@ pub fn native_options(title: &str, size: [f32; 2]) -> eframe::NativeOptions {
 /// [`drive::DriveOptions::stop`]), so that a screen that draws only on input
 /// (the home screen) sees it too. Ends when dropped.
 struct StopWaker {
-    ended: Arc<std::sync::atomic::AtomicBool>,
+    ended: Arc<AtomicBool>,
 }
 
 impl StopWaker {
-    fn start(ctx: egui::Context, stop: Arc<std::sync::atomic::AtomicBool>) -> Self {
-        use std::sync::atomic::Ordering;
-        let ended = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    fn start(ctx: egui::Context, stop: Arc<AtomicBool>) -> Self {
+        let ended = Arc::new(AtomicBool::new(false));
         let e2 = Arc::clone(&ended);
         let watch = move || {
             while !e2.load(Ordering::SeqCst) {
@@ -126,8 +126,24 @@ impl StopWaker {
 
 impl Drop for StopWaker {
     fn drop(&mut self) {
-        self.ended.store(true, std::sync::atomic::Ordering::SeqCst);
+        self.ended.store(true, Ordering::SeqCst);
     }
+}
+
+/// Runs the window `make` creates until it closes, with a [`StopWaker`]
+/// on `stop` meanwhile.
+fn run_window(title: &str, size: [f32; 2], stop: &Arc<AtomicBool>, make: eframe::AppCreator<'_>) -> Result<(), String> {
+    let mut waker = None;
+    let slot = &mut waker;
+    eframe::run_native(
+        title,
+        native_options(title, size),
+        Box::new(move |cc| {
+            *slot = Some(StopWaker::start(cc.egui_ctx.clone(), Arc::clone(stop)));
+            make(cc)
+        }),
+    )
+    .map_err(|e| format!("the window failed: {e}"))
 }
 
 /// Runs `una drive` until its window closes.
@@ -138,22 +154,17 @@ pub fn run_drive(opts: drive::DriveOptions, size: [f32; 2]) -> Result<drive::Dri
     check_display("drive")?;
     let result = Arc::new(Mutex::new(drive::DriveResult::default()));
     let r2 = Arc::clone(&result);
-    let waker: Arc<Mutex<Option<StopWaker>>> = Arc::default();
-    let w2 = Arc::clone(&waker);
-    eframe::run_native(
+    let stop = Arc::clone(&opts.stop);
+    run_window(
         "una drive",
-        native_options("una drive", size),
+        size,
+        &stop,
         Box::new(move |cc| {
             let rs = cc.wgpu_render_state.as_ref().ok_or("the window has no wgpu renderer")?;
-            if let Ok(mut w) = w2.lock() {
-                *w = Some(StopWaker::start(cc.egui_ctx.clone(), Arc::clone(&opts.stop)));
-            }
             let app = drive::DriveApp::new(opts, rs, r2)?;
             Ok(Box::new(app))
         }),
-    )
-    .map_err(|e| format!("the window failed: {e}"))?;
-    drop(waker);
+    )?;
     let r = match result.lock() {
         Ok(g) => g.clone(),
         Err(p) => p.into_inner().clone(),
@@ -212,20 +223,8 @@ pub fn run_codrive(w: codrive::CodriveWindow) -> Result<codrive::CodriveResult, 
     check_display("codrive")?;
     let result = Arc::new(Mutex::new(codrive::CodriveResult::default()));
     let r2 = Arc::clone(&result);
-    let waker: Arc<Mutex<Option<StopWaker>>> = Arc::default();
-    let w2 = Arc::clone(&waker);
-    eframe::run_native(
-        "una codrive",
-        native_options("una codrive", [1280.0, 720.0]),
-        Box::new(move |cc| {
-            if let Ok(mut k) = w2.lock() {
-                *k = Some(StopWaker::start(cc.egui_ctx.clone(), Arc::clone(&w.stop)));
-            }
-            Ok(Box::new(codrive::CodriveApp::new(w, r2)))
-        }),
-    )
-    .map_err(|e| format!("the window failed: {e}"))?;
-    drop(waker);
+    let stop = Arc::clone(&w.stop);
+    run_window("una codrive", [1280.0, 720.0], &stop, Box::new(move |_cc| Ok(Box::new(codrive::CodriveApp::new(w, r2)))))?;
     let r = match result.lock() {
         Ok(g) => g.clone(),
         Err(p) => p.into_inner().clone(),

@@ -148,10 +148,8 @@ pub fn run(assets: &Assets, a: &DriveArgs) -> anyhow::Result<()> {
         find_profile(assets.root(), profile)?;
     }
     let stop = std::sync::Arc::clone(&opts.stop);
-    let interrupt = super::interrupt::Interrupt::arm_on(std::sync::Arc::clone(&stop)).context("catching Ctrl-C")?;
-    let r = crate::app::run_drive(opts, a.size).map_err(anyhow::Error::msg);
-    drop(interrupt);
-    let r = r?;
+    let r =
+        super::interrupt::armed(&stop, || crate::app::run_drive(opts, a.size)).context("catching Ctrl-C")?.map_err(anyhow::Error::msg)?;
     if let Some(s) = &r.summary {
         let list: Vec<String> = s.saved.iter().map(u64::to_string).collect();
         println!(
@@ -365,10 +363,7 @@ pub fn run_codrive(assets: &Assets, a: &CodriveArgs) -> anyhow::Result<()> {
         stop: std::sync::Arc::default(),
     };
     let stop = std::sync::Arc::clone(&window.stop);
-    let interrupt = super::interrupt::Interrupt::arm_on(std::sync::Arc::clone(&stop)).context("catching Ctrl-C")?;
-    let r = crate::app::run_codrive(window).map_err(anyhow::Error::msg);
-    drop(interrupt);
-    let r = r?;
+    let r = super::interrupt::armed(&stop, || crate::app::run_codrive(window)).context("catching Ctrl-C")?.map_err(anyhow::Error::msg)?;
     if let Some(s) = &r.status {
         println!(
             "{} of {} training steps ({} gradient updates); {} correction episode(s) in {}; interventions in {} of {} episodes",

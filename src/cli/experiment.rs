@@ -182,7 +182,8 @@ fn run_child(st: &Setup, mut cmd: Command, log: &Path, what: &str) -> anyhow::Re
         if st.stopping() {
             // A run's own advice (`--resume`) is the experiment's to follow.
             let said = last.strip_prefix("error: ").unwrap_or(&last);
-            let last = said.split_once("; run the same command").map_or(said, |(what, _)| what).to_owned();
+            let advice = format!("; {}", super::interrupt::RESUME_ADVICE);
+            let last = said.split_once(advice.as_str()).map_or(said, |(what, _)| what).to_owned();
             return Err(Stopped { what: what.to_owned(), last }.into());
         }
         bail!("{what} failed ({status}): {last} (log: {})", log.display());
@@ -554,15 +555,14 @@ fn eta_s(finished: &[(String, f64)], left: &[Left], jobs: usize) -> Option<f64> 
 }
 
 /// What [`run_grid`] saw end otherwise than finished.
-#[derive(Debug, Default)]
+#[derive(Debug)]
 struct GridEnd {
     /// Each failed run's id and error.
     failures: Vec<String>,
     /// The ids of the runs that Ctrl-C or SIGTERM stopped.
     stopped: Vec<String>,
-    /// Runs finished, of `total`.
+    /// Runs of the grid finished.
     done: usize,
-    total: usize,
 }
 
 /// Runs every unfinished run with `jobs` at once, until all have ended or
@@ -666,7 +666,7 @@ fn run_grid(st: &Arc<Setup>, jobs: usize) -> GridEnd {
         fmt_duration(all),
         timeline.path.display()
     );
-    GridEnd { failures, stopped: cut_off, done, total }
+    GridEnd { failures, stopped: cut_off, done }
 }
 
 /// The error an experiment stopped by Ctrl-C or SIGTERM ends with.
@@ -935,7 +935,7 @@ pub fn run(assets: &Assets, a: &ExperimentArgs) -> anyhow::Result<()> {
     drop(interrupt);
     if st.stopping() {
         // The report waits for the next invocation: it is rebuilt then.
-        let mut what = format!("{} of {} runs finished, {} stopped", end.done, end.total, end.stopped.len());
+        let mut what = format!("{} of {} runs finished, {} stopped", end.done, runs.len(), end.stopped.len());
         if let Some(first) = end.stopped.first() {
             what.push_str(&format!(" ({first}{})", if end.stopped.len() > 1 { ", …" } else { "" }));
         }

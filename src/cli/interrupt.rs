@@ -68,9 +68,22 @@ impl Drop for Interrupt {
     }
 }
 
+/// Runs `f` with the handlers armed on `flag` ([`Interrupt::arm_on`]).
+///
+/// # Errors
+/// When a handler cannot be installed.
+pub fn armed<T>(flag: &Arc<AtomicBool>, f: impl FnOnce() -> T) -> std::io::Result<T> {
+    let _armed = Interrupt::arm_on(Arc::clone(flag))?;
+    Ok(f())
+}
+
+/// What [`Interrupted`] advises, after its `; ` (a caller that resumes by
+/// itself, such as `una experiment`, leaves it out).
+pub const RESUME_ADVICE: &str = "run the same command with --resume to continue";
+
 /// Training stopped by a signal after writing a checkpoint at `step`.
 #[derive(Debug, thiserror::Error)]
-#[error("interrupted at step {step}: a checkpoint is written in {}; run the same command with --resume to continue", checkpoint.display())]
+#[error("interrupted at step {step}: a checkpoint is written in {}; {RESUME_ADVICE}", checkpoint.display())]
 pub struct Interrupted {
     /// The step the checkpoint is at.
     pub step: u64,

@@ -222,9 +222,7 @@ impl Recorder {
     /// # Errors
     /// When the writer thread has stopped.
     pub fn sync(&mut self) -> Result<Vec<RecorderEvent>, DatasetError> {
-        let (tx, rx) = mpsc::channel();
-        self.send(Msg::Barrier(tx))?;
-        rx.recv().map_err(|_| DatasetError::Recorder("the writer thread has stopped".into()))?;
+        self.keep_up(0)?;
         Ok(self.poll_events())
     }
 
