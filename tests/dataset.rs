@@ -387,6 +387,134 @@ fn a_crash_between_commit_steps_is_repaired_on_open() {
     store.validate().unwrap();
 }
 
+/// The inode and bytes of a meta file.
+fn meta_file(dir: &Path, name: &str) -> (u64, Vec<u8>) {
+    use std::os::unix::fs::MetadataExt as _;
+    let path = dir.join("meta").join(name);
+    (std::fs::metadata(&path).unwrap().ino(), std::fs::read(&path).unwrap())
+}
+
+#[test]
+fn a_commit_appends_one_line_to_each_log_instead_of_rewriting_it() {
+    let dir = tempfile::tempdir().unwrap();
+    small_dataset(dir.path());
+    let logs = ["episodes.jsonl", "episodes_stats.jsonl"];
+    let before: Vec<(u64, Vec<u8>)> = logs.iter().map(|name| meta_file(dir.path(), name)).collect();
+    // Reopening a whole dataset leaves its logs alone, and the next commit
+    // writes into the same files, after what they held.
+    let spec = dataset_spec(&tasks()).unwrap();
+    let mut rec = Recorder::open(dir.path(), &spec).unwrap();
+    drive_and_push(&mut rec, "t1-straight", 3, 20);
+    rec.finish().unwrap();
+    for (name, (ino, bytes)) in logs.iter().zip(&before) {
+        let (ino_after, bytes_after) = meta_file(dir.path(), name);
+        assert_eq!(ino_after, *ino, "{name} was replaced, not appended to");
+        assert!(bytes_after.starts_with(bytes) && bytes_after.len() > bytes.len(), "{name} changed before its end");
+        let added = &bytes_after[bytes.len()..];
+        assert_eq!(added.iter().filter(|&&b| b == b'\n').count(), 1, "{name}: one line per commit");
+        assert!(added.ends_with(b"\n"));
+    }
+    let store = Store::open(dir.path()).unwrap();
+    assert_eq!(store.episodes().len(), 3);
+    assert_eq!(store.info().total_episodes, 3);
+    store.validate().unwrap();
+}
+
+/// The first `n` bytes of a meta file's line `k` (0-based), as a crash in
+/// the middle of its append would leave them.
+fn cut_line(dir: &Path, name: &str, k: usize, n: usize) -> Vec<u8> {
+    let text = std::fs::read_to_string(dir.join("meta").join(name)).unwrap();
+    text.lines().nth(k).unwrap().as_bytes()[..n].to_vec()
+}
+
+fn append(path: &Path, bytes: &[u8]) {
+    use std::io::Write as _;
+    std::fs::OpenOptions::new().append(true).open(path).unwrap().write_all(bytes).unwrap();
+}
+
+#[test]
+fn a_commit_cut_off_mid_line_is_recovered_from_its_journal() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = dataset_spec(&tasks()).unwrap();
+    {
+        let mut rec = Recorder::open(dir.path(), &spec).unwrap();
+        drive_and_push(&mut rec, "t1-straight", 1, 40);
+        drive_and_push(&mut rec, "t2-curve", 2, 40);
+        begin_unfinished(&mut rec, "t1-straight", 3, 25);
+    }
+    // As if the process died while committing episode 2: its stats line is
+    // whole, its episode line half written, its journal still there.
+    let meta = dir.path().join("meta");
+    let mut stats_line = std::fs::read_to_string(meta.join("episodes_stats.jsonl")).unwrap().lines().nth(1).unwrap().to_owned();
+    stats_line.push('\n');
+    append(&meta.join("episodes_stats.jsonl"), stats_line.as_bytes());
+    append(&meta.join("episodes.jsonl"), &cut_line(dir.path(), "episodes.jsonl", 1, 120));
+    // A reader meanwhile sees the two committed episodes (the cut line is a
+    // commit in progress).
+    assert_eq!(Store::open_read(dir.path()).unwrap().episodes().len(), 2);
+    let store = Store::open(dir.path()).unwrap();
+    assert_eq!(store.recovery().recovered, vec![2]);
+    assert_eq!(store.episodes().iter().map(|e| e.seed).collect::<Vec<_>>(), vec![1, 2, 3]);
+    store.validate().unwrap();
+    drop(store);
+    assert_logs_hold(dir.path(), &[0, 1, 2]);
+}
+
+/// Each log ends with a newline and holds one line per episode, in order.
+fn assert_logs_hold(dir: &Path, episodes: &[u64]) {
+    for name in ["episodes.jsonl", "episodes_stats.jsonl"] {
+        let text = std::fs::read_to_string(dir.join("meta").join(name)).unwrap();
+        assert!(text.ends_with('\n'), "{name}");
+        let indices: Vec<u64> =
+            text.lines().map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["episode_index"].as_u64().unwrap()).collect();
+        assert_eq!(indices, episodes, "{name}");
+    }
+}
+
+#[test]
+fn stats_lost_with_an_episode_to_recover_are_rebuilt_in_order() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = dataset_spec(&tasks()).unwrap();
+    {
+        let mut rec = Recorder::open(dir.path(), &spec).unwrap();
+        drive_and_push(&mut rec, "t1-straight", 1, 30);
+        drive_and_push(&mut rec, "t2-curve", 2, 30);
+        begin_unfinished(&mut rec, "t1-straight", 3, 10);
+    }
+    std::fs::write(dir.path().join("meta/episodes_stats.jsonl"), "").unwrap();
+    let store = Store::open(dir.path()).unwrap();
+    assert_eq!(store.recovery().recovered, vec![2]);
+    store.validate().unwrap();
+    drop(store);
+    assert_logs_hold(dir.path(), &[0, 1, 2]);
+}
+
+#[test]
+fn a_cut_line_without_a_journal_is_an_error_and_a_whole_one_without_its_newline_is_kept() {
+    let dir = tempfile::tempdir().unwrap();
+    small_dataset(dir.path());
+    let path = dir.path().join("meta/episodes.jsonl");
+    let whole = std::fs::read(&path).unwrap();
+    // A hand edit that cut the last line: no journal says a commit was under
+    // way, so it is reported (both ways of opening), and nothing is removed.
+    append(&path, &cut_line(dir.path(), "episodes.jsonl", 0, 50));
+    for err in [Store::open(dir.path()).unwrap_err(), Store::open_read(dir.path()).unwrap_err()] {
+        assert!(matches!(err, DatasetError::Corrupt { .. }), "{err}");
+        assert!(err.to_string().contains("episodes.jsonl") && err.to_string().contains("line 3"), "{err}");
+    }
+    assert!(dir.path().join(episode_path(0)).exists() && dir.path().join(episode_path(1)).exists());
+    assert_eq!(std::fs::read(&path).unwrap()[..whole.len()], whole[..]);
+    // A last line saved without its newline is a whole record: kept, and
+    // the newline put back on open.
+    std::fs::write(&path, &whole[..whole.len() - 1]).unwrap();
+    assert_eq!(Store::open_read(dir.path()).unwrap().episodes().len(), 2);
+    let store = Store::open(dir.path()).unwrap();
+    assert_eq!(store.episodes().len(), 2);
+    store.validate().unwrap();
+    drop(store);
+    assert_eq!(std::fs::read(&path).unwrap(), whole);
+}
+
 fn copy_dir(from: &Path, to: &Path) {
     std::fs::create_dir_all(to).unwrap();
     for entry in std::fs::read_dir(from).unwrap() {

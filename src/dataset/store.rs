@@ -1,16 +1,24 @@
 //! The dataset on disk: opening (with crash recovery), committing and
 //! removing episodes atomically, reading and validating.
 //!
-//! Crash safety rests on three rules. (1) Every file is written to a `.tmp`
-//! sibling, synced, renamed into place, and its folder synced, so a reader
-//! never sees half a file. (2) `meta/episodes.jsonl` is the commit point: an
-//! episode exists once its line is there, and its Parquet file is in place
+//! Crash safety rests on three rules. (1) Every file but the two per-episode
+//! logs is written to a `.tmp` sibling, synced, renamed into place, and its
+//! folder synced, so a reader never sees half a file. The logs,
+//! `meta/episodes_stats.jsonl` and `meta/episodes.jsonl`, grow by one line
+//! per episode, appended and synced, so that a commit costs the same however
+//! large the dataset is; a line counts once its newline is on disk. (2)
+//! `meta/episodes.jsonl` is the commit point: an episode exists once its
+//! whole line is there, and its Parquet file and stats line are in place
 //! before that line is written. (3) The episode being recorded lives in
-//! `.journal/`; opening a dataset turns a journal left by a crash into a
-//! finished episode (marked `truncated`, outcome `interrupted`, unless its
-//! end record made it) or deletes it when it holds no frame or its episode
-//! was already committed. Everything else (`info.json` totals, stats) is
-//! derived and repaired on open.
+//! `.journal/`, which is removed only after its line is written; opening a
+//! dataset turns a journal left by a crash into a finished episode (marked
+//! `truncated`, outcome `interrupted`, unless its end record made it) or
+//! deletes it when it holds no frame or its episode was already committed. A
+//! line cut off by a crash (no newline, not a whole record) is the commit
+//! that crash interrupted when its episode's journal is still there: it is
+//! dropped and the journal recovers the episode; without the journal it is
+//! reported as corrupt, never dropped. Everything else (`info.json` totals,
+//! stats) is derived and repaired on open, which leaves the logs whole.
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -102,17 +110,68 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), DatasetError> {
     sync_dir(dir)
 }
 
-fn read_jsonl<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Vec<T>, DatasetError> {
-    let text = match std::fs::read_to_string(path) {
-        Ok(t) => t,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
-        Err(e) => return Err(io_err(path)(e)),
-    };
-    text.lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty())
-        .map(|(i, l)| serde_json::from_str(l).map_err(|e| corrupt(path, format!("line {}: {e}", i + 1))))
-        .collect()
+/// A JSON-lines file as read: its records and where each one's line ends.
+struct Jsonl<T> {
+    items: Vec<T>,
+    /// Byte offset just past each record's line (its newline included).
+    ends: Vec<u64>,
+    /// What follows the last newline, when it is not blank.
+    tail: Tail,
+}
+
+/// The text after a JSON-lines file's last newline.
+enum Tail {
+    /// Nothing but whitespace.
+    None,
+    /// A whole record without its newline (a hand-edited file, say): kept.
+    Whole,
+    /// Not a record: an append cut off, or a hand edit gone wrong. Holds the
+    /// parse error, with its line number.
+    Cut(String),
+}
+
+fn parse_jsonl<T: serde::de::DeserializeOwned>(path: &Path, text: &str) -> Result<Jsonl<T>, DatasetError> {
+    let mut out = Jsonl { items: Vec::new(), ends: Vec::new(), tail: Tail::None };
+    let mut offset = 0u64;
+    for (i, line) in text.split_inclusive('\n').enumerate() {
+        offset += line.len() as u64;
+        if line.trim().is_empty() {
+            continue;
+        }
+        let parsed = serde_json::from_str(line);
+        if !line.ends_with('\n') {
+            match parsed {
+                Ok(item) => {
+                    out.items.push(item);
+                    out.ends.push(offset);
+                    out.tail = Tail::Whole;
+                }
+                Err(e) => out.tail = Tail::Cut(format!("line {}: {e}", i + 1)),
+            }
+            break;
+        }
+        out.items.push(parsed.map_err(|e| corrupt(path, format!("line {}: {e}", i + 1)))?);
+        out.ends.push(offset);
+    }
+    Ok(out)
+}
+
+fn read_jsonl<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Jsonl<T>, DatasetError> {
+    match std::fs::read_to_string(path) {
+        Ok(text) => parse_jsonl(path, &text),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(Jsonl { items: Vec::new(), ends: Vec::new(), tail: Tail::None }),
+        Err(e) => Err(io_err(path)(e)),
+    }
+}
+
+/// [`read_jsonl`] for a file that is only ever replaced whole: any line that
+/// is not a record is corrupt.
+fn read_jsonl_whole<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Vec<T>, DatasetError> {
+    let file = read_jsonl(path)?;
+    match file.tail {
+        Tail::Cut(message) => Err(corrupt(path, message)),
+        Tail::None | Tail::Whole => Ok(file.items),
+    }
 }
 
 fn jsonl<T: serde::Serialize>(items: &[T]) -> Vec<u8> {
@@ -124,6 +183,36 @@ fn jsonl<T: serde::Serialize>(items: &[T]) -> Vec<u8> {
         }
     }
     out
+}
+
+fn jsonl_line<T: serde::Serialize>(path: &Path, item: &T) -> Result<Vec<u8>, DatasetError> {
+    let mut line = serde_json::to_vec(item).map_err(|e| corrupt(path, e.to_string()))?;
+    line.push(b'\n');
+    Ok(line)
+}
+
+/// Appends one line to a log whose first `committed` bytes are its whole
+/// lines, and syncs it. Whatever lies past them (the rest of an append that
+/// failed) is cut off first. Returns the log's new length.
+fn append_line(path: &Path, committed: u64, line: &[u8]) -> Result<u64, DatasetError> {
+    use std::io::{Seek as _, SeekFrom};
+    let mut f = File::options().create(true).truncate(false).write(true).open(path).map_err(io_err(path))?;
+    f.set_len(committed).map_err(io_err(path))?;
+    f.seek(SeekFrom::Start(committed)).map_err(io_err(path))?;
+    f.write_all(line).map_err(io_err(path))?;
+    f.sync_data().map_err(io_err(path))?;
+    if committed == 0 {
+        sync_dir(path.parent().unwrap_or(Path::new(".")))?;
+    }
+    Ok(committed + line.len() as u64)
+}
+
+/// The byte lengths of the two logs when they hold exactly the store's
+/// episodes and stats, each a whole line.
+#[derive(Debug, Clone, Copy)]
+struct LogLengths {
+    episodes: u64,
+    stats: u64,
 }
 
 /// What opening a dataset did to recover from an earlier crash.
@@ -146,6 +235,10 @@ pub struct Store {
     stats: Vec<serde_json::Value>,
     tasks: Vec<TaskRecord>,
     recovery: Recovery,
+    /// Where the logs end on disk, when they match `episodes` and `stats`
+    /// line for line, so that a commit can append; `None` makes the next
+    /// write rewrite them whole.
+    logs: Option<LogLengths>,
     _lock: Option<File>,
 }
 
@@ -179,6 +272,7 @@ impl Store {
     fn open_locked(root: &Path, lock: File) -> Result<Self, DatasetError> {
         let mut store = Self::read_meta(root, Some(lock))?;
         store.clean_leftovers()?;
+        store.fill_stats()?;
         store.recover_journals()?;
         store.repair_derived()?;
         Ok(store)
@@ -186,9 +280,10 @@ impl Store {
 
     /// Opens an existing dataset for reading only: no lock, no recovery.
     /// It sees the committed episodes (`meta/episodes.jsonl` is the commit
-    /// point and every file is replaced atomically), so it can read a
-    /// dataset another process is recording into; an episode in progress or
-    /// interrupted is not among them.
+    /// point, every other file is replaced atomically, and a line still being
+    /// appended is not yet an episode), so it can read a dataset another
+    /// process is recording into; an episode in progress or interrupted is
+    /// not among them.
     ///
     /// # Errors
     /// When the folder is not a dataset, a meta file is corrupt or the format
@@ -206,15 +301,52 @@ impl Store {
         let value: serde_json::Value = serde_json::from_str(&text).map_err(|e| corrupt(&info_path, e.to_string()))?;
         check_version(&info_path, &value)?;
         let info: Info = serde_json::from_value(value).map_err(|e| corrupt(&info_path, e.to_string()))?;
-        let episodes: Vec<EpisodeMeta> = read_jsonl(&root.join("meta/episodes.jsonl"))?;
-        let stats: Vec<serde_json::Value> = read_jsonl(&root.join("meta/episodes_stats.jsonl"))?;
-        let tasks: Vec<TaskRecord> = read_jsonl(&root.join("meta/tasks.jsonl"))?;
-        for (i, e) in episodes.iter().enumerate() {
-            if e.episode_index != i as u64 {
-                return Err(corrupt(&root.join("meta/episodes.jsonl"), format!("line {} has episode_index {}", i + 1, e.episode_index)));
+        let episodes_path = root.join("meta/episodes.jsonl");
+        let mut episodes: Jsonl<EpisodeMeta> = read_jsonl(&episodes_path)?;
+        if let Tail::Cut(message) = &episodes.tail {
+            // A line cut off is a commit in progress, or one a crash
+            // interrupted, when its episode's journal is there (the journal
+            // goes only after the line is whole). A reader without the lock
+            // may see the journal go as that commit ends: it reads once more.
+            let message = message.clone();
+            let journal = root.join(JOURNAL_DIR).join(journal_name(episodes.items.len() as u64));
+            if !journal.is_file() {
+                if lock.is_some() {
+                    return Err(corrupt(&episodes_path, message));
+                }
+                episodes = read_jsonl(&episodes_path)?;
+                if let Tail::Cut(message) = &episodes.tail
+                    && !root.join(JOURNAL_DIR).join(journal_name(episodes.items.len() as u64)).is_file()
+                {
+                    return Err(corrupt(&episodes_path, message.clone()));
+                }
             }
         }
-        Ok(Self { root: root.to_owned(), info, episodes, stats, tasks, recovery: Recovery::default(), _lock: lock })
+        let mut whole = matches!(episodes.tail, Tail::None);
+        for (i, e) in episodes.items.iter().enumerate() {
+            if e.episode_index != i as u64 {
+                return Err(corrupt(&episodes_path, format!("line {} has episode_index {}", i + 1, e.episode_index)));
+            }
+        }
+        // Stats are derived: a line cut off or missing is recomputed, one
+        // past the episodes (a commit cut off after it) dropped.
+        let mut stats: Jsonl<serde_json::Value> = read_jsonl(&root.join("meta/episodes_stats.jsonl"))?;
+        let n = episodes.items.len();
+        whole &= matches!(stats.tail, Tail::None) && stats.items.len() == n;
+        stats.items.truncate(n);
+        let tasks: Vec<TaskRecord> = read_jsonl_whole(&root.join("meta/tasks.jsonl"))?;
+        let logs = whole
+            .then(|| LogLengths { episodes: episodes.ends.last().copied().unwrap_or(0), stats: stats.ends.last().copied().unwrap_or(0) });
+        Ok(Self {
+            root: root.to_owned(),
+            info,
+            episodes: episodes.items,
+            stats: stats.items,
+            tasks,
+            recovery: Recovery::default(),
+            logs,
+            _lock: lock,
+        })
     }
 
     /// Opens the dataset at `root` for appending, creating it if the folder
@@ -242,8 +374,7 @@ impl Store {
         if store.add_scenarios(spec) {
             // On disk before any journal exists: recovering an episode of a
             // scenario needs it registered.
-            let episodes = store.episodes.clone();
-            store.write_meta(&episodes)?;
+            store.write_meta()?;
         }
         Ok(store)
     }
@@ -325,7 +456,7 @@ impl Store {
     /// Path of the journal for an episode index.
     #[must_use]
     pub fn journal_path(&self, episode_index: u64) -> PathBuf {
-        self.root.join(JOURNAL_DIR).join(format!("episode_{episode_index:06}.journal"))
+        self.root.join(JOURNAL_DIR).join(journal_name(episode_index))
     }
 
     /// Reads one episode's Parquet file.
@@ -380,10 +511,19 @@ impl Store {
         };
         self.stats.truncate(self.episodes.len());
         self.stats.push(episode_stats(index, frames, ix));
-        let mut episodes = self.episodes.clone();
-        episodes.push(meta.clone());
-        self.write_meta(&episodes)?;
-        self.episodes = episodes;
+        self.episodes.push(meta.clone());
+        let written = match self.logs {
+            Some(logs) => self.append_meta(logs),
+            None => self.write_meta(),
+        };
+        if let Err(e) = written {
+            // Nothing is committed: the episode's line is not (whole) on
+            // disk, and the next write rewrites the logs whole.
+            self.episodes.pop();
+            self.stats.truncate(self.episodes.len());
+            self.logs = None;
+            return Err(e);
+        }
         Ok(meta)
     }
 
@@ -392,12 +532,14 @@ impl Store {
     /// # Errors
     /// On I/O failure.
     pub fn remove_last(&mut self) -> Result<Option<EpisodeMeta>, DatasetError> {
-        let Some(last) = self.episodes.last().cloned() else { return Ok(None) };
-        let mut episodes = self.episodes.clone();
-        episodes.pop();
-        self.stats.truncate(episodes.len());
-        self.write_meta(&episodes)?;
-        self.episodes = episodes;
+        let Some(last) = self.episodes.pop() else { return Ok(None) };
+        let stats = self.stats.split_off(self.episodes.len().min(self.stats.len()));
+        if let Err(e) = self.write_meta() {
+            self.episodes.push(last);
+            self.stats.extend(stats);
+            self.logs = None;
+            return Err(e);
+        }
         let path = self.root.join(episode_path(last.episode_index));
         match std::fs::remove_file(&path) {
             Ok(()) => {}
@@ -407,27 +549,60 @@ impl Store {
         Ok(Some(last))
     }
 
-    /// Writes stats, tasks, info, then episodes (the commit point).
-    fn write_meta(&mut self, episodes: &[EpisodeMeta]) -> Result<(), DatasetError> {
-        let meta = self.root.join("meta");
-        let total_frames: u64 = episodes.iter().map(|e| e.length).sum();
-        let n = episodes.len() as u64;
-        let mut drivers: Vec<String> = episodes.iter().map(|e| e.driver.clone()).collect();
+    /// Brings `info.json`'s totals to the store's episodes.
+    fn refresh_info(&mut self) {
+        let n = self.episodes.len() as u64;
+        let mut drivers: Vec<String> = self.episodes.iter().map(|e| e.driver.clone()).collect();
         drivers.sort();
         drivers.dedup();
-        self.tasks = self.info.una.scenarios.iter().map(|(name, e)| TaskRecord { task_index: e.task_index, task: name.clone() }).collect();
-        self.tasks.sort_by_key(|t| t.task_index);
         self.info.total_episodes = n;
-        self.info.total_frames = total_frames;
+        self.info.total_frames = self.total_frames();
         self.info.total_tasks = self.tasks.len() as u64;
         self.info.total_chunks = n.div_ceil(self.info.chunks_size.max(1));
         self.info.splits = BTreeMap::from([("train".to_owned(), format!("0:{n}"))]);
         self.info.una.drivers = drivers;
-        write_atomic(&meta.join("episodes_stats.jsonl"), &jsonl(&self.stats[..episodes.len().min(self.stats.len())]))?;
+    }
+
+    fn write_info(&mut self) -> Result<(), DatasetError> {
+        self.refresh_info();
+        let path = self.root.join("meta/info.json");
+        let info = serde_json::to_vec_pretty(&self.info).map_err(|e| corrupt(&path, e.to_string()))?;
+        write_atomic(&path, &info)
+    }
+
+    /// Writes the whole meta: stats, tasks, info, then episodes (the commit
+    /// point), each replaced atomically.
+    fn write_meta(&mut self) -> Result<(), DatasetError> {
+        let meta = self.root.join("meta");
+        self.logs = None;
+        self.tasks = self.info.una.scenarios.iter().map(|(name, e)| TaskRecord { task_index: e.task_index, task: name.clone() }).collect();
+        self.tasks.sort_by_key(|t| t.task_index);
+        let stats = jsonl(&self.stats[..self.episodes.len().min(self.stats.len())]);
+        write_atomic(&meta.join("episodes_stats.jsonl"), &stats)?;
         write_atomic(&meta.join("tasks.jsonl"), &jsonl(&self.tasks))?;
-        let info = serde_json::to_vec_pretty(&self.info).map_err(|e| corrupt(&meta, e.to_string()))?;
-        write_atomic(&meta.join("info.json"), &info)?;
-        write_atomic(&meta.join("episodes.jsonl"), &jsonl(episodes))
+        self.write_info()?;
+        let episodes = jsonl(&self.episodes);
+        write_atomic(&meta.join("episodes.jsonl"), &episodes)?;
+        if self.stats.len() == self.episodes.len() {
+            self.logs = Some(LogLengths { episodes: episodes.len() as u64, stats: stats.len() as u64 });
+        }
+        Ok(())
+    }
+
+    /// Commits the last episode by appending its stats line, replacing
+    /// `info.json`, then appending its episode line (the commit point).
+    fn append_meta(&mut self, logs: LogLengths) -> Result<(), DatasetError> {
+        let meta = self.root.join("meta");
+        let stats_path = meta.join("episodes_stats.jsonl");
+        let episodes_path = meta.join("episodes.jsonl");
+        let (Some(stats), Some(episode)) = (self.stats.last(), self.episodes.last()) else { return Ok(()) };
+        let stats_line = jsonl_line(&stats_path, stats)?;
+        let episode_line = jsonl_line(&episodes_path, episode)?;
+        let stats_len = append_line(&stats_path, logs.stats, &stats_line)?;
+        self.write_info()?;
+        let episodes_len = append_line(&episodes_path, logs.episodes, &episode_line)?;
+        self.logs = Some(LogLengths { episodes: episodes_len, stats: stats_len });
+        Ok(())
     }
 
     /// Removes `.tmp` files and Parquet files of uncommitted episodes.
@@ -490,26 +665,34 @@ impl Store {
         sync_dir(&dir)
     }
 
-    /// Recomputes whatever derived meta a crash may have left stale.
-    fn repair_derived(&mut self) -> Result<(), DatasetError> {
-        let n = self.episodes.len();
-        let mut stale = self.info.total_episodes != n as u64 || self.info.total_frames != self.total_frames() || self.stats.len() != n;
-        if self.stats.len() < n {
-            for i in self.stats.len()..n {
-                let e = self.read_episode(i as u64)?;
-                let first = e.index.first().copied().unwrap_or(0);
-                let ix =
-                    EpisodeIndices { episode_index: i as u64, first_index: first.max(0) as u64, task_index: self.episodes[i].task_index };
-                self.stats.push(episode_stats(i as u64, &e.frames, ix));
-            }
-            stale = true;
-        }
-        if stale {
-            let episodes = self.episodes.clone();
-            self.write_meta(&episodes)?;
+    /// Recomputes the stats a crash (or a hand) took from the stats log, so
+    /// that a recovered episode's stats line lands in its place.
+    fn fill_stats(&mut self) -> Result<(), DatasetError> {
+        for i in self.stats.len()..self.episodes.len() {
+            let e = self.read_episode(i as u64)?;
+            let first = e.index.first().copied().unwrap_or(0);
+            let ix = EpisodeIndices { episode_index: i as u64, first_index: first.max(0) as u64, task_index: self.episodes[i].task_index };
+            self.stats.push(episode_stats(i as u64, &e.frames, ix));
+            self.logs = None;
         }
         Ok(())
     }
+
+    /// Rewrites the meta when a crash left a derived part stale or a log
+    /// not whole.
+    fn repair_derived(&mut self) -> Result<(), DatasetError> {
+        let stale =
+            self.logs.is_none() || self.info.total_episodes != self.episodes.len() as u64 || self.info.total_frames != self.total_frames();
+        if stale {
+            self.write_meta()?;
+        }
+        Ok(())
+    }
+}
+
+/// The file name of an episode's journal.
+fn journal_name(episode_index: u64) -> String {
+    format!("episode_{episode_index:06}.journal")
 }
 
 fn check_version(path: &Path, info: &serde_json::Value) -> Result<(), DatasetError> {
