@@ -571,3 +571,43 @@ fn ctrl_c_while_training_writes_a_checkpoint_to_resume_from() {
     let o = una(&[&args[..], &["--steps", &more, "--resume"]].concat(), dir.path());
     assert!(o.status.success(), "{}", stderr(&o));
 }
+
+#[test]
+fn ctrl_c_while_recording_saves_every_episode_begun() {
+    use std::io::BufRead as _;
+    let dir = tempfile::tempdir().expect("tempdir");
+    // At 10x real time an episode takes about 2 s, so the signal lands in
+    // the middle of the third.
+    let args = ["record", "--headless", "--driver", "steady", "--scenario", "t1-straight", "--episodes", "1000", "--speed", "10"];
+    let mut child = Command::new(env!("CARGO_BIN_EXE_una"))
+        .args(args)
+        .args(["--out", "demos"])
+        .current_dir(dir.path())
+        .env("UNA_ASSETS", Path::new(env!("CARGO_MANIFEST_DIR")).join("assets"))
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("spawn una");
+    let mut lines = std::io::BufReader::new(child.stdout.take().expect("stdout")).lines();
+    let mut saved = 0;
+    while saved < 2 {
+        let line = lines.next().expect("a saved line before the end").expect("utf-8");
+        saved += usize::from(line.starts_with("saved episode"));
+    }
+    assert!(Command::new("kill").args(["-s", "INT", &child.id().to_string()]).status().expect("kill").success());
+    saved += lines.map_while(Result::ok).filter(|l| l.starts_with("saved episode")).count();
+    let o = child.wait_with_output().expect("wait");
+    assert_clean_error(&o, "the dataset is whole");
+    let err = stderr(&o);
+    assert!(err.contains(&format!("interrupted: {saved} episodes saved into demos")), "{err}");
+    assert!(err.contains(&format!("(episode {} cut off and saved as interrupted)", saved - 1)), "{err}");
+    // Every episode begun is in the dataset, the last one as interrupted,
+    // and nothing is left to recover.
+    let store = una::dataset::Store::open(&dir.path().join("demos")).expect("open");
+    assert_eq!(store.episodes().len(), saved);
+    assert!(store.recovery().recovered.is_empty());
+    let outcomes: Vec<&str> = store.episodes().iter().map(|e| e.outcome.as_str()).collect();
+    assert_eq!(outcomes.last(), Some(&"interrupted"), "{outcomes:?}");
+    assert!(!outcomes[..saved - 1].contains(&"interrupted"), "{outcomes:?}");
+    store.validate().expect("valid");
+}

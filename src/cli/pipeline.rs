@@ -49,14 +49,23 @@ fn stage(args: &[String], assets: &Assets) -> anyhow::Result<()> {
     let mut argv = vec!["una".to_owned(), "--assets".to_owned(), assets.root().display().to_string()];
     argv.extend_from_slice(args);
     let cli = super::Cli::try_parse_from(&argv).map_err(|e| anyhow::anyhow!("pipeline stage 'una {}': {e}", args.join(" ")))?;
-    super::run(cli).map_err(|e| match e.downcast_ref::<super::interrupt::Interrupted>() {
-        // The pipeline resumes by itself: no --resume to pass.
-        Some(i) => anyhow::anyhow!(
-            "interrupted at step {}: a checkpoint is written in {}; run the same una pipeline command again to go on from there",
-            i.step,
-            i.checkpoint.display()
-        ),
-        None => e,
+    super::run(cli).map_err(|e| {
+        if let Some(i) = e.downcast_ref::<super::interrupt::Interrupted>() {
+            // The pipeline resumes by itself: no --resume to pass.
+            anyhow::anyhow!(
+                "interrupted at step {}: a checkpoint is written in {}; run the same una pipeline command again to go on from there",
+                i.step,
+                i.checkpoint.display()
+            )
+        } else if let Some(r) = e.downcast_ref::<super::record::RecordingInterrupted>() {
+            anyhow::anyhow!(
+                "interrupted while recording the demonstrations ({} episodes saved in {}); run the same una pipeline command again to go on from there (the recording starts over)",
+                r.saved,
+                r.dataset.display()
+            )
+        } else {
+            e
+        }
     })
 }
 

@@ -1,7 +1,9 @@
 //! `una record`: record demonstrations into a dataset.
 
 use std::io::Write as _;
+use std::path::PathBuf;
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::Context;
 use clap::Args;
@@ -12,7 +14,7 @@ use crate::config::Assets;
 use crate::dataset::{Recorder, RecorderEvent, store::write_atomic};
 use crate::drivers::{Persona, ScriptedDriver};
 use crate::env::DrivingEnv;
-use crate::session::{dataset_spec, record_demonstration};
+use crate::session::{dataset_spec, record_demonstration_until};
 
 /// Arguments of `una record`.
 #[derive(Debug, Clone, Args)]
@@ -59,6 +61,23 @@ struct SavedLine {
     seed: u64,
     outcome: String,
     frames: u64,
+}
+
+/// Recording stopped by Ctrl-C or SIGTERM, after every episode begun was
+/// saved (the one in progress as `interrupted`).
+#[derive(Debug, thiserror::Error)]
+#[error(
+    "interrupted: {saved} episodes saved into {}{}; the dataset is whole, and recording into it again adds after them",
+    dataset.display(),
+    cut.map(|i| format!(" (episode {i} cut off and saved as interrupted)")).unwrap_or_default()
+)]
+pub struct RecordingInterrupted {
+    /// Episodes this invocation saved.
+    pub saved: usize,
+    /// The episode the signal cut off, if one was in progress.
+    pub cut: Option<u64>,
+    /// The dataset folder.
+    pub dataset: PathBuf,
 }
 
 /// Episodes the simulation may run ahead of the writer: enough to keep
@@ -110,7 +129,7 @@ pub fn run(assets: &Assets, a: &RecordArgs) -> anyhow::Result<()> {
                     if !a.json.json {
                         bar.suspend(|| {
                             println!(
-                                "saved episode {:>5}  {:<11} {:<12} seed {:<6} {:<10} {} frames",
+                                "saved episode {:>5}  {:<11} {:<12} seed {:<6} {:<11} {} frames",
                                 line.episode_index, line.driver, line.scenario, line.seed, line.outcome, line.frames
                             );
                             let _ = std::io::stdout().flush();
@@ -124,16 +143,29 @@ pub fn run(assets: &Assets, a: &RecordArgs) -> anyhow::Result<()> {
         }
         Ok(())
     };
-    for task in &tasks {
+    // Ctrl-C or SIGTERM: the episode in progress ends as `interrupted` and
+    // everything begun is saved; a second signal ends the process at once
+    // (the journal then recovers the episode in progress at the next open).
+    let stop = Arc::new(AtomicBool::new(false));
+    let armed = super::interrupt::Interrupt::arm_on(Arc::clone(&stop))?;
+    let mut cut = None;
+    'record: for task in &tasks {
         let mut env = DrivingEnv::new(Arc::clone(task));
         let rates = task.scenario.rates;
         for persona in &personas {
             let mut driver =
                 ScriptedDriver::new(persona.clone(), rates.control_dt_s(), task.vehicle.wheelbase_m(), task.vehicle.max_wheel_angle_rad());
             for k in 0..a.episodes {
+                if stop.load(Ordering::SeqCst) {
+                    break 'record;
+                }
                 let seed = a.seed.seed.wrapping_add(u64::from(k));
                 bar.set_message(format!("{} · {}", task.scenario.name, persona.name));
-                record_demonstration(&mut env, &mut driver, &persona.name, &mut recorder, seed, a.speed)?;
+                let index = recorder.next_index();
+                if record_demonstration_until(&mut env, &mut driver, &persona.name, &mut recorder, seed, a.speed, &stop)?.is_none() {
+                    cut = Some(index);
+                    break 'record;
+                }
                 // The simulator outruns the disk: a bounded queue, not every frame in memory.
                 recorder.keep_up(RECORD_AHEAD)?;
                 bar.inc(1);
@@ -143,12 +175,18 @@ pub fn run(assets: &Assets, a: &RecordArgs) -> anyhow::Result<()> {
         }
     }
     let events = recorder.finish()?;
+    drop(armed);
     report(events, &mut saved)?;
     bar.finish_and_clear();
+    let interrupted = stop.load(Ordering::SeqCst);
     if a.json.json {
-        println!("{}", serde_json::to_string(&serde_json::json!({ "dataset": out, "config": config, "saved": saved }))?);
-    } else {
+        let doc = serde_json::json!({ "dataset": out, "config": config, "saved": saved, "interrupted": interrupted });
+        println!("{}", serde_json::to_string(&doc)?);
+    } else if !interrupted {
         println!("recorded {} episodes into {}", saved.len(), out.display());
+    }
+    if interrupted {
+        return Err(RecordingInterrupted { saved: saved.len(), cut, dataset: out }.into());
     }
     Ok(())
 }

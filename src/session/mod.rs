@@ -248,6 +248,25 @@ pub fn record_demonstration(
     seed: u64,
     pace: Option<f64>,
 ) -> Result<RecordedEpisode, DatasetError> {
+    record_demonstration_until(env, driver, driver_name, recorder, seed, pace, &AtomicBool::new(false))?
+        .ok_or_else(|| DatasetError::Recorder("the demonstration was stopped".into()))
+}
+
+/// [`record_demonstration`] that stops before the next step once `stop` is
+/// set, leaving the episode open in `recorder` (its `finish` saves it as
+/// `interrupted`); `None` then.
+///
+/// # Errors
+/// When the recorder refuses a frame or has stopped.
+pub fn record_demonstration_until(
+    env: &mut DrivingEnv,
+    driver: &mut dyn Policy,
+    driver_name: &str,
+    recorder: &mut Recorder,
+    seed: u64,
+    pace: Option<f64>,
+    stop: &AtomicBool,
+) -> Result<Option<RecordedEpisode>, DatasetError> {
     let scenario = env.task().scenario.name.clone();
     let dt = env.task().scenario.rates.control_dt_s();
     let start = EpisodeStart { driver: driver_name.to_owned(), scenario, seed, kind: EpisodeKind::Demonstration };
@@ -273,7 +292,10 @@ pub fn record_demonstration(
         if done {
             let outcome = step.info.outcome.unwrap_or(Outcome::Timeout);
             recorder.end_episode(outcome.as_str())?;
-            return Ok(RecordedEpisode { episode_index, outcome, frames: k, episode_return: ret });
+            return Ok(Some(RecordedEpisode { episode_index, outcome, frames: k, episode_return: ret }));
+        }
+        if stop.load(Ordering::Relaxed) {
+            return Ok(None);
         }
         obs = next_obs;
     }
