@@ -432,16 +432,20 @@ fn append(path: &Path, bytes: &[u8]) {
     std::fs::OpenOptions::new().append(true).open(path).unwrap().write_all(bytes).unwrap();
 }
 
+/// Two committed episodes (seeds 1 and 2) and a third (seed 3) that a
+/// crash cut off, its journal left for the next open.
+fn two_episodes_and_a_journal(dir: &Path) {
+    let spec = dataset_spec(&tasks()).unwrap();
+    let mut rec = Recorder::open(dir, &spec).unwrap();
+    drive_and_push(&mut rec, "t1-straight", 1, 40);
+    drive_and_push(&mut rec, "t2-curve", 2, 40);
+    begin_unfinished(&mut rec, "t1-straight", 3, 25);
+}
+
 #[test]
 fn a_commit_cut_off_mid_line_is_recovered_from_its_journal() {
     let dir = tempfile::tempdir().unwrap();
-    let spec = dataset_spec(&tasks()).unwrap();
-    {
-        let mut rec = Recorder::open(dir.path(), &spec).unwrap();
-        drive_and_push(&mut rec, "t1-straight", 1, 40);
-        drive_and_push(&mut rec, "t2-curve", 2, 40);
-        begin_unfinished(&mut rec, "t1-straight", 3, 25);
-    }
+    two_episodes_and_a_journal(dir.path());
     // As if the process died while committing episode 2: its stats line is
     // whole, its episode line half written, its journal still there.
     let meta = dir.path().join("meta");
@@ -474,13 +478,7 @@ fn assert_logs_hold(dir: &Path, episodes: &[u64]) {
 #[test]
 fn stats_lost_with_an_episode_to_recover_are_rebuilt_in_order() {
     let dir = tempfile::tempdir().unwrap();
-    let spec = dataset_spec(&tasks()).unwrap();
-    {
-        let mut rec = Recorder::open(dir.path(), &spec).unwrap();
-        drive_and_push(&mut rec, "t1-straight", 1, 30);
-        drive_and_push(&mut rec, "t2-curve", 2, 30);
-        begin_unfinished(&mut rec, "t1-straight", 3, 10);
-    }
+    two_episodes_and_a_journal(dir.path());
     std::fs::write(dir.path().join("meta/episodes_stats.jsonl"), "").unwrap();
     let store = Store::open(dir.path()).unwrap();
     assert_eq!(store.recovery().recovered, vec![2]);

@@ -6,7 +6,7 @@
 //! folder synced, so a reader never sees half a file. The logs,
 //! `meta/episodes_stats.jsonl` and `meta/episodes.jsonl`, grow by one line
 //! per episode, appended and synced, so that a commit costs the same however
-//! large the dataset is; a line counts once its newline is on disk. (2)
+//! large the dataset is; a line counts once it is a whole record. (2)
 //! `meta/episodes.jsonl` is the commit point: an episode exists once its
 //! whole line is there, and its Parquet file and stats line are in place
 //! before that line is written. (3) The episode being recorded lives in
