@@ -302,25 +302,19 @@ impl Store {
         check_version(&info_path, &value)?;
         let info: Info = serde_json::from_value(value).map_err(|e| corrupt(&info_path, e.to_string()))?;
         let episodes_path = root.join("meta/episodes.jsonl");
+        // A line cut off is a commit in progress, or one a crash interrupted,
+        // when its episode's journal is there (the journal goes only after
+        // the line is whole); otherwise it is corrupt. A reader without the
+        // lock may see the journal go as that commit ends: it reads once more.
+        let journal_there = |n: usize| root.join(JOURNAL_DIR).join(journal_name(n as u64)).is_file();
         let mut episodes: Jsonl<EpisodeMeta> = read_jsonl(&episodes_path)?;
-        if let Tail::Cut(message) = &episodes.tail {
-            // A line cut off is a commit in progress, or one a crash
-            // interrupted, when its episode's journal is there (the journal
-            // goes only after the line is whole). A reader without the lock
-            // may see the journal go as that commit ends: it reads once more.
-            let message = message.clone();
-            let journal = root.join(JOURNAL_DIR).join(journal_name(episodes.items.len() as u64));
-            if !journal.is_file() {
-                if lock.is_some() {
-                    return Err(corrupt(&episodes_path, message));
-                }
-                episodes = read_jsonl(&episodes_path)?;
-                if let Tail::Cut(message) = &episodes.tail
-                    && !root.join(JOURNAL_DIR).join(journal_name(episodes.items.len() as u64)).is_file()
-                {
-                    return Err(corrupt(&episodes_path, message.clone()));
-                }
-            }
+        if lock.is_none() && matches!(episodes.tail, Tail::Cut(_)) && !journal_there(episodes.items.len()) {
+            episodes = read_jsonl(&episodes_path)?;
+        }
+        if let Tail::Cut(message) = &episodes.tail
+            && !journal_there(episodes.items.len())
+        {
+            return Err(corrupt(&episodes_path, message.clone()));
         }
         let mut whole = matches!(episodes.tail, Tail::None);
         for (i, e) in episodes.items.iter().enumerate() {
