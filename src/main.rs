@@ -2,8 +2,6 @@
 
 use std::process::ExitCode;
 
-use clap::Parser;
-
 /// glibc's malloc settings for training: by default it hands large freed
 /// blocks (the tensors of one gradient update, 0.25–3 MB each) back to the
 /// kernel and faults fresh pages in for the next update — measured, a quarter
@@ -70,7 +68,7 @@ fn reexec_tuned() {}
 
 fn main() -> ExitCode {
     reexec_tuned();
-    let cli = una::cli::Cli::parse();
+    let cli = una::cli::parse_from(std::env::args_os()).unwrap_or_else(|e| e.exit());
     let level = match cli.verbose {
         0 => "warn",
         1 => "info",

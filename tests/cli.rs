@@ -252,6 +252,18 @@ fn train_writes_its_run_folder_refuses_to_overwrite_and_resumes() {
     let config: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("run/config.json")).expect("config")).expect("json");
     assert_eq!((config["steps"].as_u64(), config["sac"]["batch_size"].as_u64()), (Some(240), Some(256)));
+    // A resume takes what the command line leaves out from the run: the
+    // folder alone finishes it at its own --steps; a setting named that
+    // differs from the run's is refused.
+    let o = una(&["train", "--resume", "--out", "run", "--json"], dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let doc: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    assert_eq!(doc["final_eval"]["step"].as_u64(), Some(240), "{doc}");
+    assert_clean_error(
+        &una(&["train", "--resume", "--out", "run", "--eval-every", "7"], dir.path()),
+        "eval_every: 0 in the checkpoint, 7 here",
+    );
+    assert_clean_error(&una(&["train", "--resume"], dir.path()), "--resume continues the run in --out DIR");
     assert_clean_error(
         &una(&["train", "--env", "pendulum", "--steps", "1", "--eval-episodes", "0", "--out", "z"], dir.path()),
         "--eval-episodes must be at least 1",
@@ -567,9 +579,15 @@ fn ctrl_c_while_training_writes_a_checkpoint_to_resume_from() {
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("run/checkpoint/meta.json")).expect("meta")).expect("json");
     assert_eq!(meta["step"].as_u64(), Some(step), "the checkpoint is at the step the message names");
     assert!(step >= 400, "two episodes were done: {step}");
+    // `--resume` with the folder alone: the rest is the run's.
     let more = (step + 20).to_string();
-    let o = una(&[&args[..], &["--steps", &more, "--resume"]].concat(), dir.path());
+    let o = una(&["train", "--resume", "--out", "run", "--steps", &more], dir.path());
     assert!(o.status.success(), "{}", stderr(&o));
+    let config: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("run/config.json")).expect("config")).expect("json");
+    assert_eq!((&config["env"], &config["steps"]), (&serde_json::json!("pendulum"), &serde_json::json!(step + 20)));
+    let sac = &config["sac"];
+    assert_eq!((&sac["hidden"], &sac["batch_size"], &sac["learning_starts"]), (&32.into(), &32.into(), &100.into()), "{config}");
 }
 
 #[test]

@@ -24,7 +24,7 @@ mod train;
 
 use std::path::PathBuf;
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 
 /// `una`: human–AI shared control of a car — simulate, record, train, evaluate.
 #[derive(Debug, Parser)]
@@ -81,6 +81,33 @@ pub enum Command {
     Script(script::ScriptArgs),
     /// Measure speed: `una bench sim`, `record`, `update`, `methods`, `render`.
     Bench(bench::BenchArgs),
+}
+
+/// Parses a command line (the program's name first), as `Cli::try_parse_from`
+/// does, and also notes which of `una train`'s options it names: a
+/// `--resume` takes the rest from the run it continues.
+///
+/// # Errors
+/// A command line clap refuses (or `--help` and `--version`, which clap
+/// reports as errors to print).
+pub fn parse_from<I, T>(argv: I) -> Result<Cli, clap::Error>
+where
+    I: IntoIterator<Item = T>,
+    T: Into<std::ffi::OsString> + Clone,
+{
+    let cmd = Cli::command();
+    let matches = cmd.clone().try_get_matches_from(argv)?;
+    let mut cli = Cli::from_arg_matches(&matches)?;
+    if let (Command::Train(a), Some(("train", sub)), Some(train)) = (&mut cli.command, matches.subcommand(), cmd.find_subcommand("train")) {
+        // The options, not the groups their flattened structs make.
+        a.given = train
+            .get_arguments()
+            .map(|arg| arg.get_id().as_str())
+            .filter(|id| sub.value_source(id) == Some(clap::parser::ValueSource::CommandLine))
+            .map(str::to_owned)
+            .collect();
+    }
+    Ok(cli)
 }
 
 /// Runs the parsed command.

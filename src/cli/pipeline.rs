@@ -10,7 +10,7 @@
 
 use std::path::{Path, PathBuf};
 
-use clap::{Args, Parser};
+use clap::Args;
 
 use crate::config::Assets;
 use crate::eval::Row;
@@ -48,7 +48,7 @@ fn stage(args: &[String], assets: &Assets) -> anyhow::Result<()> {
     eprintln!("\n$ una {}", args.join(" "));
     let mut argv = vec!["una".to_owned(), "--assets".to_owned(), assets.root().display().to_string()];
     argv.extend_from_slice(args);
-    let cli = super::Cli::try_parse_from(&argv).map_err(|e| anyhow::anyhow!("pipeline stage 'una {}': {e}", args.join(" ")))?;
+    let cli = super::parse_from(&argv).map_err(|e| anyhow::anyhow!("pipeline stage 'una {}': {e}", args.join(" ")))?;
     super::run(cli).map_err(|e| {
         if let Some(i) = e.downcast_ref::<super::interrupt::Interrupted>() {
             // The pipeline resumes by itself: no --resume to pass.

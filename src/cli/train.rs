@@ -59,7 +59,8 @@ pub struct TrainArgs {
     /// Write a checkpoint every this many steps, and always at the end (0: at the end only).
     #[arg(long, default_value_t = 5_000)]
     checkpoint_every: u64,
-    /// Continue the run in --out from its last checkpoint, up to --steps.
+    /// Continue the run in --out from its last checkpoint, up to --steps; a
+    /// setting left out is the run's own (--steps too: it finishes the run).
     #[arg(long)]
     resume: bool,
     /// Steps before learning starts [default: the SAC config's].
@@ -77,6 +78,10 @@ pub struct TrainArgs {
     out: OutArgs,
     #[command(flatten)]
     json: JsonArgs,
+    /// The options named on the command line (their ids), filled by
+    /// [`super::parse_from`]: with `--resume`, every other one is the run's.
+    #[arg(skip)]
+    pub(super) given: std::collections::BTreeSet<String>,
 }
 
 /// Builds the run's configuration from the arguments.
@@ -157,35 +162,115 @@ pub fn driving_parts(
     Ok(parts)
 }
 
-/// Runs `una train`.
-pub fn run(assets: &Assets, a: &TrainArgs) -> anyhow::Result<()> {
-    anyhow::ensure!(a.steps > 0, "--steps must be at least 1");
-    let device = a.device.device()?;
-    let env_name = if a.env == "pendulum" {
-        "pendulum".to_owned()
-    } else {
-        anyhow::ensure!(
-            a.scenarios.scenarios.len() == 1,
-            "train takes one --scenario, not {} ({}); e.g. --scenario t1-straight",
-            a.scenarios.scenarios.len(),
-            a.scenarios.scenarios.join(", ")
-        );
-        a.scenarios.scenarios[0].clone()
-    };
-    let cfg = config(a, &env_name)?;
-    let out = a.out.dir(&format!("{}-{}-s{}", a.method, env_name, a.seed.seed));
+/// The one environment the arguments name: `pendulum`, or the one scenario.
+fn env_name(a: &TrainArgs) -> anyhow::Result<String> {
+    if a.env == "pendulum" {
+        return Ok("pendulum".to_owned());
+    }
+    anyhow::ensure!(
+        a.scenarios.scenarios.len() == 1,
+        "train takes one --scenario, not {} ({}); e.g. --scenario t1-straight",
+        a.scenarios.scenarios.len(),
+        a.scenarios.scenarios.join(", ")
+    );
+    Ok(a.scenarios.scenarios[0].clone())
+}
+
+/// The configuration of a resumed run: the checkpoint's (`saved`), with
+/// each setting the command line names taken from it instead. Left out,
+/// `--steps` is the run's own, so a bare `--resume` finishes the run; a
+/// setting named that differs from the checkpoint's is refused when the
+/// checkpoint loads, as before.
+fn resumed_config(a: &TrainArgs, saved: TrainConfig) -> anyhow::Result<TrainConfig> {
+    let given = |id: &str| a.given.contains(id);
+    let env = if given("env") || given("scenarios") { env_name(a)? } else { saved.env.clone() };
+    let mine = config(a, &env)?;
+    let mut cfg = saved;
+    cfg.env = env;
+    if given("method") {
+        cfg.method = mine.method;
+    }
+    if given("steps") {
+        cfg.steps = mine.steps;
+    }
+    if given("seed") {
+        cfg.seed = mine.seed;
+    }
+    if given("human") {
+        cfg.human_model = mine.human_model;
+    }
+    if given("demos") {
+        cfg.demos = mine.demos;
+    }
+    if given("corrections") {
+        cfg.corrections.corrector = mine.corrections.corrector;
+    }
+    if given("correction_budget") {
+        cfg.corrections.budget_frames = mine.corrections.budget_frames;
+    }
+    if given("uncertainty") {
+        cfg.shared.uncertainty = mine.shared.uncertainty;
+    }
+    if given("components") {
+        cfg.shared.components = mine.shared.components;
+    }
+    if given("eval_every") {
+        cfg.eval_every = mine.eval_every;
+    }
+    if given("eval_episodes") {
+        cfg.eval_episodes = mine.eval_episodes;
+    }
+    if given("checkpoint_every") {
+        cfg.checkpoint_every = mine.checkpoint_every;
+    }
+    if given("learning_starts") {
+        cfg.sac.learning_starts = mine.sac.learning_starts;
+    }
+    if given("hidden") {
+        cfg.sac.hidden = mine.sac.hidden;
+    }
+    if given("batch_size") {
+        cfg.sac.batch_size = mine.sac.batch_size;
+    }
+    Ok(cfg)
+}
+
+/// The run's folder and configuration: from the arguments for a new run;
+/// for `--resume`, from the checkpoint in `--out` (or in the default folder
+/// of the `--method`, `--scenario` and `--seed` given), overridden by the
+/// settings the command line names.
+fn plan(a: &TrainArgs) -> anyhow::Result<(PathBuf, TrainConfig)> {
+    let default_out = |env: &str| format!("{}-{}-s{}", a.method, env, a.seed.seed);
     if !a.resume {
+        let env = env_name(a)?;
+        let cfg = config(a, &env)?;
+        let out = a.out.dir(&default_out(&env));
         anyhow::ensure!(
             !out.join("checkpoint").exists(),
             "{}: a run is already there; pass --resume to continue it or choose another --out",
             out.display()
         );
+        return Ok((out, cfg));
     }
-    let last = if a.env == "pendulum" {
+    let out = match &a.out.out {
+        Some(out) => out.clone(),
+        None if a.given.contains("scenarios") || a.given.contains("env") => a.out.dir(&default_out(&env_name(a)?)),
+        None => anyhow::bail!("--resume continues the run in --out DIR: name that folder"),
+    };
+    let saved = crate::train::checkpoint::saved_config(&out)?;
+    Ok((out, resumed_config(a, saved)?))
+}
+
+/// Runs `una train`.
+pub fn run(assets: &Assets, a: &TrainArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(a.steps > 0, "--steps must be at least 1");
+    let device = a.device.device()?;
+    let (out, cfg) = plan(a)?;
+    let last = if cfg.env == "pendulum" {
         anyhow::ensure!(cfg.method == Method::Sac, "on pendulum only sac trains from the command line (there is no human model)");
         run_with(cfg, Pendulum::new(), "pendulum-v1", &out, &device, a.resume, a.json.json, RunParts::default())?
     } else {
-        let task = assets.task(&env_name)?;
+        let task = assets.task(&cfg.env)?;
         let parts = driving_parts(assets, &cfg, &out, a.resume, &device)?;
         run_with(cfg, DrivingEnv::new(task.clone()), &driving_fingerprint(&task), &out, &device, a.resume, a.json.json, parts)?
     };
@@ -271,5 +356,79 @@ where
                 .map_or("no checkpoint was written".to_owned(), |s| format!("the last good checkpoint (step {s}) is kept"));
             Err(anyhow::anyhow!("{e}; {kept}"))
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cli::{Cli, Command, parse_from};
+
+    /// Each setting of a run that `resumed_config` takes from the command
+    /// line when it is named there, with a value unlike its default.
+    const RUN_SETTINGS: [(&str, &str, &str); 17] = [
+        ("env", "--env", "driving"),
+        ("method", "--method", "una-sac"),
+        ("scenarios", "--scenario", "t2-curve"),
+        ("steps", "--steps", "777"),
+        ("seed", "--seed", "9"),
+        ("human", "--human", "h"),
+        ("demos", "--demos", "d"),
+        ("corrections", "--corrections", "scripted:steady"),
+        ("correction_budget", "--correction-budget", "50"),
+        ("uncertainty", "--uncertainty", "variance-td"),
+        ("components", "--components", "2"),
+        ("eval_every", "--eval-every", "7"),
+        ("eval_episodes", "--eval-episodes", "3"),
+        ("checkpoint_every", "--checkpoint-every", "11"),
+        ("learning_starts", "--learning-starts", "13"),
+        ("hidden", "--hidden", "17"),
+        ("batch_size", "--batch-size", "19"),
+    ];
+
+    /// `una train`'s options that are not settings of the run.
+    const NOT_SETTINGS: [&str; 4] = ["resume", "device", "out", "json"];
+
+    fn train_args(extra: &[&str]) -> TrainArgs {
+        let argv = [&["una", "train", "--resume", "--out", "run"], extra].concat();
+        match parse_from(argv).expect("parses").command {
+            Command::Train(a) => a,
+            other => panic!("not train: {other:?}"),
+        }
+    }
+
+    #[test]
+    fn every_option_of_train_is_a_setting_a_resume_handles_or_none() {
+        let cmd = <Cli as clap::CommandFactory>::command();
+        let train = cmd.find_subcommand("train").expect("train");
+        for arg in train.get_arguments() {
+            let id = arg.get_id().as_str();
+            if ["assets", "verbose", "help", "version"].contains(&id) {
+                continue;
+            }
+            assert!(
+                RUN_SETTINGS.iter().any(|(s, _, _)| *s == id) || NOT_SETTINGS.contains(&id),
+                "--{id}: add it to resumed_config and RUN_SETTINGS, or to NOT_SETTINGS"
+            );
+        }
+    }
+
+    #[test]
+    fn a_resume_keeps_the_runs_settings_but_those_the_command_line_names() {
+        let mut saved = TrainConfig::new("t1-straight", Method::Sac, 300, 5);
+        saved.eval_every = 0;
+        saved.sac.hidden = 8;
+        saved.human_model = Some(PathBuf::from("elsewhere"));
+        let bare = train_args(&[]);
+        assert!(bare.given.iter().all(|id| NOT_SETTINGS.contains(&id.as_str())), "{:?}", bare.given);
+        assert_eq!(resumed_config(&bare, saved.clone()).expect("config"), saved);
+        let named: Vec<&str> = RUN_SETTINGS.iter().flat_map(|(_, opt, value)| [*opt, *value]).collect();
+        let all = train_args(&named);
+        assert_eq!(resumed_config(&all, saved.clone()).expect("config"), config(&all, "t2-curve").expect("config"));
+        // One at a time: that one changes, nothing else.
+        let one = train_args(&["--hidden", "17"]);
+        let mut want = saved.clone();
+        want.sac.hidden = 17;
+        assert_eq!(resumed_config(&one, saved).expect("config"), want);
     }
 }

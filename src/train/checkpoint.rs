@@ -139,6 +139,15 @@ pub(super) fn locate(out: &Path) -> Result<PathBuf, TrainError> {
     Err(ck_err(&out.join("checkpoint"), "no checkpoint to resume from"))
 }
 
+/// The configuration of the run in `out`, from the checkpoint a resume
+/// loads.
+///
+/// # Errors
+/// When `out` has no checkpoint, or its metadata cannot be read.
+pub fn saved_config(out: &Path) -> Result<TrainConfig, TrainError> {
+    Ok(read_meta(&locate(out)?)?.config)
+}
+
 /// Reads a checkpoint's metadata, checking its format version.
 ///
 /// # Errors
