@@ -168,9 +168,21 @@ fn evaluates(v: &serde_json::Value, step: u64, episodes: u32) -> bool {
     v["step"].as_u64() == Some(step) && v["spec"]["episodes"].as_u64() == Some(u64::from(episodes))
 }
 
+/// Checks the arguments before any stage runs, so that a bad one fails at
+/// once, named as the pipeline's option, rather than a stage minutes in.
+fn check(assets: &Assets, a: &PipelineArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(a.steps > a.learning_starts, "--steps must exceed --learning-starts");
+    anyhow::ensure!(a.demos_per_driver >= 1, "--demos-per-driver must be at least 1");
+    anyhow::ensure!(a.eval_episodes >= 1, "--eval-episodes must be at least 1");
+    assets.task(&a.scenario)?;
+    assets.persona(&a.corrector).map_err(|e| anyhow::anyhow!("--corrector: {e}"))?;
+    anyhow::ensure!(!a.out.exists() || a.out.is_dir(), "--out {}: not a folder", a.out.display());
+    Ok(())
+}
+
 /// Runs `una pipeline`.
 pub fn run(assets: &Assets, a: &PipelineArgs) -> anyhow::Result<()> {
-    anyhow::ensure!(a.steps > a.learning_starts, "--steps must exceed --learning-starts");
+    check(assets, a)?;
     let out = &a.out;
     std::fs::create_dir_all(out).map_err(|e| anyhow::anyhow!("{}: {e}", out.display()))?;
     claim_folder(out, a)?;
@@ -307,6 +319,30 @@ mod tests {
         more.eval_episodes = 5;
         claim_folder(out, &more).unwrap();
         assert_eq!(read_settings(out), Settings::of(&more), "more steps and other test episodes are the same study");
+    }
+
+    #[test]
+    fn a_bad_option_is_refused_before_any_stage_or_folder() {
+        let dir = tempfile::tempdir().unwrap();
+        let assets = Assets::locate(None).unwrap();
+        let out = dir.path().join("study");
+        let cases: [(fn(&mut PipelineArgs), &str); 5] = [
+            (|a| a.demos_per_driver = 0, "--demos-per-driver must be at least 1"),
+            (|a| a.eval_episodes = 0, "--eval-episodes must be at least 1"),
+            (|a| a.learning_starts = a.steps, "--steps must exceed --learning-starts"),
+            (|a| a.scenario = "nowhere".into(), "unknown scenario 'nowhere'"),
+            (|a| a.corrector = "ghost".into(), "--corrector: unknown driver 'ghost'"),
+        ];
+        for (spoil, says) in cases {
+            let mut a = args(&out, 1);
+            spoil(&mut a);
+            let e = format!("{:#}", run(&assets, &a).unwrap_err());
+            assert!(e.contains(says), "{e}");
+            assert!(!out.exists(), "{says}: the folder is not made");
+        }
+        std::fs::write(&out, "").unwrap();
+        let e = format!("{:#}", run(&assets, &args(&out, 1)).unwrap_err());
+        assert!(e.ends_with("study: not a folder"), "{e}");
     }
 
     fn read_settings(out: &Path) -> Settings {
