@@ -88,6 +88,15 @@ fn the_pipeline_runs_every_stage_then_skips_them_resumes_to_the_same_numbers_and
     }
     assert_eq!(read(&a.join("comparison.md")), table, "a rerun changed the comparison");
 
+    // The demonstrations removed: recorded again (the same ones, from the
+    // seed), and nothing else.
+    std::fs::remove_dir_all(a.join("demos")).expect("remove demos");
+    let log = ok(&pipeline("a", "400", &[], cwd));
+    assert_eq!(log.matches("$ una ").count(), 1, "only the recording runs again:\n{log}");
+    assert!(log.contains("$ una record") && log.contains("already fitted"), "{log}");
+    assert!(a.join("demos/meta/info.json").is_file());
+    assert_eq!(read(&a.join("comparison.md")), table);
+
     // Stopped at 300 steps, then resumed to 400: the same numbers.
     ok(&pipeline("b", "300", &[], cwd));
     let log = ok(&pipeline("b", "400", &[], cwd));

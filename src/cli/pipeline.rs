@@ -191,8 +191,9 @@ pub fn run(assets: &Assets, a: &PipelineArgs) -> anyhow::Result<()> {
     let seed = a.seed.to_string();
 
     // 1. Demonstrations of the five scripted drivers.
+    // The marker says the recording finished; the dataset must be there too.
     let done = out.join(".recorded");
-    if done.is_file() {
+    if done.is_file() && demos.join("meta/info.json").is_file() {
         eprintln!("demonstrations: already recorded in {}", demos.display());
     } else {
         if demos.exists() {
