@@ -327,7 +327,8 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let assets = Assets::locate(None).unwrap();
         let out = dir.path().join("study");
-        let cases: [(fn(&mut PipelineArgs), &str); 5] = [
+        type Spoil = fn(&mut PipelineArgs);
+        let cases: [(Spoil, &str); 5] = [
             (|a| a.demos_per_driver = 0, "--demos-per-driver must be at least 1"),
             (|a| a.eval_episodes = 0, "--eval-episodes must be at least 1"),
             (|a| a.learning_starts = a.steps, "--steps must exceed --learning-starts"),

@@ -176,6 +176,28 @@ fn env_name(a: &TrainArgs) -> anyhow::Result<String> {
     Ok(a.scenarios.scenarios[0].clone())
 }
 
+/// How a resume takes each setting of the run that the command line names
+/// (by its option's id) from the configuration the arguments make; `--env`
+/// and `--scenario`, which name the environment, `resumed_config` handles.
+type Take = fn(&mut TrainConfig, &TrainConfig);
+const TAKE: [(&str, Take); 15] = [
+    ("method", |c, m| c.method = m.method),
+    ("steps", |c, m| c.steps = m.steps),
+    ("seed", |c, m| c.seed = m.seed),
+    ("human", |c, m| c.human_model.clone_from(&m.human_model)),
+    ("demos", |c, m| c.demos.clone_from(&m.demos)),
+    ("corrections", |c, m| c.corrections.corrector.clone_from(&m.corrections.corrector)),
+    ("correction_budget", |c, m| c.corrections.budget_frames = m.corrections.budget_frames),
+    ("uncertainty", |c, m| c.shared.uncertainty = m.shared.uncertainty),
+    ("components", |c, m| c.shared.components = m.shared.components),
+    ("eval_every", |c, m| c.eval_every = m.eval_every),
+    ("eval_episodes", |c, m| c.eval_episodes = m.eval_episodes),
+    ("checkpoint_every", |c, m| c.checkpoint_every = m.checkpoint_every),
+    ("learning_starts", |c, m| c.sac.learning_starts = m.sac.learning_starts),
+    ("hidden", |c, m| c.sac.hidden = m.sac.hidden),
+    ("batch_size", |c, m| c.sac.batch_size = m.sac.batch_size),
+];
+
 /// The configuration of a resumed run: the checkpoint's (`saved`), with
 /// each setting the command line names taken from it instead. Left out,
 /// `--steps` is the run's own, so a bare `--resume` finishes the run; a
@@ -187,50 +209,10 @@ fn resumed_config(a: &TrainArgs, saved: TrainConfig) -> anyhow::Result<TrainConf
     let mine = config(a, &env)?;
     let mut cfg = saved;
     cfg.env = env;
-    if given("method") {
-        cfg.method = mine.method;
-    }
-    if given("steps") {
-        cfg.steps = mine.steps;
-    }
-    if given("seed") {
-        cfg.seed = mine.seed;
-    }
-    if given("human") {
-        cfg.human_model = mine.human_model;
-    }
-    if given("demos") {
-        cfg.demos = mine.demos;
-    }
-    if given("corrections") {
-        cfg.corrections.corrector = mine.corrections.corrector;
-    }
-    if given("correction_budget") {
-        cfg.corrections.budget_frames = mine.corrections.budget_frames;
-    }
-    if given("uncertainty") {
-        cfg.shared.uncertainty = mine.shared.uncertainty;
-    }
-    if given("components") {
-        cfg.shared.components = mine.shared.components;
-    }
-    if given("eval_every") {
-        cfg.eval_every = mine.eval_every;
-    }
-    if given("eval_episodes") {
-        cfg.eval_episodes = mine.eval_episodes;
-    }
-    if given("checkpoint_every") {
-        cfg.checkpoint_every = mine.checkpoint_every;
-    }
-    if given("learning_starts") {
-        cfg.sac.learning_starts = mine.sac.learning_starts;
-    }
-    if given("hidden") {
-        cfg.sac.hidden = mine.sac.hidden;
-    }
-    if given("batch_size") {
-        cfg.sac.batch_size = mine.sac.batch_size;
+    for (id, take) in TAKE {
+        if given(id) {
+            take(&mut cfg, &mine);
+        }
     }
     Ok(cfg)
 }
@@ -365,7 +347,8 @@ mod tests {
     use crate::cli::{Cli, Command, parse_from};
 
     /// Each setting of a run that `resumed_config` takes from the command
-    /// line when it is named there, with a value unlike its default.
+    /// line when it is named there, with a value unlike its default and
+    /// the checkpoint's in the test below.
     const RUN_SETTINGS: [(&str, &str, &str); 17] = [
         ("env", "--env", "driving"),
         ("method", "--method", "una-sac"),
@@ -406,10 +389,9 @@ mod tests {
             if ["assets", "verbose", "help", "version"].contains(&id) {
                 continue;
             }
-            assert!(
-                RUN_SETTINGS.iter().any(|(s, _, _)| *s == id) || NOT_SETTINGS.contains(&id),
-                "--{id}: add it to resumed_config and RUN_SETTINGS, or to NOT_SETTINGS"
-            );
+            let taken = TAKE.iter().any(|(s, _)| *s == id) || ["env", "scenarios"].contains(&id);
+            assert!(taken || NOT_SETTINGS.contains(&id), "--{id}: add it to TAKE (and RUN_SETTINGS), or to NOT_SETTINGS");
+            assert_eq!(taken, RUN_SETTINGS.iter().any(|(s, _, _)| *s == id), "--{id}: RUN_SETTINGS needs a value for it");
         }
     }
 
