@@ -437,6 +437,17 @@ fn una_sac_trains_with_corrections_and_evaluates_with_the_reference_rows() {
     // One line per episode: 3 rows × 2 noise settings × the episodes asked for.
     let per_row = doc["rows"][0]["episodes"].as_u64().unwrap() as usize;
     assert_eq!(episodes.lines().count(), 1 + 6 * per_row);
+    // From another folder the run's relative --human is not there: the
+    // error says to name it; named, the resume goes on.
+    let run = dir.path().join("una");
+    let run = run.to_str().expect("utf-8 path");
+    let elsewhere = dir.path().join("elsewhere");
+    std::fs::create_dir_all(&elsewhere).expect("mkdir");
+    assert_clean_error(&una(&["eval", "--run", run, "--episodes", "1", "--out", "e"], &elsewhere), "pass --human MODEL_DIR");
+    assert_clean_error(&una(&["train", "--resume", "--out", run, "--steps", "280"], &elsewhere), "the run's --human");
+    let human = dir.path().join("human");
+    let o = una(&["train", "--resume", "--out", run, "--steps", "280", "--human", human.to_str().expect("utf-8")], &elsewhere);
+    assert!(o.status.success(), "{}", stderr(&o));
 
     assert_clean_error(
         &una(&["train", "--method", "una-sac", "--scenario", "t1-straight", "--steps", "10", "--out", "x"], dir.path()),

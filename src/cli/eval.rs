@@ -86,7 +86,14 @@ pub fn run(assets: &Assets, a: &EvalArgs) -> anyhow::Result<()> {
                 let dt = task.scenario.rates.control_dt_s();
                 Some(Box::new(ScriptedDriver::new(p, dt, task.vehicle.wheelbase_m(), task.vehicle.max_wheel_angle_rad())))
             }
-            (None, Some(path)) => Some(Box::new(HumanModel::load(path, &format!("{:016x}", observation_layout_hash()), &device)?)),
+            (None, Some(path)) => {
+                let model = HumanModel::load(path, &format!("{:016x}", observation_layout_hash()), &device);
+                // The run's path is as it was named where the run started.
+                Some(Box::new(model.map_err(|e| match a.human {
+                    None => anyhow::anyhow!("{e} (the run's human model, named as where it was trained; pass --human MODEL_DIR)"),
+                    Some(_) => e.into(),
+                })?))
+            }
             (None, None) => None,
         };
         anyhow::ensure!(

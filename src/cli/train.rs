@@ -239,8 +239,14 @@ fn plan(a: &TrainArgs) -> anyhow::Result<(PathBuf, TrainConfig)> {
         None if a.given.contains("scenarios") || a.given.contains("env") => a.out.dir(&default_out(&env_name(a)?)),
         None => anyhow::bail!("--resume continues the run in --out DIR: name that folder"),
     };
-    let saved = crate::train::checkpoint::saved_config(&out)?;
-    Ok((out, resumed_config(a, saved)?))
+    let cfg = resumed_config(a, crate::train::checkpoint::saved_config(&out)?)?;
+    // The run's paths are as they were named where it started.
+    for (id, path) in [("human", &cfg.human_model), ("demos", &cfg.demos)] {
+        if let Some(p) = path.as_ref().filter(|p| !a.given.contains(id) && !p.exists()) {
+            anyhow::bail!("{}: no such folder (the run's --{id}, named as where it started; pass --{id} DIR)", p.display());
+        }
+    }
+    Ok((out, cfg))
 }
 
 /// Runs `una train`.
