@@ -583,7 +583,7 @@ fn ctrl_c_while_training_writes_a_checkpoint_to_resume_from() {
     assert!(!dir.path().join("run/checkpoint").exists(), "no checkpoint before the signal");
     assert!(Command::new("kill").args(["-s", "INT", &child.id().to_string()]).status().expect("kill").success());
     let o = child.wait_with_output().expect("wait");
-    assert_clean_error(&o, "run the same command with --resume to continue");
+    assert_clean_error(&o, "; continue it with: una train --resume --out run");
     let err = stderr(&o);
     let step: u64 = err.split("interrupted at step ").nth(1).and_then(|r| r.split(':').next()).and_then(|n| n.parse().ok()).expect(&err);
     let meta: serde_json::Value =

@@ -10,7 +10,7 @@
 //! tied to it, [`super::experiment::PARENT_ENV`]), so that a run is never
 //! killed halfway through the checkpoint the first signal asked for.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -77,16 +77,46 @@ pub fn armed<T>(flag: &Arc<AtomicBool>, f: impl FnOnce() -> T) -> std::io::Resul
     Ok(f())
 }
 
-/// What [`Interrupted`] advises, after its `; ` (a caller that resumes by
-/// itself, such as `una experiment`, leaves it out).
-pub const RESUME_ADVICE: &str = "run the same command with --resume to continue";
+/// What [`Interrupted`] advises, after its `; ` and before the run's folder
+/// (a caller that resumes by itself, such as `una experiment`, leaves it out).
+pub const RESUME_ADVICE: &str = "continue it with: una train --resume --out";
 
 /// Training stopped by a signal after writing a checkpoint at `step`.
 #[derive(Debug, thiserror::Error)]
-#[error("interrupted at step {step}: a checkpoint is written in {}; {RESUME_ADVICE}", checkpoint.display())]
+#[error("interrupted at step {step}: a checkpoint is written in {}; {RESUME_ADVICE} {}", checkpoint.display(), shell_word(run))]
 pub struct Interrupted {
     /// The step the checkpoint is at.
     pub step: u64,
+    /// The run's folder.
+    pub run: PathBuf,
     /// The checkpoint folder.
     pub checkpoint: PathBuf,
+}
+
+/// `path` as one word of a shell command: as it is, or in single quotes
+/// where it holds anything but letters, digits and `/._-+,:@%=`.
+fn shell_word(path: &Path) -> String {
+    let s = path.display().to_string();
+    if !s.is_empty() && s.chars().all(|c| c.is_ascii_alphanumeric() || "/._-+,:@%=".contains(c)) {
+        s
+    } else {
+        format!("'{}'", s.replace('\'', r"'\''"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_advice_names_the_run_as_one_shell_word() {
+        let e = |run: &str| Interrupted { step: 7, run: run.into(), checkpoint: Path::new(run).join("checkpoint") }.to_string();
+        assert_eq!(
+            e("runs/sac-t1-straight-s1"),
+            "interrupted at step 7: a checkpoint is written in runs/sac-t1-straight-s1/checkpoint; \
+             continue it with: una train --resume --out runs/sac-t1-straight-s1"
+        );
+        assert!(e("my runs/a").ends_with("--out 'my runs/a'"), "{}", e("my runs/a"));
+        assert!(e("it's").ends_with(r"--out 'it'\''s'"), "{}", e("it's"));
+    }
 }

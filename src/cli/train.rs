@@ -335,7 +335,7 @@ where
             let step = trainer.steps_done();
             trainer.save_checkpoint().map_err(|e| anyhow::anyhow!("interrupted at step {step}, and the checkpoint failed: {e}"))?;
             drop(interrupt);
-            Err(super::interrupt::Interrupted { step, checkpoint: out.join("checkpoint") }.into())
+            Err(super::interrupt::Interrupted { step, run: out.to_path_buf(), checkpoint: out.join("checkpoint") }.into())
         }
         Ok(last) => Ok(last),
         Err(e) => {
