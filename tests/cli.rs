@@ -602,6 +602,41 @@ fn ctrl_c_while_training_writes_a_checkpoint_to_resume_from() {
 }
 
 #[test]
+fn a_write_that_fails_stops_the_recording_saying_what_is_safe_and_the_next_open_recovers_the_rest() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    // A file-size limit of 200 KiB fails a write as a full disk would: the
+    // stats log outgrows it after some dozens of episodes (each episode's
+    // own files stay under it). SIGXFSZ is ignored, so the write returns
+    // an error instead of killing the process.
+    let script = format!(
+        "ulimit -f 200; trap '' XFSZ; exec '{}' record --headless --driver steady --scenario t1-straight --episodes 200 --out demos",
+        env!("CARGO_BIN_EXE_una")
+    );
+    let o = Command::new("bash")
+        .args(["-c", &script])
+        .current_dir(dir.path())
+        .env("UNA_ASSETS", Path::new(env!("CARGO_MANIFEST_DIR")).join("assets"))
+        .output()
+        .expect("run bash");
+    assert_clean_error(&o, "File too large");
+    let err = stderr(&o);
+    let number_after =
+        |at: &str| -> u64 { err.split(at).nth(1).and_then(|r| r.split(' ').next()).and_then(|n| n.parse().ok()).expect(&err) };
+    let saved = number_after("recording stopped: ");
+    let after = number_after("of the ");
+    let lines = String::from_utf8_lossy(&o.stdout).lines().filter(|l| l.starts_with("saved episode")).count() as u64;
+    assert!(err.contains(&format!("{saved} episodes saved into demos")) && saved == lines && saved >= 10, "{err}");
+    assert!((1..=5).contains(&after), "the simulation runs at most 4 episodes ahead of the disk: {err}");
+    // Without the limit: the episodes begun after the failure come back
+    // from their journals, and the dataset validates.
+    let o = una(&["dataset", "validate", "demos"], dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.starts_with(&format!("ok: {} episodes", saved + after)), "{out}");
+    assert!(stderr(&o).contains(&format!("{after} episode(s) rebuilt from journals")), "{}", stderr(&o));
+}
+
+#[test]
 fn ctrl_c_while_recording_saves_every_episode_begun() {
     use std::io::BufRead as _;
     let dir = tempfile::tempdir().expect("tempdir");

@@ -11,7 +11,7 @@ use serde::Serialize;
 
 use super::args::{DriverArgs, JsonArgs, OutArgs, ScenarioArgs, SeedArgs};
 use crate::config::Assets;
-use crate::dataset::{Recorder, RecorderEvent, store::write_atomic};
+use crate::dataset::{DatasetError, Recorder, RecorderEvent, store::write_atomic};
 use crate::drivers::{Persona, ScriptedDriver};
 use crate::env::DrivingEnv;
 use crate::session::{dataset_spec, record_demonstration_until};
@@ -114,7 +114,7 @@ pub fn run(assets: &Assets, a: &RecordArgs) -> anyhow::Result<()> {
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     let mut saved = Vec::new();
-    let report = |events: Vec<RecorderEvent>, saved: &mut Vec<SavedLine>| -> anyhow::Result<()> {
+    let report = |events: Vec<RecorderEvent>, saved: &mut Vec<SavedLine>| -> Result<(), DatasetError> {
         for e in events {
             match e {
                 RecorderEvent::Saved(m) => {
@@ -137,7 +137,7 @@ pub fn run(assets: &Assets, a: &RecordArgs) -> anyhow::Result<()> {
                     }
                     saved.push(line);
                 }
-                RecorderEvent::Error(err) => return Err(err.into()),
+                RecorderEvent::Error(err) => return Err(err),
                 RecorderEvent::Removed(_) | RecorderEvent::Discarded(_) => {}
             }
         }
@@ -149,6 +149,19 @@ pub fn run(assets: &Assets, a: &RecordArgs) -> anyhow::Result<()> {
     let stop = Arc::new(AtomicBool::new(false));
     let armed = super::interrupt::Interrupt::arm_on(Arc::clone(&stop))?;
     let mut cut = None;
+    // A write that fails (a full disk, say) stops the recording; the error
+    // says what is safe.
+    let first = config.first_episode;
+    let stopped = |e: DatasetError, saved: &[SavedLine], begun: u64| {
+        let after = (begun - first).saturating_sub(saved.len() as u64);
+        let rest = match after {
+            0 => String::new(),
+            1 => ", and what reached the disk of the one episode begun after them is recovered from its journal when the dataset is next opened".to_owned(),
+            n => format!(", and what reached the disk of the {n} episodes begun after them is recovered from their journals when the dataset is next opened"),
+        };
+        anyhow::anyhow!("{e}; recording stopped: {} episodes saved into {}{rest}", saved.len(), out.display())
+    };
+    let begun = |r: &Recorder| r.next_index() + u64::from(r.in_episode());
     'record: for task in &tasks {
         let mut env = DrivingEnv::new(Arc::clone(task));
         let rates = task.scenario.rates;
@@ -162,21 +175,23 @@ pub fn run(assets: &Assets, a: &RecordArgs) -> anyhow::Result<()> {
                 let seed = a.seed.seed.wrapping_add(u64::from(k));
                 bar.set_message(format!("{} · {}", task.scenario.name, persona.name));
                 let index = recorder.next_index();
-                if record_demonstration_until(&mut env, &mut driver, &persona.name, &mut recorder, seed, a.speed, &stop)?.is_none() {
+                let episode = record_demonstration_until(&mut env, &mut driver, &persona.name, &mut recorder, seed, a.speed, &stop);
+                if episode.map_err(|e| stopped(e, &saved, begun(&recorder)))?.is_none() {
                     cut = Some(index);
                     break 'record;
                 }
                 // The simulator outruns the disk: a bounded queue, not every frame in memory.
-                recorder.keep_up(RECORD_AHEAD)?;
+                recorder.keep_up(RECORD_AHEAD).map_err(|e| stopped(e, &saved, begun(&recorder)))?;
                 bar.inc(1);
                 let events = recorder.poll_events();
-                report(events, &mut saved)?;
+                report(events, &mut saved).map_err(|e| stopped(e, &saved, begun(&recorder)))?;
             }
         }
     }
-    let events = recorder.finish()?;
+    let last = begun(&recorder);
+    let events = recorder.finish().map_err(|e| stopped(e, &saved, last))?;
     drop(armed);
-    report(events, &mut saved)?;
+    report(events, &mut saved).map_err(|e| stopped(e, &saved, last))?;
     bar.finish_and_clear();
     let interrupted = stop.load(Ordering::SeqCst);
     if a.json.json {
