@@ -68,10 +68,12 @@ impl Drop for Interrupt {
     }
 }
 
-/// Runs `f` with the handlers armed on `flag` ([`Interrupt::arm_on`]).
+/// Runs `f` with the handlers armed on `flag` ([`Interrupt::arm_on`]): the
+/// app's windows.
 ///
 /// # Errors
 /// When a handler cannot be installed.
+#[cfg(feature = "app")]
 pub fn armed<T>(flag: &Arc<AtomicBool>, f: impl FnOnce() -> T) -> std::io::Result<T> {
     let _armed = Interrupt::arm_on(Arc::clone(flag))?;
     Ok(f())

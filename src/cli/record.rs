@@ -153,7 +153,7 @@ pub fn run(assets: &Assets, a: &RecordArgs) -> anyhow::Result<()> {
     // says what is safe.
     let first = config.first_episode;
     let stopped = |e: DatasetError, saved: &[SavedLine], begun: u64| {
-        let after = (begun - first).saturating_sub(saved.len() as u64);
+        let after = begun.saturating_sub(first).saturating_sub(saved.len() as u64);
         let rest = match after {
             0 => String::new(),
             1 => ", and what reached the disk of the one episode begun after them is recovered from its journal when the dataset is next opened".to_owned(),
