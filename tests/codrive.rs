@@ -147,6 +147,35 @@ fn an_action_in_time_drives_the_next_physics_step_without_a_held_one() {
     assert!(status.held_ticks * 4 <= steps, "{} physics steps held over {steps} control steps", status.held_ticks);
 }
 
+/// A write that fails (here the corrections dataset's chunk folder is a
+/// file) ends the session with what is safe, and the next open recovers
+/// the correction episode from its journal.
+#[test]
+fn a_write_that_fails_ends_the_session_saying_what_is_safe() {
+    let dir = tempfile::tempdir().unwrap();
+    let task = common::task("t1-straight");
+    let corrections = dir.path().join("corrections");
+    std::fs::create_dir_all(corrections.join("data")).unwrap();
+    std::fs::write(corrections.join("data/chunk-000"), "not a folder").unwrap();
+    let ev = |code: u16, value: f64| TimedEvent { t_s: 0.0, event: RawEvent::Axis { code, value } };
+    let (input, cfg) = g29_session(vec![ev(0, 32767.5), ev(2, 255.0)], &task, 0.1, corrections.clone());
+    let steps = 20u64;
+    let session = CodriveSession::start(cfg, input, "sac", steps).unwrap();
+    let mut env = LiveEnv::Live(session.link());
+    env.reset(3);
+    for _ in 0..steps {
+        env.step(&[0.0, 0.4]);
+    }
+    let e = session.stop().expect_err("the write failed");
+    assert!(e.contains("chunk-000") && e.contains("recording stopped: 0 episodes saved into"), "{e}");
+    assert!(e.contains("the one episode begun after them is recovered from its journal"), "{e}");
+    std::fs::remove_file(corrections.join("data/chunk-000")).unwrap();
+    let store = Store::open(&corrections).unwrap();
+    store.validate().unwrap();
+    assert_eq!(store.recovery().recovered, vec![0], "{:?}", store.recovery());
+    assert_eq!(store.episodes()[0].length, steps);
+}
+
 /// Force feedback while co-driving, as in `una drive`: the wheel is pulled
 /// toward the centre while the car drives (whoever has authority), never
 /// above the profile's cap and only by a ramp, and is free in the

@@ -205,6 +205,24 @@ fn bad_input_gives_errors_and_keeps_what_was_recorded() {
     let store = Store::open_read(&data).unwrap();
     store.validate().unwrap();
     assert_eq!(store.episodes().len(), 1, "the earlier episode is still there");
+    drop(store);
+    // A write that fails (here the chunk folder is a file): the session
+    // stops with what is safe, and the next open recovers the episode from
+    // its journal.
+    let blocked = dir.path().join("blocked");
+    std::fs::create_dir_all(blocked.join("data")).unwrap();
+    std::fs::write(blocked.join("data/chunk-000"), "not a folder").unwrap();
+    let s = LiveSession::start(config(&task, &blocked, 2), scripted(Vec::new())).expect("the dataset opens");
+    while !s.is_finished() {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let e = s.stop().expect_err("the write failed");
+    assert!(e.contains("chunk-000") && e.contains("recording stopped: 0 episodes saved into"), "{e}");
+    assert!(e.contains("recovered from") && e.contains("journal"), "{e}");
+    std::fs::remove_file(blocked.join("data/chunk-000")).unwrap();
+    let store = Store::open(&blocked).unwrap();
+    store.validate().unwrap();
+    assert!(!store.episodes().is_empty() && !store.recovery().recovered.is_empty(), "{:?}", store.recovery());
 }
 
 #[test]

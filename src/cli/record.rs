@@ -151,17 +151,7 @@ pub fn run(assets: &Assets, a: &RecordArgs) -> anyhow::Result<()> {
     let mut cut = None;
     // A write that fails (a full disk, say) stops the recording; the error
     // says what is safe.
-    let first = config.first_episode;
-    let stopped = |e: DatasetError, saved: &[SavedLine], begun: u64| {
-        let after = begun.saturating_sub(first).saturating_sub(saved.len() as u64);
-        let rest = match after {
-            0 => String::new(),
-            1 => ", and what reached the disk of the one episode begun after them is recovered from its journal when the dataset is next opened".to_owned(),
-            n => format!(", and what reached the disk of the {n} episodes begun after them is recovered from their journals when the dataset is next opened"),
-        };
-        anyhow::anyhow!("{e}; recording stopped: {} episodes saved into {}{rest}", saved.len(), out.display())
-    };
-    let begun = |r: &Recorder| r.next_index() + u64::from(r.in_episode());
+    let stopped = |e: DatasetError, saved: &[SavedLine], r: &Recorder| anyhow::anyhow!("{e}; {}", r.stopped_note(saved.len()));
     'record: for task in &tasks {
         let mut env = DrivingEnv::new(Arc::clone(task));
         let rates = task.scenario.rates;
@@ -176,22 +166,22 @@ pub fn run(assets: &Assets, a: &RecordArgs) -> anyhow::Result<()> {
                 bar.set_message(format!("{} · {}", task.scenario.name, persona.name));
                 let index = recorder.next_index();
                 let episode = record_demonstration_until(&mut env, &mut driver, &persona.name, &mut recorder, seed, a.speed, &stop);
-                if episode.map_err(|e| stopped(e, &saved, begun(&recorder)))?.is_none() {
+                if episode.map_err(|e| stopped(e, &saved, &recorder))?.is_none() {
                     cut = Some(index);
                     break 'record;
                 }
                 // The simulator outruns the disk: a bounded queue, not every frame in memory.
-                recorder.keep_up(RECORD_AHEAD).map_err(|e| stopped(e, &saved, begun(&recorder)))?;
+                recorder.keep_up(RECORD_AHEAD).map_err(|e| stopped(e, &saved, &recorder))?;
                 bar.inc(1);
                 let events = recorder.poll_events();
-                report(events, &mut saved).map_err(|e| stopped(e, &saved, begun(&recorder)))?;
+                report(events, &mut saved).map_err(|e| stopped(e, &saved, &recorder))?;
             }
         }
     }
-    let last = begun(&recorder);
-    let events = recorder.finish().map_err(|e| stopped(e, &saved, last))?;
+    let note = recorder.stopped_note(saved.len());
+    let events = recorder.finish().map_err(|e| anyhow::anyhow!("{e}; {note}"))?;
     drop(armed);
-    report(events, &mut saved).map_err(|e| stopped(e, &saved, last))?;
+    report(events, &mut saved).map_err(|e| anyhow::anyhow!("{e}; {note}"))?;
     bar.finish_and_clear();
     let interrupted = stop.load(Ordering::SeqCst);
     if a.json.json {

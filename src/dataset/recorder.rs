@@ -47,6 +47,8 @@ pub struct Recorder {
     events: Receiver<RecorderEvent>,
     thread: Option<JoinHandle<()>>,
     next_index: u64,
+    /// The index of the first episode this recorder began.
+    first_index: u64,
     current: Option<u64>,
     frames_in_episode: u64,
     /// One mark per call of [`Recorder::keep_up`] not yet passed by the writer.
@@ -75,10 +77,26 @@ impl Recorder {
             events,
             thread: Some(thread),
             next_index,
+            first_index: next_index,
             current: None,
             frames_in_episode: 0,
             marks: VecDeque::new(),
         })
+    }
+
+    /// What is safe when a write failed (a full disk, say), for the end of
+    /// its error message: `saved` episodes (as the events reported them)
+    /// are in the dataset, and what reached the disk of those this recorder
+    /// began after them is in their journals, which the next open recovers.
+    #[must_use]
+    pub fn stopped_note(&self, saved: usize) -> String {
+        let begun = self.current.map_or(self.next_index, |i| i + 1).saturating_sub(self.first_index);
+        let rest = match begun.saturating_sub(saved as u64) {
+            0 => String::new(),
+            1 => ", and what reached the disk of the one episode begun after them is recovered from its journal when the dataset is next opened".to_owned(),
+            n => format!(", and what reached the disk of the {n} episodes begun after them is recovered from their journals when the dataset is next opened"),
+        };
+        format!("recording stopped: {saved} episodes saved into {}{rest}", self.root.display())
     }
 
     /// The dataset folder.

@@ -469,6 +469,7 @@ impl CodriveSession {
                 obs: Vec::new(),
                 k: 0,
                 saved: Vec::new(),
+                committed: 0,
                 paused: None,
                 waiting_since: None,
                 parked: false,
@@ -480,14 +481,15 @@ impl CodriveSession {
             }
             c.input.set_force(0.0);
             c.stop.store(true, Ordering::SeqCst);
-            let fin = c.recorder.finish().map_err(|e| e.to_string());
+            let note = c.recorder.stopped_note(c.committed);
+            let fin = c.recorder.finish().map_err(|e| format!("{e}; {note}"));
             r?;
             let mut saved = c.saved;
             for ev in fin? {
                 match ev {
                     // Episodes ended in the loop are there already.
                     RecorderEvent::Saved(m) if !saved.contains(&m.episode_index) => saved.push(m.episode_index),
-                    RecorderEvent::Error(e) => return Err(e.to_string()),
+                    RecorderEvent::Error(e) => return Err(format!("{e}; {note}")),
                     _ => {}
                 }
             }
@@ -557,6 +559,8 @@ struct Control {
     obs: Vec<f32>,
     k: u32,
     saved: Vec<u64>,
+    /// Correction episodes the writer has committed (its events).
+    committed: usize,
     paused: Option<PauseReason>,
     /// When the last control step's result went to the trainer.
     waiting_since: Option<Instant>,
@@ -814,8 +818,10 @@ impl Control {
         self.publish(|s| s.live.input = name);
         while !self.stopping() {
             for ev in self.recorder.poll_events() {
-                if let RecorderEvent::Error(e) = ev {
-                    return Err(e.to_string());
+                match ev {
+                    RecorderEvent::Saved(_) => self.committed += 1,
+                    RecorderEvent::Error(e) => return Err(format!("{e}; {}", self.recorder.stopped_note(self.committed))),
+                    _ => {}
                 }
             }
             match self.next_order() {

@@ -295,6 +295,8 @@ struct Loop {
     /// Session episode index (0-based) being driven or next.
     k: u32,
     saved: Vec<u64>,
+    /// Episodes of this session the writer has committed (its events).
+    committed: usize,
     ticks: u64,
     t0: Instant,
     max_lag_s: f64,
@@ -329,6 +331,7 @@ impl Loop {
             phase,
             k: 0,
             saved: Vec::new(),
+            committed: 0,
             ticks: 0,
             t0: Instant::now(),
             max_lag_s: 0.0,
@@ -422,10 +425,16 @@ impl Loop {
     fn drain_recorder(&mut self) -> Result<(), String> {
         for ev in self.recorder.poll_events() {
             let msg = match ev {
-                RecorderEvent::Saved(m) => format!("saved episode {} ({}, {} frames)", m.episode_index, m.outcome, m.length),
-                RecorderEvent::Removed(m) => format!("removed episode {} to drive it again", m.episode_index),
+                RecorderEvent::Saved(m) => {
+                    self.committed += 1;
+                    format!("saved episode {} ({}, {} frames)", m.episode_index, m.outcome, m.length)
+                }
+                RecorderEvent::Removed(m) => {
+                    self.committed = self.committed.saturating_sub(1);
+                    format!("removed episode {} to drive it again", m.episode_index)
+                }
                 RecorderEvent::Discarded(i) => format!("discarded episode {i}"),
-                RecorderEvent::Error(e) => return Err(e.to_string()),
+                RecorderEvent::Error(e) => return Err(format!("{e}; {}", self.recorder.stopped_note(self.committed))),
             };
             self.note(msg);
         }
@@ -639,11 +648,12 @@ impl Loop {
             f.stop();
         }
         self.input.0.set_force(0.0);
-        let finished = self.recorder.finish().map_err(|e| e.to_string());
+        let note = self.recorder.stopped_note(self.committed);
+        let finished = self.recorder.finish().map_err(|e| format!("{e}; {note}"));
         run?;
         for ev in finished? {
             match ev {
-                RecorderEvent::Error(e) => return Err(e.to_string()),
+                RecorderEvent::Error(e) => return Err(format!("{e}; {note}")),
                 RecorderEvent::Saved(m) if !self.saved.contains(&m.episode_index) => self.saved.push(m.episode_index),
                 _ => {}
             }
