@@ -15,6 +15,18 @@ fn una(args: &[&str], cwd: &Path) -> Output {
         .expect("run una")
 }
 
+/// `una` with no file it writes allowed past `kib` KiB, as a full disk
+/// would fail a write (SIGXFSZ ignored: the write returns an error).
+fn una_with_file_limit(kib: u32, args: &[&str], cwd: &Path) -> Output {
+    Command::new("bash")
+        .args(["-c", &format!("ulimit -f {kib}; trap '' XFSZ; exec \"$0\" \"$@\""), env!("CARGO_BIN_EXE_una")])
+        .args(args)
+        .current_dir(cwd)
+        .env("UNA_ASSETS", Path::new(env!("CARGO_MANIFEST_DIR")).join("assets"))
+        .output()
+        .expect("run bash")
+}
+
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
@@ -437,6 +449,15 @@ fn una_sac_trains_with_corrections_and_evaluates_with_the_reference_rows() {
     // One line per episode: 3 rows × 2 noise settings × the episodes asked for.
     let per_row = doc["rows"][0]["episodes"].as_u64().unwrap() as usize;
     assert_eq!(episodes.lines().count(), 1 + 6 * per_row);
+    // A write that fails leaves no file written in part, and no eval.json
+    // to say the evaluation is done.
+    assert_clean_error(
+        &una_with_file_limit(20, &["eval", "--run", "una", "--episodes", "2", "--out", "cut"], dir.path()),
+        "File too large",
+    );
+    let left: Vec<_> =
+        std::fs::read_dir(dir.path().join("cut")).map(|d| d.filter_map(Result::ok).map(|e| e.file_name()).collect()).unwrap_or_default();
+    assert!(left.is_empty(), "{left:?}");
     // From another folder the run's relative --human is not there: the
     // error says to name it; named, the resume goes on.
     let run = dir.path().join("una");
@@ -608,16 +629,8 @@ fn a_write_that_fails_stops_the_recording_saying_what_is_safe_and_the_next_open_
     // stats log outgrows it after some dozens of episodes (each episode's
     // own files stay under it). SIGXFSZ is ignored, so the write returns
     // an error instead of killing the process.
-    let script = format!(
-        "ulimit -f 200; trap '' XFSZ; exec '{}' record --headless --driver steady --scenario t1-straight --episodes 200 --out demos",
-        env!("CARGO_BIN_EXE_una")
-    );
-    let o = Command::new("bash")
-        .args(["-c", &script])
-        .current_dir(dir.path())
-        .env("UNA_ASSETS", Path::new(env!("CARGO_MANIFEST_DIR")).join("assets"))
-        .output()
-        .expect("run bash");
+    let args = ["record", "--headless", "--driver", "steady", "--scenario", "t1-straight", "--episodes", "200", "--out", "demos"];
+    let o = una_with_file_limit(200, &args, dir.path());
     assert_clean_error(&o, "File too large");
     let err = stderr(&o);
     let number_after =

@@ -6,6 +6,7 @@ use clap::Args;
 
 use super::args::{DeviceArgs, JsonArgs, SeedArgs};
 use crate::config::Assets;
+use crate::dataset::store::{write_atomic, write_atomic_with};
 use crate::drivers::{Policy, ScriptedDriver};
 use crate::env::{DrivingEnv, Pendulum, observation_layout_hash};
 use crate::eval::{EvalSpec, Noise, evaluate, table, write_episodes, write_steps};
@@ -126,12 +127,13 @@ pub fn run(assets: &Assets, a: &EvalArgs) -> anyhow::Result<()> {
         "human": a.driver.as_ref().map(|d| format!("persona:{d}")).or_else(|| a.human.as_ref().or(cfg.human_model.as_ref()).map(|p| p.display().to_string())),
         "rows": rows,
     });
-    let json_path = out.join("eval.json");
-    crate::dataset::store::write_atomic(&json_path, serde_json::to_string_pretty(&report)?.as_bytes())?;
+    // Each file whole or not at all, `eval.json` last: it is what says the
+    // evaluation is done (`una pipeline` and `una experiment` skip one that has it).
+    write_atomic_with(&out.join("steps.csv"), |w| write_steps(w, &rows))?;
+    write_atomic_with(&out.join("episodes.csv"), |w| write_episodes(w, &rows))?;
     let md = table(&rows);
-    crate::dataset::store::write_atomic(&out.join("eval.md"), md.as_bytes())?;
-    write_steps(&out.join("steps.csv"), &rows).map_err(|e| anyhow::anyhow!("{}: {e}", out.join("steps.csv").display()))?;
-    write_episodes(&out.join("episodes.csv"), &rows).map_err(|e| anyhow::anyhow!("{}: {e}", out.join("episodes.csv").display()))?;
+    write_atomic(&out.join("eval.md"), md.as_bytes())?;
+    write_atomic(&out.join("eval.json"), serde_json::to_string_pretty(&report)?.as_bytes())?;
     if a.json.json {
         println!("{}", serde_json::to_string(&report)?);
     } else {

@@ -22,7 +22,7 @@
 
 use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::Write as _;
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use super::journal::{self, JournalBegin};
@@ -96,15 +96,30 @@ fn sync_dir(dir: &Path) -> Result<(), DatasetError> {
 /// # Errors
 /// [`DatasetError::Io`] naming the file.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), DatasetError> {
+    write_atomic_with(path, |w| w.write_all(bytes))
+}
+
+/// [`write_atomic`] for a file written piece by piece: `write` streams it
+/// (buffered) into the temporary file, so a large one need not be in
+/// memory whole. A failed write leaves the old file (or none) in place.
+///
+/// # Errors
+/// [`DatasetError::Io`] naming the file.
+pub fn write_atomic_with(path: &Path, write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>) -> Result<(), DatasetError> {
     let dir = path.parent().unwrap_or(Path::new("."));
     std::fs::create_dir_all(dir).map_err(io_err(dir))?;
     let mut tmp = path.as_os_str().to_owned();
     tmp.push(".tmp");
     let tmp = PathBuf::from(tmp);
-    {
-        let mut f = File::create(&tmp).map_err(io_err(&tmp))?;
-        f.write_all(bytes).map_err(io_err(&tmp))?;
-        f.sync_all().map_err(io_err(&tmp))?;
+    let written = (|| {
+        let mut w = std::io::BufWriter::new(File::create(&tmp)?);
+        write(&mut w)?;
+        w.into_inner().map_err(std::io::IntoInnerError::into_error)?.sync_all()
+    })();
+    if let Err(e) = written {
+        // Not left behind to fill a disk that is full already.
+        let _ = std::fs::remove_file(&tmp);
+        return Err(io_err(&tmp)(e));
     }
     std::fs::rename(&tmp, path).map_err(io_err(path))?;
     sync_dir(dir)

@@ -10,8 +10,7 @@ pub mod experiment;
 pub mod figures;
 pub mod report;
 
-use std::io::Write as _;
-use std::path::Path;
+use std::io::Write;
 
 use serde::{Deserialize, Serialize};
 
@@ -259,12 +258,12 @@ pub fn table(rows: &[Row]) -> String {
     s
 }
 
-/// Writes the per-step log of every row (`row,noise,episode,step,v_ai,v_h,sigma_h,s_human,s_ai,human_weight,x_m,y_m`).
+/// Writes the per-step log of every row (`row,noise,episode,step,v_ai,v_h,sigma_h,s_human,s_ai,human_weight,x_m,y_m`)
+/// as CSV to `w`.
 ///
 /// # Errors
-/// When the file cannot be written.
-pub fn write_steps(path: &Path, rows: &[Row]) -> std::io::Result<()> {
-    let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
+/// When `w` cannot be written.
+pub fn write_steps(w: &mut dyn Write, rows: &[Row]) -> std::io::Result<()> {
     writeln!(w, "row,noise,episode,step,v_ai,v_h,sigma_h,s_human,s_ai,human_weight,x_m,y_m")?;
     let f = |x: f32| if x.is_finite() { format!("{x:.6}") } else { String::new() };
     let m = |x: f32| if x.is_finite() { format!("{x:.3}") } else { String::new() };
@@ -291,13 +290,12 @@ pub fn write_steps(path: &Path, rows: &[Row]) -> std::io::Result<()> {
     w.flush()
 }
 
-/// Writes one line per evaluation episode: row, noise, episode, return,
-/// success, distance, steps, smoothness (the Fig. 9 box plots read it).
+/// Writes one CSV line per evaluation episode to `w`: row, noise, episode,
+/// return, success, distance, steps, smoothness (the Fig. 9 box plots read it).
 ///
 /// # Errors
-/// On I/O failure.
-pub fn write_episodes(path: &Path, rows: &[Row]) -> std::io::Result<()> {
-    let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
+/// When `w` cannot be written.
+pub fn write_episodes(w: &mut dyn Write, rows: &[Row]) -> std::io::Result<()> {
     writeln!(w, "row,noise,episode,return,success,distance_m,steps,smoothness")?;
     for r in rows {
         for (e, res) in r.results.iter().enumerate() {
