@@ -82,7 +82,8 @@ impl FrameArgs {
     fn write_stats(&self, times: &crate::app::FrameTimes) -> anyhow::Result<()> {
         let Some(path) = &self.frame_stats else { return Ok(()) };
         let s = times.summary(2.0);
-        std::fs::write(path, serde_json::to_string_pretty(&s)?).with_context(|| format!("cannot write {}", path.display()))?;
+        crate::dataset::store::write_atomic(path, serde_json::to_string_pretty(&s)?.as_bytes())
+            .with_context(|| format!("cannot write {}", path.display()))?;
         println!(
             "frame times: p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms, {} over 33 ms ({} frames)",
             s.p50_ms, s.p99_ms, s.max_ms, s.over_33ms, s.frames

@@ -48,7 +48,8 @@ pub fn run(assets: &Assets, a: &ScriptArgs) -> anyhow::Result<()> {
     // Each control step's values arrive half a physics step before it starts.
     let t0 = a.countdown + 0.5 * task.scenario.rates.physics_dt_s();
     let events = from_controls(&profile, t0, task.scenario.rates.control_dt_s(), &controls);
-    std::fs::write(&a.out, to_text(&events)).with_context(|| format!("cannot write {}", a.out.display()))?;
+    crate::dataset::store::write_atomic(&a.out, to_text(&events).as_bytes())
+        .with_context(|| format!("cannot write {}", a.out.display()))?;
     println!(
         "{}: {} events for {} control steps of episode {} ({}, seed {}, {}) as a {} would report them; drive it with --seed {} --countdown {}",
         a.out.display(),

@@ -182,8 +182,9 @@ pub fn run(assets: &Assets, a: &SimArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Writes a result file whole or not at all.
 fn write_file(path: &Path, text: &str) -> anyhow::Result<()> {
-    std::fs::write(path, text).with_context(|| format!("{}: cannot write", path.display()))
+    crate::dataset::store::write_atomic(path, text.as_bytes()).with_context(|| format!("{}: cannot write", path.display()))
 }
 
 fn episodes_csv(rows: &[EpisodeRow]) -> String {
