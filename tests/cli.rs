@@ -264,6 +264,12 @@ fn train_writes_its_run_folder_refuses_to_overwrite_and_resumes() {
     let config: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("run/config.json")).expect("config")).expect("json");
     assert_eq!((config["steps"].as_u64(), config["sac"]["batch_size"].as_u64()), (Some(240), Some(256)));
+    // Nor does it stop an evaluation, which takes the checkpoint's.
+    std::fs::write(dir.path().join("run/config.json"), "{").expect("write");
+    let o = una(&["eval", "--run", "run", "--episodes", "1", "--noise", "none", "--json"], dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let doc: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    assert_eq!((doc["env"].as_str(), doc["step"].as_u64()), (Some("pendulum"), Some(240)), "{doc}");
     // A resume takes what the command line leaves out from the run: the
     // folder alone finishes it at its own --steps; a setting named that
     // differs from the run's is refused.

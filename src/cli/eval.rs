@@ -1,6 +1,6 @@
 //! `una eval`: the paper's evaluation protocol on a trained run.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use clap::Args;
 
@@ -12,6 +12,7 @@ use crate::env::{DrivingEnv, Pendulum, observation_layout_hash};
 use crate::eval::{EvalSpec, Noise, evaluate, table, write_episodes, write_steps};
 use crate::train::checkpoint::load_agent;
 use crate::train::human::HumanModel;
+use crate::train::trainer::TrainConfig;
 
 /// Arguments of `una eval`.
 #[derive(Debug, Clone, Args)]
@@ -48,6 +49,17 @@ pub struct EvalArgs {
     json: JsonArgs,
 }
 
+/// The run's configuration: its `config.json`, or where that is missing or
+/// gone bad, its checkpoint's (the one the evaluation loads, which a resume
+/// also trusts over `config.json`).
+fn run_config(run: &Path) -> anyhow::Result<TrainConfig> {
+    let path = run.join("config.json");
+    let read = std::fs::read_to_string(&path)
+        .map_err(|e| anyhow::anyhow!("{}: {e} (is this a run folder?)", path.display()))
+        .and_then(|text| serde_json::from_str(&text).map_err(|e| anyhow::anyhow!("{}: not a run configuration: {e}", path.display())));
+    read.or_else(|e| crate::train::checkpoint::saved_config(run).map_err(|_| e))
+}
+
 /// Runs `una eval`. The seed of the first test episode is `--seed` (1000
 /// when left at its default of 1, so that test episodes never coincide with
 /// training episodes).
@@ -56,11 +68,7 @@ pub fn run(assets: &Assets, a: &EvalArgs) -> anyhow::Result<()> {
     anyhow::ensure!(a.noise_std.is_finite() && a.noise_std >= 0.0, "--noise-std must be a number at least 0, not {}", a.noise_std);
     let device = a.device.device()?;
     let noises = a.noise.iter().map(|n| Noise::parse(n)).collect::<Result<Vec<_>, _>>().map_err(anyhow::Error::msg)?;
-    let cfg_path = a.run.join("config.json");
-    let cfg_text =
-        std::fs::read_to_string(&cfg_path).map_err(|e| anyhow::anyhow!("{}: {e} (is this a run folder?)", cfg_path.display()))?;
-    let cfg: crate::train::trainer::TrainConfig =
-        serde_json::from_str(&cfg_text).map_err(|e| anyhow::anyhow!("{}: not a run configuration: {e}", cfg_path.display()))?;
+    let cfg = run_config(&a.run)?;
     let spec = EvalSpec {
         episodes: a.episodes,
         seed: if a.seed.seed == 1 { 1000 } else { a.seed.seed },
