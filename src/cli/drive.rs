@@ -319,16 +319,13 @@ pub struct CodriveArgs {
 pub fn run_codrive(assets: &Assets, a: &CodriveArgs) -> anyhow::Result<()> {
     use crate::session::codrive::{CodriveConfig, CodriveSession, TakeoverRule};
     use crate::train::codrive::{CodriveTraining, check_run, spawn};
-    use crate::train::trainer::TrainConfig;
     anyhow::ensure!(a.steps > 0, "--steps must be at least 1");
     anyhow::ensure!(a.speed.is_finite() && a.speed > 0.0 && a.speed <= 100.0, "--speed {} must be in (0, 100]", a.speed);
     anyhow::ensure!(a.countdown.is_finite() && (0.0..=60.0).contains(&a.countdown), "--countdown {} must be in 0 … 60 s", a.countdown);
     for (name, v) in [("--takeover-steer", a.takeover_steer), ("--takeover-pedal", a.takeover_pedal)] {
         anyhow::ensure!(v.is_finite() && v > 0.0 && v < 1.0, "{name} {v} must be in (0, 1)");
     }
-    let cfg_path = a.run.join("config.json");
-    let text = std::fs::read_to_string(&cfg_path).with_context(|| format!("{}: not a training run (no config.json)", a.run.display()))?;
-    let run_cfg: TrainConfig = serde_json::from_str(&text).with_context(|| format!("{}: malformed", cfg_path.display()))?;
+    let run_cfg = super::eval::run_config(&a.run)?;
     let task = assets.task(&run_cfg.env).with_context(|| format!("the scenario of {}", a.run.display()))?;
     let method = check_run(&a.run, &task).map_err(anyhow::Error::msg)?;
     let out = a.out.clone().unwrap_or_else(|| PathBuf::from(format!("{}-codrive", a.run.display())));

@@ -52,7 +52,7 @@ pub struct EvalArgs {
 /// The run's configuration: its `config.json`, or where that is missing or
 /// gone bad, its checkpoint's (the one the evaluation loads, which a resume
 /// also trusts over `config.json`).
-fn run_config(run: &Path) -> anyhow::Result<TrainConfig> {
+pub(super) fn run_config(run: &Path) -> anyhow::Result<TrainConfig> {
     let path = run.join("config.json");
     let read = std::fs::read_to_string(&path)
         .map_err(|e| anyhow::anyhow!("{}: {e} (is this a run folder?)", path.display()))
