@@ -136,7 +136,7 @@ pub fn run(assets: &Assets, a: &EvalArgs) -> anyhow::Result<()> {
         "rows": rows,
     });
     // Each file whole or not at all, `eval.json` last: it is what says the
-    // evaluation is done (`una pipeline` and `una experiment` skip one that has it).
+    // evaluation is done (`una pipeline` skips one that has it).
     write_atomic_with(&out.join("steps.csv"), |w| write_steps(w, &rows))?;
     write_atomic_with(&out.join("episodes.csv"), |w| write_episodes(w, &rows))?;
     let md = table(&rows);
