@@ -151,7 +151,7 @@ pub fn run(assets: &Assets, a: &RecordArgs) -> anyhow::Result<()> {
     let mut cut = None;
     // A write that fails (a full disk, say) stops the recording; the error
     // says what is safe.
-    let stopped = |e: DatasetError, saved: &[SavedLine], r: &Recorder| anyhow::anyhow!("{e}; {}", r.stopped_note(saved.len()));
+    let stopped = |e: DatasetError, r: &Recorder| anyhow::anyhow!("{e}; {}", r.stopped_note());
     'record: for task in &tasks {
         let mut env = DrivingEnv::new(Arc::clone(task));
         let rates = task.scenario.rates;
@@ -166,19 +166,19 @@ pub fn run(assets: &Assets, a: &RecordArgs) -> anyhow::Result<()> {
                 bar.set_message(format!("{} · {}", task.scenario.name, persona.name));
                 let index = recorder.next_index();
                 let episode = record_demonstration_until(&mut env, &mut driver, &persona.name, &mut recorder, seed, a.speed, &stop);
-                if episode.map_err(|e| stopped(e, &saved, &recorder))?.is_none() {
+                if episode.map_err(|e| stopped(e, &recorder))?.is_none() {
                     cut = Some(index);
                     break 'record;
                 }
                 // The simulator outruns the disk: a bounded queue, not every frame in memory.
-                recorder.keep_up(RECORD_AHEAD).map_err(|e| stopped(e, &saved, &recorder))?;
+                recorder.keep_up(RECORD_AHEAD).map_err(|e| stopped(e, &recorder))?;
                 bar.inc(1);
                 let events = recorder.poll_events();
-                report(events, &mut saved).map_err(|e| stopped(e, &saved, &recorder))?;
+                report(events, &mut saved).map_err(|e| stopped(e, &recorder))?;
             }
         }
     }
-    let note = recorder.stopped_note(saved.len());
+    let note = recorder.stopped_note();
     let events = recorder.finish().map_err(|e| anyhow::anyhow!("{e}; {note}"))?;
     drop(armed);
     report(events, &mut saved).map_err(|e| anyhow::anyhow!("{e}; {note}"))?;

@@ -240,9 +240,11 @@ fn plan(a: &TrainArgs) -> anyhow::Result<(PathBuf, TrainConfig)> {
         None => anyhow::bail!("--resume continues the run in --out DIR: name that folder"),
     };
     let cfg = resumed_config(a, crate::train::checkpoint::saved_config(&out)?)?;
-    // The run's paths are as they were named where it started.
-    for (id, path) in [("human", &cfg.human_model), ("demos", &cfg.demos)] {
-        if let Some(p) = path.as_ref().filter(|p| !a.given.contains(id) && !p.exists()) {
+    // The run's paths are as they were named where it started. The
+    // demonstrations are read only for online corrections (`driving_parts`).
+    let demos = cfg.demos.as_ref().filter(|_| cfg.corrections.corrector.is_some());
+    for (id, path) in [("human", cfg.human_model.as_ref()), ("demos", demos)] {
+        if let Some(p) = path.filter(|p| !a.given.contains(id) && !p.exists()) {
             anyhow::bail!("{}: no such folder (the run's --{id}, named as where it started; pass --{id} DIR)", p.display());
         }
     }

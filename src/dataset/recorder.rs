@@ -49,6 +49,9 @@ pub struct Recorder {
     next_index: u64,
     /// The index of the first episode this recorder began.
     first_index: u64,
+    /// Episodes of this recorder committed, as its events reported them
+    /// (less those removed again).
+    committed: u64,
     current: Option<u64>,
     frames_in_episode: u64,
     /// One mark per call of [`Recorder::keep_up`] not yet passed by the writer.
@@ -78,6 +81,7 @@ impl Recorder {
             thread: Some(thread),
             next_index,
             first_index: next_index,
+            committed: 0,
             current: None,
             frames_in_episode: 0,
             marks: VecDeque::new(),
@@ -85,13 +89,14 @@ impl Recorder {
     }
 
     /// What is safe when a write failed (a full disk, say), for the end of
-    /// its error message: `saved` episodes (as the events reported them)
-    /// are in the dataset, and what reached the disk of those this recorder
-    /// began after them is in their journals, which the next open recovers.
+    /// its error message: the episodes committed (as the events polled so
+    /// far reported them) are in the dataset, and what reached the disk of
+    /// those this recorder began after them is in their journals, which the
+    /// next open recovers.
     #[must_use]
-    pub fn stopped_note(&self, saved: usize) -> String {
-        let begun = self.current.map_or(self.next_index, |i| i + 1).saturating_sub(self.first_index);
-        let rest = match begun.saturating_sub(saved as u64) {
+    pub fn stopped_note(&self) -> String {
+        let (saved, begun) = (self.committed, self.current.map_or(self.next_index, |i| i + 1).saturating_sub(self.first_index));
+        let rest = match begun.saturating_sub(saved) {
             0 => String::new(),
             1 => ", and what reached the disk of the one episode begun after them is recovered from its journal when the dataset is next opened".to_owned(),
             n => format!(", and what reached the disk of the {n} episodes begun after them is recovered from their journals when the dataset is next opened"),
@@ -232,7 +237,15 @@ impl Recorder {
 
     /// Events reported so far, without waiting.
     pub fn poll_events(&mut self) -> Vec<RecorderEvent> {
-        self.events.try_iter().collect()
+        let events: Vec<RecorderEvent> = self.events.try_iter().collect();
+        for e in &events {
+            match e {
+                RecorderEvent::Saved(_) => self.committed += 1,
+                RecorderEvent::Removed(_) => self.committed = self.committed.saturating_sub(1),
+                RecorderEvent::Discarded(_) | RecorderEvent::Error(_) => {}
+            }
+        }
+        events
     }
 
     /// Waits until the writer has done everything asked so far; returns the events.

@@ -469,7 +469,6 @@ impl CodriveSession {
                 obs: Vec::new(),
                 k: 0,
                 saved: Vec::new(),
-                committed: 0,
                 paused: None,
                 waiting_since: None,
                 parked: false,
@@ -481,7 +480,7 @@ impl CodriveSession {
             }
             c.input.set_force(0.0);
             c.stop.store(true, Ordering::SeqCst);
-            let note = c.recorder.stopped_note(c.committed);
+            let note = c.recorder.stopped_note();
             let fin = c.recorder.finish().map_err(|e| format!("{e}; {note}"));
             r?;
             let mut saved = c.saved;
@@ -559,8 +558,6 @@ struct Control {
     obs: Vec<f32>,
     k: u32,
     saved: Vec<u64>,
-    /// Correction episodes the writer has committed (its events).
-    committed: usize,
     paused: Option<PauseReason>,
     /// When the last control step's result went to the trainer.
     waiting_since: Option<Instant>,
@@ -818,10 +815,8 @@ impl Control {
         self.publish(|s| s.live.input = name);
         while !self.stopping() {
             for ev in self.recorder.poll_events() {
-                match ev {
-                    RecorderEvent::Saved(_) => self.committed += 1,
-                    RecorderEvent::Error(e) => return Err(format!("{e}; {}", self.recorder.stopped_note(self.committed))),
-                    _ => {}
+                if let RecorderEvent::Error(e) = ev {
+                    return Err(format!("{e}; {}", self.recorder.stopped_note()));
                 }
             }
             match self.next_order() {

@@ -295,8 +295,6 @@ struct Loop {
     /// Session episode index (0-based) being driven or next.
     k: u32,
     saved: Vec<u64>,
-    /// Episodes of this session the writer has committed (its events).
-    committed: usize,
     ticks: u64,
     t0: Instant,
     max_lag_s: f64,
@@ -331,7 +329,6 @@ impl Loop {
             phase,
             k: 0,
             saved: Vec::new(),
-            committed: 0,
             ticks: 0,
             t0: Instant::now(),
             max_lag_s: 0.0,
@@ -425,16 +422,10 @@ impl Loop {
     fn drain_recorder(&mut self) -> Result<(), String> {
         for ev in self.recorder.poll_events() {
             let msg = match ev {
-                RecorderEvent::Saved(m) => {
-                    self.committed += 1;
-                    format!("saved episode {} ({}, {} frames)", m.episode_index, m.outcome, m.length)
-                }
-                RecorderEvent::Removed(m) => {
-                    self.committed = self.committed.saturating_sub(1);
-                    format!("removed episode {} to drive it again", m.episode_index)
-                }
+                RecorderEvent::Saved(m) => format!("saved episode {} ({}, {} frames)", m.episode_index, m.outcome, m.length),
+                RecorderEvent::Removed(m) => format!("removed episode {} to drive it again", m.episode_index),
                 RecorderEvent::Discarded(i) => format!("discarded episode {i}"),
-                RecorderEvent::Error(e) => return Err(format!("{e}; {}", self.recorder.stopped_note(self.committed))),
+                RecorderEvent::Error(e) => return Err(format!("{e}; {}", self.recorder.stopped_note())),
             };
             self.note(msg);
         }
@@ -648,7 +639,7 @@ impl Loop {
             f.stop();
         }
         self.input.0.set_force(0.0);
-        let note = self.recorder.stopped_note(self.committed);
+        let note = self.recorder.stopped_note();
         let finished = self.recorder.finish().map_err(|e| format!("{e}; {note}"));
         run?;
         for ev in finished? {
