@@ -464,17 +464,39 @@ fn una_sac_trains_with_corrections_and_evaluates_with_the_reference_rows() {
     let left: Vec<_> =
         std::fs::read_dir(dir.path().join("cut")).map(|d| d.filter_map(Result::ok).map(|e| e.file_name()).collect()).unwrap_or_default();
     assert!(left.is_empty(), "{left:?}");
-    // From another folder the run's relative --human is not there: the
-    // error says to name it; named, the resume goes on.
-    let run = dir.path().join("una");
+    // The run's --human was named relative to where it trained. Its
+    // checkpoint also places it beside the run folder: a study folder moved
+    // whole, or opened from another folder, still finds it.
+    let study = dir.path().join("study");
+    std::fs::create_dir_all(&study).expect("mkdir");
+    for f in ["una", "human"] {
+        std::fs::rename(dir.path().join(f), study.join(f)).expect("move into the study folder");
+    }
+    let o = una(&["eval", "--run", "study/una", "--episodes", "1", "--noise", "none", "--out", "moved", "--json"], dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let doc: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    let used = Path::new(doc["human"].as_str().expect("the human evaluated with"));
+    assert_eq!(used.canonicalize().ok(), study.join("human").canonicalize().ok(), "the run's own human model");
+    let run = study.join("una");
     let run = run.to_str().expect("utf-8 path");
     let elsewhere = dir.path().join("elsewhere");
     std::fs::create_dir_all(&elsewhere).expect("mkdir");
-    assert_clean_error(&una(&["eval", "--run", run, "--episodes", "1", "--out", "e"], &elsewhere), "pass --human MODEL_DIR");
-    assert_clean_error(&una(&["train", "--resume", "--out", run, "--steps", "280"], &elsewhere), "the run's --human");
-    let human = dir.path().join("human");
-    let o = una(&["train", "--resume", "--out", run, "--steps", "280", "--human", human.to_str().expect("utf-8")], &elsewhere);
+    // A run folder copied away from its human model: found neither beside
+    // it nor as named, the errors say to name it; named, the resume goes on.
+    let alone = elsewhere.join("alone");
+    let copied = std::process::Command::new("cp").arg("-r").arg(study.join("una")).arg(&alone).status().expect("cp");
+    assert!(copied.success());
+    let alone = alone.to_str().expect("utf-8 path");
+    assert_clean_error(&una(&["eval", "--run", alone, "--episodes", "1", "--out", "e"], &elsewhere), "pass --human MODEL_DIR");
+    assert_clean_error(&una(&["train", "--resume", "--out", alone, "--steps", "300"], &elsewhere), "the run's --human");
+    let human = study.join("human");
+    let o = una(&["train", "--resume", "--out", alone, "--steps", "300", "--human", human.to_str().expect("utf-8")], &elsewhere);
     assert!(o.status.success(), "{}", stderr(&o));
+    let o = una(&["train", "--resume", "--out", run, "--steps", "280"], &elsewhere);
+    assert!(o.status.success(), "a resume from another folder finds the run's human model: {}", stderr(&o));
+    for f in ["una", "human"] {
+        std::fs::rename(study.join(f), dir.path().join(f)).expect("move back");
+    }
 
     assert_clean_error(
         &una(&["train", "--method", "una-sac", "--scenario", "t1-straight", "--steps", "10", "--out", "x"], dir.path()),

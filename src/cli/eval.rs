@@ -68,7 +68,8 @@ pub fn run(assets: &Assets, a: &EvalArgs) -> anyhow::Result<()> {
     anyhow::ensure!(a.noise_std.is_finite() && a.noise_std >= 0.0, "--noise-std must be a number at least 0, not {}", a.noise_std);
     let device = a.device.device()?;
     let noises = a.noise.iter().map(|n| Noise::parse(n)).collect::<Result<Vec<_>, _>>().map_err(anyhow::Error::msg)?;
-    let cfg = run_config(&a.run)?;
+    let mut cfg = run_config(&a.run)?;
+    crate::train::checkpoint::locate_inputs(&a.run, &mut cfg);
     let spec = EvalSpec {
         episodes: a.episodes,
         seed: if a.seed.seed == 1 { 1000 } else { a.seed.seed },
@@ -97,9 +98,12 @@ pub fn run(assets: &Assets, a: &EvalArgs) -> anyhow::Result<()> {
             }
             (None, Some(path)) => {
                 let model = HumanModel::load(path, &format!("{:016x}", observation_layout_hash()), &device);
-                // The run's path is as it was named where the run started.
+                // The run's model, where its checkpoint places it beside the
+                // run folder, else as it was named where the run started.
                 Some(Box::new(model.map_err(|e| match a.human {
-                    None => anyhow::anyhow!("{e} (the run's human model, named as where it was trained; pass --human MODEL_DIR)"),
+                    None => anyhow::anyhow!(
+                        "{e} (the run's human model, not found beside the run nor as named where it was trained; pass --human MODEL_DIR)"
+                    ),
                     Some(_) => e.into(),
                 })?))
             }

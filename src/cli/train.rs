@@ -239,13 +239,26 @@ fn plan(a: &TrainArgs) -> anyhow::Result<(PathBuf, TrainConfig)> {
         None if a.given.contains("scenarios") || a.given.contains("env") => a.out.dir(&default_out(&env_name(a)?)),
         None => anyhow::bail!("--resume continues the run in --out DIR: name that folder"),
     };
-    let cfg = resumed_config(a, crate::train::checkpoint::saved_config(&out)?)?;
-    // The run's paths are as they were named where it started. The
-    // demonstrations are read only for online corrections (`driving_parts`).
+    let mut cfg = resumed_config(a, crate::train::checkpoint::saved_config(&out)?)?;
+    // The run's own paths (those the command line does not name) where its
+    // checkpoint places them beside the run folder, else as they were named
+    // where it started. The demonstrations are read only for online
+    // corrections (`driving_parts`).
+    let mut found = cfg.clone();
+    crate::train::checkpoint::locate_inputs(&out, &mut found);
+    if !a.given.contains("human") {
+        cfg.human_model = found.human_model;
+    }
+    if !a.given.contains("demos") {
+        cfg.demos = found.demos;
+    }
     let demos = cfg.demos.as_ref().filter(|_| cfg.corrections.corrector.is_some());
     for (id, path) in [("human", cfg.human_model.as_ref()), ("demos", demos)] {
         if let Some(p) = path.filter(|p| !a.given.contains(id) && !p.exists()) {
-            anyhow::bail!("{}: no such folder (the run's --{id}, named as where it started; pass --{id} DIR)", p.display());
+            anyhow::bail!(
+                "{}: no such folder (the run's --{id}, not found beside the run nor as named where it started; pass --{id} DIR)",
+                p.display()
+            );
         }
     }
     Ok((out, cfg))

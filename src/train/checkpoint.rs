@@ -70,6 +70,63 @@ pub struct CheckpointMeta {
     pub human_loss: f64,
     /// The last evaluation.
     pub last_eval: Option<EvalRecord>,
+    /// `config`'s human model and demonstrations as seen from the run
+    /// folder (`config` names them as they were named where the run
+    /// started), so that a study folder moved or opened from elsewhere
+    /// still finds them ([`locate_inputs`]).
+    #[serde(default)]
+    pub inputs_from_run: RunInputs,
+}
+
+/// A run's human model and demonstrations, relative to the run folder.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RunInputs {
+    /// The human model's folder; none without one, or where it was not
+    /// there when the checkpoint was written.
+    pub human_model: Option<PathBuf>,
+    /// The demonstrations' folder, likewise.
+    pub demos: Option<PathBuf>,
+}
+
+impl RunInputs {
+    /// The inputs of `cfg` seen from the run folder `out`.
+    fn of(cfg: &TrainConfig, out: &Path) -> Self {
+        let from_out = |p: &Option<PathBuf>| p.as_deref().and_then(|p| relative_path(out, p));
+        Self { human_model: from_out(&cfg.human_model), demos: from_out(&cfg.demos) }
+    }
+}
+
+/// The path that leads from folder `from` to `to` (both existing), from
+/// their canonical forms: `../models/human` for `study/runs/x` and
+/// `study/models/human`. None where either is missing.
+#[must_use]
+pub fn relative_path(from: &Path, to: &Path) -> Option<PathBuf> {
+    let (from, to) = (std::fs::canonicalize(from).ok()?, std::fs::canonicalize(to).ok()?);
+    let (a, b): (Vec<_>, Vec<_>) = (from.components().collect(), to.components().collect());
+    let common = a.iter().zip(&b).take_while(|(x, y)| x == y).count();
+    let mut path: PathBuf = std::iter::repeat_n(std::path::Component::ParentDir, a.len() - common).collect();
+    path.extend(&b[common..]);
+    Some(if path.as_os_str().is_empty() { PathBuf::from(".") } else { path })
+}
+
+/// Points `cfg`'s human model and demonstrations (named as they were where
+/// the run in `run` started, which may not be here) at folders that exist
+/// from here: each where the run's checkpoint says it lies relative to the
+/// run folder, when it is there (a study folder moved whole, or a run
+/// opened from another folder), else as `cfg` names it. A path that is
+/// found neither way is left as it is, for its reader to report.
+pub fn locate_inputs(run: &Path, cfg: &mut TrainConfig) {
+    let Ok(from_run) = locate(run).and_then(|dir| read_meta(&dir)).map(|m| m.inputs_from_run) else { return };
+    let pick = |named: &mut Option<PathBuf>, rel: Option<PathBuf>| {
+        let (Some(path), Some(rel)) = (named.as_ref(), rel) else { return };
+        let found = run.join(rel);
+        let same = |a: &Path, b: &Path| matches!((std::fs::canonicalize(a), std::fs::canonicalize(b)), (Ok(x), Ok(y)) if x == y);
+        if found.exists() && !same(path, &found) {
+            *named = Some(std::fs::canonicalize(&found).unwrap_or(found));
+        }
+    };
+    pick(&mut cfg.human_model, from_run.human_model);
+    pick(&mut cfg.demos, from_run.demos);
 }
 
 fn ck_err(path: &Path, message: impl Into<String>) -> TrainError {
@@ -115,6 +172,7 @@ where
         interventions_total: t.interventions_total,
         human_loss: t.human_loss,
         last_eval: t.last_eval,
+        inputs_from_run: RunInputs::of(&t.cfg, out),
     };
     let meta_path = tmp.join("meta.json");
     let json = serde_json::to_vec_pretty(&meta).map_err(|e| ck_err(&meta_path, e.to_string()))?;
@@ -314,4 +372,25 @@ pub fn load_agent(out: &Path, env_fingerprint: &str, device: &burn::tensor::Devi
     let mut agent = Agent::with_method(c.method, meta.obs_dim, meta.act_dim, c.sac.clone(), c.shared.clone(), c.seed, device);
     agent.load(&dir, meta.agent.clone()).map_err(|m| ck_err(&dir, m))?;
     Ok((agent, meta))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_relative_path_leads_from_one_folder_to_the_other() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        for d in ["study/runs/x", "study/models/human"] {
+            std::fs::create_dir_all(dir.path().join(d)).expect("mkdir");
+        }
+        let (run, human) = (dir.path().join("study/runs/x"), dir.path().join("study/models/human"));
+        let rel = relative_path(&run, &human).expect("both exist");
+        assert_eq!(rel, Path::new("../../models/human"));
+        assert_eq!(run.join(&rel).canonicalize().ok(), human.canonicalize().ok());
+        assert_eq!(relative_path(&run, &run.join("human")), None, "a folder that is not there");
+        assert_eq!(relative_path(&run, &run), Some(PathBuf::from(".")));
+        std::fs::create_dir_all(run.join("inside")).expect("mkdir");
+        assert_eq!(relative_path(&run, &run.join("inside")), Some(PathBuf::from("inside")));
+    }
 }

@@ -51,6 +51,8 @@ fn train(t: &CodriveTraining, link: &LiveLink) -> Result<Option<EvalRecord>, Str
     let task = std::sync::Arc::clone(link.task());
     let (agent, meta) = load_agent(&t.run, &driving_fingerprint(&task), &device).map_err(|e| e.to_string())?;
     let mut cfg = meta.config.clone();
+    // Its demonstrations, found from here (see `locate_inputs`).
+    super::checkpoint::locate_inputs(&t.run, &mut cfg);
     cfg.steps = t.steps;
     cfg.seed = t.seed;
     cfg.eval_every = 0;
@@ -64,8 +66,16 @@ fn train(t: &CodriveTraining, link: &LiveLink) -> Result<Option<EvalRecord>, Str
         let model = HumanModel::load(&dir, &format!("{:016x}", observation_layout_hash()), &device)
             .map_err(|e| format!("{}: {e}", dir.display()))?;
         parts.human = Some(TrainHuman::Model(Box::new(model)));
-        if let Some(demos) = cfg.demos.as_ref().filter(|d| d.join("meta").is_dir()) {
-            parts.demos = read_demonstrations(demos, &[], 0).map_err(|e| e.to_string())?.train;
+        match cfg.demos.as_ref() {
+            Some(demos) if demos.join("meta").is_dir() => {
+                parts.demos = read_demonstrations(demos, &[], 0).map_err(|e| e.to_string())?.train;
+            }
+            Some(demos) => eprintln!(
+                "codrive: the run's demonstrations ({}) are not found beside the run nor as named where it trained; \
+                 the human model learns from this session's takeovers alone",
+                demos.display()
+            ),
+            None => {}
         }
     }
     parts.corrections = Some(Box::new(LiveCorrections::new(link.clone())));
