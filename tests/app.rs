@@ -171,6 +171,29 @@ fn the_app_refuses_bad_input_before_opening_a_window() {
         let first = err.lines().next().unwrap_or_default();
         assert!(!out.status.success() && first.contains("no display") && first.ends_with(want), "{args:?}: {err}");
     }
+    // A wrong input is reported before the missing display: fixing the
+    // display would only lead to it.
+    let missing = dir.path().join("missing.toml");
+    let missing = missing.to_str().unwrap();
+    let script = format!("script:{missing}.csv");
+    let cases = [
+        (["--input", "wheel:nowhere"], "unknown wheel profile 'nowhere'"),
+        (["--input", &format!("wheel:{missing}")], missing),
+        (["--input", &script], missing),
+    ];
+    for (input, want) in cases {
+        let out = una()
+            .args(["drive", "--driver", "a"])
+            .args(input)
+            .env("XDG_CONFIG_HOME", dir.path())
+            .env_remove("DISPLAY")
+            .env_remove("WAYLAND_DISPLAY")
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        let first = err.lines().next().unwrap_or_default();
+        assert!(!out.status.success() && first.starts_with("error: ") && first.contains(want), "{input:?}: {err}");
+    }
 }
 
 #[test]

@@ -150,6 +150,25 @@ pub fn factory(spec: &InputSpec, assets_dir: &Path, keyboard: &Arc<Mutex<Keyboar
     }
 }
 
+/// Checks what can be checked of `spec` before a window opens (so that a
+/// wrong input is reported first, also where there is no display): a
+/// script that reads and its profile; the wheel profiles `--input wheel`
+/// would pick from, or the one it names. The device itself is opened later.
+///
+/// # Errors
+/// As [`factory`].
+pub fn check(spec: &InputSpec, assets_dir: &Path) -> Result<(), String> {
+    match spec {
+        InputSpec::Keyboard => Ok(()),
+        InputSpec::Script(file, profile) => {
+            ScriptedDevice::open(file).map_err(|e| e.to_string())?;
+            find_profile(assets_dir, profile).map(|_| ()).map_err(|e| e.to_string())
+        }
+        InputSpec::Wheel(Some(named)) => find_profile(assets_dir, named).map(|_| ()).map_err(|e| e.to_string()),
+        InputSpec::Wheel(None) => usable_profiles(assets_dir, None).map(|_| ()),
+    }
+}
+
 /// The profiles `--input wheel` picks its device from (and, without a
 /// profile named, the device's profile: then every file must load; a named
 /// profile is loaded on its own, and its errors are its own).

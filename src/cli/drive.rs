@@ -144,10 +144,7 @@ pub fn run(assets: &Assets, a: &DriveArgs) -> anyhow::Result<()> {
         max_fps: a.frames.max_fps,
         stop: std::sync::Arc::default(),
     };
-    if let InputSpec::Script(file, profile) = &a.input {
-        crate::input::script::ScriptedDevice::open(file)?;
-        find_profile(assets.root(), profile)?;
-    }
+    crate::app::inputs::check(&a.input, assets.root()).map_err(anyhow::Error::msg)?;
     let stop = std::sync::Arc::clone(&opts.stop);
     let r =
         super::interrupt::armed(&stop, || crate::app::run_drive(opts, a.size)).context("catching Ctrl-C")?.map_err(anyhow::Error::msg)?;
@@ -330,10 +327,7 @@ pub fn run_codrive(assets: &Assets, a: &CodriveArgs) -> anyhow::Result<()> {
     let method = check_run(&a.run, &task).map_err(anyhow::Error::msg)?;
     let out = a.out.clone().unwrap_or_else(|| PathBuf::from(format!("{}-codrive", a.run.display())));
     anyhow::ensure!(!out.join("checkpoint").exists(), "{}: a session is already there; choose another --out", out.display());
-    if let InputSpec::Script(file, profile) = &a.input {
-        crate::input::script::ScriptedDevice::open(file)?;
-        find_profile(assets.root(), profile)?;
-    }
+    crate::app::inputs::check(&a.input, assets.root()).map_err(anyhow::Error::msg)?;
     crate::app::check_display("codrive").map_err(anyhow::Error::msg)?;
     let keyboard = std::sync::Arc::new(std::sync::Mutex::new(crate::input::keyboard::KeyboardShared::default()));
     let input = crate::app::inputs::factory(&a.input, assets.root(), &keyboard).map_err(anyhow::Error::msg)?;
