@@ -65,6 +65,14 @@ fn sim_prints_a_table_and_writes_config_episodes_and_trace() {
     let cols = header.split(',').count();
     assert!(trace.lines().skip(1).all(|l| l.split(',').count() == cols));
     assert!(trace.lines().count() > 100);
+    // A write that fails (a file-size limit, as a full disk) leaves no cut
+    // trace and no results that say the simulation ran.
+    let kib = (trace.len() / 2048).max(1) as u32;
+    let args = ["sim", "--scenario", "t1-straight", "--driver", "steady,sporty", "--episodes", "2", "--trace", "cut.csv", "--out", "cut"];
+    assert_clean_error(&una_with_file_limit(kib, &args, dir.path()), "cannot write the trace");
+    for left in ["cut.csv", "cut.csv.tmp", "cut/episodes.csv", "cut/summary.json"] {
+        assert!(!dir.path().join(left).exists(), "{left}");
+    }
 }
 
 #[test]

@@ -280,8 +280,10 @@ fn a_recorded_episode_replays_through_una_script_as_it_was_driven() {
     let script = dir.path().join("ep0.csv");
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_una"))
         .args(["script", "--dataset", sample.to_str().unwrap(), "--episode", "0", "--profile", "g29", "--countdown", "0.5"])
-        .arg("--out")
-        .arg(&script)
+        // A bare file name: written where the command runs.
+        .args(["--out", "ep0.csv"])
+        .current_dir(dir.path())
+        .env("UNA_ASSETS", Path::new(env!("CARGO_MANIFEST_DIR")).join("assets"))
         .output()
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));

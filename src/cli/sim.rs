@@ -93,83 +93,68 @@ pub fn run(assets: &Assets, a: &SimArgs) -> anyhow::Result<()> {
     };
     write_file(&out_dir.join("config.json"), &serde_json::to_string_pretty(&config)?)?;
 
-    let mut trace = match &a.trace {
-        Some(path) => {
-            if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
-                std::fs::create_dir_all(parent).with_context(|| format!("{}: cannot create the trace folder", parent.display()))?;
-            }
-            let f = std::fs::File::create(path).with_context(|| format!("{}: cannot create the trace file", path.display()))?;
-            let mut w = std::io::BufWriter::new(f);
-            let mut header = TRACE_HEADER.to_owned();
-            for n in RewardTerms::NAMES {
-                let _ = write!(header, ",r_{n}");
-            }
-            writeln!(w, "{header},outcome").with_context(|| format!("{}: write failed", path.display()))?;
-            Some((path.clone(), w))
-        }
-        None => None,
-    };
-
-    let mut rows = Vec::new();
-    let mut summary = Vec::new();
-    for task in &tasks {
-        let mut env = DrivingEnv::new(std::sync::Arc::clone(task));
-        let rates = task.scenario.rates;
-        for persona in &personas {
-            let mut driver =
-                ScriptedDriver::new(persona.clone(), rates.control_dt_s(), task.vehicle.wheelbase_m(), task.vehicle.max_wheel_angle_rad());
-            let first = rows.len();
-            for k in 0..a.episodes {
-                let seed = a.seed.seed.wrapping_add(u64::from(k));
-                let mut lines = String::new();
-                let s = run_episode(&mut env, &mut driver, seed, |action, step| {
-                    if trace.is_some() {
-                        let i = &step.info;
-                        let _ = write!(
-                            lines,
-                            "{},{},{k},{seed},{},{:.2},{:.4},{:.4},{:.5},{:.4},{:.4},{:.5},{:.5},{:.5},{:.6}",
-                            task.scenario.name,
-                            persona.name,
-                            i.step,
-                            i.time_s,
-                            i.x_m,
-                            i.y_m,
-                            i.yaw_rad,
-                            i.speed_mps,
-                            i.lateral_offset_m,
-                            i.heading_error_rad,
-                            action[0],
-                            action[1],
-                            step.reward
-                        );
-                        for v in i.terms.values() {
-                            let _ = write!(lines, ",{v:.6}");
+    // The episodes, each one's trace lines (when asked for) written to `trace`.
+    let simulate = |mut trace: Option<&mut dyn std::io::Write>| -> std::io::Result<(Vec<EpisodeRow>, Vec<SummaryRow>)> {
+        let mut rows = Vec::new();
+        let mut summary = Vec::new();
+        for task in &tasks {
+            let mut env = DrivingEnv::new(std::sync::Arc::clone(task));
+            let rates = task.scenario.rates;
+            for persona in &personas {
+                let mut driver = ScriptedDriver::new(
+                    persona.clone(),
+                    rates.control_dt_s(),
+                    task.vehicle.wheelbase_m(),
+                    task.vehicle.max_wheel_angle_rad(),
+                );
+                let first = rows.len();
+                for k in 0..a.episodes {
+                    let seed = a.seed.seed.wrapping_add(u64::from(k));
+                    let mut lines = String::new();
+                    let s = run_episode(&mut env, &mut driver, seed, |action, step| {
+                        if trace.is_some() {
+                            trace_line(&mut lines, &task.scenario.name, &persona.name, k, seed, action, step);
                         }
-                        let _ = writeln!(lines, ",{}", i.outcome.map_or("", |o| o.as_str()));
+                    });
+                    if let Some(w) = trace.as_mut() {
+                        w.write_all(lines.as_bytes())?;
                     }
-                });
-                if let Some((path, w)) = trace.as_mut() {
-                    w.write_all(lines.as_bytes()).with_context(|| format!("{}: write failed", path.display()))?;
+                    rows.push(EpisodeRow { scenario: task.scenario.name.clone(), driver: persona.name.clone(), episode: k, summary: s });
                 }
-                rows.push(EpisodeRow { scenario: task.scenario.name.clone(), driver: persona.name.clone(), episode: k, summary: s });
+                let mine = &rows[first..];
+                let n = f64::from(a.episodes);
+                let mean = |f: fn(&EpisodeSummary) -> f64| mine.iter().map(|r| f(&r.summary)).sum::<f64>() / n;
+                summary.push(SummaryRow {
+                    scenario: task.scenario.name.clone(),
+                    driver: persona.name.clone(),
+                    episodes: a.episodes,
+                    success_rate: mean(|s| if s.outcome == crate::env::Outcome::Success { 1.0 } else { 0.0 }),
+                    mean_return: mean(|s| s.episode_return),
+                    mean_speed_mps: mean(|s| s.mean_speed_mps),
+                    lateral_offset_std_m: mean(|s| s.lateral_offset_std_m),
+                });
             }
-            let mine = &rows[first..];
-            let n = f64::from(a.episodes);
-            let mean = |f: fn(&EpisodeSummary) -> f64| mine.iter().map(|r| f(&r.summary)).sum::<f64>() / n;
-            summary.push(SummaryRow {
-                scenario: task.scenario.name.clone(),
-                driver: persona.name.clone(),
-                episodes: a.episodes,
-                success_rate: mean(|s| if s.outcome == crate::env::Outcome::Success { 1.0 } else { 0.0 }),
-                mean_return: mean(|s| s.episode_return),
-                mean_speed_mps: mean(|s| s.mean_speed_mps),
-                lateral_offset_std_m: mean(|s| s.lateral_offset_std_m),
-            });
         }
-    }
-    if let Some((path, mut w)) = trace {
-        w.flush().with_context(|| format!("{}: write failed", path.display()))?;
-    }
+        Ok((rows, summary))
+    };
+    let (rows, summary) = match &a.trace {
+        // Written aside and renamed: whole or not at all.
+        Some(path) => {
+            let mut done = None;
+            crate::dataset::store::write_atomic_with(path, |w| {
+                let mut header = TRACE_HEADER.to_owned();
+                for n in RewardTerms::NAMES {
+                    let _ = write!(header, ",r_{n}");
+                }
+                writeln!(w, "{header},outcome")?;
+                done = Some(simulate(Some(w))?);
+                Ok(())
+            })
+            .with_context(|| format!("{}: cannot write the trace", path.display()))?;
+            done.unwrap_or_default()
+        }
+        None => simulate(None).context("simulating")?,
+    };
     write_file(&out_dir.join("episodes.csv"), &episodes_csv(&rows))?;
     let report = SimReport { config, out_dir: &out_dir, episodes: &rows, summary: &summary };
     write_file(&out_dir.join("summary.json"), &serde_json::to_string_pretty(&report)?)?;
@@ -180,6 +165,28 @@ pub fn run(assets: &Assets, a: &SimArgs) -> anyhow::Result<()> {
         print!("{}", table(&rows, &summary, &out_dir));
     }
     Ok(())
+}
+
+/// One trace line (a control step) and its newline, appended to `lines`.
+fn trace_line(
+    lines: &mut String,
+    scenario: &str,
+    driver: &str,
+    episode: u32,
+    seed: u64,
+    action: &[f32],
+    step: &crate::env::Step<crate::env::DrivingInfo>,
+) {
+    let i = &step.info;
+    let _ = write!(
+        lines,
+        "{scenario},{driver},{episode},{seed},{},{:.2},{:.4},{:.4},{:.5},{:.4},{:.4},{:.5},{:.5},{:.5},{:.6}",
+        i.step, i.time_s, i.x_m, i.y_m, i.yaw_rad, i.speed_mps, i.lateral_offset_m, i.heading_error_rad, action[0], action[1], step.reward
+    );
+    for v in i.terms.values() {
+        let _ = write!(lines, ",{v:.6}");
+    }
+    let _ = writeln!(lines, ",{}", i.outcome.map_or("", |o| o.as_str()));
 }
 
 /// Writes a result file whole or not at all.

@@ -86,6 +86,12 @@ fn corrupt(path: &Path, message: impl Into<String>) -> DatasetError {
     DatasetError::Corrupt { path: path.to_owned(), message: message.into() }
 }
 
+/// The folder `path` lies in: `.` for a bare file name (whose parent is
+/// the empty path, which no call opens).
+fn folder_of(path: &Path) -> &Path {
+    path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."))
+}
+
 /// Syncs a folder so that a rename inside it survives power loss.
 fn sync_dir(dir: &Path) -> Result<(), DatasetError> {
     File::open(dir).and_then(|d| d.sync_all()).map_err(io_err(dir))
@@ -106,7 +112,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), DatasetError> {
 /// # Errors
 /// [`DatasetError::Io`] naming the file.
 pub fn write_atomic_with(path: &Path, write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>) -> Result<(), DatasetError> {
-    let dir = path.parent().unwrap_or(Path::new("."));
+    let dir = folder_of(path);
     std::fs::create_dir_all(dir).map_err(io_err(dir))?;
     let mut tmp = path.as_os_str().to_owned();
     tmp.push(".tmp");
@@ -217,7 +223,7 @@ fn append_line(path: &Path, committed: u64, line: &[u8]) -> Result<u64, DatasetE
     f.write_all(line).map_err(io_err(path))?;
     f.sync_data().map_err(io_err(path))?;
     if committed == 0 {
-        sync_dir(path.parent().unwrap_or(Path::new(".")))?;
+        sync_dir(folder_of(path))?;
     }
     Ok(committed + line.len() as u64)
 }
