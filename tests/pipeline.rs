@@ -154,3 +154,55 @@ fn ctrl_c_in_the_training_stage_stops_with_a_checkpoint_and_says_how_to_go_on() 
     let meta = json(&dir.path().join("p/runs/una-sac/checkpoint/meta.json"));
     assert!(meta["step"].as_u64().is_some_and(|s| s > 200 && last.contains(&format!("step {s}:"))), "{meta} {last}");
 }
+
+#[test]
+fn a_signal_in_a_stage_that_does_not_catch_it_ends_the_pipeline() {
+    use std::io::BufRead as _;
+    use std::os::unix::process::ExitStatusExt as _;
+    // The recording stage catches SIGINT and SIGTERM (to stop with the
+    // episodes saved); the fitting stage after it keeps their default
+    // action: the signal ends the pipeline there, rather than being lost.
+    let dir = tempfile::tempdir().unwrap();
+    let args = ["pipeline", "--out", "p", "--steps", "400", "--learning-starts", "200", "--demos-per-driver", "1", "--eval-episodes", "1"];
+    let mut child = Command::new(env!("CARGO_BIN_EXE_una"))
+        .args(args)
+        .current_dir(dir.path())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Read on another thread to the end, so that the pipeline's writes to
+    // stderr never fail.
+    let stderr = std::io::BufReader::new(child.stderr.take().unwrap());
+    let (tx, rx) = std::sync::mpsc::channel();
+    let reader = std::thread::spawn(move || {
+        for line in stderr.lines().map_while(Result::ok) {
+            let _ = tx.send(line);
+        }
+    });
+    let mut seen = Vec::new();
+    while let Ok(line) = rx.recv_timeout(std::time::Duration::from_secs(120)) {
+        let fitting = line.starts_with("$ una fit-human");
+        seen.push(line);
+        if fitting {
+            break;
+        }
+    }
+    assert!(seen.last().is_some_and(|l| l.starts_with("$ una fit-human")), "no fitting stage: {seen:?}");
+    assert!(Command::new("kill").args(["-s", "TERM", &child.id().to_string()]).status().unwrap().success());
+    let t0 = std::time::Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        if t0.elapsed().as_secs() > 120 {
+            let _ = child.kill();
+            panic!("SIGTERM in the fitting stage did not end the pipeline");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    };
+    reader.join().unwrap();
+    seen.extend(rx.try_iter());
+    assert_eq!(status.signal(), Some(15), "ended by SIGTERM's default action: {status:?} {seen:?}");
+    assert!(!dir.path().join("p/runs").exists(), "no stage after the fitting ran");
+}

@@ -9,10 +9,18 @@
 //! second signal ends the experiment, and its runs end with it (they are
 //! tied to it, [`super::experiment::PARENT_ENV`]), so that a run is never
 //! killed halfway through the checkpoint the first signal asked for.
+//!
+//! Once a handler has been installed it stays installed (signal-hook cannot
+//! give a signal its default action back), so each signal also gets, on the
+//! first arming, an action that runs the default action (ending the
+//! process) whenever nothing is armed: `una pipeline`'s stages after a
+//! training or a recording (fitting, evaluating) still end on Ctrl-C or
+//! SIGTERM. A signal the process started with ignored (a background job of
+//! a non-interactive shell) stays ignored outside the loops.
 
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex, OnceLock};
 
 use signal_hook::SigId;
 use signal_hook::consts::{SIGINT, SIGTERM};
@@ -40,6 +48,10 @@ impl Interrupt {
     /// # Errors
     /// When a handler cannot be installed.
     pub fn arm_on(flag: Arc<AtomicBool>) -> std::io::Result<Self> {
+        let mut armed = ARMED.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+        default_while_disarmed()?;
+        *armed += 1;
+        disarmed().store(false, Ordering::SeqCst);
         let under_experiment = std::env::var_os(super::experiment::PARENT_ENV).is_some();
         let mut ids = Vec::new();
         for sig in [SIGINT, SIGTERM] {
@@ -62,10 +74,49 @@ impl Interrupt {
 
 impl Drop for Interrupt {
     fn drop(&mut self) {
+        let mut armed = ARMED.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+        *armed = armed.saturating_sub(1);
+        if *armed == 0 {
+            // Before the actions go: a signal meanwhile ends the process
+            // rather than being lost.
+            disarmed().store(true, Ordering::SeqCst);
+        }
         for id in self.ids.drain(..) {
             signal_hook::low_level::unregister(id);
         }
     }
+}
+
+/// How many [`Interrupt`]s are armed in this process.
+static ARMED: Mutex<usize> = Mutex::new(0);
+
+/// Whether none is: then a signal takes its default action.
+fn disarmed() -> &'static Arc<AtomicBool> {
+    static DISARMED: OnceLock<Arc<AtomicBool>> = OnceLock::new();
+    DISARMED.get_or_init(|| Arc::new(AtomicBool::new(true)))
+}
+
+/// Installs, once per process and before any other action, the action of
+/// SIGINT and SIGTERM that runs the default action while nothing is armed
+/// (for each signal the process did not start with ignored).
+fn default_while_disarmed() -> std::io::Result<()> {
+    static DONE: OnceLock<Result<(), String>> = OnceLock::new();
+    let done = DONE.get_or_init(|| {
+        let ignored = ignored_at_start();
+        for sig in [SIGINT, SIGTERM].into_iter().filter(|s| !ignored.contains(s)) {
+            signal_hook::flag::register_conditional_default(sig, Arc::clone(disarmed())).map_err(|e| e.to_string())?;
+        }
+        Ok(())
+    });
+    done.clone().map_err(std::io::Error::other)
+}
+
+/// Which of SIGINT and SIGTERM this process ignores now (its `SigIgn` mask
+/// in `/proc/self/status`; none where that cannot be read).
+fn ignored_at_start() -> Vec<i32> {
+    let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
+    let mask = status.lines().find_map(|l| l.strip_prefix("SigIgn:")).and_then(|m| u64::from_str_radix(m.trim(), 16).ok()).unwrap_or(0);
+    [SIGINT, SIGTERM].into_iter().filter(|s| mask >> (s - 1) & 1 == 1).collect()
 }
 
 /// Runs `f` with the handlers armed on `flag` ([`Interrupt::arm_on`]): the
