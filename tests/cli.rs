@@ -76,6 +76,28 @@ fn sim_prints_a_table_and_writes_config_episodes_and_trace() {
 }
 
 #[test]
+fn a_reader_that_closes_the_output_ends_the_command_quietly() {
+    use std::io::BufRead as _;
+    use std::os::unix::process::ExitStatusExt as _;
+    // `una sim | head -1`: the table is longer than a pipe holds.
+    let dir = tempfile::tempdir().expect("tempdir");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_una"))
+        .args(["sim", "--episodes", "200", "--out", "o"])
+        .current_dir(dir.path())
+        .env("UNA_ASSETS", Path::new(env!("CARGO_MANIFEST_DIR")).join("assets"))
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("una runs");
+    let mut first = String::new();
+    std::io::BufReader::new(child.stdout.take().expect("stdout")).read_line(&mut first).expect("a line");
+    assert!(first.starts_with("scenario"), "{first}");
+    let o = child.wait_with_output().expect("una ends");
+    assert_eq!(o.status.signal(), Some(13), "ended by SIGPIPE, as `head` expects: {:?} {}", o.status, stderr(&o));
+    assert!(stderr(&o).is_empty(), "no panic, no message: {}", stderr(&o));
+}
+
+#[test]
 fn sim_json_is_one_document_and_deterministic() {
     let dir = tempfile::tempdir().expect("tempdir");
     let run = || {

@@ -1,4 +1,4 @@
-//! Ctrl-C (SIGINT) and SIGTERM while a run trains: the first asks the
+//! Signals. Ctrl-C (SIGINT) and SIGTERM while a run trains: the first asks the
 //! training loop to stop after the step in progress, write a checkpoint and
 //! end with an error that says how to resume (so nothing since the last
 //! periodic checkpoint is lost); a second ends the process at once, with
@@ -17,6 +17,8 @@
 //! training or a recording (fitting, evaluating) still end on Ctrl-C or
 //! SIGTERM. A signal the process started with ignored (a background job of
 //! a non-interactive shell) stays ignored outside the loops.
+//!
+//! SIGPIPE: see [`end_quietly_on_closed_pipe`].
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -128,6 +130,19 @@ fn ignored_at_start() -> Vec<i32> {
 pub fn armed<T>(flag: &Arc<AtomicBool>, f: impl FnOnce() -> T) -> std::io::Result<T> {
     let _armed = Interrupt::arm_on(Arc::clone(flag))?;
     Ok(f())
+}
+
+/// Makes a closed standard output or error (`una sim | head`) end the
+/// process quietly, as SIGPIPE's default action does for any Unix tool,
+/// instead of a panic at the next print: Rust starts programs with SIGPIPE
+/// ignored, so a write to a closed pipe fails instead. For the commands
+/// without a window (the app's display connection keeps SIGPIPE ignored,
+/// as its libraries expect).
+///
+/// # Errors
+/// When the handler cannot be installed.
+pub fn end_quietly_on_closed_pipe() -> std::io::Result<()> {
+    signal_hook::flag::register_conditional_default(signal_hook::consts::SIGPIPE, Arc::new(AtomicBool::new(true))).map(|_| ())
 }
 
 /// What [`Interrupted`] advises, after its `; ` and before the run's folder

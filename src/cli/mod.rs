@@ -83,6 +83,19 @@ pub enum Command {
     Bench(bench::BenchArgs),
 }
 
+impl Command {
+    /// Whether this command opens the app's window (`drive`, `calibrate`,
+    /// `replay`, `codrive`).
+    #[must_use]
+    pub fn opens_a_window(&self) -> bool {
+        #[cfg(feature = "app")]
+        if matches!(self, Self::Drive(_) | Self::Calibrate(_) | Self::Replay(_) | Self::Codrive(_)) {
+            return true;
+        }
+        false
+    }
+}
+
 /// Parses a command line (the program's name first), as `Cli::try_parse_from`
 /// does, and also notes which of `una train`'s options it names: a
 /// `--resume` takes the rest from the run it continues.
@@ -116,6 +129,9 @@ where
 /// Any failure, as one chain of context that `main` prints on one line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     experiment::die_with_experiment()?;
+    if !cli.command.opens_a_window() {
+        interrupt::end_quietly_on_closed_pipe().map_err(|e| anyhow::anyhow!("SIGPIPE: {e}"))?;
+    }
     let assets = crate::config::Assets::locate(cli.assets.as_deref())?;
     match cli.command {
         Command::Sim(a) => sim::run(&assets, &a),
