@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use clap::Args;
 
-use super::args::{DeviceArgs, JsonArgs, OutArgs, ScenarioArgs, SeedArgs};
+use super::args::{DeviceArgs, JsonArgs, OutArgs, SeedArgs};
 use crate::config::Assets;
 use crate::drivers::{ScriptedCorrector, ScriptedDriver};
 use crate::env::{DrivingEnv, Env, Pendulum, observation_layout_hash};
@@ -25,8 +25,9 @@ pub struct TrainArgs {
     /// The method: una-sac, una-k1, ula-sac, hil-sac, rpl-sac or sac.
     #[arg(long, default_value = "sac", value_parser = ["sac", "una-sac", "una-k1", "ula-sac", "hil-sac", "rpl-sac"])]
     method: String,
-    #[command(flatten)]
-    scenarios: ScenarioArgs,
+    /// The scenario: a name in assets/scenarios/ or a path to a .toml file.
+    #[arg(long = "scenario", visible_alias = "scenarios", value_delimiter = ',', default_value = "t1-straight")]
+    scenarios: Vec<String>,
     /// Environment steps.
     #[arg(long, default_value_t = 50_000)]
     steps: u64,
@@ -168,12 +169,12 @@ fn env_name(a: &TrainArgs) -> anyhow::Result<String> {
         return Ok("pendulum".to_owned());
     }
     anyhow::ensure!(
-        a.scenarios.scenarios.len() == 1,
+        a.scenarios.len() == 1,
         "train takes one --scenario, not {} ({}); e.g. --scenario t1-straight",
-        a.scenarios.scenarios.len(),
-        a.scenarios.scenarios.join(", ")
+        a.scenarios.len(),
+        a.scenarios.join(", ")
     );
-    Ok(a.scenarios.scenarios[0].clone())
+    Ok(a.scenarios[0].clone())
 }
 
 /// How a resume takes each setting of the run that the command line names
@@ -393,12 +394,17 @@ mod tests {
     /// `una train`'s options that are not settings of the run.
     const NOT_SETTINGS: [&str; 4] = ["resume", "device", "out", "json"];
 
-    fn train_args(extra: &[&str]) -> TrainArgs {
-        let argv = [&["una", "train", "--resume", "--out", "run"], extra].concat();
-        match parse_from(argv).expect("parses").command {
+    /// `una train` with these options.
+    fn parse_train(options: &[&str]) -> TrainArgs {
+        match parse_from([&["una", "train"], options].concat()).expect("parses").command {
             Command::Train(a) => a,
             other => panic!("not train: {other:?}"),
         }
+    }
+
+    /// A resume of `run` with these options.
+    fn train_args(extra: &[&str]) -> TrainArgs {
+        parse_train(&[&["--resume", "--out", "run"], extra].concat())
     }
 
     #[test]
@@ -433,5 +439,14 @@ mod tests {
         let mut want = saved.clone();
         want.sac.hidden = 17;
         assert_eq!(resumed_config(&one, saved).expect("config"), want);
+    }
+
+    #[test]
+    fn a_run_without_a_scenario_named_trains_on_t1_straight_and_two_are_refused() {
+        let args = parse_train;
+        assert_eq!(env_name(&args(&[])).expect("the default"), "t1-straight");
+        assert_eq!(env_name(&args(&["--scenario", "t2-curve"])).expect("named"), "t2-curve");
+        let two = env_name(&args(&["--scenario", "t1-straight,t2-curve"])).expect_err("two");
+        assert!(two.to_string().contains("train takes one --scenario, not 2"), "{two}");
     }
 }
