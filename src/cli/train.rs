@@ -106,6 +106,10 @@ fn config(a: &TrainArgs, env_name: &str) -> anyhow::Result<TrainConfig> {
     }
     cfg.shared.uncertainty = Uncertainty::parse(&a.uncertainty).map_err(anyhow::Error::msg)?;
     anyhow::ensure!(a.components >= 1, "--components must be at least 1");
+    anyhow::ensure!(
+        method == Method::UnaSac || !a.given.contains("components"),
+        "--components is una-sac's number of mixture components; {method}'s actor is one Gaussian"
+    );
     cfg.shared.components = a.components;
     cfg.human_model.clone_from(&a.human);
     cfg.demos.clone_from(&a.demos);
@@ -448,5 +452,16 @@ mod tests {
         assert_eq!(env_name(&args(&["--scenario", "t2-curve"])).expect("named"), "t2-curve");
         let two = env_name(&args(&["--scenario", "t1-straight,t2-curve"])).expect_err("two");
         assert!(two.to_string().contains("train takes one --scenario, not 2"), "{two}");
+    }
+
+    #[test]
+    fn components_are_refused_for_a_method_without_a_mixture() {
+        let cfg = |options: &[&str]| config(&parse_train(options), "t1-straight");
+        assert_eq!(cfg(&["--method", "una-sac", "--components", "2"]).expect("una-sac's").shared.components, 2);
+        for method in ["sac", "una-k1", "ula-sac", "hil-sac", "rpl-sac"] {
+            let e = cfg(&["--method", method, "--components", "3"]).expect_err(method);
+            assert!(e.to_string().contains(&format!("{method}'s actor is one Gaussian")), "{e}");
+            assert!(cfg(&["--method", method]).is_ok(), "{method} without --components");
+        }
     }
 }
