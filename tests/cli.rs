@@ -413,6 +413,7 @@ fn fit_human_on_the_shipped_sample_saves_a_model_with_per_driver_errors() {
     assert_clean_error(&fit("una-run"), "mixture");
     assert_clean_error(&fit("pendulum-run"), "observation layout");
     assert_clean_error(&fit("nowhere"), "neither a human model");
+    assert!(!dir.path().join("h4").exists(), "a bad --init makes no model folder");
 }
 
 #[test]
@@ -548,6 +549,14 @@ fn una_sac_trains_with_corrections_and_evaluates_with_the_reference_rows() {
         "y",
     ];
     assert_clean_error(&una(&bad, dir.path()), "expected scripted:<persona>");
+    // A --demos that is not a dataset leaves no corrections dataset behind
+    // to refuse the corrected command.
+    let mut typo = train.to_vec();
+    let at = typo.iter().position(|a| *a == "--demos").expect("--demos") + 1;
+    typo[at] = "demoz";
+    *typo.last_mut().expect("--out's value") = "typo";
+    assert_clean_error(&una(&typo, dir.path()), "demoz: not a dataset");
+    assert!(!dir.path().join("typo/corrections").exists(), "a corrections dataset was left");
     assert_clean_error(&una(&["eval", "--run", "nowhere"], dir.path()), "is this a run folder");
     assert_clean_error(&una(&["eval", "--run", "una", "--noise", "loud"], dir.path()), "unknown noise setting");
     for std in ["nan", "-0.1", "inf"] {

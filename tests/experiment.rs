@@ -660,6 +660,7 @@ fn bad_experiment_input_is_a_clean_error() {
         &una(&["experiment", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "--run-index", "7"]),
         "--run-index 7: the grid has 2 runs",
     );
+    assert!(!out.exists(), "a bad option makes no experiment folder");
     let o = una(&["experiment", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "--jobs", "0"]);
     assert_clean_error(&o, "--jobs must be at least 1");
     assert!(!out.join("prep").exists(), "nothing recorded with --jobs 0");

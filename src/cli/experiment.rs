@@ -892,6 +892,10 @@ pub fn run(assets: &Assets, a: &ExperimentArgs) -> anyhow::Result<()> {
         return Ok(());
     }
     let out = a.out.clone().unwrap_or_else(|| PathBuf::from("results").join(if a.quick { format!("{stem}-quick") } else { stem }));
+    if let Some(k) = a.run_index {
+        let n = cfg.runs().len();
+        anyhow::ensure!(k < n, "--run-index {k}: the grid has {n} runs (0..{})", n.saturating_sub(1));
+    }
     std::fs::create_dir_all(&out).with_context(|| out.display().to_string())?;
     let exe = std::env::current_exe().context("locating the una binary")?;
     let st = Arc::new(Setup {
@@ -910,13 +914,8 @@ pub fn run(assets: &Assets, a: &ExperimentArgs) -> anyhow::Result<()> {
         return Ok(());
     }
     let runs = st.cfg.runs();
-    let one = match a.run_index {
-        Some(k) => match runs.get(k) {
-            Some(spec) => Some(spec),
-            None => bail!("--run-index {k}: the grid has {} runs (0..{})", runs.len(), runs.len().saturating_sub(1)),
-        },
-        None => None,
-    };
+    // Checked above.
+    let one = a.run_index.and_then(|k| runs.get(k));
     let interrupt = super::interrupt::Interrupt::arm_on(Arc::clone(&st.stop)).context("catching Ctrl-C")?;
     let stopped = |e: anyhow::Error| match e.downcast_ref::<Stopped>() {
         Some(s) => interrupted(&s.to_string()),

@@ -49,13 +49,14 @@ pub fn run(a: &FitHumanArgs) -> anyhow::Result<()> {
     );
     let cfg = HumanFitConfig { seed: a.seed.seed, max_epochs: a.max_epochs, ..HumanFitConfig::default() };
     let out = a.out.dir("human");
-    // Before the fit, not after it: an output that cannot be written fails at once.
-    std::fs::create_dir_all(&out).map_err(|e| anyhow::anyhow!("{}: cannot create the output folder: {e}", out.display()))?;
     let mut model = HumanModel::new(demos.obs_dim, &demos.observation_names, &here, cfg, &device);
     if let Some(init) = &a.init {
         let reference = reference_policy(init, &here, &device)?;
         model.init_from(reference, &init.display().to_string())?;
     }
+    // Before the fit, not after it: an output that cannot be written fails
+    // at once (and after the options are checked: a bad one leaves no folder).
+    std::fs::create_dir_all(&out).map_err(|e| anyhow::anyhow!("{}: cannot create the output folder: {e}", out.display()))?;
     let quiet = a.json.json;
     // Without a validation split the fit measures itself on the training frames.
     let measured = if demos.validation.is_empty() { "training frames after the epoch" } else { "validation" };

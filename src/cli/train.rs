@@ -159,11 +159,13 @@ pub fn driving_parts(
             root.display()
         );
     }
-    let hook = DrivingCorrections::open(&root, &task, Box::new(corrector), spec, keep)?;
-    parts.corrections = Some(Box::new(hook));
+    // The demonstrations first: a bad --demos leaves no corrections dataset
+    // behind to refuse the corrected command.
     if let Some(demos) = &cfg.demos {
         parts.demos = read_demonstrations(demos, &[], 0)?.train;
     }
+    let hook = DrivingCorrections::open(&root, &task, Box::new(corrector), spec, keep)?;
+    parts.corrections = Some(Box::new(hook));
     Ok(parts)
 }
 
