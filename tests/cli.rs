@@ -316,7 +316,10 @@ fn train_writes_its_run_folder_refuses_to_overwrite_and_resumes() {
         &una(&["train", "--env", "pendulum", "--steps", "1", "--eval-episodes", "0", "--out", "z"], dir.path()),
         "--eval-episodes must be at least 1",
     );
-    assert_clean_error(&una(&["train", "--steps", "1", "--out", "y"], dir.path()), "train takes one --scenario, not 2");
+    assert_clean_error(
+        &una(&["train", "--scenario", "t1-straight,t2-curve", "--steps", "1", "--out", "y"], dir.path()),
+        "train takes one --scenario, not 2",
+    );
     // An episode without updates (before learning starts) logs no losses,
     // and sac, which has no σ_h, none at any step (blank in the CSV, null
     // in the JSON lines), rather than zeros a plot would show.

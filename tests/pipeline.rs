@@ -124,18 +124,23 @@ fn the_pipeline_runs_every_stage_then_skips_them_resumes_to_the_same_numbers_and
     assert_eq!(read(&meta), "{ truncated", "the checkpoint was touched");
 }
 
-#[test]
-fn ctrl_c_in_the_training_stage_stops_with_a_checkpoint_and_says_how_to_go_on() {
-    let dir = tempfile::tempdir().unwrap();
-    let args =
-        ["pipeline", "--out", "p", "--steps", "1000000", "--learning-starts", "200", "--demos-per-driver", "1", "--eval-episodes", "1"];
-    let child = Command::new(env!("CARGO_BIN_EXE_una"))
+/// `una pipeline` into `p` under `cwd` at the reduced scale, training for
+/// `steps`, its stderr piped.
+fn spawn_pipeline(cwd: &Path, steps: &str) -> std::process::Child {
+    let args = ["pipeline", "--out", "p", "--steps", steps, "--learning-starts", "200", "--demos-per-driver", "1", "--eval-episodes", "1"];
+    Command::new(env!("CARGO_BIN_EXE_una"))
         .args(args)
-        .current_dir(dir.path())
+        .current_dir(cwd)
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::piped())
         .spawn()
-        .unwrap();
+        .unwrap()
+}
+
+#[test]
+fn ctrl_c_in_the_training_stage_stops_with_a_checkpoint_and_says_how_to_go_on() {
+    let dir = tempfile::tempdir().unwrap();
+    let child = spawn_pipeline(dir.path(), "1000000");
     // una-sac trains first; once an episode with updates is logged, Ctrl-C.
     let metrics = dir.path().join("p/runs/una-sac/metrics.csv");
     let t0 = std::time::Instant::now();
@@ -163,14 +168,7 @@ fn a_signal_in_a_stage_that_does_not_catch_it_ends_the_pipeline() {
     // episodes saved); the fitting stage after it keeps their default
     // action: the signal ends the pipeline there, rather than being lost.
     let dir = tempfile::tempdir().unwrap();
-    let args = ["pipeline", "--out", "p", "--steps", "400", "--learning-starts", "200", "--demos-per-driver", "1", "--eval-episodes", "1"];
-    let mut child = Command::new(env!("CARGO_BIN_EXE_una"))
-        .args(args)
-        .current_dir(dir.path())
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut child = spawn_pipeline(dir.path(), "400");
     // Read on another thread to the end, so that the pipeline's writes to
     // stderr never fail.
     let stderr = std::io::BufReader::new(child.stderr.take().unwrap());
