@@ -151,8 +151,10 @@ fn the_app_drives_records_and_shows_the_hud_and_the_road() {
 #[test]
 fn the_app_refuses_bad_input_before_opening_a_window() {
     let dir = tempfile::tempdir().unwrap();
-    let cases: [(&[&str], &str); 4] = [
+    let busy = concat!(env!("CARGO_MANIFEST_DIR"), "/src");
+    let cases: [(&[&str], &str); 5] = [
         (&["drive", "--autostart"], "--autostart needs --driver"),
+        (&["drive", "--dataset", busy], "not an empty folder to make one in"),
         (&["drive", "--input", "mouse"], "unknown input 'mouse'"),
         (&["drive", "--driver", "a", "--input", "script:/nonexistent.csv"], "/nonexistent.csv"),
         (&["drive", "--scenario", "t9-nowhere"], "unknown scenario 't9-nowhere'"),

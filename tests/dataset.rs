@@ -291,6 +291,41 @@ fn appending_checks_features_and_a_second_writer_is_refused() {
     Store::open(dir.path()).unwrap().validate().unwrap();
 }
 
+#[test]
+fn a_dataset_is_made_only_in_a_new_or_empty_folder() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = dataset_spec(&tasks()).unwrap();
+    let refused = |root: &Path| matches!(Recorder::open(root, &spec), Err(DatasetError::NotEmpty(_)));
+    // Among other files (`--out .`, a run's folder): refused, nothing added.
+    let busy = dir.path().join("busy");
+    std::fs::create_dir_all(&busy).unwrap();
+    std::fs::write(busy.join("notes.txt"), "mine").unwrap();
+    assert!(refused(&busy));
+    assert!(!busy.join("meta").exists() && !busy.join(".lock").exists());
+    let file = dir.path().join("a-file");
+    std::fs::write(&file, "x").unwrap();
+    assert!(refused(&file));
+    // A dataset whose info.json is gone is not written over: its episodes stay.
+    let lost = dir.path().join("lost");
+    small_dataset(&lost);
+    std::fs::remove_file(lost.join("meta/info.json")).unwrap();
+    assert!(refused(&lost));
+    assert!(lost.join("data/chunk-000/episode_000000.parquet").is_file());
+    // What a creation cut short leaves, a new folder, an empty one: made.
+    let cut = dir.path().join("cut");
+    std::fs::create_dir_all(cut.join("meta")).unwrap();
+    std::fs::write(cut.join(".lock"), "").unwrap();
+    std::fs::write(cut.join("meta/info.json.tmp"), "{ half").unwrap();
+    let empty = dir.path().join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    for root in [cut, dir.path().join("new/nested"), empty] {
+        let mut rec = Recorder::open(&root, &spec).unwrap_or_else(|e| panic!("{}: {e}", root.display()));
+        drive_and_push(&mut rec, "t1-straight", 1, 20);
+        rec.finish().unwrap();
+        Store::open(&root).unwrap().validate().unwrap();
+    }
+}
+
 fn small_dataset(dir: &Path) {
     let spec = dataset_spec(&tasks()).unwrap();
     let mut rec = Recorder::open(dir, &spec).unwrap();

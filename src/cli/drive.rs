@@ -126,6 +126,7 @@ pub fn run(assets: &Assets, a: &DriveArgs) -> anyhow::Result<()> {
     }
     // Bad names fail here, before a window opens.
     assets.task(&a.scenario)?;
+    crate::dataset::store::check_can_hold(&a.dataset)?;
     let opts = DriveOptions {
         assets: assets.clone(),
         driver: a.driver.clone(),
@@ -222,7 +223,7 @@ pub struct ReplayArgs {
     /// Episode index.
     #[arg(long, default_value_t = 0)]
     episode: u64,
-    /// Playback speed (0.25 … 8).
+    /// Playback speed, 1 as recorded (0.01 … 100; the window offers 0.25 … 8).
     #[arg(long, default_value_t = 1.0)]
     speed: f64,
     /// Camera: driver, chase or bev.

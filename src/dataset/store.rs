@@ -44,6 +44,10 @@ pub enum DatasetError {
     /// The folder has no `meta/info.json`.
     #[error("{0}: not a dataset (no meta/info.json)")]
     NotADataset(PathBuf),
+    /// A new dataset was to be made in a folder that holds other things
+    /// (or in a file).
+    #[error("{0}: not a dataset, and not an empty folder to make one in: record into a new or empty folder")]
+    NotEmpty(PathBuf),
     /// A file is not what it should be.
     #[error("{path}: corrupt: {message}")]
     Corrupt {
@@ -90,6 +94,30 @@ fn corrupt(path: &Path, message: impl Into<String>) -> DatasetError {
 /// the empty path, which no call opens).
 fn folder_of(path: &Path) -> &Path {
     path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."))
+}
+
+/// Checks that `root` holds a dataset or can be made one: a dataset is made
+/// only in a new or empty folder, or one that a creation cut short left (its
+/// lock, `meta/` and the temporary info.json), not among other files
+/// (`--out .`, a run's folder, a dataset whose info.json is gone).
+///
+/// # Errors
+/// [`DatasetError::NotEmpty`].
+pub fn check_can_hold(root: &Path) -> Result<(), DatasetError> {
+    if root.exists() && !root.join("meta/info.json").is_file() && !only_a_start(root) {
+        return Err(DatasetError::NotEmpty(root.to_owned()));
+    }
+    Ok(())
+}
+
+/// Whether `root` is a folder holding nothing but what the start of a
+/// dataset's creation makes before `meta/info.json`.
+fn only_a_start(root: &Path) -> bool {
+    let names = |dir: &Path| -> Option<Vec<std::ffi::OsString>> {
+        Some(std::fs::read_dir(dir).ok()?.filter_map(Result::ok).map(|e| e.file_name()).collect())
+    };
+    let (Some(top), meta) = (names(root), names(&root.join("meta"))) else { return false };
+    top.iter().all(|n| n == ".lock" || n == "meta") && meta.unwrap_or_default().iter().all(|n| n == "info.json.tmp")
 }
 
 /// Syncs a folder so that a rename inside it survives power loss.
@@ -377,6 +405,7 @@ impl Store {
         let lock = if root.join("meta/info.json").is_file() {
             Self::lock(root)?
         } else {
+            check_can_hold(root)?;
             std::fs::create_dir_all(root.join("meta")).map_err(io_err(root))?;
             let lock = Self::lock(root)?;
             let info = spec.new_info();
