@@ -562,6 +562,7 @@ fn una_sac_trains_with_corrections_and_evaluates_with_the_reference_rows() {
     assert!(!dir.path().join("typo/corrections").exists(), "a corrections dataset was left");
     assert_clean_error(&una(&["eval", "--run", "nowhere"], dir.path()), "is this a run folder");
     assert_clean_error(&una(&["eval", "--run", "una", "--noise", "loud"], dir.path()), "unknown noise setting");
+    assert_clean_error(&una(&["eval", "--run", "una", "--noise", "hn,none,HN"], dir.path()), "--noise names the HN setting twice");
     for std in ["nan", "-0.1", "inf"] {
         let arg = format!("--noise-std={std}");
         assert_clean_error(&una(&["eval", "--run", "una", &arg], dir.path()), "--noise-std must be a number at least 0");

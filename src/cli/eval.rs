@@ -68,6 +68,9 @@ pub fn run(assets: &Assets, a: &EvalArgs) -> anyhow::Result<()> {
     anyhow::ensure!(a.noise_std.is_finite() && a.noise_std >= 0.0, "--noise-std must be a number at least 0, not {}", a.noise_std);
     let device = a.device.device()?;
     let noises = a.noise.iter().map(|n| Noise::parse(n)).collect::<Result<Vec<_>, _>>().map_err(anyhow::Error::msg)?;
+    if let Some((_, n)) = noises.iter().enumerate().find(|(i, n)| noises[..*i].contains(n)) {
+        anyhow::bail!("--noise names the {} setting twice", n.as_str());
+    }
     let mut cfg = run_config(&a.run)?;
     crate::train::checkpoint::locate_inputs(&a.run, &mut cfg);
     let spec = EvalSpec {

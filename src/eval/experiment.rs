@@ -166,6 +166,23 @@ impl ExperimentConfig {
         if self.methods.is_empty() || self.scenarios.is_empty() || self.seeds.is_empty() {
             return bad("methods, scenarios and seeds must not be empty".into());
         }
+        // A list that names one twice would give two runs one folder (or
+        // one evaluation two rows).
+        let noises: Vec<_> = self.noise.iter().filter_map(|n| super::Noise::parse(n).ok()).collect();
+        let seeds = [&self.seeds, &self.quick.seeds].map(|s| s.iter().map(u64::to_string).collect::<Vec<_>>());
+        for (list, items) in [
+            ("methods", self.methods.clone()),
+            ("scenarios", self.scenarios.clone()),
+            ("seeds", seeds[0].clone()),
+            ("[quick] seeds", seeds[1].clone()),
+            ("estimator_methods", self.estimator_methods.clone()),
+            ("estimators", self.estimators.clone()),
+            ("noise", noises.iter().map(|n| n.as_str().to_owned()).collect()),
+        ] {
+            if let Some((_, twice)) = items.iter().enumerate().find(|(i, x)| items[..*i].contains(x)) {
+                return bad(format!("{list} names {twice} twice"));
+            }
+        }
         if self.steps <= self.learning_starts || self.quick.steps <= self.quick.learning_starts {
             return bad("steps must exceed learning_starts (also in [quick])".into());
         }
@@ -464,6 +481,9 @@ mod tests {
             (&|c: &mut ExperimentConfig| c.noise_std = f32::NAN, "noise_std must be"),
             (&|c: &mut ExperimentConfig| c.quick.hidden = Some(0), "hidden and batch_size"),
             (&|c: &mut ExperimentConfig| c.batch_size = Some(0), "hidden and batch_size"),
+            (&|c: &mut ExperimentConfig| c.seeds = vec![1, 2, 1], "seeds names 1 twice"),
+            (&|c: &mut ExperimentConfig| c.methods.push("sac".into()), "methods names sac twice"),
+            (&|c: &mut ExperimentConfig| c.noise = vec!["hn".into(), "HN".into()], "noise names HN twice"),
         ] {
             let mut c = cfg();
             change(&mut c);
