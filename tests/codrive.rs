@@ -155,8 +155,7 @@ fn a_write_that_fails_ends_the_session_saying_what_is_safe() {
     let dir = tempfile::tempdir().unwrap();
     let task = common::task("t1-straight");
     let corrections = dir.path().join("corrections");
-    std::fs::create_dir_all(corrections.join("data")).unwrap();
-    std::fs::write(corrections.join("data/chunk-000"), "not a folder").unwrap();
+    common::dataset_that_cannot_commit(&corrections, &task);
     let ev = |code: u16, value: f64| TimedEvent { t_s: 0.0, event: RawEvent::Axis { code, value } };
     let (input, cfg) = g29_session(vec![ev(0, 32767.5), ev(2, 255.0)], &task, 0.1, corrections.clone());
     let steps = 20u64;

@@ -210,8 +210,7 @@ fn bad_input_gives_errors_and_keeps_what_was_recorded() {
     // stops with what is safe, and the next open recovers the episode from
     // its journal.
     let blocked = dir.path().join("blocked");
-    std::fs::create_dir_all(blocked.join("data")).unwrap();
-    std::fs::write(blocked.join("data/chunk-000"), "not a folder").unwrap();
+    common::dataset_that_cannot_commit(&blocked, &task);
     let s = LiveSession::start(config(&task, &blocked, 2), scripted(Vec::new())).expect("the dataset opens");
     while !s.is_finished() {
         std::thread::sleep(Duration::from_millis(5));

@@ -114,3 +114,12 @@ pub fn force_recording_input(
         Ok(Box::new(una::input::DeviceInput::new(dev, profile)) as Box<dyn una::input::InputSource>)
     })
 }
+
+/// An empty dataset for `task` at `root` whose chunk folder is a file, so
+/// that committing its first episode fails as a full disk would.
+pub fn dataset_that_cannot_commit(root: &Path, task: &Arc<Task>) {
+    let spec = una::session::dataset_spec(std::slice::from_ref(task)).expect("spec");
+    una::dataset::Recorder::open(root, &spec).expect("a new dataset").finish().expect("closed");
+    std::fs::create_dir_all(root.join("data")).expect("data/");
+    std::fs::write(root.join("data/chunk-000"), "not a folder").expect("chunk-000 as a file");
+}
