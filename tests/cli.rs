@@ -412,6 +412,17 @@ fn fit_human_on_the_shipped_sample_saves_a_model_with_per_driver_errors() {
         let doc: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
         assert_eq!(doc["meta"]["reference"], init);
     }
+    // Over a human model (h3, twice above), but not among other files.
+    for other in ["sac-run", "sac-run/checkpoint", "demos"] {
+        let o = una(&["fit-human", "--demos", "demos", "--max-epochs", "1", "--out", other], dir.path());
+        assert_clean_error(&o, "neither a human model nor an empty folder");
+    }
+    assert!(!dir.path().join("sac-run/model.bpk").exists() && !dir.path().join("demos/meta.json").exists());
+    // What a save cut short left (the weights, no meta.json yet) is fitted over.
+    std::fs::create_dir_all(dir.path().join("cut")).expect("mkdir");
+    std::fs::write(dir.path().join("cut/model.bpk"), "half").expect("write");
+    let o = una(&["fit-human", "--demos", "demos", "--max-epochs", "1", "--out", "cut"], dir.path());
+    assert!(o.status.success() && dir.path().join("cut/meta.json").is_file(), "{}", stderr(&o));
     let fit = |init: &str| una(&["fit-human", "--demos", "demos", "--max-epochs", "1", "--init", init, "--out", "h4"], dir.path());
     assert_clean_error(&fit("una-run"), "mixture");
     assert_clean_error(&fit("pendulum-run"), "observation layout");

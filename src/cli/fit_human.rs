@@ -54,6 +54,7 @@ pub fn run(a: &FitHumanArgs) -> anyhow::Result<()> {
         let reference = reference_policy(init, &here, &device)?;
         model.init_from(reference, &init.display().to_string())?;
     }
+    check_model_folder(&out)?;
     // Before the fit, not after it: an output that cannot be written fails
     // at once (and after the options are checked: a bad one leaves no folder).
     std::fs::create_dir_all(&out).map_err(|e| anyhow::anyhow!("{}: cannot create the output folder: {e}", out.display()))?;
@@ -90,5 +91,27 @@ pub fn run(a: &FitHumanArgs) -> anyhow::Result<()> {
         }
         println!("  {:<11} {:.5}\nsaved to {}", "all", model.meta.validation_loss, out.display());
     }
+    Ok(())
+}
+
+/// A model is saved into a new or empty folder, over a human model, or over
+/// what a save cut short left (only its own files): never among other files
+/// (a dataset, a run, a checkpoint, `.`), whose own `meta.json` it would
+/// replace.
+fn check_model_folder(out: &std::path::Path) -> anyhow::Result<()> {
+    let Ok(entries) = std::fs::read_dir(out) else {
+        anyhow::ensure!(!out.exists(), "{}: not a folder", out.display());
+        return Ok(());
+    };
+    let own = |name: &std::ffi::OsStr| name.to_str().is_some_and(|n| n.starts_with("model.bpk") || n.starts_with("meta.json"));
+    if entries.filter_map(Result::ok).all(|e| own(&e.file_name())) && !out.join("meta.json").exists() {
+        return Ok(());
+    }
+    let meta = std::fs::read_to_string(out.join("meta.json")).ok().and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok());
+    anyhow::ensure!(
+        meta.is_some_and(|m| m["format"].as_str() == Some(crate::train::human::HUMAN_MODEL_FORMAT)),
+        "{}: neither a human model nor an empty folder: fit into a new or empty --out (or over a human model)",
+        out.display()
+    );
     Ok(())
 }
