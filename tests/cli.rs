@@ -6,13 +6,15 @@
 use std::path::Path;
 use std::process::{Command, Output};
 
+/// `una ARGS` in `cwd`, on the source tree's assets.
+fn una_command(args: &[&str], cwd: &Path) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_una"));
+    c.args(args).current_dir(cwd).env("UNA_ASSETS", Path::new(env!("CARGO_MANIFEST_DIR")).join("assets"));
+    c
+}
+
 fn una(args: &[&str], cwd: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_una"))
-        .args(args)
-        .current_dir(cwd)
-        .env("UNA_ASSETS", Path::new(env!("CARGO_MANIFEST_DIR")).join("assets"))
-        .output()
-        .expect("run una")
+    una_command(args, cwd).output().expect("run una")
 }
 
 /// `una` with no file it writes allowed past `kib` KiB, as a full disk
@@ -81,10 +83,7 @@ fn a_reader_that_closes_the_output_ends_the_command_quietly() {
     use std::os::unix::process::ExitStatusExt as _;
     // `una sim | head -1`: the table is longer than a pipe holds.
     let dir = tempfile::tempdir().expect("tempdir");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_una"))
-        .args(["sim", "--episodes", "200", "--out", "o"])
-        .current_dir(dir.path())
-        .env("UNA_ASSETS", Path::new(env!("CARGO_MANIFEST_DIR")).join("assets"))
+    let mut child = una_command(&["sim", "--episodes", "200", "--out", "o"], dir.path())
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
         .spawn()
@@ -738,11 +737,8 @@ fn ctrl_c_while_recording_saves_every_episode_begun() {
     // At 10x real time an episode takes about 2 s, so the signal lands in
     // the middle of the third.
     let args = ["record", "--headless", "--driver", "steady", "--scenario", "t1-straight", "--episodes", "1000", "--speed", "10"];
-    let mut child = Command::new(env!("CARGO_BIN_EXE_una"))
-        .args(args)
+    let mut child = una_command(&args, dir.path())
         .args(["--out", "demos"])
-        .current_dir(dir.path())
-        .env("UNA_ASSETS", Path::new(env!("CARGO_MANIFEST_DIR")).join("assets"))
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
         .spawn()
