@@ -358,6 +358,29 @@ fn train_writes_its_run_folder_refuses_to_overwrite_and_resumes() {
 }
 
 #[test]
+fn a_resume_that_cannot_write_leaves_the_runs_metrics_as_they_were() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let base = ["train", "--env", "pendulum", "--learning-starts", "200", "--eval-every", "0", "--eval-episodes", "1", "--out", "run"];
+    let o = una(&[&base[..], &["--steps", "1000"]].concat(), dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let read = |name: &str| std::fs::read_to_string(dir.path().join("run").join(name)).expect(name);
+    let (csv, jsonl) = (read("metrics.csv"), read("metrics.jsonl"));
+    assert!(read("config.json").len() < 2048 && jsonl.len() > 2048, "the limit falls between config.json and metrics.jsonl");
+    // A resume rewrites each metrics file with the rows up to its
+    // checkpoint; a write that fails there (a 2 KiB file-size limit, as a
+    // full disk) must not cut the history the run already has.
+    let o = una_with_file_limit(2, &[&base[..], &["--steps", "1200", "--resume"]].concat(), dir.path());
+    assert_clean_error(&o, "metrics.jsonl");
+    assert!(read("metrics.csv") == csv && read("metrics.jsonl") == jsonl, "the metrics changed");
+    let left: Vec<_> = std::fs::read_dir(dir.path().join("run")).expect("read").filter_map(Result::ok).map(|e| e.file_name()).collect();
+    assert!(!left.iter().any(|n| n.to_string_lossy().ends_with(".tmp")), "{left:?}");
+    // Without the limit the same resume goes on from the whole history.
+    let o = una(&[&base[..], &["--steps", "1200", "--resume"]].concat(), dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(read("metrics.csv").lines().count(), csv.lines().count() + 1, "one more episode of 200 steps");
+}
+
+#[test]
 fn fit_human_on_the_shipped_sample_saves_a_model_with_per_driver_errors() {
     let dir = tempfile::tempdir().expect("tempdir");
     let sample = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/demos-sample");

@@ -121,7 +121,10 @@ fn only_a_start(root: &Path) -> bool {
 }
 
 /// Syncs a folder so that a rename inside it survives power loss.
-fn sync_dir(dir: &Path) -> Result<(), DatasetError> {
+///
+/// # Errors
+/// [`DatasetError::Io`] naming the folder.
+pub fn sync_dir(dir: &Path) -> Result<(), DatasetError> {
     File::open(dir).and_then(|d| d.sync_all()).map_err(io_err(dir))
 }
 

@@ -151,8 +151,10 @@ where
         Some(c) => c.committed().map_err(|e| ck_err(&tmp, format!("corrections: {e}")))?,
         None => 0,
     };
+    // Synced like the networks' files (burn-pack syncs each), so that the
+    // renames below never leave a checkpoint whose buffer a power loss cut.
     let replay = tmp.join("replay.bin");
-    std::fs::write(&replay, t.replay.to_bytes()).map_err(|e| ck_err(&replay, e.to_string()))?;
+    crate::dataset::store::write_atomic(&replay, &t.replay.to_bytes()).map_err(|e| super::trainer::dataset_io_err(&replay, e))?;
     let meta = CheckpointMeta {
         format: CHECKPOINT_FORMAT.into(),
         format_version: format!("{}.{}", CHECKPOINT_VERSION.0, CHECKPOINT_VERSION.1),
@@ -182,6 +184,7 @@ where
         std::fs::rename(&final_dir, &old).map_err(|e| ck_err(&final_dir, e.to_string()))?;
     }
     std::fs::rename(&tmp, &final_dir).map_err(|e| ck_err(&final_dir, e.to_string()))?;
+    crate::dataset::store::sync_dir(out).map_err(|e| super::trainer::dataset_io_err(out, e))?;
     let _ = std::fs::remove_dir_all(&old);
     Ok(())
 }

@@ -464,13 +464,18 @@ pub(super) struct Metrics {
 fn write_config(dir: &Path, cfg: &TrainConfig) -> Result<(), TrainError> {
     let p = dir.join("config.json");
     let text = serde_json::to_string_pretty(cfg).unwrap_or_default();
-    crate::dataset::store::write_atomic(&p, text.as_bytes()).map_err(|e| TrainError::Io {
-        path: p.clone(),
+    crate::dataset::store::write_atomic(&p, text.as_bytes()).map_err(|e| dataset_io_err(&p, e))
+}
+
+/// A failed [`crate::dataset::store::write_atomic`] of `path` as a training error.
+pub(super) fn dataset_io_err(path: &Path, e: crate::dataset::DatasetError) -> TrainError {
+    TrainError::Io {
+        path: path.to_owned(),
         message: match e {
             crate::dataset::DatasetError::Io { message, .. } => message,
             other => other.to_string(),
         },
-    })
+    }
 }
 
 fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> TrainError + '_ {
@@ -480,20 +485,26 @@ fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> TrainError + '_ {
 impl Metrics {
     /// Opens the metrics files; when `resume_at` is given, keeps the rows up
     /// to that step (written before the checkpoint) and appends after them.
+    /// The kept rows are written aside and renamed over the file, so that a
+    /// resume that fails or is killed there leaves the run's history whole.
     fn create(dir: &Path, resume_at: Option<u64>) -> Result<Self, TrainError> {
         std::fs::create_dir_all(dir).map_err(io_err(dir))?;
         let open = |name: &str, header: Option<&str>| -> Result<std::io::BufWriter<std::fs::File>, TrainError> {
             let p = dir.join(name);
-            let kept = match resume_at {
-                Some(step) => keep_rows_up_to(&p, step, header.is_some()),
-                None => String::new(),
+            let mut start = header.map(|h| format!("{h}\n")).unwrap_or_default();
+            let file = match resume_at {
+                Some(step) => {
+                    start.push_str(&keep_rows_up_to(&p, step, header.is_some()));
+                    crate::dataset::store::write_atomic(&p, start.as_bytes()).map_err(|e| dataset_io_err(&p, e))?;
+                    std::fs::OpenOptions::new().append(true).open(&p).map_err(io_err(&p))?
+                }
+                None => {
+                    let mut f = std::fs::File::create(&p).map_err(io_err(&p))?;
+                    f.write_all(start.as_bytes()).map_err(io_err(&p))?;
+                    f
+                }
             };
-            let mut w = std::io::BufWriter::new(std::fs::File::create(&p).map_err(io_err(&p))?);
-            if let Some(h) = header {
-                writeln!(w, "{h}").map_err(io_err(&p))?;
-            }
-            w.write_all(kept.as_bytes()).map_err(io_err(&p))?;
-            Ok(w)
+            Ok(std::io::BufWriter::new(file))
         };
         Ok(Self {
             dir: dir.to_owned(),
