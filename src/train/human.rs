@@ -199,6 +199,12 @@ pub struct HumanModelMeta {
     /// actor, else the reference policy it was copied from.
     #[serde(default)]
     pub reference: Option<String>,
+    /// CRC-32 of the `model.bpk` saved with this metadata. The two files
+    /// are written one after the other, so a save cut short between them
+    /// (a refit killed) would pair new weights with the old metadata; the
+    /// load sees the mismatch instead. `None` in models saved before it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub model_crc32: Option<u32>,
 }
 
 /// A number that JSON holds as `null` where it was NaN (serde_json writes
@@ -281,6 +287,7 @@ impl HumanModel {
                 validation_loss_per_driver: BTreeMap::new(),
                 frames_seen: 0,
                 reference: None,
+                model_crc32: None,
             },
             rng,
         }
@@ -441,8 +448,10 @@ impl HumanModel {
         std::fs::create_dir_all(dir).map_err(|e| err(dir, e.to_string()))?;
         let model = dir.join("model.bpk");
         self.net.clone().save_file(&model).map_err(|e| err(&model, e.to_string()))?;
+        let weights = std::fs::read(&model).map_err(|e| err(&model, e.to_string()))?;
         let meta = dir.join("meta.json");
-        let json = serde_json::to_vec_pretty(&self.meta).map_err(|e| err(&meta, e.to_string()))?;
+        let saved = HumanModelMeta { model_crc32: Some(crc32fast::hash(&weights)), ..self.meta.clone() };
+        let json = serde_json::to_vec_pretty(&saved).map_err(|e| err(&meta, e.to_string()))?;
         crate::dataset::store::write_atomic(&meta, &json).map_err(|e| err(&meta, e.to_string()))
     }
 
@@ -475,6 +484,15 @@ impl HumanModel {
         }
         let mut m = Self::with_mask(meta.obs_dim, meta.masked_indices.clone(), observation_layout_hash, meta.config.clone(), device);
         let model = dir.join("model.bpk");
+        if let Some(crc) = meta.model_crc32 {
+            let weights = std::fs::read(&model).map_err(|e| err(&model, e.to_string()))?;
+            if crc32fast::hash(&weights) != crc {
+                return Err(err(
+                    &model,
+                    "is not the one meta.json was saved with (a save was cut short between the two): fit the model again".into(),
+                ));
+            }
+        }
         m.net = m.net.clone().try_load_file(&model).map_err(|e| err(&model, e.to_string()))?;
         let bad = super::nets::non_finite_parameters(&m.net);
         if bad > 0 {
@@ -632,5 +650,27 @@ mod tests {
         m.save(dir.path()).expect("save");
         let e = HumanModel::load(dir.path(), "layout", &device).err().map(|e| e.to_string()).unwrap_or_default();
         assert!(e.contains("model.bpk") && e.contains("NaN"), "{e}");
+    }
+
+    #[test]
+    fn weights_and_metadata_of_two_saves_are_refused_together() {
+        let device = super::super::device::training_device();
+        let names: Vec<String> = (0..4).map(|i| format!("o{i}")).collect();
+        let fit = |seed| HumanFitConfig { hidden: 16, seed, ..HumanFitConfig::default() };
+        let (a, b) = (tempfile::tempdir().expect("temp dir"), tempfile::tempdir().expect("temp dir"));
+        HumanModel::new(4, &names, "layout", fit(1), &device).save(a.path()).expect("save");
+        HumanModel::new(4, &names, "layout", fit(2), &device).save(b.path()).expect("save");
+        HumanModel::load(a.path(), "layout", &device).expect("a whole save loads");
+        // What a refit killed between its two files leaves: the new
+        // weights next to the old metadata.
+        std::fs::copy(b.path().join("model.bpk"), a.path().join("model.bpk")).expect("copy");
+        let e = HumanModel::load(a.path(), "layout", &device).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("model.bpk") && e.contains("cut short"), "{e}");
+        // A model saved before the checksum (no `model_crc32`) still loads.
+        let meta = a.path().join("meta.json");
+        let mut old: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&meta).expect("meta")).expect("json");
+        old.as_object_mut().expect("object").remove("model_crc32").expect("the save wrote one");
+        std::fs::write(&meta, old.to_string()).expect("write");
+        HumanModel::load(a.path(), "layout", &device).expect("an older model loads");
     }
 }
