@@ -25,7 +25,7 @@ use una::sim::{Controls, Pose2};
 
 fn home_state() -> HomeState {
     HomeState {
-        roster: DriverRoster { drivers: vec!["ann".into(), "ben".into()] },
+        roster: DriverRoster { drivers: vec!["ann".into(), "ben".into()], unreadable: None },
         driver: String::new(),
         new_driver: String::new(),
         scenarios: vec!["t1-straight".into(), "t2-curve".into()],

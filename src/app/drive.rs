@@ -140,7 +140,6 @@ impl DriveApp {
         let roster = DriverRoster::load(&opts.dataset);
         let home = HomeState {
             driver: opts.driver.clone().or_else(|| roster.drivers.first().cloned()).unwrap_or_default(),
-            roster,
             new_driver: String::new(),
             scenarios,
             scenario: opts.scenario.clone(),
@@ -148,7 +147,8 @@ impl DriveApp {
             dataset: opts.dataset.display().to_string(),
             inputs,
             input,
-            error: None,
+            error: roster.unreadable.as_ref().map(|why| format!("the saved driver list was not read: {why}")),
+            roster,
         };
         let mut app = Self {
             opts,

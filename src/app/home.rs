@@ -16,6 +16,11 @@ use crate::dataset::Store;
 pub struct DriverRoster {
     /// Driver names, in the order they were created.
     pub drivers: Vec<String>,
+    /// Why the saved roster could not be read (a file gone bad, or one
+    /// this user cannot read), as `FILE:LINE:COL: what`. Saving then
+    /// refuses to replace that file, whose names would be lost.
+    #[serde(skip)]
+    pub unreadable: Option<String>,
 }
 
 impl DriverRoster {
@@ -28,8 +33,24 @@ impl DriverRoster {
     /// The saved roster plus every driver already in `dataset` (if it exists).
     #[must_use]
     pub fn load(dataset: &Path) -> Self {
-        let mut r: Self =
-            Self::path().and_then(|p| std::fs::read_to_string(p).ok()).and_then(|t| toml::from_str(&t).ok()).unwrap_or_default();
+        Self::load_from(Self::path().as_deref(), dataset)
+    }
+
+    /// [`DriverRoster::load`] with the roster's file at `path` (none: no
+    /// config directory). A file that is missing is an empty roster; one
+    /// that cannot be read or parsed is left alone and said so in
+    /// [`DriverRoster::unreadable`].
+    #[must_use]
+    pub fn load_from(path: Option<&Path>, dataset: &Path) -> Self {
+        let mut r = match path.map(|p| (p, std::fs::read_to_string(p))) {
+            Some((p, Ok(text))) => {
+                crate::config::parse_toml(p, &text).unwrap_or_else(|e| Self { drivers: Vec::new(), unreadable: Some(e.to_string()) })
+            }
+            Some((p, Err(e))) if e.kind() != std::io::ErrorKind::NotFound => {
+                Self { drivers: Vec::new(), unreadable: Some(format!("{}: cannot read: {e}", p.display())) }
+            }
+            _ => Self::default(),
+        };
         if let Ok(store) = Store::open_read(dataset) {
             for e in store.episodes() {
                 r.add(&e.driver);
@@ -53,12 +74,20 @@ impl DriverRoster {
     /// # Errors
     /// When there is no config directory or it cannot be written.
     pub fn save(&self) -> Result<(), String> {
-        let path = Self::path().ok_or("no config directory (set HOME or XDG_CONFIG_HOME)")?;
-        if let Some(d) = path.parent() {
-            std::fs::create_dir_all(d).map_err(|e| format!("{}: {e}", d.display()))?;
+        self.save_to(&Self::path().ok_or("no config directory (set HOME or XDG_CONFIG_HOME)")?)
+    }
+
+    /// Saves the roster into `path`, atomically (a temporary file renamed).
+    ///
+    /// # Errors
+    /// When the file cannot be written, or the roster saved there before
+    /// could not be read (it is kept as it is).
+    pub fn save_to(&self, path: &Path) -> Result<(), String> {
+        if let Some(why) = &self.unreadable {
+            return Err(format!("{why} (the file is kept as it is: fix or remove it to save new drivers)"));
         }
         let text = toml::to_string(self).map_err(|e| e.to_string())?;
-        std::fs::write(&path, text).map_err(|e| format!("{}: {e}", path.display()))
+        crate::dataset::store::write_atomic(path, text.as_bytes()).map_err(|e| e.to_string())
     }
 }
 
@@ -177,4 +206,35 @@ pub fn home_ui(ui: &mut egui::Ui, st: &mut HomeState) -> Option<HomeAction> {
         ui.colored_label(egui::Color32::from_rgb(220, 60, 50), e);
     }
     action
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::expect_used, clippy::unwrap_used)]
+
+    use super::DriverRoster;
+
+    #[test]
+    fn a_roster_round_trips_and_one_that_cannot_be_read_is_never_replaced() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let path = dir.path().join("una/drivers.toml");
+        let no_dataset = dir.path().join("no-dataset");
+        let mut r = DriverRoster::load_from(Some(&path), &no_dataset);
+        assert_eq!(r, DriverRoster::default(), "no file yet: an empty roster");
+        assert!(r.add("ann") && r.add(" ben ") && !r.add("ann"));
+        r.save_to(&path).expect("save");
+        assert_eq!(DriverRoster::load_from(Some(&path), &no_dataset).drivers, ["ann", "ben"]);
+        // A file gone bad is said so, line and column, and kept: a save,
+        // which would write only the drivers it could read, is refused.
+        let bad = "drivers = [\"ann\", \"ben\"\n";
+        std::fs::write(&path, bad).expect("write");
+        let mut r = DriverRoster::load_from(Some(&path), &no_dataset);
+        let why = r.unreadable.clone().expect("unreadable");
+        assert!(why.starts_with(&format!("{}:1:", path.display())) && why.contains("unclosed array"), "{why}");
+        assert!(r.drivers.is_empty() && r.add("carla"));
+        let e = r.save_to(&path).expect_err("refused");
+        assert!(e.contains("kept as it is") && e.contains("drivers.toml"), "{e}");
+        assert_eq!(std::fs::read_to_string(&path).expect("read"), bad);
+        assert!(!path.with_extension("toml.tmp").exists());
+    }
 }
