@@ -196,6 +196,20 @@ fn the_app_refuses_bad_input_before_opening_a_window() {
         let first = err.lines().next().unwrap_or_default();
         assert!(!out.status.success() && first.starts_with("error: ") && first.contains(want), "{input:?}: {err}");
     }
+    // A co-driving session writes a run's files: never into a folder of
+    // other files (here the source tree's src/), whatever the display.
+    let run = common::tiny_una_run(dir.path());
+    let out = una()
+        .args(["codrive", "--run", run.to_str().unwrap(), "--out", busy, "--driver", "a"])
+        .current_dir(dir.path())
+        .env_remove("DISPLAY")
+        .env_remove("WAYLAND_DISPLAY")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    let first = err.lines().next().unwrap_or_default();
+    assert!(!out.status.success() && first.contains("which is not a co-driving session's"), "{err}");
+    assert!(!Path::new(busy).join("corrections").exists() && !Path::new(busy).join("config.json").exists());
 }
 
 #[test]

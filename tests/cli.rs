@@ -381,6 +381,75 @@ fn a_resume_that_cannot_write_leaves_the_runs_metrics_as_they_were() {
 }
 
 #[test]
+fn every_command_refuses_an_out_folder_holding_what_it_did_not_write() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    // What a user keeps in a folder: a dataset of their own recordings.
+    let theirs = dir.path().join("study");
+    std::fs::create_dir_all(theirs.join("demos/meta")).expect("mkdir");
+    std::fs::write(theirs.join("demos/meta/info.json"), "{}").expect("write");
+    std::fs::write(theirs.join("notes.txt"), "five drivers, 2026-12-20").expect("write");
+    let listing = |d: &Path| -> Vec<String> {
+        let mut v: Vec<String> =
+            std::fs::read_dir(d).expect("read").filter_map(Result::ok).map(|e| e.file_name().to_string_lossy().into()).collect();
+        v.sort();
+        v
+    };
+    let run = dir.path().join("run");
+    let o = una(
+        &[
+            "train",
+            "--env",
+            "pendulum",
+            "--learning-starts",
+            "200",
+            "--eval-every",
+            "0",
+            "--eval-episodes",
+            "1",
+            "--steps",
+            "220",
+            "--out",
+            "run",
+        ],
+        dir.path(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let cases: [&[&str]; 8] = [
+        // The pipeline starts over a recording it finds unfinished: here it
+        // took the user's demos/ for one and deleted it.
+        &["pipeline", "--out", "study"],
+        &["experiment", "--out", "study"],
+        // The benchmarks clear their scratch folder whole.
+        &["bench", "input", "--seconds", "0.1", "--out", "study"],
+        &["bench", "record", "--frames", "10", "--out", "study"],
+        &["train", "--env", "pendulum", "--steps", "10", "--out", "study"],
+        &["sim", "--episodes", "1", "--out", "study"],
+        &["eval", "--run", "run", "--episodes", "1", "--out", "study"],
+        // A run is another command's folder too.
+        &["sim", "--episodes", "1", "--out", "run"],
+    ];
+    for args in cases {
+        let at = if args.contains(&"run") && args[0] == "sim" { &run } else { &theirs };
+        let before = listing(at);
+        let o = una(args, dir.path());
+        assert_clean_error(&o, "which is not");
+        assert!(stderr(&o).contains("pass --out a new or empty folder"), "{args:?}: {}", stderr(&o));
+        assert_eq!(listing(at), before, "{args:?} changed the folder");
+    }
+    assert_eq!(std::fs::read_to_string(theirs.join("demos/meta/info.json")).expect("kept"), "{}");
+    // A run left with only its older checkpoint (a save cut short between
+    // its two renames) is still a run: a new one is refused.
+    std::fs::rename(run.join("checkpoint"), run.join("checkpoint.old")).expect("rename");
+    assert_clean_error(&una(&["train", "--env", "pendulum", "--steps", "10", "--out", "run"], dir.path()), "a run is already there");
+    // A command's own earlier results, and an empty folder, are taken.
+    std::fs::create_dir_all(dir.path().join("empty")).expect("mkdir");
+    for out in ["empty", "empty"] {
+        let o = una(&["sim", "--episodes", "1", "--out", out], dir.path());
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+}
+
+#[test]
 fn fit_human_on_the_shipped_sample_saves_a_model_with_per_driver_errors() {
     let dir = tempfile::tempdir().expect("tempdir");
     let sample = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/demos-sample");

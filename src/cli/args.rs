@@ -1,7 +1,7 @@
 //! Argument groups shared by every subcommand, so that `--scenario`,
 //! `--driver`, `--seed`, `--out` and `--json` mean the same everywhere.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use clap::Args;
 
@@ -64,6 +64,41 @@ impl OutArgs {
     pub fn dir(&self, default_name: &str) -> PathBuf {
         self.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(default_name))
     }
+}
+
+/// Checks, before anything is written, that `dir` may take a command's
+/// results without losing what is there: a folder that does not exist yet,
+/// an empty one, or one whose every entry `own` takes for this command's
+/// (its earlier results, or what a start cut short left), each name with
+/// any `.tmp` suffix of a write cut short removed. `what` names the
+/// command's results in the message.
+///
+/// # Errors
+/// When `dir` is a file, cannot be listed, or holds anything else.
+pub fn check_results_folder(dir: &Path, what: &str, own: impl Fn(&str) -> bool) -> anyhow::Result<()> {
+    let entries = match std::fs::read_dir(dir) {
+        Ok(entries) => entries,
+        Err(_) if !dir.exists() => return Ok(()),
+        Err(_) if !dir.is_dir() => anyhow::bail!("{}: not a folder", dir.display()),
+        Err(e) => anyhow::bail!("{}: {e}", dir.display()),
+    };
+    let mut other: Vec<String> = entries
+        .filter_map(Result::ok)
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|name| !own(name.strip_suffix(".tmp").unwrap_or(name)))
+        .collect();
+    other.sort();
+    if let Some(first) = other.first() {
+        let more = match other.len() - 1 {
+            0 => String::new(),
+            n => format!(" and {n} more"),
+        };
+        anyhow::bail!(
+            "{}: holds {first}{more}, which is not {what}: pass --out a new or empty folder (nothing there was changed)",
+            dir.display()
+        );
+    }
+    Ok(())
 }
 
 /// `--json`: print one JSON document on stdout instead of tables.

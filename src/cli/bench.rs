@@ -300,6 +300,8 @@ fn record(assets: &Assets, b: &RecordBenchArgs) -> anyhow::Result<()> {
     let task = assets.task("t1-straight")?;
     let spec = crate::session::dataset_spec(std::slice::from_ref(&task)).map_err(anyhow::Error::msg)?;
     let scratch = b.out.clone().unwrap_or_else(|| std::path::PathBuf::from("runs/bench-record"));
+    // Cleared whole before each run: only ever a folder of this benchmark's.
+    super::args::check_results_folder(&scratch, "this benchmark's scratch data", |n| matches!(n, "dataset" | "sync.journal"))?;
     let _ = std::fs::remove_dir_all(&scratch);
     std::fs::create_dir_all(&scratch)?;
     let (episodes, step_ns) = bench_frames(&task, b.frames);

@@ -138,6 +138,8 @@ fn measure(assets: &Assets, dir: &std::path::Path, seconds: f64, load: bool) -> 
 pub fn run(assets: &Assets, a: &InputBenchArgs) -> anyhow::Result<()> {
     anyhow::ensure!(a.seconds.is_finite() && a.seconds > 0.0, "--seconds must be positive");
     let dir = a.out.clone().unwrap_or_else(|| PathBuf::from("runs/bench-input"));
+    // Cleared whole before each run: only ever a folder of this benchmark's.
+    super::args::check_results_folder(&dir, "this benchmark's scratch data", |n| matches!(n, "idle" | "loaded"))?;
     if dir.exists() {
         std::fs::remove_dir_all(&dir).with_context(|| format!("cannot clear {}", dir.display()))?;
     }

@@ -72,6 +72,10 @@ pub fn run(assets: &Assets, a: &EvalArgs) -> anyhow::Result<()> {
         anyhow::bail!("--noise names the {} setting twice", n.as_str());
     }
     let mut cfg = run_config(&a.run)?;
+    let out = a.out.clone().unwrap_or_else(|| a.run.join("eval"));
+    super::args::check_results_folder(&out, "an evaluation's results", |n| {
+        matches!(n, "steps.csv" | "episodes.csv" | "eval.md" | "eval.json")
+    })?;
     crate::train::checkpoint::locate_inputs(&a.run, &mut cfg);
     let spec = EvalSpec {
         episodes: a.episodes,
@@ -131,7 +135,6 @@ pub fn run(assets: &Assets, a: &EvalArgs) -> anyhow::Result<()> {
         }
         (rows, meta.step)
     };
-    let out = a.out.clone().unwrap_or_else(|| a.run.join("eval"));
     std::fs::create_dir_all(&out).map_err(|e| anyhow::anyhow!("{}: {e}", out.display()))?;
     let report = serde_json::json!({
         "run": a.run,

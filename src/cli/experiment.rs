@@ -896,6 +896,9 @@ pub fn run(assets: &Assets, a: &ExperimentArgs) -> anyhow::Result<()> {
         let n = cfg.runs().len();
         anyhow::ensure!(k < n, "--run-index {k}: the grid has {n} runs (0..{})", n.saturating_sub(1));
     }
+    if !out.join("experiment.json").is_file() {
+        super::args::check_results_folder(&out, "an experiment's (that folder has no experiment.json)", |n| n == "experiment.json")?;
+    }
     std::fs::create_dir_all(&out).with_context(|| out.display().to_string())?;
     let exe = std::env::current_exe().context("locating the una binary")?;
     let st = Arc::new(Setup {

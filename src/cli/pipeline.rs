@@ -177,6 +177,13 @@ fn check(assets: &Assets, a: &PipelineArgs) -> anyhow::Result<()> {
     assets.task(&a.scenario)?;
     assets.persona(&a.corrector).map_err(|e| anyhow::anyhow!("--corrector: {e}"))?;
     anyhow::ensure!(!a.out.exists() || a.out.is_dir(), "--out {}: not a folder", a.out.display());
+    // Its stages start over what they find unfinished (a recording without
+    // its marker, a run without a checkpoint): only in its own folder.
+    if !a.out.join("pipeline.json").is_file() {
+        super::args::check_results_folder(&a.out, "a study of `una pipeline` (that folder has no pipeline.json)", |n| {
+            n == "pipeline.json"
+        })?;
+    }
     Ok(())
 }
 

@@ -82,6 +82,9 @@ pub fn run(assets: &Assets, a: &SimArgs) -> anyhow::Result<()> {
     let tasks = a.scenarios.scenarios.iter().map(|s| assets.task(s)).collect::<Result<Vec<_>, _>>()?;
     let personas = a.drivers.names().iter().map(|d| assets.persona(d)).collect::<Result<Vec<_>, _>>()?;
     let out_dir = a.out.dir("sim");
+    super::args::check_results_folder(&out_dir, "a simulation's results", |n| {
+        matches!(n, "config.json" | "episodes.csv" | "summary.json")
+    })?;
     std::fs::create_dir_all(&out_dir).with_context(|| format!("{}: cannot create the output folder", out_dir.display()))?;
     let config = SimConfig {
         command: "sim",

@@ -153,9 +153,11 @@ pub fn driving_parts(
     let keep = if resume { Some(corrections_in_checkpoint(out)?) } else { None };
     let root = out.join("corrections");
     if !resume {
+        // A run with a checkpoint was refused before; this is a start that
+        // ended before its first one, so there is nothing to resume.
         anyhow::ensure!(
             !root.exists(),
-            "{}: a corrections dataset is already there; pass --resume or choose another --out",
+            "{}: the corrections of a run that ended before its first checkpoint (nothing to resume): remove them or choose another --out",
             root.display()
         );
     }
@@ -224,6 +226,12 @@ fn resumed_config(a: &TrainArgs, saved: TrainConfig) -> anyhow::Result<TrainConf
     Ok(cfg)
 }
 
+/// Whether `name` is one of what a training run writes into its folder
+/// (before its first checkpoint, all a start cut short can have left).
+pub(super) fn is_run_file(name: &str) -> bool {
+    matches!(name, "config.json" | "metrics.csv" | "metrics.jsonl" | "eval.csv" | "checkpoint" | "corrections")
+}
+
 /// The run's folder and configuration: from the arguments for a new run;
 /// for `--resume`, from the checkpoint in `--out` (or in the default folder
 /// of the `--method`, `--scenario` and `--seed` given), overridden by the
@@ -235,10 +243,11 @@ fn plan(a: &TrainArgs) -> anyhow::Result<(PathBuf, TrainConfig)> {
         let cfg = config(a, &env)?;
         let out = a.out.dir(&default_out(&env));
         anyhow::ensure!(
-            !out.join("checkpoint").exists(),
+            !["checkpoint", "checkpoint.old"].iter().any(|c| out.join(c).exists()),
             "{}: a run is already there; pass --resume to continue it or choose another --out",
             out.display()
         );
+        super::args::check_results_folder(&out, "a training run's", is_run_file)?;
         return Ok((out, cfg));
     }
     let out = match &a.out.out {
