@@ -226,10 +226,23 @@ fn resumed_config(a: &TrainArgs, saved: TrainConfig) -> anyhow::Result<TrainConf
     Ok(cfg)
 }
 
-/// Whether `name` is one of what a training run writes into its folder
-/// (before its first checkpoint, all a start cut short can have left).
+/// Whether `name` is one of what a training run's folder holds: the run's
+/// own files (before its first checkpoint, all a start cut short can have
+/// left), its evaluation (`una eval`'s default `eval/`) and the settings
+/// and marker `una experiment` keeps with each of its runs.
 pub(super) fn is_run_file(name: &str) -> bool {
-    matches!(name, "config.json" | "metrics.csv" | "metrics.jsonl" | "eval.csv" | "checkpoint" | "corrections")
+    matches!(
+        name,
+        "config.json"
+            | "metrics.csv"
+            | "metrics.jsonl"
+            | "eval.csv"
+            | "checkpoint"
+            | "corrections"
+            | "eval"
+            | "training.json"
+            | "done.json"
+    )
 }
 
 /// The run's folder and configuration: from the arguments for a new run;
