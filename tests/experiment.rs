@@ -540,6 +540,13 @@ fn ctrl_c_or_sigterm_stops_the_grid_with_a_checkpoint_and_a_rerun_goes_on() {
             assert!(start.elapsed() < Duration::from_secs(300), "timed out waiting for the second run");
             std::thread::sleep(Duration::from_millis(20));
         }
+        if group {
+            // A second grid on the same folder meanwhile is refused.
+            assert_clean_error(
+                &una(&["experiment", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()]),
+                "another `una experiment` is running in this folder",
+            );
+        }
         let target = if group { format!("-{}", child.id()) } else { child.id().to_string() };
         assert!(Command::new("kill").args(["-s", signal, "--", &target]).status().unwrap().success());
         let o = child.wait_with_output().unwrap();

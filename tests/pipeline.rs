@@ -4,8 +4,9 @@
 //! under every noise setting, a rerun skips every stage and prints the same
 //! table, a training stopped early and resumed gives the numbers of one run
 //! in one go, a folder that holds another study or an unreadable
-//! checkpoint is refused with everything in it kept, and Ctrl-C in the
-//! training stage stops with a checkpoint and says how to go on.
+//! checkpoint is refused with everything in it kept, a second pipeline in
+//! the same folder meanwhile is refused, and Ctrl-C in the training stage
+//! stops with a checkpoint and says how to go on.
 #![allow(clippy::expect_used, clippy::unwrap_used)] // test code: a failed expect is a failed test
 
 use std::path::Path;
@@ -150,6 +151,25 @@ fn ctrl_c_in_the_training_stage_stops_with_a_checkpoint_and_says_how_to_go_on() 
         assert!(t0.elapsed().as_secs() < 300, "no episode with updates logged");
         std::thread::sleep(std::time::Duration::from_millis(50));
     }
+    // Meanwhile the folder is this pipeline's, and the run its stage's: a
+    // second pipeline, or another run in the run's folder, is refused and
+    // writes nothing.
+    let rows = read(&metrics).lines().count();
+    for (args, want) in [
+        (
+            &["pipeline", "--out", "p", "--steps", "1000000", "--learning-starts", "200", "--demos-per-driver", "1"][..],
+            "another `una pipeline` is running in this folder",
+        ),
+        (&["train", "--env", "pendulum", "--steps", "10", "--out", "p/runs/una-sac"][..], "another process is training this run"),
+    ] {
+        let o = una(args, dir.path());
+        let err = String::from_utf8_lossy(&o.stderr).into_owned();
+        assert!(
+            !o.status.success() && err.trim_end().lines().last().is_some_and(|l| l.starts_with("error:") && l.contains(want)),
+            "{args:?}: {err}"
+        );
+    }
+    assert!(read(&metrics).lines().count() >= rows, "the run's metrics were not cut");
     assert!(Command::new("kill").args(["-s", "INT", &child.id().to_string()]).status().unwrap().success());
     let o = child.wait_with_output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr).into_owned();

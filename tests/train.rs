@@ -156,6 +156,16 @@ fn training_in_two_halves_with_a_resume_matches_one_go() {
     let mut t = Trainer::new(first, Pendulum::new(), "pendulum-v1", Some(halves.path()), &device, RunParts::default()).unwrap();
     train(&mut t, |_, _| {}).unwrap();
     assert_eq!(t.last_checkpoint(), Some(350));
+    // While that run lives, nothing else trains its folder (another process,
+    // or another run in this one): neither a resume nor a new run, and
+    // neither writes there (the metrics compared below would show it).
+    for refused in [
+        Trainer::resume(cfg.clone(), Pendulum::new(), "pendulum-v1", halves.path(), &device, RunParts::default()).err(),
+        Trainer::new(cfg.clone(), Pendulum::new(), "pendulum-v1", Some(halves.path()), &device, RunParts::default()).err(),
+    ] {
+        let e = refused.map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("another process is training this run") && e.contains(".lock"), "{e}");
+    }
     drop(t);
     let mut t = Trainer::resume(cfg.clone(), Pendulum::new(), "pendulum-v1", halves.path(), &device, RunParts::default()).unwrap();
     assert_eq!(t.steps_done(), 350);

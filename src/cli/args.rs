@@ -101,6 +101,23 @@ pub fn check_results_folder(dir: &Path, what: &str, own: impl Fn(&str) -> bool) 
     Ok(())
 }
 
+/// Takes `dir`'s `.lock` for a command that works in that folder for its
+/// whole run (made first), so that a second invocation on the same folder
+/// is refused instead of writing the same files at the same time.
+///
+/// # Errors
+/// When another process holds it, or the folder cannot be made.
+pub fn lock_folder(dir: &Path, command: &str) -> anyhow::Result<std::fs::File> {
+    std::fs::create_dir_all(dir).map_err(|e| anyhow::anyhow!("{}: {e}", dir.display()))?;
+    crate::dataset::store::try_lock_folder(dir)?.ok_or_else(|| {
+        anyhow::anyhow!(
+            "{}: another `una {command}` is running in this folder (it holds {}); wait for it to end or choose another --out",
+            dir.display(),
+            dir.join(".lock").display()
+        )
+    })
+}
+
 /// `--json`: print one JSON document on stdout instead of tables.
 #[derive(Debug, Clone, Copy, Args)]
 pub struct JsonArgs {

@@ -897,9 +897,18 @@ pub fn run(assets: &Assets, a: &ExperimentArgs) -> anyhow::Result<()> {
         anyhow::ensure!(k < n, "--run-index {k}: the grid has {n} runs (0..{})", n.saturating_sub(1));
     }
     if !out.join("experiment.json").is_file() {
-        super::args::check_results_folder(&out, "an experiment's (that folder has no experiment.json)", |n| n == "experiment.json")?;
+        super::args::check_results_folder(&out, "an experiment's (that folder has no experiment.json)", |n| {
+            n == "experiment.json" || n == ".lock"
+        })?;
     }
-    std::fs::create_dir_all(&out).with_context(|| out.display().to_string())?;
+    // The whole grid here holds the folder; a job array's tasks (each one
+    // run, `--run-index`) share it, each run under its own lock.
+    let _lock = if a.run_index.is_none() && !a.prepare_only && a.emit.is_none() {
+        Some(super::args::lock_folder(&out, "experiment")?)
+    } else {
+        std::fs::create_dir_all(&out).with_context(|| out.display().to_string())?;
+        None
+    };
     let exe = std::env::current_exe().context("locating the una binary")?;
     let st = Arc::new(Setup {
         cfg,

@@ -181,7 +181,7 @@ fn check(assets: &Assets, a: &PipelineArgs) -> anyhow::Result<()> {
     // its marker, a run without a checkpoint): only in its own folder.
     if !a.out.join("pipeline.json").is_file() {
         super::args::check_results_folder(&a.out, "a study of `una pipeline` (that folder has no pipeline.json)", |n| {
-            n == "pipeline.json"
+            n == "pipeline.json" || n == ".lock"
         })?;
     }
     Ok(())
@@ -191,7 +191,7 @@ fn check(assets: &Assets, a: &PipelineArgs) -> anyhow::Result<()> {
 pub fn run(assets: &Assets, a: &PipelineArgs) -> anyhow::Result<()> {
     check(assets, a)?;
     let out = &a.out;
-    std::fs::create_dir_all(out).map_err(|e| anyhow::anyhow!("{}: {e}", out.display()))?;
+    let _lock = super::args::lock_folder(out, "pipeline")?;
     claim_folder(out, a)?;
     let demos = out.join("demos");
     let human = out.join("models/human");

@@ -227,17 +227,20 @@ fn resumed_config(a: &TrainArgs, saved: TrainConfig) -> anyhow::Result<TrainConf
 }
 
 /// Whether `name` is one of what a training run's folder holds: the run's
-/// own files (before its first checkpoint, all a start cut short can have
-/// left), its evaluation (`una eval`'s default `eval/`) and the settings
+/// own files and lock (before its first checkpoint, all a start cut short
+/// can have left, with the copy of the human model it started from), its
+/// evaluation (`una eval`'s default `eval/`) and the settings
 /// and marker `una experiment` keeps with each of its runs.
 pub(super) fn is_run_file(name: &str) -> bool {
     matches!(
         name,
-        "config.json"
+        ".lock"
+            | "config.json"
             | "metrics.csv"
             | "metrics.jsonl"
             | "eval.csv"
             | "checkpoint"
+            | "human"
             | "corrections"
             | "eval"
             | "training.json"

@@ -297,15 +297,26 @@ pub struct Store {
 /// Folder of the journals.
 pub const JOURNAL_DIR: &str = ".journal";
 
+/// Takes the exclusive lock of `dir/.lock` (made if missing; `dir` must
+/// exist), held until the file is dropped: `None` when another process (or
+/// another open of it in this one) holds it. A dataset, a training run and
+/// a pipeline's or experiment's folder each have one.
+///
+/// # Errors
+/// [`DatasetError::Io`] when the file cannot be opened or locked.
+pub fn try_lock_folder(dir: &Path) -> Result<Option<File>, DatasetError> {
+    let path = dir.join(".lock");
+    let f = File::options().create(true).truncate(false).write(true).open(&path).map_err(io_err(&path))?;
+    match f.try_lock() {
+        Ok(()) => Ok(Some(f)),
+        Err(std::fs::TryLockError::WouldBlock) => Ok(None),
+        Err(std::fs::TryLockError::Error(e)) => Err(io_err(&path)(e)),
+    }
+}
+
 impl Store {
     fn lock(root: &Path) -> Result<File, DatasetError> {
-        let path = root.join(".lock");
-        let f = File::options().create(true).truncate(false).write(true).open(&path).map_err(io_err(&path))?;
-        match f.try_lock() {
-            Ok(()) => Ok(f),
-            Err(std::fs::TryLockError::WouldBlock) => Err(DatasetError::Locked(root.to_owned())),
-            Err(std::fs::TryLockError::Error(e)) => Err(io_err(&path)(e)),
-        }
+        try_lock_folder(root)?.ok_or_else(|| DatasetError::Locked(root.to_owned()))
     }
 
     /// Opens an existing dataset, recovering any episode a crash interrupted.

@@ -620,6 +620,26 @@ where
     pub(super) learner: Option<JoinHandle<Learned>>,
     /// The error of one that failed where it could not be returned.
     pub(super) learner_error: Option<TrainError>,
+    /// The run folder's `.lock`, held while the run lives: two processes
+    /// training one folder would overwrite each other's metrics and
+    /// checkpoints.
+    pub(super) _lock: Option<std::fs::File>,
+}
+
+/// Takes the run folder's lock (making the folder first).
+///
+/// # Errors
+/// [`TrainError::Setup`] when another process holds it, else
+/// [`TrainError::Io`].
+fn lock_run(dir: &Path) -> Result<std::fs::File, TrainError> {
+    std::fs::create_dir_all(dir).map_err(io_err(dir))?;
+    crate::dataset::store::try_lock_folder(dir).map_err(|e| dataset_io_err(&dir.join(".lock"), e))?.ok_or_else(|| {
+        TrainError::Setup(format!(
+            "{}: another process is training this run (it holds {}); wait for it to end or choose another --out",
+            dir.display(),
+            dir.join(".lock").display()
+        ))
+    })
 }
 
 /// What a background update hands back.
@@ -679,9 +699,9 @@ where
         device: &burn::tensor::Device,
         parts: RunParts<E>,
     ) -> Result<Self, TrainError> {
+        let lock = out.map(lock_run).transpose()?;
         let metrics = match out {
             Some(dir) => {
-                std::fs::create_dir_all(dir).map_err(io_err(dir))?;
                 write_config(dir, &cfg)?;
                 if let Some(TrainHuman::Model(m)) = &parts.human {
                     let h = dir.join("human");
@@ -694,6 +714,7 @@ where
         let capacity = cfg.sac.replay_capacity;
         let mut t = Self::fresh(cfg, env, env_fingerprint, out, device, capacity, parts)?;
         t.metrics = metrics;
+        t._lock = lock;
         t.begin_episode()?;
         Ok(t)
     }
@@ -754,6 +775,7 @@ where
             background_lowered: false,
             learner: None,
             learner_error: None,
+            _lock: None,
         })
     }
 
@@ -775,7 +797,9 @@ where
         device: &burn::tensor::Device,
         parts: RunParts<E>,
     ) -> Result<Self, TrainError> {
+        let lock = lock_run(out)?;
         let mut t = Self::fresh(cfg, env, env_fingerprint, Some(out), device, 1, parts)?;
+        t._lock = Some(lock);
         let step = super::checkpoint::load(&mut t, out, device)?;
         // The configuration the checkpoint was just checked against, with
         // this invocation's --steps: `config.json` says what the run is now
