@@ -22,6 +22,15 @@ fn una() -> Command {
     c
 }
 
+/// `una ARGS` in `dir` with no display at all, `dir` as the config home;
+/// its exit status and the first line of its stderr.
+fn una_without_display(args: &[&str], dir: &Path) -> (std::process::ExitStatus, String) {
+    let out =
+        una().args(args).current_dir(dir).env("XDG_CONFIG_HOME", dir).env_remove("DISPLAY").env_remove("WAYLAND_DISPLAY").output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    (out.status, err.lines().next().unwrap_or_default().to_owned())
+}
+
 /// The command of `una ARGS` in a fresh X server.
 fn xvfb_command(args: &[&str], home: &Path) -> Command {
     let mut c = Command::new("xvfb-run");
@@ -168,10 +177,8 @@ fn the_app_refuses_bad_input_before_opening_a_window() {
     // No display at all: a clear error naming the headless way where there
     // is one, not a panic.
     for (args, want) in [(&["drive", "--driver", "a"][..], "`una record --headless`"), (&["calibrate"][..], "under `xvfb-run`")] {
-        let out = una().args(args).env("XDG_CONFIG_HOME", dir.path()).env_remove("DISPLAY").env_remove("WAYLAND_DISPLAY").output().unwrap();
-        let err = String::from_utf8_lossy(&out.stderr);
-        let first = err.lines().next().unwrap_or_default();
-        assert!(!out.status.success() && first.contains("no display") && first.ends_with(want), "{args:?}: {err}");
+        let (status, first) = una_without_display(args, dir.path());
+        assert!(!status.success() && first.contains("no display") && first.ends_with(want), "{args:?}: {first}");
     }
     // A wrong input is reported before the missing display: fixing the
     // display would only lead to it.
@@ -184,31 +191,14 @@ fn the_app_refuses_bad_input_before_opening_a_window() {
         (["--input", &script], missing),
     ];
     for (input, want) in cases {
-        let out = una()
-            .args(["drive", "--driver", "a"])
-            .args(input)
-            .env("XDG_CONFIG_HOME", dir.path())
-            .env_remove("DISPLAY")
-            .env_remove("WAYLAND_DISPLAY")
-            .output()
-            .unwrap();
-        let err = String::from_utf8_lossy(&out.stderr);
-        let first = err.lines().next().unwrap_or_default();
-        assert!(!out.status.success() && first.starts_with("error: ") && first.contains(want), "{input:?}: {err}");
+        let (status, first) = una_without_display(&[&["drive", "--driver", "a"][..], &input[..]].concat(), dir.path());
+        assert!(!status.success() && first.starts_with("error: ") && first.contains(want), "{input:?}: {first}");
     }
     // A co-driving session writes a run's files: never into a folder of
     // other files (here the source tree's src/), whatever the display.
     let run = common::tiny_una_run(dir.path());
-    let out = una()
-        .args(["codrive", "--run", run.to_str().unwrap(), "--out", busy, "--driver", "a"])
-        .current_dir(dir.path())
-        .env_remove("DISPLAY")
-        .env_remove("WAYLAND_DISPLAY")
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
-    let first = err.lines().next().unwrap_or_default();
-    assert!(!out.status.success() && first.contains("which is not a co-driving session's"), "{err}");
+    let (status, first) = una_without_display(&["codrive", "--run", run.to_str().unwrap(), "--out", busy, "--driver", "a"], dir.path());
+    assert!(!status.success() && first.contains("which is not a co-driving session's"), "{first}");
     assert!(!Path::new(busy).join("corrections").exists() && !Path::new(busy).join("config.json").exists());
 }
 

@@ -395,24 +395,8 @@ fn every_command_refuses_an_out_folder_holding_what_it_did_not_write() {
         v
     };
     let run = dir.path().join("run");
-    let o = una(
-        &[
-            "train",
-            "--env",
-            "pendulum",
-            "--learning-starts",
-            "200",
-            "--eval-every",
-            "0",
-            "--eval-episodes",
-            "1",
-            "--steps",
-            "220",
-            "--out",
-            "run",
-        ],
-        dir.path(),
-    );
+    let train = ["train", "--env", "pendulum", "--learning-starts", "200", "--eval-every", "0", "--eval-episodes", "1"];
+    let o = una(&[&train[..], &["--steps", "220", "--out", "run"]].concat(), dir.path());
     assert!(o.status.success(), "{}", stderr(&o));
     let cases: [&[&str]; 8] = [
         // The pipeline starts over a recording it finds unfinished: here it

@@ -203,6 +203,7 @@ fn a_checkpoint_is_refused_by_a_mismatching_run() {
         err(Trainer::resume(cfg.clone(), Pendulum::new(), "pendulum-v1", empty.path(), &device, RunParts::default()))
             .contains("no checkpoint")
     );
+    assert_eq!(std::fs::read_dir(empty.path()).unwrap().count(), 0, "a refused resume leaves nothing behind");
     // A newer format is refused.
     let meta = dir.path().join("checkpoint/meta.json");
     let text = std::fs::read_to_string(&meta).unwrap();
@@ -291,7 +292,8 @@ fn a_diverging_run_stops_with_a_clear_error_and_keeps_its_last_good_checkpoint()
     assert!((400..=t.steps_done()).contains(&kept) && kept.is_multiple_of(100), "checkpoint at {kept}, stopped at {}", t.steps_done());
     let meta = una::train::checkpoint::read_meta(&dir.path().join("checkpoint")).unwrap();
     assert_eq!(meta.step, kept);
-    // The kept checkpoint resumes.
+    // The kept checkpoint resumes (once the stopped run has let its folder go).
+    drop(t);
     let env = Faulty::nan_reward_from(u64::MAX);
     let t = Trainer::resume(cfg, env, "nan", dir.path(), &device, RunParts::default()).unwrap();
     assert_eq!(t.steps_done(), kept);

@@ -626,13 +626,12 @@ where
     pub(super) _lock: Option<std::fs::File>,
 }
 
-/// Takes the run folder's lock (making the folder first).
+/// Takes the run folder's lock (the folder exists).
 ///
 /// # Errors
 /// [`TrainError::Setup`] when another process holds it, else
 /// [`TrainError::Io`].
 fn lock_run(dir: &Path) -> Result<std::fs::File, TrainError> {
-    std::fs::create_dir_all(dir).map_err(io_err(dir))?;
     crate::dataset::store::try_lock_folder(dir).map_err(|e| dataset_io_err(&dir.join(".lock"), e))?.ok_or_else(|| {
         TrainError::Setup(format!(
             "{}: another process is training this run (it holds {}); wait for it to end or choose another --out",
@@ -699,6 +698,9 @@ where
         device: &burn::tensor::Device,
         parts: RunParts<E>,
     ) -> Result<Self, TrainError> {
+        if let Some(dir) = out {
+            std::fs::create_dir_all(dir).map_err(io_err(dir))?;
+        }
         let lock = out.map(lock_run).transpose()?;
         let metrics = match out {
             Some(dir) => {
@@ -797,6 +799,8 @@ where
         device: &burn::tensor::Device,
         parts: RunParts<E>,
     ) -> Result<Self, TrainError> {
+        // Checked before the lock, whose file would make a folder there.
+        super::checkpoint::locate(out)?;
         let lock = lock_run(out)?;
         let mut t = Self::fresh(cfg, env, env_fingerprint, Some(out), device, 1, parts)?;
         t._lock = Some(lock);
