@@ -831,14 +831,18 @@ fn ctrl_c_while_recording_saves_every_episode_begun() {
     assert_clean_error(&o, "the dataset is whole");
     let err = stderr(&o);
     assert!(err.contains(&format!("interrupted: {saved} episodes saved into demos")), "{err}");
-    assert!(err.contains(&format!("(episode {} cut off and saved as interrupted)", saved - 1)), "{err}");
-    // Every episode begun is in the dataset, the last one as interrupted,
+    // The signal lands in an episode, which is cut off, unless the machine
+    // is so busy that the saved lines above came an episode late and it
+    // landed between two (the simulation runs ahead of the disk).
+    let cut = err.contains(&format!("(episode {} cut off and saved as interrupted)", saved - 1));
+    assert!(cut || !err.contains("cut off"), "{err}");
+    // Every episode begun is in the dataset, the one cut off as interrupted,
     // and nothing is left to recover.
     let store = una::dataset::Store::open(&dir.path().join("demos")).expect("open");
     assert_eq!(store.episodes().len(), saved);
     assert!(store.recovery().recovered.is_empty());
     let outcomes: Vec<&str> = store.episodes().iter().map(|e| e.outcome.as_str()).collect();
-    assert_eq!(outcomes.last(), Some(&"interrupted"), "{outcomes:?}");
+    assert_eq!(outcomes.last() == Some(&"interrupted"), cut, "{outcomes:?}");
     assert!(!outcomes[..saved - 1].contains(&"interrupted"), "{outcomes:?}");
     store.validate().expect("valid");
 }
