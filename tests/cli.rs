@@ -452,6 +452,16 @@ fn fit_human_on_the_shipped_sample_saves_a_model_with_per_driver_errors() {
     let doc: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
     assert_eq!(doc["meta"]["validation_loss_per_driver"].as_object().map(serde_json::Map::len), Some(5));
     assert!(dir.path().join("human/model.bpk").is_file() && dir.path().join("human/meta.json").is_file());
+    // While another fit holds the folder (here this test, by its lock), a
+    // second is refused and leaves the model as it was.
+    let model = std::fs::read(dir.path().join("human/model.bpk")).expect("model");
+    let held = una::dataset::store::try_lock_folder(&dir.path().join("human")).expect("lock").expect("free");
+    assert_clean_error(
+        &una(&["fit-human", "--demos", "demos", "--max-epochs", "1", "--seed", "2", "--out", "human"], dir.path()),
+        "another `una fit-human` is running in this folder",
+    );
+    assert_eq!(std::fs::read(dir.path().join("human/model.bpk")).expect("model"), model);
+    drop(held);
     assert_clean_error(&una(&["fit-human", "--demos", "nowhere"], dir.path()), "not a dataset");
     assert_clean_error(&una(&["fit-human", "--demos", "demos", "--drivers", "ghost", "--out", "h2"], dir.path()), "no human frames");
     // An output that cannot be written fails before the fit (no epoch printed).

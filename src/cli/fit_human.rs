@@ -58,6 +58,8 @@ pub fn run(a: &FitHumanArgs) -> anyhow::Result<()> {
     // Before the fit, not after it: an output that cannot be written fails
     // at once (and after the options are checked: a bad one leaves no folder).
     std::fs::create_dir_all(&out).map_err(|e| anyhow::anyhow!("{}: cannot create the output folder: {e}", out.display()))?;
+    // Held to the save: two fits into one folder would mix their files.
+    let _lock = super::args::lock_folder(&out, "fit-human")?;
     let quiet = a.json.json;
     // Without a validation split the fit measures itself on the training frames.
     let measured = if demos.validation.is_empty() { "training frames after the epoch" } else { "validation" };
@@ -103,7 +105,8 @@ fn check_model_folder(out: &std::path::Path) -> anyhow::Result<()> {
         anyhow::ensure!(!out.exists(), "{}: not a folder", out.display());
         return Ok(());
     };
-    let own = |name: &std::ffi::OsStr| name.to_str().is_some_and(|n| n.starts_with("model.bpk") || n.starts_with("meta.json"));
+    let own =
+        |name: &std::ffi::OsStr| name.to_str().is_some_and(|n| n == ".lock" || n.starts_with("model.bpk") || n.starts_with("meta.json"));
     if entries.filter_map(Result::ok).all(|e| own(&e.file_name())) && !out.join("meta.json").exists() {
         return Ok(());
     }
