@@ -327,11 +327,7 @@ pub fn run_codrive(assets: &Assets, a: &CodriveArgs) -> anyhow::Result<()> {
     let task = assets.task(&run_cfg.env).with_context(|| format!("the scenario of {}", a.run.display()))?;
     let method = check_run(&a.run, &task).map_err(anyhow::Error::msg)?;
     let out = a.out.clone().unwrap_or_else(|| PathBuf::from(format!("{}-codrive", a.run.display())));
-    anyhow::ensure!(
-        !["checkpoint", "checkpoint.old"].iter().any(|c| out.join(c).exists()),
-        "{}: a session is already there; choose another --out",
-        out.display()
-    );
+    anyhow::ensure!(!super::train::holds_a_checkpoint(&out), "{}: a session is already there; choose another --out", out.display());
     super::args::check_results_folder(&out, "a co-driving session's", super::train::is_run_file)?;
     crate::app::inputs::check(&a.input, assets.root()).map_err(anyhow::Error::msg)?;
     crate::app::check_display("codrive").map_err(anyhow::Error::msg)?;

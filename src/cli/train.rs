@@ -226,6 +226,13 @@ fn resumed_config(a: &TrainArgs, saved: TrainConfig) -> anyhow::Result<TrainConf
     Ok(cfg)
 }
 
+/// Whether `out` holds a run's checkpoint: `checkpoint/`, or the
+/// `checkpoint.old/` a save cut short between its renames leaves (which a
+/// resume takes).
+pub(super) fn holds_a_checkpoint(out: &Path) -> bool {
+    ["checkpoint", "checkpoint.old"].iter().any(|c| out.join(c).exists())
+}
+
 /// Whether `name` is one of what a training run's folder holds: the run's
 /// own files and lock (before its first checkpoint, all a start cut short
 /// can have left, with the copy of the human model it started from), its
@@ -259,7 +266,7 @@ fn plan(a: &TrainArgs) -> anyhow::Result<(PathBuf, TrainConfig)> {
         let cfg = config(a, &env)?;
         let out = a.out.dir(&default_out(&env));
         anyhow::ensure!(
-            !["checkpoint", "checkpoint.old"].iter().any(|c| out.join(c).exists()),
+            !holds_a_checkpoint(&out),
             "{}: a run is already there; pass --resume to continue it or choose another --out",
             out.display()
         );

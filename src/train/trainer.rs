@@ -453,7 +453,8 @@ fn keep_rows_up_to(path: &Path, step: u64, has_header: bool) -> Result<String, T
     let mut out = String::new();
     for line in text.lines().skip(usize::from(has_header)) {
         let row_step = if has_header {
-            Some(line).filter(|l| l.split(',').count() == fields).and_then(|l| l.split(',').next()).and_then(|v| v.parse::<u64>().ok())
+            let cells: Vec<&str> = line.split(',').collect();
+            cells.first().filter(|_| cells.len() == fields).and_then(|v| v.parse::<u64>().ok())
         } else {
             serde_json::from_str::<serde_json::Value>(line).ok().and_then(|v| v["record"]["step"].as_u64())
         };
