@@ -434,6 +434,38 @@ fn every_command_refuses_an_out_folder_holding_what_it_did_not_write() {
 }
 
 #[test]
+fn eval_and_sim_hold_their_out_folder_while_they_compute() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let train = ["train", "--env", "pendulum", "--learning-starts", "200", "--eval-every", "0", "--eval-episodes", "1"];
+    let o = una(&[&train[..], &["--steps", "220", "--out", "run"]].concat(), dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let eval = ["eval", "--run", "run", "--episodes", "1", "--noise", "none", "--out", "ev"];
+    let o = una(&eval, dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let table = std::fs::read(dir.path().join("ev/eval.json")).expect("eval.json");
+    // While another evaluation holds the folder (here this test, by its
+    // lock), a second is refused at its start and leaves the first's files.
+    let held = una::dataset::store::try_lock_folder(&dir.path().join("ev")).expect("lock").expect("free");
+    assert_clean_error(&una(&[&eval[..], &["--seed", "7"]].concat(), dir.path()), "another `una eval` is running in this folder");
+    assert_eq!(std::fs::read(dir.path().join("ev/eval.json")).expect("eval.json"), table);
+    drop(held);
+    // Its own earlier results (and the lock) are taken: the evaluation is redone.
+    let o = una(&[&eval[..], &["--seed", "7"]].concat(), dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_ne!(std::fs::read(dir.path().join("ev/eval.json")).expect("eval.json"), table);
+    std::fs::create_dir_all(dir.path().join("sims")).expect("mkdir");
+    let held = una::dataset::store::try_lock_folder(&dir.path().join("sims")).expect("lock").expect("free");
+    assert_clean_error(&una(&["sim", "--episodes", "1", "--out", "sims"], dir.path()), "another `una sim` is running in this folder");
+    drop(held);
+    // An evaluation that fails before writing anything (a run folder without
+    // its checkpoint) leaves no folder behind.
+    std::fs::create_dir_all(dir.path().join("gone")).expect("mkdir");
+    std::fs::copy(dir.path().join("run/config.json"), dir.path().join("gone/config.json")).expect("copy");
+    assert_clean_error(&una(&["eval", "--run", "gone", "--episodes", "1", "--out", "fresh"], dir.path()), "no checkpoint here");
+    assert!(!dir.path().join("fresh").exists(), "a failed evaluation left its folder");
+}
+
+#[test]
 fn fit_human_on_the_shipped_sample_saves_a_model_with_per_driver_errors() {
     let dir = tempfile::tempdir().expect("tempdir");
     let sample = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/demos-sample");
@@ -463,7 +495,10 @@ fn fit_human_on_the_shipped_sample_saves_a_model_with_per_driver_errors() {
     assert_eq!(std::fs::read(dir.path().join("human/model.bpk")).expect("model"), model);
     drop(held);
     assert_clean_error(&una(&["fit-human", "--demos", "nowhere"], dir.path()), "not a dataset");
-    assert_clean_error(&una(&["fit-human", "--demos", "demos", "--drivers", "ghost", "--out", "h2"], dir.path()), "no human frames");
+    assert_clean_error(
+        &una(&["fit-human", "--demos", "demos", "--drivers", "steady,ghost", "--out", "h2"], dir.path()),
+        "no episode of driver 'ghost' (its drivers: cautious, distracted, novice, sporty, steady)",
+    );
     // An output that cannot be written fails before the fit (no epoch printed).
     std::fs::write(dir.path().join("file"), "").expect("write");
     let o = una(&["fit-human", "--demos", "demos", "--max-epochs", "3", "--out", "file/sub"], dir.path());

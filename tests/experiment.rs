@@ -148,6 +148,13 @@ fn quick_experiment_writes_every_figure_and_the_report_and_collect_reproduces_it
     ok(&una(&["experiment", "--quick", "--collect", copy.to_str().unwrap(), "--out", again.to_str().unwrap()]));
     assert_eq!(std::fs::read_to_string(again.join("report.md")).unwrap(), report);
     assert!(again.join("figures/fig6-uncertainty.png").is_file());
+    // A report into a folder of something else is refused, the folder unchanged.
+    let notes = dir.path().join("notes");
+    std::fs::create_dir_all(&notes).unwrap();
+    std::fs::write(notes.join("report.txt"), "mine").unwrap();
+    let o = una(&["experiment", "--quick", "--collect", copy.to_str().unwrap(), "--out", notes.to_str().unwrap()]);
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("which is not an experiment's report"), "{o:?}");
+    assert_eq!(std::fs::read_dir(&notes).unwrap().count(), 1);
 }
 
 fn glob_done(root: &Path) -> Vec<PathBuf> {

@@ -18,6 +18,26 @@ pub struct ScenarioArgs {
     pub scenarios: Vec<String>,
 }
 
+impl ScenarioArgs {
+    /// The scenarios asked for, each once (a name repeated in the list
+    /// would run or record its episodes twice over).
+    #[must_use]
+    pub fn names(&self) -> Vec<String> {
+        once_each(self.scenarios.iter().cloned())
+    }
+}
+
+/// `names` in their order, each kept at its first place only.
+fn once_each(names: impl IntoIterator<Item = String>) -> Vec<String> {
+    let mut out: Vec<String> = Vec::new();
+    for n in names {
+        if !out.contains(&n) {
+            out.push(n);
+        }
+    }
+    out
+}
+
 /// `--driver a,b`: persona names or paths to persona files.
 #[derive(Debug, Clone, Args)]
 pub struct DriverArgs {
@@ -27,18 +47,15 @@ pub struct DriverArgs {
 }
 
 impl DriverArgs {
-    /// The names asked for, with `all` expanded to the five personas.
+    /// The names asked for, with `all` expanded to the five personas, each
+    /// once.
     #[must_use]
     pub fn names(&self) -> Vec<String> {
-        let mut out = Vec::new();
-        for d in &self.drivers {
-            if d == "all" {
-                out.extend(PERSONA_NAMES.iter().map(|s| (*s).to_owned()));
-            } else {
-                out.push(d.clone());
-            }
-        }
-        out
+        once_each(
+            self.drivers
+                .iter()
+                .flat_map(|d| if d == "all" { PERSONA_NAMES.iter().map(|s| (*s).to_owned()).collect() } else { vec![d.clone()] }),
+        )
     }
 }
 
@@ -108,7 +125,7 @@ pub fn check_results_folder(dir: &Path, what: &str, own: impl Fn(&str) -> bool) 
 /// # Errors
 /// When another process holds it, or the folder cannot be made.
 pub fn lock_folder(dir: &Path, command: &str) -> anyhow::Result<std::fs::File> {
-    std::fs::create_dir_all(dir).map_err(|e| anyhow::anyhow!("{}: {e}", dir.display()))?;
+    std::fs::create_dir_all(dir).map_err(|e| anyhow::anyhow!("{}: cannot create the output folder: {e}", dir.display()))?;
     crate::dataset::store::try_lock_folder(dir)?.ok_or_else(|| {
         anyhow::anyhow!(
             "{}: another `una {command}` is running in this folder (it holds {}); wait for it to end or choose another --out",
@@ -116,6 +133,47 @@ pub fn lock_folder(dir: &Path, command: &str) -> anyhow::Result<std::fs::File> {
             dir.join(".lock").display()
         )
     })
+}
+
+/// A results folder held by [`hold_results_folder`] while a command
+/// computes what it will write there. Dropped, it lets the folder go; a
+/// folder made for the command and left with nothing but its `.lock` (the
+/// command failed before writing anything) is removed with it.
+#[derive(Debug)]
+pub struct HeldFolder {
+    dir: PathBuf,
+    made: bool,
+    lock: Option<std::fs::File>,
+}
+
+impl Drop for HeldFolder {
+    fn drop(&mut self) {
+        if !self.made {
+            return;
+        }
+        let only_lock =
+            std::fs::read_dir(&self.dir).map(|entries| entries.filter_map(Result::ok).all(|e| e.file_name() == ".lock")).unwrap_or(false);
+        if only_lock {
+            // Still held while its file goes, so no other process took it.
+            let _ = std::fs::remove_file(self.dir.join(".lock"));
+            drop(self.lock.take());
+            let _ = std::fs::remove_dir(&self.dir);
+        }
+    }
+}
+
+/// [`lock_folder`] for a command that computes for a while and then writes
+/// its results into `dir` (`una eval`, `una sim`): a second one into the
+/// same folder meanwhile is refused at its start, instead of the two
+/// writing their files over each other's (a table of one beside the
+/// per-step logs of the other).
+///
+/// # Errors
+/// When another process holds it, or the folder cannot be made.
+pub fn hold_results_folder(dir: &Path, command: &str) -> anyhow::Result<HeldFolder> {
+    let made = !dir.exists();
+    let lock = lock_folder(dir, command)?;
+    Ok(HeldFolder { dir: dir.to_owned(), made, lock: Some(lock) })
 }
 
 /// `--json`: print one JSON document on stdout instead of tables.
@@ -141,5 +199,18 @@ impl DeviceArgs {
     /// When the name is not a device this build supports.
     pub fn device(&self) -> anyhow::Result<burn::tensor::Device> {
         crate::train::device::parse_device(&self.device).map_err(anyhow::Error::msg)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_driver_or_scenario_named_twice_is_taken_once() {
+        let d = DriverArgs { drivers: ["steady", "all", "novice", "steady"].map(String::from).to_vec() };
+        assert_eq!(d.names(), ["steady", "cautious", "sporty", "novice", "distracted"]);
+        let s = ScenarioArgs { scenarios: ["t2-curve", "t1-straight", "t2-curve"].map(String::from).to_vec() };
+        assert_eq!(s.names(), ["t2-curve", "t1-straight"]);
     }
 }

@@ -74,8 +74,9 @@ pub fn run(assets: &Assets, a: &EvalArgs) -> anyhow::Result<()> {
     let mut cfg = run_config(&a.run)?;
     let out = a.out.clone().unwrap_or_else(|| a.run.join("eval"));
     super::args::check_results_folder(&out, "an evaluation's results", |n| {
-        matches!(n, "steps.csv" | "episodes.csv" | "eval.md" | "eval.json")
+        matches!(n, "steps.csv" | "episodes.csv" | "eval.md" | "eval.json" | ".lock")
     })?;
+    let _held = super::args::hold_results_folder(&out, "eval")?;
     crate::train::checkpoint::locate_inputs(&a.run, &mut cfg);
     let spec = EvalSpec {
         episodes: a.episodes,
@@ -135,7 +136,6 @@ pub fn run(assets: &Assets, a: &EvalArgs) -> anyhow::Result<()> {
         }
         (rows, meta.step)
     };
-    std::fs::create_dir_all(&out).map_err(|e| anyhow::anyhow!("{}: {e}", out.display()))?;
     let report = serde_json::json!({
         "run": a.run,
         "step": step,

@@ -887,6 +887,10 @@ pub fn run(assets: &Assets, a: &ExperimentArgs) -> anyhow::Result<()> {
     if let Some(src) = &a.collect {
         anyhow::ensure!(src.is_dir(), "{}: not a folder", src.display());
         let out = a.out.clone().unwrap_or_else(|| src.clone());
+        // The report goes beside the runs it reads, or into a folder of its own.
+        if out != *src && !out.join("experiment.json").is_file() {
+            super::args::check_results_folder(&out, "an experiment's report", |n| matches!(n, "figures" | "report.md" | "claims.json"))?;
+        }
         let report = build_report(assets, &cfg, src, &out, None)?;
         println!("report: {}", report.display());
         return Ok(());

@@ -91,7 +91,7 @@ pub fn run(assets: &Assets, a: &RecordArgs) -> anyhow::Result<()> {
     if let Some(s) = a.speed {
         anyhow::ensure!(s.is_finite() && s > 0.0, "--speed must be a positive number");
     }
-    let tasks = a.scenarios.scenarios.iter().map(|s| assets.task(s)).collect::<Result<Vec<_>, _>>()?;
+    let tasks = a.scenarios.names().iter().map(|s| assets.task(s)).collect::<Result<Vec<_>, _>>()?;
     let personas = a.drivers.names().iter().map(|d| assets.persona(d)).collect::<Result<Vec<_>, _>>()?;
     let spec = dataset_spec(&tasks).map_err(anyhow::Error::msg)?;
     let out = a.out.dir("demos");

@@ -79,13 +79,13 @@ const TRACE_HEADER: &str =
 /// Runs `una sim`.
 pub fn run(assets: &Assets, a: &SimArgs) -> anyhow::Result<()> {
     anyhow::ensure!(a.episodes > 0, "--episodes must be at least 1");
-    let tasks = a.scenarios.scenarios.iter().map(|s| assets.task(s)).collect::<Result<Vec<_>, _>>()?;
+    let tasks = a.scenarios.names().iter().map(|s| assets.task(s)).collect::<Result<Vec<_>, _>>()?;
     let personas = a.drivers.names().iter().map(|d| assets.persona(d)).collect::<Result<Vec<_>, _>>()?;
     let out_dir = a.out.dir("sim");
     super::args::check_results_folder(&out_dir, "a simulation's results", |n| {
-        matches!(n, "config.json" | "episodes.csv" | "summary.json")
+        matches!(n, "config.json" | "episodes.csv" | "summary.json" | ".lock")
     })?;
-    std::fs::create_dir_all(&out_dir).with_context(|| format!("{}: cannot create the output folder", out_dir.display()))?;
+    let _held = super::args::hold_results_folder(&out_dir, "sim")?;
     let config = SimConfig {
         command: "sim",
         version: env!("CARGO_PKG_VERSION"),

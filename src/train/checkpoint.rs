@@ -197,7 +197,7 @@ pub(super) fn locate(out: &Path) -> Result<PathBuf, TrainError> {
             return Ok(p);
         }
     }
-    Err(ck_err(&out.join("checkpoint"), "no checkpoint to resume from"))
+    Err(ck_err(&out.join("checkpoint"), "no checkpoint here (the run has not saved one yet, or this is not a run folder)"))
 }
 
 /// The configuration of the run in `out`, from the checkpoint a resume

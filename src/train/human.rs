@@ -138,6 +138,16 @@ pub fn read_demonstrations(path: &Path, drivers: &[String], validation_every: us
         observation_names,
         ..Demonstrations::default()
     };
+    // A driver named that the dataset has no episode of is a typo or the
+    // wrong dataset: said, rather than fitting on the others.
+    let recorded: std::collections::BTreeSet<&str> = store.episodes().iter().map(|e| e.driver.as_str()).collect();
+    if let Some(missing) = drivers.iter().find(|d| !recorded.contains(d.as_str())) {
+        let has = recorded.iter().copied().collect::<Vec<_>>().join(", ");
+        return Err(DatasetError::Mismatch {
+            path: path.to_owned(),
+            message: format!("no episode of driver '{missing}' (its drivers: {})", if has.is_empty() { "none" } else { &has }),
+        });
+    }
     let mut per_driver: BTreeMap<String, usize> = BTreeMap::new();
     for e in store.episodes() {
         if !drivers.is_empty() && !drivers.contains(&e.driver) {
