@@ -355,11 +355,16 @@ fn corrupt_inputs_are_typed_errors_naming_the_file() {
     assert!(err.to_string().contains("episode_000001.parquet"), "{err}");
 
     // A file that decodes but holds NaN, or the wrong rows.
-    let frames = vec![Frame { observation: vec![f32::NAN; 24], truncated: true, ..Frame::default() }];
+    let mut frames = vec![Frame { observation: vec![0.0; 24], intervention: true, action_human: Some([0.0; 2]), ..Frame::default() }; 3];
+    frames[1].observation[3] = f32::NAN;
+    frames[2].truncated = true;
     let ix = EpisodeIndices { episode_index: 1, first_index: 60, task_index: 1 };
     std::fs::write(&p, encode_parquet(&frames, ix).unwrap()).unwrap();
     let err = validate(dir.path()).unwrap_err();
     assert!(err.to_string().contains("episode_000001.parquet"), "{err}");
+    // Nor does a human model learn from it: the fit names the file and row.
+    let err = una::train::human::read_demonstrations(dir.path(), &[], 5).unwrap_err();
+    assert!(err.to_string().contains("episode_000001.parquet: corrupt: row 1: NaN or infinity"), "{err}");
 
     // A missing episode file.
     std::fs::remove_file(&p).unwrap();

@@ -163,10 +163,10 @@ impl Drop for HeldFolder {
 }
 
 /// [`lock_folder`] for a command that computes for a while and then writes
-/// its results into `dir` (`una eval`, `una sim`): a second one into the
-/// same folder meanwhile is refused at its start, instead of the two
-/// writing their files over each other's (a table of one beside the
-/// per-step logs of the other).
+/// its results into `dir` (`una eval`, `una sim`, `una fit-human`): a
+/// second one into the same folder meanwhile is refused at its start,
+/// instead of the two writing their files over each other's (a table of
+/// one beside the per-step logs of the other).
 ///
 /// # Errors
 /// When another process holds it, or the folder cannot be made.

@@ -57,9 +57,9 @@ pub fn run(a: &FitHumanArgs) -> anyhow::Result<()> {
     check_model_folder(&out)?;
     // Before the fit, not after it: an output that cannot be written fails
     // at once (and after the options are checked: a bad one leaves no folder).
-    std::fs::create_dir_all(&out).map_err(|e| anyhow::anyhow!("{}: cannot create the output folder: {e}", out.display()))?;
-    // Held to the save: two fits into one folder would mix their files.
-    let _lock = super::args::lock_folder(&out, "fit-human")?;
+    // Held to the save: two fits into one folder would mix their files (a
+    // fit that fails leaves no folder it made).
+    let _held = super::args::hold_results_folder(&out, "fit-human")?;
     let quiet = a.json.json;
     // Without a validation split the fit measures itself on the training frames.
     let measured = if demos.validation.is_empty() { "training frames after the epoch" } else { "validation" };

@@ -314,6 +314,9 @@ pub fn try_lock_folder(dir: &Path) -> Result<Option<File>, DatasetError> {
     }
 }
 
+/// A frame where the human drove: `(observation.state, action.human)`.
+pub type HumanFrame = (Vec<f32>, [f32; 2]);
+
 impl Store {
     fn lock(root: &Path) -> Result<File, DatasetError> {
         try_lock_folder(root)?.ok_or_else(|| DatasetError::Locked(root.to_owned()))
@@ -527,6 +530,29 @@ impl Store {
             return Err(corrupt(&path, format!("no episode {episode_index} (the dataset has {})", self.episodes.len())));
         }
         read_parquet(&path)
+    }
+
+    /// The frames of episode `episode_index` where the human drove
+    /// (`intervention`), as `(observation.state, action.human)`: what a
+    /// human model learns from (demonstrations, and the takeovers of a
+    /// corrections dataset).
+    ///
+    /// # Errors
+    /// As [`Store::read_episode`], and [`DatasetError::Corrupt`] naming the
+    /// file and row where such a frame holds NaN or infinity (a model fitted
+    /// on it would be NaN throughout).
+    pub fn human_frames(&self, episode_index: u64) -> Result<Vec<HumanFrame>, DatasetError> {
+        let d = self.read_episode(episode_index)?;
+        let mut out = Vec::new();
+        for (k, f) in d.frames.into_iter().enumerate().filter(|(_, f)| f.intervention) {
+            let Some(a) = f.action_human else { continue };
+            if !f.observation.iter().chain(&a).all(|v| v.is_finite()) {
+                let path = self.root.join(episode_path(episode_index));
+                return Err(corrupt(&path, format!("row {k}: NaN or infinity in observation.state or action.human")));
+            }
+            out.push((f.observation, a));
+        }
+        Ok(out)
     }
 
     /// Commits a finished episode: Parquet file, stats, info, then the

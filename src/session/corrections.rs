@@ -143,12 +143,7 @@ impl CorrectionHook<DrivingEnv> for DrivingCorrections {
         let store = Store::open_read(&self.root)?;
         let mut out = Vec::new();
         for e in store.episodes().iter().take(usize::try_from(episodes).unwrap_or(usize::MAX)) {
-            let d = store.read_episode(e.episode_index)?;
-            for f in d.frames.iter().filter(|f| f.intervention) {
-                if let Some(a) = f.action_human {
-                    out.push(InterventionFrame { obs: f.observation.clone(), action: a });
-                }
-            }
+            out.extend(store.human_frames(e.episode_index)?.into_iter().map(|(obs, action)| InterventionFrame { obs, action }));
         }
         Ok(out)
     }

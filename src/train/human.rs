@@ -164,10 +164,8 @@ pub fn read_demonstrations(path: &Path, drivers: &[String], validation_every: us
         let split =
             if validation_every > 0 && *count % validation_every == validation_every - 1 { &mut out.validation } else { &mut out.train };
         *count += 1;
-        let d = store.read_episode(e.episode_index)?;
-        for f in d.frames.iter().filter(|f| f.intervention) {
-            let Some(a) = f.action_human else { continue };
-            split.obs.extend_from_slice(&f.observation);
+        for (obs, a) in store.human_frames(e.episode_index)? {
+            split.obs.extend_from_slice(&obs);
             split.action.extend_from_slice(&a);
             split.driver.push(driver);
         }
