@@ -111,11 +111,41 @@ fn config(a: &TrainArgs, env_name: &str) -> anyhow::Result<TrainConfig> {
         "--components is una-sac's number of mixture components; {method}'s actor is one Gaussian"
     );
     cfg.shared.components = a.components;
+    check_memory(cfg.sac.hidden, cfg.sac.batch_size, if method == Method::UnaSac { a.components } else { 1 }, memory_total_bytes())?;
     cfg.human_model.clone_from(&a.human);
     cfg.demos.clone_from(&a.demos);
     cfg.corrections.corrector = (a.corrections != "none").then(|| a.corrections.clone());
     cfg.corrections.budget_frames = a.correction_budget;
     Ok(cfg)
+}
+
+/// This machine's memory (`MemTotal` of `/proc/meminfo`), where it says.
+fn memory_total_bytes() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let kib: u64 = text.lines().find_map(|l| l.strip_prefix("MemTotal:"))?.trim().strip_suffix("kB")?.trim().parse().ok()?;
+    kib.checked_mul(1024)
+}
+
+/// Refuses network sizes whose run could not fit in `total` bytes of memory
+/// (an allocation that fails aborts the process, with no message worth
+/// reading). The bound is a floor of what a run holds, so it never refuses
+/// a run that fits: ten `hidden × hidden` matrices (the actor, the twin
+/// critics and their targets, the moment network, before any optimiser
+/// state) and four `batch × components × hidden` activations (the actor
+/// loss's critic passes over every component's actions).
+fn check_memory(hidden: usize, batch: usize, components: usize, total: Option<u64>) -> anyhow::Result<()> {
+    let Some(total) = total else { return Ok(()) };
+    let (h, b, k) = (hidden as f64, batch as f64, components as f64);
+    let floor = 4.0 * (10.0 * h * h + 4.0 * b * k * h);
+    let gib = |bytes: f64| bytes / f64::from(1u32 << 30);
+    anyhow::ensure!(
+        floor <= total as f64,
+        "--hidden {hidden}, --batch-size {batch}{}: the networks and one batch's activations need at least {:.0} GiB, more than this machine's {:.0} GiB of memory",
+        if components > 1 { format!(", --components {components}") } else { String::new() },
+        gib(floor),
+        gib(total as f64)
+    );
+    Ok(())
 }
 
 /// The human model, demonstrations and corrections hook of a driving run.
@@ -497,5 +527,21 @@ mod tests {
             assert!(e.to_string().contains(&format!("{method}'s actor is one Gaussian")), "{e}");
             assert!(cfg(&["--method", method]).is_ok(), "{method} without --components");
         }
+    }
+
+    #[test]
+    fn network_sizes_that_cannot_fit_in_memory_are_refused_before_anything_is_allocated() {
+        let gib = 1u64 << 30;
+        // The paper's sizes, and far larger ones, fit in 24 GiB; 100,000
+        // hidden units (a typo for 1,000?) need 373 GiB of weights alone.
+        for (h, b, k) in [(256, 256, 3), (4096, 4096, 8)] {
+            check_memory(h, b, k, Some(24 * gib)).expect("fits");
+        }
+        let e = check_memory(100_000, 256, 1, Some(24 * gib)).expect_err("does not fit").to_string();
+        assert!(e.contains("--hidden 100000, --batch-size 256: the networks and one batch's activations need at least 373 GiB"), "{e}");
+        let e = check_memory(256, 256, 100_000, Some(24 * gib)).expect_err("does not fit").to_string();
+        assert!(e.contains("--components 100000") && e.contains("more than this machine's 24 GiB"), "{e}");
+        // Where the machine does not say, nothing is refused.
+        check_memory(100_000, 256, 1, None).expect("unknown memory");
     }
 }
