@@ -129,10 +129,11 @@ fn memory_total_bytes() -> Option<u64> {
 /// Refuses network sizes whose run could not fit in `total` bytes of memory
 /// (an allocation that fails aborts the process, with no message worth
 /// reading). The bound is a floor of what a run holds, so it never refuses
-/// a run that fits: ten `hidden × hidden` matrices (the actor, the twin
-/// critics and their targets, the moment network, before any optimiser
-/// state) and four `batch × components × hidden` activations (the actor
-/// loss's critic passes over every component's actions).
+/// a run that fits: ten `hidden × hidden` matrices (the second layers of
+/// the actor and the twin critics, each with Adam's two moments, and of the
+/// critics' targets: eleven) and four `batch × components × hidden`
+/// activations (the actor loss's critic passes over every component's
+/// actions).
 fn check_memory(hidden: usize, batch: usize, components: usize, total: Option<u64>) -> anyhow::Result<()> {
     let Some(total) = total else { return Ok(()) };
     let (h, b, k) = (hidden as f64, batch as f64, components as f64);
@@ -533,7 +534,8 @@ mod tests {
     fn network_sizes_that_cannot_fit_in_memory_are_refused_before_anything_is_allocated() {
         let gib = 1u64 << 30;
         // The paper's sizes, and far larger ones, fit in 24 GiB; 100,000
-        // hidden units (a typo for 1,000?) need 373 GiB of weights alone.
+        // hidden units (a typo for 1,000?) need 373 GiB for ten of their
+        // hidden-by-hidden matrices.
         for (h, b, k) in [(256, 256, 3), (4096, 4096, 8)] {
             check_memory(h, b, k, Some(24 * gib)).expect("fits");
         }
