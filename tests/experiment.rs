@@ -5,6 +5,8 @@
 
 #![allow(clippy::expect_used, clippy::unwrap_used)] // test code: a failed expect is a failed test
 
+mod common;
+
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -28,31 +30,6 @@ fn ok(o: &Output) {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
 
-fn png_pixels(path: &Path) -> (u32, u32, Vec<[u8; 3]>) {
-    let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()));
-    let mut reader = decoder.read_info().unwrap();
-    let mut buf = vec![0; reader.output_buffer_size().unwrap()];
-    let info = reader.next_frame(&mut buf).unwrap();
-    assert_eq!(info.color_type, png::ColorType::Rgb, "{}", path.display());
-    let px = buf[..info.buffer_size()].chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect();
-    (info.width, info.height, px)
-}
-
-/// Pixel checks of a figure: not blank, dark axes and text, and at least
-/// `series` of the method colours.
-fn check_figure(path: &Path, series: usize) {
-    let (w, h, px) = png_pixels(path);
-    assert!(w >= 400 && h >= 200, "{}: {w}x{h}", path.display());
-    let white = px.iter().filter(|p| p.iter().all(|c| *c > 245)).count();
-    let dark = px.iter().filter(|p| p.iter().all(|c| *c < 60)).count();
-    let n = px.len() as f64;
-    assert!((white as f64) < 0.97 * n, "{}: blank", path.display());
-    assert!(dark as f64 > 0.002 * n, "{}: no axes or text", path.display());
-    let colours: [[u8; 3]; 6] = [[214, 39, 40], [255, 127, 14], [31, 119, 180], [44, 160, 44], [148, 103, 189], [140, 86, 75]];
-    let present = colours.iter().filter(|c| px.iter().filter(|p| *p == *c).count() > 20).count();
-    assert!(present >= series, "{}: {present} method colours, expected {series}", path.display());
-}
-
 #[test]
 fn quick_experiment_writes_every_figure_and_the_report_and_collect_reproduces_it() {
     let dir = tempfile::tempdir().unwrap();
@@ -70,10 +47,10 @@ fn quick_experiment_writes_every_figure_and_the_report_and_collect_reproduces_it
     ] {
         let svg = std::fs::read_to_string(figs.join(format!("{name}.svg"))).unwrap();
         assert!(svg.starts_with("<svg") && svg.len() > 2_000, "{name}.svg");
-        check_figure(&figs.join(format!("{name}.png")), series);
+        common::check_figure(&figs.join(format!("{name}.png")), series);
     }
     // The heatmap: green cells for successes, pale ones for failures.
-    let (_, _, px) = png_pixels(&figs.join("fig7-success.png"));
+    let (_, _, px) = common::png_pixels(&figs.join("fig7-success.png"));
     let green = |p: &[u8; 3]| i32::from(p[1]) > i32::from(p[0]) + 40 && i32::from(p[1]) > i32::from(p[2]) + 40;
     assert!(px.iter().any(green), "no green cell");
     // The bird's-eye trajectory overlays, drawn by the renderer: sac's blue trail is there.

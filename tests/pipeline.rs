@@ -1,13 +1,16 @@
 //! `una pipeline`, the README's main job, at a reduced scale (one
 //! demonstration per driver, 400 training steps, two test episodes a row):
 //! every stage runs and leaves its results, the comparison holds every row
-//! under every noise setting, a rerun skips every stage and prints the same
+//! under every noise setting, its figures show both methods (checked by
+//! their pixels), a rerun skips every stage and prints the same
 //! table, a training stopped early and resumed gives the numbers of one run
 //! in one go, a folder that holds another study or an unreadable
 //! checkpoint is refused with everything in it kept, a second pipeline in
 //! the same folder meanwhile is refused, and Ctrl-C in the training stage
 //! stops with a checkpoint and says how to go on.
 #![allow(clippy::expect_used, clippy::unwrap_used)] // test code: a failed expect is a failed test
+
+mod common;
 
 use std::path::Path;
 use std::process::{Command, Output};
@@ -43,7 +46,8 @@ fn the_pipeline_runs_every_stage_then_skips_them_resumes_to_the_same_numbers_and
     let cwd = dir.path();
 
     // In one go.
-    let log = ok(&pipeline("a", "400", &[], cwd));
+    let first = pipeline("a", "400", &[], cwd);
+    let log = ok(&first);
     for stage in [
         "una record",
         "una fit-human",
@@ -70,6 +74,16 @@ fn the_pipeline_runs_every_stage_then_skips_them_resumes_to_the_same_numbers_and
         assert_eq!(e["step"].as_u64(), Some(400), "{m} was evaluated at its last step");
         assert_eq!(e["spec"]["episodes"].as_u64(), Some(2));
     }
+    // The figures of the two runs, checked by their pixels: the training
+    // curves and the heatmaps show both methods, Fig. 6 UNA-SAC's σ_h.
+    for (name, series) in
+        [("fig4-training", 1), ("fig6-uncertainty", 2), ("fig7-success", 0), ("fig8-return", 2), ("fig9-survival-smoothness", 1)]
+    {
+        common::check_figure(&a.join("figures").join(format!("{name}.png")), series);
+        assert!(a.join("figures").join(format!("{name}.svg")).is_file(), "{name}.svg");
+    }
+    let printed = String::from_utf8_lossy(&first.stdout);
+    assert!(printed.contains("figures: a/figures/fig4-training.png, "), "{printed}");
     let settings = json(&a.join("pipeline.json"));
     assert_eq!(settings["seed"].as_u64(), Some(1));
     assert_eq!(settings["steps"].as_u64(), Some(400));

@@ -56,7 +56,7 @@ pub enum Command {
     Train(train::TrainArgs),
     /// Evaluate a trained run with the paper's protocol.
     Eval(eval::EvalArgs),
-    /// The whole study headless: record, fit the human, train una-sac and sac, evaluate.
+    /// The whole study headless: record, fit the human, train una-sac and sac, evaluate, plot.
     Pipeline(pipeline::PipelineArgs),
     /// The paper's grid of runs, figures and report from one experiment file.
     Experiment(experiment::ExperimentArgs),

@@ -1,7 +1,8 @@
 //! `una pipeline`: the whole study headless on built-in defaults — record
 //! the five scripted drivers, fit the human model, train `una-sac` (with
 //! scripted online corrections) and `sac`, evaluate both with the same
-//! frozen human under the four noise settings, and print the comparison.
+//! frozen human under the four noise settings, print the comparison, and
+//! draw the experiment's figures for the two runs.
 //!
 //! Each stage is the documented subcommand run with the arguments printed
 //! before it, writing under one folder; a stage whose result is already
@@ -271,8 +272,56 @@ pub fn run(assets: &Assets, a: &PipelineArgs) -> anyhow::Result<()> {
     all_rows.sort_by_key(|r| r.noise as u8);
     let md = crate::eval::table(&all_rows);
     crate::dataset::store::write_atomic(&out.join("comparison.md"), md.as_bytes())?;
-    println!("\n{md}\nwritten to {}", out.display());
+    println!("\n{md}");
+
+    // 5. The figures of the two runs (redrawn each time: they take a second).
+    let figures = write_figures(out, a, &runs)?;
+    println!("figures: {}", figures.iter().map(|f| f.display().to_string()).collect::<Vec<_>>().join(", "));
+    println!("written to {}", out.display());
     Ok(())
+}
+
+/// The experiment's figures for the pipeline's two runs, into `figures/`:
+/// training curves (Fig. 4), UNA-SAC's σ_h, V_ai, V_h and similarities
+/// over a test episode (Fig. 6), success rates (Fig. 7), returns (Fig. 8),
+/// and survival steps and smoothness (Fig. 9) under each noise setting.
+/// Returns the PNGs (each has an SVG beside it).
+fn write_figures(out: &Path, a: &PipelineArgs, runs: &[(&str, PathBuf)]) -> anyhow::Result<Vec<PathBuf>> {
+    use crate::eval::experiment::RunSpec;
+    use crate::eval::figures::{self, Fig4, Fig6, Fig7, Fig8, Fig9, RunData};
+    let data = runs
+        .iter()
+        .map(|(method, run)| {
+            let spec = RunSpec {
+                id: format!("{}/{method}/s{}", a.scenario, a.seed),
+                scenario: a.scenario.clone(),
+                method: (*method).to_owned(),
+                uncertainty: "moment".into(),
+                seed: a.seed,
+                estimator_study: false,
+            };
+            RunData::read(spec, a.steps, run, &out.join("eval").join(method))
+        })
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(anyhow::Error::msg)?;
+    let runs: Vec<&RunData> = data.iter().collect();
+    let dir = out.join("figures");
+    std::fs::create_dir_all(&dir).map_err(|e| anyhow::anyhow!("{}: {e}", dir.display()))?;
+    let methods: Vec<String> = data.iter().map(|r| r.spec.method.clone()).collect();
+    let scenarios = vec![a.scenario.clone()];
+    // `una eval`'s default settings, which the evaluation stage runs.
+    let noises: Vec<String> = ["none", "hn", "an", "han"].map(String::from).to_vec();
+    let table = figures::eval_table(&runs);
+    let una: Vec<&RunData> = runs.iter().copied().filter(|r| r.spec.method == "una-sac").collect();
+    let mut files = Vec::new();
+    let err = anyhow::Error::msg;
+    files.extend(figures::save(&Fig4 { runs: runs.clone(), methods: methods.clone(), scenarios: scenarios.clone() }, &dir).map_err(err)?);
+    files.extend(figures::save(&Fig6 { runs: una }, &dir).map_err(err)?);
+    let (m, sc, n) = (&methods, &scenarios, &noises);
+    files.extend(figures::save(&Fig7 { table: &table, methods: m.clone(), scenarios: sc.clone(), noises: n.clone() }, &dir).map_err(err)?);
+    files.extend(figures::save(&Fig8 { table: &table, methods: m.clone(), scenarios: sc.clone(), noises: n.clone() }, &dir).map_err(err)?);
+    files.extend(figures::save(&Fig9 { runs, methods: m.clone(), scenarios: sc.clone(), noises: n.clone() }, &dir).map_err(err)?);
+    Ok(files.into_iter().filter(|f| f.extension().is_some_and(|e| e == "png")).collect())
 }
 
 /// One method's evaluation rows as the comparison shows them: the

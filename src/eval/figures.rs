@@ -116,6 +116,16 @@ impl RunData {
     pub fn load(dir: &Path) -> Result<Self, String> {
         let marker_path = Layout::done_marker(dir);
         let marker: DoneMarker = serde_json::from_str(&read(&marker_path)?).map_err(|e| format!("{}: {e}", marker_path.display()))?;
+        Self::read(marker.spec, marker.steps, dir, &dir.join("eval"))
+    }
+
+    /// Reads the run `spec` trained to `steps` in `dir` (its metrics) and
+    /// evaluated into `eval_dir` (a run folder's `eval/`; `una pipeline`
+    /// keeps its evaluations apart from its runs).
+    ///
+    /// # Errors
+    /// A message naming the file that is missing or malformed.
+    pub fn read(spec: RunSpec, steps: u64, dir: &Path, eval_dir: &Path) -> Result<Self, String> {
         let metrics = dir.join("metrics.csv");
         let (h, rows) = csv(&metrics)?;
         let (cs, cr, cd) = (col(&h, "step", &metrics)?, col(&h, "return", &metrics)?, col(&h, "distance_m", &metrics)?);
@@ -129,10 +139,10 @@ impl RunData {
                 takeover: num(ci.and_then(|c| r.get(c))),
             })
             .collect();
-        let eval_json = dir.join("eval/eval.json");
+        let eval_json = eval_dir.join("eval.json");
         let v: serde_json::Value = serde_json::from_str(&read(&eval_json)?).map_err(|e| format!("{}: {e}", eval_json.display()))?;
         let eval_rows: Vec<Row> = serde_json::from_value(v["rows"].clone()).map_err(|e| format!("{}: {e}", eval_json.display()))?;
-        let ep_path = dir.join("eval/episodes.csv");
+        let ep_path = eval_dir.join("episodes.csv");
         let (h, rows) = csv(&ep_path)?;
         let idx = |n| col(&h, n, &ep_path);
         let (ir, inn, iret, isu, ist, ism) =
@@ -150,7 +160,7 @@ impl RunData {
             .collect();
         let mut steps_log = Vec::new();
         let mut trajectory = Vec::new();
-        let sp = dir.join("eval/steps.csv");
+        let sp = eval_dir.join("steps.csv");
         let text = read(&sp)?;
         let mut lines = text.lines();
         let h: Vec<String> = lines.next().unwrap_or("").split(',').map(str::to_owned).collect();
@@ -159,8 +169,8 @@ impl RunData {
         let (iva, ivh, isg, ish, isa, ix, iy) =
             (idx("v_ai")?, idx("v_h")?, idx("sigma_h")?, idx("s_human")?, idx("s_ai")?, idx("x_m")?, idx("y_m")?);
         // Only the method's own noise-free rows (a cheap prefix test: the file is large).
-        let prefix = format!("{},none,", marker.spec.method);
-        let una = marker.spec.method.starts_with("una");
+        let prefix = format!("{},none,", spec.method);
+        let una = spec.method.starts_with("una");
         for line in lines.filter(|l| l.starts_with(&prefix)) {
             let r: Vec<String> = line.split(',').map(str::to_owned).collect();
             let episode = r.get(ie).and_then(|s| s.parse().ok()).unwrap_or(0);
@@ -182,7 +192,7 @@ impl RunData {
                 });
             }
         }
-        Ok(Self { spec: marker.spec, dir: dir.to_path_buf(), steps: marker.steps, train, rows: eval_rows, episodes, steps_log, trajectory })
+        Ok(Self { spec, dir: dir.to_path_buf(), steps, train, rows: eval_rows, episodes, steps_log, trajectory })
     }
 }
 

@@ -123,3 +123,29 @@ pub fn dataset_that_cannot_commit(root: &Path, task: &Arc<Task>) {
     std::fs::create_dir_all(root.join("data")).expect("data/");
     std::fs::write(root.join("data/chunk-000"), "not a folder").expect("chunk-000 as a file");
 }
+
+/// A PNG's width, height and RGB pixels.
+pub fn png_pixels(path: &Path) -> (u32, u32, Vec<[u8; 3]>) {
+    let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).expect("a PNG file")));
+    let mut reader = decoder.read_info().expect("a PNG header");
+    let mut buf = vec![0; reader.output_buffer_size().expect("a buffer size")];
+    let info = reader.next_frame(&mut buf).expect("a PNG frame");
+    assert_eq!(info.color_type, png::ColorType::Rgb, "{}", path.display());
+    let px = buf[..info.buffer_size()].chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect();
+    (info.width, info.height, px)
+}
+
+/// Pixel checks of a figure: not blank, dark axes and text, and at least
+/// `series` of the method colours.
+pub fn check_figure(path: &Path, series: usize) {
+    let (w, h, px) = png_pixels(path);
+    assert!(w >= 400 && h >= 200, "{}: {w}x{h}", path.display());
+    let white = px.iter().filter(|p| p.iter().all(|c| *c > 245)).count();
+    let dark = px.iter().filter(|p| p.iter().all(|c| *c < 60)).count();
+    let n = px.len() as f64;
+    assert!((white as f64) < 0.97 * n, "{}: blank", path.display());
+    assert!(dark as f64 > 0.002 * n, "{}: no axes or text", path.display());
+    let colours: [[u8; 3]; 6] = [[214, 39, 40], [255, 127, 14], [31, 119, 180], [44, 160, 44], [148, 103, 189], [140, 86, 75]];
+    let present = colours.iter().filter(|c| px.iter().filter(|p| *p == *c).count() > 20).count();
+    assert!(present >= series, "{}: {present} method colours, expected {series}", path.display());
+}
