@@ -28,6 +28,10 @@ pub struct PipelineArgs {
     /// Demonstrations per scripted driver.
     #[arg(long, default_value_t = 8)]
     demos_per_driver: u32,
+    /// Fit the human model on this dataset (drivers' recordings from `una
+    /// drive`, say) instead of recording the scripted drivers; it is only read.
+    #[arg(long, value_name = "DIR", conflicts_with = "demos_per_driver")]
+    demos: Option<PathBuf>,
     /// Training steps per method.
     #[arg(long, default_value_t = 6_000)]
     steps: u64,
@@ -96,6 +100,10 @@ fn trained_to(run: &Path) -> anyhow::Result<Option<u64>> {
 struct Settings {
     scenario: String,
     demos_per_driver: u32,
+    /// The dataset given with `--demos` (its absolute path); absent when
+    /// the scripted drivers were recorded.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    demos: Option<PathBuf>,
     learning_starts: u64,
     seed: u64,
     corrector: String,
@@ -108,6 +116,8 @@ impl Settings {
         Self {
             scenario: a.scenario.clone(),
             demos_per_driver: a.demos_per_driver,
+            // Checked to be a dataset before: the same folder however named.
+            demos: a.demos.as_ref().map(|d| std::fs::canonicalize(d).unwrap_or_else(|_| d.clone())),
             learning_starts: a.learning_starts,
             seed: a.seed,
             corrector: a.corrector.clone(),
@@ -119,8 +129,10 @@ impl Settings {
     /// The first setting of the study that differs from `other`'s, as
     /// `(option, this, other)`.
     fn differs_from(&self, other: &Self) -> Option<(&'static str, String, String)> {
+        let demos = |d: &Option<PathBuf>| d.as_ref().map_or("the scripted drivers' recording".to_owned(), |d| d.display().to_string());
         let pairs = [
             ("--scenario", self.scenario.clone(), other.scenario.clone()),
+            ("--demos", demos(&self.demos), demos(&other.demos)),
             ("--demos-per-driver", self.demos_per_driver.to_string(), other.demos_per_driver.to_string()),
             ("--learning-starts", self.learning_starts.to_string(), other.learning_starts.to_string()),
             ("--seed", self.seed.to_string(), other.seed.to_string()),
@@ -177,6 +189,9 @@ fn check(assets: &Assets, a: &PipelineArgs) -> anyhow::Result<()> {
     anyhow::ensure!(a.eval_episodes >= 1, "--eval-episodes must be at least 1");
     assets.task(&a.scenario)?;
     assets.persona(&a.corrector).map_err(|e| anyhow::anyhow!("--corrector: {e}"))?;
+    if let Some(d) = &a.demos {
+        anyhow::ensure!(d.join("meta/info.json").is_file(), "--demos {}: not a dataset (no meta/info.json)", d.display());
+    }
     anyhow::ensure!(!a.out.exists() || a.out.is_dir(), "--out {}: not a folder", a.out.display());
     // Its stages start over what they find unfinished (a recording without
     // its marker, a run without a checkpoint): only in its own folder.
@@ -194,14 +209,16 @@ pub fn run(assets: &Assets, a: &PipelineArgs) -> anyhow::Result<()> {
     let out = &a.out;
     let _lock = super::args::lock_folder(out, "pipeline")?;
     claim_folder(out, a)?;
-    let demos = out.join("demos");
+    let demos = a.demos.clone().unwrap_or_else(|| out.join("demos"));
     let human = out.join("models/human");
     let seed = a.seed.to_string();
 
-    // 1. Demonstrations of the five scripted drivers.
+    // 1. Demonstrations of the five scripted drivers, or the dataset given.
     // The marker says the recording finished; the dataset must be there too.
     let done = out.join(".recorded");
-    if done.is_file() && demos.join("meta/info.json").is_file() {
+    if a.demos.is_some() {
+        eprintln!("demonstrations: {} (--demos: read, not recorded)", demos.display());
+    } else if done.is_file() && demos.join("meta/info.json").is_file() {
         eprintln!("demonstrations: already recorded in {}", demos.display());
     } else {
         if demos.exists() {
@@ -352,6 +369,7 @@ mod tests {
             out: out.to_path_buf(),
             scenario: "t1-straight".into(),
             demos_per_driver: 1,
+            demos: None,
             steps: 400,
             learning_starts: 200,
             eval_episodes: 2,
@@ -376,6 +394,11 @@ mod tests {
         more.eval_episodes = 5;
         claim_folder(out, &more).unwrap();
         assert_eq!(read_settings(out), Settings::of(&more), "more steps and other test episodes are the same study");
+        // Demonstrations given instead of recorded are another study.
+        let mut given = args(out, 2);
+        given.demos = Some(out.join("mine"));
+        let e = claim_folder(out, &given).unwrap_err().to_string();
+        assert!(e.contains("--demos the scripted drivers' recording, not "), "{e}");
     }
 
     #[test]
@@ -384,8 +407,9 @@ mod tests {
         let assets = Assets::locate(None).unwrap();
         let out = dir.path().join("study");
         type Spoil = fn(&mut PipelineArgs);
-        let cases: [(Spoil, &str); 5] = [
+        let cases: [(Spoil, &str); 6] = [
             (|a| a.demos_per_driver = 0, "--demos-per-driver must be at least 1"),
+            (|a| a.demos = Some("nowhere".into()), "--demos nowhere: not a dataset (no meta/info.json)"),
             (|a| a.eval_episodes = 0, "--eval-episodes must be at least 1"),
             (|a| a.learning_starts = a.steps, "--steps must exceed --learning-starts"),
             (|a| a.scenario = "nowhere".into(), "unknown scenario 'nowhere'"),
