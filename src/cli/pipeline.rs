@@ -191,6 +191,11 @@ fn check(assets: &Assets, a: &PipelineArgs) -> anyhow::Result<()> {
     assets.persona(&a.corrector).map_err(|e| anyhow::anyhow!("--corrector: {e}"))?;
     if let Some(d) = &a.demos {
         anyhow::ensure!(d.join("meta/info.json").is_file(), "--demos {}: not a dataset (no meta/info.json)", d.display());
+        let store = crate::dataset::Store::open_read(d)?;
+        anyhow::ensure!(!store.episodes().is_empty(), "--demos {}: holds no episode to fit the human model on", d.display());
+        if !store.episodes().iter().any(|e| e.scenario == a.scenario) {
+            eprintln!("note: --demos {} holds no episode of {}; the human model is fitted on its other scenarios", d.display(), a.scenario);
+        }
     }
     anyhow::ensure!(!a.out.exists() || a.out.is_dir(), "--out {}: not a folder", a.out.display());
     // Its stages start over what they find unfinished (a recording without
@@ -422,6 +427,15 @@ mod tests {
             assert!(e.contains(says), "{e}");
             assert!(!out.exists(), "{says}: the folder is not made");
         }
+        // A dataset with no episode in it: nothing to fit the human on.
+        let empty = dir.path().join("empty");
+        let spec = crate::session::dataset_spec(&[assets.task("t1-straight").unwrap()]).unwrap();
+        crate::dataset::Recorder::open(&empty, &spec).unwrap().finish().unwrap();
+        let mut a = args(&out, 1);
+        a.demos = Some(empty.clone());
+        let e = format!("{:#}", run(&assets, &a).unwrap_err());
+        assert!(e.contains("empty: holds no episode to fit the human model on"), "{e}");
+        assert!(!out.exists(), "the folder is not made");
         std::fs::write(&out, "").unwrap();
         let e = format!("{:#}", run(&assets, &args(&out, 1)).unwrap_err());
         assert!(e.ends_with("study: not a folder"), "{e}");
