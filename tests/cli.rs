@@ -265,6 +265,13 @@ fn dataset_errors_are_one_line_and_name_the_file() {
     std::fs::write(&file, b"garbage").expect("write");
     assert_clean_error(&una(&["dataset", "validate", "d"], dir.path()), "episode_000000.parquet: corrupt");
     assert_clean_error(&una(&["record", "--drivers", "steady"], dir.path()), "pass --headless");
+    // `una replay` takes the dataset as its argument or as --dataset, as
+    // `una render` does (its episode is checked before any window opens).
+    for args in [&["replay", "d", "--episode", "5"][..], &["replay", "--dataset", "d", "--episode", "5"]] {
+        assert_clean_error(&una(args, dir.path()), "d: no episode 5 (the dataset has 1)");
+    }
+    let o = una(&["replay", "d", "--dataset", "d"], dir.path());
+    assert!(!o.status.success() && stderr(&o).contains("cannot be used with"), "{}", stderr(&o));
 }
 
 #[test]

@@ -218,8 +218,11 @@ pub fn run_calibrate(assets: &Assets, a: &CalibrateArgs) -> anyhow::Result<()> {
 #[derive(Debug, Clone, Args)]
 pub struct ReplayArgs {
     /// The dataset.
-    #[arg(value_name = "DATASET")]
-    dataset: PathBuf,
+    #[arg(value_name = "DATASET", required_unless_present = "dataset_option", conflicts_with = "dataset_option")]
+    dataset: Option<PathBuf>,
+    /// The dataset, named as `una render` and `una script` name it (the same as DATASET).
+    #[arg(long = "dataset", id = "dataset_option", value_name = "DIR")]
+    dataset_option: Option<PathBuf>,
     /// Episode index.
     #[arg(long, default_value_t = 0)]
     episode: u64,
@@ -242,11 +245,13 @@ pub fn run_replay(assets: &Assets, a: &ReplayArgs) -> anyhow::Result<()> {
     if !(a.speed.is_finite() && (0.01..=100.0).contains(&a.speed)) {
         bail!("--speed {} must be in 0.01 … 100", a.speed);
     }
-    let store = crate::dataset::Store::open_read(&a.dataset)?;
+    // clap requires one of the two.
+    let Some(dataset) = a.dataset.as_ref().or(a.dataset_option.as_ref()) else { bail!("una replay needs a dataset") };
+    let store = crate::dataset::Store::open_read(dataset)?;
     let Some(meta) = store.episodes().get(a.episode as usize).cloned() else {
-        bail!("{}: no episode {} (the dataset has {})", a.dataset.display(), a.episode, store.episodes().len());
+        bail!("{}: no episode {} (the dataset has {})", dataset.display(), a.episode, store.episodes().len());
     };
-    let task = assets.task(&meta.scenario).with_context(|| format!("the scenario of episode {} of {}", a.episode, a.dataset.display()))?;
+    let task = assets.task(&meta.scenario).with_context(|| format!("the scenario of episode {} of {}", a.episode, dataset.display()))?;
     let frames = store.read_episode(a.episode)?.frames;
     if a.screenshot.is_some() && a.at >= frames.len() {
         bail!("--at {}: episode {} has {} frames", a.at, a.episode, frames.len());
