@@ -87,7 +87,8 @@ impl OutArgs {
 /// results without losing what is there: a folder that does not exist yet,
 /// an empty one, or one whose every entry `own` takes for this command's
 /// (its earlier results, or what a start cut short left), each name with
-/// any `.tmp` suffix of a write cut short removed. `what` names the
+/// any `.tmp` suffix of a write cut short removed. A `.lock` is every
+/// command's own (the lock [`lock_folder`] leaves). `what` names the
 /// command's results in the message.
 ///
 /// # Errors
@@ -102,7 +103,7 @@ pub fn check_results_folder(dir: &Path, what: &str, own: impl Fn(&str) -> bool) 
     let mut other: Vec<String> = entries
         .filter_map(Result::ok)
         .map(|e| e.file_name().to_string_lossy().into_owned())
-        .filter(|name| !own(name.strip_suffix(".tmp").unwrap_or(name)))
+        .filter(|name| name != ".lock" && !own(name.strip_suffix(".tmp").unwrap_or(name)))
         .collect();
     other.sort();
     if let Some(first) = other.first() {
@@ -143,7 +144,7 @@ pub fn lock_folder(dir: &Path, command: &str) -> anyhow::Result<std::fs::File> {
 pub struct HeldFolder {
     dir: PathBuf,
     made: bool,
-    lock: Option<std::fs::File>,
+    _lock: std::fs::File,
 }
 
 impl Drop for HeldFolder {
@@ -156,7 +157,6 @@ impl Drop for HeldFolder {
         if only_lock {
             // Still held while its file goes, so no other process took it.
             let _ = std::fs::remove_file(self.dir.join(".lock"));
-            drop(self.lock.take());
             let _ = std::fs::remove_dir(&self.dir);
         }
     }
@@ -173,7 +173,7 @@ impl Drop for HeldFolder {
 pub fn hold_results_folder(dir: &Path, command: &str) -> anyhow::Result<HeldFolder> {
     let made = !dir.exists();
     let lock = lock_folder(dir, command)?;
-    Ok(HeldFolder { dir: dir.to_owned(), made, lock: Some(lock) })
+    Ok(HeldFolder { dir: dir.to_owned(), made, _lock: lock })
 }
 
 /// `--json`: print one JSON document on stdout instead of tables.

@@ -74,7 +74,7 @@ pub fn run(assets: &Assets, a: &EvalArgs) -> anyhow::Result<()> {
     let mut cfg = run_config(&a.run)?;
     let out = a.out.clone().unwrap_or_else(|| a.run.join("eval"));
     super::args::check_results_folder(&out, "an evaluation's results", |n| {
-        matches!(n, "steps.csv" | "episodes.csv" | "eval.md" | "eval.json" | ".lock")
+        matches!(n, "steps.csv" | "episodes.csv" | "eval.md" | "eval.json")
     })?;
     let _held = super::args::hold_results_folder(&out, "eval")?;
     crate::train::checkpoint::locate_inputs(&a.run, &mut cfg);

@@ -901,9 +901,7 @@ pub fn run(assets: &Assets, a: &ExperimentArgs) -> anyhow::Result<()> {
         anyhow::ensure!(k < n, "--run-index {k}: the grid has {n} runs (0..{})", n.saturating_sub(1));
     }
     if !out.join("experiment.json").is_file() {
-        super::args::check_results_folder(&out, "an experiment's (that folder has no experiment.json)", |n| {
-            n == "experiment.json" || n == ".lock"
-        })?;
+        super::args::check_results_folder(&out, "an experiment's (that folder has no experiment.json)", |n| n == "experiment.json")?;
     }
     // The whole grid here holds the folder; a job array's tasks (each one
     // run, `--run-index`) share it, each run under its own lock.

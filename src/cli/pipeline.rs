@@ -202,7 +202,7 @@ fn check(assets: &Assets, a: &PipelineArgs) -> anyhow::Result<()> {
     // its marker, a run without a checkpoint): only in its own folder.
     if !a.out.join("pipeline.json").is_file() {
         super::args::check_results_folder(&a.out, "a study of `una pipeline` (that folder has no pipeline.json)", |n| {
-            n == "pipeline.json" || n == ".lock"
+            n == "pipeline.json"
         })?;
     }
     Ok(())

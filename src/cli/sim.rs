@@ -83,7 +83,7 @@ pub fn run(assets: &Assets, a: &SimArgs) -> anyhow::Result<()> {
     let personas = a.drivers.names().iter().map(|d| assets.persona(d)).collect::<Result<Vec<_>, _>>()?;
     let out_dir = a.out.dir("sim");
     super::args::check_results_folder(&out_dir, "a simulation's results", |n| {
-        matches!(n, "config.json" | "episodes.csv" | "summary.json" | ".lock")
+        matches!(n, "config.json" | "episodes.csv" | "summary.json")
     })?;
     let _held = super::args::hold_results_folder(&out_dir, "sim")?;
     let config = SimConfig {

@@ -265,15 +265,14 @@ pub(super) fn holds_a_checkpoint(out: &Path) -> bool {
 }
 
 /// Whether `name` is one of what a training run's folder holds: the run's
-/// own files and lock (before its first checkpoint, all a start cut short
+/// own files (before its first checkpoint, all a start cut short
 /// can have left, with the copy of the human model it started from), its
 /// evaluation (`una eval`'s default `eval/`) and the settings
 /// and marker `una experiment` keeps with each of its runs.
 pub(super) fn is_run_file(name: &str) -> bool {
     matches!(
         name,
-        ".lock"
-            | "config.json"
+        "config.json"
             | "metrics.csv"
             | "metrics.jsonl"
             | "eval.csv"
