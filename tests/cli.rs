@@ -264,6 +264,14 @@ fn dataset_errors_are_one_line_and_name_the_file() {
     let file = dir.path().join("d/data/chunk-000/episode_000000.parquet");
     std::fs::write(&file, b"garbage").expect("write");
     assert_clean_error(&una(&["dataset", "validate", "d"], dir.path()), "episode_000000.parquet: corrupt");
+    // `una dataset` takes the folder as --dataset too, as render, script
+    // and replay name it.
+    assert_clean_error(&una(&["dataset", "validate", "--dataset", "d"], dir.path()), "episode_000000.parquet: corrupt");
+    let o = una(&["dataset", "info", "--dataset", "d", "--json"], dir.path());
+    let info: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    assert_eq!(info["info"]["total_episodes"], 1, "{}", stderr(&o));
+    let o = una(&["dataset", "stats", "d", "--dataset", "d"], dir.path());
+    assert!(!o.status.success() && stderr(&o).contains("cannot be used with"), "{}", stderr(&o));
     assert_clean_error(&una(&["record", "--drivers", "steady"], dir.path()), "pass --headless");
     // `una replay` takes the dataset as its argument or as --dataset, as
     // `una render` does (its episode is checked before any window opens).

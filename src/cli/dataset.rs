@@ -1,4 +1,4 @@
-//! `una dataset info|validate|stats PATH`.
+//! `una dataset info|validate|stats DATASET` (or `--dataset DATASET`).
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -31,9 +31,20 @@ enum DatasetCommand {
 #[derive(Debug, Clone, Args)]
 struct PathArgs {
     /// The dataset folder.
-    path: PathBuf,
+    #[arg(value_name = "DATASET", required_unless_present = "dataset_option", conflicts_with = "dataset_option")]
+    path: Option<PathBuf>,
+    /// The dataset folder, named as `una render`, `una script` and `una replay` name it (the same as DATASET).
+    #[arg(long = "dataset", id = "dataset_option", value_name = "DIR")]
+    dataset_option: Option<PathBuf>,
     #[command(flatten)]
     json: JsonArgs,
+}
+
+impl PathArgs {
+    /// The dataset folder, given either way.
+    fn path(&self) -> anyhow::Result<&PathBuf> {
+        self.path.as_ref().or(self.dataset_option.as_ref()).ok_or_else(|| anyhow::anyhow!("una dataset needs a dataset folder"))
+    }
 }
 
 /// Runs `una dataset …`. Opening a dataset recovers episodes a crash interrupted.
@@ -46,12 +57,13 @@ pub fn run(a: &DatasetArgs) -> anyhow::Result<()> {
 }
 
 fn open(p: &PathArgs) -> anyhow::Result<Store> {
-    let store = Store::open(&p.path)?;
+    let path = p.path()?;
+    let store = Store::open(path)?;
     let r = store.recovery();
     if !r.recovered.is_empty() || r.discarded_journals > 0 || r.removed_files > 0 {
         tracing::warn!(
             "{}: recovered after a crash: {} episode(s) rebuilt from journals {:?}, {} empty journal(s) dropped, {} leftover file(s) removed",
-            p.path.display(),
+            path.display(),
             r.recovered.len(),
             r.recovered,
             r.discarded_journals,
@@ -69,7 +81,7 @@ fn info(p: &PathArgs) -> anyhow::Result<()> {
         return Ok(());
     }
     let mut s = String::new();
-    let _ = writeln!(s, "dataset      {}", p.path.display());
+    let _ = writeln!(s, "dataset      {}", p.path()?.display());
     let _ = writeln!(
         s,
         "format       {} {} (LeRobot {}), created by {}",

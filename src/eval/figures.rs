@@ -631,7 +631,8 @@ pub fn eval_table<'a>(runs: &[&'a RunData]) -> EvalTable<'a> {
     t
 }
 
-/// Mean success rate over seeds of a (task, method, noise) cell, if any.
+/// Mean success rate over seeds of a (task, method, noise) cell (the one
+/// seed's where it has one), if any.
 #[must_use]
 pub fn success_rate(t: &EvalTable<'_>, task: &str, method: &str, noise: &str) -> Option<f64> {
     t.get(&(task.to_owned(), method.to_owned(), noise.to_owned()))
@@ -639,13 +640,38 @@ pub fn success_rate(t: &EvalTable<'_>, task: &str, method: &str, noise: &str) ->
         .filter(|x| x.is_finite())
 }
 
-/// Mean and std over seeds of the mean evaluation return of a cell (NaN when empty).
+/// Mean evaluation return of a cell and its spread (NaN when empty): over
+/// seeds (the std of the runs' mean returns) where the table has a cell of
+/// two or more seeds, else over the one run's test episodes (its return
+/// std), as [`spread_words`] names it. A run of one seed would otherwise
+/// draw a std of 0 and call it the spread over seeds.
 #[must_use]
 pub fn return_over_seeds(t: &EvalTable<'_>, task: &str, method: &str, noise: &str) -> (f64, f64) {
-    let v: Vec<f64> = t
-        .get(&(task.to_owned(), method.to_owned(), noise.to_owned()))
-        .map_or(Vec::new(), |rows| rows.iter().map(|r| r.return_mean).collect());
-    mean_std(&v)
+    let rows = t.get(&(task.to_owned(), method.to_owned(), noise.to_owned())).map_or(&[][..], Vec::as_slice);
+    match rows {
+        [one] if !several_seeds(t) => (one.return_mean, one.return_std),
+        _ => mean_std(&rows.iter().map(|r| r.return_mean).collect::<Vec<_>>()),
+    }
+}
+
+/// Whether some cell of the table holds runs of two or more seeds.
+#[must_use]
+pub fn several_seeds(t: &EvalTable<'_>) -> bool {
+    t.values().any(|rows| rows.len() > 1)
+}
+
+/// What a table's returns are averaged over and their ± is the std of
+/// (see [`return_over_seeds`]), for captions and headings.
+#[must_use]
+pub fn spread_words(t: &EvalTable<'_>) -> &'static str {
+    if several_seeds(t) { "mean ± std over seeds" } else { "mean ± std over test episodes, one seed" }
+}
+
+/// What a table's success rates are averaged over, for captions and
+/// headings.
+#[must_use]
+pub fn success_words(t: &EvalTable<'_>) -> &'static str {
+    if several_seeds(t) { "mean over seeds" } else { "one seed" }
 }
 
 /// Fig. 7: success-rate heatmap, methods × (task, noise).
@@ -674,7 +700,7 @@ impl Figure for Fig7<'_> {
         let (left, top) = (150i32, 70i32);
         let cw = ((w as i32 - left - 20) / cols.len().max(1) as i32).max(1);
         let ch = ((h as i32 - top - 20) / self.methods.len().max(1) as i32).max(1);
-        t!(root.draw(&Text::new("Success rate (mean over seeds)", (left, 10), ("sans-serif", 18))));
+        t!(root.draw(&Text::new(format!("Success rate ({})", success_words(self.table)), (left, 10), ("sans-serif", 18))));
         for (j, (s, n)) in cols.iter().enumerate() {
             let x = left + j as i32 * cw;
             t!(root.draw(&Text::new(s.clone(), (x + 6, top - 44), ("sans-serif", 12))));
@@ -737,7 +763,8 @@ fn group_x(noise_i: usize, method_i: usize, methods: usize) -> (f64, f64) {
     (x0 + 0.1 * slot, x0 + 0.9 * slot)
 }
 
-/// Fig. 8: mean evaluation return with std over seeds, per method, task and noise.
+/// Fig. 8: mean evaluation return with its std (over seeds, or over the
+/// test episodes of a one-seed study), per method, task and noise.
 pub struct Fig8<'a> {
     /// Main-grid evaluation table.
     pub table: &'a EvalTable<'a>,
@@ -762,8 +789,13 @@ impl Figure for Fig8<'_> {
             let stats: Vec<Vec<(f64, f64)>> =
                 self.noises.iter().map(|n| self.methods.iter().map(|m| return_over_seeds(self.table, task, m, n)).collect()).collect();
             let (lo, hi) = range_of(stats.iter().flatten().flat_map(|(m, s)| [m - s, m + s, 0.0]));
-            let mut c =
-                grouped_chart(&cells[i], &format!("{task}: evaluation return (mean ± std over seeds)"), "return", &self.noises, (lo, hi))?;
+            let mut c = grouped_chart(
+                &cells[i],
+                &format!("{task}: evaluation return ({})", spread_words(self.table)),
+                "return",
+                &self.noises,
+                (lo, hi),
+            )?;
             for (mi, m) in self.methods.iter().enumerate() {
                 let color = method_color(m);
                 for (ni, _) in self.noises.iter().enumerate() {
@@ -899,5 +931,35 @@ mod tests {
         assert_eq!((b[1], b[2], b[3]), (2.25, 3.5, 4.75));
         assert_eq!((b[0], b[4]), (1.0, 5.0), "100 is an outlier beyond the whisker");
         assert_eq!(mean_std(&[1.0, 3.0, f64::NAN]), (2.0, 2f64.sqrt()));
+    }
+
+    #[test]
+    fn a_one_seed_table_spreads_returns_over_test_episodes_and_says_so() {
+        let row = |ret: f64, std: f64| crate::eval::Row {
+            row: "una-sac".into(),
+            noise: crate::eval::Noise::Hn,
+            episodes: 50,
+            success_rate: Some(0.9),
+            return_mean: ret,
+            return_std: std,
+            distance_mean_m: None,
+            survival_steps: None,
+            smoothness: 0.9,
+            sigma_h: None,
+            s_human: None,
+            s_ai: None,
+            human_weight: None,
+            results: Vec::new(),
+        };
+        let (a, b) = (row(280.0, 30.0), row(260.0, 10.0));
+        let key = ("t1-straight".to_owned(), "una-sac".to_owned(), "hn".to_owned());
+        let one: EvalTable<'_> = BTreeMap::from([(key.clone(), vec![&a])]);
+        assert_eq!(return_over_seeds(&one, "t1-straight", "una-sac", "hn"), (280.0, 30.0), "the one run's episode std");
+        assert_eq!(spread_words(&one), "mean ± std over test episodes, one seed");
+        assert_eq!(success_words(&one), "one seed");
+        let two: EvalTable<'_> = BTreeMap::from([(key, vec![&a, &b])]);
+        assert_eq!(return_over_seeds(&two, "t1-straight", "una-sac", "hn"), (270.0, 200f64.sqrt()), "the std of the seeds' means");
+        assert_eq!(spread_words(&two), "mean ± std over seeds");
+        assert!(return_over_seeds(&two, "t1-straight", "sac", "hn").0.is_nan(), "an empty cell");
     }
 }

@@ -440,7 +440,7 @@ pub fn render(inp: &ReportInputs<'_>, claims: &[Claim]) -> String {
         );
     }
     // Tables behind the figures.
-    let _ = writeln!(md, "## Success rate (Fig. 7), mean over seeds\n");
+    let _ = writeln!(md, "## Success rate (Fig. 7), {}\n", super::figures::success_words(inp.table));
     let mut header = "| method |".to_owned();
     let mut rule = "|---|".to_owned();
     for t in inp.scenarios {
@@ -460,7 +460,7 @@ pub fn render(inp: &ReportInputs<'_>, claims: &[Claim]) -> String {
         }
         let _ = writeln!(md, "{line}");
     }
-    let _ = writeln!(md, "\n## Evaluation return (Fig. 8), mean ± std over seeds\n\n{header}\n{rule}");
+    let _ = writeln!(md, "\n## Evaluation return (Fig. 8), {}\n\n{header}\n{rule}", super::figures::spread_words(inp.table));
     for m in inp.methods {
         let mut line = format!("| {m} |");
         for t in inp.scenarios {
