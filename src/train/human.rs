@@ -492,16 +492,25 @@ impl HumanModel {
         }
         let mut m = Self::with_mask(meta.obs_dim, meta.masked_indices.clone(), observation_layout_hash, meta.config.clone(), device);
         let model = dir.join("model.bpk");
-        if let Some(crc) = meta.model_crc32 {
-            let weights = std::fs::read(&model).map_err(|e| err(&model, e.to_string()))?;
-            if crc32fast::hash(&weights) != crc {
-                return Err(err(
-                    &model,
-                    "is not the one meta.json was saved with (a save was cut short between the two): fit the model again".into(),
-                ));
+        // The weights are read once: the bytes checked against meta.json's
+        // CRC are the bytes loaded (a model saved before the CRC is loaded
+        // from its file).
+        m.net = match meta.model_crc32 {
+            Some(crc) => {
+                let weights = std::fs::read(&model).map_err(|e| err(&model, e.to_string()))?;
+                if crc32fast::hash(&weights) != crc {
+                    return Err(err(
+                        &model,
+                        "is not the one meta.json was saved with (a save was cut short between the two): fit the model again".into(),
+                    ));
+                }
+                let record = burn::store::ModuleRecord::from_bytes(burn::tensor::Bytes::from_bytes_vec(weights))
+                    .map_err(|e| err(&model, e.to_string()))?;
+                m.net.clone().try_load_record(record)
             }
+            None => m.net.clone().try_load_file(&model),
         }
-        m.net = m.net.clone().try_load_file(&model).map_err(|e| err(&model, e.to_string()))?;
+        .map_err(|e| err(&model, e.to_string()))?;
         let bad = super::nets::non_finite_parameters(&m.net);
         if bad > 0 {
             return Err(err(&model, format!("holds {bad} NaN or infinite parameter value(s)")));
