@@ -1,6 +1,7 @@
 //! `una experiment`: the `--quick` grid produces every figure and the report;
 //! an experiment killed mid-way and re-run ends with the same results as one
-//! that ran through; a changed experiment file redoes what it touches; `--emit slurm` writes a valid job array; `--collect` on
+//! that ran through; a changed experiment file redoes what it touches; one on a given dataset
+//! (`demos`, `--demos`) fits and trains on it and only reads it; `--emit slurm` writes a valid job array; `--collect` on
 //! copied run folders reproduces the report; bad input is a clean error.
 
 #![allow(clippy::expect_used, clippy::unwrap_used)] // test code: a failed expect is a failed test
@@ -655,4 +656,102 @@ fn bad_experiment_input_is_a_clean_error() {
     let o = una(&["experiment", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "--jobs", "0"]);
     assert_clean_error(&o, "--jobs must be at least 1");
     assert!(!out.join("prep").exists(), "nothing recorded with --jobs 0");
+    // A dataset given that is not one, on the command line or in the file
+    // (relative to the file's folder), fails before anything is made.
+    let _ = std::fs::remove_dir_all(&out);
+    let o = una(&["experiment", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "--demos", "nowhere"]);
+    assert_clean_error(&o, "--demos nowhere: not a dataset");
+    std::fs::write(&bad, format!("demos = \"gone\"\n{TINY}")).unwrap();
+    let o = una(&["experiment", "--config", bad.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert_clean_error(&o, &format!("bad.toml: demos {}: not a dataset", dir.path().join("gone").display()));
+    assert!(!out.exists(), "a bad dataset makes no experiment folder");
+}
+
+/// Every file under `root` with its bytes.
+fn snapshot(root: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+    let mut out = Vec::new();
+    let mut stack = vec![root.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                out.push((p.clone(), std::fs::read(&p).unwrap()));
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+#[test]
+fn an_experiment_on_a_given_dataset_fits_and_trains_on_it_and_a_recording_asked_for_later_starts_its_human_runs_over() {
+    let dir = tempfile::tempdir().unwrap();
+    let mine = dir.path().join("mine");
+    ok(&una(&[
+        "record",
+        "--headless",
+        "--drivers",
+        "steady,cautious",
+        "--scenario",
+        "t1-straight",
+        "--episodes",
+        "2",
+        "--out",
+        mine.to_str().unwrap(),
+    ]));
+    let before = snapshot(&mine);
+    // The file names the dataset relative to its own folder.
+    let cfg = dir.path().join("tiny.toml");
+    let tiny = TINY.replace("steps = 900", "steps = 300");
+    std::fs::write(&cfg, format!("demos = \"mine\"\n{tiny}")).unwrap();
+    let out = dir.path().join("out");
+    let o = una(&["experiment", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    ok(&o);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(stderr.contains("demonstrations from") && !stderr.contains("recording"), "{stderr}");
+    assert!(!out.join("prep/t1-straight/demos").exists(), "nothing recorded");
+    assert_eq!(snapshot(&mine), before, "the dataset given is only read");
+    let canonical = std::fs::canonicalize(&mine).unwrap();
+    let read_json = |p: PathBuf| -> serde_json::Value { serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap() };
+    assert_eq!(read_json(out.join("experiment.json"))["config"]["demos"], canonical.to_str().unwrap());
+    let (sac, una_sac) = (out.join("runs/t1-straight/sac-moment/s1"), out.join("runs/t1-straight/una-sac-moment/s1"));
+    let training = read_json(una_sac.join("training.json"));
+    assert_eq!(training["demos"], canonical.to_str().unwrap(), "{training}");
+    assert!(training.get("demos_per_driver").is_none_or(serde_json::Value::is_null), "{training}");
+    // The human model was fitted on the given dataset's two drivers (not
+    // the five scripted ones), the run trained with it too.
+    let human = read_json(out.join("prep/t1-straight/human/meta.json"));
+    let mut drivers: Vec<&str> = human["drivers"].as_array().unwrap().iter().filter_map(serde_json::Value::as_str).collect();
+    drivers.sort_unstable();
+    assert_eq!(drivers, ["cautious", "steady"], "{human}");
+    let run_config = std::fs::read_to_string(una_sac.join("config.json")).unwrap();
+    assert!(run_config.contains(canonical.to_str().unwrap()), "{run_config}");
+    assert!(out.join("report.md").is_file());
+
+    // The same file again: nothing to do.
+    let o = una(&["experiment", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    ok(&o);
+    assert!(String::from_utf8_lossy(&o.stderr).contains("2 runs: 2 finished, 0 to run"), "{}", String::from_utf8_lossy(&o.stderr));
+    // The scripted drivers' recording asked for instead: recorded, a new
+    // human model (the one of the given dataset kept aside), una-sac over,
+    // sac kept.
+    std::fs::write(&cfg, &tiny).unwrap();
+    let o = una(&["experiment", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    ok(&o);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(stderr.contains("other demonstrations asked for") && stderr.contains("recording 1 demonstrations"), "{stderr}");
+    assert!(stderr.contains("2 runs: 1 finished, 1 to run"), "{stderr}");
+    assert!(out.join("replaced/prep/t1-straight/human/1/meta.json").is_file());
+    assert!(out.join("replaced/runs/t1-straight/una-sac-moment/s1/1/done.json").is_file());
+    assert!(read_json(una_sac.join("training.json")).get("demos").is_none(), "trained on the recording");
+    assert!(sac.join("done.json").is_file());
+    assert_eq!(snapshot(&mine), before);
+    // A job array of the grid on the dataset passes it to every task.
+    let array = dir.path().join("array");
+    let given = ["experiment", "--config", cfg.to_str().unwrap(), "--demos", mine.to_str().unwrap()];
+    ok(&una(&[&given[..], &["--emit", "slurm", "--out", array.to_str().unwrap()]].concat()));
+    let script = std::fs::read_to_string(array.join("slurm/array.sbatch")).unwrap();
+    assert!(script.contains(&format!("--demos '{}'", canonical.display())), "{script}");
 }

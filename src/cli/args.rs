@@ -176,6 +176,27 @@ pub fn hold_results_folder(dir: &Path, command: &str) -> anyhow::Result<HeldFold
     Ok(HeldFolder { dir: dir.to_owned(), made, _lock: lock })
 }
 
+/// Checks a dataset of demonstrations given to a study in place of the
+/// scripted drivers' recording (`--demos DIR` of `una pipeline` and `una
+/// experiment`), before any stage runs: a dataset, holding an episode; a
+/// note on stderr for each of `scenarios` it holds no episode of (the human
+/// model is then fitted on its other scenarios). `what` names it in the
+/// messages. Only reads it.
+///
+/// # Errors
+/// When it is not a dataset, cannot be read, or holds no episode.
+pub fn check_demos_dataset(what: &str, dir: &Path, scenarios: &[String]) -> anyhow::Result<()> {
+    anyhow::ensure!(dir.join("meta/info.json").is_file(), "{what} {}: not a dataset (no meta/info.json)", dir.display());
+    let store = crate::dataset::Store::open_read(dir)?;
+    anyhow::ensure!(!store.episodes().is_empty(), "{what} {}: holds no episode to fit the human model on", dir.display());
+    for scenario in scenarios {
+        if !store.episodes().iter().any(|e| &e.scenario == scenario) {
+            eprintln!("note: {what} {} holds no episode of {scenario}; the human model is fitted on its other scenarios", dir.display());
+        }
+    }
+    Ok(())
+}
+
 /// `--json`: print one JSON document on stdout instead of tables.
 #[derive(Debug, Clone, Copy, Args)]
 pub struct JsonArgs {

@@ -52,6 +52,11 @@ pub struct ExperimentArgs {
     /// Only record the demonstrations and fit the human models.
     #[arg(long, conflicts_with_all = ["emit", "collect", "run_index"])]
     prepare_only: bool,
+    /// A dataset of demonstrations (drivers' own recordings from `una drive`)
+    /// to fit the human models on instead of recording the scripted drivers;
+    /// only read. Overrides the file's `demos`.
+    #[arg(long, value_name = "DIR", conflicts_with = "collect")]
+    demos: Option<PathBuf>,
 }
 
 struct Setup {
@@ -65,6 +70,12 @@ struct Setup {
 }
 
 impl Setup {
+    /// The demonstrations of a task: the dataset given, or the scripted
+    /// drivers' recording in the experiment folder.
+    fn demos(&self, task: &str) -> PathBuf {
+        self.cfg.demos.clone().unwrap_or_else(|| self.layout.demos(task))
+    }
+
     /// Whether Ctrl-C or SIGTERM has asked the experiment to stop.
     fn stopping(&self) -> bool {
         self.stop.load(Ordering::SeqCst)
@@ -198,37 +209,46 @@ fn prepare(st: &Setup) -> anyhow::Result<()> {
         let recorded = st.layout.demos_marker(task);
         let log = st.layout.root.join("prep").join(task).join("log.txt");
         let human = st.layout.human(task);
-        let want = DemosMarker { demos_per_driver: st.cfg.demos_per_driver };
-        // An empty marker is an older version's (it held no count): taken to match.
-        let have = std::fs::read_to_string(&recorded)
-            .ok()
-            .map(|text| text.trim().is_empty() || serde_json::from_str::<DemosMarker>(&text).is_ok_and(|m| m == want));
+        let want = st.cfg.demos_marker();
+        // An empty marker is an older version's (it held no count, and the
+        // scripted drivers were recorded): taken to match a recording.
+        let have = std::fs::read_to_string(&recorded).ok().map(|text| {
+            (text.trim().is_empty() && st.cfg.demos.is_none()) || serde_json::from_str::<DemosMarker>(&text).is_ok_and(|m| m == want)
+        });
         if have != Some(true) {
             if have == Some(false) {
-                // Other demonstrations make another human model (and the runs
-                // with a human start over: their training settings name the
-                // count). What was there is kept aside.
+                // Other demonstrations (another count, a dataset given or
+                // another one) make another human model, and the runs with a
+                // human start over (their training settings name them).
+                // What was there is kept aside.
                 for old in [&demos, &human] {
                     if old.exists() {
                         let to = set_aside(st, old)?;
-                        eprintln!("{task}: demonstrations of another count: {} kept in {}", old.display(), to.display());
+                        eprintln!("{task}: other demonstrations asked for: {} kept in {}", old.display(), to.display());
                     }
                 }
             } else if demos.exists() {
                 // A recording cut off before its end.
                 std::fs::remove_dir_all(&demos).with_context(|| demos.display().to_string())?;
             }
-            eprintln!("{task}: recording {} demonstrations per scripted driver", st.cfg.demos_per_driver);
-            let mut c = st.una();
-            c.args(["record", "--headless", "--driver", "all", "--scenario", task, "--episodes"]);
-            c.arg(st.cfg.demos_per_driver.to_string()).args(["--seed", "1", "--out"]).arg(&demos);
-            run_child(st, c, &log, &format!("recording the {task} demonstrations"))?;
+            if let Some(given) = &st.cfg.demos {
+                eprintln!("{task}: demonstrations from {} (given: read, not recorded)", given.display());
+            } else {
+                eprintln!("{task}: recording {} demonstrations per scripted driver", st.cfg.demos_per_driver);
+                let mut c = st.una();
+                c.args(["record", "--headless", "--driver", "all", "--scenario", task, "--episodes"]);
+                c.arg(st.cfg.demos_per_driver.to_string()).args(["--seed", "1", "--out"]).arg(&demos);
+                run_child(st, c, &log, &format!("recording the {task} demonstrations"))?;
+            }
+            if let Some(parent) = recorded.parent() {
+                std::fs::create_dir_all(parent).with_context(|| parent.display().to_string())?;
+            }
             crate::dataset::store::write_atomic(&recorded, serde_json::to_string(&want)?.as_bytes())?;
         }
         if !human.join("meta.json").is_file() {
             eprintln!("{task}: fitting the human model");
             let mut c = st.una();
-            c.args(["fit-human", "--demos"]).arg(&demos).args(["--seed", "1", "--out"]).arg(&human);
+            c.args(["fit-human", "--demos"]).arg(st.demos(task)).args(["--seed", "1", "--out"]).arg(&human);
             run_child(st, c, &log, &format!("fitting the {task} human model"))?;
         }
     }
@@ -312,7 +332,7 @@ fn run_one(st: &Setup, spec: &RunSpec) -> anyhow::Result<Took> {
             c.args(["--batch-size", &b.to_string()]);
         }
         if spec.has_human() {
-            c.arg("--human").arg(&human).arg("--demos").arg(st.layout.demos(&spec.scenario));
+            c.arg("--human").arg(&human).arg("--demos").arg(st.demos(&spec.scenario));
             if cfg.corrector != "none" {
                 c.args(["--corrections", &format!("scripted:{}", cfg.corrector)]);
             }
@@ -829,8 +849,9 @@ fn emit_slurm(st: &Setup, quick: bool) -> anyhow::Result<PathBuf> {
     std::fs::create_dir_all(dir.join("logs")).with_context(|| dir.display().to_string())?;
     let q = if quick { " --quick" } else { "" };
     let abs = |p: &Path| std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
+    let demos = st.cfg.demos.as_ref().map_or(String::new(), |d| format!(" --demos '{}'", s(&abs(d))));
     let base = format!(
-        "\"$UNA\" --assets '{}' experiment --config '{}'{q} --out '{}'",
+        "\"$UNA\" --assets '{}' experiment --config '{}'{q}{demos} --out '{}'",
         s(&abs(&st.assets)),
         s(&abs(&st.config_path)),
         s(&abs(&st.layout.root))
@@ -871,8 +892,20 @@ fn emit_slurm(st: &Setup, quick: bool) -> anyhow::Result<PathBuf> {
 /// Runs `una experiment`.
 pub fn run(assets: &Assets, a: &ExperimentArgs) -> anyhow::Result<()> {
     let config_path = a.config.clone().unwrap_or_else(|| assets.root().join("experiments/paper.toml"));
-    let full: ExperimentConfig = crate::config::load_toml(&config_path)?;
+    let mut full: ExperimentConfig = crate::config::load_toml(&config_path)?;
     full.validate(&config_path)?;
+    // The dataset given, as an absolute path (the file's is relative to the
+    // file's folder), checked before anything is recorded or trained.
+    let given = match (&a.demos, &full.demos) {
+        (Some(d), _) => Some(("--demos".to_owned(), d.clone())),
+        (None, Some(d)) => Some((format!("{}: demos", config_path.display()), config_path.parent().unwrap_or(Path::new("")).join(d))),
+        (None, None) => None,
+    };
+    full.demos = None;
+    if let Some((what, d)) = given.filter(|_| a.collect.is_none()) {
+        super::args::check_demos_dataset(&what, &d, &full.scenarios)?;
+        full.demos = Some(std::fs::canonicalize(&d).with_context(|| format!("{what} {}", d.display()))?);
+    }
     // Names that only the assets know, checked before anything is recorded
     // or trained (a wrong one would otherwise fail every run that uses it).
     for scenario in &full.scenarios {

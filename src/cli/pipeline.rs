@@ -190,12 +190,7 @@ fn check(assets: &Assets, a: &PipelineArgs) -> anyhow::Result<()> {
     assets.task(&a.scenario)?;
     assets.persona(&a.corrector).map_err(|e| anyhow::anyhow!("--corrector: {e}"))?;
     if let Some(d) = &a.demos {
-        anyhow::ensure!(d.join("meta/info.json").is_file(), "--demos {}: not a dataset (no meta/info.json)", d.display());
-        let store = crate::dataset::Store::open_read(d)?;
-        anyhow::ensure!(!store.episodes().is_empty(), "--demos {}: holds no episode to fit the human model on", d.display());
-        if !store.episodes().iter().any(|e| e.scenario == a.scenario) {
-            eprintln!("note: --demos {} holds no episode of {}; the human model is fitted on its other scenarios", d.display(), a.scenario);
-        }
+        super::args::check_demos_dataset("--demos", d, std::slice::from_ref(&a.scenario))?;
     }
     anyhow::ensure!(!a.out.exists() || a.out.is_dir(), "--out {}: not a folder", a.out.display());
     // Its stages start over what they find unfinished (a recording without

@@ -62,6 +62,14 @@ pub struct ExperimentConfig {
     pub corrector: String,
     /// Demonstrations per scripted driver and task (the human model is fitted on them).
     pub demos_per_driver: u32,
+    /// A dataset of demonstrations to fit every task's human model on (and
+    /// to sample in the corrections' human-model updates) instead of
+    /// recording the scripted drivers: drivers' own recordings from `una
+    /// drive`, say. Only read. In the file, a path relative to the file's
+    /// folder; `una experiment --demos DIR` sets it; the effective settings
+    /// (`experiment.json`) hold its absolute path.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub demos: Option<PathBuf>,
     /// Test episodes per row and noise setting.
     pub eval_episodes: u32,
     /// Seed of the first test episode (the same for every method).
@@ -321,8 +329,13 @@ pub struct TrainingSettings {
     /// The scripted corrector (`none` for none); only for methods with a human.
     pub corrector: Option<String>,
     /// Demonstrations per scripted driver behind the human model; only for
-    /// methods with a human.
+    /// methods with a human, on the scripted drivers' recording.
     pub demos_per_driver: Option<u32>,
+    /// The dataset given instead of the scripted drivers' recording
+    /// ([`ExperimentConfig::demos`]); only for methods with a human (absent
+    /// in the settings of older versions, which recorded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub demos: Option<PathBuf>,
 }
 
 /// What a run's evaluation depends on besides its test-episode count.
@@ -363,7 +376,8 @@ impl ExperimentConfig {
                 hidden: self.hidden.unwrap_or(defaults.hidden),
                 batch_size: self.batch_size.unwrap_or(defaults.batch_size),
                 corrector: human.then(|| self.corrector.clone()),
-                demos_per_driver: human.then_some(self.demos_per_driver),
+                demos_per_driver: (human && self.demos.is_none()).then_some(self.demos_per_driver),
+                demos: self.demos.clone().filter(|_| human),
             },
             eval_episodes: self.eval_episodes,
             evaluation: EvalSettings { seed: self.eval_seed, noise: self.noise.clone(), noise_std: self.noise_std },
@@ -371,12 +385,28 @@ impl ExperimentConfig {
     }
 }
 
-/// What a task's demonstrations were recorded with (their marker, written
-/// once they are complete).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+/// Where a task's demonstrations come from (their marker, written once
+/// they are complete): the scripted drivers' recording of this many
+/// episodes each, or a dataset given.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct DemosMarker {
-    /// Demonstrations per scripted driver.
-    pub demos_per_driver: u32,
+    /// Demonstrations per scripted driver (recorded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub demos_per_driver: Option<u32>,
+    /// The dataset given ([`ExperimentConfig::demos`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dataset: Option<PathBuf>,
+}
+
+impl ExperimentConfig {
+    /// The marker a task's demonstrations have under this file.
+    #[must_use]
+    pub fn demos_marker(&self) -> DemosMarker {
+        match &self.demos {
+            Some(d) => DemosMarker { demos_per_driver: None, dataset: Some(d.clone()) },
+            None => DemosMarker { demos_per_driver: Some(self.demos_per_driver), dataset: None },
+        }
+    }
 }
 
 /// What a finished run's marker holds: the spec and the settings it was run
@@ -544,5 +574,21 @@ mod tests {
         c.demos_per_driver += 1;
         assert_eq!(c.settings(sac), s0, "sac has no human: nothing changed for it");
         assert_ne!(c.settings(una).training, u0.training);
+        // A dataset given: the runs with a human name it instead of a count.
+        let u1 = c.settings(una).training;
+        c.demos = Some("/data/live".into());
+        let u2 = c.settings(una).training;
+        assert_eq!((u2.demos.as_deref(), u2.demos_per_driver), (Some(Path::new("/data/live")), None));
+        assert_ne!(u2, u1);
+        assert_eq!(c.settings(sac), s0, "nor for a dataset");
+        assert_eq!(c.demos_marker(), DemosMarker { demos_per_driver: None, dataset: Some("/data/live".into()) });
+        // Settings and markers written before the dataset option read as
+        // the scripted drivers' recording.
+        let old: TrainingSettings =
+            serde_json::from_str(r#"{"learning_starts":1000,"hidden":256,"batch_size":256,"corrector":"steady","demos_per_driver":2}"#)
+                .unwrap();
+        assert_eq!(old.demos, None);
+        let marker: DemosMarker = serde_json::from_str(r#"{"demos_per_driver":2}"#).unwrap();
+        assert_eq!(marker, DemosMarker { demos_per_driver: Some(2), dataset: None });
     }
 }
