@@ -136,20 +136,13 @@ fn quick_experiment_writes_every_figure_and_the_report_and_collect_reproduces_it
 }
 
 fn glob_done(root: &Path) -> Vec<PathBuf> {
-    let mut out = Vec::new();
-    let mut stack = vec![root.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).unwrap().flatten() {
-            let p = e.path();
-            if p.is_dir() {
-                stack.push(p);
-            } else if p.ends_with("done.json") {
-                out.push(d.clone());
-            }
-        }
-    }
-    out.sort();
-    out
+    let mut runs: Vec<PathBuf> = common::files_under(root)
+        .into_iter()
+        .filter(|p| p.ends_with("done.json"))
+        .filter_map(|p| p.parent().map(Path::to_path_buf))
+        .collect();
+    runs.sort();
+    runs
 }
 
 const TINY: &str = r#"
@@ -667,24 +660,6 @@ fn bad_experiment_input_is_a_clean_error() {
     assert!(!out.exists(), "a bad dataset makes no experiment folder");
 }
 
-/// Every file under `root` with its bytes.
-fn snapshot(root: &Path) -> Vec<(PathBuf, Vec<u8>)> {
-    let mut out = Vec::new();
-    let mut stack = vec![root.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).unwrap().flatten() {
-            let p = e.path();
-            if p.is_dir() {
-                stack.push(p);
-            } else {
-                out.push((p.clone(), std::fs::read(&p).unwrap()));
-            }
-        }
-    }
-    out.sort();
-    out
-}
-
 #[test]
 fn an_experiment_on_a_given_dataset_fits_and_trains_on_it_and_a_recording_asked_for_later_starts_its_human_runs_over() {
     let dir = tempfile::tempdir().unwrap();
@@ -701,7 +676,7 @@ fn an_experiment_on_a_given_dataset_fits_and_trains_on_it_and_a_recording_asked_
         "--out",
         mine.to_str().unwrap(),
     ]));
-    let before = snapshot(&mine);
+    let before = common::file_bytes(&mine);
     // The file names the dataset relative to its own folder.
     let cfg = dir.path().join("tiny.toml");
     let tiny = TINY.replace("steps = 900", "steps = 300");
@@ -712,7 +687,7 @@ fn an_experiment_on_a_given_dataset_fits_and_trains_on_it_and_a_recording_asked_
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(stderr.contains("demonstrations from") && !stderr.contains("recording"), "{stderr}");
     assert!(!out.join("prep/t1-straight/demos").exists(), "nothing recorded");
-    assert_eq!(snapshot(&mine), before, "the dataset given is only read");
+    assert_eq!(common::file_bytes(&mine), before, "the dataset given is only read");
     let canonical = std::fs::canonicalize(&mine).unwrap();
     let read_json = |p: PathBuf| -> serde_json::Value { serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap() };
     assert_eq!(read_json(out.join("experiment.json"))["config"]["demos"], canonical.to_str().unwrap());
@@ -747,7 +722,7 @@ fn an_experiment_on_a_given_dataset_fits_and_trains_on_it_and_a_recording_asked_
     assert!(out.join("replaced/runs/t1-straight/una-sac-moment/s1/1/done.json").is_file());
     assert!(read_json(una_sac.join("training.json")).get("demos").is_none(), "trained on the recording");
     assert!(sac.join("done.json").is_file());
-    assert_eq!(snapshot(&mine), before);
+    assert_eq!(common::file_bytes(&mine), before);
     // A job array of the grid on the dataset passes it to every task.
     let array = dir.path().join("array");
     let given = ["experiment", "--config", cfg.to_str().unwrap(), "--demos", mine.to_str().unwrap()];

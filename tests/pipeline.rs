@@ -139,23 +139,6 @@ fn the_pipeline_runs_every_stage_then_skips_them_resumes_to_the_same_numbers_and
     assert_eq!(read(&meta), "{ truncated", "the checkpoint was touched");
 }
 
-/// Every file under `root` with its bytes, by path.
-fn files(root: &Path) -> std::collections::BTreeMap<std::path::PathBuf, Vec<u8>> {
-    let mut out = std::collections::BTreeMap::new();
-    let mut stack = vec![root.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).expect("read_dir").flatten() {
-            let p = e.path();
-            if p.is_dir() {
-                stack.push(p);
-            } else {
-                out.insert(p.clone(), std::fs::read(&p).expect("read"));
-            }
-        }
-    }
-    out
-}
-
 #[test]
 fn the_pipeline_on_a_given_dataset_fits_and_trains_on_it_and_leaves_it_as_it_was() {
     let dir = tempfile::tempdir().expect("temp dir");
@@ -164,7 +147,7 @@ fn the_pipeline_on_a_given_dataset_fits_and_trains_on_it_and_leaves_it_as_it_was
     let sample = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/demos-sample");
     let status = Command::new("cp").arg("-r").arg(&sample).arg(cwd.join("mine")).status().expect("cp");
     assert!(status.success());
-    let before = files(&cwd.join("mine"));
+    let before = common::file_bytes(&cwd.join("mine"));
     let args = ["pipeline", "--out", "p", "--demos", "mine", "--steps", "300", "--learning-starts", "200", "--eval-episodes", "1"];
     let log = ok(&una(&args, cwd));
     assert!(!log.contains("$ una record") && log.contains("demonstrations: mine (--demos"), "{log}");
@@ -173,7 +156,7 @@ fn the_pipeline_on_a_given_dataset_fits_and_trains_on_it_and_leaves_it_as_it_was
     assert!(cwd.join("p/comparison.md").is_file() && cwd.join("p/figures/fig4-training.png").is_file());
     let meta = json(&cwd.join("p/models/human/meta.json"));
     assert_eq!(meta["drivers"].as_array().map(Vec::len), Some(5), "fitted on the sample's five drivers: {meta}");
-    assert_eq!(files(&cwd.join("mine")), before, "the given dataset changed");
+    assert_eq!(common::file_bytes(&cwd.join("mine")), before, "the given dataset changed");
     // The same study again finds everything done; the scripted drivers'
     // recording instead is another study there.
     let log = ok(&una(&args, cwd));

@@ -149,3 +149,27 @@ pub fn check_figure(path: &Path, series: usize) {
     let present = colours.iter().filter(|c| px.iter().filter(|p| *p == *c).count() > 20).count();
     assert!(present >= series, "{}: {present} method colours, expected {series}", path.display());
 }
+
+/// Every file under `root` (recursively), sorted.
+pub fn files_under(root: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    let mut stack = vec![root.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).expect("read_dir").flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                out.push(p);
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+/// Every file under `root` with its bytes, by path (to show that a folder
+/// was only read).
+pub fn file_bytes(root: &Path) -> std::collections::BTreeMap<PathBuf, Vec<u8>> {
+    files_under(root).into_iter().map(|p| (p.clone(), std::fs::read(&p).expect("read"))).collect()
+}
