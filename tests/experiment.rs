@@ -723,6 +723,12 @@ fn an_experiment_on_a_given_dataset_fits_and_trains_on_it_and_a_recording_asked_
     assert!(read_json(una_sac.join("training.json")).get("demos").is_none(), "trained on the recording");
     assert!(sac.join("done.json").is_file());
     assert_eq!(common::file_bytes(&mine), before);
+    // The experiment's own recording given as the dataset is refused: the
+    // experiment would move it aside from under itself.
+    let own = out.join("prep/t1-straight/demos");
+    let o = una(&["experiment", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "--demos", own.to_str().unwrap()]);
+    assert_clean_error(&o, "inside the experiment folder");
+    assert!(own.join("meta/info.json").is_file(), "left where it was");
     // A job array of the grid on the dataset passes it to every task.
     let array = dir.path().join("array");
     let given = ["experiment", "--config", cfg.to_str().unwrap(), "--demos", mine.to_str().unwrap()];

@@ -929,6 +929,17 @@ pub fn run(assets: &Assets, a: &ExperimentArgs) -> anyhow::Result<()> {
         return Ok(());
     }
     let out = a.out.clone().unwrap_or_else(|| PathBuf::from("results").join(if a.quick { format!("{stem}-quick") } else { stem }));
+    // The experiment moves what it starts over aside (its own recordings
+    // among them): a dataset given from inside its folder could be moved
+    // from under it.
+    if let (Some(d), Ok(root)) = (&cfg.demos, std::fs::canonicalize(&out)) {
+        anyhow::ensure!(
+            !d.starts_with(&root),
+            "the demonstrations given ({}) are inside the experiment folder {}, which the experiment rearranges: give a dataset outside it",
+            d.display(),
+            out.display()
+        );
+    }
     if let Some(k) = a.run_index {
         let n = cfg.runs().len();
         anyhow::ensure!(k < n, "--run-index {k}: the grid has {n} runs (0..{})", n.saturating_sub(1));
