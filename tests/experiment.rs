@@ -709,6 +709,29 @@ fn an_experiment_on_a_given_dataset_fits_and_trains_on_it_and_a_recording_asked_
     let o = una(&["experiment", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()]);
     ok(&o);
     assert!(String::from_utf8_lossy(&o.stderr).contains("2 runs: 2 finished, 0 to run"), "{}", String::from_utf8_lossy(&o.stderr));
+    // A driver records more into the dataset: the human model is fitted
+    // again on all of it, una-sac starts over, sac is kept.
+    ok(&una(&[
+        "record",
+        "--headless",
+        "--drivers",
+        "sporty",
+        "--scenario",
+        "t1-straight",
+        "--episodes",
+        "1",
+        "--out",
+        mine.to_str().unwrap(),
+    ]));
+    let before = common::file_bytes(&mine);
+    let o = una(&["experiment", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    ok(&o);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(stderr.contains("other demonstrations asked for") && stderr.contains("2 runs: 1 finished, 1 to run"), "{stderr}");
+    let human = read_json(out.join("prep/t1-straight/human/meta.json"));
+    assert_eq!(human["drivers"].as_array().map(Vec::len), Some(3), "fitted on the new driver too: {human}");
+    assert_eq!(read_json(una_sac.join("training.json"))["demos_version"]["episodes"], 5);
+    assert!(out.join("replaced/runs/t1-straight/una-sac-moment/s1/1/done.json").is_file());
     // The scripted drivers' recording asked for instead: recorded, a new
     // human model (the one of the given dataset kept aside), una-sac over,
     // sac kept.
@@ -718,8 +741,8 @@ fn an_experiment_on_a_given_dataset_fits_and_trains_on_it_and_a_recording_asked_
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(stderr.contains("other demonstrations asked for") && stderr.contains("recording 1 demonstrations"), "{stderr}");
     assert!(stderr.contains("2 runs: 1 finished, 1 to run"), "{stderr}");
-    assert!(out.join("replaced/prep/t1-straight/human/1/meta.json").is_file());
-    assert!(out.join("replaced/runs/t1-straight/una-sac-moment/s1/1/done.json").is_file());
+    assert!(out.join("replaced/prep/t1-straight/human/2/meta.json").is_file());
+    assert!(out.join("replaced/runs/t1-straight/una-sac-moment/s1/2/done.json").is_file());
     assert!(read_json(una_sac.join("training.json")).get("demos").is_none(), "trained on the recording");
     assert!(sac.join("done.json").is_file());
     assert_eq!(common::file_bytes(&mine), before);

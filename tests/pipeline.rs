@@ -164,6 +164,20 @@ fn the_pipeline_on_a_given_dataset_fits_and_trains_on_it_and_leaves_it_as_it_was
     let o = una(&["pipeline", "--out", "p", "--steps", "300", "--learning-starts", "200", "--eval-episodes", "1"], cwd);
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("--demos"), "{o:?}");
     assert_clean_one_line(&o);
+    // Drivers record more into the dataset: the study's human model was
+    // fitted on what it held then, so the same command is another study.
+    let study = common::file_bytes(&cwd.join("p"));
+    ok(&una(&["record", "--headless", "--drivers", "steady", "--scenario", "t1-straight", "--episodes", "1", "--out", "mine"], cwd));
+    let o = una(&args, cwd);
+    assert_clean_one_line(&o);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("as it was then (") && err.contains("as it is now ("), "{err}");
+    let lock = cwd.join("p/.lock");
+    let same = |a: &std::collections::BTreeMap<std::path::PathBuf, Vec<u8>>,
+                b: &std::collections::BTreeMap<std::path::PathBuf, Vec<u8>>| {
+        a.iter().filter(|(p, _)| **p != lock).eq(b.iter().filter(|(p, _)| **p != lock))
+    };
+    assert!(same(&common::file_bytes(&cwd.join("p")), &study), "the study's folder was left as it was");
 }
 
 fn assert_clean_one_line(o: &Output) {

@@ -181,11 +181,11 @@ pub fn hold_results_folder(dir: &Path, command: &str) -> anyhow::Result<HeldFold
 /// experiment`), before any stage runs: a dataset, holding an episode; a
 /// note on stderr for each of `scenarios` it holds no episode of (the human
 /// model is then fitted on its other scenarios). `what` names it in the
-/// messages. Only reads it.
+/// messages. Only reads it. Returns what it holds.
 ///
 /// # Errors
 /// When it is not a dataset, cannot be read, or holds no episode.
-pub fn check_demos_dataset(what: &str, dir: &Path, scenarios: &[String]) -> anyhow::Result<()> {
+pub fn check_demos_dataset(what: &str, dir: &Path, scenarios: &[String]) -> anyhow::Result<crate::dataset::DatasetVersion> {
     anyhow::ensure!(dir.join("meta/info.json").is_file(), "{what} {}: not a dataset (no meta/info.json)", dir.display());
     let store = crate::dataset::Store::open_read(dir)?;
     anyhow::ensure!(!store.episodes().is_empty(), "{what} {}: holds no episode to fit the human model on", dir.display());
@@ -194,7 +194,7 @@ pub fn check_demos_dataset(what: &str, dir: &Path, scenarios: &[String]) -> anyh
             eprintln!("note: {what} {} holds no episode of {scenario}; the human model is fitted on its other scenarios", dir.display());
         }
     }
-    Ok(())
+    Ok(store.version())
 }
 
 /// `--json`: print one JSON document on stdout instead of tables.

@@ -901,9 +901,9 @@ pub fn run(assets: &Assets, a: &ExperimentArgs) -> anyhow::Result<()> {
         (None, Some(d)) => Some((format!("{}: demos", config_path.display()), config_path.parent().unwrap_or(Path::new("")).join(d))),
         (None, None) => None,
     };
-    full.demos = None;
+    (full.demos, full.demos_version) = (None, None);
     if let Some((what, d)) = given.filter(|_| a.collect.is_none()) {
-        super::args::check_demos_dataset(&what, &d, &full.scenarios)?;
+        full.demos_version = Some(super::args::check_demos_dataset(&what, &d, &full.scenarios)?);
         full.demos = Some(std::fs::canonicalize(&d).with_context(|| format!("{what} {}", d.display()))?);
     }
     // Names that only the assets know, checked before anything is recorded

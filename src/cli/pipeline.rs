@@ -104,6 +104,10 @@ struct Settings {
     /// the scripted drivers were recorded.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     demos: Option<PathBuf>,
+    /// What that dataset held when the study first used it: one that has
+    /// changed since (drivers recorded more) is another study.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    demos_version: Option<crate::dataset::DatasetVersion>,
     learning_starts: u64,
     seed: u64,
     corrector: String,
@@ -118,6 +122,7 @@ impl Settings {
             demos_per_driver: a.demos_per_driver,
             // Checked to be a dataset before: the same folder however named.
             demos: a.demos.as_ref().map(|d| std::fs::canonicalize(d).unwrap_or_else(|_| d.clone())),
+            demos_version: a.demos.as_ref().and_then(|d| crate::dataset::Store::open_read(d).ok()).map(|s| s.version()),
             learning_starts: a.learning_starts,
             seed: a.seed,
             corrector: a.corrector.clone(),
@@ -138,7 +143,14 @@ impl Settings {
             ("--seed", self.seed.to_string(), other.seed.to_string()),
             ("--corrector", self.corrector.clone(), other.corrector.clone()),
         ];
-        pairs.into_iter().find(|(_, x, y)| x != y)
+        pairs.into_iter().find(|(_, x, y)| x != y).or_else(|| match (&self.demos_version, &other.demos_version) {
+            // The same dataset, since changed (a study of an older version
+            // kept no version of it: taken to match).
+            (Some(was), Some(now)) if was != now => {
+                Some(("--demos", format!("{} as it was then ({was})", demos(&self.demos)), format!("as it is now ({now})")))
+            }
+            _ => None,
+        })
     }
 }
 

@@ -25,5 +25,5 @@ mod validate;
 
 pub use recorder::{Recorder, RecorderEvent};
 pub use schema::{DatasetSpec, EpisodeKind, EpisodeMeta, EpisodeStart, Frame, Info, ScenarioEntry};
-pub use store::{DatasetError, Store};
+pub use store::{DatasetError, DatasetVersion, Store};
 pub use validate::ValidationReport;

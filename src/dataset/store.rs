@@ -317,6 +317,26 @@ pub fn try_lock_folder(dir: &Path) -> Result<Option<File>, DatasetError> {
 /// A frame where the human drove: `(observation.state, action.human)`.
 pub type HumanFrame = (Vec<f32>, [f32; 2]);
 
+/// What a dataset holds at one moment: its episodes and frames, and a
+/// digest of every episode's metadata (`meta/episodes.jsonl`: index,
+/// driver, scenario, seed, length, outcome, start time), which changes
+/// when an episode is added, removed or recorded again.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct DatasetVersion {
+    /// Episodes.
+    pub episodes: u64,
+    /// Frames over every episode.
+    pub frames: u64,
+    /// CRC-32 of the episodes' metadata, hex.
+    pub digest: String,
+}
+
+impl std::fmt::Display for DatasetVersion {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{} episodes, {} frames, digest {}", self.episodes, self.frames, self.digest)
+    }
+}
+
 impl Store {
     fn lock(root: &Path) -> Result<File, DatasetError> {
         try_lock_folder(root)?.ok_or_else(|| DatasetError::Locked(root.to_owned()))
@@ -494,6 +514,19 @@ impl Store {
     #[must_use]
     pub fn info(&self) -> &Info {
         &self.info
+    }
+
+    /// What the dataset holds now ([`DatasetVersion`]), for a study that
+    /// reads it to tell later whether it has changed since.
+    #[must_use]
+    pub fn version(&self) -> DatasetVersion {
+        let episodes = self.episodes();
+        let listing = serde_json::to_vec(episodes).unwrap_or_default();
+        DatasetVersion {
+            episodes: episodes.len() as u64,
+            frames: episodes.iter().map(|e| e.length).sum(),
+            digest: format!("{:08x}", crc32fast::hash(&listing)),
+        }
     }
 
     /// `meta/episodes.jsonl`.

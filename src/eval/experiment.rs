@@ -70,6 +70,12 @@ pub struct ExperimentConfig {
     /// (`experiment.json`) hold its absolute path.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub demos: Option<PathBuf>,
+    /// What the dataset given held when this invocation started, filled in
+    /// by `una experiment` (not read from the file): a dataset that has
+    /// changed since (drivers recorded more) fits the human models again
+    /// and starts the runs with a human over.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub demos_version: Option<crate::dataset::DatasetVersion>,
     /// Test episodes per row and noise setting.
     pub eval_episodes: u32,
     /// Seed of the first test episode (the same for every method).
@@ -336,6 +342,9 @@ pub struct TrainingSettings {
     /// in the settings of older versions, which recorded).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub demos: Option<PathBuf>,
+    /// What that dataset held ([`ExperimentConfig::demos_version`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub demos_version: Option<crate::dataset::DatasetVersion>,
 }
 
 /// What a run's evaluation depends on besides its test-episode count.
@@ -378,6 +387,7 @@ impl ExperimentConfig {
                 corrector: human.then(|| self.corrector.clone()),
                 demos_per_driver: (human && self.demos.is_none()).then_some(self.demos_per_driver),
                 demos: self.demos.clone().filter(|_| human),
+                demos_version: self.demos_version.clone().filter(|_| human && self.demos.is_some()),
             },
             eval_episodes: self.eval_episodes,
             evaluation: EvalSettings { seed: self.eval_seed, noise: self.noise.clone(), noise_std: self.noise_std },
@@ -396,6 +406,9 @@ pub struct DemosMarker {
     /// The dataset given ([`ExperimentConfig::demos`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub dataset: Option<PathBuf>,
+    /// What it held ([`ExperimentConfig::demos_version`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub version: Option<crate::dataset::DatasetVersion>,
 }
 
 impl ExperimentConfig {
@@ -403,8 +416,8 @@ impl ExperimentConfig {
     #[must_use]
     pub fn demos_marker(&self) -> DemosMarker {
         match &self.demos {
-            Some(d) => DemosMarker { demos_per_driver: None, dataset: Some(d.clone()) },
-            None => DemosMarker { demos_per_driver: Some(self.demos_per_driver), dataset: None },
+            Some(d) => DemosMarker { demos_per_driver: None, dataset: Some(d.clone()), version: self.demos_version.clone() },
+            None => DemosMarker { demos_per_driver: Some(self.demos_per_driver), dataset: None, version: None },
         }
     }
 }
@@ -581,7 +594,15 @@ mod tests {
         assert_eq!((u2.demos.as_deref(), u2.demos_per_driver), (Some(Path::new("/data/live")), None));
         assert_ne!(u2, u1);
         assert_eq!(c.settings(sac), s0, "nor for a dataset");
-        assert_eq!(c.demos_marker(), DemosMarker { demos_per_driver: None, dataset: Some("/data/live".into()) });
+        assert_eq!(c.demos_marker(), DemosMarker { demos_per_driver: None, dataset: Some("/data/live".into()), version: None });
+        // The same dataset holding more: another human model, una-sac over.
+        let v = |episodes| crate::dataset::DatasetVersion { episodes, frames: 400 * episodes, digest: format!("{episodes:08x}") };
+        c.demos_version = Some(v(4));
+        let (u4, m4) = (c.settings(una).training, c.demos_marker());
+        c.demos_version = Some(v(6));
+        assert_ne!(c.settings(una).training, u4);
+        assert_ne!(c.demos_marker(), m4);
+        assert_eq!(c.settings(sac), s0);
         // Settings and markers written before the dataset option read as
         // the scripted drivers' recording.
         let old: TrainingSettings =
@@ -589,6 +610,6 @@ mod tests {
                 .unwrap();
         assert_eq!(old.demos, None);
         let marker: DemosMarker = serde_json::from_str(r#"{"demos_per_driver":2}"#).unwrap();
-        assert_eq!(marker, DemosMarker { demos_per_driver: Some(2), dataset: None });
+        assert_eq!(marker, DemosMarker { demos_per_driver: Some(2), dataset: None, version: None });
     }
 }
