@@ -840,6 +840,53 @@ fn ctrl_c_while_training_writes_a_checkpoint_to_resume_from() {
 }
 
 #[test]
+fn a_resume_on_demonstrations_changed_since_the_run_started_is_refused() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let record = ["record", "--headless", "--driver", "steady", "--scenario", "t1-straight", "--episodes", "1", "--out", "d"];
+    let o = una(&record, dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = una(&["fit-human", "--demos", "d", "--max-epochs", "3", "--out", "human"], dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let train = [
+        "train",
+        "--method",
+        "una-sac",
+        "--scenario",
+        "t1-straight",
+        "--human",
+        "human",
+        "--demos",
+        "d",
+        "--corrections",
+        "scripted:steady",
+        "--learning-starts",
+        "20",
+        "--hidden",
+        "16",
+        "--batch-size",
+        "16",
+        "--out",
+        "run",
+    ];
+    let o = una(&[&train[..], &["--steps", "40"]].concat(), dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let config = || -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("run/config.json")).expect("config")).expect("json")
+    };
+    assert_eq!(config()["demos_version"]["episodes"], 1, "{}", config());
+    // The same demonstrations: the resume goes on.
+    let o = una(&["train", "--resume", "--out", "run", "--steps", "50"], dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    // One more recorded into them: refused, the run left at its step.
+    let o = una(&record, dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = una(&["train", "--resume", "--out", "run", "--steps", "60"], dir.path());
+    assert_clean_error(&o, "the demonstrations changed since this run started (then 1 episodes");
+    assert!(stderr(&o).contains("now 2 episodes"), "{}", stderr(&o));
+    assert_eq!(config()["steps"], 50);
+}
+
+#[test]
 fn a_write_that_fails_stops_the_recording_saying_what_is_safe_and_the_next_open_recovers_the_rest() {
     let dir = tempfile::tempdir().expect("tempdir");
     // A file-size limit of 200 KiB fails a write as a full disk would: the

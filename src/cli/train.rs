@@ -337,7 +337,8 @@ fn plan(a: &TrainArgs) -> anyhow::Result<(PathBuf, TrainConfig)> {
 pub fn run(assets: &Assets, a: &TrainArgs) -> anyhow::Result<()> {
     anyhow::ensure!(a.steps > 0, "--steps must be at least 1");
     let device = a.device.device()?;
-    let (out, cfg) = plan(a)?;
+    let (out, mut cfg) = plan(a)?;
+    pin_demos(&mut cfg, a.resume)?;
     let last = if cfg.env == "pendulum" {
         anyhow::ensure!(cfg.method == Method::Sac, "on pendulum only sac trains from the command line (there is no human model)");
         run_with(cfg, Pendulum::new(), "pendulum-v1", &out, &device, a.resume, a.json.json, RunParts::default())?
@@ -352,6 +353,26 @@ pub fn run(assets: &Assets, a: &TrainArgs) -> anyhow::Result<()> {
         let success = e.success_rate.map_or(String::new(), |s| format!(", success {:.0}%", 100.0 * s));
         println!("final evaluation: return {:.1} ± {:.1}{success}; written to {}", e.mean_return, e.std_return, out.display());
     }
+    Ok(())
+}
+
+/// Notes what the demonstrations held when the run started
+/// ([`TrainConfig::demos_version`]) and refuses a resume on demonstrations
+/// that have changed since: the run samples them in its corrections'
+/// human-model updates, so it would not end where one run in one go would.
+/// Only where the run reads them (online corrections); a folder that is not
+/// a dataset is left to the reading to name.
+fn pin_demos(cfg: &mut TrainConfig, resume: bool) -> anyhow::Result<()> {
+    let Some(dir) = cfg.demos.as_ref().filter(|_| cfg.corrections.corrector.is_some()) else { return Ok(()) };
+    let Ok(store) = crate::dataset::Store::open_read(dir) else { return Ok(()) };
+    let now = store.version();
+    if let Some(then) = cfg.demos_version.as_ref().filter(|then| resume && **then != now) {
+        anyhow::bail!(
+            "--demos {}: the demonstrations changed since this run started (then {then}, now {now}); its corrections' human-model updates sample them, so resumed on them it would not end as one run in one go: start a new run in another --out",
+            dir.display()
+        );
+    }
+    cfg.demos_version = Some(now);
     Ok(())
 }
 

@@ -69,6 +69,8 @@ fn train(t: &CodriveTraining, link: &LiveLink) -> Result<Option<EvalRecord>, Str
         match cfg.demos.as_ref() {
             Some(demos) if demos.join("meta").is_dir() => {
                 parts.demos = read_demonstrations(demos, &[], 0).map_err(|e| e.to_string())?.train;
+                // This session's config says what they hold now.
+                cfg.demos_version = crate::dataset::Store::open_read(demos).ok().map(|s| s.version());
             }
             Some(demos) => eprintln!(
                 "codrive: the run's demonstrations ({}) are not found beside the run nor as named where it trained; \

@@ -120,6 +120,12 @@ pub struct TrainConfig {
     /// The demonstrations the human model's online updates sample from.
     #[serde(default)]
     pub demos: Option<PathBuf>,
+    /// What those demonstrations held when the run started (noted by `una
+    /// train`; absent in runs of older versions): a resume on
+    /// demonstrations changed since is refused, as it would not end where
+    /// one run in one go would.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub demos_version: Option<crate::dataset::DatasetVersion>,
     /// Online corrections.
     #[serde(default)]
     pub corrections: CorrectionConfig,
@@ -141,6 +147,7 @@ impl TrainConfig {
             shared: SharedControlConfig::default(),
             human_model: None,
             demos: None,
+            demos_version: None,
             corrections: CorrectionConfig::default(),
         }
     }
