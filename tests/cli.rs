@@ -256,6 +256,28 @@ fn record_then_inspect_a_dataset() {
 }
 
 #[test]
+fn a_dataset_being_recorded_into_is_read_as_it_stands_by_info_and_stats() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let o = una(&["record", "--headless", "--drivers", "steady", "--scenario", "t1-straight", "--episodes", "2", "--out", "d"], dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    // The lock a recording holds (`una drive`, `una record`), held here.
+    let held = una::dataset::store::try_lock_folder(&dir.path().join("d")).expect("lock").expect("free");
+    for what in ["info", "stats"] {
+        let o = una(&["dataset", what, "d", "--json"], dir.path());
+        assert!(o.status.success(), "{what}: {}", stderr(&o));
+        assert!(stderr(&o).contains("another process is recording into it"), "{what}: {}", stderr(&o));
+        let doc: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+        let episodes = if what == "info" { doc["info"]["total_episodes"].clone() } else { doc[0]["episodes"].clone() };
+        assert_eq!(episodes, 2, "{what}: {doc}");
+    }
+    // Validation, which must see the whole dataset, waits for the recording.
+    assert_clean_error(&una(&["dataset", "validate", "d"], dir.path()), "in use by another process");
+    drop(held);
+    let o = una(&["dataset", "stats", "d"], dir.path());
+    assert!(o.status.success() && !stderr(&o).contains("recording into it"), "{}", stderr(&o));
+}
+
+#[test]
 fn dataset_errors_are_one_line_and_name_the_file() {
     let dir = tempfile::tempdir().expect("tempdir");
     assert_clean_error(&una(&["dataset", "validate", "nowhere"], dir.path()), "nowhere: not a dataset");

@@ -59,6 +59,31 @@ pub fn run(a: &DatasetArgs) -> anyhow::Result<()> {
 fn open(p: &PathArgs) -> anyhow::Result<Store> {
     let path = p.path()?;
     let store = Store::open(path)?;
+    report_recovery(&store, path);
+    Ok(store)
+}
+
+/// [`open`] for a command that only reads the episodes (`info`, `stats`):
+/// a dataset another process is recording into (`una drive`, say) is read
+/// as it stands, its saved episodes without the one in progress, with a
+/// note saying so (the recovery of a crash waits for an open that can
+/// take the dataset).
+fn open_to_read(p: &PathArgs) -> anyhow::Result<Store> {
+    let path = p.path()?;
+    match Store::open(path) {
+        Ok(store) => {
+            report_recovery(&store, path);
+            Ok(store)
+        }
+        Err(crate::dataset::DatasetError::Locked(_)) => {
+            eprintln!("note: {}: another process is recording into it; its saved episodes as they stand", path.display());
+            Ok(Store::open_read(path)?)
+        }
+        Err(e) => Err(e.into()),
+    }
+}
+
+fn report_recovery(store: &Store, path: &std::path::Path) {
     let r = store.recovery();
     if !r.recovered.is_empty() || r.discarded_journals > 0 || r.removed_files > 0 {
         tracing::warn!(
@@ -70,11 +95,10 @@ fn open(p: &PathArgs) -> anyhow::Result<Store> {
             r.removed_files
         );
     }
-    Ok(store)
 }
 
 fn info(p: &PathArgs) -> anyhow::Result<()> {
-    let store = open(p)?;
+    let store = open_to_read(p)?;
     let info = store.info();
     if p.json.json {
         println!("{}", serde_json::to_string(&serde_json::json!({ "info": info, "recovered": store.recovery().recovered }))?);
@@ -130,7 +154,7 @@ struct GroupStats {
 }
 
 fn stats(p: &PathArgs) -> anyhow::Result<()> {
-    let store = open(p)?;
+    let store = open_to_read(p)?;
     let names = store.info().features.get("observation.state").and_then(|f| f.names.clone()).unwrap_or_default();
     let lateral = names.iter().position(|n| n == "lateral_offset");
     let lateral_scale = OBS_FIELDS.iter().find(|f| f.name == "lateral_offset").map_or(1.0, |f| f.scale());
