@@ -703,7 +703,14 @@ fn an_experiment_on_a_given_dataset_fits_and_trains_on_it_and_a_recording_asked_
     assert_eq!(drivers, ["cautious", "steady"], "{human}");
     let run_config = std::fs::read_to_string(una_sac.join("config.json")).unwrap();
     assert!(run_config.contains(canonical.to_str().unwrap()), "{run_config}");
-    assert!(out.join("report.md").is_file());
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(
+        report.contains(&format!(
+            "The human models were fitted on, and the corrections' human-model updates sampled, `{}` (4 episodes,",
+            canonical.display()
+        )),
+        "{report}"
+    );
 
     // The same file again: nothing to do.
     let o = una(&["experiment", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()]);
@@ -744,6 +751,8 @@ fn an_experiment_on_a_given_dataset_fits_and_trains_on_it_and_a_recording_asked_
     assert!(out.join("replaced/prep/t1-straight/human/2/meta.json").is_file());
     assert!(out.join("replaced/runs/t1-straight/una-sac-moment/s1/2/done.json").is_file());
     assert!(read_json(una_sac.join("training.json")).get("demos").is_none(), "trained on the recording");
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(report.contains("sampled, the scripted drivers' recordings, 1 per driver and task."), "{report}");
     assert!(sac.join("done.json").is_file());
     assert_eq!(common::file_bytes(&mine), before);
     // The experiment's own recording given as the dataset is refused: the

@@ -787,6 +787,7 @@ fn build_report(
         estimators: &cfg.estimators,
         table: &table,
         figures: &rel,
+        demos: &report::demos_sources(&runs.iter().collect::<Vec<_>>()),
     };
     let claims = report::claims(&inputs);
     let md = report::render(&inputs, &claims);

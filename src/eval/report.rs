@@ -175,6 +175,33 @@ pub struct ReportInputs<'a> {
     pub table: &'a EvalTable<'a>,
     /// Figure files, relative to the report.
     pub figures: &'a [String],
+    /// Where the runs with a human got their demonstrations (the human
+    /// model is fitted on them, the corrections' updates sample them), one
+    /// description each ([`demos_sources`]).
+    pub demos: &'a [String],
+}
+
+/// What the runs with a human were trained on, as their `training.json`
+/// says: "the scripted drivers' recordings, N per driver and task", or a
+/// dataset given with what it held. Distinct and sorted; empty where no run
+/// says (a run of an older version, or none with a human).
+#[must_use]
+pub fn demos_sources(runs: &[&RunData]) -> Vec<String> {
+    let mut out: Vec<String> = runs
+        .iter()
+        .filter(|r| r.spec.has_human())
+        .filter_map(|r| std::fs::read_to_string(super::experiment::Layout::training_settings(&r.dir)).ok())
+        .filter_map(|text| serde_json::from_str::<super::experiment::TrainingSettings>(&text).ok())
+        .filter_map(|t| match (t.demos, t.demos_version, t.demos_per_driver) {
+            (Some(d), Some(v), _) => Some(format!("`{}` ({v})", d.display())),
+            (Some(d), None, _) => Some(format!("`{}`", d.display())),
+            (None, _, Some(n)) => Some(format!("the scripted drivers' recordings, {n} per driver and task")),
+            (None, _, None) => None,
+        })
+        .collect();
+    out.sort();
+    out.dedup();
+    out
 }
 
 fn runs_of<'a>(runs: &[&'a RunData], task: &str, method: &str) -> Vec<&'a RunData> {
@@ -419,6 +446,10 @@ pub fn render(inp: &ReportInputs<'_>, claims: &[Claim]) -> String {
         inp.scenarios.len(),
         inp.estimator.len()
     );
+    if !inp.demos.is_empty() {
+        let _ =
+            writeln!(md, "The human models were fitted on, and the corrections' human-model updates sampled, {}.\n", inp.demos.join("; "));
+    }
     let _ = writeln!(md, "## Claims of Section VII\n\n| claim | verdict | evidence |\n|---|---|---|");
     for c in claims {
         let evidence = c.evidence.trim().trim_end_matches(';');
@@ -728,6 +759,7 @@ mod tests {
             estimators: &[],
             table: &table,
             figures: &[],
+            demos: &[],
         };
         let claims = claims(&inp);
         let md = render(&inp, &claims);
