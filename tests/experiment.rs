@@ -664,18 +664,12 @@ fn bad_experiment_input_is_a_clean_error() {
 fn an_experiment_on_a_given_dataset_fits_and_trains_on_it_and_a_recording_asked_for_later_starts_its_human_runs_over() {
     let dir = tempfile::tempdir().unwrap();
     let mine = dir.path().join("mine");
-    ok(&una(&[
-        "record",
-        "--headless",
-        "--drivers",
-        "steady,cautious",
-        "--scenario",
-        "t1-straight",
-        "--episodes",
-        "2",
-        "--out",
-        mine.to_str().unwrap(),
-    ]));
+    // Drivers record into the dataset, as `una drive` would.
+    let record = |drivers: &str, episodes: &str| {
+        let into = mine.to_str().unwrap();
+        ok(&una(&["record", "--headless", "--drivers", drivers, "--scenario", "t1-straight", "--episodes", episodes, "--out", into]));
+    };
+    record("steady,cautious", "2");
     let before = common::file_bytes(&mine);
     // The file names the dataset relative to its own folder.
     let cfg = dir.path().join("tiny.toml");
@@ -718,18 +712,7 @@ fn an_experiment_on_a_given_dataset_fits_and_trains_on_it_and_a_recording_asked_
     assert!(String::from_utf8_lossy(&o.stderr).contains("2 runs: 2 finished, 0 to run"), "{}", String::from_utf8_lossy(&o.stderr));
     // A driver records more into the dataset: the human model is fitted
     // again on all of it, una-sac starts over, sac is kept.
-    ok(&una(&[
-        "record",
-        "--headless",
-        "--drivers",
-        "sporty",
-        "--scenario",
-        "t1-straight",
-        "--episodes",
-        "1",
-        "--out",
-        mine.to_str().unwrap(),
-    ]));
+    record("sporty", "1");
     let before = common::file_bytes(&mine);
     let o = una(&["experiment", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()]);
     ok(&o);
