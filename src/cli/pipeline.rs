@@ -116,13 +116,15 @@ struct Settings {
 }
 
 impl Settings {
-    fn of(a: &PipelineArgs) -> Self {
+    /// The study `a` asks for, on a given dataset that holds `demos_version`
+    /// (what [`check`] found there).
+    fn of(a: &PipelineArgs, demos_version: Option<crate::dataset::DatasetVersion>) -> Self {
         Self {
             scenario: a.scenario.clone(),
             demos_per_driver: a.demos_per_driver,
             // Checked to be a dataset before: the same folder however named.
             demos: a.demos.as_ref().map(|d| std::fs::canonicalize(d).unwrap_or_else(|_| d.clone())),
-            demos_version: a.demos.as_ref().and_then(|d| crate::dataset::Store::open_read(d).ok()).map(|s| s.version()),
+            demos_version,
             learning_starts: a.learning_starts,
             seed: a.seed,
             corrector: a.corrector.clone(),
@@ -160,17 +162,16 @@ fn holds_results(out: &Path) -> bool {
 }
 
 /// Checks that `out` holds no results or this study's (its
-/// `pipeline.json`), and records `a`'s settings there. Settings that no
+/// `pipeline.json`), and records the settings `now` there. Settings that no
 /// stage got to use (a first invocation that failed at once, say on a
 /// misspelt scenario) are simply replaced.
-fn claim_folder(out: &Path, a: &PipelineArgs) -> anyhow::Result<()> {
+fn claim_folder(out: &Path, now: &Settings) -> anyhow::Result<()> {
     let path = out.join("pipeline.json");
-    let now = Settings::of(a);
     if path.is_file() && holds_results(out) {
         let text = std::fs::read_to_string(&path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
         let before: Settings =
             serde_json::from_str(&text).map_err(|e| anyhow::anyhow!("{}: not a pipeline's settings: {e}", path.display()))?;
-        if let Some((opt, was, asked)) = before.differs_from(&now) {
+        if let Some((opt, was, asked)) = before.differs_from(now) {
             anyhow::bail!(
                 "{} holds a study made with {opt} {was}, not {asked} ({}): pass --out to another folder, or remove this one to start over",
                 out.display(),
@@ -178,7 +179,7 @@ fn claim_folder(out: &Path, a: &PipelineArgs) -> anyhow::Result<()> {
             );
         }
     }
-    crate::dataset::store::write_atomic(&path, serde_json::to_string_pretty(&now)?.as_bytes())?;
+    crate::dataset::store::write_atomic(&path, serde_json::to_string_pretty(now)?.as_bytes())?;
     Ok(())
 }
 
@@ -195,15 +196,15 @@ fn evaluates(v: &serde_json::Value, step: u64, episodes: u32) -> bool {
 
 /// Checks the arguments before any stage runs, so that a bad one fails at
 /// once, named as the pipeline's option, rather than a stage minutes in.
-fn check(assets: &Assets, a: &PipelineArgs) -> anyhow::Result<()> {
+/// Returns what the dataset given with `--demos` holds.
+fn check(assets: &Assets, a: &PipelineArgs) -> anyhow::Result<Option<crate::dataset::DatasetVersion>> {
     anyhow::ensure!(a.steps > a.learning_starts, "--steps must exceed --learning-starts");
     anyhow::ensure!(a.demos_per_driver >= 1, "--demos-per-driver must be at least 1");
     anyhow::ensure!(a.eval_episodes >= 1, "--eval-episodes must be at least 1");
     assets.task(&a.scenario)?;
     assets.persona(&a.corrector).map_err(|e| anyhow::anyhow!("--corrector: {e}"))?;
-    if let Some(d) = &a.demos {
-        super::args::check_demos_dataset("--demos", d, std::slice::from_ref(&a.scenario))?;
-    }
+    let version =
+        a.demos.as_ref().map(|d| super::args::check_demos_dataset("--demos", d, std::slice::from_ref(&a.scenario))).transpose()?;
     anyhow::ensure!(!a.out.exists() || a.out.is_dir(), "--out {}: not a folder", a.out.display());
     // Its stages start over what they find unfinished (a recording without
     // its marker, a run without a checkpoint): only in its own folder.
@@ -212,15 +213,15 @@ fn check(assets: &Assets, a: &PipelineArgs) -> anyhow::Result<()> {
             n == "pipeline.json"
         })?;
     }
-    Ok(())
+    Ok(version)
 }
 
 /// Runs `una pipeline`.
 pub fn run(assets: &Assets, a: &PipelineArgs) -> anyhow::Result<()> {
-    check(assets, a)?;
+    let demos_version = check(assets, a)?;
     let out = &a.out;
     let _lock = super::args::lock_folder(out, "pipeline")?;
-    claim_folder(out, a)?;
+    claim_folder(out, &Settings::of(a, demos_version))?;
     let demos = a.demos.clone().unwrap_or_else(|| out.join("demos"));
     let human = out.join("models/human");
     let seed = a.seed.to_string();
@@ -394,22 +395,22 @@ mod tests {
     fn a_folder_is_refused_to_another_study_once_a_stage_has_left_results_there() {
         let dir = tempfile::tempdir().unwrap();
         let out = dir.path();
-        claim_folder(out, &args(out, 1)).unwrap();
-        claim_folder(out, &args(out, 2)).unwrap();
+        claim_folder(out, &Settings::of(&args(out, 1), None)).unwrap();
+        claim_folder(out, &Settings::of(&args(out, 2), None)).unwrap();
         assert_eq!(read_settings(out).seed, 2, "settings no stage used are replaced");
         std::fs::create_dir_all(out.join("demos")).unwrap();
-        let e = claim_folder(out, &args(out, 3)).unwrap_err().to_string();
+        let e = claim_folder(out, &Settings::of(&args(out, 3), None)).unwrap_err().to_string();
         assert!(e.contains("--seed 2, not 3"), "{e}");
         assert_eq!(read_settings(out).seed, 2, "the folder's settings are kept");
         let mut more = args(out, 2);
         more.steps = 800;
         more.eval_episodes = 5;
-        claim_folder(out, &more).unwrap();
-        assert_eq!(read_settings(out), Settings::of(&more), "more steps and other test episodes are the same study");
+        claim_folder(out, &Settings::of(&more, None)).unwrap();
+        assert_eq!(read_settings(out), Settings::of(&more, None), "more steps and other test episodes are the same study");
         // Demonstrations given instead of recorded are another study.
         let mut given = args(out, 2);
         given.demos = Some(out.join("mine"));
-        let e = claim_folder(out, &given).unwrap_err().to_string();
+        let e = claim_folder(out, &Settings::of(&given, None)).unwrap_err().to_string();
         assert!(e.contains("--demos the scripted drivers' recording, not "), "{e}");
     }
 

@@ -150,12 +150,16 @@ fn check_memory(hidden: usize, batch: usize, components: usize, total: Option<u6
 }
 
 /// The human model, demonstrations and corrections hook of a driving run.
+/// It notes in `cfg` what the demonstrations held as it read them
+/// ([`TrainConfig::demos_version`]).
 ///
 /// # Errors
-/// When the human model or demonstrations cannot be read, or the corrector is unknown.
+/// When the human model or demonstrations cannot be read, the corrector is
+/// unknown, or a resume finds its demonstrations changed since the run
+/// started.
 pub fn driving_parts(
     assets: &Assets,
-    cfg: &TrainConfig,
+    cfg: &mut TrainConfig,
     out: &Path,
     resume: bool,
     device: &burn::tensor::Device,
@@ -195,7 +199,19 @@ pub fn driving_parts(
     // The demonstrations first: a bad --demos leaves no corrections dataset
     // behind to refuse the corrected command.
     if let Some(demos) = &cfg.demos {
-        parts.demos = read_demonstrations(demos, &[], 0)?.train;
+        let read = read_demonstrations(demos, &[], 0)?;
+        // A resume on demonstrations changed since the run started would
+        // not end where one run in one go would: its corrections'
+        // human-model updates sample them.
+        if let Some(then) = cfg.demos_version.as_ref().filter(|then| resume && **then != read.version) {
+            anyhow::bail!(
+                "--demos {}: the demonstrations changed since this run started (then {then}, now {}); its corrections' human-model updates sample them, so resumed on them it would not end as one run in one go: start a new run in another --out",
+                demos.display(),
+                read.version
+            );
+        }
+        cfg.demos_version = Some(read.version);
+        parts.demos = read.train;
     }
     let hook = DrivingCorrections::open(&root, &task, Box::new(corrector), spec, keep)?;
     parts.corrections = Some(Box::new(hook));
@@ -338,13 +354,12 @@ pub fn run(assets: &Assets, a: &TrainArgs) -> anyhow::Result<()> {
     anyhow::ensure!(a.steps > 0, "--steps must be at least 1");
     let device = a.device.device()?;
     let (out, mut cfg) = plan(a)?;
-    pin_demos(&mut cfg, a.resume)?;
     let last = if cfg.env == "pendulum" {
         anyhow::ensure!(cfg.method == Method::Sac, "on pendulum only sac trains from the command line (there is no human model)");
         run_with(cfg, Pendulum::new(), "pendulum-v1", &out, &device, a.resume, a.json.json, RunParts::default())?
     } else {
         let task = assets.task(&cfg.env)?;
-        let parts = driving_parts(assets, &cfg, &out, a.resume, &device)?;
+        let parts = driving_parts(assets, &mut cfg, &out, a.resume, &device)?;
         run_with(cfg, DrivingEnv::new(task.clone()), &driving_fingerprint(&task), &out, &device, a.resume, a.json.json, parts)?
     };
     if a.json.json {
@@ -353,26 +368,6 @@ pub fn run(assets: &Assets, a: &TrainArgs) -> anyhow::Result<()> {
         let success = e.success_rate.map_or(String::new(), |s| format!(", success {:.0}%", 100.0 * s));
         println!("final evaluation: return {:.1} ± {:.1}{success}; written to {}", e.mean_return, e.std_return, out.display());
     }
-    Ok(())
-}
-
-/// Notes what the demonstrations held when the run started
-/// ([`TrainConfig::demos_version`]) and refuses a resume on demonstrations
-/// that have changed since: the run samples them in its corrections'
-/// human-model updates, so it would not end where one run in one go would.
-/// Only where the run reads them (online corrections); a folder that is not
-/// a dataset is left to the reading to name.
-fn pin_demos(cfg: &mut TrainConfig, resume: bool) -> anyhow::Result<()> {
-    let Some(dir) = cfg.demos.as_ref().filter(|_| cfg.corrections.corrector.is_some()) else { return Ok(()) };
-    let Ok(store) = crate::dataset::Store::open_read(dir) else { return Ok(()) };
-    let now = store.version();
-    if let Some(then) = cfg.demos_version.as_ref().filter(|then| resume && **then != now) {
-        anyhow::bail!(
-            "--demos {}: the demonstrations changed since this run started (then {then}, now {now}); its corrections' human-model updates sample them, so resumed on them it would not end as one run in one go: start a new run in another --out",
-            dir.display()
-        );
-    }
-    cfg.demos_version = Some(now);
     Ok(())
 }
 

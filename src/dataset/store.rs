@@ -321,7 +321,7 @@ pub type HumanFrame = (Vec<f32>, [f32; 2]);
 /// digest of every episode's metadata (`meta/episodes.jsonl`: index,
 /// driver, scenario, seed, length, outcome, start time), which changes
 /// when an episode is added, removed or recorded again.
-#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct DatasetVersion {
     /// Episodes.
     pub episodes: u64,

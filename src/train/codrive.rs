@@ -68,9 +68,10 @@ fn train(t: &CodriveTraining, link: &LiveLink) -> Result<Option<EvalRecord>, Str
         parts.human = Some(TrainHuman::Model(Box::new(model)));
         match cfg.demos.as_ref() {
             Some(demos) if demos.join("meta").is_dir() => {
-                parts.demos = read_demonstrations(demos, &[], 0).map_err(|e| e.to_string())?.train;
-                // This session's config says what they hold now.
-                cfg.demos_version = crate::dataset::Store::open_read(demos).ok().map(|s| s.version());
+                let read = read_demonstrations(demos, &[], 0).map_err(|e| e.to_string())?;
+                // This session's config says what they held as it read them.
+                cfg.demos_version = Some(read.version);
+                parts.demos = read.train;
             }
             Some(demos) => eprintln!(
                 "codrive: the run's demonstrations ({}) are not found beside the run nor as named where it trained; \

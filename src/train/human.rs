@@ -113,6 +113,8 @@ pub struct Demonstrations {
     pub train: HumanFrames,
     /// Validation frames.
     pub validation: HumanFrames,
+    /// What the dataset held as these frames were read.
+    pub version: crate::dataset::DatasetVersion,
 }
 
 /// Reads the human frames (`action.human`, where the human was in control)
@@ -136,6 +138,7 @@ pub fn read_demonstrations(path: &Path, drivers: &[String], validation_every: us
         obs_dim,
         observation_layout_hash: store.info().una.observation_layout_hash.clone(),
         observation_names,
+        version: store.version(),
         ..Demonstrations::default()
     };
     // A driver named that the dataset has no episode of is a typo or the
