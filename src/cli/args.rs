@@ -197,6 +197,29 @@ pub fn check_demos_dataset(what: &str, dir: &Path, scenarios: &[String]) -> anyh
     Ok(store.version())
 }
 
+/// A dataset folder named as the positional `DATASET` or as `--dataset
+/// DIR`, as `una render` and `una script` name it (`una dataset`, `una
+/// replay`).
+#[derive(Debug, Clone, Args)]
+pub struct DatasetPathArgs {
+    /// The dataset folder.
+    #[arg(value_name = "DATASET", required_unless_present = "dataset_option", conflicts_with = "dataset_option")]
+    dataset: Option<PathBuf>,
+    /// The dataset folder, named as `una render` and `una script` name it (the same as DATASET).
+    #[arg(long = "dataset", id = "dataset_option", value_name = "DIR")]
+    dataset_option: Option<PathBuf>,
+}
+
+impl DatasetPathArgs {
+    /// The dataset folder, given either way.
+    ///
+    /// # Errors
+    /// When neither was given (clap requires one, so only when built by hand).
+    pub fn path(&self) -> anyhow::Result<&Path> {
+        self.dataset.as_deref().or(self.dataset_option.as_deref()).ok_or_else(|| anyhow::anyhow!("a dataset folder is needed"))
+    }
+}
+
 /// `--json`: print one JSON document on stdout instead of tables.
 #[derive(Debug, Clone, Copy, Args)]
 pub struct JsonArgs {

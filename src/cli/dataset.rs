@@ -2,12 +2,12 @@
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
-use std::path::PathBuf;
+use std::path::Path;
 
 use clap::{Args, Subcommand};
 use serde::Serialize;
 
-use super::args::JsonArgs;
+use super::args::{DatasetPathArgs, JsonArgs};
 use crate::dataset::Store;
 use crate::env::observation::OBS_FIELDS;
 
@@ -30,20 +30,16 @@ enum DatasetCommand {
 
 #[derive(Debug, Clone, Args)]
 struct PathArgs {
-    /// The dataset folder.
-    #[arg(value_name = "DATASET", required_unless_present = "dataset_option", conflicts_with = "dataset_option")]
-    path: Option<PathBuf>,
-    /// The dataset folder, named as `una render`, `una script` and `una replay` name it (the same as DATASET).
-    #[arg(long = "dataset", id = "dataset_option", value_name = "DIR")]
-    dataset_option: Option<PathBuf>,
+    #[command(flatten)]
+    dataset: DatasetPathArgs,
     #[command(flatten)]
     json: JsonArgs,
 }
 
 impl PathArgs {
     /// The dataset folder, given either way.
-    fn path(&self) -> anyhow::Result<&PathBuf> {
-        self.path.as_ref().or(self.dataset_option.as_ref()).ok_or_else(|| anyhow::anyhow!("una dataset needs a dataset folder"))
+    fn path(&self) -> anyhow::Result<&Path> {
+        self.dataset.path()
     }
 }
 
@@ -83,7 +79,7 @@ fn open_to_read(p: &PathArgs) -> anyhow::Result<Store> {
     }
 }
 
-fn report_recovery(store: &Store, path: &std::path::Path) {
+fn report_recovery(store: &Store, path: &Path) {
     let r = store.recovery();
     if !r.recovered.is_empty() || r.discarded_journals > 0 || r.removed_files > 0 {
         tracing::warn!(

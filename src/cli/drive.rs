@@ -217,12 +217,8 @@ pub fn run_calibrate(assets: &Assets, a: &CalibrateArgs) -> anyhow::Result<()> {
 /// Arguments of `una replay`.
 #[derive(Debug, Clone, Args)]
 pub struct ReplayArgs {
-    /// The dataset.
-    #[arg(value_name = "DATASET", required_unless_present = "dataset_option", conflicts_with = "dataset_option")]
-    dataset: Option<PathBuf>,
-    /// The dataset, named as `una render` and `una script` name it (the same as DATASET).
-    #[arg(long = "dataset", id = "dataset_option", value_name = "DIR")]
-    dataset_option: Option<PathBuf>,
+    #[command(flatten)]
+    dataset: super::args::DatasetPathArgs,
     /// Episode index.
     #[arg(long, default_value_t = 0)]
     episode: u64,
@@ -245,8 +241,7 @@ pub fn run_replay(assets: &Assets, a: &ReplayArgs) -> anyhow::Result<()> {
     if !(a.speed.is_finite() && (0.01..=100.0).contains(&a.speed)) {
         bail!("--speed {} must be in 0.01 … 100", a.speed);
     }
-    // clap requires one of the two.
-    let Some(dataset) = a.dataset.as_ref().or(a.dataset_option.as_ref()) else { bail!("una replay needs a dataset") };
+    let dataset = a.dataset.path()?;
     let store = crate::dataset::Store::open_read(dataset)?;
     let Some(meta) = store.episodes().get(a.episode as usize).cloned() else {
         bail!("{}: no episode {} (the dataset has {})", dataset.display(), a.episode, store.episodes().len());
