@@ -206,9 +206,67 @@ fn g29_device() -> DeviceInfo {
 }
 
 #[test]
+fn calibrate_shows_the_range_and_pedal_mode_the_wheels_driver_reports() {
+    let dir = tempfile::tempdir().unwrap();
+    // hid-lg4ff's files, where the event node's device folder reaches them.
+    let hid = dir.path().join("sys/class/input/event7/device/device");
+    std::fs::create_dir_all(&hid).unwrap();
+    std::fs::write(hid.join("range"), "540\n").unwrap();
+    std::fs::write(hid.join("combine_pedals"), "1\n").unwrap();
+    let base = WheelProfile::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/wheels/g29.toml")).unwrap();
+    let opts = CalibrateOptions {
+        base: Some(base),
+        name: "lab wheel".into(),
+        out_dir: dir.path().join("wheels"),
+        assets_dir: None,
+        sys_root: dir.path().join("sys"),
+    };
+    let mut h = Harness::builder()
+        .with_size(egui::vec2(1000.0, 800.0))
+        .build_ui_state(|ui, s: &mut CalibrateState| calibrate_ui(ui, s), CalibrateState::new(vec![g29_device()], &opts));
+    h.run();
+    assert!(
+        h.query_by_label_contains("Rotation range: 540° (read from the driver; the profile says 900°").is_some(),
+        "the wheel's own range is shown"
+    );
+    assert!(h.query_by_label_contains("the brake shares the throttle's axis (combine_pedals = 1)").is_some(), "the pedal mode is shown");
+    assert_eq!(h.state().rotation_deg, 540.0, "the profile is saved with the wheel's range");
+    for (code, value) in [(0, 32767.0), (1, 255.0), (2, 127.0), (5, 127.0)] {
+        h.state_mut().observe(3, RawEvent::Axis { code, value });
+    }
+    h.run();
+    h.get_by_label("Confirm").click();
+    h.run();
+    for v in [0.0, 65535.0] {
+        h.state_mut().observe(3, RawEvent::Axis { code: 0, value: v });
+        h.run();
+        h.get_by_label("Confirm").click();
+        h.run();
+    }
+    assert_eq!(h.state().calibration.step(), Step::Throttle);
+    h.state_mut().observe(3, RawEvent::Axis { code: 2, value: 0.0 });
+    h.run();
+    h.get_by_label("Confirm").click();
+    h.run();
+    assert_eq!(h.state().calibration.step(), Step::Throttle, "combined pedals are not calibrated as one");
+    assert!(h.query_by_label_contains("switch it off to calibrate the pedals one by one").is_some(), "it says how to switch them off");
+    // Switched off (as Oversteer or the echo does) and started over: read again.
+    std::fs::write(hid.join("combine_pedals"), "0\n").unwrap();
+    h.get_by_label("Start over").click();
+    h.run();
+    assert!(h.query_by_label_contains("Pedals: separate axes (combine_pedals = 0)").is_some());
+}
+
+#[test]
 fn calibration_walks_through_and_saves_a_profile() {
     let dir = tempfile::tempdir().unwrap();
-    let opts = CalibrateOptions { base: None, name: "lab wheel".into(), out_dir: dir.path().to_owned(), assets_dir: None };
+    let opts = CalibrateOptions {
+        base: None,
+        name: "lab wheel".into(),
+        out_dir: dir.path().to_owned(),
+        assets_dir: None,
+        sys_root: dir.path().join("no-sysfs"),
+    };
     let mut h = Harness::builder()
         .with_size(egui::vec2(1000.0, 700.0))
         .build_ui_state(|ui, s: &mut CalibrateState| calibrate_ui(ui, s), CalibrateState::new(vec![g29_device()], &opts));

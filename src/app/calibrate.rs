@@ -4,7 +4,7 @@
 //! profile (TOML) in the user's config directory.
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 
 use egui::RichText;
@@ -14,6 +14,7 @@ use crate::input::codes::{abs_name, btn_name};
 use crate::input::gilrs_backend::{DeviceInfo, Devices};
 use crate::input::mapping::RawEvent;
 use crate::input::profile::{DeviceMatch, Profiles, WheelProfile};
+use crate::input::wheel_driver::DriverState;
 
 /// What `una calibrate` was asked to do.
 #[derive(Debug, Clone)]
@@ -27,6 +28,8 @@ pub struct CalibrateOptions {
     /// Assets folder whose presets say which profile reads each device
     /// today (none: not shown).
     pub assets_dir: Option<PathBuf>,
+    /// Where sysfs is (`/sys`): the wheel driver's settings are read there.
+    pub sys_root: PathBuf,
 }
 
 /// The calibration screen's state (independent of the device backend).
@@ -61,6 +64,10 @@ pub struct CalibrateState {
     /// The user's profile files (or presets) that do not load, and where,
     /// which `--input wheel` refuses to start with.
     pub broken_profiles: Option<String>,
+    /// Where sysfs is.
+    pub sys_root: PathBuf,
+    /// What the chosen device's driver says (rotation range, combined pedals).
+    pub driver: DriverState,
 }
 
 impl CalibrateState {
@@ -82,6 +89,8 @@ impl CalibrateState {
             saved: None,
             reads_as: BTreeMap::new(),
             broken_profiles: None,
+            sys_root: opts.sys_root.clone(),
+            driver: DriverState::default(),
         };
         s.restart();
         s
@@ -91,13 +100,21 @@ impl CalibrateState {
         self.devices.iter().find(|d| Some(d.id) == self.selected)
     }
 
-    /// Starts the walk-through over (on the chosen device's declared ranges).
+    /// Starts the walk-through over (on the chosen device's declared ranges
+    /// and its driver's settings, read again).
     pub fn restart(&mut self) {
         let ranges = self
             .device()
             .map(|d| d.axes.iter().filter_map(|(c, r)| r.map(|(lo, hi)| (*c, (f64::from(lo), f64::from(hi))))).collect())
             .unwrap_or_default();
+        self.driver = self.device().map(|d| DriverState::of_event_node(&self.sys_root, Path::new(&d.devpath))).unwrap_or_default();
+        if let Some(r) = self.driver.range_deg {
+            self.rotation_deg = r;
+        }
         self.calibration = Calibration::new(ranges);
+        if let (Some(c), Some(folder)) = (self.driver.combined(), &self.driver.folder) {
+            self.calibration.set_combined_pedals(c, &folder.join("combine_pedals").display().to_string());
+        }
         for (c, v) in &self.axes {
             self.calibration.observe(RawEvent::Axis { code: *c, value: *v });
         }
@@ -193,6 +210,12 @@ pub fn calibrate_ui(ui: &mut egui::Ui, st: &mut CalibrateState) {
     if restart {
         st.axes.clear();
         st.restart();
+    }
+    if st.device().is_some() {
+        ui.label(RichText::new("What the wheel's driver says").strong());
+        for line in st.driver.describe(st.base.as_ref().map(|b| b.rotation_deg)) {
+            ui.label(line);
+        }
     }
     ui.separator();
     ui.columns(2, |cols| {
@@ -333,8 +356,6 @@ impl eframe::App for CalibrateApp {
 
 #[cfg(test)]
 mod tests {
-    use std::path::Path;
-
     use super::*;
 
     #[test]

@@ -11,6 +11,7 @@ use crate::input::gilrs_backend::{DeviceInfo, Devices, GilrsDevice};
 use crate::input::keyboard::{KeyboardInput, KeyboardShared};
 use crate::input::profile::{Profiles, WheelProfile, find_profile};
 use crate::input::script::ScriptedDevice;
+use crate::input::wheel_driver::DriverState;
 use crate::input::{DeviceInput, InputSource};
 use crate::session::live::InputFactory;
 
@@ -61,8 +62,8 @@ impl InputSpec {
 
 /// The profile for a device: the one named, else the first of `profiles`
 /// whose device match fits (the user's own before the presets), else
-/// `gamepad`, with a line saying so when a device was there that no profile
-/// is for.
+/// `gamepad` over the device's own declared axis ranges, with a line
+/// saying so when a device was there that no profile is for.
 ///
 /// # Errors
 /// When the named profile does not load.
@@ -80,14 +81,17 @@ pub fn profile_for(
     {
         return Ok((p.clone(), None));
     }
-    let fallback = find_profile(assets_dir, "gamepad").map(|(_, p)| p).map_err(|e| e.to_string())?;
+    let mut fallback = find_profile(assets_dir, "gamepad").map(|(_, p)| p).map_err(|e| e.to_string())?;
+    if let Some(d) = device {
+        fallback = fallback.with_device_ranges(&d.axes);
+    }
     let notice = device.map(|d| {
         let ids = match (d.vendor_id, d.product_id) {
             (Some(v), Some(p)) => format!(" ({v:04x}:{p:04x})"),
             _ => String::new(),
         };
         format!(
-            "no wheel profile is for '{}'{ids}: reading it as {}; map it with `una calibrate` (then it is picked up by itself)",
+            "no wheel profile is for '{}'{ids}: reading it as {} over its own axis ranges; map it with `una calibrate` (then it is picked up by itself)",
             d.name, fallback.name
         )
     });
@@ -140,14 +144,28 @@ pub fn factory(spec: &InputSpec, assets_dir: &Path, keyboard: &Arc<Mutex<Keyboar
                 if let Some(n) = notice {
                     eprintln!("note: {n}");
                 }
-                let mut device = GilrsDevice::open(devices, profile.device.clone()).map_err(|e| e.to_string())?;
-                if profile.force_feedback.enabled {
-                    device.enable_force();
-                }
+                let device = GilrsDevice::open(devices, profile.device.clone()).map_err(|e| e.to_string())?;
+                let (device, profile) = with_driver_state(device, profile, Path::new("/sys"));
                 Ok(Box::new(DeviceInput::new(device, profile)) as Box<dyn InputSource>)
             }))
         }
     }
+}
+
+/// The device and its profile as the wheel's driver has set it up (its
+/// rotation range, combined pedals: [`DriverState`] under `sys_root`), with
+/// force feedback started where the profile wants it. What the driver
+/// changed is said on the log.
+fn with_driver_state(mut device: GilrsDevice, profile: WheelProfile, sys_root: &Path) -> (GilrsDevice, WheelProfile) {
+    let state = device.devpath().map(|p| DriverState::of_event_node(sys_root, Path::new(&p))).unwrap_or_default();
+    let (profile, changes) = state.apply(&profile);
+    for line in changes.iter().chain(&state.notes) {
+        eprintln!("note: {line}");
+    }
+    if profile.force_feedback.enabled {
+        device.enable_force(state.autocentre);
+    }
+    (device, profile)
 }
 
 /// Checks what can be checked of `spec` before a window opens (so that a
@@ -223,10 +241,13 @@ mod tests {
     #[test]
     fn a_device_no_profile_is_for_is_read_as_a_gamepad_and_said_so() {
         let assets = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets");
-        let unknown = device("Acme Racing Wheel", 0xfffe, 0x0001);
+        let mut unknown = device("Acme Racing Wheel", 0xfffe, 0x0001);
+        unknown.axes = vec![(0, Some((0, 65535))), (2, Some((0, 1023)))];
         let profiles = Profiles::load_in(None, &assets);
         let (p, notice) = profile_for(&assets, &profiles, None, Some(&unknown)).expect("the fallback loads");
         assert_eq!(p.name, "Gamepad (Xbox layout)");
+        // Over the device's own ranges (absinfo), not the assumed −32768 … 32767.
+        assert_eq!((p.steering.range, p.brake.range), ([0.0, 65535.0], [0.0, 1023.0]));
         let n = notice.unwrap_or_default();
         assert!(n.contains("'Acme Racing Wheel' (fffe:0001)") && n.contains("una calibrate"), "{n}");
         // Named, or no device at all: nothing to say.

@@ -204,9 +204,14 @@ pub fn run_calibrate(assets: &Assets, a: &CalibrateArgs) -> anyhow::Result<()> {
         Some(d) => d.clone(),
         None => user_profile_dir().context("no config directory: pass --out DIR")?,
     };
-    let saved =
-        crate::app::run_calibrate(CalibrateOptions { base, name: a.name.clone(), out_dir, assets_dir: Some(assets.root().to_owned()) })
-            .map_err(anyhow::Error::msg)?;
+    let saved = crate::app::run_calibrate(CalibrateOptions {
+        base,
+        name: a.name.clone(),
+        out_dir,
+        assets_dir: Some(assets.root().to_owned()),
+        sys_root: PathBuf::from("/sys"),
+    })
+    .map_err(anyhow::Error::msg)?;
     match saved {
         Some(p) => println!("saved {}", p.display()),
         None => println!("no profile saved"),

@@ -8,7 +8,7 @@
 use std::collections::BTreeMap;
 
 use super::mapping::RawEvent;
-use super::profile::{AxisCode, AxisMap, ButtonCode, DeviceMatch, WheelProfile};
+use super::profile::{AxisCode, AxisMap, ButtonCode, CombinedPedals, DeviceMatch, WheelProfile};
 
 /// The walk-through's steps, in order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
@@ -92,6 +92,8 @@ pub struct Calibration {
     brake: Option<(u16, f64, f64)>,
     clutch: Option<(u16, f64, f64)>,
     takeover: Option<u16>,
+    /// The driver's pedal combination and the file that sets it.
+    combined: Option<(CombinedPedals, String)>,
 }
 
 impl Calibration {
@@ -113,7 +115,16 @@ impl Calibration {
             brake: None,
             clutch: None,
             takeover: None,
+            combined: None,
         }
+    }
+
+    /// Says that the device's driver combines a pedal with the throttle on
+    /// one axis (`file`: the sysfs file that sets it). The pedal steps
+    /// then refuse, saying how to switch it off: one axis for two pedals
+    /// cannot be calibrated as two (driving reads it as one all the same).
+    pub fn set_combined_pedals(&mut self, combined: CombinedPedals, file: &str) {
+        self.combined = (!combined.is_off()).then(|| (combined, file.to_owned()));
     }
 
     /// The step the user is at.
@@ -209,6 +220,12 @@ impl Calibration {
                 self.right = Some(c.extreme);
             }
             Step::Throttle | Step::Brake | Step::Clutch => {
+                if let Some((c, file)) = &self.combined {
+                    return Err(format!(
+                        "the driver combines the {} with the throttle on one axis: switch it off to calibrate the pedals one by one (`echo 0 | sudo tee {file}`, or Oversteer's \"combine pedals\"), then start over",
+                        c.pedal()
+                    ));
+                }
                 let c = self.candidate().ok_or("no pedal moved far enough: press it fully")?;
                 let v = Some((c.code, c.rest, c.extreme));
                 match self.step {
@@ -278,6 +295,7 @@ impl Calibration {
             throttle: axis(t.0, t.1, t.2, 0.03),
             brake: axis(b.0, b.1, b.2, 0.03),
             clutch: self.clutch.map(|c| axis(c.0, c.1, c.2, 0.03)),
+            combined_pedals: CombinedPedals::Off,
             buttons,
             force_feedback: base.map(|p| p.force_feedback.clone()).unwrap_or_default(),
         };

@@ -90,9 +90,57 @@ impl ForceFeedback {
     }
 }
 
+/// A constant-force effect as the kernel takes it (`struct ff_effect` in
+/// `linux/input.h`): a direction and a level.
+///
+/// The kernel's convention: "Direction of the effect is encoded as follows:
+/// 0 deg -> 0x0000 (down), 90 deg -> 0x4000 (left), 180 deg -> 0x8000 (up),
+/// 270 deg -> 0xC000 (right)", and the force points along the direction
+/// with strength `level`. So a push to the right is `0xC000` with a
+/// positive level, a push to the left `0x4000`. Oversteer's force test
+/// plays its left and right pushes exactly so.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ConstantEffect {
+    /// `ff_effect.direction`: [`PUSH_RIGHT`] or [`PUSH_LEFT`].
+    pub direction: u16,
+    /// `ff_constant_effect.level`, 0 … 32767 (never negative here).
+    pub level: i16,
+}
+
+/// The kernel's direction for a force that turns the wheel to the left.
+pub const PUSH_LEFT: u16 = 0x4000;
+/// The kernel's direction for a force that turns the wheel to the right.
+pub const PUSH_RIGHT: u16 = 0xC000;
+
+/// The effect that plays `force` (a share of the device's maximum,
+/// positive turns the wheel right; non-finite is no force).
+#[must_use]
+pub fn constant_effect(force: f64) -> ConstantEffect {
+    let f = if force.is_finite() { force.clamp(-1.0, 1.0) } else { 0.0 };
+    let level = (f.abs() * f64::from(i16::MAX)).round() as i16;
+    ConstantEffect { direction: if f < 0.0 { PUSH_LEFT } else { PUSH_RIGHT }, level }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_effect_pushes_the_way_the_kernel_reads_it() {
+        // Right: 270° (0xC000) with a positive level; left: 90° (0x4000).
+        assert_eq!(constant_effect(0.5), ConstantEffect { direction: 0xC000, level: 16384 });
+        assert_eq!(constant_effect(-0.5), ConstantEffect { direction: 0x4000, level: 16384 });
+        assert_eq!(constant_effect(1.0), ConstantEffect { direction: 0xC000, level: i16::MAX });
+        assert_eq!(constant_effect(-3.0), ConstantEffect { direction: 0x4000, level: i16::MAX });
+        for none in [0.0, -0.0, f64::NAN, f64::INFINITY] {
+            assert_eq!(constant_effect(none).level, 0, "{none}");
+        }
+        // The centring spring with the wheel turned right pushes it left,
+        // back to the centre — never toward full lock.
+        let s = ForceFeedbackSettings::default();
+        assert_eq!(constant_effect(centring_force(&s, 20.0, 0.5)).direction, PUSH_LEFT);
+        assert_eq!(constant_effect(centring_force(&s, 20.0, -0.5)).direction, PUSH_RIGHT);
+    }
 
     fn settings() -> ForceFeedbackSettings {
         ForceFeedbackSettings {

@@ -1,20 +1,29 @@
 //! The thin force-feedback backend: one constant-force effect on the
-//! wheel's Linux event device, updated with the level [`super::ffb`]
-//! computes. The device's own autocentre spring is switched off while ours
-//! runs; the force is set to zero and the effect stopped when this is
-//! dropped (end of session, error, panic unwinding). A device without a
-//! constant-force effect, or a device node we may not write, gives an
-//! error and the session runs without force feedback.
+//! wheel's Linux event device, updated with the effect [`super::ffb`]
+//! builds (its direction follows the kernel's convention; see
+//! [`super::ffb::ConstantEffect`]). While ours runs, the device's gain
+//! (`FF_GAIN`) is at full and its own autocentre spring is off. When this
+//! is dropped (end of session, error, panic unwinding) the force is set to
+//! zero, the effect stopped, and the autocentre set back to what the
+//! driver said it was, where it says (`new-lg4ff`'s sysfs `autocenter`).
+//! `FF_GAIN` cannot be read back: it stays at full, the value the kernel's
+//! force-feedback layer starts with. A device without a constant-force
+//! effect, or a device node we may not write, gives an error and the
+//! session runs without force feedback.
 
 use std::path::Path;
 
 use evdev::{Device, EventType, FFEffect, FFEffectCode, FFEffectData, FFEffectKind, FFEnvelope, FFReplay, FFTrigger, InputEvent};
 
+use super::ffb::{ConstantEffect, constant_effect};
+
 /// A wheel's constant-force effect.
 pub struct EvdevForce {
     device: Device,
     effect: FFEffect,
-    last: i16,
+    last: ConstantEffect,
+    /// The autocentre strength to put back at exit, where it was read.
+    autocentre_before: Option<u16>,
 }
 
 impl std::fmt::Debug for EvdevForce {
@@ -23,35 +32,48 @@ impl std::fmt::Debug for EvdevForce {
     }
 }
 
-fn constant(level: i16) -> FFEffectData {
+fn effect_data(e: ConstantEffect) -> FFEffectData {
     FFEffectData {
-        // 0x4000 (90°): a positive level pushes the wheel to the right.
-        direction: 0x4000,
+        direction: e.direction,
         trigger: FFTrigger::default(),
         // Length 0: plays until stopped.
         replay: FFReplay { length: 0, delay: 0 },
-        kind: FFEffectKind::Constant { level, envelope: FFEnvelope { attack_length: 0, attack_level: 0, fade_length: 0, fade_level: 0 } },
+        kind: FFEffectKind::Constant {
+            level: e.level,
+            envelope: FFEnvelope { attack_length: 0, attack_level: 0, fade_length: 0, fade_level: 0 },
+        },
     }
+}
+
+fn ff_event(code: FFEffectCode, value: u16) -> InputEvent {
+    InputEvent::new(EventType::FORCEFEEDBACK.0, code.0, i32::from(value))
 }
 
 impl EvdevForce {
     /// Opens `devpath` (e.g. `/dev/input/event7`) for force feedback.
+    /// `autocentre_before` is the device's autocentre strength as its
+    /// driver reports it (0 … 65535), put back at exit; `None` leaves it off.
     ///
     /// # Errors
     /// When the node cannot be opened or has no constant-force effect.
-    pub fn open(devpath: &Path) -> Result<Self, String> {
+    pub fn open(devpath: &Path, autocentre_before: Option<u16>) -> Result<Self, String> {
         let what = |e: std::io::Error| format!("{}: {e}", devpath.display());
         let mut device = Device::open(devpath).map_err(what)?;
-        let constant_ok = device.supported_ff().is_some_and(|ff| ff.contains(FFEffectCode::FF_CONSTANT));
-        if !constant_ok {
+        let has = |code: FFEffectCode| device.supported_ff().is_some_and(|ff| ff.contains(code));
+        if !has(FFEffectCode::FF_CONSTANT) {
             return Err(format!("{}: the device has no constant-force effect", devpath.display()));
         }
-        if device.supported_ff().is_some_and(|ff| ff.contains(FFEffectCode::FF_AUTOCENTER)) {
-            device.send_events(&[InputEvent::new(EventType::FORCEFEEDBACK.0, FFEffectCode::FF_AUTOCENTER.0, 0)]).map_err(what)?;
+        let (gain, autocentre) = (has(FFEffectCode::FF_GAIN), has(FFEffectCode::FF_AUTOCENTER));
+        if gain {
+            device.send_events(&[ff_event(FFEffectCode::FF_GAIN, u16::MAX)]).map_err(what)?;
         }
-        let mut effect = device.upload_ff_effect(constant(0)).map_err(what)?;
+        if autocentre {
+            device.send_events(&[ff_event(FFEffectCode::FF_AUTOCENTER, 0)]).map_err(what)?;
+        }
+        let zero = constant_effect(0.0);
+        let mut effect = device.upload_ff_effect(effect_data(zero)).map_err(what)?;
         effect.play(1).map_err(what)?;
-        Ok(Self { device, effect, last: 0 })
+        Ok(Self { device, effect, last: zero, autocentre_before: autocentre_before.filter(|_| autocentre) })
     }
 
     /// Sets the force, a share of the device's maximum (positive turns right).
@@ -59,21 +81,40 @@ impl EvdevForce {
     /// # Errors
     /// When the device refuses the update (it was unplugged, say).
     pub fn set(&mut self, force: f64) -> Result<(), String> {
-        let f = if force.is_finite() { force.clamp(-1.0, 1.0) } else { 0.0 };
-        let level = (f * f64::from(i16::MAX)).round() as i16;
-        if level == self.last {
+        let e = constant_effect(force);
+        if e == self.last || (e.level == 0 && self.last.level == 0) {
             return Ok(());
         }
-        self.effect.update(constant(level)).map_err(|e| e.to_string())?;
-        self.last = level;
+        self.effect.update(effect_data(e)).map_err(|e| e.to_string())?;
+        self.last = e;
         Ok(())
     }
 }
 
 impl Drop for EvdevForce {
     fn drop(&mut self) {
-        let _ = self.effect.update(constant(0));
+        let _ = self.effect.update(effect_data(constant_effect(0.0)));
         let _ = self.effect.stop();
-        let _ = &self.device;
+        if let Some(a) = self.autocentre_before {
+            let _ = self.device.send_events(&[ff_event(FFEffectCode::FF_AUTOCENTER, a)]);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_effect_sent_holds_the_kernels_direction_and_a_positive_level() {
+        let sent = |force: f64| match effect_data(constant_effect(force)) {
+            FFEffectData { direction, replay, kind: FFEffectKind::Constant { level, .. }, .. } => (direction, level, replay.length),
+            _ => (0, 0, 1),
+        };
+        // A push to the right: 0xC000 (270°); to the left: 0x4000 (90°).
+        assert_eq!(sent(0.25), (0xC000, 8192, 0));
+        assert_eq!(sent(-0.25), (0x4000, 8192, 0));
+        assert_eq!(sent(0.0).1, 0);
+        assert_eq!(ff_event(FFEffectCode::FF_GAIN, u16::MAX).value(), 0xFFFF);
     }
 }

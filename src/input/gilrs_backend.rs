@@ -185,13 +185,20 @@ impl GilrsDevice {
         })
     }
 
+    /// The device node (`/dev/input/eventN`) of the device read.
+    #[must_use]
+    pub fn devpath(&self) -> Option<String> {
+        self.devices.list().into_iter().find(|d| Some(d.id) == self.id).map(|d| d.devpath)
+    }
+
     /// Starts force feedback on the device (off, with a note, where it has
-    /// none or its node cannot be written).
-    pub fn enable_force(&mut self) {
+    /// none or its node cannot be written). `autocentre_before` is the
+    /// wheel's own autocentre as its driver reports it, put back at exit.
+    pub fn enable_force(&mut self, autocentre_before: Option<u16>) {
         #[cfg(target_os = "linux")]
         {
-            let path = self.devices.list().into_iter().find(|d| Some(d.id) == self.id).map(|d| d.devpath);
-            match path.map(|p| super::ffb_evdev::EvdevForce::open(std::path::Path::new(&p))) {
+            let path = self.devpath();
+            match path.map(|p| super::ffb_evdev::EvdevForce::open(std::path::Path::new(&p), autocentre_before)) {
                 Some(Ok(f)) => self.force = Some(f),
                 Some(Err(e)) => {
                     tracing::warn!("no force feedback: {e}");
@@ -200,6 +207,8 @@ impl GilrsDevice {
                 None => self.force_note = Some("the device is gone".to_owned()),
             }
         }
+        #[cfg(not(target_os = "linux"))]
+        let _ = autocentre_before;
     }
 
     fn is_ours(&self, id: usize) -> bool {

@@ -8,7 +8,7 @@
 
 use std::collections::BTreeSet;
 
-use super::profile::{AxisMap, ButtonCode, WheelProfile};
+use super::profile::{AxisMap, ButtonCode, CombinedPedals, WheelProfile};
 use crate::sim::Controls;
 
 /// One thing a device reported.
@@ -84,6 +84,19 @@ fn dead_and_curve(x: f64, deadzone: f64, gamma: f64) -> f64 {
 pub fn pedal(map: &AxisMap, raw: f64) -> Option<AxisReading> {
     let u = travel(map, raw)?;
     Some(AxisReading { position: u, value: dead_and_curve(u, map.deadzone, map.gamma).max(0.0) })
+}
+
+/// The throttle's axis when a second pedal shares it
+/// ([`CombinedPedals`]): `(throttle, other)`, each a pedal reading 0 … 1.
+/// Its travel (after the throttle's range and inversion) is 1 at full
+/// throttle, ½ with both released and 0 with the other pedal fully
+/// pressed; each half is one pedal's travel, shaped by that pedal's dead
+/// zone and curve (`other`'s map; the throttle's where it has none).
+#[must_use]
+pub fn combined_pedals(throttle: &AxisMap, other: Option<&AxisMap>, raw: f64) -> Option<(AxisReading, AxisReading)> {
+    let c = 2.0 * travel(throttle, raw)? - 1.0;
+    let reading = |map: &AxisMap, u: f64| AxisReading { position: u, value: dead_and_curve(u, map.deadzone, map.gamma).max(0.0) };
+    Some((reading(throttle, c.max(0.0)), reading(other.unwrap_or(throttle), (-c).max(0.0))))
 }
 
 /// The steering wheel: raw value → `(position, steer)` with steer −1 … 1;
@@ -209,6 +222,24 @@ impl Mapper {
         match ev {
             RawEvent::Axis { code, value } => {
                 let p = &self.profile;
+                let (other_slot, other_map) = match p.combined_pedals {
+                    CombinedPedals::Off => (None, None),
+                    CombinedPedals::Brake => (Some(2), Some(&p.brake)),
+                    CombinedPedals::Clutch => (Some(3), p.clutch.as_ref()),
+                };
+                if let Some(other) = other_slot {
+                    if code == p.throttle.code.0 {
+                        match combined_pedals(&p.throttle, other_map, value) {
+                            Some((t, o)) => (self.state.axes[1], self.state.axes[other]) = (t, o),
+                            None => self.rejected += 1,
+                        }
+                        return None;
+                    }
+                    if other_map.is_some_and(|m| m.code.0 == code) {
+                        // Its own axis reads a constant while it is combined.
+                        return None;
+                    }
+                }
                 let slot = if code == p.steering.code.0 {
                     Some((0, steering(p, value)))
                 } else if code == p.throttle.code.0 {

@@ -7,7 +7,9 @@
 //! gilrs backend (`gilrs_backend`, feature `app`) only produce
 //! [`RawEvent`]s; [`keyboard`] is the fallback for anyone without a wheel;
 //! [`ffb`] computes wheel forces (pure) and [`calibrate`] is the
-//! calibration walk-through (pure). Nothing here opens a window.
+//! calibration walk-through (pure); [`wheel_driver`] reads what the
+//! wheel's kernel driver says in sysfs (its rotation range, combined
+//! pedals). Nothing here opens a window.
 
 pub mod calibrate;
 pub mod channel;
@@ -21,6 +23,7 @@ pub mod keyboard;
 pub mod mapping;
 pub mod profile;
 pub mod script;
+pub mod wheel_driver;
 
 pub use mapping::{Command, MappedState, Mapper, RawEvent};
 pub use profile::WheelProfile;

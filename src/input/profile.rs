@@ -190,6 +190,42 @@ impl Default for ForceFeedbackSettings {
     }
 }
 
+/// Which pedal, if any, shares the throttle's axis. Logitech's drivers can
+/// combine pedals (`combine_pedals` in sysfs, set by Oversteer): the
+/// throttle's axis then reads `(255 + throttle − other) / 2` in raw units,
+/// so its middle is both released, its pressed end full throttle and its
+/// released end the other pedal fully pressed; the other pedal's own axis
+/// reads a constant and is ignored.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CombinedPedals {
+    /// Every pedal on its own axis.
+    #[default]
+    Off,
+    /// The brake on the throttle's axis (`combine_pedals = 1`).
+    Brake,
+    /// The clutch on the throttle's axis (`new-lg4ff`'s `combine_pedals = 2`).
+    Clutch,
+}
+
+impl CombinedPedals {
+    /// Whether every pedal has its own axis.
+    #[must_use]
+    pub fn is_off(&self) -> bool {
+        *self == Self::Off
+    }
+
+    /// The pedal that shares the throttle's axis, in words.
+    #[must_use]
+    pub fn pedal(self) -> &'static str {
+        match self {
+            Self::Off => "none",
+            Self::Brake => "brake",
+            Self::Clutch => "clutch",
+        }
+    }
+}
+
 /// A wheel (or gamepad) profile.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -214,6 +250,10 @@ pub struct WheelProfile {
     /// Clutch pedal, if any (recorded, not used by the simulator).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub clutch: Option<AxisMap>,
+    /// A pedal that shares the throttle's axis. Where the wheel's driver
+    /// says (sysfs `combine_pedals`), its setting is used instead.
+    #[serde(default, skip_serializing_if = "CombinedPedals::is_off")]
+    pub combined_pedals: CombinedPedals,
     /// Buttons for the app's commands.
     #[serde(default)]
     pub buttons: ButtonMap,
@@ -287,6 +327,24 @@ impl WheelProfile {
     #[must_use]
     pub fn steer_lock_deg(&self) -> f64 {
         self.steer_lock_deg.unwrap_or(self.rotation_deg)
+    }
+
+    /// The profile with each axis's raw range taken from what the device
+    /// declares for that code (Linux absinfo: `(min, max)`), where it
+    /// declares a usable one. For a profile that is not the device's own
+    /// (the `gamepad` fallback for a device no profile is for), whose
+    /// assumed ranges may not be the device's: a wheel reporting 0 … 65535
+    /// read as −32768 … 32767 would sit at full right when centred.
+    /// Inversion, dead zones and curves are kept.
+    #[must_use]
+    pub fn with_device_ranges(mut self, declared: &[(u16, Option<(i32, i32)>)]) -> Self {
+        let range_of = |code: AxisCode| declared.iter().find(|(c, _)| *c == code.0).and_then(|(_, r)| *r).filter(|(lo, hi)| lo < hi);
+        for a in [Some(&mut self.steering), Some(&mut self.throttle), Some(&mut self.brake), self.clutch.as_mut()].into_iter().flatten() {
+            if let Some((lo, hi)) = range_of(a.code) {
+                a.range = [f64::from(lo), f64::from(hi)];
+            }
+        }
+        self
     }
 
     /// Reads and validates a profile file.

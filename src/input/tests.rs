@@ -91,8 +91,9 @@ fn g920_and_t300rs_pedals_are_where_those_wheels_put_them() {
     let ids = preset("t300rs").device;
     assert!(ids.matches(Some(0x044f), Some(0xb66e), "Thrustmaster T300RS Racing wheel"));
     assert!(!ids.matches(Some(0x044f), Some(0xb66d), "Thrustmaster T300RS Racing wheel"));
-    // 1080° wheel, full steer at ±270°: 45° right = 1/6.
-    t.apply(axis(ABS_X, 32767.5 + 32767.5 * 45.0 / 540.0));
+    // 900° (hid-tmff2's range at load), full steer at ±270°: 45° right = 1/6.
+    assert_eq!(preset("t300rs").rotation_deg, 900.0);
+    t.apply(axis(ABS_X, 32767.5 + 32767.5 * 45.0 / 450.0));
     assert!(close(t.state().controls().steer, 45.0 / 270.0));
 }
 
@@ -403,4 +404,95 @@ fn raw_values_invert_the_mapping() {
     let p = preset("g29");
     assert_eq!(pedal_raw(&p.throttle, 0.0), 255.0, "released is 255 on a G29");
     assert_eq!(steering_raw(&p, 0.0), 32767.5);
+}
+
+#[test]
+fn combined_pedals_read_as_throttle_and_brake() {
+    use super::profile::CombinedPedals;
+    // hid-lg4ff with combine_pedals = 1 puts (255 + throttle − brake) / 2
+    // on the throttle's axis (ABS_Z on a G29) and 127 on the brake's.
+    let combined = |throttle: f64, brake: f64| ((255.0 + throttle - brake) / 2.0).floor();
+    let mut p = preset("g29");
+    p.combined_pedals = CombinedPedals::Brake;
+    let mut m = Mapper::new(p.clone());
+    let read = |m: &mut Mapper, raw: f64| {
+        m.apply(axis(ABS_RZ, 127.0));
+        m.apply(axis(ABS_Z, raw));
+        let c = m.state().controls();
+        (c.throttle, c.brake)
+    };
+    // Feet off: both released (not 49% each, as separate axes would read).
+    assert_eq!(read(&mut m, combined(255.0, 255.0)), (0.0, 0.0));
+    let (t, b) = read(&mut m, combined(0.0, 255.0));
+    assert!(close(t, 1.0) && b == 0.0, "full throttle: {t} {b}");
+    let (t, b) = read(&mut m, combined(255.0, 0.0));
+    assert!(t == 0.0 && close(b, 1.0), "full brake: {t} {b}");
+    // Half the brake's travel, through the brake's dead zone.
+    let (t, b) = read(&mut m, 191.25);
+    assert!(t == 0.0 && close(b, (0.5 - 0.03) / 0.97), "half brake: {t} {b}");
+    assert!(close(f64::from(m.state().raw_input()[2]), 0.5), "raw_input records the brake's travel");
+    // The brake's own axis is ignored while it is combined.
+    m.apply(axis(ABS_RZ, 0.0));
+    assert!(close(m.state().controls().brake, (0.5 - 0.03) / 0.97));
+    // The same wheel read as separate pedals: 49% of each (the bug).
+    let mut separate = Mapper::new(preset("g29"));
+    separate.apply(axis(ABS_Z, 127.0));
+    separate.apply(axis(ABS_RZ, 127.0));
+    assert!(separate.state().controls().throttle > 0.45 && separate.state().controls().brake > 0.45);
+    // new-lg4ff's combine_pedals = 2: the clutch on the throttle's axis,
+    // the brake on its own.
+    p.combined_pedals = CombinedPedals::Clutch;
+    let mut m = Mapper::new(p);
+    m.apply(axis(ABS_Z, combined(255.0, 0.0)));
+    m.apply(axis(ABS_RZ, 0.0));
+    let s = m.state();
+    assert!(s.controls().throttle == 0.0 && close(s.controls().brake, 1.0) && close(s.axes[3].value, 1.0), "{s:?}");
+    // NaN from the device is dropped, as on any axis.
+    m.apply(axis(ABS_Z, f64::NAN));
+    assert_eq!(m.rejected(), 1);
+    assert!(close(m.state().axes[3].value, 1.0));
+}
+
+#[test]
+fn the_gamepad_fallback_takes_the_devices_own_axis_ranges() {
+    use super::mapping::steering;
+    // An unknown wheel whose steering reports 0 … 65535 and pedals 0 … 1023.
+    let declared = [(ABS_X, Some((0, 65535))), (ABS_Z, Some((0, 1023))), (ABS_RZ, Some((0, 1023))), (ABS_Y, None)];
+    let assumed = preset("gamepad");
+    let centred = |p: &WheelProfile| steering(p, 32767.5).map_or(f64::NAN, |r| r.value);
+    assert!(centred(&assumed) > 0.9, "assumed −32768 … 32767: centred reads as full right");
+    let p = assumed.clone().with_device_ranges(&declared);
+    assert!(centred(&p).abs() < 1e-6, "{}", centred(&p));
+    assert_eq!((p.throttle.range, p.brake.range), ([0.0, 1023.0], [0.0, 1023.0]));
+    assert_eq!((p.steering.deadzone, p.steering.gamma), (assumed.steering.deadzone, assumed.steering.gamma));
+    // An axis declared empty or not at all keeps the assumed range.
+    let p = assumed.clone().with_device_ranges(&[(ABS_X, Some((5, 5)))]);
+    assert_eq!(p.steering.range, assumed.steering.range);
+}
+
+#[test]
+fn calibrating_combined_pedals_says_how_to_switch_them_off() {
+    use super::profile::CombinedPedals;
+    let mut c = Calibration::new([(ABS_X, (0.0, 65535.0)), (ABS_Z, (0.0, 255.0)), (ABS_RZ, (0.0, 255.0))].into_iter().collect());
+    c.set_combined_pedals(CombinedPedals::Brake, "/sys/class/input/event7/device/device/combine_pedals");
+    for ev in [axis(ABS_X, 32767.0), axis(ABS_Z, 127.0), axis(ABS_RZ, 127.0)] {
+        c.observe(ev);
+    }
+    let _ = c.confirm();
+    c.observe(axis(ABS_X, 0.0));
+    let _ = c.confirm();
+    c.observe(axis(ABS_X, 65535.0));
+    let _ = c.confirm();
+    assert_eq!(c.step(), Step::Throttle);
+    c.observe(axis(ABS_Z, 0.0));
+    let e = c.confirm().err().unwrap_or_default();
+    assert!(
+        e.contains("combines the brake with the throttle")
+            && e.contains("echo 0 | sudo tee /sys/class/input/event7/device/device/combine_pedals"),
+        "{e}"
+    );
+    assert_eq!(c.step(), Step::Throttle, "the step is not taken");
+    // Switched off: the walk-through goes on.
+    c.set_combined_pedals(CombinedPedals::Off, "");
+    assert_eq!(c.confirm(), Ok(Step::Brake));
 }
