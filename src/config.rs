@@ -94,8 +94,38 @@ pub fn parse_toml<T: DeserializeOwned>(path: &Path, text: &str) -> Result<T, Con
 /// # Errors
 /// [`ConfigError::Read`] or [`ConfigError::Parse`].
 pub fn load_toml<T: DeserializeOwned>(path: &Path) -> Result<T, ConfigError> {
-    let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Read { path: path.to_owned(), message: e.to_string() })?;
+    let text = read_text_file(path).map_err(|message| ConfigError::Read { path: path.to_owned(), message })?;
     parse_toml(path, &text)
+}
+
+/// The most a config, profile, script or metadata file may hold, bytes
+/// (16 MiB: the largest `una` writes is well under 1 MiB).
+pub const MAX_TEXT_FILE: u64 = 16 << 20;
+
+/// Reads a text file that a user may point anywhere: only a regular file
+/// (a symbolic link to one is fine), of at most [`MAX_TEXT_FILE`] bytes. A
+/// device (`/dev/zero`), a FIFO (which would block until written) or a
+/// folder is refused before it is opened.
+///
+/// # Errors
+/// What is wrong, in words (the caller names the file).
+pub fn read_text_file(path: &Path) -> Result<String, String> {
+    use std::io::Read as _;
+    let m = std::fs::metadata(path).map_err(|e| e.to_string())?;
+    if !m.is_file() {
+        return Err("not a regular file (a device, a FIFO or a folder)".to_owned());
+    }
+    let too_big = |n: u64| format!("{n} bytes, more than the {} MiB such a file may hold", MAX_TEXT_FILE >> 20);
+    if m.len() > MAX_TEXT_FILE {
+        return Err(too_big(m.len()));
+    }
+    let mut text = String::new();
+    let file = std::fs::File::open(path).map_err(|e| e.to_string())?;
+    file.take(MAX_TEXT_FILE + 1).read_to_string(&mut text).map_err(|e| e.to_string())?;
+    if text.len() as u64 > MAX_TEXT_FILE {
+        return Err(too_big(text.len() as u64));
+    }
+    Ok(text)
 }
 
 /// The assets folder.

@@ -1,5 +1,6 @@
 //! The `una` binary: logging, argument parsing, dispatch, exit code.
 
+use std::io::Write as _;
 use std::process::ExitCode;
 
 /// glibc's malloc settings for training: by default it hands large freed
@@ -66,8 +67,43 @@ fn reexec_tuned() {
 #[cfg(not(all(target_os = "linux", target_env = "gnu")))]
 fn reexec_tuned() {}
 
+/// A failed write to standard output or error (a full disk behind a
+/// redirect, a closed pipe) ends the process with one `error:` line and
+/// exit status 1 instead of a panic; a closed pipe (`una … | head`) ends it
+/// quietly, with the status a process killed by SIGPIPE has (141). Print
+/// macros panic on such a failure, so the panic hook tells them apart. What
+/// was committed to disk stays; an episode in progress is in its journal.
+fn exit_cleanly_on_failed_prints() {
+    let default = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        let payload = info.payload();
+        let msg = payload.downcast_ref::<String>().map(String::as_str).or_else(|| payload.downcast_ref::<&str>().copied()).unwrap_or("");
+        if let Some(rest) = msg.strip_prefix("failed printing to ") {
+            if rest.contains("Broken pipe") || rest.contains("os error 32") {
+                std::process::exit(141);
+            }
+            let (stream, why) = rest.split_once(": ").unwrap_or((rest, ""));
+            let stream = if stream == "stdout" { "standard output" } else { "standard error" };
+            // Standard error may be what failed: then nothing more can be said.
+            let _ = writeln!(std::io::stderr(), "error: cannot write to {stream}: {why}");
+            std::process::exit(1);
+        }
+        default(info);
+    }));
+}
+
+/// A write past the file-size limit (`ulimit -f`) is an error like a full
+/// disk's ("File too large"), said in one line, not a SIGXFSZ that kills
+/// the process with a core dump.
+fn catch_file_size_signal() {
+    let seen = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let _ = signal_hook::flag::register(signal_hook::consts::SIGXFSZ, seen);
+}
+
 fn main() -> ExitCode {
     reexec_tuned();
+    exit_cleanly_on_failed_prints();
+    catch_file_size_signal();
     let cli = una::cli::parse_from(std::env::args_os()).unwrap_or_else(|e| e.exit());
     let level = match cli.verbose {
         0 => "warn",

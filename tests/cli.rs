@@ -3,6 +3,8 @@
 
 #![allow(clippy::expect_used, clippy::unwrap_used)] // test code: a failed expect is a failed test
 
+mod common;
+
 use std::path::Path;
 use std::process::{Command, Output};
 
@@ -31,6 +33,10 @@ fn una_with_file_limit(kib: u32, args: &[&str], cwd: &Path) -> Output {
 
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn stdout(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stdout).into_owned()
 }
 
 /// A failure: non-zero exit, exactly one line on stderr starting `error:`, no panic.
@@ -167,11 +173,26 @@ fn a_scenario_that_does_not_fit_its_town_is_a_clear_error() {
         ("jitter_d_m = 0.3", "jitter_d_m = -0.3", "start.jitter_d_m = -0.3 must be a number at least 0"),
         ("desired_speed_mps = 10.0", "desired_speed_mps = inf", "idm.desired_speed_mps = inf must be a number at least 0"),
         ("speed_tolerance_mps = 4.0", "speed_tolerance_mps = nan", "reward.speed_tolerance_mps must be a finite number"),
+        // Numbers past any physical bound: a jitter of 1e308, a rate that
+        // would loop for ever.
+        ("jitter_heading_deg = 3.0", "jitter_heading_deg = 1e308", "start.jitter_heading_deg = 1e308 is more than 180"),
+        ("physics_hz = 100", "physics_hz = 4294967280", "rates.physics_hz = 4294967280 is more than 10000"),
     ] {
         assert!(shipped.contains(from), "{from}");
         std::fs::write(dir.path().join("bad-number.toml"), shipped.replacen(from, to, 1)).expect("write");
         assert_clean_error(&una(&["sim", "--scenario", "bad-number.toml"], dir.path()), want);
     }
+    // A scenario or town that is not a regular file (a device that never
+    // ends, a FIFO that never opens) is refused before it is read.
+    assert_clean_error(&una(&["sim", "--scenario", "/dev/zero"], dir.path()), "not a regular file");
+    let fifo = dir.path().join("fifo.toml");
+    assert!(Command::new("mkfifo").arg(&fifo).status().expect("mkfifo").success());
+    assert_clean_error(&una(&["sim", "--scenario", "fifo.toml"], dir.path()), "not a regular file");
+    std::os::unix::fs::symlink("/dev/zero", dir.path().join("zero.toml")).expect("symlink");
+    assert_clean_error(&una(&["sim", "--scenario", "zero.toml"], dir.path()), "not a regular file");
+    // A pacing too fine to mean anything.
+    let record = ["record", "--headless", "--drivers", "steady", "--episodes", "1", "--out", "d", "--speed", "1e-300"];
+    assert_clean_error(&una(&record, dir.path()), "--speed 1e-300 must be in 0.01 … 1000");
 }
 
 #[test]
@@ -275,6 +296,67 @@ fn a_dataset_being_recorded_into_is_read_as_it_stands_by_info_and_stats() {
     drop(held);
     let o = una(&["dataset", "stats", "d"], dir.path());
     assert!(o.status.success() && !stderr(&o).contains("recording into it"), "{}", stderr(&o));
+}
+
+#[test]
+fn info_and_stats_never_change_a_dataset_and_repair_rebuilds_a_lost_log() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let o = una(&["record", "--headless", "--drivers", "steady", "--scenario", "t1-straight", "--episodes", "2", "--out", "d"], dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let d = dir.path().join("d");
+    let log = std::fs::read(d.join("meta/episodes.jsonl")).expect("log");
+    std::fs::remove_file(d.join("meta/episodes.jsonl")).expect("remove");
+    let before = common::file_bytes(&d);
+    for what in ["info", "stats"] {
+        let o = una(&["dataset", what, "d"], dir.path());
+        assert!(o.status.success(), "{what}: {}", stderr(&o));
+        assert!(stderr(&o).contains("2 episode file(s) are not in meta/episodes.jsonl (`una dataset repair"), "{what}: {}", stderr(&o));
+        assert_eq!(common::file_bytes(&d), before, "{what} changed the dataset");
+    }
+    // A writer refuses with one line, and every episode file is still there.
+    assert_clean_error(&una(&["dataset", "validate", "d"], dir.path()), "nothing was changed; `una dataset repair");
+    assert_eq!(common::file_bytes(&d), before);
+    let o = una(&["dataset", "repair", "d"], dir.path());
+    assert!(
+        o.status.success() && stdout(&o).contains("2 episodes indexed (0 from the old log, 2 from the files' own records)"),
+        "{}",
+        stderr(&o)
+    );
+    assert_eq!(std::fs::read(d.join("meta/episodes.jsonl")).expect("log"), log);
+    let o = una(&["dataset", "validate", "d"], dir.path());
+    assert!(o.status.success() && stdout(&o).contains("ok: 2 episodes"), "{}", stderr(&o));
+}
+
+#[test]
+fn on_a_read_only_file_system_info_stats_and_validate_read_what_is_committed() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let o = una(&["record", "--headless", "--drivers", "steady", "--scenario", "t1-straight", "--episodes", "2", "--out", "d"], dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    // An episode a crash left in its journal, which nothing can recover here.
+    std::fs::create_dir_all(dir.path().join("d/.journal")).expect("mkdir");
+    std::fs::write(dir.path().join("d/.journal/episode_000002.journal"), b"UNAJRNL").expect("write");
+    // The dataset mounted read-only, in a mount namespace of the command's own.
+    let read_only = |args: &[&str]| {
+        let script = r#"d="$1"; shift; mount --bind "$d" "$d" && mount -o remount,ro,bind "$d" && exec "$@""#;
+        Command::new("unshare")
+            .args(["-m", "bash", "-c", script, "ro", "d", env!("CARGO_BIN_EXE_una")])
+            .args(args)
+            .current_dir(dir.path())
+            .env("UNA_ASSETS", Path::new(env!("CARGO_MANIFEST_DIR")).join("assets"))
+            .output()
+            .expect("run unshare")
+    };
+    for what in ["info", "stats"] {
+        let o = read_only(&["dataset", what, "d"]);
+        assert!(o.status.success(), "{what}: {}", stderr(&o));
+        assert!(stderr(&o).contains("1 episode(s) a crash interrupted wait to be recovered"), "{what}: {}", stderr(&o));
+    }
+    let o = read_only(&["dataset", "validate", "d"]);
+    assert!(o.status.success() && stdout(&o).contains("ok: 2 episodes"), "{}{}", stdout(&o), stderr(&o));
+    assert!(stderr(&o).contains("read-only: not recovered: 1 interrupted episode(s)"), "{}", stderr(&o));
+    // Writable again, validate recovers first (the journal holds no episode).
+    let o = una(&["dataset", "validate", "d"], dir.path());
+    assert!(o.status.success() && !dir.path().join("d/.journal/episode_000002.journal").exists(), "{}", stderr(&o));
 }
 
 #[test]
@@ -906,6 +988,80 @@ fn a_resume_on_demonstrations_changed_since_the_run_started_is_refused() {
     assert_clean_error(&o, "the demonstrations changed since this run started (then 1 episodes");
     assert!(stderr(&o).contains("now 2 episodes"), "{}", stderr(&o));
     assert_eq!(config()["steps"], 50);
+}
+
+#[test]
+fn outputs_that_are_not_regular_files_are_never_replaced_and_failed_prints_are_one_line() {
+    use std::os::unix::fs::FileTypeExt as _;
+    let dir = tempfile::tempdir().expect("tempdir");
+    let sim = |trace: &str| una(&["sim", "--driver", "steady", "--episodes", "1", "--trace", trace, "--out", "s"], dir.path());
+    // A device is written in place, never renamed over: /dev/full says so.
+    let o = sim("/dev/full");
+    assert_clean_error(&o, "No space left on device");
+    assert!(std::fs::metadata("/dev/full").expect("/dev/full").file_type().is_char_device(), "still a device");
+    std::fs::remove_dir_all(dir.path().join("s")).ok();
+    let o = sim("/dev/null");
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(std::fs::metadata("/dev/null").expect("/dev/null").file_type().is_char_device());
+    // A symbolic link: the file it names is written, the link stays.
+    std::os::unix::fs::symlink("real.csv", dir.path().join("link.csv")).expect("symlink");
+    std::fs::remove_dir_all(dir.path().join("s")).ok();
+    let o = sim("link.csv");
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(std::fs::symlink_metadata(dir.path().join("link.csv")).expect("link").file_type().is_symlink());
+    assert!(std::fs::read_to_string(dir.path().join("real.csv")).expect("real.csv").starts_with("scenario,"));
+    // A folder is refused.
+    std::fs::create_dir(dir.path().join("folder.csv")).expect("mkdir");
+    std::fs::remove_dir_all(dir.path().join("s")).ok();
+    assert_clean_error(&sim("folder.csv"), "not a regular file");
+    // Standard output that cannot be written: one line, exit 1, no panic.
+    let full = std::fs::File::options().write(true).open("/dev/full").expect("/dev/full");
+    std::fs::remove_dir_all(dir.path().join("s")).ok();
+    let o = una_command(&["sim", "--driver", "steady", "--episodes", "1", "--out", "s"], dir.path()).stdout(full).output().expect("run");
+    assert_clean_error(&o, "cannot write to standard output: No space left on device");
+    assert_eq!(o.status.code(), Some(1));
+    // A write past the file-size limit: the same one line, not a SIGXFSZ kill.
+    std::fs::remove_dir_all(dir.path().join("s")).ok();
+    let o = Command::new("bash")
+        .args(["-c", "ulimit -f 8; exec \"$0\" \"$@\"", env!("CARGO_BIN_EXE_una")])
+        .args(["sim", "--driver", "steady", "--episodes", "3", "--trace", "big.csv", "--out", "s"])
+        .current_dir(dir.path())
+        .env("UNA_ASSETS", Path::new(env!("CARGO_MANIFEST_DIR")).join("assets"))
+        .output()
+        .expect("run bash");
+    assert_clean_error(&o, "File too large");
+}
+
+#[test]
+fn a_resume_whose_corrections_are_gone_is_refused() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    // Its human model, fitted into dir/human.
+    common::tiny_una_run(dir.path());
+    let sample = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/demos-sample");
+    let train = |steps: &str| {
+        let args = ["train", "--method", "una-sac", "--scenario", "t1-straight", "--human", "human", "--demos"];
+        let rest = ["--corrections", "scripted:steady", "--learning-starts", "20", "--hidden", "16", "--batch-size", "16"];
+        let mut all: Vec<&str> = args.to_vec();
+        all.push(sample.to_str().expect("utf-8"));
+        all.extend(rest);
+        all.extend(["--steps", steps, "--out", "corrected"]);
+        una(&all, dir.path())
+    };
+    let o = train("800");
+    assert!(o.status.success(), "{}", stderr(&o));
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("corrected/checkpoint/meta.json")).expect("meta")).expect("json");
+    let kept = meta["correction_episodes"].as_u64().expect("correction_episodes");
+    assert!(kept >= 1, "the run recorded corrections: episode {}", meta["episode"]);
+    // Removed (or emptied) since: the human model's updates would train on
+    // without them, so the resume is refused, and the run left as it was.
+    let corrections = dir.path().join("corrected/corrections");
+    std::fs::remove_dir_all(&corrections).expect("remove");
+    let before = common::file_bytes(&dir.path().join("corrected"));
+    let o = una(&["train", "--resume", "--out", "corrected", "--steps", "900"], dir.path());
+    assert_clean_error(&o, &format!("the checkpoint was written after {kept} correction episode(s), and they are gone"));
+    assert_eq!(common::file_bytes(&dir.path().join("corrected")), before);
+    assert!(!corrections.exists(), "no empty dataset is made in their place");
 }
 
 #[test]

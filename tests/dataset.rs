@@ -118,6 +118,13 @@ fn round_trip_is_bit_identical_for_every_column() {
     assert_eq!(store.info().total_frames, store.episodes().iter().map(|e| e.length).sum::<u64>());
 }
 
+/// The Python with pyarrow: scripts/test sets UNA_PYTHON to its private
+/// environment.
+fn python() -> String {
+    let default_venv = std::env::var("HOME").map(|h| format!("{h}/.cache/una/venv/bin/python")).unwrap_or_default();
+    std::env::var("UNA_PYTHON").unwrap_or_else(|_| if Path::new(&default_venv).is_file() { default_venv } else { "python3".into() })
+}
+
 #[test]
 fn python_pyarrow_reads_the_dataset() {
     let dir = tempfile::tempdir().unwrap();
@@ -135,10 +142,7 @@ fn python_pyarrow_reads_the_dataset() {
     let probe = first.frames[3].observation[0];
     let vehicle_x = first.frames[3].vehicle[0];
     drop(store);
-    // scripts/test sets UNA_PYTHON to its private environment with pyarrow.
-    let default_venv = std::env::var("HOME").map(|h| format!("{h}/.cache/una/venv/bin/python")).unwrap_or_default();
-    let python =
-        std::env::var("UNA_PYTHON").unwrap_or_else(|_| if Path::new(&default_venv).is_file() { default_venv } else { "python3".into() });
+    let python = python();
     let script = r#"
 import json, sys, pathlib
 import pyarrow.parquet as pq, pyarrow.dataset as ds
@@ -354,14 +358,22 @@ fn corrupt_inputs_are_typed_errors_naming_the_file() {
     let err = validate(dir.path()).unwrap_err();
     assert!(err.to_string().contains("episode_000001.parquet"), "{err}");
 
-    // A file that decodes but holds NaN, or the wrong rows.
+    // A file that decodes but holds NaN, or the wrong rows (in a dataset
+    // whose log holds no CRC-32, which would refuse any changed file first).
+    forget_crcs(dir.path());
     let mut frames = vec![Frame { observation: vec![0.0; 24], intervention: true, action_human: Some([0.0; 2]), ..Frame::default() }; 3];
     frames[1].observation[3] = f32::NAN;
     frames[2].truncated = true;
     let ix = EpisodeIndices { episode_index: 1, first_index: 60, task_index: 1 };
-    std::fs::write(&p, encode_parquet(&frames, ix).unwrap()).unwrap();
+    std::fs::write(&p, encode_parquet(&frames, ix, None).unwrap()).unwrap();
     let err = validate(dir.path()).unwrap_err();
     assert!(err.to_string().contains("episode_000001.parquet"), "{err}");
+    // (Its line says 3 frames, so that the NaN is what the reader meets.)
+    let log = dir.path().join("meta/episodes.jsonl");
+    let lines: Vec<String> = std::fs::read_to_string(&log).unwrap().lines().map(str::to_owned).collect();
+    let mut second: serde_json::Value = serde_json::from_str(&lines[1]).unwrap();
+    second["length"] = 3.into();
+    std::fs::write(&log, format!("{}\n{second}\n", lines[0])).unwrap();
     // Nor does a human model learn from it: the fit names the file and row.
     let err = una::train::human::read_demonstrations(dir.path(), &[], 5).unwrap_err();
     assert!(err.to_string().contains("episode_000001.parquet: corrupt: row 1: NaN or infinity"), "{err}");
@@ -412,18 +424,227 @@ fn corrupt_inputs_are_typed_errors_naming_the_file() {
 #[test]
 fn a_crash_between_commit_steps_is_repaired_on_open() {
     let dir = tempfile::tempdir().unwrap();
-    small_dataset(dir.path());
-    // As if the process died after writing the next Parquet file but before
-    // committing its line, with temporary files lying around.
+    two_episodes_and_a_journal(dir.path());
+    // As if the process died after writing episode 2's Parquet file but
+    // before committing its line (its journal still there), with una's own
+    // temporary files lying around.
     let orphan = dir.path().join(episode_path(2));
     std::fs::copy(dir.path().join(episode_path(1)), &orphan).unwrap();
     std::fs::write(dir.path().join("meta/info.json.tmp"), "half").unwrap();
+    std::fs::write(dir.path().join("data/chunk-000/episode_000002.parquet.tmp"), "half").unwrap();
+    // Files of someone else's, whatever their names: left alone.
+    let theirs = ["meta/notes.tmp", "data/chunk-000/episode_000001.parquet.bak", "data/chunk-000/episode_2.parquet"];
+    for f in theirs {
+        std::fs::write(dir.path().join(f), "mine").unwrap();
+    }
     // And stale derived meta: stats lost.
     std::fs::write(dir.path().join("meta/episodes_stats.jsonl"), "").unwrap();
     let store = Store::open(dir.path()).unwrap();
-    assert!(!orphan.exists() && !dir.path().join("meta/info.json.tmp").exists());
-    assert_eq!(store.recovery().removed_files, 2);
-    assert_eq!(std::fs::read_to_string(dir.path().join("meta/episodes_stats.jsonl")).unwrap().lines().count(), 2);
+    assert!(!dir.path().join("meta/info.json.tmp").exists() && !dir.path().join("data/chunk-000/episode_000002.parquet.tmp").exists());
+    assert_eq!(store.recovery().removed_files, 3);
+    // The orphan was the interrupted commit: its journal made it again.
+    assert_eq!(store.recovery().recovered, vec![2]);
+    assert_eq!(store.episodes().iter().map(|e| e.seed).collect::<Vec<_>>(), vec![1, 2, 3]);
+    for f in theirs {
+        assert_eq!(std::fs::read_to_string(dir.path().join(f)).unwrap(), "mine", "{f}");
+    }
+    assert_eq!(std::fs::read_to_string(dir.path().join("meta/episodes_stats.jsonl")).unwrap().lines().count(), 3);
+    store.validate().unwrap();
+}
+
+/// Takes the CRC-32s out of the log, as an older una wrote it.
+fn forget_crcs(dir: &Path) {
+    let log = dir.join("meta/episodes.jsonl");
+    let text = std::fs::read_to_string(&log).unwrap();
+    let without: Vec<String> = text
+        .lines()
+        .map(|l| {
+            let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
+            v.as_object_mut().unwrap().remove("crc32");
+            v.to_string()
+        })
+        .collect();
+    std::fs::write(&log, without.join("\n") + "\n").unwrap();
+}
+
+#[test]
+fn validate_sees_flipped_bytes_nulls_a_zero_rate_and_lengths_that_wrap() {
+    // 64 bytes flipped inside episode 1's data: the CRC-32 the log
+    // recorded at commit no longer matches.
+    let dir = tempfile::tempdir().unwrap();
+    small_dataset(dir.path());
+    let path = dir.path().join(episode_path(1));
+    let mut bytes = std::fs::read(&path).unwrap();
+    let mid = bytes.len() / 2;
+    for b in &mut bytes[mid..mid + 64] {
+        *b ^= 0x5a;
+    }
+    std::fs::write(&path, &bytes).unwrap();
+    let err = validate(dir.path()).unwrap_err().to_string();
+    assert!(err.contains("episode_000001.parquet") && err.contains("when it was committed: the file changed since"), "{err}");
+
+    // A null observation row, written by another tool (pyarrow) into a
+    // file that carries no CRC (as an older una wrote them).
+    let dir = tempfile::tempdir().unwrap();
+    small_dataset(dir.path());
+    forget_crcs(dir.path());
+    let script = r#"
+import sys, pyarrow as pa, pyarrow.parquet as pq
+p = sys.argv[1]
+t = pq.read_table(p)
+i = t.schema.get_field_index("observation.state")
+col = t.column(i).combine_chunks()
+rows = col.to_pylist()
+rows[2] = None
+field = pa.field("observation.state", col.type, nullable=True)
+t = t.set_column(i, field, pa.array(rows, type=col.type))
+pq.write_table(t, p)
+"#;
+    let path = dir.path().join(episode_path(0));
+    let out = std::process::Command::new(python()).arg("-c").arg(script).arg(&path).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let err = validate(dir.path()).unwrap_err().to_string();
+    assert!(err.contains("episode_000000.parquet") && err.contains("column 'observation.state' holds a null at row 2"), "{err}");
+    // Nor is it read for training.
+    let err = Store::open_read(dir.path()).unwrap().human_frames(0).unwrap_err().to_string();
+    assert!(err.contains("holds a null at row 2"), "{err}");
+
+    // fps 0, and a length that would wrap the totals.
+    let dir = tempfile::tempdir().unwrap();
+    small_dataset(dir.path());
+    let info = dir.path().join("meta/info.json");
+    let text = std::fs::read_to_string(&info).unwrap();
+    std::fs::write(&info, text.replacen("\"fps\": 20", "\"fps\": 0", 1)).unwrap();
+    let err = Store::open_read(dir.path()).unwrap_err().to_string();
+    assert!(err.contains("info.json") && err.contains("fps 0"), "{err}");
+    let dir = tempfile::tempdir().unwrap();
+    small_dataset(dir.path());
+    let log = dir.path().join("meta/episodes.jsonl");
+    let text = std::fs::read_to_string(&log).unwrap();
+    let first_len = serde_json::from_str::<serde_json::Value>(text.lines().next().unwrap()).unwrap()["length"].clone();
+    let wrapped = text.replacen(&format!("\"length\":{first_len}"), &format!("\"length\":{}", u64::MAX), 1);
+    assert_ne!(wrapped, text);
+    std::fs::write(&log, wrapped).unwrap();
+    let err = Store::open_read(dir.path()).unwrap_err().to_string();
+    assert!(err.contains("episodes.jsonl") && err.contains("add up past 2^64"), "{err}");
+}
+
+#[test]
+fn an_episode_of_another_width_than_info_json_is_named_not_read() {
+    let dir = tempfile::tempdir().unwrap();
+    small_dataset(dir.path());
+    let path = dir.path().join(episode_path(1));
+    let d = una::dataset::store::read_parquet(&path).unwrap();
+    let ix = EpisodeIndices { episode_index: 1, first_index: d.index[0] as u64, task_index: d.task_index[0] as u64 };
+    let narrow: Vec<Frame> = d.frames.into_iter().map(|mut f| (f.observation.pop(), f).1).collect();
+    std::fs::write(&path, encode_parquet(&narrow, ix, None).unwrap()).unwrap();
+    // With its CRC-32 in the log, the file is refused as changed since.
+    let err = Store::open_read(dir.path()).unwrap().read_episode(1).unwrap_err().to_string();
+    assert!(err.contains("episode_000001.parquet") && err.contains("the file changed since"), "{err}");
+    // Without (as an older una wrote it), its width is.
+    forget_crcs(dir.path());
+    let store = Store::open_read(dir.path()).unwrap();
+    for err in [store.human_frames(1).unwrap_err(), store.read_episode(1).unwrap_err()] {
+        let err = err.to_string();
+        assert!(err.contains("episode_000001.parquet") && err.contains("row 0: 23 observation entries, info.json says 24"), "{err}");
+    }
+}
+
+/// Three committed episodes; returns their log's bytes.
+fn three_episodes(dir: &Path) -> Vec<u8> {
+    let spec = dataset_spec(&tasks()).unwrap();
+    let mut rec = Recorder::open(dir, &spec).unwrap();
+    for seed in 1..=3 {
+        drive_and_push(&mut rec, "t1-straight", seed, 30);
+    }
+    rec.finish().unwrap();
+    std::fs::read(dir.join("meta/episodes.jsonl")).unwrap()
+}
+
+#[test]
+fn episode_files_the_log_lost_are_never_deleted_and_repair_indexes_them_again() {
+    let log = |dir: &Path| dir.join("meta/episodes.jsonl");
+    fn first_line(bytes: &[u8]) -> Vec<u8> {
+        bytes[..=bytes.iter().position(|b| *b == b'\n').unwrap()].to_vec()
+    }
+    type Damage = fn(&Path, &[u8]);
+    let cases: [(&str, Damage); 3] = [
+        ("missing", |dir, _| std::fs::remove_file(dir.join("meta/episodes.jsonl")).unwrap()),
+        ("emptied", |dir, _| std::fs::write(dir.join("meta/episodes.jsonl"), "").unwrap()),
+        ("cut short", |dir, whole| std::fs::write(dir.join("meta/episodes.jsonl"), first_line(whole)).unwrap()),
+    ];
+    for (what, damage) in cases {
+        let dir = tempfile::tempdir().unwrap();
+        let whole = three_episodes(dir.path());
+        damage(dir.path(), &whole);
+        let before = common::file_bytes(dir.path());
+        let lost = if what == "cut short" { 2 } else { 3 };
+        // A writer refuses, naming what it found, and changes nothing.
+        let err = Store::open(dir.path()).unwrap_err();
+        assert!(matches!(err, DatasetError::Unindexed { count, .. } if count == lost), "{what}: {err}");
+        let msg = err.to_string();
+        assert!(
+            msg.contains("not in meta/episodes.jsonl") && msg.contains("nothing was changed") && msg.contains("una dataset repair"),
+            "{msg}"
+        );
+        assert!(Recorder::open(dir.path(), &dataset_spec(&tasks()).unwrap()).is_err(), "{what}: recording refuses too");
+        assert_eq!(common::file_bytes(dir.path()), before, "{what}: nothing changed");
+        // A reader reads what is indexed and sees the rest.
+        let read = Store::open_read(dir.path()).unwrap();
+        assert_eq!((read.episodes().len(), read.leftovers().unindexed.len()), (3 - lost, lost), "{what}");
+        // The repair indexes every file again, line for line as before.
+        let (store, report) = Store::repair(dir.path()).unwrap();
+        assert_eq!((report.episodes, report.from_log + report.from_files), (3, 3), "{what}: {report:?}");
+        assert_eq!(report.from_log, 3 - lost as u64, "{what}");
+        store.validate().unwrap();
+        drop(store);
+        assert_eq!(std::fs::read(log(dir.path())).unwrap(), whole, "{what}: the log as it was");
+        assert_logs_hold(dir.path(), &[0, 1, 2]);
+    }
+}
+
+#[test]
+fn a_file_no_record_indexes_is_named_and_the_repair_changes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    three_episodes(dir.path());
+    // Episode 1 as an older una wrote it (no record in the file), and the
+    // log lost.
+    let path = dir.path().join(episode_path(1));
+    let d = una::dataset::store::read_parquet(&path).unwrap();
+    let ix = EpisodeIndices { episode_index: 1, first_index: d.index[0] as u64, task_index: d.task_index[0] as u64 };
+    std::fs::write(&path, encode_parquet(&d.frames, ix, None).unwrap()).unwrap();
+    std::fs::remove_file(dir.path().join("meta/episodes.jsonl")).unwrap();
+    let before = common::file_bytes(dir.path());
+    let err = Store::repair(dir.path()).unwrap_err();
+    assert!(err.to_string().contains("episode_000001.parquet") && err.to_string().contains("cannot be indexed"), "{err}");
+    assert_eq!(common::file_bytes(dir.path()), before);
+    // A gap (a file deleted by hand) is named too.
+    let dir = tempfile::tempdir().unwrap();
+    three_episodes(dir.path());
+    std::fs::remove_file(dir.path().join(episode_path(1))).unwrap();
+    let err = Store::repair(dir.path()).unwrap_err();
+    assert!(err.to_string().contains("episode_000001.parquet: corrupt: missing, with episode 2 after it"), "{err}");
+}
+
+#[test]
+fn a_removal_a_crash_cut_short_is_finished_on_open() {
+    let dir = tempfile::tempdir().unwrap();
+    let whole = three_episodes(dir.path());
+    // As if re-recording crashed after the log dropped episode 2 but before
+    // its file went: the removal marker says whose file it is.
+    let two_lines: Vec<u8> = whole.split_inclusive(|b| *b == b'\n').take(2).flatten().copied().collect();
+    std::fs::write(dir.path().join("meta/episodes.jsonl"), &two_lines).unwrap();
+    std::fs::create_dir_all(dir.path().join(".journal")).unwrap();
+    std::fs::write(dir.path().join(".journal/episode_000002.removing"), "").unwrap();
+    let store = Store::open(dir.path()).unwrap();
+    assert_eq!((store.episodes().len(), store.recovery().removed_files), (2, 1));
+    assert!(!dir.path().join(episode_path(2)).exists() && !dir.path().join(".journal/episode_000002.removing").exists());
+    store.validate().unwrap();
+    // A marker whose removal never reached the log: the episode stays.
+    drop(store);
+    std::fs::write(dir.path().join(".journal/episode_000001.removing"), "").unwrap();
+    let store = Store::open(dir.path()).unwrap();
+    assert_eq!(store.episodes().len(), 2);
     store.validate().unwrap();
 }
 
@@ -596,7 +817,8 @@ fn the_shipped_sample_validates_and_is_reproduced_by_its_recording_command() {
     );
     for e in store.episodes() {
         let a = store.read_episode(e.episode_index).unwrap();
-        let b = again.read_episode(e.episode_index).unwrap();
+        // The record each file carries holds its wall-clock start time.
+        let b = una::dataset::parquet_io::DecodedEpisode { record: a.record.clone(), ..again.read_episode(e.episode_index).unwrap() };
         assert!(a == b, "episode {} differs from a fresh recording: regenerate data/demos-sample (data/README.md)", e.episode_index);
     }
 }

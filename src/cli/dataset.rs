@@ -1,4 +1,8 @@
-//! `una dataset info|validate|stats DATASET` (or `--dataset DATASET`).
+//! `una dataset info|validate|stats|repair DATASET` (or `--dataset DATASET`).
+//!
+//! `info` and `stats` only read: they never change a dataset (a read-only
+//! file system included) and say what a crash left to recover. `validate`
+//! and `repair` recover as a recording does.
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -26,6 +30,8 @@ enum DatasetCommand {
     Validate(PathArgs),
     /// Per driver and scenario: episodes, frames, success rate, speed, lateral-offset spread, intervention share.
     Stats(PathArgs),
+    /// Rebuild meta/episodes.jsonl from the episode files, when it was lost, emptied or cut short.
+    Repair(PathArgs),
 }
 
 #[derive(Debug, Clone, Args)]
@@ -43,47 +49,49 @@ impl PathArgs {
     }
 }
 
-/// Runs `una dataset …`. Opening a dataset recovers episodes a crash interrupted.
+/// Runs `una dataset …`.
 pub fn run(a: &DatasetArgs) -> anyhow::Result<()> {
     match &a.what {
         DatasetCommand::Info(p) => info(p),
         DatasetCommand::Validate(p) => validate(p),
         DatasetCommand::Stats(p) => stats(p),
+        DatasetCommand::Repair(p) => repair(p),
     }
 }
 
-fn open(p: &PathArgs) -> anyhow::Result<Store> {
-    let path = p.path()?;
-    let store = Store::open(path)?;
-    report_recovery(&store, path);
-    Ok(store)
+/// Whether another process holds the dataset's lock, found without
+/// writing anything (the lock file is opened to read; none: nobody).
+fn held_by_another(root: &Path) -> bool {
+    std::fs::File::open(root.join(".lock")).is_ok_and(|f| matches!(f.try_lock(), Err(std::fs::TryLockError::WouldBlock)))
 }
 
-/// [`open`] for a command that only reads the episodes (`info`, `stats`):
-/// a dataset another process is recording into (`una drive`, say) is read
-/// as it stands, its saved episodes without the one in progress, with a
-/// note saying so (the recovery of a crash waits for an open that can
-/// take the dataset).
+/// Whether the dataset's folder cannot be written (a read-only file
+/// system), so that a writer's open cannot take its lock.
+fn read_only(root: &Path) -> bool {
+    let lock = std::fs::File::options().write(true).create(true).truncate(false).open(root.join(".lock"));
+    lock.is_err_and(|e| matches!(e.kind(), std::io::ErrorKind::ReadOnlyFilesystem | std::io::ErrorKind::PermissionDenied))
+}
+
+/// Opens the dataset for a command that only reads it (`info`, `stats`),
+/// changing nothing: its committed episodes as they stand, with a note
+/// when another process is recording into it or a crash left something to
+/// recover.
 fn open_to_read(p: &PathArgs) -> anyhow::Result<Store> {
     let path = p.path()?;
-    match Store::open(path) {
-        Ok(store) => {
-            report_recovery(&store, path);
-            Ok(store)
-        }
-        Err(crate::dataset::DatasetError::Locked(_)) => {
-            eprintln!("note: {}: another process is recording into it; its saved episodes as they stand", path.display());
-            Ok(Store::open_read(path)?)
-        }
-        Err(e) => Err(e.into()),
+    let store = Store::open_read(path)?;
+    if held_by_another(path) {
+        eprintln!("note: {}: another process is recording into it; its saved episodes as they stand", path.display());
+    } else if let Some(note) = store.leftovers().note(path) {
+        eprintln!("note: {note}");
     }
+    Ok(store)
 }
 
 fn report_recovery(store: &Store, path: &Path) {
     let r = store.recovery();
     if !r.recovered.is_empty() || r.discarded_journals > 0 || r.removed_files > 0 {
         tracing::warn!(
-            "{}: recovered after a crash: {} episode(s) rebuilt from journals {:?}, {} empty journal(s) dropped, {} leftover file(s) removed",
+            "{}: recovered after a crash: {} episode(s) rebuilt from journals {:?}, {} empty journal(s) dropped, {} file(s) of unfinished writes removed",
             path.display(),
             r.recovered.len(),
             r.recovered,
@@ -122,14 +130,58 @@ fn info(p: &PathArgs) -> anyhow::Result<()> {
 }
 
 fn validate(p: &PathArgs) -> anyhow::Result<()> {
-    let store = open(p)?;
-    let report = store.validate()?;
+    let path = p.path()?;
+    let (store, report) = if read_only(path) && path.join("meta/info.json").is_file() {
+        // Nothing can be recovered: check what is committed, and say what waits.
+        let store = Store::open_read(path)?;
+        let left = store.leftovers();
+        let report = store.validate_committed()?;
+        if !left.is_empty() {
+            eprintln!(
+                "note: {}: read-only: not recovered: {} interrupted episode(s), {} file(s) of unfinished writes, {} episode file(s) not in the index",
+                path.display(),
+                left.journals,
+                left.temporary.len() + left.unfinished.len(),
+                left.unindexed.len()
+            );
+        }
+        (store, report)
+    } else {
+        let store = Store::open(path)?;
+        report_recovery(&store, path);
+        let report = store.validate()?;
+        (store, report)
+    };
+    let _ = &store;
     if p.json.json {
         println!("{}", serde_json::to_string(&serde_json::json!({ "ok": true, "report": report }))?);
     } else {
         println!(
             "ok: {} episodes ({} demonstrations, {} corrections), {} frames",
             report.episodes, report.demonstrations, report.corrections, report.frames
+        );
+    }
+    Ok(())
+}
+
+fn repair(p: &PathArgs) -> anyhow::Result<()> {
+    let path = p.path()?;
+    let (store, r) = Store::repair(path)?;
+    report_recovery(&store, path);
+    if p.json.json {
+        let json = serde_json::json!({
+            "episodes": r.episodes, "from_log": r.from_log, "from_files": r.from_files, "old_lines": r.old_lines,
+            "recovered": store.recovery().recovered,
+        });
+        println!("{}", serde_json::to_string(&json)?);
+    } else {
+        println!(
+            "repaired {}: {} episodes indexed ({} from the old log, {} from the files' own records); the old log held {}",
+            path.display(),
+            r.episodes,
+            r.from_log,
+            r.from_files,
+            r.old_lines
         );
     }
     Ok(())

@@ -54,7 +54,7 @@ pub struct EvalArgs {
 /// also trusts over `config.json`).
 pub(super) fn run_config(run: &Path) -> anyhow::Result<TrainConfig> {
     let path = run.join("config.json");
-    let read = std::fs::read_to_string(&path)
+    let read = crate::config::read_text_file(&path)
         .map_err(|e| anyhow::anyhow!("{}: {e} (is this a run folder?)", path.display()))
         .and_then(|text| serde_json::from_str(&text).map_err(|e| anyhow::anyhow!("{}: not a run configuration: {e}", path.display())));
     read.or_else(|e| crate::train::checkpoint::saved_config(run).map_err(|_| e))

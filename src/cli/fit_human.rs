@@ -105,8 +105,10 @@ fn check_model_folder(out: &std::path::Path) -> anyhow::Result<()> {
         anyhow::ensure!(!out.exists(), "{}: not a folder", out.display());
         return Ok(());
     };
-    let own =
-        |name: &std::ffi::OsStr| name.to_str().is_some_and(|n| n == ".lock" || n.starts_with("model.bpk") || n.starts_with("meta.json"));
+    let own = |name: &std::ffi::OsStr| {
+        name.to_str()
+            .is_some_and(|n| n == ".lock" || n.starts_with("model.bpk") || n.starts_with("model.next.bpk") || n.starts_with("meta.json"))
+    };
     if entries.filter_map(Result::ok).all(|e| own(&e.file_name())) && !out.join("meta.json").exists() {
         return Ok(());
     }

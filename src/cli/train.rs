@@ -111,7 +111,12 @@ fn config(a: &TrainArgs, env_name: &str) -> anyhow::Result<TrainConfig> {
         "--components is una-sac's number of mixture components; {method}'s actor is one Gaussian"
     );
     cfg.shared.components = a.components;
-    check_memory(cfg.sac.hidden, cfg.sac.batch_size, if method == Method::UnaSac { a.components } else { 1 }, memory_total_bytes())?;
+    check_memory(
+        cfg.sac.hidden,
+        cfg.sac.batch_size,
+        if method == Method::UnaSac { a.components } else { 1 },
+        crate::train::sizes::memory_total_bytes(),
+    )?;
     cfg.human_model.clone_from(&a.human);
     cfg.demos.clone_from(&a.demos);
     cfg.corrections.corrector = (a.corrections != "none").then(|| a.corrections.clone());
@@ -119,26 +124,14 @@ fn config(a: &TrainArgs, env_name: &str) -> anyhow::Result<TrainConfig> {
     Ok(cfg)
 }
 
-/// This machine's memory (`MemTotal` of `/proc/meminfo`), where it says.
-fn memory_total_bytes() -> Option<u64> {
-    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
-    let kib: u64 = text.lines().find_map(|l| l.strip_prefix("MemTotal:"))?.trim().strip_suffix("kB")?.trim().parse().ok()?;
-    kib.checked_mul(1024)
-}
-
 /// Refuses network sizes whose run could not fit in `total` bytes of memory
 /// (an allocation that fails aborts the process, with no message worth
-/// reading). The bound is a floor of what a run holds, so it never refuses
-/// a run that fits: ten `hidden × hidden` matrices (the second layers of
-/// the actor and the twin critics, each with Adam's two moments, and of the
-/// critics' targets: eleven) and four `batch × components × hidden`
-/// activations (the actor loss's critic passes over every component's
-/// actions).
+/// reading): [`crate::train::sizes::memory_floor_bytes`], a floor of what a
+/// run holds, so it never refuses a run that fits.
 fn check_memory(hidden: usize, batch: usize, components: usize, total: Option<u64>) -> anyhow::Result<()> {
     let Some(total) = total else { return Ok(()) };
-    let (h, b, k) = (hidden as f64, batch as f64, components as f64);
-    let floor = 4.0 * (10.0 * h * h + 4.0 * b * k * h);
-    let gib = |bytes: f64| bytes / f64::from(1u32 << 30);
+    let floor = crate::train::sizes::memory_floor_bytes(hidden, batch, components, 0);
+    let gib = crate::train::sizes::gib;
     anyhow::ensure!(
         floor <= total as f64,
         "--hidden {hidden}, --batch-size {batch}{}: the networks and one batch's activations need at least {:.0} GiB, more than this machine's {:.0} GiB of memory",

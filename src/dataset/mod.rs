@@ -16,14 +16,17 @@
 //! opens, recovers, reads and validates them. See [`schema`] for the columns.
 
 pub mod journal;
+pub mod leftovers;
 pub mod parquet_io;
 pub mod recorder;
+mod repair;
 pub mod schema;
 mod stats;
 pub mod store;
 mod validate;
 
 pub use recorder::{Recorder, RecorderEvent};
+pub use repair::RepairReport;
 pub use schema::{DatasetSpec, EpisodeKind, EpisodeMeta, EpisodeStart, Frame, Info, ScenarioEntry};
 pub use store::{DatasetError, DatasetVersion, Store};
 pub use validate::ValidationReport;

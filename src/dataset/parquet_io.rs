@@ -11,6 +11,7 @@ use arrow_schema::DataType;
 use parquet::arrow::ArrowWriter;
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use parquet::basic::Compression;
+use parquet::file::metadata::KeyValue;
 use parquet::file::properties::WriterProperties;
 
 use super::schema::{Frame, arrow_schema};
@@ -39,7 +40,13 @@ pub struct DecodedEpisode {
     pub task_index: Vec<i64>,
     /// The frames.
     pub frames: Vec<Frame>,
+    /// The episode's record (`meta/episodes.jsonl`'s line, as JSON) that
+    /// the file carries in its key-value metadata, where it does.
+    pub record: Option<String>,
 }
+
+/// The key of the file's key-value metadata that holds the episode's record.
+pub const RECORD_KEY: &str = "una.episode";
 
 fn fixed_f32(n: i32) -> FixedSizeListBuilder<Float32Builder> {
     FixedSizeListBuilder::new(Float32Builder::new(), n)
@@ -175,9 +182,10 @@ fn conform_traffic(a: arrow_array::ListArray, target: &DataType) -> Result<Array
 ///
 /// # Errors
 /// When Arrow or Parquet refuse the data.
-pub fn encode_parquet(frames: &[Frame], ix: EpisodeIndices) -> Result<Vec<u8>, String> {
+pub fn encode_parquet(frames: &[Frame], ix: EpisodeIndices, record: Option<&str>) -> Result<Vec<u8>, String> {
     let batch = encode_batch(frames, ix).map_err(|e| e.to_string())?;
-    let props = WriterProperties::builder().set_compression(Compression::SNAPPY).build();
+    let kv = record.map(|r| vec![KeyValue::new(RECORD_KEY.to_owned(), r.to_owned())]);
+    let props = WriterProperties::builder().set_compression(Compression::SNAPPY).set_key_value_metadata(kv).build();
     let mut buf = Vec::with_capacity(64 * 1024);
     let mut w = ArrowWriter::try_new(&mut buf, batch.schema(), Some(props)).map_err(|e| e.to_string())?;
     w.write(&batch).map_err(|e| e.to_string())?;
@@ -228,12 +236,46 @@ fn pair(v: &[f32], i: usize) -> [f32; 2] {
     [v[2 * i], v[2 * i + 1]]
 }
 
+/// The columns that are never null (`action.human`, `action.ai` and
+/// `input.raw` are where a frame has none).
+const NOT_NULL: [&str; 13] = [
+    "index",
+    "episode_index",
+    "frame_index",
+    "task_index",
+    "timestamp",
+    "reward",
+    "intervention",
+    "terminated",
+    "truncated",
+    "observation.state",
+    "action",
+    "vehicle.state",
+    "traffic.pose",
+];
+
+/// Refuses a null in a column that is never null (a row, or a value
+/// inside a row's list), naming the column and the row.
+fn check_not_null(batch: &RecordBatch) -> Result<(), String> {
+    for name in NOT_NULL {
+        let c = column(batch, name)?;
+        let inner = c.as_fixed_size_list_opt().map(|l| (l.values().clone(), l.value_length().max(1) as usize));
+        let row =
+            (0..c.len()).find(|&i| c.is_null(i)).or_else(|| inner.and_then(|(v, w)| (0..v.len()).find(|&k| v.is_null(k)).map(|k| k / w)));
+        if let Some(row) = row {
+            return Err(format!("column '{name}' holds a null at row {row}, and it is never null"));
+        }
+    }
+    Ok(())
+}
+
 /// Decodes one record batch.
 ///
 /// # Errors
 /// When a column is missing or has the wrong type or shape.
 pub fn decode_batch(batch: &RecordBatch) -> Result<DecodedEpisode, String> {
     let n = batch.num_rows();
+    check_not_null(batch)?;
     let index = i64_col(batch, "index")?;
     let episode_index = i64_col(batch, "episode_index")?;
     let frame_index = i64_col(batch, "frame_index")?;
@@ -275,7 +317,7 @@ pub fn decode_batch(batch: &RecordBatch) -> Result<DecodedEpisode, String> {
             raw_input: raw_ok[i].then(|| [raw[4 * i], raw[4 * i + 1], raw[4 * i + 2], raw[4 * i + 3]]),
         });
     }
-    Ok(DecodedEpisode { index, episode_index, frame_index, task_index, frames })
+    Ok(DecodedEpisode { index, episode_index, frame_index, task_index, frames, record: None })
 }
 
 /// Decodes a Parquet file's bytes.
@@ -283,8 +325,15 @@ pub fn decode_batch(batch: &RecordBatch) -> Result<DecodedEpisode, String> {
 /// # Errors
 /// When the bytes are not a Parquet file of this schema.
 pub fn decode_parquet(bytes: bytes::Bytes) -> Result<DecodedEpisode, String> {
-    let reader = ParquetRecordBatchReaderBuilder::try_new(bytes).map_err(|e| e.to_string())?.build().map_err(|e| e.to_string())?;
-    let mut out = DecodedEpisode { index: vec![], episode_index: vec![], frame_index: vec![], task_index: vec![], frames: vec![] };
+    let builder = ParquetRecordBatchReaderBuilder::try_new(bytes).map_err(|e| e.to_string())?;
+    let record = builder
+        .metadata()
+        .file_metadata()
+        .key_value_metadata()
+        .and_then(|kv| kv.iter().find(|k| k.key == RECORD_KEY))
+        .and_then(|k| k.value.clone());
+    let reader = builder.build().map_err(|e| e.to_string())?;
+    let mut out = DecodedEpisode { index: vec![], episode_index: vec![], frame_index: vec![], task_index: vec![], frames: vec![], record };
     for batch in reader {
         let batch = batch.map_err(|e| e.to_string())?;
         let d = decode_batch(&batch)?;

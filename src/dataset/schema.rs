@@ -117,6 +117,11 @@ pub struct EpisodeMeta {
     /// The episode was recovered from a journal after a crash.
     #[serde(default)]
     pub recovered: bool,
+    /// CRC-32 of the episode's Parquet file as committed, hex; `una dataset
+    /// validate` checks the file against it. Absent in datasets written
+    /// before it was recorded (and in the record the file carries itself).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub crc32: Option<String>,
 }
 
 /// One line of `meta/tasks.jsonl`.

@@ -26,6 +26,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use super::journal::{self, JournalBegin};
+use super::leftovers;
 use super::parquet_io::{DecodedEpisode, EpisodeIndices, decode_parquet, encode_parquet};
 use super::schema::{CODEBASE_VERSION, DatasetSpec, EpisodeMeta, FORMAT_NAME, FORMAT_VERSION, Frame, Info, TaskRecord, episode_path};
 use super::stats::episode_stats;
@@ -77,16 +78,29 @@ pub enum DatasetError {
     /// Another process holds the dataset.
     #[error("{0}: the dataset is in use by another process")]
     Locked(PathBuf),
+    /// Episode files that the logs do not hold and no crash explains: a
+    /// writer leaves them and the dataset be.
+    #[error(
+        "{root}: {count} episode file(s) are not in meta/episodes.jsonl (first {first}); nothing was changed; `una dataset repair {root}` rebuilds the index from them"
+    )]
+    Unindexed {
+        /// The dataset.
+        root: PathBuf,
+        /// How many such files.
+        count: usize,
+        /// The first of them.
+        first: PathBuf,
+    },
     /// The recorder was used out of order or its writer stopped.
     #[error("recorder: {0}")]
     Recorder(String),
 }
 
-fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> DatasetError + '_ {
+pub(super) fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> DatasetError + '_ {
     move |e| DatasetError::Io { path: path.to_owned(), message: e.to_string() }
 }
 
-fn corrupt(path: &Path, message: impl Into<String>) -> DatasetError {
+pub(super) fn corrupt(path: &Path, message: impl Into<String>) -> DatasetError {
     DatasetError::Corrupt { path: path.to_owned(), message: message.into() }
 }
 
@@ -140,9 +154,31 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), DatasetError> {
 /// (buffered) into the temporary file, so a large one need not be in
 /// memory whole. A failed write leaves the old file (or none) in place.
 ///
+/// A symbolic link is followed: the file it names is written (aside, then
+/// renamed, beside that file), and the link stays. An output that is a
+/// character device or a FIFO (`/dev/stdout`, `/dev/null`, a pipe) is
+/// written in place, since a device cannot be replaced; a folder, a socket
+/// or a block device is refused. None of these is ever renamed over.
+///
 /// # Errors
 /// [`DatasetError::Io`] naming the file.
 pub fn write_atomic_with(path: &Path, write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>) -> Result<(), DatasetError> {
+    use std::os::unix::fs::FileTypeExt as _;
+    let target = follow_links(path)?;
+    let path = target.as_path();
+    match std::fs::metadata(path) {
+        Ok(m) if m.file_type().is_char_device() || m.file_type().is_fifo() => {
+            let mut w = std::io::BufWriter::new(File::options().write(true).open(path).map_err(io_err(path))?);
+            return write(&mut w).and_then(|()| w.flush()).map_err(io_err(path));
+        }
+        Ok(m) if !m.is_file() => {
+            return Err(DatasetError::Io {
+                path: path.to_owned(),
+                message: "not a regular file (a folder, a socket or a block device): refused as an output".into(),
+            });
+        }
+        _ => {}
+    }
     let dir = folder_of(path);
     std::fs::create_dir_all(dir).map_err(io_err(dir))?;
     let mut tmp = path.as_os_str().to_owned();
@@ -160,6 +196,23 @@ pub fn write_atomic_with(path: &Path, write: impl FnOnce(&mut dyn Write) -> std:
     }
     std::fs::rename(&tmp, path).map_err(io_err(path))?;
     sync_dir(dir)
+}
+
+/// The file that `path` names once its symbolic links are followed (a
+/// link to a file not there yet names that file); `path` itself when it
+/// is no link.
+fn follow_links(path: &Path) -> Result<PathBuf, DatasetError> {
+    let mut at = path.to_owned();
+    for _ in 0..40 {
+        match std::fs::symlink_metadata(&at) {
+            Ok(m) if m.file_type().is_symlink() => {
+                let to = std::fs::read_link(&at).map_err(io_err(&at))?;
+                at = if to.is_absolute() { to } else { folder_of(&at).join(to) };
+            }
+            _ => return Ok(at),
+        }
+    }
+    Err(DatasetError::Io { path: path.to_owned(), message: "too many levels of symbolic links".into() })
 }
 
 /// A JSON-lines file as read: its records and where each one's line ends.
@@ -274,7 +327,9 @@ pub struct Recovery {
     pub recovered: Vec<u64>,
     /// Journals deleted (empty, or already committed).
     pub discarded_journals: usize,
-    /// Leftover temporary or orphan files removed.
+    /// Files of writes a crash cut short removed: temporary files and
+    /// episode files of an unfinished commit or removal (only `una`'s own,
+    /// see [`leftovers`]).
     pub removed_files: usize,
 }
 
@@ -338,7 +393,7 @@ impl std::fmt::Display for DatasetVersion {
 }
 
 impl Store {
-    fn lock(root: &Path) -> Result<File, DatasetError> {
+    pub(super) fn lock(root: &Path) -> Result<File, DatasetError> {
         try_lock_folder(root)?.ok_or_else(|| DatasetError::Locked(root.to_owned()))
     }
 
@@ -355,9 +410,9 @@ impl Store {
     }
 
     /// [`Store::open`] under a lock already taken.
-    fn open_locked(root: &Path, lock: File) -> Result<Self, DatasetError> {
+    pub(super) fn open_locked(root: &Path, lock: File) -> Result<Self, DatasetError> {
         let mut store = Self::read_meta(root, Some(lock))?;
-        store.clean_leftovers()?;
+        store.remove_leftovers()?;
         store.fill_stats()?;
         store.recover_journals()?;
         store.repair_derived()?;
@@ -387,6 +442,9 @@ impl Store {
         let value: serde_json::Value = serde_json::from_str(&text).map_err(|e| corrupt(&info_path, e.to_string()))?;
         check_version(&info_path, &value)?;
         let info: Info = serde_json::from_value(value).map_err(|e| corrupt(&info_path, e.to_string()))?;
+        if info.fps < 1 {
+            return Err(corrupt(&info_path, format!("fps {}: a dataset runs at 1 frame per second or more", info.fps)));
+        }
         let episodes_path = root.join("meta/episodes.jsonl");
         // A line cut off is a commit in progress, or one a crash interrupted,
         // when its episode's journal is there (the journal goes only after
@@ -407,6 +465,9 @@ impl Store {
             if e.episode_index != i as u64 {
                 return Err(corrupt(&episodes_path, format!("line {} has episode_index {}", i + 1, e.episode_index)));
             }
+        }
+        if episodes.items.iter().try_fold(0u64, |a, e| a.checked_add(e.length)).is_none() {
+            return Err(corrupt(&episodes_path, "the episodes' lengths add up past 2^64: a length is corrupt"));
         }
         // Stats are derived: a line cut off or missing is recomputed, one
         // past the episodes (a commit cut off after it) dropped.
@@ -524,7 +585,7 @@ impl Store {
         let listing = serde_json::to_vec(episodes).unwrap_or_default();
         DatasetVersion {
             episodes: episodes.len() as u64,
-            frames: episodes.iter().map(|e| e.length).sum(),
+            frames: self.total_frames(),
             digest: format!("{:08x}", crc32fast::hash(&listing)),
         }
     }
@@ -541,10 +602,20 @@ impl Store {
         &self.recovery
     }
 
+    /// What the folder holds beside the committed episodes, left as it is
+    /// (journals, files of writes a crash cut short, unindexed episode
+    /// files): what a writer's open would recover, or refuse.
+    #[must_use]
+    pub fn leftovers(&self) -> leftovers::Leftovers {
+        leftovers::find(&self.root, self.episodes.len() as u64)
+    }
+
     /// Total frames of the committed episodes.
     #[must_use]
     pub fn total_frames(&self) -> u64 {
-        self.episodes.iter().map(|e| e.length).sum()
+        // Saturating: lengths from a file are not trusted to add up
+        // (validate names a log whose lengths overflow).
+        self.episodes.iter().fold(0u64, |a, e| a.saturating_add(e.length))
     }
 
     /// Path of the journal for an episode index.
@@ -562,7 +633,28 @@ impl Store {
         if episode_index >= self.episodes.len() as u64 {
             return Err(corrupt(&path, format!("no episode {episode_index} (the dataset has {})", self.episodes.len())));
         }
-        read_parquet(&path)
+        // A file whose line holds its CRC-32 is read only as it was committed.
+        let bytes = std::fs::read(&path).map_err(io_err(&path))?;
+        if let Some(want) = &self.episodes[episode_index as usize].crc32 {
+            let crc = crc_hex(&bytes);
+            if crc != *want {
+                return Err(corrupt(&path, format!("CRC-32 {crc}, but {want} when it was committed: the file changed since")));
+            }
+        }
+        let d = decode_parquet_file(&path, bytes)?;
+        let length = self.episodes[episode_index as usize].length;
+        if d.frames.len() as u64 != length {
+            return Err(corrupt(&path, format!("{} rows, meta/episodes.jsonl says {length}", d.frames.len())));
+        }
+        // Every row of a file has one width (a fixed-size list); it must be
+        // the dataset's, or a reader would take the rows apart wrongly.
+        let want = self.info.features.get("observation.state").and_then(|f| f.shape.first().copied());
+        if let (Some(f), Some(want)) = (d.frames.first(), want)
+            && i64::try_from(f.observation.len()).ok() != Some(want)
+        {
+            return Err(corrupt(&path, format!("row 0: {} observation entries, info.json says {want}", f.observation.len())));
+        }
+        Ok(d)
     }
 
     /// The frames of episode `episode_index` where the human drove
@@ -609,8 +701,6 @@ impl Store {
         })?;
         let ix = EpisodeIndices { episode_index: index, first_index: self.total_frames(), task_index };
         let path = self.root.join(episode_path(index));
-        let bytes = encode_parquet(frames, ix).map_err(|m| corrupt(&path, m))?;
-        write_atomic(&path, &bytes)?;
         let meta = EpisodeMeta {
             episode_index: index,
             tasks: vec![scenario.clone()],
@@ -625,7 +715,15 @@ impl Store {
             start_time: begin.start_time.clone(),
             duration_s: frames.len() as f64 / f64::from(self.info.fps.max(1)),
             recovered,
+            crc32: None,
         };
+        // The file carries its own record, so that `una dataset repair`
+        // can rebuild the logs from the files; the log's line adds the
+        // file's CRC-32.
+        let record = serde_json::to_string(&meta).map_err(|e| corrupt(&path, e.to_string()))?;
+        let bytes = encode_parquet(frames, ix, Some(&record)).map_err(|m| corrupt(&path, m))?;
+        let meta = EpisodeMeta { crc32: Some(crc_hex(&bytes)), ..meta };
+        write_atomic(&path, &bytes)?;
         self.stats.truncate(self.episodes.len());
         self.stats.push(episode_stats(index, frames, ix));
         self.episodes.push(meta.clone());
@@ -649,6 +747,13 @@ impl Store {
     /// # Errors
     /// On I/O failure.
     pub fn remove_last(&mut self) -> Result<Option<EpisodeMeta>, DatasetError> {
+        let Some(index) = self.episodes.last().map(|e| e.episode_index) else { return Ok(None) };
+        // The marker says, should a crash cut the removal short, that the
+        // episode file left behind is being removed (see `leftovers`).
+        let journals = self.root.join(JOURNAL_DIR);
+        std::fs::create_dir_all(&journals).map_err(io_err(&journals))?;
+        let marker = journals.join(leftovers::marker_name(index));
+        write_atomic(&marker, b"")?;
         let Some(last) = self.episodes.pop() else { return Ok(None) };
         let stats = self.stats.split_off(self.episodes.len().min(self.stats.len()));
         if let Err(e) = self.write_meta() {
@@ -657,12 +762,8 @@ impl Store {
             self.logs = None;
             return Err(e);
         }
-        let path = self.root.join(episode_path(last.episode_index));
-        match std::fs::remove_file(&path) {
-            Ok(()) => {}
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
-            Err(e) => return Err(io_err(&path)(e)),
-        }
+        remove_if_there(&self.root.join(episode_path(last.episode_index)))?;
+        remove_if_there(&marker)?;
         Ok(Some(last))
     }
 
@@ -722,28 +823,20 @@ impl Store {
         Ok(())
     }
 
-    /// Removes `.tmp` files and Parquet files of uncommitted episodes.
-    fn clean_leftovers(&mut self) -> Result<(), DatasetError> {
-        let n = self.episodes.len() as u64;
-        let mut dirs = vec![self.root.join("meta")];
-        if let Ok(rd) = std::fs::read_dir(self.root.join("data")) {
-            dirs.extend(rd.filter_map(Result::ok).map(|e| e.path()).filter(|p| p.is_dir()));
+    /// Removes what a crash left that is provably `una`'s own
+    /// ([`leftovers`]); refuses, changing nothing, when an episode file is
+    /// there that the logs do not hold and no crash explains.
+    fn remove_leftovers(&mut self) -> Result<(), DatasetError> {
+        let left = leftovers::find(&self.root, self.episodes.len() as u64);
+        if let Some(first) = left.unindexed.first() {
+            return Err(DatasetError::Unindexed { root: self.root.clone(), count: left.unindexed.len(), first: first.clone() });
         }
-        for dir in dirs {
-            let Ok(rd) = std::fs::read_dir(&dir) else { continue };
-            for entry in rd.filter_map(Result::ok) {
-                let p = entry.path();
-                let name = p.file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
-                let orphan = name
-                    .strip_prefix("episode_")
-                    .and_then(|s| s.strip_suffix(".parquet"))
-                    .and_then(|s| s.parse::<u64>().ok())
-                    .is_some_and(|i| i >= n);
-                if name.ends_with(".tmp") || orphan {
-                    std::fs::remove_file(&p).map_err(io_err(&p))?;
-                    self.recovery.removed_files += 1;
-                }
-            }
+        for p in left.temporary.iter().chain(&left.unfinished) {
+            remove_if_there(p)?;
+            self.recovery.removed_files += 1;
+        }
+        for p in &left.markers {
+            remove_if_there(p)?;
         }
         Ok(())
     }
@@ -807,12 +900,27 @@ impl Store {
     }
 }
 
+/// CRC-32 of a file's bytes, as the log records it (8 hex digits).
+#[must_use]
+pub fn crc_hex(bytes: &[u8]) -> String {
+    format!("{:08x}", crc32fast::hash(bytes))
+}
+
+/// Removes a file; one that is not there is fine.
+fn remove_if_there(path: &Path) -> Result<(), DatasetError> {
+    match std::fs::remove_file(path) {
+        Ok(()) => Ok(()),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+        Err(e) => Err(io_err(path)(e)),
+    }
+}
+
 /// The file name of an episode's journal.
 fn journal_name(episode_index: u64) -> String {
     format!("episode_{episode_index:06}.journal")
 }
 
-fn check_version(path: &Path, info: &serde_json::Value) -> Result<(), DatasetError> {
+pub(super) fn check_version(path: &Path, info: &serde_json::Value) -> Result<(), DatasetError> {
     let cv = info.get("codebase_version").and_then(|v| v.as_str()).unwrap_or("");
     if cv != CODEBASE_VERSION {
         return Err(corrupt(path, format!("codebase_version '{cv}', expected '{CODEBASE_VERSION}'")));
@@ -844,6 +952,11 @@ fn check_version(path: &Path, info: &serde_json::Value) -> Result<(), DatasetErr
 /// [`DatasetError::Io`] or [`DatasetError::Corrupt`] naming the file.
 pub fn read_parquet(path: &Path) -> Result<DecodedEpisode, DatasetError> {
     let bytes = std::fs::read(path).map_err(io_err(path))?;
+    decode_parquet_file(path, bytes)
+}
+
+/// Decodes the bytes of the Parquet episode file at `path`.
+fn decode_parquet_file(path: &Path, bytes: Vec<u8>) -> Result<DecodedEpisode, DatasetError> {
     // The Parquet reader may panic on some malformed inputs; contain that to
     // a typed error naming the file.
     let decoded = std::panic::catch_unwind(|| decode_parquet(bytes::Bytes::from(bytes)))

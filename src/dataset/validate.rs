@@ -4,7 +4,7 @@
 use serde::Serialize;
 
 use super::schema::{EpisodeKind, episode_path};
-use super::store::{DatasetError, JOURNAL_DIR, Store, read_parquet};
+use super::store::{DatasetError, JOURNAL_DIR, Store};
 
 /// What a successful validation covered.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
@@ -29,12 +29,31 @@ impl Store {
     /// # Errors
     /// [`DatasetError::Corrupt`] naming the first bad file.
     pub fn validate(&self) -> Result<ValidationReport, DatasetError> {
+        if std::fs::read_dir(self.root().join(JOURNAL_DIR)).is_ok_and(|mut rd| rd.next().is_some()) {
+            return Err(DatasetError::Corrupt { path: self.root().join(JOURNAL_DIR), message: "an unrecovered journal is present".into() });
+        }
+        self.validate_committed()
+    }
+
+    /// [`Store::validate`] of the committed episodes alone, whatever a
+    /// crash left beside them (for a dataset that cannot be recovered
+    /// first, on a read-only file system).
+    ///
+    /// # Errors
+    /// [`DatasetError::Corrupt`] naming the first bad file.
+    pub fn validate_committed(&self) -> Result<ValidationReport, DatasetError> {
         let root = self.root();
         let info = self.info();
         let meta_path = root.join("meta/episodes.jsonl");
         let info_path = root.join("meta/info.json");
         let bad = |path: &std::path::Path, message: String| DatasetError::Corrupt { path: path.to_owned(), message };
         let episodes = self.episodes();
+        if info.fps < 1 {
+            return Err(bad(&info_path, format!("fps {}: a dataset runs at 1 frame per second or more", info.fps)));
+        }
+        if episodes.iter().try_fold(0u64, |a, e| a.checked_add(e.length)).is_none() {
+            return Err(bad(&meta_path, "the episodes' lengths add up past 2^64: a length is corrupt".into()));
+        }
         if info.total_episodes != episodes.len() as u64 {
             return Err(bad(&info_path, format!("total_episodes {} but {} episodes", info.total_episodes, episodes.len())));
         }
@@ -47,9 +66,6 @@ impl Store {
             .and_then(|f| f.shape.first().copied())
             .and_then(|d| usize::try_from(d).ok())
             .ok_or_else(|| bad(&info_path, "no observation.state feature".into()))?;
-        if std::fs::read_dir(root.join(JOURNAL_DIR)).is_ok_and(|mut rd| rd.next().is_some()) {
-            return Err(bad(&root.join(JOURNAL_DIR), "an unrecovered journal is present".into()));
-        }
         let mut expected_index: i64 = 0;
         let mut report = ValidationReport { episodes: 0, frames: 0, demonstrations: 0, corrections: 0 };
         for (i, e) in episodes.iter().enumerate() {
@@ -70,7 +86,8 @@ impl Store {
                 }
             }
             let path = root.join(episode_path(i));
-            let d = read_parquet(&path)?;
+            // Checked against its CRC-32 where the line holds one.
+            let d = self.read_episode(i)?;
             let n = d.frames.len();
             if n as u64 != e.length || n == 0 {
                 return Err(bad(&path, format!("{n} rows, meta says {}", e.length)));

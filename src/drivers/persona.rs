@@ -125,6 +125,30 @@ impl Persona {
         if self.reaction_delay_s > 2.0 {
             return Err("reaction_delay_s must be at most 2".into());
         }
+        // Bounds far past any driver's, so that no trait from a file can
+        // overflow a drive into infinity or NaN.
+        let at_most = [
+            ("lookahead_base_m", self.lookahead_base_m, 100.0),
+            ("lookahead_time_s", self.lookahead_time_s, 10.0),
+            ("steering_gain", self.steering_gain, 100.0),
+            ("steering_rate_per_s", self.steering_rate_per_s, 100.0),
+            ("preferred_speed_mps", self.preferred_speed_mps, 100.0),
+            ("max_lateral_accel_mps2", self.max_lateral_accel_mps2, 20.0),
+            ("time_gap_s", self.time_gap_s, 10.0),
+            ("min_gap_m", self.min_gap_m, 100.0),
+            ("comfortable_accel_mps2", self.comfortable_accel_mps2, 20.0),
+            ("comfortable_decel_mps2", self.comfortable_decel_mps2, 20.0),
+            ("accel_to_command", self.accel_to_command, 100.0),
+            ("speed_integral_gain", self.speed_integral_gain, 10.0),
+            ("steer_noise", self.steer_noise, 1.0),
+            ("pedal_noise", self.pedal_noise, 1.0),
+            ("noise_time_s", self.noise_time_s, 100.0),
+            ("lapses_per_min", self.lapses_per_min, 60.0),
+            ("lapse_s", self.lapse_s, 60.0),
+        ];
+        if let Some((name, v, max)) = at_most.into_iter().find(|(_, v, max)| *v > *max) {
+            return Err(format!("{name} = {v:e} is more than {max}"));
+        }
         Ok(())
     }
 }

@@ -193,7 +193,9 @@ impl ExperimentConfig {
             ("estimators", self.estimators.clone()),
             ("noise", noises.iter().map(|n| n.as_str().to_owned()).collect()),
         ] {
-            if let Some((_, twice)) = items.iter().enumerate().find(|(i, x)| items[..*i].contains(x)) {
+            // One pass with a set: a list of 200,000 seeds is checked at once.
+            let mut seen = std::collections::HashSet::with_capacity(items.len());
+            if let Some(twice) = items.iter().find(|x| !seen.insert(*x)) {
                 return bad(format!("{list} names {twice} twice"));
             }
         }
@@ -203,8 +205,8 @@ impl ExperimentConfig {
         if self.eval_episodes == 0 || self.quick.eval_episodes == 0 || self.demos_per_driver == 0 || self.quick.seeds.is_empty() {
             return bad("eval_episodes, demos_per_driver and the quick seeds must be at least 1".into());
         }
-        if !(self.noise_std.is_finite() && self.noise_std >= 0.0) {
-            return bad(format!("noise_std must be a number at least 0, not {}", self.noise_std));
+        if !(self.noise_std.is_finite() && (0.0..=10.0).contains(&self.noise_std)) {
+            return bad(format!("noise_std must be a number in 0 … 10 (actions span −1 … 1), not {}", self.noise_std));
         }
         if [self.hidden, self.batch_size, self.quick.hidden, self.quick.batch_size].contains(&Some(0)) {
             return bad("hidden and batch_size must be at least 1 (also in [quick])".into());

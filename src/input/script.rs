@@ -159,8 +159,8 @@ impl ScriptedDevice {
     /// # Errors
     /// When the file cannot be read or a line is malformed.
     pub fn open(path: &Path) -> Result<Self, ScriptError> {
-        let text =
-            std::fs::read_to_string(path).map_err(|e| ScriptError::Io { path: path.to_owned(), message: format!("cannot read: {e}") })?;
+        let text = crate::config::read_text_file(path)
+            .map_err(|e| ScriptError::Io { path: path.to_owned(), message: format!("cannot read: {e}") })?;
         Ok(Self::new(format!("script {}", path.display()), parse(path, &text)?))
     }
 

@@ -110,7 +110,25 @@ impl DrivingCorrections {
     ) -> Result<Self, DatasetError> {
         let spec = dataset_spec(std::slice::from_ref(task)).map_err(|m| DatasetError::Mismatch { path: root.to_owned(), message: m })?;
         if let Some(n) = keep {
+            let gone = || DatasetError::Mismatch {
+                path: root.to_owned(),
+                message: format!(
+                    "the checkpoint was written after {n} correction episode(s), and they are gone: a resume would train on without them"
+                ),
+            };
+            if n > 0 && !root.join("meta/info.json").is_file() {
+                return Err(gone());
+            }
             let mut store = Store::create_or_open(root, &spec)?;
+            let held = store.episodes().len() as u64;
+            if held < n {
+                return Err(DatasetError::Mismatch {
+                    path: root.to_owned(),
+                    message: format!(
+                        "holds {held} correction episode(s) but the checkpoint was written after {n}: they were removed since, and a resume would train on without them"
+                    ),
+                });
+            }
             while store.episodes().len() as u64 > n {
                 store.remove_last()?;
             }

@@ -325,14 +325,14 @@ impl Road {
             let bad = |what: &str| RoadError::BadSegment { road: spec.name.clone(), index, what: what.to_owned() };
             let (length, curvature) = match *seg {
                 SegmentSpec::Line { length_m } => {
-                    if !(length_m.is_finite() && length_m > 0.0) {
-                        return Err(bad("length_m must be a positive number"));
+                    if !(length_m.is_finite() && length_m > 0.0 && length_m <= 1e5) {
+                        return Err(bad("length_m must be a positive number up to 1e5"));
                     }
                     (length_m, 0.0)
                 }
                 SegmentSpec::Arc { radius_m, angle_deg } => {
-                    if !(radius_m.is_finite() && radius_m > cross.half_width_m()) {
-                        return Err(bad("radius_m must exceed the road's half width"));
+                    if !(radius_m.is_finite() && radius_m > cross.half_width_m() && radius_m <= 1e5) {
+                        return Err(bad("radius_m must exceed the road's half width and be at most 1e5"));
                     }
                     if !(angle_deg.is_finite() && angle_deg != 0.0 && angle_deg.abs() < 360.0) {
                         return Err(bad("angle_deg must be non-zero and under 360"));
@@ -544,12 +544,24 @@ impl Town {
                 return Err(RoadError::BadCrossSection(format!("{name} = {v} must be a number at least 0")));
             }
         }
+        // Bounds far past any street's.
+        for (name, v, max) in [
+            ("lane_width_m", cs.lane_width_m, 10.0),
+            ("kerb_width_m", cs.kerb_width_m, 5.0),
+            ("kerb_height_m", cs.kerb_height_m, 2.0),
+            ("pavement_width_m", cs.pavement_width_m, 50.0),
+            ("lanes_per_direction", f64::from(cs.lanes_per_direction), 8.0),
+        ] {
+            if v > max {
+                return Err(RoadError::BadCrossSection(format!("{name} = {v:e} is more than {max}")));
+            }
+        }
         let mut roads = Vec::with_capacity(spec.roads.len());
         for r in &spec.roads {
             if roads.iter().any(|x: &Road| x.name == r.name) {
                 return Err(RoadError::DuplicateName(r.name.clone()));
             }
-            if !(r.start_m.iter().all(|v| v.is_finite()) && r.heading_deg.is_finite()) {
+            if !(r.start_m.iter().all(|v| v.is_finite() && v.abs() <= 1e6) && r.heading_deg.abs() <= 360.0) {
                 return Err(RoadError::BadPlacement(r.name.clone()));
             }
             roads.push(Road::build(r, &cs)?);

@@ -127,6 +127,31 @@ impl VehicleParams {
                 return Err(format!("{name} must be a positive number, got {v}"));
             }
         }
+        // Bounds far past any road vehicle's, so that no number from a file
+        // can overflow the dynamics into infinity or NaN.
+        let at_most = [
+            ("mass_kg", self.mass_kg, 1e5),
+            ("yaw_inertia_kgm2", self.yaw_inertia_kgm2, 1e7),
+            ("cg_to_front_m", self.cg_to_front_m, 20.0),
+            ("cg_to_rear_m", self.cg_to_rear_m, 20.0),
+            ("length_m", self.length_m, 30.0),
+            ("width_m", self.width_m, 5.0),
+            ("cornering_stiffness_front_npr", self.cornering_stiffness_front_npr, 1e7),
+            ("cornering_stiffness_rear_npr", self.cornering_stiffness_rear_npr, 1e7),
+            ("friction_coefficient", self.friction_coefficient, 3.0),
+            ("max_wheel_rate_degps", self.max_wheel_rate_degps, 3600.0),
+            ("max_drive_force_n", self.max_drive_force_n, 1e6),
+            ("max_power_w", self.max_power_w, 1e7),
+            ("max_brake_force_n", self.max_brake_force_n, 1e6),
+            ("air_density_kgpm3", self.air_density_kgpm3, 10.0),
+            ("drag_area_m2", self.drag_area_m2, 100.0),
+            ("rolling_resistance", self.rolling_resistance, 1.0),
+            ("kinematic_below_mps", self.kinematic_below_mps, 50.0),
+            ("dynamic_above_mps", self.dynamic_above_mps, 100.0),
+        ];
+        if let Some((name, v, max)) = at_most.into_iter().find(|(_, v, max)| *v > *max) {
+            return Err(format!("{name} = {v:e} is more than {max:e}"));
+        }
         for (name, v) in [
             ("drag_area_m2", self.drag_area_m2),
             ("rolling_resistance", self.rolling_resistance),

@@ -84,6 +84,15 @@ fn check_s(town: &Town, road: usize, s_m: f64, what: &str) -> Result<(), Scenari
     Ok(())
 }
 
+/// A number as a message shows it: huge and tiny ones in exponent form
+/// (`1e308`, not 309 digits).
+fn show(v: f64) -> String {
+    if v != 0.0 && !(1e-4..1e9).contains(&v.abs()) { format!("{v:e}") } else { format!("{v}") }
+}
+
+/// The fastest speed a scenario may give a car, m/s (360 km/h).
+const MAX_SPEED_MPS: f64 = 100.0;
+
 /// The scenario's numbers that no road check covers: speeds, jitters, the
 /// IDM's parameters and the reward's weights must be finite, and those that
 /// are magnitudes not negative (or positive where they divide; a desired
@@ -95,33 +104,67 @@ fn check_numbers(sc: &Scenario) -> Result<(), ScenarioError> {
     let positive = |v: f64, what: &str| {
         if v.is_finite() && v > 0.0 { Ok(()) } else { Err(ScenarioError::Invalid(format!("{what} = {v} must be positive"))) }
     };
+    // Physical bounds, far past any road's, so that no number from a file
+    // can overflow the simulation or make it loop for ever.
+    let at_most = |v: f64, max: f64, what: &str| {
+        at_least_0(v, what)?;
+        if v <= max { Ok(()) } else { Err(ScenarioError::Invalid(format!("{what} = {} is more than {max}", show(v)))) }
+    };
     let st = &sc.start;
-    at_least_0(st.speed_mps, "start.speed_mps")?;
-    at_least_0(st.jitter_s_m, "start.jitter_s_m")?;
-    at_least_0(st.jitter_d_m, "start.jitter_d_m")?;
-    at_least_0(st.jitter_heading_deg, "start.jitter_heading_deg")?;
+    at_most(st.speed_mps, MAX_SPEED_MPS, "start.speed_mps")?;
+    at_most(st.jitter_s_m, 1000.0, "start.jitter_s_m")?;
+    at_most(st.jitter_d_m, 10.0, "start.jitter_d_m")?;
+    at_most(st.jitter_heading_deg, 180.0, "start.jitter_heading_deg")?;
+    at_most(sc.time_limit_s, 3600.0, "time_limit_s")?;
+    if sc.rates.physics_hz > 10_000 {
+        return Err(ScenarioError::Invalid(format!("rates.physics_hz = {} is more than 10000", sc.rates.physics_hz)));
+    }
     if !sc.termination.off_road_margin_m.is_finite() {
         return Err(ScenarioError::Invalid("termination.off_road_margin_m must be a number".into()));
     }
     let idm = &sc.idm;
-    at_least_0(idm.desired_speed_mps, "idm.desired_speed_mps")?;
-    at_least_0(idm.time_headway_s, "idm.time_headway_s")?;
+    at_most(idm.desired_speed_mps, MAX_SPEED_MPS, "idm.desired_speed_mps")?;
+    at_most(idm.time_headway_s, 60.0, "idm.time_headway_s")?;
     positive(idm.max_accel_mps2, "idm.max_accel_mps2")?;
+    at_most(idm.max_accel_mps2, 100.0, "idm.max_accel_mps2")?;
     positive(idm.comfortable_decel_mps2, "idm.comfortable_decel_mps2")?;
-    at_least_0(idm.min_gap_m, "idm.min_gap_m")?;
+    at_most(idm.comfortable_decel_mps2, 100.0, "idm.comfortable_decel_mps2")?;
+    at_most(idm.min_gap_m, 1000.0, "idm.min_gap_m")?;
     positive(idm.max_decel_mps2, "idm.max_decel_mps2")?;
+    at_most(idm.max_decel_mps2, 100.0, "idm.max_decel_mps2")?;
     for (i, t) in sc.traffic.iter().enumerate() {
-        at_least_0(t.speed_mps, &format!("traffic[{i}].speed_mps"))?;
-        at_least_0(t.jitter_s_m, &format!("traffic[{i}].jitter_s_m"))?;
+        at_most(t.speed_mps, MAX_SPEED_MPS, &format!("traffic[{i}].speed_mps"))?;
+        at_most(t.jitter_s_m, 1000.0, &format!("traffic[{i}].jitter_s_m"))?;
         if let Some(v) = t.desired_speed_mps {
-            at_least_0(v, &format!("traffic[{i}].desired_speed_mps"))?;
+            at_most(v, MAX_SPEED_MPS, &format!("traffic[{i}].desired_speed_mps"))?;
         }
     }
+    at_most(sc.target.radius_m, 1000.0, "target.radius_m")?;
+    let margin = sc.termination.off_road_margin_m;
+    if margin.abs() > 100.0 {
+        return Err(ScenarioError::Invalid(format!("termination.off_road_margin_m = {} is beyond ±100", show(margin))));
+    }
     // Every reward number, by name: JSON writes a NaN or infinite one as null.
-    if let Ok(serde_json::Value::Object(fields)) = serde_json::to_value(sc.reward)
-        && let Some((name, _)) = fields.iter().find(|(_, v)| !v.is_number())
-    {
-        return Err(ScenarioError::Invalid(format!("reward.{name} must be a finite number")));
+    if let Ok(serde_json::Value::Object(fields)) = serde_json::to_value(sc.reward) {
+        if let Some((name, _)) = fields.iter().find(|(_, v)| !v.is_number()) {
+            return Err(ScenarioError::Invalid(format!("reward.{name} must be a finite number")));
+        }
+        // Weights far past any reward's scale would sum to infinity.
+        if let Some((name, v)) = fields.iter().find(|(_, v)| v.as_f64().is_some_and(|x| x.abs() > 1e6)) {
+            return Err(ScenarioError::Invalid(format!("reward.{name} = {v} is beyond ±1e6")));
+        }
+    }
+    let r = &sc.reward;
+    for (name, v) in [
+        ("speed_tolerance_mps", r.speed_tolerance_mps),
+        ("smoothness_scale", r.smoothness_scale),
+        ("start_accel_mps2", r.start_accel_mps2),
+        ("abrupt_threshold", r.abrupt_threshold),
+        ("yaw_rate_threshold_radps", r.yaw_rate_threshold_radps),
+        ("departure_scale_m", r.departure_scale_m),
+    ] {
+        // They divide: 0 or less would give NaN or a reward of the wrong sign.
+        positive(v, &format!("reward.{name}"))?;
     }
     Ok(())
 }

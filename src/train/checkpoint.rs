@@ -193,7 +193,8 @@ where
 pub(super) fn locate(out: &Path) -> Result<PathBuf, TrainError> {
     for name in ["checkpoint", "checkpoint.old"] {
         let p = out.join(name);
-        if p.join("meta.json").is_file() {
+        // Anything there is taken (and refused when it is not a regular file).
+        if std::fs::symlink_metadata(p.join("meta.json")).is_ok() {
             return Ok(p);
         }
     }
@@ -215,7 +216,7 @@ pub fn saved_config(out: &Path) -> Result<TrainConfig, TrainError> {
 /// When it is missing, corrupt or newer than this build.
 pub fn read_meta(dir: &Path) -> Result<CheckpointMeta, TrainError> {
     let p = dir.join("meta.json");
-    let text = std::fs::read_to_string(&p).map_err(|e| ck_err(&p, e.to_string()))?;
+    let text = crate::config::read_text_file(&p).map_err(|e| ck_err(&p, e))?;
     let value: serde_json::Value = serde_json::from_str(&text).map_err(|e| ck_err(&p, format!("corrupt: {e}")))?;
     if value["format"].as_str() != Some(CHECKPOINT_FORMAT) {
         return Err(ck_err(&p, "not a una checkpoint"));
@@ -232,7 +233,16 @@ pub fn read_meta(dir: &Path) -> Result<CheckpointMeta, TrainError> {
             format!("format {version} is newer than this build reads ({}.{})", CHECKPOINT_VERSION.0, CHECKPOINT_VERSION.1),
         ));
     }
-    serde_json::from_value(value).map_err(|e| ck_err(&p, format!("corrupt: {e}")))
+    let meta: CheckpointMeta = serde_json::from_value(value).map_err(|e| ck_err(&p, format!("corrupt: {e}")))?;
+    // Sizes from a file are checked before anything is built on them.
+    let c = &meta.config;
+    let components = if c.method == crate::train::Method::UnaSac { c.shared.components } else { 1 };
+    super::sizes::check_saved_sizes(c.sac.hidden, c.sac.batch_size, components, c.sac.replay_capacity, super::sizes::memory_total_bytes())
+        .map_err(|m| ck_err(&p, format!("config: {m}")))?;
+    if !(1..=4096).contains(&meta.obs_dim) || !(1..=64).contains(&meta.act_dim) {
+        return Err(ck_err(&p, format!("obs_dim {} / act_dim {}: outside 1 … 4096 / 1 … 64", meta.obs_dim, meta.act_dim)));
+    }
+    Ok(meta)
 }
 
 /// What differs between the checkpoint's configuration and this run's, as
@@ -303,7 +313,7 @@ where
     t.agent.load(&dir, meta.agent.clone()).map_err(|m| ck_err(&dir, m))?;
     let replay_path = dir.join("replay.bin");
     let bytes = std::fs::read(&replay_path).map_err(|e| ck_err(&replay_path, e.to_string()))?;
-    t.replay = ReplayBuffer::from_bytes(&bytes).map_err(|m| ck_err(&replay_path, m))?;
+    t.replay = ReplayBuffer::from_bytes(&bytes, t.cfg.sac.replay_capacity).map_err(|m| ck_err(&replay_path, m))?;
     if let Some(TrainHuman::Model(_)) = &t.human {
         let h = HumanModel::load_training_state(&dir.join("human"), &format!("{:016x}", observation_layout_hash()), device)
             .map_err(|e| ck_err(&dir, e.to_string()))?;

@@ -126,6 +126,11 @@ pub struct Demonstrations {
 /// When the dataset cannot be opened or read, or holds no matching frame.
 pub fn read_demonstrations(path: &Path, drivers: &[String], validation_every: usize) -> Result<Demonstrations, DatasetError> {
     let store = Store::open_read(path)?;
+    // Episode files the log lost would be left out without a word.
+    let left = store.leftovers();
+    if let Some(first) = left.unindexed.first() {
+        return Err(DatasetError::Unindexed { root: path.to_owned(), count: left.unindexed.len(), first: first.clone() });
+    }
     let obs_dim = store
         .info()
         .features
@@ -178,6 +183,9 @@ pub fn read_demonstrations(path: &Path, drivers: &[String], validation_every: us
     }
     Ok(out)
 }
+
+/// Where [`HumanModel::save`] writes new weights before its commit.
+const NEXT_WEIGHTS: &str = "model.next.bpk";
 
 /// `meta.json` of a saved human model.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -450,20 +458,28 @@ impl HumanModel {
         Ok(())
     }
 
-    /// Saves `model.bpk` and `meta.json` into `dir`.
+    /// Saves `model.bpk` and `meta.json` into `dir`. A model already there
+    /// (a refit) stays whole until the new one is: the new weights go to
+    /// `model.next.bpk` first, `meta.json` (with their CRC-32) is replaced
+    /// atomically, the commit point, and only then are they renamed over
+    /// `model.bpk`. [`HumanModel::load`] takes `model.next.bpk` where a save
+    /// was cut short after its commit.
     ///
     /// # Errors
     /// When the files cannot be written.
     pub fn save(&self, dir: &Path) -> Result<(), HumanModelError> {
         let err = |p: &Path, m: String| HumanModelError::File { path: p.to_owned(), message: m };
         std::fs::create_dir_all(dir).map_err(|e| err(dir, e.to_string()))?;
-        let model = dir.join("model.bpk");
-        self.net.clone().save_file(&model).map_err(|e| err(&model, e.to_string()))?;
-        let weights = std::fs::read(&model).map_err(|e| err(&model, e.to_string()))?;
+        let (model, next) = (dir.join("model.bpk"), dir.join(NEXT_WEIGHTS));
+        self.net.clone().save_file(&next).map_err(|e| err(&next, e.to_string()))?;
+        let weights = std::fs::read(&next).map_err(|e| err(&next, e.to_string()))?;
+        std::fs::File::open(&next).and_then(|f| f.sync_all()).map_err(|e| err(&next, e.to_string()))?;
         let meta = dir.join("meta.json");
         let saved = HumanModelMeta { model_crc32: Some(crc32fast::hash(&weights)), ..self.meta.clone() };
         let json = serde_json::to_vec_pretty(&saved).map_err(|e| err(&meta, e.to_string()))?;
-        crate::dataset::store::write_atomic(&meta, &json).map_err(|e| err(&meta, e.to_string()))
+        crate::dataset::store::write_atomic(&meta, &json).map_err(|e| err(&meta, e.to_string()))?;
+        std::fs::rename(&next, &model).map_err(|e| err(&model, e.to_string()))?;
+        crate::dataset::store::sync_dir(dir).map_err(|e| err(dir, e.to_string()))
     }
 
     /// Loads a saved model, refusing one fitted on another observation layout.
@@ -473,12 +489,13 @@ impl HumanModel {
     pub fn load(dir: &Path, observation_layout_hash: &str, device: &Device) -> Result<Self, HumanModelError> {
         let meta_path = dir.join("meta.json");
         let err = |p: &Path, m: String| HumanModelError::File { path: p.to_owned(), message: m };
-        if !meta_path.is_file() {
+        // Anything there is read (and refused when it is not a regular file).
+        if std::fs::symlink_metadata(&meta_path).is_err() {
             let what =
                 if dir.is_dir() { "not a human model (no meta.json; make one with `una fit-human`)" } else { "no such human model folder" };
             return Err(err(dir, what.into()));
         }
-        let text = std::fs::read_to_string(&meta_path).map_err(|e| err(&meta_path, e.to_string()))?;
+        let text = crate::config::read_text_file(&meta_path).map_err(|e| err(&meta_path, e))?;
         let meta: HumanModelMeta = serde_json::from_str(&text).map_err(|e| err(&meta_path, format!("corrupt: {e}")))?;
         if meta.format != HUMAN_MODEL_FORMAT {
             return Err(err(&meta_path, "not a una human model".into()));
@@ -493,6 +510,20 @@ impl HumanModel {
                 format!("fitted on observation layout {}, this build uses {observation_layout_hash}", meta.observation_layout_hash),
             ));
         }
+        // Sizes from the file are checked before anything is built on them.
+        let driving = observation_layout_hash == format!("{:016x}", crate::env::observation_layout_hash());
+        let obs_dim = meta.obs_dim;
+        let fits = if driving { obs_dim == crate::env::observation::OBS_DIM } else { (1..=4096).contains(&obs_dim) };
+        if !fits || meta.act_dim != 2 {
+            let layout =
+                if driving { format!("this layout has {} / 2", crate::env::observation::OBS_DIM) } else { "1 … 4096 / 2".to_owned() };
+            return Err(err(&meta_path, format!("obs_dim {obs_dim} / act_dim {}: {layout}", meta.act_dim)));
+        }
+        if let Some(i) = meta.masked_indices.iter().find(|i| **i >= obs_dim) {
+            return Err(err(&meta_path, format!("masked index {i} is past the observation's {obs_dim} entries")));
+        }
+        super::sizes::check_saved_sizes(meta.config.hidden, meta.config.batch_size, 1, 1, super::sizes::memory_total_bytes())
+            .map_err(|m| err(&meta_path, format!("config: {m}")))?;
         let mut m = Self::with_mask(meta.obs_dim, meta.masked_indices.clone(), observation_layout_hash, meta.config.clone(), device);
         let model = dir.join("model.bpk");
         // The weights are read once: the bytes checked against meta.json's
@@ -500,7 +531,15 @@ impl HumanModel {
         // from its file).
         m.net = match meta.model_crc32 {
             Some(crc) => {
-                let weights = std::fs::read(&model).map_err(|e| err(&model, e.to_string()))?;
+                let mut weights = std::fs::read(&model).map_err(|e| err(&model, e.to_string()))?;
+                // A save cut short after its commit: its weights are whole
+                // beside the old ones.
+                if crc32fast::hash(&weights) != crc
+                    && let Ok(next) = std::fs::read(dir.join(NEXT_WEIGHTS))
+                    && crc32fast::hash(&next) == crc
+                {
+                    weights = next;
+                }
                 if crc32fast::hash(&weights) != crc {
                     return Err(err(
                         &model,
@@ -595,7 +634,7 @@ impl HumanModel {
         let opt = dir.join("opt.bpk");
         m.opt = AdamConfig::new().with_epsilon(1e-8).init().load(&opt).map_err(|e| err(&opt, e.to_string()))?;
         let state = dir.join("state.json");
-        let text = std::fs::read_to_string(&state).map_err(|e| err(&state, e.to_string()))?;
+        let text = crate::config::read_text_file(&state).map_err(|e| err(&state, e))?;
         let s: HumanTrainingState = serde_json::from_str(&text).map_err(|e| err(&state, format!("corrupt: {e}")))?;
         m.rng = s.rng;
         Ok(m)
@@ -692,5 +731,64 @@ mod tests {
         old.as_object_mut().expect("object").remove("model_crc32").expect("the save wrote one");
         std::fs::write(&meta, old.to_string()).expect("write");
         HumanModel::load(a.path(), "layout", &device).expect("an older model loads");
+    }
+
+    #[test]
+    fn a_refit_keeps_the_previous_model_until_the_new_one_is_whole() {
+        let device = super::super::device::training_device();
+        let names: Vec<String> = (0..4).map(|i| format!("o{i}")).collect();
+        let fit = |seed| HumanFitConfig { hidden: 16, seed, ..HumanFitConfig::default() };
+        let (a, b) = (HumanModel::new(4, &names, "layout", fit(1), &device), HumanModel::new(4, &names, "layout", fit(2), &device));
+        let (da, db) = (tempfile::tempdir().expect("temp dir"), tempfile::tempdir().expect("temp dir"));
+        a.save(da.path()).expect("save");
+        b.save(db.path()).expect("save");
+        let obs = [0.1, 0.2, 0.3, 0.4];
+        let predicts = |dir: &Path| HumanModel::load(dir, "layout", &device).expect("loads").predict(&obs, 1);
+        assert_ne!(a.predict(&obs, 1), b.predict(&obs, 1));
+        assert!(!da.path().join(NEXT_WEIGHTS).exists(), "a whole save leaves no new weights aside");
+        // Refit cut short before its commit: the new weights lie aside, the
+        // old model is what loads.
+        std::fs::copy(db.path().join("model.bpk"), da.path().join(NEXT_WEIGHTS)).expect("copy");
+        assert_eq!(predicts(da.path()), a.predict(&obs, 1));
+        // Cut short after its commit (meta.json replaced): the new one loads.
+        std::fs::copy(db.path().join("meta.json"), da.path().join("meta.json")).expect("copy");
+        assert_eq!(predicts(da.path()), b.predict(&obs, 1));
+        // And the next save finishes the swap.
+        b.save(da.path()).expect("save");
+        assert_eq!(predicts(da.path()), b.predict(&obs, 1));
+        assert!(!da.path().join(NEXT_WEIGHTS).exists());
+    }
+
+    #[test]
+    fn sizes_in_a_models_metadata_are_checked_before_it_is_built() {
+        let device = super::super::device::training_device();
+        let names: Vec<String> = (0..4).map(|i| format!("o{i}")).collect();
+        let dir = tempfile::tempdir().expect("temp dir");
+        HumanModel::new(4, &names, "layout", HumanFitConfig { hidden: 16, ..HumanFitConfig::default() }, &device)
+            .save(dir.path())
+            .expect("save");
+        let meta = dir.path().join("meta.json");
+        let good: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&meta).expect("meta")).expect("json");
+        let cases: [(&str, serde_json::Value, &str); 5] = [
+            ("/config/hidden", 0.into(), "hidden = 0"),
+            ("/config/hidden", (1u64 << 40).into(), "more than this machine's"),
+            ("/obs_dim", 0.into(), "obs_dim 0"),
+            ("/act_dim", 3.into(), "act_dim 3"),
+            ("/masked_indices", serde_json::json!([9]), "masked index 9 is past"),
+        ];
+        for (at, value, needle) in cases {
+            let mut bad = good.clone();
+            *bad.pointer_mut(at).expect(at) = value;
+            std::fs::write(&meta, bad.to_string()).expect("write");
+            let e = HumanModel::load(dir.path(), "layout", &device).err().map(|e| e.to_string()).unwrap_or_default();
+            assert!(e.contains("meta.json") && e.contains(needle), "{at}: {e}");
+        }
+        // A driving model must have the driving layout's 24 inputs.
+        let hash = format!("{:016x}", crate::env::observation_layout_hash());
+        let mut bad = good.clone();
+        bad["observation_layout_hash"] = hash.clone().into();
+        std::fs::write(&meta, bad.to_string()).expect("write");
+        let e = HumanModel::load(dir.path(), &hash, &device).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("obs_dim 4 / act_dim 2: this layout has 24 / 2"), "{e}");
     }
 }

@@ -8,7 +8,8 @@
 //! - [`agent`]: one agent for every method (acting and updates);
 //! - [`replay`], [`trainer`], [`checkpoint`]: the training run;
 //! - [`rollout`]: one evaluation episode (training-time evaluation, `una eval`);
-//! - [`human`]: the learned human model π_φ.
+//! - [`human`]: the learned human model π_φ;
+//! - [`sizes`]: the network sizes a run or a model file may ask for.
 
 pub mod agent;
 pub mod checkpoint;
@@ -21,6 +22,7 @@ pub mod nets;
 pub mod replay;
 pub mod rollout;
 pub mod sac;
+pub mod sizes;
 pub mod trainer;
 
 pub use agent::{ActOptions, Acted, Agent, HumanSource};

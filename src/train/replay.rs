@@ -159,7 +159,7 @@ impl ReplayBuffer {
     ///
     /// # Errors
     /// When the bytes are not a replay buffer (or are truncated).
-    pub fn from_bytes(bytes: &[u8]) -> Result<Self, String> {
+    pub fn from_bytes(bytes: &[u8], max_capacity: usize) -> Result<Self, String> {
         let filled_only = match bytes.get(..8) {
             Some(b"UNARPLY3") => true,
             Some(b"UNARPLY2") => false,
@@ -174,8 +174,20 @@ impl ReplayBuffer {
         if capacity == 0 || len > capacity || next >= capacity || (len < capacity && next != len) {
             return Err("inconsistent header".into());
         }
+        if capacity > max_capacity {
+            return Err(format!("a capacity of {capacity} transitions, more than the run's replay_capacity {max_capacity}"));
+        }
         let widths = [obs_dim, act_dim, 1, obs_dim, 1, extra_dim];
         let rows = if filled_only { len } else { capacity };
+        // The file's length must be what its header says before anything
+        // is allocated on the header's word.
+        let expected = widths.iter().try_fold(56usize, |at, w| rows.checked_mul(*w)?.checked_mul(4)?.checked_add(at));
+        match expected {
+            Some(n) if n == bytes.len() => {}
+            Some(n) if n > bytes.len() => return Err("truncated data".into()),
+            Some(_) => return Err("trailing bytes".into()),
+            None => return Err("bad header".into()),
+        }
         let mut at = 56;
         let mut arrays = Vec::with_capacity(6);
         for w in widths {
@@ -255,9 +267,19 @@ mod tests {
         assert_eq!(out.extra.len(), 40);
         assert!(out.extra.chunks(2).zip(&out.reward).all(|(e, r)| e[0] == -2.0 * r && e[1] == 7.0), "extras travel with their transition");
         let bytes = b.to_bytes();
-        assert_eq!(ReplayBuffer::from_bytes(&bytes).unwrap(), b);
-        assert!(ReplayBuffer::from_bytes(&bytes[..bytes.len() - 1]).is_err());
-        assert!(ReplayBuffer::from_bytes(b"garbage").is_err());
+        assert_eq!(ReplayBuffer::from_bytes(&bytes, usize::MAX).unwrap(), b);
+        assert!(ReplayBuffer::from_bytes(&bytes[..bytes.len() - 1], usize::MAX).is_err());
+        assert!(ReplayBuffer::from_bytes(b"garbage", usize::MAX).is_err());
+        // A header that claims 2^40 transitions is refused before anything
+        // is allocated on its word: more than the run's capacity.
+        let mut part = ReplayBuffer::with_extra(3, 2, 2, 5);
+        part.push_with_extra(&[1.0; 3], &[0.5, 0.5], 1.0, &[1.0; 3], false, &[0.0, 0.0]);
+        let mut bytes = part.to_bytes();
+        bytes[24..32].copy_from_slice(&(1u64 << 40).to_le_bytes());
+        let e = ReplayBuffer::from_bytes(&bytes, 100_000).expect_err("refused");
+        assert!(e.contains("a capacity of 1099511627776 transitions, more than the run's replay_capacity 100000"), "{e}");
+        assert!(ReplayBuffer::from_bytes(&part.to_bytes(), 5).is_ok());
+        assert!(ReplayBuffer::from_bytes(&part.to_bytes(), 4).is_err());
     }
 
     #[test]
@@ -269,7 +291,7 @@ mod tests {
         }
         let bytes = b.to_bytes();
         assert_eq!(bytes.len(), 56 + 4 * 10 * (4 + 2 + 1 + 4 + 1 + 1), "ten rows, not the capacity");
-        let back = ReplayBuffer::from_bytes(&bytes).unwrap();
+        let back = ReplayBuffer::from_bytes(&bytes, usize::MAX).unwrap();
         assert_eq!(back, b);
         assert_eq!(back.capacity(), 100_000);
         let mut c = back.clone();

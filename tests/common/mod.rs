@@ -169,7 +169,19 @@ pub fn files_under(root: &Path) -> Vec<PathBuf> {
 }
 
 /// Every file under `root` with its bytes, by path (to show that a folder
-/// was only read).
+/// was only read). A symbolic link stands for its target's name, and a
+/// FIFO or a device for its kind (neither is read: one would block, the
+/// other may never end).
 pub fn file_bytes(root: &Path) -> std::collections::BTreeMap<PathBuf, Vec<u8>> {
-    files_under(root).into_iter().map(|p| (p.clone(), std::fs::read(&p).expect("read"))).collect()
+    let bytes = |p: &Path| {
+        let m = std::fs::symlink_metadata(p).expect("metadata");
+        if m.file_type().is_symlink() {
+            format!("link to {}", std::fs::read_link(p).expect("link").display()).into_bytes()
+        } else if m.is_file() {
+            std::fs::read(p).expect("read")
+        } else {
+            format!("{:?}", m.file_type()).into_bytes()
+        }
+    };
+    files_under(root).into_iter().map(|p| (p.clone(), bytes(&p))).collect()
 }

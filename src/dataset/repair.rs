@@ -1,0 +1,138 @@
+//! `una dataset repair`: rebuilds a dataset's episode log
+//! (`meta/episodes.jsonl`) from its episode files when the log was lost,
+//! emptied or cut short, so that no recorded episode is lost with it.
+//!
+//! Each episode's record comes from the log's own line where that line is
+//! still there and fits the file, else from the record the file carries
+//! (every episode file `una` writes holds its line in its Parquet key-value
+//! metadata, under [`RECORD_KEY`]). A file with neither cannot be indexed:
+//! the repair then changes nothing and names it.
+//!
+//! Crash-safe: the stats log is emptied first (it is derived, and
+//! recomputed), then the episode log is replaced whole (the commit point),
+//! then the dataset is opened as a writer opens it, which recomputes the
+//! stats and totals and recovers any journal. A crash at any point leaves
+//! the episode files as they were, and a second repair finishes the work.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use super::leftovers;
+use super::parquet_io::RECORD_KEY;
+use super::schema::{EpisodeMeta, Info, episode_path};
+use super::store::{DatasetError, JOURNAL_DIR, Store, check_version, corrupt, crc_hex, io_err, read_parquet, write_atomic};
+
+/// What a repair did.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct RepairReport {
+    /// Episodes in the rebuilt log.
+    pub episodes: u64,
+    /// Of them, records taken from the old log.
+    pub from_log: u64,
+    /// Of them, records taken from the episode files themselves.
+    pub from_files: u64,
+    /// Lines of the old log (whole records).
+    pub old_lines: u64,
+}
+
+/// The episode files of `root`, by index, with the names `una` gives them.
+fn episode_files(root: &Path) -> BTreeMap<u64, PathBuf> {
+    let mut out = BTreeMap::new();
+    let Ok(chunks) = std::fs::read_dir(root.join("data")) else { return out };
+    for chunk in chunks.filter_map(Result::ok).map(|e| e.path()) {
+        let Ok(files) = std::fs::read_dir(&chunk) else { continue };
+        for path in files.filter_map(Result::ok).map(|e| e.path()) {
+            let index =
+                path.file_name().and_then(|n| n.to_str()).and_then(|n| n.strip_prefix("episode_")?.strip_suffix(".parquet")?.parse().ok());
+            if let Some(i) = index.filter(|i| root.join(episode_path(*i)) == path) {
+                out.insert(i, path);
+            }
+        }
+    }
+    out
+}
+
+/// The old log's whole records, by line (a line that does not read is `None`).
+fn old_log(path: &Path) -> Result<Vec<Option<EpisodeMeta>>, DatasetError> {
+    match std::fs::read_to_string(path) {
+        Ok(text) => Ok(text.lines().map(|l| serde_json::from_str(l).ok()).collect()),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(Vec::new()),
+        Err(e) => Err(io_err(path)(e)),
+    }
+}
+
+impl Store {
+    /// Rebuilds the episode log of the dataset at `root` from its episode
+    /// files, then opens it (recovering journals as a writer does).
+    ///
+    /// # Errors
+    /// When `root` is not a dataset, another process holds it, the episode
+    /// files do not run from 0 without a gap, a file does not decode, or a
+    /// file has no record to index it by (nothing is changed then).
+    pub fn repair(root: &Path) -> Result<(Self, RepairReport), DatasetError> {
+        let info_path = root.join("meta/info.json");
+        if !info_path.is_file() {
+            return Err(DatasetError::NotADataset(root.to_owned()));
+        }
+        let lock = Self::lock(root)?;
+        let text = std::fs::read_to_string(&info_path).map_err(io_err(&info_path))?;
+        let value: serde_json::Value = serde_json::from_str(&text).map_err(|e| corrupt(&info_path, e.to_string()))?;
+        check_version(&info_path, &value)?;
+        let info: Info = serde_json::from_value(value).map_err(|e| corrupt(&info_path, e.to_string()))?;
+        let log_path = root.join("meta/episodes.jsonl");
+        let old = old_log(&log_path)?;
+        let mut report = RepairReport { old_lines: old.iter().flatten().count() as u64, ..RepairReport::default() };
+        let mut records = Vec::new();
+        // A file whose removal a crash cut short is not indexed again: the
+        // open below finishes its removal.
+        let removing = |i: &u64| root.join(JOURNAL_DIR).join(leftovers::marker_name(*i)).is_file();
+        let files = episode_files(root).into_iter().filter(|(i, _)| !removing(i));
+        for (k, (i, path)) in files.enumerate() {
+            if i != k as u64 {
+                let missing = root.join(episode_path(k as u64));
+                return Err(corrupt(
+                    &missing,
+                    format!("missing, with episode {i} after it: the episode files must run from 0 without a gap"),
+                ));
+            }
+            let d = read_parquet(&path)?;
+            let n = d.frames.len() as u64;
+            let fits = |m: &EpisodeMeta| m.episode_index == i && m.length == n && info.una.scenarios.contains_key(&m.scenario);
+            let in_log = old.get(k).cloned().flatten().filter(fits);
+            let in_file = d.record.as_deref().and_then(|r| serde_json::from_str::<EpisodeMeta>(r).ok()).filter(fits);
+            let record = match (in_log, in_file) {
+                (Some(m), _) => {
+                    report.from_log += 1;
+                    m
+                }
+                (None, Some(m)) => {
+                    report.from_files += 1;
+                    let bytes = std::fs::read(&path).map_err(io_err(&path))?;
+                    EpisodeMeta { crc32: Some(crc_hex(&bytes)), ..m }
+                }
+                (None, None) => {
+                    return Err(corrupt(
+                        &path,
+                        format!(
+                            "meta/episodes.jsonl has no line for it and the file carries no record ({RECORD_KEY}: recorded by an older una): it cannot be indexed; nothing was changed"
+                        ),
+                    ));
+                }
+            };
+            records.push(record);
+        }
+        report.episodes = records.len() as u64;
+        let left = leftovers::find(root, report.episodes);
+        for p in &left.temporary {
+            std::fs::remove_file(p).map_err(io_err(p))?;
+        }
+        write_atomic(&root.join("meta/episodes_stats.jsonl"), b"")?;
+        let mut log = Vec::new();
+        for r in &records {
+            log.extend(serde_json::to_vec(r).map_err(|e| corrupt(&log_path, e.to_string()))?);
+            log.push(b'\n');
+        }
+        write_atomic(&log_path, &log)?;
+        Ok((Self::open_locked(root, lock)?, report))
+    }
+}
