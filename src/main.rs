@@ -67,12 +67,17 @@ fn reexec_tuned() {
 #[cfg(not(all(target_os = "linux", target_env = "gnu")))]
 fn reexec_tuned() {}
 
+/// The exit status a failed print ends the process with (0: none failed).
+static PRINT_FAILED: std::sync::atomic::AtomicU8 = std::sync::atomic::AtomicU8::new(0);
+
 /// A failed write to standard output or error (a full disk behind a
 /// redirect, a closed pipe) ends the process with one `error:` line and
-/// exit status 1 instead of a panic; a closed pipe (`una … | head`) ends it
-/// quietly, with the status a process killed by SIGPIPE has (141). Print
-/// macros panic on such a failure, so the panic hook tells them apart. What
-/// was committed to disk stays; an episode in progress is in its journal.
+/// exit status 1 instead of a panic's message; a closed pipe (`una … | head`)
+/// ends it quietly, with the status a process killed by SIGPIPE has (141).
+/// Print macros panic on such a failure: the hook says so and notes the
+/// status, and the panic unwinds as any does, so that what is held is let
+/// go on the way (a wheel's force set to zero, its autocentre put back,
+/// locks released) before [`main`] returns the status.
 fn exit_cleanly_on_failed_prints() {
     let default = std::panic::take_hook();
     std::panic::set_hook(Box::new(move |info| {
@@ -80,13 +85,16 @@ fn exit_cleanly_on_failed_prints() {
         let msg = payload.downcast_ref::<String>().map(String::as_str).or_else(|| payload.downcast_ref::<&str>().copied()).unwrap_or("");
         if let Some(rest) = msg.strip_prefix("failed printing to ") {
             if rest.contains("Broken pipe") || rest.contains("os error 32") {
-                std::process::exit(141);
+                PRINT_FAILED.store(141, std::sync::atomic::Ordering::SeqCst);
+                return;
             }
             let (stream, why) = rest.split_once(": ").unwrap_or((rest, ""));
             let stream = if stream == "stdout" { "standard output" } else { "standard error" };
-            // Standard error may be what failed: then nothing more can be said.
-            let _ = writeln!(std::io::stderr(), "error: cannot write to {stream}: {why}");
-            std::process::exit(1);
+            if PRINT_FAILED.swap(1, std::sync::atomic::Ordering::SeqCst) == 0 {
+                // Standard error may be what failed: then nothing more can be said.
+                let _ = writeln!(std::io::stderr(), "error: cannot write to {stream}: {why}");
+            }
+            return;
         }
         default(info);
     }));
@@ -118,12 +126,18 @@ fn main() -> ExitCode {
         tracing_subscriber::EnvFilter::new(format!("{level},wgpu=warn,wgpu_core=warn,wgpu_hal=warn,naga=warn,winit={winit}"))
     });
     tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).init();
-    match una::cli::run(cli) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
+    let run = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| una::cli::run(cli)));
+    let failed_print = PRINT_FAILED.load(std::sync::atomic::Ordering::SeqCst);
+    if failed_print != 0 {
+        return ExitCode::from(failed_print);
+    }
+    match run {
+        Ok(Ok(())) => ExitCode::SUCCESS,
+        Ok(Err(e)) => {
             let msg = format!("{e:#}").replace('\n', " ");
             eprintln!("error: {msg}");
             ExitCode::FAILURE
         }
+        Err(panic) => std::panic::resume_unwind(panic),
     }
 }

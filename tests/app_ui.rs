@@ -230,7 +230,7 @@ fn calibrate_shows_the_range_and_pedal_mode_the_wheels_driver_reports() {
         "the wheel's own range is shown"
     );
     assert!(h.query_by_label_contains("the brake shares the throttle's axis (combine_pedals = 1)").is_some(), "the pedal mode is shown");
-    assert_eq!(h.state().rotation_deg, 540.0, "the profile is saved with the wheel's range");
+    assert_eq!(h.state().rotation_deg, 540.0, "the rotation to save starts at the wheel's own range");
     for (code, value) in [(0, 32767.0), (1, 255.0), (2, 127.0), (5, 127.0)] {
         h.state_mut().observe(3, RawEvent::Axis { code, value });
     }

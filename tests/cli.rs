@@ -349,11 +349,11 @@ fn on_a_read_only_file_system_info_stats_and_validate_read_what_is_committed() {
     for what in ["info", "stats"] {
         let o = read_only(&["dataset", what, "d"]);
         assert!(o.status.success(), "{what}: {}", stderr(&o));
-        assert!(stderr(&o).contains("1 episode(s) a crash interrupted wait to be recovered"), "{what}: {}", stderr(&o));
+        assert!(stderr(&o).contains("1 journal(s) a crash left wait to be recovered"), "{what}: {}", stderr(&o));
     }
     let o = read_only(&["dataset", "validate", "d"]);
     assert!(o.status.success() && stdout(&o).contains("ok: 2 episodes"), "{}{}", stdout(&o), stderr(&o));
-    assert!(stderr(&o).contains("read-only: not recovered: 1 interrupted episode(s)"), "{}", stderr(&o));
+    assert!(stderr(&o).contains("read-only: not recovered: 1 journal(s) of interrupted episodes"), "{}", stderr(&o));
     // Writable again, validate recovers first (the journal holds no episode).
     let o = una(&["dataset", "validate", "d"], dir.path());
     assert!(o.status.success() && !dir.path().join("d/.journal/episode_000002.journal").exists(), "{}", stderr(&o));

@@ -627,6 +627,55 @@ fn a_file_no_record_indexes_is_named_and_the_repair_changes_nothing() {
 }
 
 #[test]
+fn a_removal_leaves_its_marker_before_it_changes_the_log() {
+    let dir = tempfile::tempdir().unwrap();
+    three_episodes(dir.path());
+    // The log cannot be rewritten (its temporary file's name is taken by a
+    // folder): the removal stops after its marker, before the log changes.
+    let mut store = Store::open(dir.path()).unwrap();
+    let blocker = dir.path().join("meta/episodes_stats.jsonl.tmp");
+    std::fs::create_dir(&blocker).unwrap();
+    assert!(store.remove_last().is_err());
+    drop(store);
+    assert!(dir.path().join(".journal/episode_000002.removing").is_file(), "the marker is written first");
+    std::fs::remove_dir(&blocker).unwrap();
+    // The episode is still committed: the next open keeps it and drops the marker.
+    let store = Store::open(dir.path()).unwrap();
+    assert_eq!(store.episodes().len(), 3);
+    assert!(!dir.path().join(".journal/episode_000002.removing").exists());
+    store.validate().unwrap();
+    // A marker whose own write was cut short is removed too.
+    drop(store);
+    std::fs::write(dir.path().join(".journal/episode_000002.removing.tmp"), "").unwrap();
+    let store = Store::open(dir.path()).unwrap();
+    assert!(!dir.path().join(".journal/episode_000002.removing.tmp").exists());
+    store.validate().unwrap();
+}
+
+#[test]
+fn a_commit_cut_short_under_another_index_than_its_journals_is_recovered_once() {
+    let dir = tempfile::tempdir().unwrap();
+    two_episodes_and_a_journal(dir.path());
+    // The journal of the third episode, named as a recorder that numbered
+    // it ahead of the log would (episode 5), and its Parquet file written
+    // at the index its commit gives it (2) before a crash.
+    let journals = dir.path().join(".journal");
+    std::fs::rename(journals.join("episode_000002.journal"), journals.join("episode_000005.journal")).unwrap();
+    let recovered = tempfile::tempdir().unwrap();
+    copy_dir(dir.path(), recovered.path());
+    let store = Store::open(recovered.path()).unwrap();
+    assert_eq!(store.recovery().recovered, vec![2]);
+    drop(store);
+    std::fs::copy(recovered.path().join(episode_path(2)), dir.path().join(episode_path(2))).unwrap();
+    // The file's own record names the journal's episode: it is the cut
+    // commit, made again from the journal, once.
+    let store = Store::open(dir.path()).unwrap();
+    assert_eq!(store.episodes().iter().map(|e| e.seed).collect::<Vec<_>>(), vec![1, 2, 3]);
+    assert_eq!(store.recovery().removed_files, 1);
+    store.validate().unwrap();
+}
+
+#[test]
 fn a_removal_a_crash_cut_short_is_finished_on_open() {
     let dir = tempfile::tempdir().unwrap();
     let whole = three_episodes(dir.path());

@@ -131,14 +131,15 @@ fn info(p: &PathArgs) -> anyhow::Result<()> {
 
 fn validate(p: &PathArgs) -> anyhow::Result<()> {
     let path = p.path()?;
-    let (store, report) = if read_only(path) && path.join("meta/info.json").is_file() {
+    // Only a dataset's folder is probed (the probe makes its `.lock`).
+    let (store, report) = if path.join("meta/info.json").is_file() && read_only(path) {
         // Nothing can be recovered: check what is committed, and say what waits.
         let store = Store::open_read(path)?;
         let left = store.leftovers();
         let report = store.validate_committed()?;
         if !left.is_empty() {
             eprintln!(
-                "note: {}: read-only: not recovered: {} interrupted episode(s), {} file(s) of unfinished writes, {} episode file(s) not in the index",
+                "note: {}: read-only: not recovered: {} journal(s) of interrupted episodes, {} file(s) of unfinished writes, {} episode file(s) not in the index",
                 path.display(),
                 left.journals,
                 left.temporary.len() + left.unfinished.len(),

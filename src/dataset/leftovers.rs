@@ -3,11 +3,12 @@
 //!
 //! - the temporary file of one of its own atomic writes: `X.tmp` where `X`
 //!   is a file `una` writes there (`meta/info.json`, `meta/episodes.jsonl`,
-//!   …, `data/chunk-000/episode_000004.parquet`);
+//!   …, `data/chunk-000/episode_000004.parquet`, a removal marker);
 //! - the episode file of a commit that a crash cut short: the next episode's
 //!   Parquet file while that episode's journal is still there (the journal
 //!   goes only after the episode's line is written, and it recovers the
-//!   episode);
+//!   episode), the journal named by that index or holding the episode the
+//!   file's own record names;
 //! - the episode file of a removal that a crash cut short: one whose removal
 //!   marker (`.journal/episode_N.removing`, written before the removal
 //!   starts) is still there.
@@ -65,7 +66,7 @@ impl Leftovers {
         }
         if self.journals > 0 {
             parts.push(format!(
-                "{} episode(s) a crash interrupted wait to be recovered (by `una dataset validate` or the next recording)",
+                "{} journal(s) a crash left wait to be recovered (by `una dataset validate` or the next recording)",
                 self.journals
             ));
         }
@@ -91,6 +92,25 @@ fn names(dir: &Path) -> Vec<(String, PathBuf)> {
     out
 }
 
+/// Whether a journal holds the episode whose record the episode file at
+/// `path` carries (its start time, seed and driver): the file of a commit
+/// cut short, whatever index the journal was named by.
+fn journal_holds(journals: &[(String, PathBuf)], path: &Path) -> bool {
+    let Some(record) = super::store::read_parquet(path)
+        .ok()
+        .and_then(|d| d.record)
+        .and_then(|r| serde_json::from_str::<super::schema::EpisodeMeta>(&r).ok())
+    else {
+        return false;
+    };
+    journals.iter().filter(|(n, _)| n.ends_with(".journal")).any(|(_, p)| {
+        std::fs::read(p)
+            .ok()
+            .and_then(|b| super::journal::decode(&b).begin)
+            .is_some_and(|b| b.start_time == record.start_time && b.start.seed == record.seed && b.start.driver == record.driver)
+    })
+}
+
 /// Looks, without changing anything, for what `root` holds beside its
 /// first `committed` episodes.
 #[must_use]
@@ -106,6 +126,12 @@ pub fn find(root: &Path, committed: u64) -> Leftovers {
             out.temporary.push(path);
         }
     }
+    // A removal marker's own write, cut short.
+    for (name, path) in &journals {
+        if name.strip_suffix(".tmp").is_some_and(|m| m.ends_with(".removing") && m.starts_with("episode_")) {
+            out.temporary.push(path.clone());
+        }
+    }
     for (chunk, dir) in names(&root.join("data")) {
         if !chunk.starts_with("chunk-") {
             continue;
@@ -116,7 +142,7 @@ pub fn find(root: &Path, committed: u64) -> Leftovers {
             if name.strip_suffix(".tmp").and_then(ours).is_some() {
                 out.temporary.push(path);
             } else if let Some(i) = ours(&name).filter(|i| *i >= committed) {
-                if (i == committed && journal_of(i)) || marked(i) {
+                if (i == committed && (journal_of(i) || journal_holds(&journals, &path))) || marked(i) {
                     out.unfinished.push(path);
                 } else {
                     out.unindexed.push(path);

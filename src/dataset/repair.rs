@@ -8,11 +8,14 @@
 //! metadata, under [`RECORD_KEY`]). A file with neither cannot be indexed:
 //! the repair then changes nothing and names it.
 //!
-//! Crash-safe: the stats log is emptied first (it is derived, and
-//! recomputed), then the episode log is replaced whole (the commit point),
-//! then the dataset is opened as a writer opens it, which recomputes the
-//! stats and totals and recovers any journal. A crash at any point leaves
-//! the episode files as they were, and a second repair finishes the work.
+//! Every file is checked as a reader checks it (it decodes, its rows and
+//! width fit, its CRC-32 is the one the old log recorded where it did)
+//! before anything is written; then the stats log is emptied (it is
+//! derived, and recomputed), the episode log replaced whole (the commit
+//! point), and the dataset opened as a writer opens it, which recomputes
+//! the stats and totals and recovers any journal. A crash at any point
+//! leaves the episode files as they were, and a second repair finishes the
+//! work.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -85,6 +88,7 @@ impl Store {
         let mut records = Vec::new();
         // A file whose removal a crash cut short is not indexed again: the
         // open below finishes its removal.
+        let obs_width = info.features.get("observation.state").and_then(|f| f.shape.first().copied());
         let removing = |i: &u64| root.join(JOURNAL_DIR).join(leftovers::marker_name(*i)).is_file();
         let files = episode_files(root).into_iter().filter(|(i, _)| !removing(i));
         for (k, (i, path)) in files.enumerate() {
@@ -95,10 +99,32 @@ impl Store {
                     format!("missing, with episode {i} after it: the episode files must run from 0 without a gap"),
                 ));
             }
+            // Everything a reader checks is checked before anything is
+            // written: a file the rebuilt log could not be read by is named.
+            let bytes = std::fs::read(&path).map_err(io_err(&path))?;
+            let crc = crc_hex(&bytes);
             let d = read_parquet(&path)?;
             let n = d.frames.len() as u64;
+            if let (Some(f), Some(want)) = (d.frames.first(), obs_width)
+                && i64::try_from(f.observation.len()).ok() != Some(want)
+            {
+                return Err(corrupt(
+                    &path,
+                    format!("{} observation entries, info.json says {want}; nothing was changed", f.observation.len()),
+                ));
+            }
             let fits = |m: &EpisodeMeta| m.episode_index == i && m.length == n && info.una.scenarios.contains_key(&m.scenario);
             let in_log = old.get(k).cloned().flatten().filter(fits);
+            if let Some(want) = in_log.as_ref().and_then(|m| m.crc32.clone())
+                && want != crc
+            {
+                return Err(corrupt(
+                    &path,
+                    format!(
+                        "CRC-32 {crc}, but {want} when meta/episodes.jsonl's line was committed: the file changed since, and which is right cannot be told; nothing was changed"
+                    ),
+                ));
+            }
             let in_file = d.record.as_deref().and_then(|r| serde_json::from_str::<EpisodeMeta>(r).ok()).filter(fits);
             let record = match (in_log, in_file) {
                 (Some(m), _) => {
@@ -107,8 +133,7 @@ impl Store {
                 }
                 (None, Some(m)) => {
                     report.from_files += 1;
-                    let bytes = std::fs::read(&path).map_err(io_err(&path))?;
-                    EpisodeMeta { crc32: Some(crc_hex(&bytes)), ..m }
+                    EpisodeMeta { crc32: Some(crc.clone()), ..m }
                 }
                 (None, None) => {
                     return Err(corrupt(

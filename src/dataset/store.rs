@@ -156,29 +156,37 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), DatasetError> {
 ///
 /// A symbolic link is followed: the file it names is written (aside, then
 /// renamed, beside that file), and the link stays. An output that is a
-/// character device or a FIFO (`/dev/stdout`, `/dev/null`, a pipe) is
-/// written in place, since a device cannot be replaced; a folder, a socket
-/// or a block device is refused. None of these is ever renamed over.
+/// character device or a FIFO (`/dev/null`, a pipe, `/dev/stdout` on a
+/// terminal or a pipe) is written in place, since a device cannot be
+/// replaced, and so is a regular file named through `/dev` or `/proc`
+/// (`/dev/stdout` redirected to a file: appended to); a folder, a socket or
+/// a block device is refused. None of these is ever renamed over.
 ///
 /// # Errors
 /// [`DatasetError::Io`] naming the file.
 pub fn write_atomic_with(path: &Path, write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>) -> Result<(), DatasetError> {
     use std::os::unix::fs::FileTypeExt as _;
-    let target = follow_links(path)?;
-    let path = target.as_path();
-    match std::fs::metadata(path) {
-        Ok(m) if m.file_type().is_char_device() || m.file_type().is_fifo() => {
-            let mut w = std::io::BufWriter::new(File::options().write(true).open(path).map_err(io_err(path))?);
-            return write(&mut w).and_then(|()| w.flush()).map_err(io_err(path));
-        }
+    // What the path names in the end, as the kernel follows it (links into
+    // /proc, such as /dev/stdout's, included).
+    let in_place = match std::fs::metadata(path) {
+        Ok(m) if m.file_type().is_char_device() || m.file_type().is_fifo() => true,
         Ok(m) if !m.is_file() => {
             return Err(DatasetError::Io {
                 path: path.to_owned(),
                 message: "not a regular file (a folder, a socket or a block device): refused as an output".into(),
             });
         }
-        _ => {}
+        // A regular file behind /dev/stdout or /dev/fd/N (a redirect): it
+        // is the shell's, written where it stands (appended, as `>>` does).
+        Ok(_) => path.starts_with("/dev") || path.starts_with("/proc"),
+        Err(_) => false,
+    };
+    if in_place {
+        let mut w = std::io::BufWriter::new(File::options().append(true).open(path).map_err(io_err(path))?);
+        return write(&mut w).and_then(|()| w.flush()).map_err(io_err(path));
     }
+    let target = follow_links(path)?;
+    let path = target.as_path();
     let dir = folder_of(path);
     std::fs::create_dir_all(dir).map_err(io_err(dir))?;
     let mut tmp = path.as_os_str().to_owned();
@@ -850,8 +858,11 @@ impl Store {
         for path in paths {
             let bytes = std::fs::read(&path).map_err(io_err(&path))?;
             let c = journal::decode(&bytes);
+            // Its episode was committed (under whatever index: a recorder
+            // that numbered it ahead of the log, a repair that indexed its
+            // file): the same start, seed and driver.
             let committed = c.begin.as_ref().is_some_and(|b| {
-                self.episodes.iter().any(|e| e.episode_index == b.episode_index && e.start_time == b.start_time && e.seed == b.start.seed)
+                self.episodes.iter().any(|e| e.start_time == b.start_time && e.seed == b.start.seed && e.driver == b.start.driver)
             });
             match c.begin {
                 Some(begin) if !committed && !c.frames.is_empty() => {

@@ -125,9 +125,14 @@ pub struct Demonstrations {
 /// # Errors
 /// When the dataset cannot be opened or read, or holds no matching frame.
 pub fn read_demonstrations(path: &Path, drivers: &[String], validation_every: usize) -> Result<Demonstrations, DatasetError> {
-    let store = Store::open_read(path)?;
-    // Episode files the log lost would be left out without a word.
-    let left = store.leftovers();
+    let mut store = Store::open_read(path)?;
+    // Episode files the log lost would be left out without a word. (One
+    // that a recording committed between the two looks, read again.)
+    let mut left = store.leftovers();
+    if !left.unindexed.is_empty() {
+        store = Store::open_read(path)?;
+        left = store.leftovers();
+    }
     if let Some(first) = left.unindexed.first() {
         return Err(DatasetError::Unindexed { root: path.to_owned(), count: left.unindexed.len(), first: first.clone() });
     }
@@ -186,6 +191,23 @@ pub fn read_demonstrations(path: &Path, drivers: &[String], validation_every: us
 
 /// Where [`HumanModel::save`] writes new weights before its commit.
 const NEXT_WEIGHTS: &str = "model.next.bpk";
+
+/// Finishes a save of a model in `dir` that a crash cut short after its
+/// commit: where `meta.json`'s CRC-32 is `model.next.bpk`'s, that file is
+/// renamed over `model.bpk`. Nothing to do otherwise.
+fn finish_save(dir: &Path) -> Result<(), String> {
+    let next = dir.join(NEXT_WEIGHTS);
+    let Ok(weights) = std::fs::read(&next) else { return Ok(()) };
+    let crc = crate::config::read_text_file(&dir.join("meta.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .and_then(|m| m["model_crc32"].as_u64());
+    if crc == Some(u64::from(crc32fast::hash(&weights))) {
+        std::fs::rename(&next, dir.join("model.bpk")).map_err(|e| e.to_string())?;
+        crate::dataset::store::sync_dir(dir).map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
 
 /// `meta.json` of a saved human model.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -471,6 +493,9 @@ impl HumanModel {
         let err = |p: &Path, m: String| HumanModelError::File { path: p.to_owned(), message: m };
         std::fs::create_dir_all(dir).map_err(|e| err(dir, e.to_string()))?;
         let (model, next) = (dir.join("model.bpk"), dir.join(NEXT_WEIGHTS));
+        // An earlier save cut short after its commit is finished first:
+        // its weights are the model until this one's commit.
+        finish_save(dir).map_err(|m| err(&next, m))?;
         self.net.clone().save_file(&next).map_err(|e| err(&next, e.to_string()))?;
         let weights = std::fs::read(&next).map_err(|e| err(&next, e.to_string()))?;
         std::fs::File::open(&next).and_then(|f| f.sync_all()).map_err(|e| err(&next, e.to_string()))?;
@@ -531,15 +556,14 @@ impl HumanModel {
         // from its file).
         m.net = match meta.model_crc32 {
             Some(crc) => {
-                let mut weights = std::fs::read(&model).map_err(|e| err(&model, e.to_string()))?;
                 // A save cut short after its commit: its weights are whole
-                // beside the old ones.
-                if crc32fast::hash(&weights) != crc
-                    && let Ok(next) = std::fs::read(dir.join(NEXT_WEIGHTS))
-                    && crc32fast::hash(&next) == crc
-                {
-                    weights = next;
-                }
+                // beside the old ones (or alone, for a first save).
+                let weights = match (std::fs::read(&model), std::fs::read(dir.join(NEXT_WEIGHTS))) {
+                    (Ok(w), Ok(next)) if crc32fast::hash(&w) != crc && crc32fast::hash(&next) == crc => next,
+                    (Ok(w), _) => w,
+                    (Err(_), Ok(next)) if crc32fast::hash(&next) == crc => next,
+                    (Err(e), _) => return Err(err(&model, e.to_string())),
+                };
                 if crc32fast::hash(&weights) != crc {
                     return Err(err(
                         &model,
@@ -753,10 +777,34 @@ mod tests {
         // Cut short after its commit (meta.json replaced): the new one loads.
         std::fs::copy(db.path().join("meta.json"), da.path().join("meta.json")).expect("copy");
         assert_eq!(predicts(da.path()), b.predict(&obs, 1));
-        // And the next save finishes the swap.
-        b.save(da.path()).expect("save");
-        assert_eq!(predicts(da.path()), b.predict(&obs, 1));
+        // A later save first finishes that swap, so that a crash of its own
+        // before its commit leaves the committed model whole.
+        finish_save(da.path()).expect("finish");
         assert!(!da.path().join(NEXT_WEIGHTS).exists());
+        assert_eq!(std::fs::read(da.path().join("model.bpk")).expect("model"), std::fs::read(db.path().join("model.bpk")).expect("b"));
+        assert_eq!(predicts(da.path()), b.predict(&obs, 1));
+        // A first save cut short after its commit: no model.bpk yet.
+        let dc = tempfile::tempdir().expect("temp dir");
+        b.save(dc.path()).expect("save");
+        std::fs::rename(dc.path().join("model.bpk"), dc.path().join(NEXT_WEIGHTS)).expect("rename");
+        assert_eq!(predicts(dc.path()), b.predict(&obs, 1));
+        // Two saves in a row, the second cut short before its commit: the
+        // first one stays what loads.
+        let (dd, de) = (tempfile::tempdir().expect("temp dir"), tempfile::tempdir().expect("temp dir"));
+        let c = HumanModel::new(4, &names, "layout", fit(3), &device);
+        c.save(de.path()).expect("save");
+        a.save(dd.path()).expect("save");
+        b.save(dd.path()).expect("save");
+        std::fs::copy(de.path().join("model.bpk"), dd.path().join(NEXT_WEIGHTS)).expect("copy");
+        assert_eq!(predicts(dd.path()), b.predict(&obs, 1));
+        assert_ne!(c.predict(&obs, 1), b.predict(&obs, 1));
+        // A save whose commit fails (meta.json cannot be replaced: its
+        // temporary file's name is taken by a folder) leaves the old model
+        // whole: its weights are written aside, not over model.bpk.
+        std::fs::create_dir(dd.path().join("meta.json.tmp")).expect("mkdir");
+        assert!(c.save(dd.path()).is_err());
+        assert_eq!(std::fs::read(dd.path().join("model.bpk")).expect("model"), std::fs::read(db.path().join("model.bpk")).expect("b"));
+        assert_eq!(predicts(dd.path()), b.predict(&obs, 1));
     }
 
     #[test]

@@ -15,14 +15,16 @@ pub fn memory_total_bytes() -> Option<u64> {
 /// A floor of the bytes a run with these sizes holds, so that it never
 /// refuses a run that fits: ten `hidden × hidden` matrices (the second
 /// layers of the actor and the twin critics, each with Adam's two moments,
-/// and of the critics' targets: eleven), four `batch × components × hidden`
-/// activations (the actor loss's critic passes over every component's
-/// actions), and the replay buffer's `capacity` transitions of at least
-/// 2 × 24 + 4 floats.
+/// and of the critics' targets: eleven); per sample of a batch and per
+/// mixture component, `100 + 8 × hidden` floats of the update's inputs,
+/// activations and their gradients; and the replay buffer's `capacity`
+/// transitions of at least 2 × 24 + 4 floats. Measured peaks are 1.7–2.1×
+/// it where the batch dominates, more where the process's own 100 MB does
+/// (`docs/benchmarks.md`, "Memory").
 #[must_use]
 pub fn memory_floor_bytes(hidden: usize, batch: usize, components: usize, replay_capacity: usize) -> f64 {
     let (h, b, k, r) = (hidden as f64, batch as f64, components as f64, replay_capacity as f64);
-    4.0 * (10.0 * h * h + 4.0 * b * k * h + 52.0 * r)
+    4.0 * (10.0 * h * h + b * k * (100.0 + 8.0 * h) + 52.0 * r)
 }
 
 /// Bytes as GiB.
