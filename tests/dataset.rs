@@ -662,7 +662,7 @@ fn a_commit_cut_short_under_another_index_than_its_journals_is_recovered_once() 
     let journals = dir.path().join(".journal");
     std::fs::rename(journals.join("episode_000002.journal"), journals.join("episode_000005.journal")).unwrap();
     let recovered = tempfile::tempdir().unwrap();
-    copy_dir(dir.path(), recovered.path());
+    common::copy_dir(dir.path(), recovered.path());
     let store = Store::open(recovered.path()).unwrap();
     assert_eq!(store.recovery().recovered, vec![2]);
     drop(store);
@@ -823,24 +823,11 @@ fn a_cut_line_without_a_journal_is_an_error_and_a_whole_one_without_its_newline_
     assert_eq!(std::fs::read(&path).unwrap(), whole);
 }
 
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for entry in std::fs::read_dir(from).unwrap() {
-        let entry = entry.unwrap();
-        let target = to.join(entry.file_name());
-        if entry.file_type().unwrap().is_dir() {
-            copy_dir(&entry.path(), &target);
-        } else {
-            std::fs::copy(entry.path(), target).unwrap();
-        }
-    }
-}
-
 #[test]
 fn the_shipped_sample_validates_and_is_reproduced_by_its_recording_command() {
     let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/demos-sample");
     let dir = tempfile::tempdir().unwrap();
-    copy_dir(&shipped, dir.path());
+    common::copy_dir(&shipped, dir.path());
     let store = Store::open(dir.path()).unwrap();
     let report = store.validate().unwrap();
     assert_eq!(report.episodes, 10);

@@ -106,19 +106,6 @@ fn una(dir: &Path, args: &[&str]) {
     assert!(o.status.success(), "una {args:?}: {}", String::from_utf8_lossy(&o.stderr));
 }
 
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for entry in std::fs::read_dir(from).unwrap() {
-        let entry = entry.unwrap();
-        let target = to.join(entry.file_name());
-        if entry.file_type().unwrap().is_dir() {
-            copy_dir(&entry.path(), &target);
-        } else {
-            std::fs::copy(entry.path(), target).unwrap();
-        }
-    }
-}
-
 /// What the cases start from: a two-episode dataset, a fitted human model
 /// and a short sac run with its checkpoint.
 struct Fixtures {
@@ -138,7 +125,7 @@ impl Fixtures {
 
     /// Copies fixture `name` into the case's folder.
     fn into(&self, case: &Case, name: &str) {
-        copy_dir(&self.dir.path().join(name), &case.path(name));
+        common::copy_dir(&self.dir.path().join(name), &case.path(name));
     }
 }
 

@@ -185,3 +185,17 @@ pub fn file_bytes(root: &Path) -> std::collections::BTreeMap<PathBuf, Vec<u8>> {
     };
     files_under(root).into_iter().map(|p| (p.clone(), bytes(&p))).collect()
 }
+
+/// Copies the folder `from` to `to`, recursively.
+pub fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).expect("mkdir");
+    for entry in std::fs::read_dir(from).expect("read_dir") {
+        let entry = entry.expect("entry");
+        let target = to.join(entry.file_name());
+        if entry.file_type().expect("file type").is_dir() {
+            copy_dir(&entry.path(), &target);
+        } else {
+            std::fs::copy(entry.path(), target).expect("copy");
+        }
+    }
+}
