@@ -1010,6 +1010,20 @@ fn outputs_that_are_not_regular_files_are_never_replaced_and_failed_prints_are_o
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(std::fs::symlink_metadata(dir.path().join("link.csv")).expect("link").file_type().is_symlink());
     assert!(std::fs::read_to_string(dir.path().join("real.csv")).expect("real.csv").starts_with("scenario,"));
+    // A FIFO is written in place, for the reader at its other end.
+    let fifo = dir.path().join("trace.fifo");
+    assert!(Command::new("mkfifo").arg(&fifo).status().expect("mkfifo").success());
+    // (The reader writes to a file: a pipe back to this test would fill
+    // and stop it reading.)
+    let got = std::fs::File::create(dir.path().join("got.csv")).expect("create");
+    let mut reader = Command::new("cat").arg(&fifo).stdout(got).spawn().expect("cat");
+    std::fs::remove_dir_all(dir.path().join("s")).ok();
+    let o = sim("trace.fifo");
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(reader.wait().expect("cat ends").success());
+    let read = std::fs::read_to_string(dir.path().join("got.csv")).expect("got.csv");
+    assert!(read.starts_with("scenario,") && read.lines().count() > 100, "the reader got the trace");
+    assert!(std::fs::metadata(&fifo).expect("fifo").file_type().is_fifo(), "still a FIFO");
     // A folder is refused.
     std::fs::create_dir(dir.path().join("folder.csv")).expect("mkdir");
     std::fs::remove_dir_all(dir.path().join("s")).ok();

@@ -155,6 +155,22 @@ fn dataset_cases(fx: &Fixtures) -> Vec<Case> {
         ("an episode index out of order", |d| edit_line(d, "/episode_index", 7.into()), "episodes.jsonl", "episodes.jsonl"),
     ];
     let mut out = Vec::new();
+    // Frames narrower or wider than info.json says, in a file whose line
+    // holds its CRC-32 (refused as changed) and in one whose does not (as
+    // an older una wrote them: refused by its width).
+    for (what, width) in [("narrow", 23usize), ("wide", 25)] {
+        for crc in [true, false] {
+            let needle = if crc { "the file changed since" } else { "observation entries, info.json says 24" };
+            let name = format!("fit-human: {what} frames ({width}), {}", if crc { "with its CRC-32" } else { "no CRC-32" });
+            let case = Case::new(name, &["fit-human", "--demos", "demos", "--max-epochs", "1", "--out", "h2"], needle).owning(&["h2"]);
+            fx.into(&case, "demos");
+            reshape(&case.path(EP0), width);
+            if !crc {
+                forget_crcs(&case.path("demos/meta/episodes.jsonl"));
+            }
+            out.push(case);
+        }
+    }
     for (what, damage, validate, fit) in damages {
         let case = Case::new(format!("validate: {what}"), &["dataset", "validate", "demos"], validate);
         fx.into(&case, "demos");
@@ -171,6 +187,39 @@ fn dataset_cases(fx: &Fixtures) -> Vec<Case> {
 
 /// The first episode file of the fixture dataset, from a case's folder.
 const EP0: &str = "demos/data/chunk-000/episode_000000.parquet";
+
+/// Rewrites an episode file with every observation `width` wide.
+fn reshape(path: &Path, width: usize) {
+    let d = una::dataset::store::read_parquet(path).unwrap();
+    let ix = una::dataset::parquet_io::EpisodeIndices {
+        episode_index: d.episode_index[0] as u64,
+        first_index: d.index[0] as u64,
+        task_index: d.task_index[0] as u64,
+    };
+    let frames: Vec<una::dataset::Frame> = d
+        .frames
+        .into_iter()
+        .map(|mut f| {
+            f.observation.resize(width, 0.5);
+            f
+        })
+        .collect();
+    std::fs::write(path, una::dataset::parquet_io::encode_parquet(&frames, ix, d.record.as_deref()).unwrap()).unwrap();
+}
+
+/// Takes the CRC-32s out of an episode log, as an older una wrote it.
+fn forget_crcs(log: &Path) {
+    let lines: Vec<String> = std::fs::read_to_string(log)
+        .unwrap()
+        .lines()
+        .map(|l| {
+            let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
+            v.as_object_mut().unwrap().remove("crc32");
+            v.to_string()
+        })
+        .collect();
+    std::fs::write(log, lines.join("\n") + "\n").unwrap();
+}
 
 fn cut(path: &Path, part: usize) {
     let bytes = std::fs::read(path).unwrap();
@@ -359,5 +408,5 @@ fn every_hostile_input_is_a_one_line_error_that_changes_nothing_it_does_not_own(
     let failures: Vec<String> = cases.into_iter().filter_map(Case::check).collect();
     assert!(failures.is_empty(), "{} of {total} cases failed:\n{}", failures.len(), failures.join("\n"));
     // The suite's size, as the README's Tests section counts it.
-    assert_eq!(total, 618, "update the count in the README's Tests section");
+    assert_eq!(total, 622, "update the count in the README's Tests section");
 }

@@ -8,7 +8,8 @@
 //! request on to its runs (SIGTERM), which then only ever checkpoint: a
 //! second signal ends the experiment, and its runs end with it (they are
 //! tied to it, [`super::experiment::PARENT_ENV`]), so that a run is never
-//! killed halfway through the checkpoint the first signal asked for.
+//! killed halfway through the checkpoint the first signal asked for, nor
+//! after it, before it has said where the checkpoint is.
 //!
 //! Once a handler has been installed it stays installed (signal-hook cannot
 //! give a signal its default action back), so each signal also gets, on the
@@ -32,6 +33,7 @@ use signal_hook::consts::{SIGINT, SIGTERM};
 pub struct Interrupt {
     flag: Arc<AtomicBool>,
     ids: Vec<SigId>,
+    under_experiment: bool,
 }
 
 impl Interrupt {
@@ -64,7 +66,7 @@ impl Interrupt {
             }
             ids.push(signal_hook::flag::register(sig, Arc::clone(&flag))?);
         }
-        Ok(Self { flag, ids })
+        Ok(Self { flag, ids, under_experiment })
     }
 
     /// Whether a signal has asked to stop.
@@ -78,7 +80,12 @@ impl Drop for Interrupt {
     fn drop(&mut self) {
         let mut armed = ARMED.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
         *armed = armed.saturating_sub(1);
-        if *armed == 0 {
+        // A run of an experiment that was asked to stop is on its way out
+        // with its checkpoint written: the experiment passes the request
+        // on as well, and that repeat must not kill the run before it has
+        // said so (its last line is what the experiment reports).
+        let leaving = self.under_experiment && self.flag.load(Ordering::SeqCst);
+        if *armed == 0 && !leaving {
             // Before the actions go: a signal meanwhile ends the process
             // rather than being lost.
             disarmed().store(true, Ordering::SeqCst);
