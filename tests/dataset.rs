@@ -360,7 +360,7 @@ fn corrupt_inputs_are_typed_errors_naming_the_file() {
 
     // A file that decodes but holds NaN, or the wrong rows (in a dataset
     // whose log holds no CRC-32, which would refuse any changed file first).
-    forget_crcs(dir.path());
+    common::forget_crcs(dir.path());
     let mut frames = vec![Frame { observation: vec![0.0; 24], intervention: true, action_human: Some([0.0; 2]), ..Frame::default() }; 3];
     frames[1].observation[3] = f32::NAN;
     frames[2].truncated = true;
@@ -452,21 +452,6 @@ fn a_crash_between_commit_steps_is_repaired_on_open() {
     store.validate().unwrap();
 }
 
-/// Takes the CRC-32s out of the log, as an older una wrote it.
-fn forget_crcs(dir: &Path) {
-    let log = dir.join("meta/episodes.jsonl");
-    let text = std::fs::read_to_string(&log).unwrap();
-    let without: Vec<String> = text
-        .lines()
-        .map(|l| {
-            let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
-            v.as_object_mut().unwrap().remove("crc32");
-            v.to_string()
-        })
-        .collect();
-    std::fs::write(&log, without.join("\n") + "\n").unwrap();
-}
-
 #[test]
 fn validate_sees_flipped_bytes_nulls_a_zero_rate_and_lengths_that_wrap() {
     // 64 bytes flipped inside episode 1's data: the CRC-32 the log
@@ -487,7 +472,7 @@ fn validate_sees_flipped_bytes_nulls_a_zero_rate_and_lengths_that_wrap() {
     // file that carries no CRC (as an older una wrote them).
     let dir = tempfile::tempdir().unwrap();
     small_dataset(dir.path());
-    forget_crcs(dir.path());
+    common::forget_crcs(dir.path());
     let script = r#"
 import sys, pyarrow as pa, pyarrow.parquet as pq
 p = sys.argv[1]
@@ -542,7 +527,7 @@ fn an_episode_of_another_width_than_info_json_is_named_not_read() {
     let err = Store::open_read(dir.path()).unwrap().read_episode(1).unwrap_err().to_string();
     assert!(err.contains("episode_000001.parquet") && err.contains("the file changed since"), "{err}");
     // Without (as an older una wrote it), its width is.
-    forget_crcs(dir.path());
+    common::forget_crcs(dir.path());
     let store = Store::open_read(dir.path()).unwrap();
     for err in [store.human_frames(1).unwrap_err(), store.read_episode(1).unwrap_err()] {
         let err = err.to_string();

@@ -166,7 +166,7 @@ fn dataset_cases(fx: &Fixtures) -> Vec<Case> {
             fx.into(&case, "demos");
             reshape(&case.path(EP0), width);
             if !crc {
-                forget_crcs(&case.path("demos/meta/episodes.jsonl"));
+                common::forget_crcs(&case.path("demos"));
             }
             out.push(case);
         }
@@ -205,20 +205,6 @@ fn reshape(path: &Path, width: usize) {
         })
         .collect();
     std::fs::write(path, una::dataset::parquet_io::encode_parquet(&frames, ix, d.record.as_deref()).unwrap()).unwrap();
-}
-
-/// Takes the CRC-32s out of an episode log, as an older una wrote it.
-fn forget_crcs(log: &Path) {
-    let lines: Vec<String> = std::fs::read_to_string(log)
-        .unwrap()
-        .lines()
-        .map(|l| {
-            let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
-            v.as_object_mut().unwrap().remove("crc32");
-            v.to_string()
-        })
-        .collect();
-    std::fs::write(log, lines.join("\n") + "\n").unwrap();
 }
 
 fn cut(path: &Path, part: usize) {

@@ -89,10 +89,10 @@ pub fn run(assets: &Assets, a: &RecordArgs) -> anyhow::Result<()> {
     anyhow::ensure!(a.headless, "interactive recording at a wheel is `una drive`; pass --headless to record the scripted drivers");
     anyhow::ensure!(a.episodes > 0, "--episodes must be at least 1");
     if let Some(s) = a.speed {
-        let shown = if (1e-4..1e9).contains(&s.abs()) { s.to_string() } else { format!("{s:e}") };
         anyhow::ensure!(
             s.is_finite() && (0.01..=1000.0).contains(&s),
-            "--speed {shown} must be in 0.01 … 1000 (simulated seconds per second)"
+            "--speed {} must be in 0.01 … 1000 (simulated seconds per second)",
+            crate::sim::world::show_number(s)
         );
     }
     let tasks = a.scenarios.names().iter().map(|s| assets.task(s)).collect::<Result<Vec<_>, _>>()?;

@@ -80,8 +80,12 @@ pub fn marker_name(episode_index: u64) -> String {
     format!("episode_{episode_index:06}.removing")
 }
 
-fn episode_number(name: &str) -> Option<u64> {
-    name.strip_prefix("episode_")?.strip_suffix(".parquet")?.parse().ok()
+/// The index of the episode file at `path` when `path` is the very name
+/// `una` gives that episode's file (its own chunk, six digits).
+pub(super) fn episode_index(root: &Path, path: &Path) -> Option<u64> {
+    let name = path.file_name()?.to_str()?;
+    let i = name.strip_prefix("episode_")?.strip_suffix(".parquet")?.parse().ok()?;
+    (root.join(episode_path(i)) == path).then_some(i)
 }
 
 fn names(dir: &Path) -> Vec<(String, PathBuf)> {
@@ -137,8 +141,7 @@ pub fn find(root: &Path, committed: u64) -> Leftovers {
             continue;
         }
         for (name, path) in names(&dir) {
-            // Only the names una gives: the episode's own chunk, six digits.
-            let ours = |file: &str| episode_number(file).filter(|i| root.join(episode_path(*i)) == dir.join(file));
+            let ours = |file: &str| episode_index(root, &dir.join(file));
             if name.strip_suffix(".tmp").and_then(ours).is_some() {
                 out.temporary.push(path);
             } else if let Some(i) = ours(&name).filter(|i| *i >= committed) {

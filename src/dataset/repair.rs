@@ -23,7 +23,7 @@ use std::path::{Path, PathBuf};
 use super::leftovers;
 use super::parquet_io::RECORD_KEY;
 use super::schema::{EpisodeMeta, Info, episode_path};
-use super::store::{DatasetError, JOURNAL_DIR, Store, check_version, corrupt, crc_hex, io_err, read_parquet, write_atomic};
+use super::store::{DatasetError, JOURNAL_DIR, Store, check_version, corrupt, crc_hex, decode_parquet_file, io_err, write_atomic};
 
 /// What a repair did.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
@@ -45,9 +45,7 @@ fn episode_files(root: &Path) -> BTreeMap<u64, PathBuf> {
     for chunk in chunks.filter_map(Result::ok).map(|e| e.path()) {
         let Ok(files) = std::fs::read_dir(&chunk) else { continue };
         for path in files.filter_map(Result::ok).map(|e| e.path()) {
-            let index =
-                path.file_name().and_then(|n| n.to_str()).and_then(|n| n.strip_prefix("episode_")?.strip_suffix(".parquet")?.parse().ok());
-            if let Some(i) = index.filter(|i| root.join(episode_path(*i)) == path) {
+            if let Some(i) = leftovers::episode_index(root, &path) {
                 out.insert(i, path);
             }
         }
@@ -103,7 +101,7 @@ impl Store {
             // written: a file the rebuilt log could not be read by is named.
             let bytes = std::fs::read(&path).map_err(io_err(&path))?;
             let crc = crc_hex(&bytes);
-            let d = read_parquet(&path)?;
+            let d = decode_parquet_file(&path, bytes)?;
             let n = d.frames.len() as u64;
             if let (Some(f), Some(want)) = (d.frames.first(), obs_width)
                 && i64::try_from(f.observation.len()).ok() != Some(want)

@@ -967,7 +967,7 @@ pub fn read_parquet(path: &Path) -> Result<DecodedEpisode, DatasetError> {
 }
 
 /// Decodes the bytes of the Parquet episode file at `path`.
-fn decode_parquet_file(path: &Path, bytes: Vec<u8>) -> Result<DecodedEpisode, DatasetError> {
+pub(super) fn decode_parquet_file(path: &Path, bytes: Vec<u8>) -> Result<DecodedEpisode, DatasetError> {
     // The Parquet reader may panic on some malformed inputs; contain that to
     // a typed error naming the file.
     let decoded = std::panic::catch_unwind(|| decode_parquet(bytes::Bytes::from(bytes)))

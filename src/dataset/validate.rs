@@ -22,7 +22,8 @@ pub struct ValidationReport {
 const OUTCOMES: [&str; 5] = ["success", "collision", "off-road", "timeout", "interrupted"];
 
 impl Store {
-    /// Checks meta against itself and every episode file against meta:
+    /// Checks meta against itself and every episode file against meta (the
+    /// open already refused `fps` 0 and lengths that wrap the totals):
     /// versions (checked on open), contiguous indices, counts, schema, task
     /// indices, no NaN or infinity, a terminal flag on each last frame.
     ///
@@ -48,12 +49,6 @@ impl Store {
         let info_path = root.join("meta/info.json");
         let bad = |path: &std::path::Path, message: String| DatasetError::Corrupt { path: path.to_owned(), message };
         let episodes = self.episodes();
-        if info.fps < 1 {
-            return Err(bad(&info_path, format!("fps {}: a dataset runs at 1 frame per second or more", info.fps)));
-        }
-        if episodes.iter().try_fold(0u64, |a, e| a.checked_add(e.length)).is_none() {
-            return Err(bad(&meta_path, "the episodes' lengths add up past 2^64: a length is corrupt".into()));
-        }
         if info.total_episodes != episodes.len() as u64 {
             return Err(bad(&info_path, format!("total_episodes {} but {} episodes", info.total_episodes, episodes.len())));
         }

@@ -86,7 +86,8 @@ fn check_s(town: &Town, road: usize, s_m: f64, what: &str) -> Result<(), Scenari
 
 /// A number as a message shows it: huge and tiny ones in exponent form
 /// (`1e308`, not 309 digits).
-fn show(v: f64) -> String {
+#[must_use]
+pub fn show_number(v: f64) -> String {
     if v != 0.0 && !(1e-4..1e9).contains(&v.abs()) { format!("{v:e}") } else { format!("{v}") }
 }
 
@@ -108,7 +109,7 @@ fn check_numbers(sc: &Scenario) -> Result<(), ScenarioError> {
     // can overflow the simulation or make it loop for ever.
     let at_most = |v: f64, max: f64, what: &str| {
         at_least_0(v, what)?;
-        if v <= max { Ok(()) } else { Err(ScenarioError::Invalid(format!("{what} = {} is more than {max}", show(v)))) }
+        if v <= max { Ok(()) } else { Err(ScenarioError::Invalid(format!("{what} = {} is more than {max}", show_number(v)))) }
     };
     let st = &sc.start;
     at_most(st.speed_mps, MAX_SPEED_MPS, "start.speed_mps")?;
@@ -142,7 +143,7 @@ fn check_numbers(sc: &Scenario) -> Result<(), ScenarioError> {
     at_most(sc.target.radius_m, 1000.0, "target.radius_m")?;
     let margin = sc.termination.off_road_margin_m;
     if margin.abs() > 100.0 {
-        return Err(ScenarioError::Invalid(format!("termination.off_road_margin_m = {} is beyond ±100", show(margin))));
+        return Err(ScenarioError::Invalid(format!("termination.off_road_margin_m = {} is beyond ±100", show_number(margin))));
     }
     // Every reward number, by name: JSON writes a NaN or infinite one as null.
     if let Ok(serde_json::Value::Object(fields)) = serde_json::to_value(sc.reward) {

@@ -199,3 +199,20 @@ pub fn copy_dir(from: &Path, to: &Path) {
         }
     }
 }
+
+/// Takes the CRC-32s out of a dataset's episode log, as an older una wrote it.
+pub fn forget_crcs(dataset: &Path) {
+    let log = dataset.join("meta/episodes.jsonl");
+    let lines: Vec<String> = std::fs::read_to_string(&log)
+        .expect("read the log")
+        .lines()
+        .map(|l| {
+            let mut v: serde_json::Value = serde_json::from_str(l).expect("a log line");
+            if let Some(o) = v.as_object_mut() {
+                o.remove("crc32");
+            }
+            v.to_string()
+        })
+        .collect();
+    std::fs::write(&log, lines.join("\n") + "\n").expect("write the log");
+}
