@@ -1,8 +1,10 @@
-//! The methods of the paper and their settings (SPEC.md "Baselines"):
-//! which actor, which arbitration, which uncertainty estimator.
+//! The methods of the paper by name, and their settings (SPEC.md
+//! "Baselines"): which actor, which arbitration, which uncertainty
+//! estimator. What each method does is in [`super::methods`].
 
 use serde::{Deserialize, Serialize};
 
+use super::methods::rule;
 use super::mixture::SigmaHConfig;
 
 /// A training method (`una train --method …`).
@@ -61,25 +63,19 @@ impl Method {
     /// Whether it computes σ_h from a return-variance estimator.
     #[must_use]
     pub fn uses_uncertainty(self) -> bool {
-        matches!(self, Self::UnaSac | Self::UnaK1 | Self::UlaSac)
+        rule(self).uses_uncertainty()
     }
 
     /// Whether its actor (and critics) see `(s, a_h)`.
     #[must_use]
     pub fn augments_state(self) -> bool {
-        matches!(self, Self::HilSac | Self::RplSac)
-    }
-
-    /// Whether it arbitrates by the product of densities.
-    #[must_use]
-    pub fn is_una(self) -> bool {
-        matches!(self, Self::UnaSac | Self::UnaK1)
+        rule(self).augments_state()
     }
 
     /// Mixture components of its actor.
     #[must_use]
     pub fn components(self, cfg: &SharedControlConfig) -> usize {
-        if self == Self::UnaSac { cfg.components.max(1) } else { 1 }
+        rule(self).components(cfg)
     }
 }
 

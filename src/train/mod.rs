@@ -4,8 +4,12 @@
 //! - [`mixture`]: the densities of shared control (mixture, human Gaussian,
 //!   their product, σ_h) on tensors;
 //! - [`nets`]: actor, critics, temperatures;
-//! - [`method`]: the methods and their settings;
-//! - [`agent`]: one agent for every method (acting and updates);
+//! - [`method`]: the methods' names and settings;
+//! - [`losses`]: SAC's and UNA-SAC's losses as pure functions, by equation;
+//! - [`estimator`]: the return-variance estimators, σ_h and `V̄_h`;
+//! - [`methods`]: what each method changes in the SAC core, one module each;
+//! - [`agent`]: one agent for every method (acting, the update's schedule);
+//! - [`threads`], [`ops`]: the update's helper thread, small tensor helpers;
 //! - [`replay`], [`trainer`], [`checkpoint`]: the training run;
 //! - [`rollout`]: one evaluation episode (training-time evaluation, `una eval`);
 //! - [`human`]: the learned human model π_φ;
@@ -15,14 +19,19 @@ pub mod agent;
 pub mod checkpoint;
 pub mod codrive;
 pub mod device;
+pub mod estimator;
 pub mod human;
+pub mod losses;
 pub mod method;
+pub mod methods;
 pub mod mixture;
 pub mod nets;
+mod ops;
 pub mod replay;
 pub mod rollout;
 pub mod sac;
 pub mod sizes;
+mod threads;
 pub mod trainer;
 
 pub use agent::{ActOptions, Acted, Agent, HumanSource};

@@ -1,7 +1,12 @@
 //! The human model π_φ (SPEC.md "Human model", Eq. 45–47): an MLP of the
 //! actor's shape whose output `tanh(mean)` is the human's action, fitted by
 //! minimising `E‖a_h − π_φ(s)‖²` on demonstrations, and updated
-//! incrementally with new frames (online corrections).
+//! incrementally with new frames (online corrections). The frames it is
+//! fitted on are read in `data.rs`.
+
+mod data;
+#[cfg(test)]
+mod tests;
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -14,8 +19,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+pub use self::data::{Demonstrations, HumanFrames, read_demonstrations};
 use super::nets::GaussianActor;
-use crate::dataset::{DatasetError, Store};
 use crate::drivers::Policy;
 
 /// Name of the model format.
@@ -65,128 +70,6 @@ impl Default for HumanFitConfig {
             masked_inputs: vec!["previous_longitudinal".into()],
         }
     }
-}
-
-/// Frames for fitting: observations and the human's actions, flat.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct HumanFrames {
-    /// `[n, obs_dim]`.
-    pub obs: Vec<f32>,
-    /// `[n, 2]`.
-    pub action: Vec<f32>,
-    /// Driver of each frame (index into the driver list).
-    pub driver: Vec<usize>,
-}
-
-impl HumanFrames {
-    /// Frames held.
-    #[must_use]
-    pub fn len(&self) -> usize {
-        self.driver.len()
-    }
-
-    /// Whether none are held.
-    #[must_use]
-    pub fn is_empty(&self) -> bool {
-        self.driver.is_empty()
-    }
-
-    fn push_from(&mut self, other: &Self, i: usize, obs_dim: usize) {
-        self.obs.extend_from_slice(&other.obs[i * obs_dim..(i + 1) * obs_dim]);
-        self.action.extend_from_slice(&other.action[2 * i..2 * i + 2]);
-        self.driver.push(other.driver[i]);
-    }
-}
-
-/// Demonstrations read from a dataset, split by episode.
-#[derive(Debug, Clone, Default)]
-pub struct Demonstrations {
-    /// Observation length.
-    pub obs_dim: usize,
-    /// The dataset's observation-layout hash (hex).
-    pub observation_layout_hash: String,
-    /// Names of the observation entries.
-    pub observation_names: Vec<String>,
-    /// Drivers, in index order.
-    pub drivers: Vec<String>,
-    /// Training frames.
-    pub train: HumanFrames,
-    /// Validation frames.
-    pub validation: HumanFrames,
-    /// What the dataset held as these frames were read.
-    pub version: crate::dataset::DatasetVersion,
-}
-
-/// Reads the human frames (`action.human`, where the human was in control)
-/// of the given drivers (all when empty) from the committed episodes of
-/// a dataset (read without a lock), putting every
-/// `validation_every`-th episode of each driver into the validation split.
-///
-/// # Errors
-/// When the dataset cannot be opened or read, or holds no matching frame.
-pub fn read_demonstrations(path: &Path, drivers: &[String], validation_every: usize) -> Result<Demonstrations, DatasetError> {
-    let mut store = Store::open_read(path)?;
-    // Episode files the log lost would be left out without a word. (One
-    // that a recording committed between the two looks, read again.)
-    let mut left = store.leftovers();
-    if !left.unindexed.is_empty() {
-        store = Store::open_read(path)?;
-        left = store.leftovers();
-    }
-    if let Some(first) = left.unindexed.first() {
-        return Err(DatasetError::Unindexed { root: path.to_owned(), count: left.unindexed.len(), first: first.clone() });
-    }
-    let obs_dim = store
-        .info()
-        .features
-        .get("observation.state")
-        .and_then(|f| f.shape.first().copied())
-        .and_then(|d| usize::try_from(d).ok())
-        .unwrap_or(0);
-    let observation_names = store.info().features.get("observation.state").and_then(|f| f.names.clone()).unwrap_or_default();
-    let mut out = Demonstrations {
-        obs_dim,
-        observation_layout_hash: store.info().una.observation_layout_hash.clone(),
-        observation_names,
-        version: store.version(),
-        ..Demonstrations::default()
-    };
-    // A driver named that the dataset has no episode of is a typo or the
-    // wrong dataset: said, rather than fitting on the others.
-    let recorded: std::collections::BTreeSet<&str> = store.episodes().iter().map(|e| e.driver.as_str()).collect();
-    if let Some(missing) = drivers.iter().find(|d| !recorded.contains(d.as_str())) {
-        let has = recorded.iter().copied().collect::<Vec<_>>().join(", ");
-        return Err(DatasetError::Mismatch {
-            path: path.to_owned(),
-            message: format!("no episode of driver '{missing}' (its drivers: {})", if has.is_empty() { "none" } else { &has }),
-        });
-    }
-    let mut per_driver: BTreeMap<String, usize> = BTreeMap::new();
-    for e in store.episodes() {
-        if !drivers.is_empty() && !drivers.contains(&e.driver) {
-            continue;
-        }
-        let driver = match out.drivers.iter().position(|d| *d == e.driver) {
-            Some(i) => i,
-            None => {
-                out.drivers.push(e.driver.clone());
-                out.drivers.len() - 1
-            }
-        };
-        let count = per_driver.entry(e.driver.clone()).or_insert(0);
-        let split =
-            if validation_every > 0 && *count % validation_every == validation_every - 1 { &mut out.validation } else { &mut out.train };
-        *count += 1;
-        for (obs, a) in store.human_frames(e.episode_index)? {
-            split.obs.extend_from_slice(&obs);
-            split.action.extend_from_slice(&a);
-            split.driver.push(driver);
-        }
-    }
-    if out.train.is_empty() {
-        return Err(DatasetError::Mismatch { path: path.to_owned(), message: "no human frames for the chosen drivers".into() });
-    }
-    Ok(out)
 }
 
 /// Where [`HumanModel::save`] writes new weights before its commit.
@@ -672,171 +555,5 @@ impl Policy for HumanModel {
     fn act(&mut self, obs: &[f32]) -> [f32; 2] {
         let a = self.predict(obs, 1);
         [a.first().copied().unwrap_or(0.0), a.get(1).copied().unwrap_or(0.0)]
-    }
-}
-
-impl HumanFrames {
-    /// Appends one frame.
-    pub fn push(&mut self, obs: &[f32], action: [f32; 2], driver: usize) {
-        self.obs.extend_from_slice(obs);
-        self.action.extend_from_slice(&action);
-        self.driver.push(driver);
-    }
-
-    /// Appends frames (e.g. the intervention frames of a correction episode).
-    pub fn extend(&mut self, other: &Self) {
-        let obs_dim = if other.is_empty() { 0 } else { other.obs.len() / other.len() };
-        for i in 0..other.len() {
-            self.push_from(other, i, obs_dim);
-        }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    #![allow(clippy::expect_used)]
-    use super::*;
-
-    /// Multiplies every float parameter by NaN.
-    struct Poison;
-
-    impl burn::module::ModuleMapper for Poison {
-        fn map_float<const D: usize>(&mut self, param: burn::module::Param<Tensor<D>>) -> burn::module::Param<Tensor<D>> {
-            param.map(|t| t.mul_scalar(f32::NAN))
-        }
-    }
-
-    #[test]
-    fn an_unfitted_model_saves_and_loads_with_no_validation_loss() {
-        let device = super::super::device::training_device();
-        let names: Vec<String> = (0..4).map(|i| format!("o{i}")).collect();
-        let m = HumanModel::new(4, &names, "layout", HumanFitConfig { hidden: 16, ..HumanFitConfig::default() }, &device);
-        let dir = tempfile::tempdir().expect("temp dir");
-        m.save(dir.path()).expect("save");
-        let text = std::fs::read_to_string(dir.path().join("meta.json")).expect("meta.json");
-        assert!(text.contains("\"validation_loss\": null"), "{text}");
-        let back = HumanModel::load(dir.path(), "layout", &device).expect("an unfitted model loads");
-        assert!(back.meta.validation_loss.is_nan());
-        assert_eq!(back.predict(&[0.1, 0.2, 0.3, 0.4], 1), m.predict(&[0.1, 0.2, 0.3, 0.4], 1));
-    }
-
-    #[test]
-    fn a_model_whose_network_holds_nan_is_refused_naming_the_file() {
-        let device = super::super::device::training_device();
-        let names: Vec<String> = (0..4).map(|i| format!("o{i}")).collect();
-        let fit = HumanFitConfig { hidden: 16, ..HumanFitConfig::default() };
-        let mut m = HumanModel::new(4, &names, "layout", fit, &device);
-        let dir = tempfile::tempdir().expect("temp dir");
-        m.save(dir.path()).expect("save");
-        HumanModel::load(dir.path(), "layout", &device).expect("a sound model loads");
-        m.net = m.net.clone().map(&mut Poison);
-        m.save(dir.path()).expect("save");
-        let e = HumanModel::load(dir.path(), "layout", &device).err().map(|e| e.to_string()).unwrap_or_default();
-        assert!(e.contains("model.bpk") && e.contains("NaN"), "{e}");
-    }
-
-    #[test]
-    fn weights_and_metadata_of_two_saves_are_refused_together() {
-        let device = super::super::device::training_device();
-        let names: Vec<String> = (0..4).map(|i| format!("o{i}")).collect();
-        let fit = |seed| HumanFitConfig { hidden: 16, seed, ..HumanFitConfig::default() };
-        let (a, b) = (tempfile::tempdir().expect("temp dir"), tempfile::tempdir().expect("temp dir"));
-        HumanModel::new(4, &names, "layout", fit(1), &device).save(a.path()).expect("save");
-        HumanModel::new(4, &names, "layout", fit(2), &device).save(b.path()).expect("save");
-        HumanModel::load(a.path(), "layout", &device).expect("a whole save loads");
-        // What a refit killed between its two files leaves: the new
-        // weights next to the old metadata.
-        std::fs::copy(b.path().join("model.bpk"), a.path().join("model.bpk")).expect("copy");
-        let e = HumanModel::load(a.path(), "layout", &device).err().map(|e| e.to_string()).unwrap_or_default();
-        assert!(e.contains("model.bpk") && e.contains("cut short"), "{e}");
-        // A model saved before the checksum (no `model_crc32`) still loads.
-        let meta = a.path().join("meta.json");
-        let mut old: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&meta).expect("meta")).expect("json");
-        old.as_object_mut().expect("object").remove("model_crc32").expect("the save wrote one");
-        std::fs::write(&meta, old.to_string()).expect("write");
-        HumanModel::load(a.path(), "layout", &device).expect("an older model loads");
-    }
-
-    #[test]
-    fn a_refit_keeps_the_previous_model_until_the_new_one_is_whole() {
-        let device = super::super::device::training_device();
-        let names: Vec<String> = (0..4).map(|i| format!("o{i}")).collect();
-        let fit = |seed| HumanFitConfig { hidden: 16, seed, ..HumanFitConfig::default() };
-        let (a, b) = (HumanModel::new(4, &names, "layout", fit(1), &device), HumanModel::new(4, &names, "layout", fit(2), &device));
-        let (da, db) = (tempfile::tempdir().expect("temp dir"), tempfile::tempdir().expect("temp dir"));
-        a.save(da.path()).expect("save");
-        b.save(db.path()).expect("save");
-        let obs = [0.1, 0.2, 0.3, 0.4];
-        let predicts = |dir: &Path| HumanModel::load(dir, "layout", &device).expect("loads").predict(&obs, 1);
-        assert_ne!(a.predict(&obs, 1), b.predict(&obs, 1));
-        assert!(!da.path().join(NEXT_WEIGHTS).exists(), "a whole save leaves no new weights aside");
-        // Refit cut short before its commit: the new weights lie aside, the
-        // old model is what loads.
-        std::fs::copy(db.path().join("model.bpk"), da.path().join(NEXT_WEIGHTS)).expect("copy");
-        assert_eq!(predicts(da.path()), a.predict(&obs, 1));
-        // Cut short after its commit (meta.json replaced): the new one loads.
-        std::fs::copy(db.path().join("meta.json"), da.path().join("meta.json")).expect("copy");
-        assert_eq!(predicts(da.path()), b.predict(&obs, 1));
-        // A later save first finishes that swap, so that a crash of its own
-        // before its commit leaves the committed model whole.
-        finish_save(da.path()).expect("finish");
-        assert!(!da.path().join(NEXT_WEIGHTS).exists());
-        assert_eq!(std::fs::read(da.path().join("model.bpk")).expect("model"), std::fs::read(db.path().join("model.bpk")).expect("b"));
-        assert_eq!(predicts(da.path()), b.predict(&obs, 1));
-        // A first save cut short after its commit: no model.bpk yet.
-        let dc = tempfile::tempdir().expect("temp dir");
-        b.save(dc.path()).expect("save");
-        std::fs::rename(dc.path().join("model.bpk"), dc.path().join(NEXT_WEIGHTS)).expect("rename");
-        assert_eq!(predicts(dc.path()), b.predict(&obs, 1));
-        // Two saves in a row, the second cut short before its commit: the
-        // first one stays what loads.
-        let (dd, de) = (tempfile::tempdir().expect("temp dir"), tempfile::tempdir().expect("temp dir"));
-        let c = HumanModel::new(4, &names, "layout", fit(3), &device);
-        c.save(de.path()).expect("save");
-        a.save(dd.path()).expect("save");
-        b.save(dd.path()).expect("save");
-        std::fs::copy(de.path().join("model.bpk"), dd.path().join(NEXT_WEIGHTS)).expect("copy");
-        assert_eq!(predicts(dd.path()), b.predict(&obs, 1));
-        assert_ne!(c.predict(&obs, 1), b.predict(&obs, 1));
-        // A save whose commit fails (meta.json cannot be replaced: its
-        // temporary file's name is taken by a folder) leaves the old model
-        // whole: its weights are written aside, not over model.bpk.
-        std::fs::create_dir(dd.path().join("meta.json.tmp")).expect("mkdir");
-        assert!(c.save(dd.path()).is_err());
-        assert_eq!(std::fs::read(dd.path().join("model.bpk")).expect("model"), std::fs::read(db.path().join("model.bpk")).expect("b"));
-        assert_eq!(predicts(dd.path()), b.predict(&obs, 1));
-    }
-
-    #[test]
-    fn sizes_in_a_models_metadata_are_checked_before_it_is_built() {
-        let device = super::super::device::training_device();
-        let names: Vec<String> = (0..4).map(|i| format!("o{i}")).collect();
-        let dir = tempfile::tempdir().expect("temp dir");
-        HumanModel::new(4, &names, "layout", HumanFitConfig { hidden: 16, ..HumanFitConfig::default() }, &device)
-            .save(dir.path())
-            .expect("save");
-        let meta = dir.path().join("meta.json");
-        let good: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&meta).expect("meta")).expect("json");
-        let cases: [(&str, serde_json::Value, &str); 5] = [
-            ("/config/hidden", 0.into(), "hidden = 0"),
-            ("/config/hidden", (1u64 << 40).into(), "more than this machine's"),
-            ("/obs_dim", 0.into(), "obs_dim 0"),
-            ("/act_dim", 3.into(), "act_dim 3"),
-            ("/masked_indices", serde_json::json!([9]), "masked index 9 is past"),
-        ];
-        for (at, value, needle) in cases {
-            let mut bad = good.clone();
-            *bad.pointer_mut(at).expect(at) = value;
-            std::fs::write(&meta, bad.to_string()).expect("write");
-            let e = HumanModel::load(dir.path(), "layout", &device).err().map(|e| e.to_string()).unwrap_or_default();
-            assert!(e.contains("meta.json") && e.contains(needle), "{at}: {e}");
-        }
-        // A driving model must have the driving layout's 24 inputs.
-        let hash = format!("{:016x}", crate::env::observation_layout_hash());
-        let mut bad = good.clone();
-        bad["observation_layout_hash"] = hash.clone().into();
-        std::fs::write(&meta, bad.to_string()).expect("write");
-        let e = HumanModel::load(dir.path(), &hash, &device).err().map(|e| e.to_string()).unwrap_or_default();
-        assert!(e.contains("obs_dim 4 / act_dim 2: this layout has 24 / 2"), "{e}");
     }
 }

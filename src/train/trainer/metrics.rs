@@ -1,0 +1,346 @@
+//! What a run writes as it goes: one row per finished episode in
+//! `metrics.csv` and `metrics.jsonl`, one per evaluation in `eval.csv`,
+//! and the sums of the episode in progress that become its row.
+
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use super::config::{TrainConfig, TrainError};
+use crate::session::corrections::SharedStep;
+use crate::train::sac::UpdateStats;
+
+/// One finished training episode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeRecord {
+    /// Environment steps so far.
+    pub step: u64,
+    /// Episode number.
+    pub episode: u64,
+    /// Sum of rewards (unshaped).
+    pub episode_return: f64,
+    /// Steps in the episode.
+    pub length: u32,
+    /// Success, where the task has it.
+    pub success: Option<bool>,
+    /// Distance driven, where the task has it, m.
+    pub distance_m: Option<f64>,
+    /// Mean losses and statistics over the episode's updates.
+    pub updates: UpdateStats,
+    /// Share of the episode's steps where the corrector took over.
+    pub intervention_rate: f64,
+    /// Takeover frames over the run so far.
+    pub interventions_total: u64,
+    /// Mean σ_h over the episode's steps (NaN without σ_h).
+    pub sigma_h: f64,
+    /// Share of the steps with σ_h at its lower clamp.
+    pub sigma_h_at_min: f64,
+    /// Share at its upper clamp.
+    pub sigma_h_at_max: f64,
+    /// Mean `V_ai` over the steps.
+    pub v_ai: f64,
+    /// Mean `V_h` over the steps.
+    pub v_h: f64,
+    /// Mean ULA `λ` over steps and dimensions (NaN for other methods).
+    pub lambda: f64,
+    /// Mean fused weights `w̃` over the steps (UNA).
+    pub fused_weights: Vec<f64>,
+    /// The human model's last Eq. 47 loss (NaN before any update).
+    pub human_loss: f64,
+    /// Environment steps per second since the run started (or resumed).
+    pub steps_per_s: f64,
+}
+
+/// One evaluation.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct EvalRecord {
+    /// Environment steps so far.
+    pub step: u64,
+    /// Mean return of the deterministic policy.
+    pub mean_return: f64,
+    /// Standard deviation of the return.
+    pub std_return: f64,
+    /// Success rate, where the task has it.
+    pub success_rate: Option<f64>,
+    /// The human's mean weight in the executed action
+    /// ([`Acted::human_weight`](crate::train::agent::Acted::human_weight)), where
+    /// the method blends the human's Gaussian with the AI's.
+    #[serde(default)]
+    pub human_weight: Option<f64>,
+}
+
+/// What one call of [`Trainer::step`] did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepReport {
+    /// The episode that ended with this step.
+    pub episode: Option<EpisodeRecord>,
+    /// The evaluation run after this step.
+    pub eval: Option<EvalRecord>,
+}
+
+/// Sums over the steps and updates of the episode in progress.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct EpisodeSums {
+    /// Summed update statistics and their count.
+    pub updates: UpdateStats,
+    /// Updates summed.
+    pub update_count: u32,
+    /// Takeover steps.
+    pub interventions: u32,
+    /// Σ σ_h, its count, clamp counts.
+    pub sigma: (f64, u32, u32, u32),
+    /// Σ V_ai, Σ V_h.
+    pub variances: (f64, f64),
+    /// Σ λ and its count.
+    pub lambda: (f64, u32),
+    /// Σ w̃ per component and the count.
+    pub fused: (Vec<f64>, u32),
+    /// Per step of the episode: the human's action, the AI's, whether a
+    /// takeover happened (to restore the corrections recording on resume).
+    pub steps: Vec<SharedStep>,
+}
+
+pub(super) fn add_stats(acc: &mut UpdateStats, u: &UpdateStats) {
+    acc.critic_loss += u.critic_loss;
+    acc.actor_loss += u.actor_loss;
+    acc.alpha_loss += u.alpha_loss;
+    acc.entropy += u.entropy;
+    acc.variance_loss += u.variance_loss;
+    acc.sigma_h += u.sigma_h;
+    acc.sigma_h_at_min += u.sigma_h_at_min;
+    acc.sigma_h_at_max += u.sigma_h_at_max;
+    acc.v_ai += u.v_ai;
+    acc.v_h += u.v_h;
+    acc.alpha = u.alpha;
+    acc.alphas.clone_from(&u.alphas);
+    if acc.weights.len() != u.weights.len() {
+        acc.weights = vec![0.0; u.weights.len()];
+    }
+    for (a, w) in acc.weights.iter_mut().zip(&u.weights) {
+        *a += w;
+    }
+}
+
+/// The means over an episode's `n` updates; with none (before learning
+/// starts) every statistic is NaN (blank in `metrics.csv`, null in
+/// `metrics.jsonl`), not a loss or temperature of 0.
+pub(super) fn mean_stats(acc: &UpdateStats, n: u32) -> UpdateStats {
+    if n == 0 {
+        let nan = f64::NAN;
+        return UpdateStats {
+            critic_loss: nan,
+            actor_loss: nan,
+            alpha_loss: nan,
+            alpha: nan,
+            entropy: nan,
+            variance_loss: nan,
+            sigma_h: nan,
+            sigma_h_at_min: nan,
+            sigma_h_at_max: nan,
+            v_ai: nan,
+            v_h: nan,
+            ..UpdateStats::default()
+        };
+    }
+    let nf = f64::from(n);
+    UpdateStats {
+        critic_loss: acc.critic_loss / nf,
+        actor_loss: acc.actor_loss / nf,
+        alpha_loss: acc.alpha_loss / nf,
+        alpha: acc.alpha,
+        entropy: acc.entropy / nf,
+        variance_loss: acc.variance_loss / nf,
+        alphas: acc.alphas.clone(),
+        weights: acc.weights.iter().map(|w| w / nf).collect(),
+        sigma_h: acc.sigma_h / nf,
+        sigma_h_at_min: acc.sigma_h_at_min / nf,
+        sigma_h_at_max: acc.sigma_h_at_max / nf,
+        v_ai: acc.v_ai / nf,
+        v_h: acc.v_h / nf,
+    }
+}
+
+pub(super) fn ratio(sum: f64, n: u32) -> f64 {
+    if n == 0 { f64::NAN } else { sum / f64::from(n) }
+}
+
+fn join(v: &[f64]) -> String {
+    v.iter().map(|x| format!("{x:.5}")).collect::<Vec<_>>().join(";")
+}
+
+fn opt_num(x: f64) -> String {
+    if x.is_finite() { format!("{x:.6}") } else { String::new() }
+}
+
+/// The header of `metrics.csv`.
+pub const METRICS_HEADER: &str = "step,episode,return,length,success,distance_m,critic_loss,actor_loss,variance_loss,entropy,alpha,alphas,weights,fused_weights,sigma_h,sigma_h_at_min,sigma_h_at_max,v_ai,v_h,lambda,intervention_rate,interventions_total,human_loss,steps_per_s";
+
+/// The rows of a metrics file whose step (first CSV field, or the JSON
+/// record's `step`) is at most `step`, header excluded. A row cut short
+/// (fewer fields than the file's own header, or JSON that does not parse)
+/// is left out; a file that is not there has none.
+///
+/// # Errors
+/// When the file is there but cannot be read: its rows are not to be
+/// replaced by none.
+fn keep_rows_up_to(path: &Path, step: u64, has_header: bool) -> Result<String, TrainError> {
+    let bytes = match std::fs::read(path) {
+        Ok(b) => b,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(String::new()),
+        Err(e) => return Err(io_err(path)(e)),
+    };
+    let text = String::from_utf8_lossy(&bytes);
+    let fields = text.lines().next().map_or(0, |h| h.split(',').count());
+    let mut out = String::new();
+    for line in text.lines().skip(usize::from(has_header)) {
+        let row_step = if has_header {
+            let cells: Vec<&str> = line.split(',').collect();
+            cells.first().filter(|_| cells.len() == fields).and_then(|v| v.parse::<u64>().ok())
+        } else {
+            serde_json::from_str::<serde_json::Value>(line).ok().and_then(|v| v["record"]["step"].as_u64())
+        };
+        if row_step.is_some_and(|s| s <= step) {
+            out.push_str(line);
+            out.push('\n');
+        }
+    }
+    Ok(out)
+}
+
+pub(in crate::train) struct Metrics {
+    dir: PathBuf,
+    csv: std::io::BufWriter<std::fs::File>,
+    jsonl: std::io::BufWriter<std::fs::File>,
+    eval: std::io::BufWriter<std::fs::File>,
+}
+
+/// Writes the run's `config.json` in `dir` (atomically: a resume rewrites it).
+pub(super) fn write_config(dir: &Path, cfg: &TrainConfig) -> Result<(), TrainError> {
+    let p = dir.join("config.json");
+    let text = serde_json::to_string_pretty(cfg).unwrap_or_default();
+    crate::dataset::store::write_atomic(&p, text.as_bytes()).map_err(|e| dataset_io_err(&p, e))
+}
+
+/// A failed [`crate::dataset::store::write_atomic`] of `path` as a training error.
+pub(in crate::train) fn dataset_io_err(path: &Path, e: crate::dataset::DatasetError) -> TrainError {
+    TrainError::Io {
+        path: path.to_owned(),
+        message: match e {
+            crate::dataset::DatasetError::Io { message, .. } => message,
+            other => other.to_string(),
+        },
+    }
+}
+
+pub(super) fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> TrainError + '_ {
+    move |e| TrainError::Io { path: path.to_owned(), message: e.to_string() }
+}
+
+impl Metrics {
+    /// Opens the metrics files; when `resume_at` is given, keeps the rows up
+    /// to that step (written before the checkpoint) and appends after them.
+    /// The kept rows are written aside and renamed over the file, so that a
+    /// resume that fails or is killed there leaves the run's history whole.
+    pub(super) fn create(dir: &Path, resume_at: Option<u64>) -> Result<Self, TrainError> {
+        std::fs::create_dir_all(dir).map_err(io_err(dir))?;
+        let open = |name: &str, header: Option<&str>| -> Result<std::io::BufWriter<std::fs::File>, TrainError> {
+            let p = dir.join(name);
+            let mut start = header.map(|h| format!("{h}\n")).unwrap_or_default();
+            let file = match resume_at {
+                Some(step) => {
+                    start.push_str(&keep_rows_up_to(&p, step, header.is_some())?);
+                    crate::dataset::store::write_atomic(&p, start.as_bytes()).map_err(|e| dataset_io_err(&p, e))?;
+                    std::fs::OpenOptions::new().append(true).open(&p).map_err(io_err(&p))?
+                }
+                None => {
+                    let mut f = std::fs::File::create(&p).map_err(io_err(&p))?;
+                    f.write_all(start.as_bytes()).map_err(io_err(&p))?;
+                    f
+                }
+            };
+            Ok(std::io::BufWriter::new(file))
+        };
+        Ok(Self {
+            dir: dir.to_owned(),
+            csv: open("metrics.csv", Some(METRICS_HEADER))?,
+            jsonl: open("metrics.jsonl", None)?,
+            eval: open("eval.csv", Some("step,mean_return,std_return,success_rate"))?,
+        })
+    }
+
+    pub(super) fn episode(&mut self, r: &EpisodeRecord) -> Result<(), TrainError> {
+        let p = self.dir.join("metrics.csv");
+        let success = r.success.map_or(String::new(), |s| u8::from(s).to_string());
+        let u = &r.updates;
+        writeln!(
+            self.csv,
+            "{},{},{:.6},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.4},{},{},{:.1}",
+            r.step,
+            r.episode,
+            r.episode_return,
+            r.length,
+            success,
+            r.distance_m.map_or(String::new(), |d| format!("{d:.2}")),
+            opt_num(u.critic_loss),
+            opt_num(u.actor_loss),
+            opt_num(u.variance_loss),
+            opt_num(u.entropy),
+            opt_num(u.alpha),
+            join(&u.alphas),
+            join(&u.weights),
+            join(&r.fused_weights),
+            opt_num(r.sigma_h),
+            opt_num(r.sigma_h_at_min),
+            opt_num(r.sigma_h_at_max),
+            opt_num(r.v_ai),
+            opt_num(r.v_h),
+            opt_num(r.lambda),
+            r.intervention_rate,
+            r.interventions_total,
+            opt_num(r.human_loss),
+            r.steps_per_s
+        )
+        .and_then(|()| self.csv.flush())
+        .map_err(io_err(&p))?;
+        let line = serde_json::to_string(&serde_json::json!({ "kind": "episode", "record": r })).unwrap_or_default();
+        writeln!(self.jsonl, "{line}").and_then(|()| self.jsonl.flush()).map_err(io_err(&self.dir.join("metrics.jsonl")))
+    }
+
+    pub(super) fn evaluation(&mut self, r: &EvalRecord) -> Result<(), TrainError> {
+        let p = self.dir.join("eval.csv");
+        let rate = r.success_rate.map_or(String::new(), |s| format!("{s:.4}"));
+        writeln!(self.eval, "{},{:.6},{:.6},{rate}", r.step, r.mean_return, r.std_return)
+            .and_then(|()| self.eval.flush())
+            .map_err(io_err(&p))?;
+        let line = serde_json::to_string(&serde_json::json!({ "kind": "eval", "record": r })).unwrap_or_default();
+        writeln!(self.jsonl, "{line}").and_then(|()| self.jsonl.flush()).map_err(io_err(&self.dir.join("metrics.jsonl")))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::expect_used, clippy::unwrap_used)]
+
+    use super::keep_rows_up_to;
+
+    #[test]
+    fn a_resume_keeps_the_whole_rows_up_to_its_checkpoint() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let csv = dir.path().join("eval.csv");
+        let header = "step,mean_return,std_return,success_rate";
+        std::fs::write(&csv, format!("{header}\n100,1.0,0.5,0.2\n200,2.0,0.5,\n250,3.0\n300,4.0,0.5,0.9\n")).expect("write");
+        assert_eq!(keep_rows_up_to(&csv, 250, true).expect("read"), "100,1.0,0.5,0.2\n200,2.0,0.5,\n", "the cut row is left out");
+        // Whole is as long as the file's own header (an older build's, say).
+        let older = dir.path().join("older.csv");
+        std::fs::write(&older, "step,mean_return\n100,1.0\n300,2.0\n").expect("write");
+        assert_eq!(keep_rows_up_to(&older, 250, true).expect("read"), "100,1.0\n");
+        let jsonl = dir.path().join("metrics.jsonl");
+        let row = |step: u64| format!("{{\"kind\":\"episode\",\"record\":{{\"step\":{step}}}}}\n");
+        std::fs::write(&jsonl, format!("{}{}{{\"kind\":\"epis\n{}", row(100), row(200), row(300))).expect("write");
+        assert_eq!(keep_rows_up_to(&jsonl, 250, false).expect("read"), row(100) + &row(200));
+        assert_eq!(keep_rows_up_to(&dir.path().join("none.csv"), 250, true).expect("no file: no rows"), "");
+        // A file that cannot be read is an error, not a history of no rows.
+        assert!(keep_rows_up_to(dir.path(), 250, true).is_err());
+    }
+}
