@@ -281,6 +281,17 @@ mod tests {
     }
 
     #[test]
+    fn each_components_sample_is_its_mean_plus_its_std_times_the_draw() {
+        // Eq. 30, the sample every component's actor loss is taken on.
+        let device = training_device();
+        let t3 = |v: &[f32]| Tensor::<1>::from_floats(v, &device).reshape([1, 2, 2]);
+        let (mean, log_std, eps) = ([0.1f32, -0.2, 0.5, 1.0], [0.0f32, -1.0, 0.5, -0.3], [1.0f32, -0.5, 0.25, 2.0]);
+        let m = Mixture { log_w: Tensor::<2>::from_floats([[-0.7f32, -0.7]], &device), mean: t3(&mean), log_std: t3(&log_std) };
+        let want: Vec<f32> = (0..4).map(|i| mean[i] + log_std[i].exp() * eps[i]).collect();
+        assert!(close(&to_vec(m.component_samples(t3(&eps))), &want));
+    }
+
+    #[test]
     fn with_a_human_of_no_confidence_unas_actor_loss_is_sacs() {
         // π_NA = π_ai · π_h / Z: with σ_h → ∞ the human's density is flat
         // and cancels against Z, so UNA's objective with one component is

@@ -93,7 +93,7 @@ impl Mixture {
     }
 
     /// The reparameterised sample of every component from standard-normal
-    /// draws `eps` (`[B, K, d]`): `u_k = μ_k + σ_k ⊙ ε_k`.
+    /// draws `eps` (`[B, K, d]`): `u_k = μ_k + σ_k ⊙ ε_k` (Eq. 30).
     #[must_use]
     pub fn component_samples(&self, eps: Tensor<3>) -> Tensor<3> {
         self.mean.clone().add(self.log_std.clone().exp().mul(eps))
