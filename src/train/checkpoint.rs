@@ -313,7 +313,7 @@ where
     t.agent.load(&dir, meta.agent.clone()).map_err(|m| ck_err(&dir, m))?;
     let replay_path = dir.join("replay.bin");
     let bytes = std::fs::read(&replay_path).map_err(|e| ck_err(&replay_path, e.to_string()))?;
-    t.replay = ReplayBuffer::from_bytes(&bytes, t.cfg.sac.replay_capacity).map_err(|m| ck_err(&replay_path, m))?;
+    t.replay = ReplayBuffer::from_bytes(&bytes, t.replay.dims(), t.cfg.sac.replay_capacity).map_err(|m| ck_err(&replay_path, m))?;
     if let Some(TrainHuman::Model(_)) = &t.human {
         let h = HumanModel::load_training_state(&dir.join("human"), &format!("{:016x}", observation_layout_hash()), device)
             .map_err(|e| ck_err(&dir, e.to_string()))?;

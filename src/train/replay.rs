@@ -94,6 +94,12 @@ impl ReplayBuffer {
         self.extra_dim
     }
 
+    /// The widths of a transition: `(state, action, extra)`.
+    #[must_use]
+    pub fn dims(&self) -> (usize, usize, usize) {
+        (self.obs_dim, self.act_dim, self.extra_dim)
+    }
+
     /// Transitions stored.
     #[must_use]
     pub fn len(&self) -> usize {
@@ -155,11 +161,14 @@ impl ReplayBuffer {
     }
 
     /// Reads what [`ReplayBuffer::to_bytes`] wrote (and the older `UNARPLY2`
-    /// layout, which held every row up to the capacity).
+    /// layout, which held every row up to the capacity), for a run whose
+    /// transitions are `(obs_dim, act_dim, extra_dim)` wide and whose
+    /// capacity is at most `max_capacity`.
     ///
     /// # Errors
-    /// When the bytes are not a replay buffer (or are truncated).
-    pub fn from_bytes(bytes: &[u8], max_capacity: usize) -> Result<Self, String> {
+    /// When the bytes are not a replay buffer (or are truncated), or hold
+    /// transitions of another width or more than `max_capacity` of them.
+    pub fn from_bytes(bytes: &[u8], dims: (usize, usize, usize), max_capacity: usize) -> Result<Self, String> {
         let filled_only = match bytes.get(..8) {
             Some(b"UNARPLY3") => true,
             Some(b"UNARPLY2") => false,
@@ -177,6 +186,12 @@ impl ReplayBuffer {
         if capacity > max_capacity {
             return Err(format!("a capacity of {capacity} transitions, more than the run's replay_capacity {max_capacity}"));
         }
+        if (obs_dim, act_dim, extra_dim) != dims {
+            return Err(format!(
+                "transitions of {obs_dim} state, {act_dim} action and {extra_dim} extra values, where the run's have {}, {} and {}",
+                dims.0, dims.1, dims.2
+            ));
+        }
         let widths = [obs_dim, act_dim, 1, obs_dim, 1, extra_dim];
         let rows = if filled_only { len } else { capacity };
         // The file's length must be what its header says before anything
@@ -188,21 +203,18 @@ impl ReplayBuffer {
             Some(_) => return Err("trailing bytes".into()),
             None => return Err("bad header".into()),
         }
+        // The widths are the run's and the capacity at most its own, and
+        // the length is the header's: the slices below are in the file.
         let mut at = 56;
         let mut arrays = Vec::with_capacity(6);
         for w in widths {
-            let n = rows.checked_mul(w).ok_or("bad header")?;
-            let end = n.checked_mul(4).and_then(|b| b.checked_add(at)).ok_or("bad header")?;
-            let raw = bytes.get(at..end).ok_or("truncated data")?;
+            let raw = bytes.get(at..at + 4 * rows * w).ok_or("truncated data")?;
             let mut arr = vec![0.0_f32; capacity.checked_mul(w).ok_or("bad header")?];
             for (dst, c) in arr.iter_mut().zip(raw.chunks_exact(4)) {
                 *dst = f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
             }
             arrays.push(arr);
-            at = end;
-        }
-        if at != bytes.len() {
-            return Err("trailing bytes".into());
+            at += raw.len();
         }
         let mut it = arrays.into_iter();
         let mut take = || it.next().unwrap_or_default();
@@ -267,19 +279,26 @@ mod tests {
         assert_eq!(out.extra.len(), 40);
         assert!(out.extra.chunks(2).zip(&out.reward).all(|(e, r)| e[0] == -2.0 * r && e[1] == 7.0), "extras travel with their transition");
         let bytes = b.to_bytes();
-        assert_eq!(ReplayBuffer::from_bytes(&bytes, usize::MAX).unwrap(), b);
-        assert!(ReplayBuffer::from_bytes(&bytes[..bytes.len() - 1], usize::MAX).is_err());
-        assert!(ReplayBuffer::from_bytes(b"garbage", usize::MAX).is_err());
+        let dims = (3, 2, 2);
+        assert_eq!(ReplayBuffer::from_bytes(&bytes, dims, usize::MAX).unwrap(), b);
+        assert!(ReplayBuffer::from_bytes(&bytes[..bytes.len() - 1], dims, usize::MAX).is_err());
+        assert!(ReplayBuffer::from_bytes(b"garbage", dims, usize::MAX).is_err());
         // A header that claims 2^40 transitions is refused before anything
         // is allocated on its word: more than the run's capacity.
         let mut part = ReplayBuffer::with_extra(3, 2, 2, 5);
         part.push_with_extra(&[1.0; 3], &[0.5, 0.5], 1.0, &[1.0; 3], false, &[0.0, 0.0]);
         let mut bytes = part.to_bytes();
         bytes[24..32].copy_from_slice(&(1u64 << 40).to_le_bytes());
-        let e = ReplayBuffer::from_bytes(&bytes, 100_000).expect_err("refused");
+        let e = ReplayBuffer::from_bytes(&bytes, dims, 100_000).expect_err("refused");
         assert!(e.contains("a capacity of 1099511627776 transitions, more than the run's replay_capacity 100000"), "{e}");
-        assert!(ReplayBuffer::from_bytes(&part.to_bytes(), 5).is_ok());
-        assert!(ReplayBuffer::from_bytes(&part.to_bytes(), 4).is_err());
+        assert!(ReplayBuffer::from_bytes(&part.to_bytes(), dims, 5).is_ok());
+        assert!(ReplayBuffer::from_bytes(&part.to_bytes(), dims, 4).is_err());
+        // Nor is an empty one whose transitions would be 2^40 values wide:
+        // its length matches its header, but not the run's widths.
+        let mut wide = ReplayBuffer::with_extra(3, 2, 2, 5).to_bytes();
+        wide[8..16].copy_from_slice(&(1u64 << 40).to_le_bytes());
+        let e = ReplayBuffer::from_bytes(&wide, dims, 100_000).expect_err("refused");
+        assert!(e.contains("transitions of 1099511627776 state, 2 action and 2 extra values, where the run's have 3, 2 and 2"), "{e}");
     }
 
     #[test]
@@ -291,7 +310,7 @@ mod tests {
         }
         let bytes = b.to_bytes();
         assert_eq!(bytes.len(), 56 + 4 * 10 * (4 + 2 + 1 + 4 + 1 + 1), "ten rows, not the capacity");
-        let back = ReplayBuffer::from_bytes(&bytes, usize::MAX).unwrap();
+        let back = ReplayBuffer::from_bytes(&bytes, (4, 2, 1), usize::MAX).unwrap();
         assert_eq!(back, b);
         assert_eq!(back.capacity(), 100_000);
         let mut c = back.clone();
