@@ -36,8 +36,6 @@ pub(in crate::train) struct ActorStep<'a> {
     /// The variance estimator's step, to queue behind the actor loss's
     /// work on the helper ([`Agent::queue_after_actor`]).
     pub variance: Option<QueuedVariance>,
-    /// `una-*`: `V(s, a_ai)` being computed on the helper, and `a_h` at `s`.
-    pub sigma: Option<(Pending<Tensor<2>>, Tensor<2>)>,
     /// Where the update's jobs run.
     pub jobs: &'a Jobs,
 }
@@ -270,7 +268,7 @@ impl Agent {
         // una-*: σ_h at s, from the networks as they are now (its draws
         // taken here, where the RNG always gave them).
         let sigma = una_loss.then(|| {
-            let a_h = human_now.clone().unwrap_or_else(|| Tensor::zeros([b, d], &self.device));
+            let a_h = human_now.unwrap_or_else(|| Tensor::zeros([b, d], &self.device));
             una::sigma_job(self, &obs, a_h, mixture_rx)
         });
         let (variance_tx, variance_rx) = std::sync::mpsc::channel();
@@ -332,7 +330,6 @@ impl Agent {
         mut stats: UpdateStats,
     ) -> Result<Updated, UpdateError> {
         let gamma = self.cfg.gamma;
-        let una_loss = self.rule().actor_loss() == ActorLoss::Una;
         let next = Tensor::cat(vec![next_obs.clone(), a_next], 1);
         let (tq1, tq2) = twin_forward_on(&self.critic_target.q1, &self.critic_target.q2, next.clone(), jobs);
         let q_next = tq1.min_pair(tq2);
@@ -388,10 +385,11 @@ impl Agent {
             };
             (job, result, lr)
         });
-        let pass = actor_pass.wait_or(|| ActorPass::new(&self.actor, obs, !una_loss, &self.device));
-        let step = ActorStep { obs, critic: &critic, critic_fixed: &critic_fixed, alphas, variance, sigma, jobs };
-        let stepped = match (una_loss, pass) {
-            (true, ActorPass::Whole(m)) => una::actor_step(self, m, step, &mut stats)?,
+        // σ_h at s is prepared exactly for UNA's actor loss.
+        let pass = actor_pass.wait_or(|| ActorPass::new(&self.actor, obs, sigma.is_none(), &self.device));
+        let step = ActorStep { obs, critic: &critic, critic_fixed: &critic_fixed, alphas, variance, jobs };
+        let stepped = match (sigma, pass) {
+            (Some(sigma), ActorPass::Whole(m)) => una::actor_step(self, m, sigma, step, &mut stats),
             (_, pass) => sac::actor_step(self, pass, step, &mut stats),
         };
         let ActorStepped { value: actor_value, grads: actor_grads, temperature_factors: temp_factor, critic_target } = stepped;

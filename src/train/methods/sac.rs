@@ -74,7 +74,7 @@ fn entropy(agent: &Agent, stats: &mut UpdateStats, logp_mean: f64) -> Vec<f32> {
 /// Eq. 4 and its gradients, on the whole batch (a batch of one row) or in
 /// two halves, each half's forward and backward pass on its own core.
 pub(in crate::train) fn actor_step(agent: &mut Agent, pass: ActorPass, step: ActorStep<'_>, stats: &mut UpdateStats) -> ActorStepped {
-    let ActorStep { obs, critic, critic_fixed, alphas, variance, jobs, .. } = step;
+    let ActorStep { obs, critic, critic_fixed, alphas, variance, jobs } = step;
     let b = obs.dims()[0];
     match pass {
         ActorPass::Whole(m) => {

@@ -16,8 +16,8 @@ use super::super::method::SharedControlConfig;
 use super::super::mixture::{HumanGaussian, Mixture, arbitration_log_prob, atanh_clipped, human_variance, tanh_correction};
 use super::super::nets::TwinCritic;
 use super::super::ops::{argmax_rows, one_hot, pick, to_vec};
-use super::super::sac::{UpdateError, UpdateStats};
-use super::super::threads::Jobs;
+use super::super::sac::UpdateStats;
+use super::super::threads::{Jobs, Pending};
 use super::{Acting, ActorLoss, AtNext, Rule};
 
 /// UNA-SAC, with the configured components or one (`una-k1`).
@@ -109,19 +109,18 @@ pub(in crate::train) fn sigma_job(
 
 /// UNA's actor step on the actor's mixture `m` at the batch states: σ_h
 /// there from the networks as they were before this update (none of them
-/// is assigned before the update finishes), then the loss of Eq. 30–33
-/// and its gradients.
-///
-/// # Errors
-/// When the update prepared no σ_h job.
+/// is assigned before the update finishes): `V(s, a_ai)` as the
+/// [`sigma_job`] computes it on the helper, and `a_h`. Then the loss of
+/// Eq. 30–33 and its gradients.
 pub(in crate::train) fn actor_step(
     agent: &mut Agent,
     m: Mixture,
+    sigma: (Pending<Tensor<2>>, Tensor<2>),
     step: ActorStep<'_>,
     stats: &mut UpdateStats,
-) -> Result<ActorStepped, UpdateError> {
-    let ActorStep { obs, critic, critic_fixed, variance, sigma, jobs, .. } = step;
-    let (v_ai, a_h) = sigma.ok_or(UpdateError::NonFinite { what: "σ_h", value: f64::NAN, update: agent.updates })?;
+) -> ActorStepped {
+    let ActorStep { obs, critic, critic_fixed, variance, jobs, .. } = step;
+    let (v_ai, a_h) = sigma;
     let v_h = agent.variance_of(obs.clone().inner(), a_h.clone());
     let v_ai = v_ai.wait_or(|| v_h.zeros_like());
     let var = human_variance(v_h.clone(), v_ai.clone(), agent.variance_scale, &agent.shared.sigma_h);
@@ -131,7 +130,7 @@ pub(in crate::train) fn actor_step(
     let (loss, temperature_factors) = actor_loss(agent, obs, m, critic_fixed, &hg, jobs, stats);
     let critic_target = agent.queue_after_actor(jobs, critic, variance);
     let (value, grads) = loss_and_grads(loss, &agent.actor);
-    Ok(ActorStepped { value, grads, temperature_factors, critic_target })
+    ActorStepped { value, grads, temperature_factors, critic_target }
 }
 
 /// UNA's actor loss at the batch states `obs` ([`una_actor_objective`]) on
