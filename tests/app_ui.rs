@@ -255,6 +255,11 @@ fn calibrate_shows_the_range_and_pedal_mode_the_wheels_driver_reports() {
     h.get_by_label("Start over").click();
     h.run();
     assert!(h.query_by_label_contains("Pedals: separate axes (combine_pedals = 0)").is_some());
+    // A range the driver no longer reports is not kept: the profile's again.
+    std::fs::remove_file(hid.join("range")).unwrap();
+    h.get_by_label("Start over").click();
+    h.run();
+    assert_eq!(h.state().rotation_deg, 900.0, "the profile's rotation once the driver reports none");
 }
 
 #[test]

@@ -13,7 +13,7 @@ use crate::input::calibrate::{Calibration, Step};
 use crate::input::codes::{abs_name, btn_name};
 use crate::input::gilrs_backend::{DeviceInfo, Devices};
 use crate::input::mapping::RawEvent;
-use crate::input::profile::{DeviceMatch, Profiles, WheelProfile};
+use crate::input::profile::{DeviceMatch, Profiles, ROTATION_RANGE_DEG, WheelProfile};
 use crate::input::wheel_driver::DriverState;
 
 /// What `una calibrate` was asked to do.
@@ -108,9 +108,9 @@ impl CalibrateState {
             .map(|d| d.axes.iter().filter_map(|(c, r)| r.map(|(lo, hi)| (*c, (f64::from(lo), f64::from(hi))))).collect())
             .unwrap_or_default();
         self.driver = self.device().map(|d| DriverState::of_event_node(&self.sys_root, Path::new(&d.devpath))).unwrap_or_default();
-        if let Some(r) = self.driver.range_deg {
-            self.rotation_deg = r;
-        }
+        // The driver's range, else the profile's rotation as at the start
+        // (not what another device's driver said).
+        self.rotation_deg = self.driver.range_deg.unwrap_or_else(|| self.base.as_ref().map_or(900.0, |b| b.rotation_deg));
         self.calibration = Calibration::new(ranges);
         if let (Some(c), Some(folder)) = (self.driver.combined(), &self.driver.folder) {
             self.calibration.set_combined_pedals(c, &folder.join("combine_pedals").display().to_string());
@@ -262,7 +262,7 @@ pub fn calibrate_ui(ui: &mut egui::Ui, st: &mut CalibrateState) {
             });
             ui.horizontal(|ui| {
                 let l = ui.label("Rotation lock to lock (°)");
-                ui.add(egui::DragValue::new(&mut st.rotation_deg).range(90.0..=3600.0)).labelled_by(l.id);
+                ui.add(egui::DragValue::new(&mut st.rotation_deg).range(ROTATION_RANGE_DEG)).labelled_by(l.id);
             });
             if ui.button("Save profile").clicked() {
                 st.save();

@@ -262,14 +262,19 @@ pub struct WheelProfile {
     pub force_feedback: ForceFeedbackSettings,
 }
 
+/// The lock-to-lock rotations a wheel may have, degrees: a profile's, and
+/// the range a driver reports (`hid-lg4ff` allows down to 40°).
+pub const ROTATION_RANGE_DEG: std::ops::RangeInclusive<f64> = 40.0..=3600.0;
+
 impl WheelProfile {
     /// Checks every value; the message names the field.
     ///
     /// # Errors
     /// The first unusable value.
     pub fn validate(&self) -> Result<(), String> {
-        if !(self.rotation_deg.is_finite() && (90.0..=3600.0).contains(&self.rotation_deg)) {
-            return Err(format!("rotation_deg = {} is outside 90 … 3600", self.rotation_deg));
+        if !(self.rotation_deg.is_finite() && ROTATION_RANGE_DEG.contains(&self.rotation_deg)) {
+            let (lo, hi) = (ROTATION_RANGE_DEG.start(), ROTATION_RANGE_DEG.end());
+            return Err(format!("rotation_deg = {} is outside {lo} … {hi}", self.rotation_deg));
         }
         if let Some(l) = self.steer_lock_deg.filter(|l| !(l.is_finite() && *l >= 10.0 && *l <= self.rotation_deg)) {
             return Err(format!("steer_lock_deg = {l} must be in 10 … rotation_deg ({})", self.rotation_deg));

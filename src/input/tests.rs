@@ -269,7 +269,7 @@ fn profiles_validate_and_round_trip() {
         assert_eq!(WheelProfile::load(&path).ok(), Some(p), "{name}");
     }
     let bad = [
-        ("rotation_deg = 900.0\n", "rotation_deg = 45"),
+        ("rotation_deg = 900.0\n", "rotation_deg = 20"),
         ("[throttle]\ncode = \"ABS_Z\"\nrange = [0.0, 255.0]\ndeadzone = 0.7\n", "throttle.deadzone = 0.7"),
         ("[brake]\ncode = \"ABS_Z\"\nrange = [0.0, 255.0]\n", "throttle and brake use the same axis ABS_Z"),
         ("[steering]\ncode = \"ABS_X\"\nrange = [5.0, 5.0]\n", "steering.range"),
@@ -278,7 +278,7 @@ fn profiles_validate_and_round_trip() {
     for (i, (patch, want)) in bad.iter().enumerate() {
         // Replace the section or key the patch names.
         let text = if let Some(rest) = patch.strip_prefix("rotation_deg = 900.0\n") {
-            base.replace("rotation_deg = 900.0", "rotation_deg = 45.0") + rest
+            base.replace("rotation_deg = 900.0", "rotation_deg = 20.0") + rest
         } else {
             let section = &patch[..patch.find('\n').unwrap_or(0)];
             let start = base.find(section).unwrap_or(0);
@@ -495,4 +495,21 @@ fn calibrating_combined_pedals_says_how_to_switch_them_off() {
     // Switched off: the walk-through goes on.
     c.set_combined_pedals(CombinedPedals::Off, "");
     assert_eq!(c.confirm(), Ok(Step::Brake));
+}
+
+#[test]
+fn every_rotation_a_driver_may_report_is_one_a_profile_may_have() {
+    // hid-lg4ff sets a wheel down to 40°: a profile saved at the range its
+    // driver reports must load.
+    let mut p = preset("g29");
+    for deg in [40.0, 60.0, 900.0, 3600.0] {
+        p.rotation_deg = deg;
+        p.steer_lock_deg = None;
+        assert!(p.validate().is_ok(), "{deg}°: {:?}", p.validate());
+    }
+    for deg in [39.0, 3601.0, f64::NAN] {
+        p.rotation_deg = deg;
+        let e = p.validate().expect_err("refused");
+        assert!(e.contains("is outside 40 … 3600"), "{e}");
+    }
 }

@@ -20,11 +20,7 @@
 
 use std::path::{Path, PathBuf};
 
-use super::profile::{CombinedPedals, WheelProfile};
-
-/// The rotation ranges a driver may report that `una` takes, degrees
-/// (`hid-lg4ff` allows down to 40°).
-pub const DRIVER_RANGE_DEG: std::ops::RangeInclusive<f64> = 40.0..=3600.0;
+use super::profile::{CombinedPedals, ROTATION_RANGE_DEG, WheelProfile};
 
 /// The wheel's settings as its driver reports them.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -74,9 +70,10 @@ impl DriverState {
     pub fn read(folder: &Path) -> Self {
         let mut notes = Vec::new();
         let range_deg = read_number(folder, "range", &mut notes).map(|r| r as f64).filter(|r| {
-            let ok = DRIVER_RANGE_DEG.contains(r);
+            let ok = ROTATION_RANGE_DEG.contains(r);
             if !ok {
-                notes.push(format!("{}: {r}° is outside 40 … 3600: the profile's rotation is used", folder.join("range").display()));
+                let (lo, hi) = (ROTATION_RANGE_DEG.start(), ROTATION_RANGE_DEG.end());
+                notes.push(format!("{}: {r}° is outside {lo} … {hi}: the profile's rotation is used", folder.join("range").display()));
             }
             ok
         });
