@@ -132,7 +132,7 @@ fn info(p: &PathArgs) -> anyhow::Result<()> {
 fn validate(p: &PathArgs) -> anyhow::Result<()> {
     let path = p.path()?;
     // Only a dataset's folder is probed (the probe makes its `.lock`).
-    let (store, report) = if path.join("meta/info.json").is_file() && read_only(path) {
+    let (_store, report) = if path.join("meta/info.json").is_file() && read_only(path) {
         // Nothing can be recovered: check what is committed, and say what waits.
         let store = Store::open_read(path)?;
         let left = store.leftovers();
@@ -153,7 +153,6 @@ fn validate(p: &PathArgs) -> anyhow::Result<()> {
         let report = store.validate()?;
         (store, report)
     };
-    let _ = &store;
     if p.json.json {
         println!("{}", serde_json::to_string(&serde_json::json!({ "ok": true, "report": report }))?);
     } else {

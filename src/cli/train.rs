@@ -111,12 +111,7 @@ fn config(a: &TrainArgs, env_name: &str) -> anyhow::Result<TrainConfig> {
         "--components is una-sac's number of mixture components; {method}'s actor is one Gaussian"
     );
     cfg.shared.components = a.components;
-    check_memory(
-        cfg.sac.hidden,
-        cfg.sac.batch_size,
-        if method == Method::UnaSac { a.components } else { 1 },
-        crate::train::sizes::memory_total_bytes(),
-    )?;
+    check_memory(cfg.sac.hidden, cfg.sac.batch_size, method.components(&cfg.shared), crate::train::sizes::memory_total_bytes())?;
     cfg.human_model.clone_from(&a.human);
     cfg.demos.clone_from(&a.demos);
     cfg.corrections.corrector = (a.corrections != "none").then(|| a.corrections.clone());
@@ -129,17 +124,14 @@ fn config(a: &TrainArgs, env_name: &str) -> anyhow::Result<TrainConfig> {
 /// reading): [`crate::train::sizes::memory_floor_bytes`], a floor of what a
 /// run holds, so it never refuses a run that fits.
 fn check_memory(hidden: usize, batch: usize, components: usize, total: Option<u64>) -> anyhow::Result<()> {
-    let Some(total) = total else { return Ok(()) };
-    let floor = crate::train::sizes::memory_floor_bytes(hidden, batch, components, 0);
+    let Some((floor, total)) = crate::train::sizes::over_memory(hidden, batch, components, 0, total) else { return Ok(()) };
     let gib = crate::train::sizes::gib;
-    anyhow::ensure!(
-        floor <= total as f64,
+    anyhow::bail!(
         "--hidden {hidden}, --batch-size {batch}{}: the networks and one batch's activations need at least {:.0} GiB, more than this machine's {:.0} GiB of memory",
         if components > 1 { format!(", --components {components}") } else { String::new() },
         gib(floor),
-        gib(total as f64)
-    );
-    Ok(())
+        gib(total)
+    )
 }
 
 /// The human model, demonstrations and corrections hook of a driving run.

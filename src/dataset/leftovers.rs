@@ -21,7 +21,7 @@
 use std::path::{Path, PathBuf};
 
 use super::schema::episode_path;
-use super::store::JOURNAL_DIR;
+use super::store::{JOURNAL_DIR, journal_name};
 
 /// The files `una` writes atomically (as `X.tmp`, renamed) in `meta/`.
 const META_FILES: [&str; 5] = ["info.json", "episodes.jsonl", "episodes_stats.jsonl", "tasks.jsonl", "recordings.jsonl"];
@@ -121,7 +121,7 @@ fn journal_holds(journals: &[(String, PathBuf)], path: &Path) -> bool {
 pub fn find(root: &Path, committed: u64) -> Leftovers {
     let mut out = Leftovers::default();
     let journals = names(&root.join(JOURNAL_DIR));
-    let journal_of = |i: u64| journals.iter().any(|(n, _)| *n == format!("episode_{i:06}.journal"));
+    let journal_of = |i: u64| journals.iter().any(|(n, _)| *n == journal_name(i));
     let marked = |i: u64| journals.iter().any(|(n, _)| *n == marker_name(i));
     out.journals = journals.iter().filter(|(n, _)| n.ends_with(".journal")).count();
     out.markers = journals.iter().filter(|(n, _)| n.ends_with(".removing")).map(|(_, p)| p.clone()).collect();

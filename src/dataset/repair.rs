@@ -22,8 +22,8 @@ use std::path::{Path, PathBuf};
 
 use super::leftovers;
 use super::parquet_io::RECORD_KEY;
-use super::schema::{EpisodeMeta, Info, episode_path};
-use super::store::{DatasetError, JOURNAL_DIR, Store, check_version, corrupt, crc_hex, decode_parquet_file, io_err, write_atomic};
+use super::schema::{EpisodeMeta, episode_path};
+use super::store::{DatasetError, JOURNAL_DIR, Store, corrupt, crc_hex, decode_parquet_file, io_err, jsonl, read_info, write_atomic};
 
 /// What a repair did.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
@@ -71,15 +71,12 @@ impl Store {
     /// files do not run from 0 without a gap, a file does not decode, or a
     /// file has no record to index it by (nothing is changed then).
     pub fn repair(root: &Path) -> Result<(Self, RepairReport), DatasetError> {
-        let info_path = root.join("meta/info.json");
-        if !info_path.is_file() {
+        // A folder that is not a dataset gets no lock file.
+        if !root.join("meta/info.json").is_file() {
             return Err(DatasetError::NotADataset(root.to_owned()));
         }
         let lock = Self::lock(root)?;
-        let text = std::fs::read_to_string(&info_path).map_err(io_err(&info_path))?;
-        let value: serde_json::Value = serde_json::from_str(&text).map_err(|e| corrupt(&info_path, e.to_string()))?;
-        check_version(&info_path, &value)?;
-        let info: Info = serde_json::from_value(value).map_err(|e| corrupt(&info_path, e.to_string()))?;
+        let info = read_info(root)?;
         let log_path = root.join("meta/episodes.jsonl");
         let old = old_log(&log_path)?;
         let mut report = RepairReport { old_lines: old.iter().flatten().count() as u64, ..RepairReport::default() };
@@ -145,17 +142,9 @@ impl Store {
             records.push(record);
         }
         report.episodes = records.len() as u64;
-        let left = leftovers::find(root, report.episodes);
-        for p in &left.temporary {
-            std::fs::remove_file(p).map_err(io_err(p))?;
-        }
+        // The open removes the leftovers of unfinished writes, as any open.
         write_atomic(&root.join("meta/episodes_stats.jsonl"), b"")?;
-        let mut log = Vec::new();
-        for r in &records {
-            log.extend(serde_json::to_vec(r).map_err(|e| corrupt(&log_path, e.to_string()))?);
-            log.push(b'\n');
-        }
-        write_atomic(&log_path, &log)?;
+        write_atomic(&log_path, &jsonl(&records))?;
         Ok((Self::open_locked(root, lock)?, report))
     }
 }

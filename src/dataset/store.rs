@@ -287,7 +287,27 @@ fn read_jsonl_whole<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Vec<T
     }
 }
 
-fn jsonl<T: serde::Serialize>(items: &[T]) -> Vec<u8> {
+/// Reads and checks the `meta/info.json` of the dataset at `root`.
+///
+/// # Errors
+/// [`DatasetError::NotADataset`] where there is none; when it does not
+/// read, is of a newer format or says fewer than 1 frame per second.
+pub(super) fn read_info(root: &Path) -> Result<Info, DatasetError> {
+    let info_path = root.join("meta/info.json");
+    if !info_path.is_file() {
+        return Err(DatasetError::NotADataset(root.to_owned()));
+    }
+    let text = std::fs::read_to_string(&info_path).map_err(io_err(&info_path))?;
+    let value: serde_json::Value = serde_json::from_str(&text).map_err(|e| corrupt(&info_path, e.to_string()))?;
+    check_version(&info_path, &value)?;
+    let info: Info = serde_json::from_value(value).map_err(|e| corrupt(&info_path, e.to_string()))?;
+    if info.fps < 1 {
+        return Err(corrupt(&info_path, format!("fps {}: a dataset runs at 1 frame per second or more", info.fps)));
+    }
+    Ok(info)
+}
+
+pub(super) fn jsonl<T: serde::Serialize>(items: &[T]) -> Vec<u8> {
     let mut out = Vec::new();
     for it in items {
         if let Ok(line) = serde_json::to_vec(it) {
@@ -442,17 +462,7 @@ impl Store {
     }
 
     fn read_meta(root: &Path, lock: Option<File>) -> Result<Self, DatasetError> {
-        let info_path = root.join("meta/info.json");
-        if !info_path.is_file() {
-            return Err(DatasetError::NotADataset(root.to_owned()));
-        }
-        let text = std::fs::read_to_string(&info_path).map_err(io_err(&info_path))?;
-        let value: serde_json::Value = serde_json::from_str(&text).map_err(|e| corrupt(&info_path, e.to_string()))?;
-        check_version(&info_path, &value)?;
-        let info: Info = serde_json::from_value(value).map_err(|e| corrupt(&info_path, e.to_string()))?;
-        if info.fps < 1 {
-            return Err(corrupt(&info_path, format!("fps {}: a dataset runs at 1 frame per second or more", info.fps)));
-        }
+        let info = read_info(root)?;
         let episodes_path = root.join("meta/episodes.jsonl");
         // A line cut off is a commit in progress, or one a crash interrupted,
         // when its episode's journal is there (the journal goes only after
@@ -758,9 +768,7 @@ impl Store {
         let Some(index) = self.episodes.last().map(|e| e.episode_index) else { return Ok(None) };
         // The marker says, should a crash cut the removal short, that the
         // episode file left behind is being removed (see `leftovers`).
-        let journals = self.root.join(JOURNAL_DIR);
-        std::fs::create_dir_all(&journals).map_err(io_err(&journals))?;
-        let marker = journals.join(leftovers::marker_name(index));
+        let marker = self.root.join(JOURNAL_DIR).join(leftovers::marker_name(index));
         write_atomic(&marker, b"")?;
         let Some(last) = self.episodes.pop() else { return Ok(None) };
         let stats = self.stats.split_off(self.episodes.len().min(self.stats.len()));
@@ -927,11 +935,11 @@ fn remove_if_there(path: &Path) -> Result<(), DatasetError> {
 }
 
 /// The file name of an episode's journal.
-fn journal_name(episode_index: u64) -> String {
+pub(super) fn journal_name(episode_index: u64) -> String {
     format!("episode_{episode_index:06}.journal")
 }
 
-pub(super) fn check_version(path: &Path, info: &serde_json::Value) -> Result<(), DatasetError> {
+fn check_version(path: &Path, info: &serde_json::Value) -> Result<(), DatasetError> {
     let cv = info.get("codebase_version").and_then(|v| v.as_str()).unwrap_or("");
     if cv != CODEBASE_VERSION {
         return Err(corrupt(path, format!("codebase_version '{cv}', expected '{CODEBASE_VERSION}'")));

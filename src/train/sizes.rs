@@ -44,15 +44,24 @@ pub fn check_saved_sizes(hidden: usize, batch: usize, components: usize, replay_
             return Err(format!("{name} = 0: it must be at least 1"));
         }
     }
-    let floor = memory_floor_bytes(hidden, batch, components, replay_capacity);
-    match total {
-        Some(t) if floor > t as f64 => Err(format!(
+    match over_memory(hidden, batch, components, replay_capacity, total) {
+        Some((floor, t)) => Err(format!(
             "hidden {hidden}, batch_size {batch}, components {components}, replay_capacity {replay_capacity}: the networks need at least {:.0} GiB, more than this machine's {:.0} GiB of memory",
             gib(floor),
-            gib(t as f64)
+            gib(t)
         )),
-        _ => Ok(()),
+        None => Ok(()),
     }
+}
+
+/// `(floor, total)` in bytes where these sizes' [`memory_floor_bytes`] is
+/// more than the machine's `total` bytes of memory; `None` where it fits
+/// or the machine does not say.
+#[must_use]
+pub fn over_memory(hidden: usize, batch: usize, components: usize, replay_capacity: usize, total: Option<u64>) -> Option<(f64, f64)> {
+    let total = total? as f64;
+    let floor = memory_floor_bytes(hidden, batch, components, replay_capacity);
+    (floor > total).then_some((floor, total))
 }
 
 #[cfg(test)]
