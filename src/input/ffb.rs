@@ -113,12 +113,13 @@ pub const PUSH_LEFT: u16 = 0x4000;
 pub const PUSH_RIGHT: u16 = 0xC000;
 
 /// The effect that plays `force` (a share of the device's maximum,
-/// positive turns the wheel right; non-finite is no force).
+/// positive turns the wheel right; non-finite is no force). No force is
+/// one effect whatever the sign it rounded from.
 #[must_use]
 pub fn constant_effect(force: f64) -> ConstantEffect {
     let f = if force.is_finite() { force.clamp(-1.0, 1.0) } else { 0.0 };
     let level = (f.abs() * f64::from(i16::MAX)).round() as i16;
-    ConstantEffect { direction: if f < 0.0 { PUSH_LEFT } else { PUSH_RIGHT }, level }
+    ConstantEffect { direction: if f < 0.0 && level > 0 { PUSH_LEFT } else { PUSH_RIGHT }, level }
 }
 
 #[cfg(test)]
@@ -135,6 +136,7 @@ mod tests {
         for none in [0.0, -0.0, f64::NAN, f64::INFINITY] {
             assert_eq!(constant_effect(none).level, 0, "{none}");
         }
+        assert_eq!(constant_effect(-1e-9), constant_effect(1e-9), "no force has one effect");
         // The centring spring with the wheel turned right pushes it left,
         // back to the centre — never toward full lock.
         let s = ForceFeedbackSettings::default();

@@ -82,7 +82,7 @@ impl EvdevForce {
     /// When the device refuses the update (it was unplugged, say).
     pub fn set(&mut self, force: f64) -> Result<(), String> {
         let e = constant_effect(force);
-        if e == self.last || (e.level == 0 && self.last.level == 0) {
+        if e == self.last {
             return Ok(());
         }
         self.effect.update(effect_data(e)).map_err(|e| e.to_string())?;

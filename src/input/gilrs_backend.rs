@@ -188,7 +188,8 @@ impl GilrsDevice {
     /// The device node (`/dev/input/eventN`) of the device read.
     #[must_use]
     pub fn devpath(&self) -> Option<String> {
-        self.devices.list().into_iter().find(|d| Some(d.id) == self.id).map(|d| d.devpath)
+        use gilrs_core::LinuxGamepadExt as _;
+        Some(self.devices.gilrs.gamepad(self.id?)?.devpath().display().to_string())
     }
 
     /// Starts force feedback on the device (off, with a note, where it has

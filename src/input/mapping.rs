@@ -82,8 +82,12 @@ fn dead_and_curve(x: f64, deadzone: f64, gamma: f64) -> f64 {
 /// A pedal: raw value → `(position, value)` with value 0 … 1.
 #[must_use]
 pub fn pedal(map: &AxisMap, raw: f64) -> Option<AxisReading> {
-    let u = travel(map, raw)?;
-    Some(AxisReading { position: u, value: dead_and_curve(u, map.deadzone, map.gamma).max(0.0) })
+    Some(pedal_at(map, travel(map, raw)?))
+}
+
+/// A pedal at travel `u` (0 … 1), shaped by its map's dead zone and curve.
+fn pedal_at(map: &AxisMap, u: f64) -> AxisReading {
+    AxisReading { position: u, value: dead_and_curve(u, map.deadzone, map.gamma).max(0.0) }
 }
 
 /// The throttle's axis when a second pedal shares it
@@ -95,8 +99,7 @@ pub fn pedal(map: &AxisMap, raw: f64) -> Option<AxisReading> {
 #[must_use]
 pub fn combined_pedals(throttle: &AxisMap, other: Option<&AxisMap>, raw: f64) -> Option<(AxisReading, AxisReading)> {
     let c = 2.0 * travel(throttle, raw)? - 1.0;
-    let reading = |map: &AxisMap, u: f64| AxisReading { position: u, value: dead_and_curve(u, map.deadzone, map.gamma).max(0.0) };
-    Some((reading(throttle, c.max(0.0)), reading(other.unwrap_or(throttle), (-c).max(0.0))))
+    Some((pedal_at(throttle, c.max(0.0)), pedal_at(other.unwrap_or(throttle), (-c).max(0.0))))
 }
 
 /// The steering wheel: raw value → `(position, steer)` with steer −1 … 1;

@@ -158,7 +158,7 @@ impl DriverState {
             ),
         });
         if let Some(a) = self.autocentre {
-            out.push(format!("Autocentre: {a} of 65535 (off while una drives, put back at exit)"));
+            out.push(format!("Autocentre: {a} of 65535 (off while una's force feedback plays, put back at exit)"));
         }
         out.extend(self.notes.iter().cloned());
         out.push(format!("Read from {}", folder.display()));
