@@ -121,6 +121,24 @@ fn every_method_trains_on_t1_without_nan_and_its_checkpoint_resumes() {
             let sigma = column(&dir, "sigma_h");
             assert!(sigma.iter().all(|s| s.parse::<f64>().is_ok_and(|v| v > 0.0)), "{method}: σ_h logged: {sigma:?}");
         }
+        // Over each episode's updates: the share of the batch with Var
+        // clamped at 0 (methods with σ_h only), σ_k of every component.
+        let k = method.components(&cfg.shared);
+        let steps = column(&dir, "step");
+        let (zero_ai, zero_h, sigma_k) = (column(&dir, "v_ai_zero"), column(&dir, "v_h_zero"), column(&dir, "sigma_k"));
+        for (i, step) in steps.iter().enumerate() {
+            if step.parse::<u64>().unwrap() < 200 {
+                continue;
+            }
+            let share = |v: &str| v.parse::<f64>().is_ok_and(|x| (0.0..=1.0).contains(&x));
+            if method.uses_uncertainty() {
+                assert!(share(&zero_ai[i]) && share(&zero_h[i]), "{method}: Var-at-0 shares {} {} at step {step}", zero_ai[i], zero_h[i]);
+            } else {
+                assert!(zero_ai[i].is_empty() && zero_h[i].is_empty(), "{method} has no Var, yet {} {}", zero_ai[i], zero_h[i]);
+            }
+            let s: Vec<f64> = sigma_k[i].split(';').map(|x| x.parse().unwrap()).collect();
+            assert!(s.len() == k && s.iter().all(|x| *x > 0.0 && x.is_finite()), "{method}: σ_k {s:?} for {k} components");
+        }
         let mut longer = cfg.clone();
         longer.steps = 650;
         let t = run(&longer, &dir, true);

@@ -258,13 +258,13 @@ pub fn table(rows: &[Row]) -> String {
     s
 }
 
-/// Writes the per-step log of every row (`row,noise,episode,step,v_ai,v_h,sigma_h,s_human,s_ai,human_weight,x_m,y_m`)
+/// Writes the per-step log of every row (`row,noise,episode,step,v_ai,v_h,sigma_h,s_human,s_ai,human_weight,x_m,y_m,sigma_k`)
 /// as CSV to `w`.
 ///
 /// # Errors
 /// When `w` cannot be written.
 pub fn write_steps(w: &mut dyn Write, rows: &[Row]) -> std::io::Result<()> {
-    writeln!(w, "row,noise,episode,step,v_ai,v_h,sigma_h,s_human,s_ai,human_weight,x_m,y_m")?;
+    writeln!(w, "row,noise,episode,step,v_ai,v_h,sigma_h,s_human,s_ai,human_weight,x_m,y_m,sigma_k")?;
     let f = |x: f32| if x.is_finite() { format!("{x:.6}") } else { String::new() };
     let m = |x: f32| if x.is_finite() { format!("{x:.3}") } else { String::new() };
     for r in rows {
@@ -272,7 +272,7 @@ pub fn write_steps(w: &mut dyn Write, rows: &[Row]) -> std::io::Result<()> {
             for (t, s) in res.log.iter().enumerate() {
                 writeln!(
                     w,
-                    "{},{},{e},{t},{},{},{},{},{},{},{},{}",
+                    "{},{},{e},{t},{},{},{},{},{},{},{},{},{}",
                     r.row,
                     r.noise.name(),
                     f(s.v_ai),
@@ -282,7 +282,8 @@ pub fn write_steps(w: &mut dyn Write, rows: &[Row]) -> std::io::Result<()> {
                     f(s.s_ai),
                     f(s.human_weight),
                     m(s.x_m),
-                    m(s.y_m)
+                    m(s.y_m),
+                    s.sigma_k.iter().map(|x| format!("{x:.5}")).collect::<Vec<_>>().join(";")
                 )?;
             }
         }

@@ -214,7 +214,8 @@ impl SigmaAi {
     }
 }
 
-/// Adds σ_h, V_ai, V_h and the clamp shares of a batch to `stats`.
+/// Adds σ_h, V_ai, V_h, the shares of σ_h at its clamps and of `Var` at 0
+/// of a batch to `stats`.
 pub(super) fn note_sigma(stats: &mut UpdateStats, var: &Tensor<2>, v_ai: &Tensor<2>, v_h: &Tensor<2>, cfg: &SigmaHConfig) {
     let v = to_vec(var.clone());
     let n = v.len().max(1) as f64;
@@ -227,8 +228,17 @@ pub(super) fn note_sigma(stats: &mut UpdateStats, var: &Tensor<2>, v_ai: &Tensor
     }
     stats.sigma_h_at_min = lo as f64 / n;
     stats.sigma_h_at_max = hi as f64 / n;
-    stats.v_ai = mean_of(&to_vec(v_ai.clone()));
-    stats.v_h = mean_of(&to_vec(v_h.clone()));
+    let (v_ai, v_h) = (to_vec(v_ai.clone()), to_vec(v_h.clone()));
+    stats.v_ai = mean_of(&v_ai);
+    stats.v_h = mean_of(&v_h);
+    stats.v_ai_zero = zero_share(&v_ai);
+    stats.v_h_zero = zero_share(&v_h);
+}
+
+/// The share of `v` that is 0 or less (NaN when empty): where `Var` was
+/// clamped at 0.
+fn zero_share(v: &[f32]) -> f64 {
+    if v.is_empty() { f64::NAN } else { v.iter().filter(|x| **x <= 0.0).count() as f64 / v.len() as f64 }
 }
 
 /// `V̄_h` after a batch whose mean `V_h` is `mean_v_h`: its exponential

@@ -91,3 +91,10 @@ pub(super) fn sample_with(m: &Mixture, uniforms: &[f32], normals: Vec<f32>) -> T
     let std = pick(m.log_std.clone().exp(), oh);
     mean.add(std.mul(Tensor::from_data(TensorData::new(normals, [b, d]), &dev)))
 }
+
+/// The standard deviation of each component of log-stds `[B, K, d]`, as a
+/// mean over the rows and action dimensions (`σ_k`, pre-squash).
+pub(super) fn component_stds(log_std: &Tensor<3>) -> Vec<f64> {
+    let [_, k, _] = log_std.dims();
+    to_vec(log_std.clone().detach().exp().mean_dim(0).mean_dim(2).reshape([k])).into_iter().map(f64::from).collect()
+}

@@ -46,7 +46,7 @@ impl Default for RolloutOptions {
 }
 
 /// One control step, for the Fig. 6 analysis.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct StepLog {
     /// `V_ai` (NaN where the method has none).
     pub v_ai: f32,
@@ -66,6 +66,9 @@ pub struct StepLog {
     pub x_m: f32,
     /// The other coordinate.
     pub y_m: f32,
+    /// The AI's `σ_k` per component ([`Acted::sigma_k`](super::agent::Acted::sigma_k)).
+    #[serde(default)]
+    pub sigma_k: Vec<f32>,
 }
 
 impl StepLog {
@@ -79,6 +82,7 @@ impl StepLog {
         human_weight: f32::NAN,
         x_m: f32::NAN,
         y_m: f32::NAN,
+        sigma_k: Vec::new(),
     };
 }
 
@@ -178,6 +182,7 @@ where
                     s_human: s_h,
                     s_ai: similarity(&acted.action, &acted.ai_action),
                     human_weight: acted.human_weight,
+                    sigma_k: acted.sigma_k,
                     ..StepLog::EMPTY
                 };
                 (acted.action, log)
@@ -186,7 +191,7 @@ where
                 let a_h = human.as_deref_mut().map(|h| human_action(h, &obs));
                 let acted = agent.act(&obs, a_h.as_deref(), ActOptions { ai_only: true, ..act_opts });
                 let s_h = a_h.as_deref().map_or(f32::NAN, |h| similarity(&acted.action, h));
-                (acted.action, StepLog { s_human: s_h, s_ai: 1.0, ..StepLog::EMPTY })
+                (acted.action, StepLog { s_human: s_h, s_ai: 1.0, sigma_k: acted.sigma_k, ..StepLog::EMPTY })
             }
             Driver::Human(h) => {
                 let a = human_action(&mut **h, &obs);

@@ -88,6 +88,14 @@ pub struct UpdateStats {
     /// Mean `V_h`.
     #[serde(deserialize_with = "f64_or_nan")]
     pub v_h: f64,
+    /// Share of the batch where `V_ai` is 0 (`Var` clamped at 0).
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub v_ai_zero: f64,
+    /// Share of the batch where `V_h` is 0.
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub v_h_zero: f64,
+    /// Mean `σ_k` per component of the actor at the batch states (pre-squash).
+    pub sigma_k: Vec<f64>,
 }
 
 /// Why an update failed.

@@ -28,7 +28,7 @@ use super::method::{Method, SharedControlConfig};
 use super::methods::{Acting, Rule, rule};
 use super::mixture::{HumanGaussian, Mixture, atanh_clipped, human_variance};
 use super::nets::{Critic, MixtureActor, Temperature, TwinCritic, non_finite_parameters};
-use super::ops::{argmax_rows, choose_components, one_hot, pick, sample_with, scalar, to_vec};
+use super::ops::{argmax_rows, choose_components, component_stds, one_hot, pick, sample_with, scalar, to_vec};
 use super::sac::SacConfig;
 use super::threads::{Helper, Jobs, WAITED_NS};
 
@@ -93,6 +93,9 @@ pub struct Acted {
     /// `(σ_h²·μ_k + σ_k²·u_h) / (σ_k² + σ_h²)`). NaN where the method blends
     /// no Gaussians (`sac`, `hil-sac`, `rpl-sac`).
     pub human_weight: f32,
+    /// The AI's `σ_k` per component at this state, averaged over action
+    /// dimensions (pre-squash).
+    pub sigma_k: Vec<f32>,
 }
 
 impl Default for Acted {
@@ -108,6 +111,7 @@ impl Default for Acted {
             weights: Vec::new(),
             fused_weights: Vec::new(),
             human_weight: f32::NAN,
+            sigma_k: Vec::new(),
         }
     }
 }
@@ -505,15 +509,16 @@ impl Agent {
         let h: Vec<f32> = (0..d).map(|j| human.and_then(|h| h.get(j).copied()).unwrap_or(0.0)).collect();
         let state = self.plain_matrix(&self.state(obs, Some(&h)), 1, self.state_dim);
         let m = self.actor.valid().forward(state.clone());
+        let sigma_k = component_stds(&m.log_std).into_iter().map(|s| s as f32).collect();
         if opts.ai_only {
             let mut a = self.ai_sample(&m, opts.deterministic).tanh();
             if opts.ai_noise > 0.0 {
                 a = a.add(self.noise(1, d, opts.ai_noise)).clamp(-1.0, 1.0);
             }
             let action = to_vec(a);
-            return Acted { replay_action: action.clone(), ai_action: action.clone(), action, ..Acted::default() };
+            return Acted { replay_action: action.clone(), ai_action: action.clone(), action, sigma_k, ..Acted::default() };
         }
-        self.rule().act(self, Acting { state, m, h: &h, opts })
+        Acted { sigma_k, ..self.rule().act(self, Acting { state, m, h: &h, opts }) }
     }
 
     /// `min(Q1, Q2)(s, a)` for one state and action.

@@ -197,7 +197,8 @@ impl Agent {
         let next_obs = self.matrix(&batch.next_obs, b, sd);
         let not_done = self.matrix(&batch.terminated, b, 1).neg().add_scalar(1.0);
         self.updates += 1;
-        let mut stats = UpdateStats::default();
+        // Blank (NaN) for the methods without σ_h, which never set them.
+        let mut stats = UpdateStats { v_ai_zero: f64::NAN, v_h_zero: f64::NAN, ..UpdateStats::default() };
 
         let rule = self.rule();
         let una_loss = rule.actor_loss() == ActorLoss::Una;

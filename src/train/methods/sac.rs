@@ -11,7 +11,7 @@ use super::super::agent::update::{ActorPass, ActorStep, ActorStepped, AddGradien
 use super::super::agent::{ActOptions, Acted, Agent};
 use super::super::losses::{sac_actor_loss, squashed_log_prob, temperature_factor};
 use super::super::mixture::Mixture;
-use super::super::ops::{component, to_vec};
+use super::super::ops::{component, component_stds, to_vec};
 use super::super::sac::UpdateStats;
 use super::{Acting, AtNext, Rule};
 
@@ -78,6 +78,7 @@ pub(in crate::train) fn actor_step(agent: &mut Agent, pass: ActorPass, step: Act
     let b = obs.dims()[0];
     match pass {
         ActorPass::Whole(m) => {
+            stats.sigma_k = component_stds(&m.log_std);
             let eps = agent.normal(b);
             let alpha = alphas.reshape([1, 1]);
             let (loss, logp_sum) = sac_actor_loss(&m, critic_fixed, obs.clone(), eps, alpha, b);
@@ -87,6 +88,9 @@ pub(in crate::train) fn actor_step(agent: &mut Agent, pass: ActorPass, step: Act
         }
         ActorPass::Halves(halves) => {
             let Halves { first, second, fork } = halves;
+            let (h, n) = (first.log_std.dims()[0] as f64, b as f64);
+            let parts = (component_stds(&first.log_std), component_stds(&second.log_std));
+            stats.sigma_k = parts.0.iter().zip(&parts.1).map(|(s1, s2)| (s1 * h + s2 * (n - h)) / n).collect();
             // Each half of the batch runs its forward pass (built on the
             // helper at the start), both critics and its backward pass on
             // its own core, and the gradients add up to the whole batch's.

@@ -15,7 +15,7 @@ use super::super::losses::una_actor_objective;
 use super::super::method::SharedControlConfig;
 use super::super::mixture::{HumanGaussian, Mixture, arbitration_log_prob, atanh_clipped, human_variance, tanh_correction};
 use super::super::nets::TwinCritic;
-use super::super::ops::{argmax_rows, one_hot, pick, to_vec};
+use super::super::ops::{argmax_rows, component_stds, one_hot, pick, to_vec};
 use super::super::sac::UpdateStats;
 use super::super::threads::{Jobs, Pending};
 use super::{Acting, ActorLoss, AtNext, Rule};
@@ -147,6 +147,7 @@ fn actor_loss(
 ) -> (Tensor<1>, Vec<f32>) {
     let b = obs.dims()[0];
     let k = m.mean.dims()[1];
+    stats.sigma_k = component_stds(&m.log_std);
     let hg = HumanGaussian { u_h: hg.u_h.clone().autodiff(), var: hg.var.clone().autodiff() };
     let eps = agent.normal3(b, k);
     let states = obs.clone().repeat_dim(0, k);

@@ -112,6 +112,8 @@ pub(super) fn add_stats(acc: &mut UpdateStats, u: &UpdateStats) {
     acc.sigma_h_at_max += u.sigma_h_at_max;
     acc.v_ai += u.v_ai;
     acc.v_h += u.v_h;
+    acc.v_ai_zero += u.v_ai_zero;
+    acc.v_h_zero += u.v_h_zero;
     acc.alpha = u.alpha;
     acc.alphas.clone_from(&u.alphas);
     if acc.weights.len() != u.weights.len() {
@@ -119,6 +121,12 @@ pub(super) fn add_stats(acc: &mut UpdateStats, u: &UpdateStats) {
     }
     for (a, w) in acc.weights.iter_mut().zip(&u.weights) {
         *a += w;
+    }
+    if acc.sigma_k.len() != u.sigma_k.len() {
+        acc.sigma_k = vec![0.0; u.sigma_k.len()];
+    }
+    for (a, s) in acc.sigma_k.iter_mut().zip(&u.sigma_k) {
+        *a += s;
     }
 }
 
@@ -140,6 +148,8 @@ pub(super) fn mean_stats(acc: &UpdateStats, n: u32) -> UpdateStats {
             sigma_h_at_max: nan,
             v_ai: nan,
             v_h: nan,
+            v_ai_zero: nan,
+            v_h_zero: nan,
             ..UpdateStats::default()
         };
     }
@@ -158,6 +168,9 @@ pub(super) fn mean_stats(acc: &UpdateStats, n: u32) -> UpdateStats {
         sigma_h_at_max: acc.sigma_h_at_max / nf,
         v_ai: acc.v_ai / nf,
         v_h: acc.v_h / nf,
+        v_ai_zero: acc.v_ai_zero / nf,
+        v_h_zero: acc.v_h_zero / nf,
+        sigma_k: acc.sigma_k.iter().map(|s| s / nf).collect(),
     }
 }
 
@@ -173,8 +186,8 @@ fn opt_num(x: f64) -> String {
     if x.is_finite() { format!("{x:.6}") } else { String::new() }
 }
 
-/// The header of `metrics.csv`.
-pub const METRICS_HEADER: &str = "step,episode,return,length,success,distance_m,critic_loss,actor_loss,variance_loss,entropy,alpha,alphas,weights,fused_weights,sigma_h,sigma_h_at_min,sigma_h_at_max,v_ai,v_h,lambda,intervention_rate,interventions_total,human_loss,steps_per_s";
+/// The header of `metrics.csv` (the wall-clock column last).
+pub const METRICS_HEADER: &str = "step,episode,return,length,success,distance_m,critic_loss,actor_loss,variance_loss,entropy,alpha,alphas,weights,fused_weights,sigma_h,sigma_h_at_min,sigma_h_at_max,v_ai,v_h,lambda,intervention_rate,interventions_total,human_loss,v_ai_zero,v_h_zero,sigma_k,steps_per_s";
 
 /// The rows of a metrics file whose step (first CSV field, or the JSON
 /// record's `step`) is at most `step`, header excluded. A row cut short
@@ -275,7 +288,7 @@ impl Metrics {
         let u = &r.updates;
         writeln!(
             self.csv,
-            "{},{},{:.6},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.4},{},{},{:.1}",
+            "{},{},{:.6},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.4},{},{},{},{},{},{:.1}",
             r.step,
             r.episode,
             r.episode_return,
@@ -299,6 +312,9 @@ impl Metrics {
             r.intervention_rate,
             r.interventions_total,
             opt_num(r.human_loss),
+            opt_num(u.v_ai_zero),
+            opt_num(u.v_h_zero),
+            join(&u.sigma_k),
             r.steps_per_s
         )
         .and_then(|()| self.csv.flush())
