@@ -182,3 +182,38 @@ fn una_sac_with_corrections_resumes_exactly_and_keeps_the_fitted_model() {
     assert_eq!(std::fs::read(human.join("model.bpk")).unwrap(), original, "the fitted model is never modified");
     assert_ne!(std::fs::read(whole.join("checkpoint/human/model.bpk")).unwrap(), original, "the run's copy learned");
 }
+
+#[test]
+fn probe_episodes_drive_the_ai_alone_uncorrected_and_resume_exactly_mid_probe() {
+    let tmp = tempfile::tempdir().unwrap();
+    let human = fitted_human(tmp.path());
+    let mut cfg = config(Method::UnaSac, 2000, &human);
+    cfg.corrections.corrector = Some("scripted:steady".into());
+    cfg.corrections.human_updates = 5;
+    cfg.shared.probe_share = 0.5;
+    cfg.shared.trust = 1.0;
+    cfg.eval_every = 1000;
+    let whole = tmp.path().join("whole");
+    drop(run(&cfg, &whole, false));
+    let (steps, probes, rates) = (column(&whole, "step"), column(&whole, "probe"), column(&whole, "intervention_rate"));
+    assert!(probes.iter().any(|p| p == "1") && probes.iter().any(|p| p == "0"), "a share of the episodes probes: {probes:?}");
+    for (p, r) in probes.iter().zip(&rates) {
+        assert!(p == "0" || r.parse::<f64>().unwrap() == 0.0, "the corrector is off in a probe, yet took over at rate {r}");
+    }
+    // Only the shared-control episodes are corrections (the one in
+    // progress at the end is not yet an episode to a reader).
+    let recorded = Store::open_read(&whole.join("corrections")).unwrap().episodes().len();
+    assert_eq!(recorded, probes.iter().filter(|p| *p == "0").count(), "corrections/ holds the episodes that were not probes");
+    // Stopped in the middle of a probe episode after learning started and
+    // resumed: the same run.
+    let ends: Vec<u64> = steps.iter().map(|s| s.parse().unwrap()).collect();
+    let i =
+        (1..ends.len()).find(|&i| probes[i] == "1" && ends[i - 1] > 250 && ends[i] - ends[i - 1] > 2).expect("a probe episode to stop in");
+    let halves = tmp.path().join("halves");
+    let mut first = cfg.clone();
+    first.steps = (ends[i - 1] + ends[i]) / 2;
+    drop(run(&first, &halves, false));
+    drop(run(&cfg, &halves, true));
+    assert_eq!(metrics_rows(&whole), metrics_rows(&halves), "stopped at step {} of a probe", first.steps);
+    assert_eq!(Store::open_read(&halves.join("corrections")).unwrap().episodes().len(), recorded);
+}

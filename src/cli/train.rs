@@ -51,6 +51,14 @@ pub struct TrainArgs {
     /// Mixture components of una-sac's actor.
     #[arg(long, default_value_t = 3)]
     components: usize,
+    /// Trust's κ (una-sac, una-k1, ula-sac): the human's σ_h widens with
+    /// the critics' evidence that the AI's action is better; 0 is the paper's σ_h.
+    #[arg(long, default_value_t = 0.0, value_name = "KAPPA")]
+    trust: f32,
+    /// Share of training episodes in which the AI's own action drives, the
+    /// corrector off (una-sac, una-k1, ula-sac; 0: none).
+    #[arg(long, default_value_t = 0.0, value_name = "EPSILON")]
+    probe_share: f64,
     /// Evaluate the deterministic policy every this many steps (0: at the end only).
     #[arg(long, default_value_t = 5_000)]
     eval_every: u64,
@@ -111,6 +119,9 @@ fn config(a: &TrainArgs, env_name: &str) -> anyhow::Result<TrainConfig> {
         "--components is una-sac's number of mixture components; {method}'s actor is one Gaussian"
     );
     cfg.shared.components = a.components;
+    cfg.shared.trust = a.trust;
+    cfg.shared.probe_share = a.probe_share;
+    cfg.shared.check_trust(method).map_err(|e| anyhow::anyhow!("--trust / --probe-share: {e}"))?;
     check_memory(cfg.sac.hidden, cfg.sac.batch_size, method.components(&cfg.shared), crate::train::sizes::memory_total_bytes())?;
     cfg.human_model.clone_from(&a.human);
     cfg.demos.clone_from(&a.demos);
@@ -221,7 +232,7 @@ fn env_name(a: &TrainArgs) -> anyhow::Result<String> {
 /// (by its option's id) from the configuration the arguments make; `--env`
 /// and `--scenario`, which name the environment, `resumed_config` handles.
 type Take = fn(&mut TrainConfig, &TrainConfig);
-const TAKE: [(&str, Take); 15] = [
+const TAKE: [(&str, Take); 17] = [
     ("method", |c, m| c.method = m.method),
     ("steps", |c, m| c.steps = m.steps),
     ("seed", |c, m| c.seed = m.seed),
@@ -231,6 +242,8 @@ const TAKE: [(&str, Take); 15] = [
     ("correction_budget", |c, m| c.corrections.budget_frames = m.corrections.budget_frames),
     ("uncertainty", |c, m| c.shared.uncertainty = m.shared.uncertainty),
     ("components", |c, m| c.shared.components = m.shared.components),
+    ("trust", |c, m| c.shared.trust = m.shared.trust),
+    ("probe_share", |c, m| c.shared.probe_share = m.shared.probe_share),
     ("eval_every", |c, m| c.eval_every = m.eval_every),
     ("eval_episodes", |c, m| c.eval_episodes = m.eval_episodes),
     ("checkpoint_every", |c, m| c.checkpoint_every = m.checkpoint_every),
@@ -399,7 +412,7 @@ where
         &mut trainer,
         || interrupt.requested(),
         |step, r| {
-            if let Some(e) = &r.episode {
+            if let Some(e) = r.episode.as_ref().filter(|e| !e.probe) {
                 recent.push_back(e.episode_return);
                 if recent.len() > 10 {
                     recent.pop_front();
@@ -440,7 +453,7 @@ mod tests {
     /// Each setting of a run that `resumed_config` takes from the command
     /// line when it is named there, with a value unlike its default and
     /// the checkpoint's in the test below.
-    const RUN_SETTINGS: [(&str, &str, &str); 17] = [
+    const RUN_SETTINGS: [(&str, &str, &str); 19] = [
         ("env", "--env", "driving"),
         ("method", "--method", "una-sac"),
         ("scenarios", "--scenario", "t2-curve"),
@@ -452,6 +465,8 @@ mod tests {
         ("correction_budget", "--correction-budget", "50"),
         ("uncertainty", "--uncertainty", "variance-td"),
         ("components", "--components", "2"),
+        ("trust", "--trust", "2"),
+        ("probe_share", "--probe-share", "0.1"),
         ("eval_every", "--eval-every", "7"),
         ("eval_episodes", "--eval-episodes", "3"),
         ("checkpoint_every", "--checkpoint-every", "11"),
@@ -527,6 +542,25 @@ mod tests {
             let e = cfg(&["--method", method, "--components", "3"]).expect_err(method);
             assert!(e.to_string().contains(&format!("{method}'s actor is one Gaussian")), "{e}");
             assert!(cfg(&["--method", method]).is_ok(), "{method} without --components");
+        }
+    }
+
+    #[test]
+    fn trust_and_probes_are_refused_out_of_range_or_for_a_method_without_sigma_h() {
+        let cfg = |options: &[&str]| config(&parse_train(options), "t1-straight");
+        for method in ["una-sac", "una-k1", "ula-sac"] {
+            let c = cfg(&["--method", method, "--trust", "2", "--probe-share", "0.1"]).expect(method);
+            assert_eq!((c.shared.trust, c.shared.probe_share), (2.0, 0.1));
+        }
+        for (options, says) in [
+            (&["--method", "una-sac", "--trust=-1"][..], "trust κ = -1 must be a finite number ≥ 0"),
+            (&["--method", "una-sac", "--trust", "NaN"][..], "trust κ = NaN must be"),
+            (&["--method", "ula-sac", "--probe-share", "1.5"][..], "probe share ε = 1.5 must be between 0 and 1"),
+            (&["--method", "hil-sac", "--trust", "1"][..], "not of hil-sac"),
+            (&["--method", "sac", "--probe-share", "0.1"][..], "not of sac"),
+        ] {
+            let e = cfg(options).expect_err(says).to_string();
+            assert!(e.starts_with("--trust / --probe-share: ") && e.contains(says), "{options:?}: {e}");
         }
     }
 

@@ -130,8 +130,11 @@ impl RunData {
         let (h, rows) = csv(&metrics)?;
         let (cs, cr, cd) = (col(&h, "step", &metrics)?, col(&h, "return", &metrics)?, col(&h, "distance_m", &metrics)?);
         let ci = h.iter().position(|c| c == "intervention_rate");
+        // Probe episodes (the AI alone) are no training return of the method.
+        let probe = h.iter().position(|c| c == "probe");
         let train = rows
             .iter()
+            .filter(|r| probe.and_then(|c| r.get(c)).is_none_or(|p| p != "1"))
             .map(|r| TrainEpisode {
                 step: r.get(cs).and_then(|s| s.parse().ok()).unwrap_or(0),
                 ret: num(r.get(cr)),

@@ -264,7 +264,7 @@ pub fn table(rows: &[Row]) -> String {
 /// # Errors
 /// When `w` cannot be written.
 pub fn write_steps(w: &mut dyn Write, rows: &[Row]) -> std::io::Result<()> {
-    writeln!(w, "row,noise,episode,step,v_ai,v_h,sigma_h,s_human,s_ai,human_weight,x_m,y_m,sigma_k")?;
+    writeln!(w, "row,noise,episode,step,v_ai,v_h,sigma_h,s_human,s_ai,human_weight,x_m,y_m,sigma_k,trust_delta,trust_d")?;
     let f = |x: f32| if x.is_finite() { format!("{x:.6}") } else { String::new() };
     let m = |x: f32| if x.is_finite() { format!("{x:.3}") } else { String::new() };
     for r in rows {
@@ -272,7 +272,7 @@ pub fn write_steps(w: &mut dyn Write, rows: &[Row]) -> std::io::Result<()> {
             for (t, s) in res.log.iter().enumerate() {
                 writeln!(
                     w,
-                    "{},{},{e},{t},{},{},{},{},{},{},{},{},{}",
+                    "{},{},{e},{t},{},{},{},{},{},{},{},{},{},{},{}",
                     r.row,
                     r.noise.name(),
                     f(s.v_ai),
@@ -283,7 +283,9 @@ pub fn write_steps(w: &mut dyn Write, rows: &[Row]) -> std::io::Result<()> {
                     f(s.human_weight),
                     m(s.x_m),
                     m(s.y_m),
-                    s.sigma_k.iter().map(|x| format!("{x:.5}")).collect::<Vec<_>>().join(";")
+                    s.sigma_k.iter().map(|x| format!("{x:.5}")).collect::<Vec<_>>().join(";"),
+                    f(s.trust_delta),
+                    f(s.trust_d)
                 )?;
             }
         }

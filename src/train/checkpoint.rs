@@ -76,6 +76,9 @@ pub struct CheckpointMeta {
     /// still finds them ([`locate_inputs`]).
     #[serde(default)]
     pub inputs_from_run: RunInputs,
+    /// The probe episodes' state (runs with `--probe-share` > 0 only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub probe: Option<crate::train::trainer::ProbeState>,
 }
 
 /// A run's human model and demonstrations, relative to the run folder.
@@ -175,6 +178,7 @@ where
         human_loss: t.human_loss,
         last_eval: t.last_eval,
         inputs_from_run: RunInputs::of(&t.cfg, out),
+        probe: t.probe.clone(),
     };
     let meta_path = tmp.join("meta.json");
     let json = serde_json::to_vec_pretty(&meta).map_err(|e| ck_err(&meta_path, e.to_string()))?;
@@ -332,20 +336,23 @@ where
     t.interventions_total = meta.interventions_total;
     t.human_loss = meta.human_loss;
     t.last_eval = meta.last_eval;
+    t.probe = meta.probe.or(t.probe.take());
+    let probing = t.probing();
     // Restore the environment (and the corrector, and the recording of the
     // episode) mid-episode by replaying the episode's actions.
     let a = t.env.action_dim().max(1);
     let seed = episode_seed(t.cfg.seed, t.episode);
     t.obs = t.env.reset(seed);
-    if let Some(c) = t.corrections.as_mut() {
+    let mut hook = if probing { None } else { t.corrections.as_mut() };
+    if let Some(c) = hook.as_mut() {
         c.begin(&mut t.env, seed).map_err(|e| ck_err(&dir, format!("corrections: {e}")))?;
     }
     for (i, action) in meta.episode_actions.chunks(a).enumerate() {
-        if let Some(c) = t.corrections.as_mut() {
+        if let Some(c) = hook.as_mut() {
             let _ = c.correct(&mut t.env, &t.obs, action);
         }
         let s = t.env.step(action);
-        if let Some(c) = t.corrections.as_mut() {
+        if let Some(c) = hook.as_mut() {
             let who = t.sums.steps.get(i).copied().unwrap_or_default();
             c.record(t.obs.clone(), &s, who).map_err(|e| ck_err(&dir, format!("corrections: {e}")))?;
         }

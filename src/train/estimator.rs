@@ -203,14 +203,16 @@ pub(super) struct SigmaAi {
 }
 
 impl SigmaAi {
-    pub(super) fn run(self) -> Tensor<2> {
+    /// `(V(s, a_ai), a_ai)`.
+    pub(super) fn run(self) -> (Tensor<2>, Tensor<2>) {
         // Empty only if the actor pass panicked; the update's settle then
         // resumes that panic.
         let Ok(m) = self.mixture.recv() else {
-            return self.obs.zeros_like().slice([0..self.obs.dims()[0], 0..1]);
+            let n = self.obs.dims()[0];
+            return (self.obs.zeros_like().slice([0..n, 0..1]), self.obs.zeros_like());
         };
         let a_ai = sample_with(&m, &self.uniforms, self.normals).tanh();
-        self.estimator.variance_of(self.obs, a_ai)
+        (self.estimator.variance_of(self.obs, a_ai.clone()), a_ai)
     }
 }
 

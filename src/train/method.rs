@@ -148,6 +148,50 @@ pub struct SharedControlConfig {
     pub hil_tolerance: f32,
     /// RPL-SAC: the residual penalty `λ_res` in `r − λ_res‖δ‖²`.
     pub residual_penalty: f32,
+    /// Trust's `κ` (`una-sac`, `una-k1`, `ula-sac`): σ_h² grows by
+    /// `exp(κ·d)` with `d` the critics' evidence that the AI's action is
+    /// better than the human's. 0, the default, is the paper's σ_h; it is
+    /// then left out of `config.json`, as in runs from before trust.
+    #[serde(skip_serializing_if = "is_zero_f32")]
+    pub trust: f32,
+    /// The share `ε` of training episodes that probe the AI's own action
+    /// (the same methods): it drives alone, the corrector is off, the
+    /// episode is tagged `probe`. 0 (the default) draws nothing and is left
+    /// out of `config.json`.
+    #[serde(skip_serializing_if = "is_zero_f64")]
+    pub probe_share: f64,
+}
+
+#[allow(clippy::trivially_copy_pass_by_ref, reason = "serde's skip_serializing_if passes a reference")]
+fn is_zero_f32(x: &f32) -> bool {
+    *x == 0.0
+}
+
+#[allow(clippy::trivially_copy_pass_by_ref, reason = "serde's skip_serializing_if passes a reference")]
+fn is_zero_f64(x: &f64) -> bool {
+    *x == 0.0
+}
+
+impl SharedControlConfig {
+    /// Refuses a trust or probe setting that is out of range or given to a
+    /// method whose arbitration has no σ_h.
+    ///
+    /// # Errors
+    /// A message naming the setting and its value.
+    pub fn check_trust(&self, method: Method) -> Result<(), String> {
+        if !(self.trust.is_finite() && self.trust >= 0.0) {
+            return Err(format!("trust κ = {} must be a finite number ≥ 0", self.trust));
+        }
+        if !(0.0..=1.0).contains(&self.probe_share) {
+            return Err(format!("probe share ε = {} must be between 0 and 1", self.probe_share));
+        }
+        if (self.trust > 0.0 || self.probe_share > 0.0) && !method.uses_uncertainty() {
+            return Err(format!(
+                "trust and probes are settings of una-sac, una-k1 and ula-sac (whose arbitration uses σ_h), not of {method}"
+            ));
+        }
+        Ok(())
+    }
 }
 
 impl Default for SharedControlConfig {
@@ -161,6 +205,8 @@ impl Default for SharedControlConfig {
             hil_uniform_samples: 16,
             hil_tolerance: 0.3,
             residual_penalty: 0.1,
+            trust: 0.0,
+            probe_share: 0.0,
         }
     }
 }

@@ -7,6 +7,7 @@
 //! - [`method`]: the methods' names and settings;
 //! - [`losses`]: SAC's and UNA-SAC's losses as pure functions, by equation;
 //! - [`estimator`]: the return-variance estimators, σ_h and `V̄_h`;
+//! - [`trust`]: quality-aware arbitration (trust), an opt-in on σ_h;
 //! - [`methods`]: what each method changes in the SAC core, one module each;
 //! - [`agent`]: one agent for every method (acting, the update's schedule);
 //! - [`threads`], [`ops`]: the update's helper thread, small tensor helpers;
@@ -33,6 +34,7 @@ pub mod sac;
 pub mod sizes;
 mod threads;
 pub mod trainer;
+pub mod trust;
 
 pub use agent::{ActOptions, Acted, Agent, HumanSource};
 pub use method::{METHODS, Method, SharedControlConfig, Uncertainty};

@@ -69,6 +69,12 @@ pub struct StepLog {
     /// The AI's `σ_k` per component ([`Acted::sigma_k`](super::agent::Acted::sigma_k)).
     #[serde(default)]
     pub sigma_k: Vec<f32>,
+    /// Trust's `Δ` (NaN at `κ = 0`; left out of the JSON then).
+    #[serde(default = "nan", skip_serializing_if = "is_nan")]
+    pub trust_delta: f32,
+    /// Trust's `d`.
+    #[serde(default = "nan", skip_serializing_if = "is_nan")]
+    pub trust_d: f32,
 }
 
 impl StepLog {
@@ -83,11 +89,18 @@ impl StepLog {
         x_m: f32::NAN,
         y_m: f32::NAN,
         sigma_k: Vec::new(),
+        trust_delta: f32::NAN,
+        trust_d: f32::NAN,
     };
 }
 
 fn nan() -> f32 {
     f32::NAN
+}
+
+#[allow(clippy::trivially_copy_pass_by_ref, reason = "serde's skip_serializing_if passes a reference")]
+fn is_nan(x: &f32) -> bool {
+    x.is_nan()
 }
 
 /// What an episode came to.
@@ -183,6 +196,8 @@ where
                     s_ai: similarity(&acted.action, &acted.ai_action),
                     human_weight: acted.human_weight,
                     sigma_k: acted.sigma_k,
+                    trust_delta: acted.trust_delta,
+                    trust_d: acted.trust_d,
                     ..StepLog::EMPTY
                 };
                 (acted.action, log)

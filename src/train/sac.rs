@@ -96,6 +96,12 @@ pub struct UpdateStats {
     pub v_h_zero: f64,
     /// Mean `σ_k` per component of the actor at the batch states (pre-squash).
     pub sigma_k: Vec<f64>,
+    /// Trust's mean `Δ` over the batch (none at `κ = 0`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub trust_delta: Option<f64>,
+    /// Trust's mean `d`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub trust_d: Option<f64>,
 }
 
 /// Why an update failed.

@@ -29,8 +29,9 @@ use super::methods::{Acting, Rule, rule};
 use super::mixture::{HumanGaussian, Mixture, atanh_clipped, human_variance};
 use super::nets::{Critic, MixtureActor, Temperature, TwinCritic, non_finite_parameters};
 use super::ops::{argmax_rows, choose_components, component_stds, one_hot, pick, sample_with, scalar, to_vec};
-use super::sac::SacConfig;
+use super::sac::{SacConfig, UpdateStats};
 use super::threads::{Helper, Jobs, WAITED_NS};
+use super::trust::{TrustAt, note_trust, trusted_variance};
 
 pub use super::estimator::VarianceNets;
 pub use super::losses::{UnaObjective, una_actor_objective};
@@ -96,6 +97,10 @@ pub struct Acted {
     /// The AI's `σ_k` per component at this state, averaged over action
     /// dimensions (pre-squash).
     pub sigma_k: Vec<f32>,
+    /// Trust's `Δ` (NaN at `κ = 0` or without σ_h).
+    pub trust_delta: f32,
+    /// Trust's `d`.
+    pub trust_d: f32,
 }
 
 impl Default for Acted {
@@ -112,6 +117,8 @@ impl Default for Acted {
             fused_weights: Vec::new(),
             human_weight: f32::NAN,
             sigma_k: Vec::new(),
+            trust_delta: f32::NAN,
+            trust_d: f32::NAN,
         }
     }
 }
@@ -127,6 +134,10 @@ pub struct AgentState {
     pub updates: u64,
     /// `V̄_h`, the running mean of `V_h` over update batches.
     pub variance_scale: Option<f64>,
+    /// Trust's `D̄`, the running mean of the twin critics' disagreement
+    /// (only with `κ > 0`, after the first update).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub trust_scale: Option<f64>,
 }
 
 /// An agent of any method.
@@ -162,6 +173,8 @@ pub struct Agent {
     pub(in crate::train) noise_rng: ChaCha8Rng,
     pub(in crate::train) updates: u64,
     pub(in crate::train) variance_scale: Option<f64>,
+    /// Trust's `D̄` (`κ > 0`).
+    pub(in crate::train) trust_scale: Option<f64>,
     /// The update's helper thread (started by the first update).
     pub(in crate::train) helper: Option<Helper>,
     /// Threads an update runs on: 2 (with the helper) or 1.
@@ -239,6 +252,7 @@ impl Agent {
             noise_rng,
             updates: 0,
             variance_scale: None,
+            trust_scale: None,
             helper: None,
             update_threads: 2,
         }
@@ -308,6 +322,7 @@ impl Agent {
             noise_rng: self.noise_rng.clone(),
             updates: self.updates,
             variance_scale: self.variance_scale,
+            trust_scale: self.trust_scale,
             helper: self.helper.take(),
             update_threads: self.update_threads,
         }
@@ -346,6 +361,12 @@ impl Agent {
         self.variance_scale
     }
 
+    /// Trust's `D̄`, the scale of `d` (None at `κ = 0` and before the first update).
+    #[must_use]
+    pub fn trust_scale(&self) -> Option<f64> {
+        self.trust_scale
+    }
+
     /// Reseeds the RNG of evaluation noise (AN), so that every evaluation
     /// episode sees the same noise for every method.
     pub fn seed_noise(&mut self, seed: u64) {
@@ -380,6 +401,32 @@ impl Agent {
     /// The method's rule ([`super::methods`]).
     pub(in crate::train) fn rule(&self) -> &'static dyn Rule {
         rule(self.method)
+    }
+
+    /// With trust on (`κ > 0`), trust at `state` for the AI's actions
+    /// `a_ai` and the human's `a_h`, and `hg`'s σ_h² made trust's; at
+    /// `κ = 0` nothing is computed.
+    pub(in crate::train) fn apply_trust(
+        &self,
+        hg: &mut HumanGaussian,
+        state: &Tensor<2>,
+        a_ai: Tensor<2>,
+        a_h: Tensor<2>,
+    ) -> Option<TrustAt> {
+        let kappa = self.shared.trust;
+        if kappa == 0.0 {
+            return None;
+        }
+        let t = self.estimator().trust_at(state, a_ai, a_h, self.trust_scale);
+        hg.var = trusted_variance(hg.var.clone(), t.d.clone(), kappa, &self.shared.sigma_h);
+        Some(t)
+    }
+
+    /// Notes trust at an update batch: its statistics in `stats`, and
+    /// `D̄` moved toward its disagreement.
+    pub(in crate::train) fn note_trust(&mut self, stats: &mut UpdateStats, t: &TrustAt) {
+        note_trust(stats, t);
+        self.trust_scale = next_variance_scale(self.trust_scale, t.disagreement, self.shared.sigma_h.variance_ema);
     }
 
     /// Moves `V̄_h` toward the mean of a batch's `V_h`.
@@ -527,6 +574,12 @@ impl Agent {
         scalar(&q1.min_pair(q2))
     }
 
+    /// Both critics' `(Q1, Q2)(s, a)` for one state and action.
+    pub fn twin_q_values(&self, state: &[f32], action: &[f32]) -> (f64, f64) {
+        let (q1, q2) = self.critic.valid().forward(self.plain_matrix(state, 1, self.state_dim), self.plain_matrix(action, 1, self.act_dim));
+        (scalar(&q1), scalar(&q2))
+    }
+
     /// `Var(s, a)` of the configured estimator for one state and action.
     pub fn variance(&self, state: &[f32], action: &[f32]) -> f64 {
         scalar(&self.variance_of(self.plain_matrix(state, 1, self.state_dim), self.plain_matrix(action, 1, self.act_dim)))
@@ -558,6 +611,7 @@ impl Agent {
             noise_rng: self.noise_rng.clone(),
             updates: self.updates,
             variance_scale: self.variance_scale,
+            trust_scale: self.trust_scale,
         })
     }
 
@@ -599,6 +653,7 @@ impl Agent {
         self.noise_rng = state.noise_rng;
         self.updates = state.updates;
         self.variance_scale = state.variance_scale;
+        self.trust_scale = state.trust_scale;
         Ok(())
     }
 }

@@ -299,3 +299,59 @@ fn the_split_twin_minimum_has_the_value_and_action_gradient_of_min_pair() {
     assert!(worst < 1e-4, "largest relative gradient difference {worst}");
     assert!(expected.iter().any(|g| g.abs() > 1e-4), "the test's gradient is not trivially zero");
 }
+
+#[test]
+fn trust_changes_nothing_before_the_first_update_and_then_scales_sigma_h_by_its_evidence() {
+    let device = super::super::device::training_device();
+    let (obs_dim, d, n) = (6, 2, 32);
+    let cfg = SacConfig { hidden: 32, batch_size: n, ..SacConfig::default() };
+    let obs = [0.3f32, -0.2, 0.1, 0.5, -0.4, 0.2];
+    let h = [0.6f32, -0.5];
+    let det = ActOptions { deterministic: true, ..ActOptions::default() };
+    for method in [Method::UnaSac, Method::UnaK1, Method::UlaSac] {
+        let kappa = 2.0;
+        let trusting = SharedControlConfig { trust: kappa, ..SharedControlConfig::default() };
+        let mut plain = Agent::with_method(method, obs_dim, d, cfg.clone(), SharedControlConfig::default(), 3, &device);
+        let dir = tempfile::tempdir().expect("temp dir");
+        let state = plain.save(dir.path()).expect("save");
+        let mut trust = Agent::with_method(method, obs_dim, d, cfg.clone(), trusting.clone(), 3, &device);
+        trust.load(dir.path(), state.clone()).expect("load");
+        let mut one = Agent::with_method(method, obs_dim, d, cfg.clone(), trusting, 3, &device);
+        one.load(dir.path(), state).expect("load");
+        one.set_update_threads(1);
+        // Before any update d = 0: the same action and σ_h, Δ reported.
+        let (a, b) = (plain.act(&obs, Some(&h), det), trust.act(&obs, Some(&h), det));
+        assert_eq!((a.action.clone(), a.sigma_h.to_bits()), (b.action.clone(), b.sigma_h.to_bits()), "{method:?}: no D̄, no change");
+        assert!(a.trust_d.is_nan() && a.trust_delta.is_nan() && b.trust_d == 0.0 && b.trust_delta.is_finite(), "{method:?}: {a:?} / {b:?}");
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let human = TestHuman::ownable();
+        for i in 0..3 {
+            let batch = Batch::uniform(&mut rng, n, obs_dim, d);
+            let (p, t) = (plain.update(&batch, Some(&human)).expect("update"), trust.update(&batch, Some(&human)).expect("update"));
+            let t1 = one.update(&batch, Some(&human)).expect("one thread");
+            assert_eq!(serde_json::to_string(&t).ok(), serde_json::to_string(&t1).ok(), "{method:?}: one thread, the same numbers");
+            assert!(p.trust_d.is_none() && t.trust_d.is_some_and(f64::is_finite) && t.trust_delta.is_some(), "{method:?}: {t:?}");
+            if i == 0 {
+                // The first update's d is 0 (no D̄ before it): the same numbers.
+                let strip = |s: &UpdateStats| UpdateStats { trust_d: None, trust_delta: None, ..s.clone() };
+                assert_eq!(serde_json::to_string(&strip(&p)).ok(), serde_json::to_string(&strip(&t)).ok(), "{method:?}: first update");
+            }
+        }
+        let scale = trust.trust_scale().expect("D̄ after an update");
+        assert!(plain.trust_scale().is_none() && scale > 0.0, "{method:?}: D̄ {scale}");
+        // σ_h² = clamp(Eq. 22's σ_h² · exp(κ·d)), with d from the twins.
+        let acted = trust.act(&obs, Some(&h), det);
+        let twins = |a: &[f32]| trust.twin_q_values(&obs, a);
+        let ((ai1, ai2), (h1, h2)) = (twins(&acted.ai_action), twins(&h));
+        let delta = (ai1.min(ai2) - h1.max(h2)).max(0.0) - (h1.min(h2) - ai1.max(ai2)).max(0.0);
+        let want_d = (delta / scale).clamp(-3.0, 3.0);
+        assert!((f64::from(acted.trust_d) - want_d).abs() < 1e-4, "{method:?}: d {} against {want_d}", acted.trust_d);
+        let cfg_h = &trust.shared.sigma_h;
+        let v = |x: f32| Tensor::<2>::from_floats([[x]], &device);
+        let eq22 = to_vec(super::super::mixture::human_variance(v(acted.v_h), v(acted.v_ai), trust.variance_scale(), cfg_h))[0];
+        let (lo, hi) = (cfg_h.sigma_min.powi(2), cfg_h.sigma_max.powi(2));
+        let want = (f64::from(eq22) * (f64::from(kappa) * want_d).exp()).clamp(f64::from(lo), f64::from(hi));
+        let got = f64::from(acted.sigma_h).powi(2);
+        assert!((got - want).abs() < 1e-4 * want, "{method:?}: σ_h² {got} against {want}");
+    }
+}

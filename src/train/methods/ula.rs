@@ -27,7 +27,11 @@ impl Rule for Ula {
         let a = sac::ai_action(agent, &m, opts);
         let a_ai = to_vec(a.clone());
         let mut out = Acted { ai_action: a_ai.clone(), ..Acted::default() };
-        let (hg, v_ai, v_h) = agent.human_gaussian(&state, a, agent.plain_matrix(h, 1, d));
+        let a_h = agent.plain_matrix(h, 1, d);
+        let (mut hg, v_ai, v_h) = agent.human_gaussian(&state, a.clone(), a_h.clone());
+        if let Some(t) = agent.apply_trust(&mut hg, &state, a, a_h) {
+            (out.trust_delta, out.trust_d) = (to_vec(t.delta)[0], to_vec(t.d)[0]);
+        }
         let var_h = to_vec(hg.var)[0];
         let var_ai = to_vec(component(&m.log_std, 0).mul_scalar(2.0).exp());
         out.lambda = var_ai.iter().map(|v| v / (v + var_h)).collect();
@@ -50,7 +54,10 @@ impl Rule for Ula {
         jobs: &Jobs,
     ) -> Tensor<2> {
         let Some(a_h) = x.human_next.clone() else { return a_ai };
-        let (hg, v_ai, v_h) = agent.human_gaussian_on(&x.next, a_ai.clone(), a_h.clone(), jobs);
+        let (mut hg, v_ai, v_h) = agent.human_gaussian_on(&x.next, a_ai.clone(), a_h.clone(), jobs);
+        if let Some(t) = agent.apply_trust(&mut hg, &x.next, a_ai.clone(), a_h.clone()) {
+            agent.note_trust(stats, &t);
+        }
         note_sigma(stats, &hg.var, &v_ai, &v_h, &agent.shared.sigma_h);
         agent.note_scale(&v_h);
         let var_ai = log_std.mul_scalar(2.0).exp();

@@ -55,7 +55,11 @@ impl Rule for Una {
             a_ai = a_ai.add(agent.noise(1, d, opts.ai_noise)).clamp(-1.0, 1.0);
         }
         out.ai_action = to_vec(a_ai.clone());
-        let (hg, v_ai, v_h) = agent.human_gaussian(&state, a_ai, agent.plain_matrix(h, 1, d));
+        let a_h = agent.plain_matrix(h, 1, d);
+        let (mut hg, v_ai, v_h) = agent.human_gaussian(&state, a_ai.clone(), a_h.clone());
+        if let Some(t) = agent.apply_trust(&mut hg, &state, a_ai, a_h) {
+            (out.trust_delta, out.trust_d) = (to_vec(t.delta)[0], to_vec(t.d)[0]);
+        }
         let fused = m.fuse(&hg);
         let choice = if opts.deterministic { argmax_rows(fused.log_w.clone()) } else { agent.draw_components(fused.log_w.clone()) };
         let oh = one_hot(&choice, k, &plain);
@@ -81,7 +85,8 @@ impl Rule for Una {
         let a_h = human_next.unwrap_or_else(|| Tensor::zeros([b, d], &plain));
         let a_ai = agent.ai_sample(&m, false).tanh();
         // σ_h statistics are taken at s, in the actor loss.
-        let (hg, _, _) = agent.human_gaussian_on(&next, a_ai, a_h, jobs);
+        let (mut hg, _, _) = agent.human_gaussian_on(&next, a_ai.clone(), a_h.clone(), jobs);
+        let _ = agent.apply_trust(&mut hg, &next, a_ai, a_h);
         let fused = m.fuse(&hg);
         let choice = agent.draw_components(fused.log_w.clone());
         let oh = one_hot(&choice, k, &plain);
@@ -115,16 +120,20 @@ pub(in crate::train) fn sigma_job(
 pub(in crate::train) fn actor_step(
     agent: &mut Agent,
     m: Mixture,
-    sigma: (Pending<Tensor<2>>, Tensor<2>),
+    sigma: (Pending<(Tensor<2>, Tensor<2>)>, Tensor<2>),
     step: ActorStep<'_>,
     stats: &mut UpdateStats,
 ) -> ActorStepped {
     let ActorStep { obs, critic, critic_fixed, variance, jobs, .. } = step;
-    let (v_ai, a_h) = sigma;
-    let v_h = agent.variance_of(obs.clone().inner(), a_h.clone());
-    let v_ai = v_ai.wait_or(|| v_h.zeros_like());
+    let (ai, a_h) = sigma;
+    let state = obs.clone().inner();
+    let v_h = agent.variance_of(state.clone(), a_h.clone());
+    let (v_ai, a_ai) = ai.wait_or(|| (v_h.zeros_like(), a_h.zeros_like()));
     let var = human_variance(v_h.clone(), v_ai.clone(), agent.variance_scale, &agent.shared.sigma_h);
-    let hg = HumanGaussian { u_h: atanh_clipped(a_h), var };
+    let mut hg = HumanGaussian { u_h: atanh_clipped(a_h.clone()), var };
+    if let Some(t) = agent.apply_trust(&mut hg, &state, a_ai, a_h) {
+        agent.note_trust(stats, &t);
+    }
     note_sigma(stats, &hg.var, &v_ai, &v_h, &agent.shared.sigma_h);
     agent.note_scale(&v_h);
     let (loss, temperature_factors) = actor_loss(agent, obs, m, critic_fixed, &hg, jobs, stats);

@@ -3,6 +3,10 @@
 //! model's gradient steps on them (Eq. 47); and the per-step statistics of
 //! what the agent did that go into the row.
 
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
 use crate::env::Env;
 use crate::session::corrections::InterventionFrame;
 use crate::train::human::HumanFrames;
@@ -10,6 +14,31 @@ use crate::train::human::HumanFrames;
 use super::config::{EpisodeInfo, TrainError, TrainHuman};
 use super::metrics::{EpisodeRecord, mean_stats, ratio};
 use super::{Trainer, no_thread};
+
+/// The probe episodes of a run with `--probe-share ε > 0` (SPEC.md "Beyond
+/// the paper"): a share `ε` of training episodes, drawn from a random
+/// stream of their own, in which the AI's own sample drives and the
+/// corrector is off.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ProbeState {
+    /// One draw per episode, at its start.
+    pub rng: ChaCha8Rng,
+    /// Whether the episode in progress is a probe.
+    pub now: bool,
+}
+
+impl ProbeState {
+    pub(super) fn new(seed: u64) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        rng.set_stream(19);
+        Self { rng, now: false }
+    }
+
+    /// Whether the episode that starts now is a probe, at share `share`.
+    pub(super) fn draw(&mut self, share: f64) {
+        self.now = self.rng.random::<f64>() < share;
+    }
+}
 
 /// Driver index of intervention frames in `D_H` (they are not one of the
 /// demonstrations' drivers).
@@ -60,8 +89,15 @@ where
         }
     }
 
+    /// Whether the episode in progress is a probe.
+    #[must_use]
+    pub fn probing(&self) -> bool {
+        self.probe.as_ref().is_some_and(|p| p.now)
+    }
+
     pub(super) fn end_episode(&mut self, s: &crate::env::Step<E::Info>) -> Result<EpisodeRecord, TrainError> {
-        if let Some(c) = self.corrections.as_mut() {
+        let probe = self.probing();
+        if let (false, Some(c)) = (probe, self.corrections.as_mut()) {
             let frames = c.end(s).map_err(|e| TrainError::Corrections(e.to_string()))?;
             if !frames.is_empty() {
                 add_interventions(&mut self.human_frames, &frames);
@@ -96,6 +132,7 @@ where
             lambda: ratio(sums.lambda.0, sums.lambda.1),
             fused_weights: sums.fused.0.iter().map(|w| w / f64::from(sums.fused.1.max(1))).collect(),
             human_loss: self.human_loss,
+            probe,
             steps_per_s: (self.step - self.started.1) as f64 / self.started.0.elapsed().as_secs_f64().max(1e-9),
         };
         if let Some(m) = self.metrics.as_mut() {

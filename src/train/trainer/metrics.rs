@@ -48,6 +48,11 @@ pub struct EpisodeRecord {
     pub fused_weights: Vec<f64>,
     /// The human model's last Eq. 47 loss (NaN before any update).
     pub human_loss: f64,
+    /// A probe episode (`--probe-share`): the AI's own action drove, the
+    /// corrector was off; left out of training-return statistics and the
+    /// takeover share.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub probe: bool,
     /// Environment steps per second since the run started (or resumed).
     pub steps_per_s: f64,
 }
@@ -114,6 +119,11 @@ pub(super) fn add_stats(acc: &mut UpdateStats, u: &UpdateStats) {
     acc.v_h += u.v_h;
     acc.v_ai_zero += u.v_ai_zero;
     acc.v_h_zero += u.v_h_zero;
+    for (a, x) in [(&mut acc.trust_delta, u.trust_delta), (&mut acc.trust_d, u.trust_d)] {
+        if let Some(x) = x {
+            *a = Some(a.unwrap_or(0.0) + x);
+        }
+    }
     acc.alpha = u.alpha;
     acc.alphas.clone_from(&u.alphas);
     if acc.weights.len() != u.weights.len() {
@@ -171,6 +181,8 @@ pub(super) fn mean_stats(acc: &UpdateStats, n: u32) -> UpdateStats {
         v_ai_zero: acc.v_ai_zero / nf,
         v_h_zero: acc.v_h_zero / nf,
         sigma_k: acc.sigma_k.iter().map(|s| s / nf).collect(),
+        trust_delta: acc.trust_delta.map(|x| x / nf),
+        trust_d: acc.trust_d.map(|x| x / nf),
     }
 }
 
@@ -187,7 +199,7 @@ fn opt_num(x: f64) -> String {
 }
 
 /// The header of `metrics.csv` (the wall-clock column last).
-pub const METRICS_HEADER: &str = "step,episode,return,length,success,distance_m,critic_loss,actor_loss,variance_loss,entropy,alpha,alphas,weights,fused_weights,sigma_h,sigma_h_at_min,sigma_h_at_max,v_ai,v_h,lambda,intervention_rate,interventions_total,human_loss,v_ai_zero,v_h_zero,sigma_k,steps_per_s";
+pub const METRICS_HEADER: &str = "step,episode,return,length,success,distance_m,critic_loss,actor_loss,variance_loss,entropy,alpha,alphas,weights,fused_weights,sigma_h,sigma_h_at_min,sigma_h_at_max,v_ai,v_h,lambda,intervention_rate,interventions_total,human_loss,v_ai_zero,v_h_zero,sigma_k,trust_delta,trust_d,probe,steps_per_s";
 
 /// The rows of a metrics file whose step (first CSV field, or the JSON
 /// record's `step`) is at most `step`, header excluded. A row cut short
@@ -288,7 +300,7 @@ impl Metrics {
         let u = &r.updates;
         writeln!(
             self.csv,
-            "{},{},{:.6},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.4},{},{},{},{},{},{:.1}",
+            "{},{},{:.6},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.4},{},{},{},{},{},{},{},{},{:.1}",
             r.step,
             r.episode,
             r.episode_return,
@@ -315,6 +327,9 @@ impl Metrics {
             opt_num(u.v_ai_zero),
             opt_num(u.v_h_zero),
             join(&u.sigma_k),
+            opt_num(u.trust_delta.unwrap_or(f64::NAN)),
+            opt_num(u.trust_d.unwrap_or(f64::NAN)),
+            u8::from(r.probe),
             r.steps_per_s
         )
         .and_then(|()| self.csv.flush())

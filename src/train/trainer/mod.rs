@@ -35,6 +35,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 pub use self::config::{CorrectionConfig, EpisodeInfo, RunParts, TrainConfig, TrainError, TrainHuman};
+pub use self::episodes::ProbeState;
 pub(super) use self::episodes::add_interventions;
 pub use self::evaluate::EVAL_SEED_BASE;
 pub(super) use self::metrics::dataset_io_err;
@@ -93,6 +94,8 @@ where
     pub(super) learner: Option<JoinHandle<Learned>>,
     /// The error of one that failed where it could not be returned.
     pub(super) learner_error: Option<TrainError>,
+    /// Probe episodes (`--probe-share` > 0; none at 0, which draws nothing).
+    pub(super) probe: Option<ProbeState>,
     /// The run folder's `.lock`, held while the run lives: two processes
     /// training one folder would overwrite each other's metrics and
     /// checkpoints.
@@ -186,6 +189,7 @@ where
         replay_capacity: usize,
         parts: RunParts<E>,
     ) -> Result<Self, TrainError> {
+        cfg.shared.check_trust(cfg.method).map_err(TrainError::Setup)?;
         if cfg.method.has_human() && parts.human.is_none() {
             return Err(TrainError::Setup(format!("method {} needs a human model (--human)", cfg.method)));
         }
@@ -197,6 +201,7 @@ where
         let mut env = env;
         let eval_env = env.clone();
         let obs = env.reset(episode_seed(cfg.seed, 0));
+        let probe = (cfg.shared.probe_share > 0.0).then(|| ProbeState::new(cfg.seed));
         let human = if cfg.method.has_human() { parts.human } else { None };
         let human_action = human.as_ref().map(|h| h.actions(&obs, 1));
         Ok(Self {
@@ -231,6 +236,7 @@ where
             background_lowered: false,
             learner: None,
             learner_error: None,
+            probe,
             _lock: None,
         })
     }
@@ -342,7 +348,10 @@ where
 
     fn begin_episode(&mut self) -> Result<(), TrainError> {
         let seed = episode_seed(self.cfg.seed, self.episode);
-        if let Some(c) = self.corrections.as_mut() {
+        if let Some(p) = self.probe.as_mut() {
+            p.draw(self.cfg.shared.probe_share);
+        }
+        if let (false, Some(c)) = (self.probing(), self.corrections.as_mut()) {
             c.begin(&mut self.env, seed).map_err(|e| TrainError::Corrections(e.to_string()))?;
         }
         Ok(())
@@ -376,10 +385,12 @@ where
         } else {
             self.agent.act(&self.obs, a_h.as_deref(), ActOptions::default())
         };
-        let mut action = acted.action.clone();
-        let mut stored = acted.replay_action.clone();
+        let probing = self.probing();
+        // A probe executes (and replay stores) the AI's own sample.
+        let mut action = if probing { acted.ai_action.clone() } else { acted.action.clone() };
+        let mut stored = if probing { acted.ai_action.clone() } else { acted.replay_action.clone() };
         let mut takeover = None;
-        if let (true, Some(c)) = (self.budget_left(), self.corrections.as_mut()) {
+        if let (true, false, Some(c)) = (self.budget_left(), probing, self.corrections.as_mut()) {
             takeover = c.correct(&mut self.env, &self.obs, &action);
         }
         if let Some(t) = takeover {
@@ -403,7 +414,7 @@ where
         };
         let s = s.unwrap_or_else(|| self.env.step(&action));
         let who = SharedStep { human: a_h.as_deref().map(as2), ai: as2(&acted.ai_action), intervention: takeover.is_some(), takeover };
-        if let Some(c) = self.corrections.as_mut() {
+        if let (false, Some(c)) = (probing, self.corrections.as_mut()) {
             c.record(self.obs.clone(), &s, who).map_err(|e| TrainError::Corrections(e.to_string()))?;
         }
         self.sums.steps.push(who);
