@@ -14,58 +14,11 @@
 
 #![allow(clippy::expect_used, clippy::unwrap_used)] // test code: a failed expect is a failed test
 
+use una::drivers::PendulumHuman;
 use una::env::Pendulum;
 use una::train::device::training_device;
 use una::train::trainer::{RunParts, TrainConfig, TrainHuman, Trainer, train};
 use una::train::{HumanSource, Method, SacConfig};
-
-/// The synthetic human: torque in [−2, 2] as an action in [−1, 1].
-struct Controller {
-    sign: f32,
-}
-
-/// An erratic human: full torque one way or the other, as a hash of the
-/// state (deterministic, like a learned human model, and useless).
-struct Erratic;
-
-/// A passive human: no torque, ever.
-struct Passive;
-
-impl HumanSource for Passive {
-    fn actions(&self, _obs: &[f32], rows: usize) -> Vec<f32> {
-        vec![0.0; rows]
-    }
-}
-
-impl HumanSource for Erratic {
-    fn actions(&self, obs: &[f32], rows: usize) -> Vec<f32> {
-        (0..rows)
-            .map(|i| {
-                let h = (obs[3 * i] * 12.9898 + obs[3 * i + 1] * 78.233 + obs[3 * i + 2] * 37.719).sin() * 43_758.545;
-                if h.fract().abs() < 0.5 { 1.0 } else { -1.0 }
-            })
-            .collect()
-    }
-}
-
-impl HumanSource for Controller {
-    fn actions(&self, obs: &[f32], rows: usize) -> Vec<f32> {
-        (0..rows)
-            .map(|i| {
-                let (c, s, w) = (obs[3 * i], obs[3 * i + 1], obs[3 * i + 2]);
-                let th = s.atan2(c);
-                let u = if c > 0.85 {
-                    -10.0 * th - 2.0 * w
-                } else {
-                    // θ̈ = 15 sin θ + 3u, so E = ½θ̇² + 15(cos θ − 1) changes as 3uθ̇: pump toward E = 0.
-                    let e = 0.5 * w * w + 15.0 * (c - 1.0);
-                    if w.abs() < 0.1 { 2.0 } else { -w * e }
-                };
-                (self.sign * u / 2.0).clamp(-1.0, 1.0)
-            })
-            .collect()
-    }
-}
 
 /// The fast tier's budget: UNA-SAC with the good human has learned, SAC not yet.
 const STEPS: u64 = 3_000;
@@ -126,7 +79,7 @@ fn summary(steps: u64, sac: &Result, good: Option<&Result>, bad: Option<&Result>
 #[test]
 fn a_good_human_makes_una_sac_learn_faster_than_sac() {
     let sac = run(STEPS, Method::Sac, None);
-    let good = run(STEPS, Method::UnaSac, Some(Box::new(Controller { sign: 1.0 })));
+    let good = run(STEPS, Method::UnaSac, Some(Box::new(PendulumHuman::Good)));
     let s = summary(STEPS, &sac, Some(&good), None);
     // Measured 2026-12-14: sac −1059, una-sac with the good human −198.
     assert!(good.eval_return > sac.eval_return + 300.0 && good.eval_return > -400.0, "{s}");
@@ -139,11 +92,12 @@ fn a_good_human_makes_una_sac_learn_faster_than_sac() {
 #[ignore = "fails today (σ_h does not rise for a bad human, consistently wrong, erratic or passive): cargo test --release --test una_pendulum -- --ignored"]
 fn a_bad_human_raises_sigma_h_and_una_sac_approaches_sac() {
     let sac = run(LONG_STEPS, Method::Sac, None);
-    let good = run(LONG_STEPS, Method::UnaSac, Some(Box::new(Controller { sign: 1.0 })));
+    let good = run(LONG_STEPS, Method::UnaSac, Some(Box::new(PendulumHuman::Good)));
     // Measured 2026-12-17 after 20k steps: sac −198, una-sac with the good
     // human −197; with the sign-flipped human −1767, the erratic one −1231,
     // the passive one −1339.
-    let bad_humans: [Box<dyn HumanSource + Send>; 3] = [Box::new(Controller { sign: -1.0 }), Box::new(Erratic), Box::new(Passive)];
+    let bad_humans: [Box<dyn HumanSource + Send>; 3] =
+        [Box::new(PendulumHuman::SignFlipped), Box::new(PendulumHuman::Erratic), Box::new(PendulumHuman::Passive)];
     for human in bad_humans {
         let bad = run(LONG_STEPS, Method::UnaSac, Some(human));
         let s = summary(LONG_STEPS, &sac, Some(&good), Some(&bad));

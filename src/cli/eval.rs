@@ -85,6 +85,11 @@ pub fn run(assets: &Assets, a: &EvalArgs) -> anyhow::Result<()> {
         stochastic: a.stochastic,
     };
     let (rows, step) = if cfg.env == "pendulum" {
+        anyhow::ensure!(
+            !cfg.method.has_human(),
+            "{}: una eval takes pendulum runs of sac only (a scripted human has no eval rows); the run's own evaluations are in its eval.csv and metrics.jsonl",
+            a.run.display()
+        );
         let (mut agent, meta) = load_agent(&a.run, "pendulum-v1", &device)?;
         let mut env = Pendulum::new();
         let mut rows = Vec::new();

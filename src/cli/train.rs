@@ -33,7 +33,9 @@ pub struct TrainArgs {
     steps: u64,
     #[command(flatten)]
     seed: SeedArgs,
-    /// The fitted human model (a folder from `una fit-human`); needed by every method but sac.
+    /// The fitted human model (a folder from `una fit-human`); needed by
+    /// every method but sac. On pendulum, `scripted:NAME` names a synthetic
+    /// human instead: good, sign-flipped, erratic or passive.
     #[arg(long, value_name = "DIR")]
     human: Option<PathBuf>,
     /// Demonstrations the human model's online updates sample from (with --corrections).
@@ -123,7 +125,17 @@ fn config(a: &TrainArgs, env_name: &str) -> anyhow::Result<TrainConfig> {
     cfg.shared.probe_share = a.probe_share;
     cfg.shared.check_trust(method).map_err(|e| anyhow::anyhow!("--trust / --probe-share: {e}"))?;
     check_memory(cfg.sac.hidden, cfg.sac.batch_size, method.components(&cfg.shared), crate::train::sizes::memory_total_bytes())?;
-    cfg.human_model.clone_from(&a.human);
+    match a.human.as_ref().and_then(|p| p.to_str()).and_then(|p| p.strip_prefix("scripted:")) {
+        Some(name) => {
+            anyhow::ensure!(
+                env_name == "pendulum",
+                "--human scripted:{name}: scripted humans are Pendulum's; on the road, pass a fitted model"
+            );
+            crate::drivers::PendulumHuman::parse(name).map_err(|e| anyhow::anyhow!("--human scripted:{name}: {e}"))?;
+            cfg.scripted_human = Some(name.to_owned());
+        }
+        None => cfg.human_model.clone_from(&a.human),
+    }
     cfg.demos.clone_from(&a.demos);
     cfg.corrections.corrector = (a.corrections != "none").then(|| a.corrections.clone());
     cfg.corrections.budget_frames = a.correction_budget;
@@ -236,7 +248,10 @@ const TAKE: [(&str, Take); 17] = [
     ("method", |c, m| c.method = m.method),
     ("steps", |c, m| c.steps = m.steps),
     ("seed", |c, m| c.seed = m.seed),
-    ("human", |c, m| c.human_model.clone_from(&m.human_model)),
+    ("human", |c, m| {
+        c.human_model.clone_from(&m.human_model);
+        c.scripted_human.clone_from(&m.scripted_human);
+    }),
     ("demos", |c, m| c.demos.clone_from(&m.demos)),
     ("corrections", |c, m| c.corrections.corrector.clone_from(&m.corrections.corrector)),
     ("correction_budget", |c, m| c.corrections.budget_frames = m.corrections.budget_frames),
@@ -353,8 +368,18 @@ pub fn run(assets: &Assets, a: &TrainArgs) -> anyhow::Result<()> {
     let device = a.device.device()?;
     let (out, mut cfg) = plan(a)?;
     let last = if cfg.env == "pendulum" {
-        anyhow::ensure!(cfg.method == Method::Sac, "on pendulum only sac trains from the command line (there is no human model)");
-        run_with(cfg, Pendulum::new(), "pendulum-v1", &out, &device, a.resume, a.json.json, RunParts::default())?
+        let human = match (&cfg.scripted_human, cfg.method.has_human()) {
+            (Some(name), true) => {
+                let h = crate::drivers::PendulumHuman::parse(name).map_err(anyhow::Error::msg)?;
+                Some(TrainHuman::Source(Box::new(h)))
+            }
+            (None, true) => anyhow::bail!(
+                "{} on pendulum needs a scripted human: --human scripted:good (or sign-flipped, erratic, passive)",
+                cfg.method
+            ),
+            (_, false) => None,
+        };
+        run_with(cfg, Pendulum::new(), "pendulum-v1", &out, &device, a.resume, a.json.json, RunParts { human, ..RunParts::default() })?
     } else {
         let task = assets.task(&cfg.env)?;
         let parts = driving_parts(assets, &mut cfg, &out, a.resume, &device)?;
@@ -562,6 +587,17 @@ mod tests {
             let e = cfg(options).expect_err(says).to_string();
             assert!(e.starts_with("--trust / --probe-share: ") && e.contains(says), "{options:?}: {e}");
         }
+    }
+
+    #[test]
+    fn a_scripted_human_is_a_pendulum_controller_and_nothing_else() {
+        let cfg = |options: &[&str], env: &str| config(&parse_train(options), env);
+        let c = cfg(&["--env", "pendulum", "--method", "una-sac", "--human", "scripted:sign-flipped"], "pendulum").expect("pendulum");
+        assert_eq!((c.scripted_human.as_deref(), c.human_model), (Some("sign-flipped"), None));
+        let e = cfg(&["--method", "una-sac", "--human", "scripted:good"], "t1-straight").expect_err("road").to_string();
+        assert!(e.contains("scripted humans are Pendulum's"), "{e}");
+        let e = cfg(&["--env", "pendulum", "--method", "una-sac", "--human", "scripted:kind"], "pendulum").expect_err("name").to_string();
+        assert!(e.contains("unknown Pendulum human 'kind' (one of good, sign-flipped, erratic, passive)"), "{e}");
     }
 
     #[test]

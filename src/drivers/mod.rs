@@ -9,13 +9,16 @@
 //! the controls are held. It sees only the observation vector, so a persona,
 //! a learned human model and a live wheel are interchangeable [`Policy`]s.
 //! A [`Corrector`] is a driver who may take over from shared control
-//! (online corrections).
+//! (online corrections). [`PendulumHuman`]s are the synthetic humans of
+//! the Pendulum known-answer check.
 
 mod corrector;
+mod pendulum;
 mod persona;
 mod rollout;
 
 pub use corrector::{ComfortEnvelope, Corrector, ScriptedCorrector};
+pub use pendulum::{PENDULUM_HUMANS, PendulumHuman};
 pub use persona::{Persona, ScriptedDriver};
 pub use rollout::{EpisodeSummary, run_episode};
 

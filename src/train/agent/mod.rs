@@ -52,6 +52,16 @@ pub trait HumanSource {
     }
 }
 
+impl HumanSource for crate::drivers::PendulumHuman {
+    fn actions(&self, obs: &[f32], rows: usize) -> Vec<f32> {
+        obs.chunks(3).take(rows).map(|o| self.action(o)).collect()
+    }
+
+    fn owned_copy(&self) -> Option<Box<dyn HumanSource + Send>> {
+        Some(Box::new(*self))
+    }
+}
+
 /// How to act.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct ActOptions {

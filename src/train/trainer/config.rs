@@ -96,6 +96,11 @@ pub struct TrainConfig {
     /// The fitted human model the run starts from (a folder), if any.
     #[serde(default)]
     pub human_model: Option<PathBuf>,
+    /// A scripted human in place of a fitted model: one of Pendulum's
+    /// controllers ([`crate::drivers::PendulumHuman`]), for the known-answer
+    /// check (`--human scripted:NAME`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scripted_human: Option<String>,
     /// The demonstrations the human model's online updates sample from.
     #[serde(default)]
     pub demos: Option<PathBuf>,
@@ -125,6 +130,7 @@ impl TrainConfig {
             sac: SacConfig::default(),
             shared: SharedControlConfig::default(),
             human_model: None,
+            scripted_human: None,
             demos: None,
             demos_version: None,
             corrections: CorrectionConfig::default(),
