@@ -11,18 +11,20 @@
 //!
 //! | module | what | may depend on |
 //! |---|---|---|
-//! | [`sim`] | vehicle dynamics, roads, traffic, scenarios, world | nalgebra, rand, serde — no GPU, GUI, filesystem or ML |
-//! | [`env`] | the `Env` trait, observation, reward, termination | `sim` |
-//! | [`drivers`] | scripted human personas, the `Policy` trait, rollouts | `env`, `sim` |
-//! | [`dataset`] | LeRobot-format datasets: schema, Parquet, journal, recorder, validation | parquet/arrow, the filesystem |
-//! | [`input`] | driver input: wheel profiles, the pure raw → controls mapping, keyboard, replayed scripts, force feedback (pure), calibration; the gilrs backend (feature `app`) | `sim` (controls), `config` |
-//! | [`session`] | driving loops joining drivers, the environment and the recorder; the online-correction hook | `env`, `drivers`, `dataset` |
-//! | [`train`] | every method (UNA-SAC, baselines), replay, trainer, checkpoints, the human model | burn (only here), `env`, `drivers`, `dataset`, `session` |
-//! | [`eval`] | the paper's evaluation protocol; experiments, figures (plotters) and the report | `train`, `env`, `drivers` |
-//! | `render` | the wgpu renderer: meshes, cameras, offscreen PNGs (feature `render`) | `sim` (reads snapshots, never mutates), wgpu (only here) |
-//! | `app` | the interactive windows: `una drive`, `una calibrate` (feature `app`) | egui/eframe/winit (only here), `render`, `input`, `session` |
-//! | [`config`] | loading TOML configs from `assets/` | `sim`, `drivers`, the filesystem |
+//! | [`sim`] | `geometry` (poses, oriented boxes), `road` (segments, lanes, Frenet projection), `vehicle` (bicycle model), `traffic` (IDM), `scenario` (config types), `world` (the stepped world, `Task`) | nalgebra, rand, serde — no GPU, GUI, filesystem or ML |
+//! | [`env`] | the `Env` trait, `observation`, `reward`, `driving` (`DrivingEnv`), `pendulum` (Gymnasium's Pendulum-v1) | `sim` |
+//! | [`drivers`] | the `Policy` trait, scripted personas, the corrector, Pendulum's synthetic humans, episode rollouts | `env`, `sim` |
+//! | [`dataset`] | LeRobot-format datasets: `schema`, `parquet_io`, `journal` (crash journal), `store` (open, recover, commit, read), `leftovers`, `repair`, `validate`, `recorder` (writer thread) | parquet/arrow, the filesystem — not `env` or `sim` |
+//! | [`input`] | driver input: wheel `profile`s, the pure raw → controls `mapping`, `keyboard`, replayed `script`s, `calibrate` (pure), `ffb` (force feedback, pure), `wheel_driver` (sysfs); the gilrs backend (feature `app`) | `sim` (controls), `config` |
+//! | [`session`] | driving loops joining a driver, the environment and the recorder: headless recording, `live` (behind `una drive`), `codrive` (the real-time co-driving loop), `corrections` (the online-correction hook) | `sim`, `env`, `drivers`, `dataset`, `input` |
+//! | [`train`] | every method (UNA-SAC, baselines), trust, replay, trainer, checkpoints, the human model, the co-driving session's training thread | burn (only here); `sim`, `env`, `drivers`, `dataset`, `session`, `config` |
+//! | [`eval`] | the paper's evaluation protocol; `experiment` (files, the run grid), `figures` (plotters), `report` (claims, verdicts, tables) | `train`, `env`, `drivers`, `dataset`, `config`; plotters |
+//! | `render` | the wgpu renderer: meshes, cameras, offscreen PNGs (feature `render`) | `sim` (reads snapshots, never mutates), `config`; wgpu (only here) |
+//! | `app` | the interactive windows: `una drive`, `una codrive`, `una calibrate`, replay (feature `app`) | egui/eframe/winit (only here); `render`, `input`, `session`, `train`, `dataset`, `sim`, `config` |
+//! | [`config`] | loading TOML configs from `assets/` with file:line:column errors | `sim`, `drivers`, the filesystem |
 //! | [`cli`] | the `una` subcommands | everything above; `anyhow` lives only here |
+//!
+//! `tests/layers.rs` checks every path in `src/` against this table.
 //!
 //! Nothing below `cli` prints; library errors are `thiserror` enums that
 //! name the file or value at fault.

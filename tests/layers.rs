@@ -1,0 +1,212 @@
+//! The layer table of `src/lib.rs` holds: every `crate::` path in `src/`
+//! (and every `super::` chain that climbs to the crate root) is an edge
+//! from the layer of its file to a layer that the table's "may depend on"
+//! column names. A planted back-edge shows the check failing.
+
+#![allow(clippy::expect_used, clippy::unwrap_used)] // test code: a failed expect is a failed test
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+
+/// The table: each layer and the layers it may depend on (`None`: any).
+type Table = BTreeMap<String, Option<BTreeSet<String>>>;
+
+fn src() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("src")
+}
+
+/// Words inside backticks of `cell`.
+fn ticked(cell: &str) -> Vec<String> {
+    cell.split('`').skip(1).step_by(2).map(str::to_owned).collect()
+}
+
+/// The table in `lib.rs`'s docs: rows `| module | what | may depend on |`.
+fn table(lib_rs: &str) -> Table {
+    let mut t = Table::new();
+    for line in lib_rs.lines().filter_map(|l| l.trim().strip_prefix("//!")) {
+        let cells: Vec<&str> = line.trim().trim_matches('|').split('|').map(str::trim).collect();
+        let [module, _what, deps] = cells[..] else { continue };
+        let Some(name) = ticked(module).into_iter().next() else { continue };
+        t.insert(name, None);
+        if !deps.contains("everything above") {
+            t.insert(ticked(module)[0].clone(), Some(ticked(deps).into_iter().collect()));
+        }
+    }
+    // Names that are not layers (crates, in backticks) are no edges.
+    let layers: BTreeSet<String> = t.keys().cloned().collect();
+    for deps in t.values_mut().flatten() {
+        deps.retain(|d| layers.contains(d));
+    }
+    t
+}
+
+/// Every `.rs` file under `dir`.
+fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
+    for e in std::fs::read_dir(dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.is_dir() {
+            rust_files(&p, out);
+        } else if p.extension().is_some_and(|x| x == "rs") {
+            out.push(p);
+        }
+    }
+}
+
+/// A file's module path below the crate root: `src/train/agent/mod.rs` →
+/// `[train, agent]`, `src/config.rs` → `[config]`.
+fn module_path(file: &Path) -> Vec<String> {
+    let rel = file.strip_prefix(src()).unwrap();
+    let mut parts: Vec<String> = rel.iter().map(|s| s.to_string_lossy().into_owned()).collect();
+    let last = parts.pop().unwrap();
+    let stem = last.trim_end_matches(".rs");
+    if stem != "mod" {
+        parts.push(stem.to_owned());
+    }
+    parts
+}
+
+/// The code of a file without its comments (whole-line and trailing `//`).
+fn code(text: &str) -> String {
+    text.lines()
+        .map(|l| {
+            let t = l.trim_start();
+            if t.starts_with("//") {
+                return "";
+            }
+            // A trailing comment; a string holding "//" (a URL) is rare in a
+            // path-bearing line and only shortens what is scanned.
+            l.split(" //").next().unwrap_or("")
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+/// The top-level modules that `code` (in the module at `path`) names:
+/// after `crate::` (single or in a `{…}` group), or after a chain of
+/// `super::` that climbs to the crate root.
+fn named_modules(code: &str, path: &[String]) -> BTreeSet<String> {
+    let ident = |s: &str| s.chars().take_while(|c| c.is_alphanumeric() || *c == '_').collect::<String>();
+    let mut out = BTreeSet::new();
+    for (i, _) in code.match_indices("crate::") {
+        // `$crate::` and identifiers ending in "crate" are not the crate root.
+        if code[..i].chars().next_back().is_some_and(|c| c.is_alphanumeric() || c == '_' || c == '$') {
+            continue;
+        }
+        let rest = &code[i + "crate::".len()..];
+        if let Some(group) = rest.strip_prefix('{') {
+            let mut depth = 0;
+            let mut item = String::new();
+            for c in group.chars() {
+                match c {
+                    '{' => depth += 1,
+                    '}' if depth == 0 => break,
+                    '}' => depth -= 1,
+                    ',' if depth == 0 => {
+                        out.insert(ident(item.trim()));
+                        item.clear();
+                        continue;
+                    }
+                    _ => {}
+                }
+                if depth == 0 || c != '{' {
+                    item.push(c);
+                }
+            }
+            out.insert(ident(item.trim()));
+        } else {
+            out.insert(ident(rest));
+        }
+    }
+    for (i, _) in code.match_indices("super::") {
+        if code[..i].ends_with("super::") || code[..i].chars().next_back().is_some_and(|c| c.is_alphanumeric() || c == '_') {
+            continue;
+        }
+        let mut rest = &code[i..];
+        let mut ups = 0;
+        while let Some(r) = rest.strip_prefix("super::") {
+            ups += 1;
+            rest = r;
+        }
+        if ups == path.len() {
+            out.insert(ident(rest));
+        }
+    }
+    out.remove("");
+    out
+}
+
+/// Edges `(from layer, to layer, file)` of the sources that the table does
+/// not allow.
+fn violations(t: &Table, files: &[(Vec<String>, String, String)]) -> Vec<String> {
+    let mut bad = Vec::new();
+    for (path, name, text) in files {
+        let from = &path[0];
+        let Some(allowed) = t.get(from) else {
+            bad.push(format!("{name}: layer {from} is not in the table"));
+            continue;
+        };
+        for to in named_modules(&code(text), path) {
+            if &to == from || !t.contains_key(&to) {
+                continue;
+            }
+            if allowed.as_ref().is_some_and(|a| !a.contains(&to)) {
+                bad.push(format!("{name}: {from} → {to}, which the table does not allow"));
+            }
+        }
+    }
+    bad
+}
+
+fn sources() -> Vec<(Vec<String>, String, String)> {
+    let mut files = Vec::new();
+    rust_files(&src(), &mut files);
+    files.sort();
+    files
+        .into_iter()
+        .filter(|f| !["lib.rs", "main.rs"].contains(&f.strip_prefix(src()).unwrap().to_str().unwrap()))
+        .map(|f| (module_path(&f), f.strip_prefix(src()).unwrap().display().to_string(), std::fs::read_to_string(&f).unwrap()))
+        .collect()
+}
+
+#[test]
+fn every_path_between_layers_is_an_edge_the_table_allows() {
+    let lib = std::fs::read_to_string(src().join("lib.rs")).unwrap();
+    let t = table(&lib);
+    for layer in ["sim", "env", "drivers", "dataset", "input", "session", "train", "eval", "render", "app", "config", "cli"] {
+        assert!(t.contains_key(layer), "the table has a row for {layer}: {t:?}");
+    }
+    assert_eq!(t["env"], Some(["sim".to_owned()].into()), "the table is read as written");
+    assert_eq!(t["cli"], None, "cli may use everything above");
+    // The table itself is a hierarchy: no layer reaches itself.
+    fn reaches(t: &Table, from: &str, to: &str, seen: &mut BTreeSet<String>) -> bool {
+        let next = t.get(from).cloned().flatten().unwrap_or_default();
+        next.iter().any(|n| n == to || (seen.insert(n.clone()) && reaches(t, n, to, seen)))
+    }
+    for layer in t.keys().filter(|l| t[*l].is_some()) {
+        assert!(!reaches(&t, layer, layer, &mut BTreeSet::new()), "the table has a cycle through {layer}");
+    }
+    let files = sources();
+    assert!(files.len() > 100, "the sources were found");
+    let bad = violations(&t, &files);
+    assert!(bad.is_empty(), "edges the layer table does not allow:\n{}", bad.join("\n"));
+
+    // A planted back-edge fails the check, in each form a path can take.
+    for planted in [
+        "use crate::train::Agent;",
+        "use crate::{sim::Pose, train::{Agent, Method}};",
+        "fn f() { let _ = crate::train::device::training_device(); }",
+        "use super::super::train::Agent;",
+    ] {
+        let mut with = files.clone();
+        with.push((vec!["sim".into(), "planted".into()], "sim/planted.rs".into(), planted.into()));
+        assert_eq!(violations(&t, &with), vec!["sim/planted.rs: sim → train, which the table does not allow".to_owned()], "{planted}");
+    }
+    // Comments are no edges.
+    let mut with = files;
+    with.push((
+        vec!["sim".into(), "planted".into()],
+        "sim/planted.rs".into(),
+        "//! see [`crate::train`]\nfn f() {} // crate::train".into(),
+    ));
+    assert!(violations(&t, &with).is_empty());
+}
