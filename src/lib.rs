@@ -12,7 +12,7 @@
 //! | module | what | may depend on |
 //! |---|---|---|
 //! | [`sim`] | `geometry` (poses, oriented boxes), `road` (segments, lanes, Frenet projection), `vehicle` (bicycle model), `traffic` (IDM), `scenario` (config types), `world` (the stepped world, `Task`) | nalgebra, rand, serde — no GPU, GUI, filesystem or ML |
-//! | [`env`] | the `Env` trait, `observation`, `reward`, `driving` (`DrivingEnv`), `pendulum` (Gymnasium's Pendulum-v1) | `sim` |
+//! | [`env`](mod@env) | the `Env` trait, `observation`, `reward`, `driving` (`DrivingEnv`), `pendulum` (Gymnasium's Pendulum-v1) | `sim` |
 //! | [`drivers`] | the `Policy` trait, scripted personas, the corrector, Pendulum's synthetic humans, episode rollouts | `env`, `sim` |
 //! | [`dataset`] | LeRobot-format datasets: `schema`, `parquet_io`, `journal` (crash journal), `store` (open, recover, commit, read), `leftovers`, `repair`, `validate`, `recorder` (writer thread) | parquet/arrow, the filesystem — not `env` or `sim` |
 //! | [`input`] | driver input: wheel `profile`s, the pure raw → controls `mapping`, `keyboard`, replayed `script`s, `calibrate` (pure), `ffb` (force feedback, pure), `wheel_driver` (sysfs); the gilrs backend (feature `app`) | `sim` (controls), `config` |

@@ -70,7 +70,7 @@ pub struct SeedArgs {
 /// `--out DIR`: where a command writes its results (default: a folder under runs/).
 #[derive(Debug, Clone, Args)]
 pub struct OutArgs {
-    /// Output folder [default: runs/<command>].
+    /// Output folder (by default runs/COMMAND, the command's name).
     #[arg(long)]
     pub out: Option<PathBuf>,
 }

@@ -10,7 +10,7 @@
 //! - [`trust`]: quality-aware arbitration (trust), an opt-in on σ_h;
 //! - [`methods`]: what each method changes in the SAC core, one module each;
 //! - [`agent`]: one agent for every method (acting, the update's schedule);
-//! - [`threads`], [`ops`]: the update's helper thread, small tensor helpers;
+//! - `threads`, `ops`: the update's helper thread, small tensor helpers;
 //! - [`replay`], [`trainer`], [`checkpoint`]: the training run;
 //! - [`rollout`]: one evaluation episode (training-time evaluation, `una eval`);
 //! - [`human`]: the learned human model π_φ;

@@ -4,7 +4,7 @@
 //! `exp(κ·d)`; where they agree the human's is better, it shrinks. It acts
 //! on Eq. 22's clamped σ_h² of every method with σ_h (`una-sac`, `una-k1`,
 //! `ula-sac`), at acting time and at `s`, `s'` in updates
-//! ([`super::agent::Agent::apply_trust`]); at `κ = 0` nothing is computed.
+//! (`Agent::apply_trust`); at `κ = 0` nothing is computed.
 
 use burn::tensor::Tensor;
 

@@ -5,7 +5,7 @@
 //! functions of [`super::super::losses`]; this file is the schedule: which
 //! pass runs on which core, in which order, so that one thread and two give
 //! the same numbers. The helper thread's plumbing is in
-//! [`super::super::threads`].
+//! `train/threads.rs`.
 
 use burn::module::{Module, Param};
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};

@@ -11,7 +11,7 @@
 //! - [`rpl`]: `a = clip(a_h + δ)`; the actor outputs the residual `δ`, sees
 //!   `(s, a_h)`, and replay stores `δ` as the action.
 //!
-//! A method is a [`Rule`]: the executed-action rule when acting and at `s'`
+//! A method is a `Rule`: the executed-action rule when acting and at `s'`
 //! in the TD target, what replay stores, the state the actor and critics
 //! see, and which actor loss it trains. σ_h and the return-variance
 //! estimators, shared by `una-*` and `ula-sac`, are in [`super::estimator`].

@@ -75,7 +75,7 @@ pub struct EvalRecord {
     pub human_weight: Option<f64>,
 }
 
-/// What one call of [`Trainer::step`] did.
+/// What one call of [`Trainer::step`](super::Trainer::step) did.
 #[derive(Debug, Clone, PartialEq)]
 pub struct StepReport {
     /// The episode that ended with this step.

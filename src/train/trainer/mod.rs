@@ -246,7 +246,7 @@ where
     /// for where the human model and demonstrations are read from. The
     /// checkpoint's copy of the human model replaces the one in `parts`;
     /// the corrections hook must have been opened keeping the checkpoint's
-    /// episodes ([`corrections_in_checkpoint`]).
+    /// episodes ([`corrections_in_checkpoint`](crate::train::checkpoint::corrections_in_checkpoint)).
     ///
     /// # Errors
     /// [`TrainError::Checkpoint`] when there is no checkpoint, it is corrupt,
