@@ -1,7 +1,9 @@
 //! The layer table of `src/lib.rs` holds: every `crate::` path in `src/`
 //! (and every `super::` chain that climbs to the crate root) is an edge
 //! from the layer of its file to a layer that the table's "may depend on"
-//! column names. A planted back-edge shows the check failing.
+//! column names. And no two sibling modules (a module with every file
+//! below it) import each other, directly or through other siblings. A
+//! planted back-edge and a planted pair show each check failing.
 
 #![allow(clippy::expect_used, clippy::unwrap_used)] // test code: a failed expect is a failed test
 
@@ -209,4 +211,153 @@ fn every_path_between_layers_is_an_edge_the_table_allows() {
         "//! see [`crate::train`]\nfn f() {} // crate::train".into(),
     ));
     assert!(violations(&t, &with).is_empty());
+}
+
+/// The paths (as segments) that start at `s`: `a::b::C`, or a group
+/// `a::{b::C, d}` expanded into `a::b::C` and `a::d`.
+fn paths_at(s: &str) -> Vec<Vec<String>> {
+    let mut head = Vec::new();
+    let mut rest = s;
+    loop {
+        let id: String = rest.chars().take_while(|c| c.is_alphanumeric() || *c == '_').collect();
+        if id.is_empty() {
+            break;
+        }
+        rest = &rest[id.len()..];
+        head.push(id);
+        match rest.strip_prefix("::") {
+            Some(r) => rest = r,
+            None => return vec![head],
+        }
+    }
+    let Some(group) = rest.strip_prefix('{') else { return vec![head] };
+    // The group's items, split at its own top-level commas.
+    let (mut depth, mut items, mut start) = (0, Vec::new(), 0);
+    for (i, c) in group.char_indices() {
+        match c {
+            '{' => depth += 1,
+            '}' if depth == 0 => {
+                items.push(&group[start..i]);
+                break;
+            }
+            '}' => depth -= 1,
+            ',' if depth == 0 => {
+                items.push(&group[start..i]);
+                start = i + 1;
+            }
+            _ => {}
+        }
+    }
+    let mut out = Vec::new();
+    for item in items {
+        for tail in paths_at(item.trim()) {
+            out.push([head.clone(), tail].concat());
+        }
+    }
+    out
+}
+
+/// The module paths a file at `path` reaches through `crate::` and
+/// `super::` paths, each cut to the longest prefix that is a module file.
+fn reached_modules(code: &str, path: &[String], is_module: &dyn Fn(&[String]) -> bool) -> BTreeSet<Vec<String>> {
+    let mut out = BTreeSet::new();
+    let mut starts: Vec<(usize, Vec<String>)> = Vec::new();
+    for (i, _) in code.match_indices("crate::") {
+        if !code[..i].chars().next_back().is_some_and(|c| c.is_alphanumeric() || c == '_' || c == '$') {
+            starts.push((i + "crate::".len(), Vec::new()));
+        }
+    }
+    for (i, _) in code.match_indices("super::") {
+        if code[..i].ends_with("super::") || code[..i].chars().next_back().is_some_and(|c| c.is_alphanumeric() || c == '_') {
+            continue;
+        }
+        let mut j = i;
+        let mut ups = 0;
+        while code[j..].starts_with("super::") {
+            ups += 1;
+            j += "super::".len();
+        }
+        if ups <= path.len() {
+            starts.push((j, path[..path.len() - ups].to_vec()));
+        }
+    }
+    for (at, base) in starts {
+        for tail in paths_at(&code[at..]) {
+            let full = [base.clone(), tail].concat();
+            if let Some(n) = (1..=full.len()).rev().find(|n| is_module(&full[..*n])) {
+                out.insert(full[..n].to_vec());
+            }
+        }
+    }
+    out
+}
+
+/// Cycles among sibling modules: for each module, the groups of its child
+/// modules (a child counts with every file below it) that reach each other.
+fn sibling_cycles(files: &[(Vec<String>, String, String)]) -> Vec<Vec<String>> {
+    let modules: BTreeSet<Vec<String>> = files.iter().map(|f| f.0.clone()).collect();
+    let is_module = |p: &[String]| modules.contains(p);
+    // parent → child → children it reaches.
+    let mut edges: BTreeMap<Vec<String>, BTreeMap<String, BTreeSet<String>>> = BTreeMap::new();
+    for (path, _, text) in files {
+        for q in reached_modules(&code(text), path, &is_module) {
+            let common = path.iter().zip(&q).take_while(|(a, b)| a == b).count();
+            if common < path.len() && common < q.len() {
+                let children = edges.entry(path[..common].to_vec()).or_default();
+                children.entry(path[common].clone()).or_default().insert(q[common].clone());
+            }
+        }
+    }
+    let mut cycles = Vec::new();
+    for (parent, g) in &edges {
+        // Two children are in one cycle when each reaches the other.
+        let reach = |from: &str| {
+            let mut seen = BTreeSet::new();
+            let mut todo = vec![from.to_owned()];
+            while let Some(n) = todo.pop() {
+                for m in g.get(&n).into_iter().flatten() {
+                    if seen.insert(m.clone()) {
+                        todo.push(m.clone());
+                    }
+                }
+            }
+            seen
+        };
+        let mut done = BTreeSet::new();
+        for a in g.keys() {
+            if done.contains(a) {
+                continue;
+            }
+            let from_a = reach(a);
+            let group: Vec<String> = g.keys().filter(|b| from_a.contains(*b) && reach(b).contains(a)).cloned().collect();
+            if group.len() > 1 || group.iter().any(|b| b == a) && g[a].contains(a) {
+                done.extend(group.iter().cloned());
+                cycles.push(group.iter().map(|c| [parent.clone(), vec![c.clone()]].concat().join("::")).collect());
+            }
+        }
+    }
+    cycles
+}
+
+/// The cycles still to break: each method's module calls back into the
+/// agent it is a rule of, and the checkpoint reads and writes the trainer's
+/// own types. A new cycle fails the test below; so does one of these gone
+/// (then strike it here).
+const REMAINING: [[&str; 2]; 2] = [["train::agent", "train::methods"], ["train::checkpoint", "train::trainer"]];
+
+#[test]
+fn no_two_sibling_modules_import_each_other() {
+    let files = sources();
+    let cycles = sibling_cycles(&files);
+    let remaining: Vec<Vec<String>> = REMAINING.iter().map(|c| c.iter().map(|m| (*m).to_owned()).collect()).collect();
+    assert_eq!(cycles, remaining, "modules that import each other (directly or through siblings), against those known");
+    // A planted pair fails the check.
+    let mut with = files;
+    with.push((vec!["sim".into(), "planted_a".into()], "sim/planted_a.rs".into(), "use super::planted_b::B;".into()));
+    with.push((vec!["sim".into(), "planted_b".into()], "sim/planted_b.rs".into(), "use crate::sim::planted_a::A;".into()));
+    let found = sibling_cycles(&with);
+    assert!(
+        found.contains(&vec!["sim::planted_a".to_owned(), "sim::planted_b".to_owned()]) && found.len() == REMAINING.len() + 1,
+        "{found:?}"
+    );
 }

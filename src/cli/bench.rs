@@ -13,6 +13,7 @@ use clap::{Args, Subcommand};
 use serde::Serialize;
 
 use super::args::{JsonArgs, ScenarioArgs, SeedArgs};
+use super::bench_stats::median;
 use crate::config::Assets;
 use crate::env::{DrivingEnv, Env};
 use crate::sim::{Controls, ProjectionMode, Task};
@@ -120,13 +121,6 @@ pub fn run(assets: &Assets, a: &BenchArgs) -> anyhow::Result<()> {
         BenchWhat::Render(b) => super::bench_render::run(assets, b),
         BenchWhat::Input(b) => super::bench_input::run(assets, b),
     }
-}
-
-/// The median of the benchmarks' repetitions (the upper one of an even
-/// count; NaN when there are none).
-pub(super) fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
 }
 
 /// A deterministic, cheap action sequence that keeps the car on the move.

@@ -9,7 +9,7 @@ use rand::{Rng, SeedableRng};
 use serde::Serialize;
 
 use super::args::JsonArgs;
-use super::bench::median;
+use super::bench_stats::median;
 use crate::train::device::training_device;
 use crate::train::human::{HumanFitConfig, HumanModel};
 use crate::train::{ActOptions, Agent, Batch, METHODS, Method, SacConfig, SharedControlConfig, Uncertainty};

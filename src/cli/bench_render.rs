@@ -83,7 +83,7 @@ pub fn run(assets: &Assets, b: &RenderBenchArgs) -> anyhow::Result<()> {
                 }
             }
             let stats: crate::render::FrameStats = stats;
-            Ok((super::bench::median(times), stats.triangles, stats.draws))
+            Ok((super::bench_stats::median(times), stats.triangles, stats.draws))
         };
         for view in View::ALL {
             let (clear_ms, _, _) = time(&mut target, false, view, false)?;

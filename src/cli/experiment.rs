@@ -90,12 +90,7 @@ impl Setup {
     }
 }
 
-/// How `una experiment` tells its `una train`, `una eval`, `una record` and
-/// `una fit-human` processes its process id: a child started with it dies
-/// with the experiment ([`die_with_experiment`]) — killed, crashed or
-/// stopped — instead of training on unseen while a re-run of the experiment
-/// starts the same run in the same folder.
-pub const PARENT_ENV: &str = "UNA_EXPERIMENT_PID";
+pub use super::interrupt::PARENT_ENV;
 
 /// Ties this process to the experiment named by [`PARENT_ENV`], if any: on
 /// Linux the kernel kills it when that process ends (the parent-death

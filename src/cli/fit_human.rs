@@ -6,7 +6,8 @@ use clap::Args;
 
 use super::args::{DeviceArgs, JsonArgs, OutArgs, SeedArgs};
 use crate::env::observation_layout_hash;
-use crate::train::human::{HumanFitConfig, HumanModel, read_demonstrations, reference_policy};
+use crate::train::checkpoint::reference_policy;
+use crate::train::human::{HumanFitConfig, HumanModel, read_demonstrations};
 
 /// Arguments of `una fit-human`.
 #[derive(Debug, Clone, Args)]

@@ -7,7 +7,7 @@
 //! `una experiment` arms the same handlers around its grid and passes the
 //! request on to its runs (SIGTERM), which then only ever checkpoint: a
 //! second signal ends the experiment, and its runs end with it (they are
-//! tied to it, [`super::experiment::PARENT_ENV`]), so that a run is never
+//! tied to it, [`PARENT_ENV`]), so that a run is never
 //! killed halfway through the checkpoint the first signal asked for, nor
 //! after it, before it has said where the checkpoint is.
 //!
@@ -24,6 +24,13 @@
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, OnceLock};
+
+/// How `una experiment` tells its `una train`, `una eval`, `una record` and
+/// `una fit-human` processes its process id: a child started with it dies
+/// with the experiment (`experiment::die_with_experiment`) — killed,
+/// crashed or stopped — instead of training on unseen while a re-run of the
+/// experiment starts the same run in the same folder.
+pub const PARENT_ENV: &str = "UNA_EXPERIMENT_PID";
 
 use signal_hook::SigId;
 use signal_hook::consts::{SIGINT, SIGTERM};
@@ -56,7 +63,7 @@ impl Interrupt {
         default_while_disarmed()?;
         *armed += 1;
         disarmed().store(false, Ordering::SeqCst);
-        let under_experiment = std::env::var_os(super::experiment::PARENT_ENV).is_some();
+        let under_experiment = std::env::var_os(PARENT_ENV).is_some();
         let mut ids = Vec::new();
         for sig in [SIGINT, SIGTERM] {
             // The shutdown first: it ends the process only once the flag is

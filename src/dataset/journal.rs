@@ -203,6 +203,14 @@ pub fn decode(bytes: &[u8]) -> JournalContents {
     out
 }
 
+/// Folder of the journals.
+pub const JOURNAL_DIR: &str = ".journal";
+
+/// The file name of an episode's journal.
+pub(super) fn journal_name(episode_index: u64) -> String {
+    format!("episode_{episode_index:06}.journal")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -20,8 +20,8 @@
 
 use std::path::{Path, PathBuf};
 
+use super::journal::{JOURNAL_DIR, journal_name};
 use super::schema::episode_path;
-use super::store::{JOURNAL_DIR, journal_name};
 
 /// The files `una` writes atomically (as `X.tmp`, renamed) in `meta/`.
 const META_FILES: [&str; 5] = ["info.json", "episodes.jsonl", "episodes_stats.jsonl", "tasks.jsonl", "recordings.jsonl"];
@@ -100,7 +100,7 @@ fn names(dir: &Path) -> Vec<(String, PathBuf)> {
 /// `path` carries (its start time, seed and driver): the file of a commit
 /// cut short, whatever index the journal was named by.
 fn journal_holds(journals: &[(String, PathBuf)], path: &Path) -> bool {
-    let Some(record) = super::store::read_parquet(path)
+    let Some(record) = super::parquet_io::read_parquet(path)
         .ok()
         .and_then(|d| d.record)
         .and_then(|r| serde_json::from_str::<super::schema::EpisodeMeta>(&r).ok())

@@ -15,6 +15,7 @@
 //! [`Recorder`] writes datasets (never blocking its caller on disk), [`Store`]
 //! opens, recovers, reads and validates them. See [`schema`] for the columns.
 
+mod error;
 pub mod journal;
 pub mod leftovers;
 pub mod parquet_io;

@@ -1,6 +1,7 @@
 //! Episode frames ↔ Arrow record batches ↔ Parquet bytes. Encoding and
 //! decoding work on memory; the store does the file I/O.
 
+use std::path::Path;
 use std::sync::Arc;
 
 use arrow_array::builder::{BooleanBuilder, FixedSizeListBuilder, Float32Builder, Float64Builder, Int64Builder, ListBuilder};
@@ -14,6 +15,7 @@ use parquet::basic::Compression;
 use parquet::file::metadata::KeyValue;
 use parquet::file::properties::WriterProperties;
 
+use super::error::{DatasetError, corrupt, io_err};
 use super::schema::{Frame, arrow_schema};
 
 /// Row indices of an episode file besides the frames themselves.
@@ -344,4 +346,23 @@ pub fn decode_parquet(bytes: bytes::Bytes) -> Result<DecodedEpisode, String> {
         out.frames.extend(d.frames);
     }
     Ok(out)
+}
+
+/// Reads and decodes a Parquet episode file, checking its schema.
+///
+/// # Errors
+/// [`DatasetError::Io`] or [`DatasetError::Corrupt`] naming the file.
+pub fn read_parquet(path: &Path) -> Result<DecodedEpisode, DatasetError> {
+    let bytes = std::fs::read(path).map_err(io_err(path))?;
+    decode_parquet_file(path, bytes)
+}
+
+/// Decodes the bytes of the Parquet episode file at `path`.
+pub(super) fn decode_parquet_file(path: &Path, bytes: Vec<u8>) -> Result<DecodedEpisode, DatasetError> {
+    // The Parquet reader may panic on some malformed inputs; contain that to
+    // a typed error naming the file.
+    let decoded = std::panic::catch_unwind(|| decode_parquet(bytes::Bytes::from(bytes)))
+        .map_err(|_| corrupt(path, "the Parquet reader failed on this file"))?
+        .map_err(|m| corrupt(path, m))?;
+    Ok(decoded)
 }

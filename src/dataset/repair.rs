@@ -20,10 +20,13 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use super::error::{DatasetError, corrupt, io_err};
+use super::journal::JOURNAL_DIR;
 use super::leftovers;
 use super::parquet_io::RECORD_KEY;
+use super::parquet_io::decode_parquet_file;
 use super::schema::{EpisodeMeta, episode_path};
-use super::store::{DatasetError, JOURNAL_DIR, Store, corrupt, crc_hex, decode_parquet_file, io_err, jsonl, read_info, write_atomic};
+use super::store::{Store, crc_hex, jsonl, read_info, write_atomic};
 
 /// What a repair did.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]

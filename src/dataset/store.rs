@@ -25,84 +25,15 @@ use std::fs::File;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use super::journal::{self, JournalBegin};
+pub use super::error::DatasetError;
+use super::error::{corrupt, io_err};
+pub use super::journal::JOURNAL_DIR;
+use super::journal::{self, JournalBegin, journal_name};
 use super::leftovers;
-use super::parquet_io::{DecodedEpisode, EpisodeIndices, decode_parquet, encode_parquet};
+pub use super::parquet_io::read_parquet;
+use super::parquet_io::{DecodedEpisode, EpisodeIndices, decode_parquet_file, encode_parquet};
 use super::schema::{CODEBASE_VERSION, DatasetSpec, EpisodeMeta, FORMAT_NAME, FORMAT_VERSION, Frame, Info, TaskRecord, episode_path};
 use super::stats::episode_stats;
-
-/// Why a dataset could not be opened, written or trusted.
-#[derive(Debug, thiserror::Error)]
-pub enum DatasetError {
-    /// An I/O operation failed.
-    #[error("{path}: {message}")]
-    Io {
-        /// The file or folder.
-        path: PathBuf,
-        /// The OS error.
-        message: String,
-    },
-    /// The folder has no `meta/info.json`.
-    #[error("{0}: not a dataset (no meta/info.json)")]
-    NotADataset(PathBuf),
-    /// A new dataset was to be made in a folder that holds other things
-    /// (or in a file).
-    #[error("{0}: not a dataset, and not an empty folder to make one in: record into a new or empty folder")]
-    NotEmpty(PathBuf),
-    /// A file is not what it should be.
-    #[error("{path}: corrupt: {message}")]
-    Corrupt {
-        /// The file.
-        path: PathBuf,
-        /// What is wrong.
-        message: String,
-    },
-    /// The dataset was written by a newer format.
-    #[error("{path}: format {found} is newer than this build reads ({supported}); upgrade una")]
-    NewerVersion {
-        /// The file.
-        path: PathBuf,
-        /// Version found.
-        found: String,
-        /// Version supported.
-        supported: String,
-    },
-    /// The dataset's features or scenarios differ from what is being added.
-    #[error("{path}: does not match: {message}")]
-    Mismatch {
-        /// The file.
-        path: PathBuf,
-        /// What differs.
-        message: String,
-    },
-    /// Another process holds the dataset.
-    #[error("{0}: the dataset is in use by another process")]
-    Locked(PathBuf),
-    /// Episode files that the logs do not hold and no crash explains: a
-    /// writer leaves them and the dataset be.
-    #[error(
-        "{root}: {count} episode file(s) are not in meta/episodes.jsonl (first {first}); nothing was changed; `una dataset repair {root}` rebuilds the index from them"
-    )]
-    Unindexed {
-        /// The dataset.
-        root: PathBuf,
-        /// How many such files.
-        count: usize,
-        /// The first of them.
-        first: PathBuf,
-    },
-    /// The recorder was used out of order or its writer stopped.
-    #[error("recorder: {0}")]
-    Recorder(String),
-}
-
-pub(super) fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> DatasetError + '_ {
-    move |e| DatasetError::Io { path: path.to_owned(), message: e.to_string() }
-}
-
-pub(super) fn corrupt(path: &Path, message: impl Into<String>) -> DatasetError {
-    DatasetError::Corrupt { path: path.to_owned(), message: message.into() }
-}
 
 /// The folder `path` lies in: `.` for a bare file name (whose parent is
 /// the empty path, which no call opens).
@@ -376,9 +307,6 @@ pub struct Store {
     logs: Option<LogLengths>,
     _lock: Option<File>,
 }
-
-/// Folder of the journals.
-pub const JOURNAL_DIR: &str = ".journal";
 
 /// Takes the exclusive lock of `dir/.lock` (made if missing; `dir` must
 /// exist), held until the file is dropped: `None` when another process (or
@@ -934,11 +862,6 @@ fn remove_if_there(path: &Path) -> Result<(), DatasetError> {
     }
 }
 
-/// The file name of an episode's journal.
-pub(super) fn journal_name(episode_index: u64) -> String {
-    format!("episode_{episode_index:06}.journal")
-}
-
 fn check_version(path: &Path, info: &serde_json::Value) -> Result<(), DatasetError> {
     let cv = info.get("codebase_version").and_then(|v| v.as_str()).unwrap_or("");
     if cv != CODEBASE_VERSION {
@@ -963,23 +886,4 @@ fn check_version(path: &Path, info: &serde_json::Value) -> Result<(), DatasetErr
         });
     }
     Ok(())
-}
-
-/// Reads and decodes a Parquet episode file, checking its schema.
-///
-/// # Errors
-/// [`DatasetError::Io`] or [`DatasetError::Corrupt`] naming the file.
-pub fn read_parquet(path: &Path) -> Result<DecodedEpisode, DatasetError> {
-    let bytes = std::fs::read(path).map_err(io_err(path))?;
-    decode_parquet_file(path, bytes)
-}
-
-/// Decodes the bytes of the Parquet episode file at `path`.
-pub(super) fn decode_parquet_file(path: &Path, bytes: Vec<u8>) -> Result<DecodedEpisode, DatasetError> {
-    // The Parquet reader may panic on some malformed inputs; contain that to
-    // a typed error naming the file.
-    let decoded = std::panic::catch_unwind(|| decode_parquet(bytes::Bytes::from(bytes)))
-        .map_err(|_| corrupt(path, "the Parquet reader failed on this file"))?
-        .map_err(|m| corrupt(path, m))?;
-    Ok(decoded)
 }

@@ -20,7 +20,8 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::agent::{Agent, AgentState};
-use super::human::HumanModel;
+use super::human::{HumanModel, HumanModelError};
+use super::nets::GaussianActor;
 use super::replay::ReplayBuffer;
 use super::trainer::{EpisodeInfo, EpisodeSums, EvalRecord, TrainConfig, TrainError, TrainHuman, Trainer, add_interventions, episode_seed};
 use crate::env::{Env, observation_layout_hash};
@@ -392,6 +393,39 @@ pub fn load_agent(out: &Path, env_fingerprint: &str, device: &burn::tensor::Devi
     let mut agent = Agent::with_method(c.method, meta.obs_dim, meta.act_dim, c.sac.clone(), c.shared.clone(), c.seed, device);
     agent.load(&dir, meta.agent.clone()).map_err(|m| ck_err(&dir, m))?;
     Ok((agent, meta))
+}
+
+/// The reference policy of Eq. 46 from `path`: another human model's
+/// network (a folder with a human model's `meta.json`), or the actor of a
+/// driving run (`runs/X`) whose actor is one Gaussian on the plain
+/// observation (`sac`, `una-k1`, `ula-sac`; not a mixture, nor `hil-sac` or
+/// `rpl-sac`, whose actors also read the human's action).
+///
+/// # Errors
+/// When `path` is neither, or its observation layout differs from this build's.
+pub fn reference_policy(
+    path: &Path,
+    observation_layout_hash: &str,
+    device: &burn::tensor::Device,
+) -> Result<GaussianActor, HumanModelError> {
+    let err = |m: String| HumanModelError::File { path: path.to_owned(), message: m };
+    let human_meta = path.join("meta.json");
+    if human_meta.is_file() {
+        return Ok(HumanModel::load(path, observation_layout_hash, device)?.network().clone());
+    }
+    let dir = locate(path).map_err(|_| err("neither a human model (no meta.json) nor a training run (no checkpoint)".into()))?;
+    let meta = read_meta(&dir).map_err(|e| err(e.to_string()))?;
+    if !meta.env_fingerprint.contains(&format!(":obs-{observation_layout_hash}:")) {
+        return Err(err(format!(
+            "was trained on {}, not on this build's observation layout {observation_layout_hash}",
+            meta.env_fingerprint
+        )));
+    }
+    let (agent, _) = load_agent(path, &meta.env_fingerprint, device).map_err(|e| err(e.to_string()))?;
+    if agent.state_dim() != meta.obs_dim {
+        return Err(err(format!("{}'s actor also reads the human's action; it cannot stand for the human", meta.config.method)));
+    }
+    agent.actor().to_gaussian().ok_or_else(|| err(format!("{}'s actor is a mixture of components, not one Gaussian", meta.config.method)))
 }
 
 #[cfg(test)]

@@ -1,10 +1,10 @@
 //! The methods of the paper by name, and their settings (SPEC.md
 //! "Baselines"): which actor, which arbitration, which uncertainty
-//! estimator. What each method does is in [`super::methods`].
+//! estimator. What each method does is in [`super::methods`], which also
+//! answers what each one needs (`Method::uses_uncertainty` and the like).
 
 use serde::{Deserialize, Serialize};
 
-use super::methods::rule;
 use super::mixture::SigmaHConfig;
 
 /// A training method (`una train --method …`).
@@ -58,24 +58,6 @@ impl Method {
     #[must_use]
     pub fn has_human(self) -> bool {
         self != Self::Sac
-    }
-
-    /// Whether it computes σ_h from a return-variance estimator.
-    #[must_use]
-    pub fn uses_uncertainty(self) -> bool {
-        rule(self).uses_uncertainty()
-    }
-
-    /// Whether its actor (and critics) see `(s, a_h)`.
-    #[must_use]
-    pub fn augments_state(self) -> bool {
-        rule(self).augments_state()
-    }
-
-    /// Mixture components of its actor.
-    #[must_use]
-    pub fn components(self, cfg: &SharedControlConfig) -> usize {
-        rule(self).components(cfg)
     }
 }
 

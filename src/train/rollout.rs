@@ -10,9 +10,45 @@ use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
 use super::agent::{ActOptions, Agent};
-use super::trainer::EpisodeInfo;
 use crate::drivers::Policy;
 use crate::env::Env;
+use crate::env::{DrivingInfo, Outcome};
+
+/// Per-episode information a trainer reports: success and distance.
+pub trait EpisodeInfo {
+    /// `Some(true)` on a successful last step, `None` where the task has no notion of success.
+    fn success(&self) -> Option<bool>;
+
+    /// Distance driven so far, where the task has one, m.
+    fn distance_m(&self) -> Option<f64> {
+        None
+    }
+
+    /// Where the vehicle is after the step (x, y), where the task has a map, m.
+    fn position_m(&self) -> Option<[f64; 2]> {
+        None
+    }
+}
+
+impl EpisodeInfo for () {
+    fn success(&self) -> Option<bool> {
+        None
+    }
+}
+
+impl EpisodeInfo for DrivingInfo {
+    fn success(&self) -> Option<bool> {
+        Some(self.outcome == Some(Outcome::Success))
+    }
+
+    fn distance_m(&self) -> Option<f64> {
+        Some(self.distance_m)
+    }
+
+    fn position_m(&self) -> Option<[f64; 2]> {
+        Some([self.x_m, self.y_m])
+    }
+}
 
 /// Who drives.
 pub enum Driver<'a, 'h> {

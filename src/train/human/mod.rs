@@ -479,36 +479,6 @@ impl super::agent::HumanSource for HumanModel {
     }
 }
 
-/// The reference policy of Eq. 46 from `path`: another human model's
-/// network (a folder with a human model's `meta.json`), or the actor of a
-/// driving run (`runs/X`) whose actor is one Gaussian on the plain
-/// observation (`sac`, `una-k1`, `ula-sac`; not a mixture, nor `hil-sac` or
-/// `rpl-sac`, whose actors also read the human's action).
-///
-/// # Errors
-/// When `path` is neither, or its observation layout differs from this build's.
-pub fn reference_policy(path: &Path, observation_layout_hash: &str, device: &Device) -> Result<GaussianActor, HumanModelError> {
-    let err = |m: String| HumanModelError::File { path: path.to_owned(), message: m };
-    let human_meta = path.join("meta.json");
-    if human_meta.is_file() {
-        return Ok(HumanModel::load(path, observation_layout_hash, device)?.net);
-    }
-    let dir = super::checkpoint::locate(path)
-        .map_err(|_| err("neither a human model (no meta.json) nor a training run (no checkpoint)".into()))?;
-    let meta = super::checkpoint::read_meta(&dir).map_err(|e| err(e.to_string()))?;
-    if !meta.env_fingerprint.contains(&format!(":obs-{observation_layout_hash}:")) {
-        return Err(err(format!(
-            "was trained on {}, not on this build's observation layout {observation_layout_hash}",
-            meta.env_fingerprint
-        )));
-    }
-    let (agent, _) = super::checkpoint::load_agent(path, &meta.env_fingerprint, device).map_err(|e| err(e.to_string()))?;
-    if agent.state_dim() != meta.obs_dim {
-        return Err(err(format!("{}'s actor also reads the human's action; it cannot stand for the human", meta.config.method)));
-    }
-    agent.actor().to_gaussian().ok_or_else(|| err(format!("{}'s actor is a mixture of components, not one Gaussian", meta.config.method)))
-}
-
 /// The optimiser and RNG of a human model inside a training checkpoint.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 struct HumanTrainingState {

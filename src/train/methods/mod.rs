@@ -143,3 +143,24 @@ pub(in crate::train) fn rule(method: Method) -> &'static dyn Rule {
         Method::RplSac => &rpl::Rpl,
     }
 }
+
+/// What each method needs, from its rule.
+impl Method {
+    /// Whether it computes σ_h from a return-variance estimator.
+    #[must_use]
+    pub fn uses_uncertainty(self) -> bool {
+        rule(self).uses_uncertainty()
+    }
+
+    /// Whether its actor (and critics) see `(s, a_h)`.
+    #[must_use]
+    pub fn augments_state(self) -> bool {
+        rule(self).augments_state()
+    }
+
+    /// Mixture components of its actor.
+    #[must_use]
+    pub fn components(self, cfg: &SharedControlConfig) -> usize {
+        rule(self).components(cfg)
+    }
+}

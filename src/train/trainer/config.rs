@@ -6,48 +6,14 @@ use std::path::PathBuf;
 use serde::{Deserialize, Serialize};
 
 use crate::drivers::ComfortEnvelope;
-use crate::env::{DrivingInfo, Env, Outcome};
+use crate::env::Env;
 use crate::session::corrections::CorrectionHook;
 use crate::train::agent::HumanSource;
 use crate::train::human::{HumanFrames, HumanModel};
 use crate::train::method::{Method, SharedControlConfig};
 use crate::train::sac::{SacConfig, UpdateError};
 
-/// Per-episode information a trainer reports: success and distance.
-pub trait EpisodeInfo {
-    /// `Some(true)` on a successful last step, `None` where the task has no notion of success.
-    fn success(&self) -> Option<bool>;
-
-    /// Distance driven so far, where the task has one, m.
-    fn distance_m(&self) -> Option<f64> {
-        None
-    }
-
-    /// Where the vehicle is after the step (x, y), where the task has a map, m.
-    fn position_m(&self) -> Option<[f64; 2]> {
-        None
-    }
-}
-
-impl EpisodeInfo for () {
-    fn success(&self) -> Option<bool> {
-        None
-    }
-}
-
-impl EpisodeInfo for DrivingInfo {
-    fn success(&self) -> Option<bool> {
-        Some(self.outcome == Some(Outcome::Success))
-    }
-
-    fn distance_m(&self) -> Option<f64> {
-        Some(self.distance_m)
-    }
-
-    fn position_m(&self) -> Option<[f64; 2]> {
-        Some([self.x_m, self.y_m])
-    }
-}
+pub use crate::train::rollout::EpisodeInfo;
 
 /// Online-correction settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
