@@ -13,9 +13,12 @@
 //! ```
 //!
 //! [`Recorder`] writes datasets (never blocking its caller on disk), [`Store`]
-//! opens, recovers, reads and validates them. See [`schema`] for the columns.
+//! opens, recovers, reads and validates them. See [`schema`] for the columns;
+//! [`files`] holds the crash-safe writes and folder locks that datasets,
+//! training runs and experiments share.
 
 mod error;
+pub mod files;
 pub mod journal;
 pub mod leftovers;
 pub mod parquet_io;
