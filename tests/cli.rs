@@ -4,21 +4,12 @@
 #![allow(clippy::expect_used, clippy::unwrap_used)] // test code: a failed expect is a failed test
 
 mod common;
+use common::{una, una_command};
 
 use std::path::Path;
 use std::process::{Command, Output};
 
 /// `una ARGS` in `cwd`, on the source tree's assets.
-fn una_command(args: &[&str], cwd: &Path) -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_una"));
-    c.args(args).current_dir(cwd).env("UNA_ASSETS", Path::new(env!("CARGO_MANIFEST_DIR")).join("assets"));
-    c
-}
-
-fn una(args: &[&str], cwd: &Path) -> Output {
-    una_command(args, cwd).output().expect("run una")
-}
-
 /// `una` with no file it writes allowed past `kib` KiB, as a full disk
 /// would fail a write (SIGXFSZ ignored: the write returns an error).
 fn una_with_file_limit(kib: u32, args: &[&str], cwd: &Path) -> Output {

@@ -11,13 +11,10 @@
 #![allow(clippy::expect_used, clippy::unwrap_used)] // test code: a failed expect is a failed test
 
 mod common;
+use common::una;
 
 use std::path::Path;
 use std::process::{Command, Output};
-
-fn una(args: &[&str], cwd: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_una")).args(args).current_dir(cwd).output().expect("una runs")
-}
 
 fn pipeline(out: &str, steps: &str, extra: &[&str], cwd: &Path) -> Output {
     let mut args =

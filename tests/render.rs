@@ -9,6 +9,9 @@
 #![cfg(feature = "render")]
 #![allow(clippy::expect_used, clippy::unwrap_used)] // test code: a failed expect is a failed test
 
+mod common;
+use common::una;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::Arc;
@@ -239,15 +242,6 @@ fn a_recorded_frame_renders_with_the_car_where_the_dataset_put_it() {
     let state = FrameState::from_recorded(&task, &frame.vehicle, &frame.traffic, trail);
     let (lib, _) = target.render(&task, View::Bev, &state).unwrap();
     assert!(lib.diff(&img, PIXEL_THRESHOLD).unwrap().differing_share < MAX_DIFFERING_SHARE);
-}
-
-fn una(args: &[&str], dir: &Path) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_una"))
-        .args(args)
-        .current_dir(dir)
-        .env("UNA_ASSETS", Path::new(env!("CARGO_MANIFEST_DIR")).join("assets"))
-        .output()
-        .unwrap()
 }
 
 fn assert_clean_error(o: &std::process::Output, needle: &str) {

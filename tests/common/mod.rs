@@ -9,6 +9,18 @@ use una::drivers::{Policy, ScriptedDriver};
 use una::env::{DrivingEnv, Env};
 use una::sim::{Controls, Task};
 
+/// `una ARGS` in `cwd`, with the repository's assets.
+pub fn una_command(args: &[&str], cwd: &Path) -> std::process::Command {
+    let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_una"));
+    c.args(args).current_dir(cwd).env("UNA_ASSETS", Path::new(env!("CARGO_MANIFEST_DIR")).join("assets"));
+    c
+}
+
+/// [`una_command`], run to its end.
+pub fn una(args: &[&str], cwd: &Path) -> std::process::Output {
+    una_command(args, cwd).output().expect("run una")
+}
+
 pub fn assets() -> Assets {
     Assets::locate(Some(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets"))).expect("assets folder")
 }
