@@ -18,7 +18,7 @@ mod persona;
 mod rollout;
 
 pub use corrector::{ComfortEnvelope, Corrector, ScriptedCorrector};
-pub use pendulum::{PENDULUM_HUMANS, PendulumHuman};
+pub use pendulum::{PENDULUM_HUMANS, PendulumHuman, UnknownPendulumHuman};
 pub use persona::{Persona, ScriptedDriver};
 pub use rollout::{EpisodeSummary, run_episode};
 

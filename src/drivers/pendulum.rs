@@ -18,6 +18,11 @@ pub enum PendulumHuman {
     Passive,
 }
 
+/// A name that is no Pendulum human.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown Pendulum human '{0}' (one of good, sign-flipped, erratic, passive)")]
+pub struct UnknownPendulumHuman(pub String);
+
 /// Every Pendulum human, good first.
 pub const PENDULUM_HUMANS: [PendulumHuman; 4] =
     [PendulumHuman::Good, PendulumHuman::SignFlipped, PendulumHuman::Erratic, PendulumHuman::Passive];
@@ -37,12 +42,9 @@ impl PendulumHuman {
     /// Parses a name.
     ///
     /// # Errors
-    /// When it names none; the message lists them.
-    pub fn parse(name: &str) -> Result<Self, String> {
-        PENDULUM_HUMANS.into_iter().find(|h| h.as_str() == name).ok_or_else(|| {
-            let names: Vec<&str> = PENDULUM_HUMANS.iter().map(|h| h.as_str()).collect();
-            format!("unknown Pendulum human '{name}' (one of {})", names.join(", "))
-        })
+    /// [`UnknownPendulumHuman`] when it names none; its message lists them.
+    pub fn parse(name: &str) -> Result<Self, UnknownPendulumHuman> {
+        PENDULUM_HUMANS.into_iter().find(|h| h.as_str() == name).ok_or_else(|| UnknownPendulumHuman(name.to_owned()))
     }
 
     /// The action in `[-1, 1]` (torque / 2) for an observation
@@ -107,6 +109,8 @@ mod tests {
         for h in PENDULUM_HUMANS {
             assert_eq!(PendulumHuman::parse(h.as_str()), Ok(h));
         }
-        assert!(PendulumHuman::parse("kind").unwrap_err().contains("one of good, sign-flipped, erratic, passive"));
+        let names: Vec<&str> = PENDULUM_HUMANS.iter().map(|h| h.as_str()).collect();
+        let e = PendulumHuman::parse("kind").unwrap_err().to_string();
+        assert_eq!(e, format!("unknown Pendulum human 'kind' (one of {})", names.join(", ")));
     }
 }

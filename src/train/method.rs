@@ -159,21 +159,33 @@ impl SharedControlConfig {
     /// method whose arbitration has no σ_h.
     ///
     /// # Errors
-    /// A message naming the setting and its value.
-    pub fn check_trust(&self, method: Method) -> Result<(), String> {
+    /// [`TrustError`] naming the setting and its value.
+    pub fn check_trust(&self, method: Method) -> Result<(), TrustError> {
         if !(self.trust.is_finite() && self.trust >= 0.0) {
-            return Err(format!("trust κ = {} must be a finite number ≥ 0", self.trust));
+            return Err(TrustError::Kappa(self.trust));
         }
         if !(0.0..=1.0).contains(&self.probe_share) {
-            return Err(format!("probe share ε = {} must be between 0 and 1", self.probe_share));
+            return Err(TrustError::ProbeShare(self.probe_share));
         }
         if (self.trust > 0.0 || self.probe_share > 0.0) && !method.uses_uncertainty() {
-            return Err(format!(
-                "trust and probes are settings of una-sac, una-k1 and ula-sac (whose arbitration uses σ_h), not of {method}"
-            ));
+            return Err(TrustError::Method(method));
         }
         Ok(())
     }
+}
+
+/// A trust or probe setting that cannot be used.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TrustError {
+    /// `κ` is negative or not a number.
+    #[error("trust κ = {0} must be a finite number ≥ 0")]
+    Kappa(f32),
+    /// `ε` is outside `[0, 1]`.
+    #[error("probe share ε = {0} must be between 0 and 1")]
+    ProbeShare(f64),
+    /// The method's arbitration has no σ_h.
+    #[error("trust and probes are settings of una-sac, una-k1 and ula-sac (whose arbitration uses σ_h), not of {0}")]
+    Method(Method),
 }
 
 impl Default for SharedControlConfig {

@@ -189,7 +189,7 @@ where
         replay_capacity: usize,
         parts: RunParts<E>,
     ) -> Result<Self, TrainError> {
-        cfg.shared.check_trust(cfg.method).map_err(TrainError::Setup)?;
+        cfg.shared.check_trust(cfg.method).map_err(|e| TrainError::Setup(e.to_string()))?;
         if cfg.method.has_human() && parts.human.is_none() {
             return Err(TrainError::Setup(format!("method {} needs a human model (--human)", cfg.method)));
         }
