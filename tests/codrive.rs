@@ -42,7 +42,9 @@ fn g29_session(events: Vec<TimedEvent>, task: &Arc<Task>, countdown_s: f64, corr
 fn a_live_takeover_is_recorded_and_trains_the_co_driver_and_the_human_model() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    common::tiny_una_run(d);
+    // Trained with trust on and every episode a probe: the session at the
+    // wheel keeps trust and never probes (the driver's takeovers count).
+    common::tiny_una_run_with(d, &["--trust", "1", "--probe-share", "1"]);
     let task = common::task("t1-straight");
     assert_eq!(check_run(&d.join("run"), &task).unwrap(), "una-sac");
     // A bad run folder is refused with its name.
@@ -102,6 +104,8 @@ fn a_live_takeover_is_recorded_and_trains_the_co_driver_and_the_human_model() {
     assert!(!rows.is_empty(), "at least one episode ended");
     let first = &rows[0];
     assert!(first[rate].parse::<f64>().unwrap() > 0.05, "intervention rate {}", first[rate]);
+    assert!(rows.iter().all(|r| r[col("probe")] == "0"), "no probe episode at the wheel");
+    assert!(rows.iter().any(|r| r[col("trust_d")].parse::<f64>().is_ok()), "trust is on");
     assert!(first[loss].parse::<f64>().is_ok_and(f64::is_finite), "the human model learned from the takeover: loss {}", first[loss]);
 }
 

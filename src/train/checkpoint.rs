@@ -390,6 +390,7 @@ pub fn load_agent(out: &Path, env_fingerprint: &str, device: &burn::tensor::Devi
         ));
     }
     let c = &meta.config;
+    c.shared.check_trust(c.method).map_err(|e| ck_err(&dir.join("meta.json"), e.to_string()))?;
     let mut agent = Agent::with_method(c.method, meta.obs_dim, meta.act_dim, c.sac.clone(), c.shared.clone(), c.seed, device);
     agent.load(&dir, meta.agent.clone()).map_err(|m| ck_err(&dir, m))?;
     Ok((agent, meta))

@@ -60,6 +60,10 @@ fn train(t: &CodriveTraining, link: &LiveLink) -> Result<Option<EvalRecord>, Str
     cfg.checkpoint_every = 0;
     cfg.sac.learning_starts = 0;
     cfg.corrections.corrector = Some(format!("live:{}", t.driver));
+    // No probe episodes at the wheel: the control thread shares control
+    // and records every episode, so the driver's takeovers would drive
+    // what replay stores as the AI's own action.
+    cfg.shared.probe_share = 0.0;
     let mut parts: RunParts<LiveEnv> = RunParts::default();
     if cfg.method.has_human() {
         let dir = t.run.join("human");

@@ -161,7 +161,8 @@ pub struct SigmaHConfig {
     pub sigma_min: f32,
     /// Upper clamp of `σ_h` (u-space).
     pub sigma_max: f32,
-    /// Rate of the running mean `V̄_h` of `V_h` over update batches.
+    /// Rate of the running means over update batches: `V̄_h` of `V_h`, and
+    /// trust's `D̄` of the twin critics' disagreement.
     pub variance_ema: f64,
 }
 

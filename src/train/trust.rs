@@ -56,7 +56,8 @@ pub fn trust_evidence(q1: Tensor<2>, q2: Tensor<2>) -> (Tensor<2>, f64) {
 #[must_use]
 pub fn trust_units(delta: Tensor<2>, scale: Option<f64>) -> Tensor<2> {
     match scale {
-        Some(s) if s > 0.0 && s.is_finite() => delta.div_scalar(s as f32).clamp(-3.0, 3.0),
+        // Checked as the f32 it is divided by (a tiny D̄ is 0 there).
+        Some(s) if (s as f32) > 0.0 && (s as f32).is_finite() => delta.div_scalar(s as f32).clamp(-3.0, 3.0),
         _ => delta.zeros_like(),
     }
 }

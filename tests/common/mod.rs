@@ -57,6 +57,11 @@ pub fn persona_drive(task: &Arc<Task>, persona: &str, seed: u64) -> (Vec<Control
 /// A tiny trained una-sac run on t1-straight (a human model fitted on the
 /// shipped sample, 40 training steps of 16-wide networks) in `dir/run`.
 pub fn tiny_una_run(dir: &Path) -> PathBuf {
+    tiny_una_run_with(dir, &[])
+}
+
+/// [`tiny_una_run`] with more options for `una train`.
+pub fn tiny_una_run_with(dir: &Path, extra: &[&str]) -> PathBuf {
     let una = |args: &[&str]| {
         let out = std::process::Command::new(env!("CARGO_BIN_EXE_una")).args(args).current_dir(dir).output().expect("una runs");
         assert!(out.status.success(), "una {args:?}: {}", String::from_utf8_lossy(&out.stderr));
@@ -86,7 +91,11 @@ pub fn tiny_una_run(dir: &Path) -> PathBuf {
         "3",
         "--out",
         "run",
-    ]);
+    ]
+    .iter()
+    .chain(extra)
+    .copied()
+    .collect::<Vec<_>>());
     dir.join("run")
 }
 

@@ -202,33 +202,48 @@ fn opt_num(x: f64) -> String {
 pub const METRICS_HEADER: &str = "step,episode,return,length,success,distance_m,critic_loss,actor_loss,variance_loss,entropy,alpha,alphas,weights,fused_weights,sigma_h,sigma_h_at_min,sigma_h_at_max,v_ai,v_h,lambda,intervention_rate,interventions_total,human_loss,v_ai_zero,v_h_zero,sigma_k,trust_delta,trust_d,probe,steps_per_s";
 
 /// The rows of a metrics file whose step (first CSV field, or the JSON
-/// record's `step`) is at most `step`, header excluded. A row cut short
-/// (fewer fields than the file's own header, or JSON that does not parse)
-/// is left out; a file that is not there has none.
+/// record's `step`) is at most `step`, without the header. A CSV file
+/// (`header`: the header it is written with now) written with another
+/// header (by an older build, with fewer columns) has its rows put in this
+/// header's columns by name, a column it did not have left blank. A row
+/// cut short (fewer fields than the file's own header, or JSON that does
+/// not parse) is left out; a file that is not there has none.
 ///
 /// # Errors
 /// When the file is there but cannot be read: its rows are not to be
 /// replaced by none.
-fn keep_rows_up_to(path: &Path, step: u64, has_header: bool) -> Result<String, TrainError> {
+fn keep_rows_up_to(path: &Path, step: u64, header: Option<&str>) -> Result<String, TrainError> {
     let bytes = match std::fs::read(path) {
         Ok(b) => b,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(String::new()),
         Err(e) => return Err(io_err(path)(e)),
     };
     let text = String::from_utf8_lossy(&bytes);
-    let fields = text.lines().next().map_or(0, |h| h.split(',').count());
+    let own: Vec<&str> = text.lines().next().map(|h| h.split(',').collect()).unwrap_or_default();
+    // Where each column of `header` is in the file's own rows.
+    let columns: Option<Vec<Option<usize>>> = header
+        .filter(|h| h.split(',').ne(own.iter().copied()))
+        .map(|h| h.split(',').map(|name| own.iter().position(|o| *o == name)).collect());
     let mut out = String::new();
-    for line in text.lines().skip(usize::from(has_header)) {
-        let row_step = if has_header {
+    for line in text.lines().skip(usize::from(header.is_some())) {
+        let row_step = if header.is_some() {
             let cells: Vec<&str> = line.split(',').collect();
-            cells.first().filter(|_| cells.len() == fields).and_then(|v| v.parse::<u64>().ok())
+            cells.first().filter(|_| cells.len() == own.len()).and_then(|v| v.parse::<u64>().ok())
         } else {
             serde_json::from_str::<serde_json::Value>(line).ok().and_then(|v| v["record"]["step"].as_u64())
         };
-        if row_step.is_some_and(|s| s <= step) {
-            out.push_str(line);
-            out.push('\n');
+        if row_step.is_none_or(|s| s > step) {
+            continue;
         }
+        match &columns {
+            Some(columns) => {
+                let cells: Vec<&str> = line.split(',').collect();
+                let row: Vec<&str> = columns.iter().map(|c| c.map_or("", |i| cells[i])).collect();
+                out.push_str(&row.join(","));
+            }
+            None => out.push_str(line),
+        }
+        out.push('\n');
     }
     Ok(out)
 }
@@ -274,7 +289,7 @@ impl Metrics {
             let mut start = header.map(|h| format!("{h}\n")).unwrap_or_default();
             let file = match resume_at {
                 Some(step) => {
-                    start.push_str(&keep_rows_up_to(&p, step, header.is_some())?);
+                    start.push_str(&keep_rows_up_to(&p, step, header)?);
                     crate::dataset::store::write_atomic(&p, start.as_bytes()).map_err(|e| dataset_io_err(&p, e))?;
                     std::fs::OpenOptions::new().append(true).open(&p).map_err(io_err(&p))?
                 }
@@ -361,17 +376,21 @@ mod tests {
         let csv = dir.path().join("eval.csv");
         let header = "step,mean_return,std_return,success_rate";
         std::fs::write(&csv, format!("{header}\n100,1.0,0.5,0.2\n200,2.0,0.5,\n250,3.0\n300,4.0,0.5,0.9\n")).expect("write");
-        assert_eq!(keep_rows_up_to(&csv, 250, true).expect("read"), "100,1.0,0.5,0.2\n200,2.0,0.5,\n", "the cut row is left out");
-        // Whole is as long as the file's own header (an older build's, say).
+        assert_eq!(keep_rows_up_to(&csv, 250, Some(header)).expect("read"), "100,1.0,0.5,0.2\n200,2.0,0.5,\n", "the cut row is left out");
+        // Whole is as long as the file's own header (an older build's, say),
+        // and its rows go into today's columns by name, blank where it had none.
         let older = dir.path().join("older.csv");
         std::fs::write(&older, "step,mean_return\n100,1.0\n300,2.0\n").expect("write");
-        assert_eq!(keep_rows_up_to(&older, 250, true).expect("read"), "100,1.0\n");
+        assert_eq!(keep_rows_up_to(&older, 250, Some(header)).expect("read"), "100,1.0,,\n");
+        let reordered = dir.path().join("reordered.csv");
+        std::fs::write(&reordered, "step,success_rate,mean_return\n100,0.5,1.0\n").expect("write");
+        assert_eq!(keep_rows_up_to(&reordered, 250, Some(header)).expect("read"), "100,1.0,,0.5\n");
         let jsonl = dir.path().join("metrics.jsonl");
         let row = |step: u64| format!("{{\"kind\":\"episode\",\"record\":{{\"step\":{step}}}}}\n");
         std::fs::write(&jsonl, format!("{}{}{{\"kind\":\"epis\n{}", row(100), row(200), row(300))).expect("write");
-        assert_eq!(keep_rows_up_to(&jsonl, 250, false).expect("read"), row(100) + &row(200));
-        assert_eq!(keep_rows_up_to(&dir.path().join("none.csv"), 250, true).expect("no file: no rows"), "");
+        assert_eq!(keep_rows_up_to(&jsonl, 250, None).expect("read"), row(100) + &row(200));
+        assert_eq!(keep_rows_up_to(&dir.path().join("none.csv"), 250, Some(header)).expect("no file: no rows"), "");
         // A file that cannot be read is an error, not a history of no rows.
-        assert!(keep_rows_up_to(dir.path(), 250, true).is_err());
+        assert!(keep_rows_up_to(dir.path(), 250, Some(header)).is_err());
     }
 }
