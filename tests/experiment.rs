@@ -419,6 +419,21 @@ fn a_changed_experiment_file_redoes_what_the_change_touches_and_keeps_the_rest()
     assert!(!kept(&sac) && !kept(&una_sac));
     assert!(aside("sac-moment", 1).join("kept.txt").is_file() && aside("una-sac-moment", 3).join("kept.txt").is_file());
 
+    // Trust on: una-sac over with it, sac kept (its arbitration has no σ_h).
+    mark(&sac);
+    mark(&una_sac);
+    let networks = changed
+        .replace("hidden = 32", "hidden = 16")
+        .replace("demos_per_driver = 1\neval_episodes = 2", "demos_per_driver = 2\neval_episodes = 2");
+    let stderr = run(&networks.replace("\n[quick]", "trust = 2.0\nprobe_share = 0.1\n\n[quick]"));
+    assert!(stderr.contains("2 runs: 1 finished, 1 to run"), "{stderr}");
+    assert!(kept(&sac) && !kept(&una_sac));
+    let config: serde_json::Value = serde_json::from_str(&read(una_sac.join("config.json"))).unwrap();
+    assert_eq!((config["shared"]["trust"].as_f64(), config["shared"]["probe_share"].as_f64()), (Some(2.0), Some(0.1)));
+    let training: serde_json::Value = serde_json::from_str(&read(una_sac.join("training.json"))).unwrap();
+    assert_eq!(training["trust"], 2.0);
+    assert!(serde_json::from_str::<serde_json::Value>(&read(sac.join("config.json"))).unwrap()["shared"].get("trust").is_none());
+
     // A method taken out of the file: its finished run stays on disk and out
     // of the grid's report.
     let report = || read(out.join("report.md"));
@@ -634,6 +649,9 @@ fn bad_experiment_input_is_a_clean_error() {
         assert_clean_error(&una(&["experiment", "--config", bad.to_str().unwrap(), "--out", out.to_str().unwrap()]), want);
         assert!(!out.join("prep").exists(), "nothing recorded for {to}");
     }
+    // Trust out of range is refused with the file's name.
+    std::fs::write(&bad, TINY.replace("\n[quick]", "trust = -1.0\n\n[quick]")).unwrap();
+    assert_clean_error(&una(&["experiment", "--config", bad.to_str().unwrap(), "--out", out.to_str().unwrap()]), "trust κ = -1 must be");
     std::fs::write(&bad, "name = [").unwrap();
     assert_clean_error(&una(&["experiment", "--config", bad.to_str().unwrap(), "--out", out.to_str().unwrap()]), "bad.toml");
     let empty = dir.path().join("empty");

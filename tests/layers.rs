@@ -365,7 +365,7 @@ fn no_two_sibling_modules_import_each_other() {
 /// Files still over the limit, each with the most lines it may keep until
 /// it is split (the experiment grid and the figures move into the library
 /// in pieces).
-const LONG_FILES: [(&str, usize); 2] = [("cli/experiment.rs", 1079), ("eval/figures.rs", 968)];
+const LONG_FILES: [(&str, usize); 2] = [("cli/experiment.rs", 1074), ("eval/figures.rs", 968)];
 
 #[test]
 fn no_file_in_src_is_over_800_lines() {

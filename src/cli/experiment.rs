@@ -320,12 +320,7 @@ fn run_one(st: &Setup, spec: &RunSpec) -> anyhow::Result<Took> {
         c.args(["--steps", &cfg.steps.to_string(), "--seed", &spec.seed.to_string()]);
         c.args(["--learning-starts", &cfg.learning_starts.to_string(), "--checkpoint-every", &cfg.checkpoint_every.to_string()]);
         c.args(["--eval-every", "0"]);
-        if let Some(h) = cfg.hidden {
-            c.args(["--hidden", &h.to_string()]);
-        }
-        if let Some(b) = cfg.batch_size {
-            c.args(["--batch-size", &b.to_string()]);
-        }
+        c.args(settings.training.train_args());
         if spec.has_human() {
             c.arg("--human").arg(&human).arg("--demos").arg(st.demos(&spec.scenario));
             if cfg.corrector != "none" {

@@ -91,8 +91,26 @@ pub struct ExperimentConfig {
     /// Minibatch size [default: the paper's 256].
     #[serde(default)]
     pub batch_size: Option<usize>,
+    /// Trust's `κ` (`una train --trust`) for every run whose method's
+    /// arbitration uses σ_h (`una-sac`, `una-k1`, `ula-sac`); 0, the
+    /// default, is the paper's method.
+    #[serde(default, skip_serializing_if = "is_zero_f32")]
+    pub trust: f32,
+    /// The probe share `ε` (`una train --probe-share`) of the same runs.
+    #[serde(default, skip_serializing_if = "is_zero_f64")]
+    pub probe_share: f64,
     /// The `--quick` settings.
     pub quick: QuickSettings,
+}
+
+#[allow(clippy::trivially_copy_pass_by_ref, reason = "serde's skip_serializing_if passes a reference")]
+fn is_zero_f32(x: &f32) -> bool {
+    *x == 0.0
+}
+
+#[allow(clippy::trivially_copy_pass_by_ref, reason = "serde's skip_serializing_if passes a reference")]
+fn is_zero_f64(x: &f64) -> bool {
+    *x == 0.0
 }
 
 fn default_estimator() -> String {
@@ -207,6 +225,10 @@ impl ExperimentConfig {
         }
         if !(self.noise_std.is_finite() && (0.0..=10.0).contains(&self.noise_std)) {
             return bad(format!("noise_std must be a number in 0 … 10 (actions span −1 … 1), not {}", self.noise_std));
+        }
+        let trust = crate::train::SharedControlConfig { trust: self.trust, probe_share: self.probe_share, ..Default::default() };
+        if let Err(e) = trust.check_trust(crate::train::Method::UnaSac) {
+            return bad(e.to_string());
         }
         if [self.hidden, self.batch_size, self.quick.hidden, self.quick.batch_size].contains(&Some(0)) {
             return bad("hidden and batch_size must be at least 1 (also in [quick])".into());
@@ -347,6 +369,25 @@ pub struct TrainingSettings {
     /// What that dataset held ([`ExperimentConfig::demos_version`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub demos_version: Option<crate::dataset::DatasetVersion>,
+    /// Trust's `κ`; only for methods whose arbitration uses σ_h (absent at 0).
+    #[serde(default, skip_serializing_if = "is_zero_f32")]
+    pub trust: f32,
+    /// The probe share `ε`; the same methods (absent at 0).
+    #[serde(default, skip_serializing_if = "is_zero_f64")]
+    pub probe_share: f64,
+}
+
+impl TrainingSettings {
+    /// The options of `una train` that say this: the networks' sizes, and
+    /// trust and probes where they are on.
+    #[must_use]
+    pub fn train_args(&self) -> Vec<String> {
+        let mut a = vec!["--hidden".into(), self.hidden.to_string(), "--batch-size".into(), self.batch_size.to_string()];
+        if self.trust > 0.0 || self.probe_share > 0.0 {
+            a.extend(["--trust".into(), self.trust.to_string(), "--probe-share".into(), self.probe_share.to_string()]);
+        }
+        a
+    }
 }
 
 /// What a run's evaluation depends on besides its test-episode count.
@@ -379,6 +420,7 @@ impl ExperimentConfig {
     #[must_use]
     pub fn settings(&self, spec: &RunSpec) -> RunSettings {
         let human = spec.has_human();
+        let sigma_h = crate::train::Method::parse(&spec.method).is_ok_and(crate::train::Method::uses_uncertainty);
         let defaults = crate::train::SacConfig::default();
         RunSettings {
             steps: self.steps,
@@ -390,6 +432,8 @@ impl ExperimentConfig {
                 demos_per_driver: (human && self.demos.is_none()).then_some(self.demos_per_driver),
                 demos: self.demos.clone().filter(|_| human),
                 demos_version: self.demos_version.clone().filter(|_| human && self.demos.is_some()),
+                trust: if sigma_h { self.trust } else { 0.0 },
+                probe_share: if sigma_h { self.probe_share } else { 0.0 },
             },
             eval_episodes: self.eval_episodes,
             evaluation: EvalSettings { seed: self.eval_seed, noise: self.noise.clone(), noise_std: self.noise_std },
