@@ -74,6 +74,21 @@ pub fn f32_shortest<S: serde::Serializer>(v: &f32, s: S) -> Result<S::Ok, S::Err
     s.serialize_f64(v.to_string().parse().unwrap_or(f64::from(*v)))
 }
 
+/// Whether `x` is 0: serde's `skip_serializing_if` for a setting whose
+/// default (off) is left out of the files it is written to.
+#[allow(clippy::trivially_copy_pass_by_ref, reason = "serde's skip_serializing_if passes a reference")]
+#[must_use]
+pub fn is_zero_f32(x: &f32) -> bool {
+    *x == 0.0
+}
+
+/// [`is_zero_f32`] for an `f64`.
+#[allow(clippy::trivially_copy_pass_by_ref, reason = "serde's skip_serializing_if passes a reference")]
+#[must_use]
+pub fn is_zero_f64(x: &f64) -> bool {
+    *x == 0.0
+}
+
 /// Parses TOML text into `T`, reporting the line and column of any problem.
 ///
 /// # Errors

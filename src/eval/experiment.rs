@@ -94,23 +94,13 @@ pub struct ExperimentConfig {
     /// Trust's `κ` (`una train --trust`) for every run whose method's
     /// arbitration uses σ_h (`una-sac`, `una-k1`, `ula-sac`); 0, the
     /// default, is the paper's method.
-    #[serde(default, skip_serializing_if = "is_zero_f32")]
+    #[serde(default, skip_serializing_if = "crate::config::is_zero_f32")]
     pub trust: f32,
     /// The probe share `ε` (`una train --probe-share`) of the same runs.
-    #[serde(default, skip_serializing_if = "is_zero_f64")]
+    #[serde(default, skip_serializing_if = "crate::config::is_zero_f64")]
     pub probe_share: f64,
     /// The `--quick` settings.
     pub quick: QuickSettings,
-}
-
-#[allow(clippy::trivially_copy_pass_by_ref, reason = "serde's skip_serializing_if passes a reference")]
-fn is_zero_f32(x: &f32) -> bool {
-    *x == 0.0
-}
-
-#[allow(clippy::trivially_copy_pass_by_ref, reason = "serde's skip_serializing_if passes a reference")]
-fn is_zero_f64(x: &f64) -> bool {
-    *x == 0.0
 }
 
 fn default_estimator() -> String {
@@ -370,10 +360,10 @@ pub struct TrainingSettings {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub demos_version: Option<crate::dataset::DatasetVersion>,
     /// Trust's `κ`; only for methods whose arbitration uses σ_h (absent at 0).
-    #[serde(default, skip_serializing_if = "is_zero_f32")]
+    #[serde(default, skip_serializing_if = "crate::config::is_zero_f32")]
     pub trust: f32,
     /// The probe share `ε`; the same methods (absent at 0).
-    #[serde(default, skip_serializing_if = "is_zero_f64")]
+    #[serde(default, skip_serializing_if = "crate::config::is_zero_f64")]
     pub probe_share: f64,
 }
 

@@ -134,24 +134,14 @@ pub struct SharedControlConfig {
     /// `exp(κ·d)` with `d` the critics' evidence that the AI's action is
     /// better than the human's. 0, the default, is the paper's σ_h; it is
     /// then left out of `config.json`, as in runs from before trust.
-    #[serde(skip_serializing_if = "is_zero_f32")]
+    #[serde(skip_serializing_if = "crate::config::is_zero_f32")]
     pub trust: f32,
     /// The share `ε` of training episodes that probe the AI's own action
     /// (the same methods): it drives alone, the corrector is off, the
     /// episode is tagged `probe`. 0 (the default) draws nothing and is left
     /// out of `config.json`.
-    #[serde(skip_serializing_if = "is_zero_f64")]
+    #[serde(skip_serializing_if = "crate::config::is_zero_f64")]
     pub probe_share: f64,
-}
-
-#[allow(clippy::trivially_copy_pass_by_ref, reason = "serde's skip_serializing_if passes a reference")]
-fn is_zero_f32(x: &f32) -> bool {
-    *x == 0.0
-}
-
-#[allow(clippy::trivially_copy_pass_by_ref, reason = "serde's skip_serializing_if passes a reference")]
-fn is_zero_f64(x: &f64) -> bool {
-    *x == 0.0
 }
 
 impl SharedControlConfig {

@@ -126,17 +126,18 @@ pub(super) fn add_stats(acc: &mut UpdateStats, u: &UpdateStats) {
     }
     acc.alpha = u.alpha;
     acc.alphas.clone_from(&u.alphas);
-    if acc.weights.len() != u.weights.len() {
-        acc.weights = vec![0.0; u.weights.len()];
+    add_each(&mut acc.weights, &u.weights);
+    add_each(&mut acc.sigma_k, &u.sigma_k);
+}
+
+/// Adds `v` to the sums `acc` entry by entry (starting them at 0 when
+/// their number changes).
+fn add_each(acc: &mut Vec<f64>, v: &[f64]) {
+    if acc.len() != v.len() {
+        *acc = vec![0.0; v.len()];
     }
-    for (a, w) in acc.weights.iter_mut().zip(&u.weights) {
-        *a += w;
-    }
-    if acc.sigma_k.len() != u.sigma_k.len() {
-        acc.sigma_k = vec![0.0; u.sigma_k.len()];
-    }
-    for (a, s) in acc.sigma_k.iter_mut().zip(&u.sigma_k) {
-        *a += s;
+    for (a, x) in acc.iter_mut().zip(v) {
+        *a += x;
     }
 }
 
