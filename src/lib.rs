@@ -18,7 +18,8 @@
 //! | [`input`] | driver input: wheel `profile`s, the pure raw → controls `mapping`, `keyboard`, replayed `script`s, `calibrate` (pure), `ffb` (force feedback, pure), `wheel_driver` (sysfs); the gilrs backend (feature `app`) | `sim` (controls), `config` |
 //! | [`session`] | driving loops joining a driver, the environment and the recorder: headless recording, `live` (behind `una drive`), `codrive` (the real-time co-driving loop), `corrections` (the online-correction hook) | `sim`, `env`, `drivers`, `dataset`, `input` |
 //! | [`train`] | every method (UNA-SAC, baselines), trust, replay, trainer, checkpoints, the human model, the co-driving session's training thread | burn (only here); `sim`, `env`, `drivers`, `dataset`, `session`, `config` |
-//! | [`eval`] | the paper's evaluation protocol; `experiment` (files, the run grid), `figures` (plotters), `report` (claims, verdicts, tables) | `train`, `env`, `drivers`, `dataset`, `config`; plotters |
+//! | [`eval`] | the paper's evaluation protocol; `experiment` (files, the run grid's specs and folders), `runs` (reading finished run folders), `stats`, `figures` (plotters), `report` (claims, verdicts, tables) | `train`, `env`, `drivers`, `dataset`, `config`; plotters |
+//! | [`study`] | studies of many `una` processes: the experiment `grid` (scheduler, `timeline`, `slurm` array), its `report` files, the `pipeline`'s settings | `eval`, `train`, `dataset`, `config`, `render` |
 //! | `render` | the wgpu renderer: meshes, cameras, offscreen PNGs (feature `render`) | `sim` (reads snapshots, never mutates), `config`; wgpu (only here) |
 //! | `app` | the interactive windows: `una drive`, `una codrive`, `una calibrate`, replay (feature `app`) | egui/eframe/winit (only here); `render`, `input`, `session`, `train`, `dataset`, `sim`, `config` |
 //! | [`config`] | loading TOML configs from `assets/` with file:line:column errors | `sim`, `drivers`, the filesystem |
@@ -42,4 +43,5 @@ pub mod input;
 pub mod render;
 pub mod session;
 pub mod sim;
+pub mod study;
 pub mod train;

@@ -362,26 +362,14 @@ fn no_two_sibling_modules_import_each_other() {
     );
 }
 
-/// Files still over the limit, each with the most lines it may keep until
-/// it is split (the experiment grid and the figures move into the library
-/// in pieces).
-const LONG_FILES: [(&str, usize); 2] = [("cli/experiment.rs", 1074), ("eval/figures.rs", 968)];
-
 #[test]
 fn no_file_in_src_is_over_800_lines() {
     let mut over = Vec::new();
     for (_, name, text) in sources() {
         let lines = text.lines().count();
-        let cap = LONG_FILES.iter().find(|(f, _)| *f == name).map_or(800, |(_, n)| *n);
-        if lines > cap {
-            over.push(format!("{name}: {lines} lines (at most {cap})"));
+        if lines > 800 {
+            over.push(format!("{name}: {lines} lines"));
         }
     }
     assert!(over.is_empty(), "files to split:\n{}", over.join("\n"));
-    for (f, _) in LONG_FILES {
-        assert!(
-            std::fs::read_to_string(src().join(f)).unwrap().lines().count() > 800,
-            "{f} is short enough now: strike it from LONG_FILES"
-        );
-    }
 }

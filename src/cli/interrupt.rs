@@ -25,12 +25,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, OnceLock};
 
-/// How `una experiment` tells its `una train`, `una eval`, `una record` and
-/// `una fit-human` processes its process id: a child started with it dies
-/// with the experiment (`experiment::die_with_experiment`) — killed,
-/// crashed or stopped — instead of training on unseen while a re-run of the
-/// experiment starts the same run in the same folder.
-pub const PARENT_ENV: &str = "UNA_EXPERIMENT_PID";
+use crate::study::{PARENT_ENV, RESUME_ADVICE};
 
 use signal_hook::SigId;
 use signal_hook::consts::{SIGINT, SIGTERM};
@@ -158,10 +153,6 @@ pub fn armed<T>(flag: &Arc<AtomicBool>, f: impl FnOnce() -> T) -> std::io::Resul
 pub fn end_quietly_on_closed_pipe() -> std::io::Result<()> {
     signal_hook::flag::register_conditional_default(signal_hook::consts::SIGPIPE, Arc::new(AtomicBool::new(true))).map(|_| ())
 }
-
-/// What [`Interrupted`] advises, after its `; ` and before the run's folder
-/// (a caller that resumes by itself, such as `una experiment`, leaves it out).
-pub const RESUME_ADVICE: &str = "continue it with: una train --resume --out";
 
 /// Training stopped by a signal after writing a checkpoint at `step`.
 #[derive(Debug, thiserror::Error)]

@@ -129,7 +129,7 @@ where
 /// # Errors
 /// Any failure, as one chain of context that `main` prints on one line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
-    experiment::die_with_experiment()?;
+    crate::study::die_with_experiment()?;
     if !cli.command.opens_a_window() {
         interrupt::end_quietly_on_closed_pipe().map_err(|e| anyhow::anyhow!("SIGPIPE: {e}"))?;
     }

@@ -9,6 +9,8 @@
 pub mod experiment;
 pub mod figures;
 pub mod report;
+pub mod runs;
+pub mod stats;
 
 use std::io::Write;
 

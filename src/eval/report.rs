@@ -5,8 +5,12 @@
 
 use std::fmt::Write as _;
 
-use super::figures::{EvalTable, RunData, mean_std, noise_label, resample, return_over_seeds, success_rate};
+use super::figures::noise_label;
 use super::pct;
+use super::runs::RunData;
+use super::stats::{
+    EvalTable, mean_ci, mean_std, partial_spearman, resample, return_over_seeds, spearman, spread_words, success_rate, success_words,
+};
 
 /// A verdict on one claim.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
@@ -55,92 +59,6 @@ pub struct Claim {
     pub verdict: Verdict,
     /// The numbers behind it.
     pub evidence: String,
-}
-
-/// Student-t 97.5% quantiles for 1..=30 degrees of freedom (then 1.96).
-fn t975(df: usize) -> f64 {
-    const T: [f64; 30] = [
-        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145, 2.131, 2.120, 2.110, 2.101,
-        2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048, 2.045, 2.042,
-    ];
-    if df == 0 { f64::INFINITY } else { T.get(df - 1).copied().unwrap_or(1.96) }
-}
-
-/// Mean and the half-width of its 95% t-interval.
-#[must_use]
-pub fn mean_ci(v: &[f64]) -> (f64, f64) {
-    let f: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
-    let (m, s) = mean_std(&f);
-    if f.len() < 2 {
-        return (m, f64::INFINITY);
-    }
-    (m, t975(f.len() - 1) * s / (f.len() as f64).sqrt())
-}
-
-/// Spearman's rank correlation and its 95% interval (Fisher z).
-#[must_use]
-pub fn spearman(x: &[f64], y: &[f64]) -> Option<(f64, f64, f64)> {
-    let pts: Vec<(f64, f64)> = x.iter().zip(y).filter(|(a, b)| a.is_finite() && b.is_finite()).map(|(a, b)| (*a, *b)).collect();
-    let n = pts.len();
-    if n < 4 {
-        return None;
-    }
-    let ranks = |v: Vec<f64>| -> Vec<f64> {
-        let mut idx: Vec<usize> = (0..v.len()).collect();
-        idx.sort_by(|&a, &b| v[a].total_cmp(&v[b]));
-        let mut r = vec![0.0; v.len()];
-        let mut i = 0;
-        while i < idx.len() {
-            let mut j = i;
-            while j + 1 < idx.len() && v[idx[j + 1]] == v[idx[i]] {
-                j += 1;
-            }
-            let avg = (i + j) as f64 / 2.0 + 1.0;
-            for k in i..=j {
-                r[idx[k]] = avg;
-            }
-            i = j + 1;
-        }
-        r
-    };
-    let rx = ranks(pts.iter().map(|p| p.0).collect());
-    let ry = ranks(pts.iter().map(|p| p.1).collect());
-    let (mx, my) = (rx.iter().sum::<f64>() / n as f64, ry.iter().sum::<f64>() / n as f64);
-    let cov: f64 = rx.iter().zip(&ry).map(|(a, b)| (a - mx) * (b - my)).sum();
-    let vx: f64 = rx.iter().map(|a| (a - mx).powi(2)).sum();
-    let vy: f64 = ry.iter().map(|b| (b - my).powi(2)).sum();
-    if vx <= 0.0 || vy <= 0.0 {
-        return None;
-    }
-    let rho = (cov / (vx * vy).sqrt()).clamp(-0.999_999, 0.999_999);
-    let z = rho.atanh();
-    let se = 1.0 / ((n as f64 - 3.0).max(1.0)).sqrt();
-    Some((rho, (z - 1.96 * se).tanh(), (z + 1.96 * se).tanh()))
-}
-
-/// Spearman's partial rank correlation of `x` and `y` at a given `z` (the
-/// rank correlations combined: `(ρxy − ρxz·ρyz) / √((1 − ρxz²)(1 − ρyz²))`)
-/// and its 95% interval (Fisher z with one variable controlled).
-#[must_use]
-pub fn partial_spearman(x: &[f64], y: &[f64], z: &[f64]) -> Option<(f64, f64, f64)> {
-    let rows: Vec<(f64, f64, f64)> = x
-        .iter()
-        .zip(y)
-        .zip(z)
-        .map(|((a, b), c)| (*a, *b, *c))
-        .filter(|(a, b, c)| a.is_finite() && b.is_finite() && c.is_finite())
-        .collect();
-    let n = rows.len();
-    if n < 5 {
-        return None;
-    }
-    let col = |f: fn(&(f64, f64, f64)) -> f64| rows.iter().map(f).collect::<Vec<_>>();
-    let (x, y, z) = (col(|r| r.0), col(|r| r.1), col(|r| r.2));
-    let (rxy, rxz, ryz) = (spearman(&x, &y)?.0, spearman(&x, &z)?.0, spearman(&y, &z)?.0);
-    let rho = ((rxy - rxz * ryz) / ((1.0 - rxz * rxz) * (1.0 - ryz * ryz)).sqrt()).clamp(-0.999_999, 0.999_999);
-    let zf = rho.atanh();
-    let se = 1.0 / ((n as f64 - 4.0).max(1.0)).sqrt();
-    Some((rho, (zf - 1.96 * se).tanh(), (zf + 1.96 * se).tanh()))
 }
 
 /// Final training return of a run: the mean return of the episodes in its
@@ -234,7 +152,7 @@ fn final_over_seeds(runs: &[&RunData], task: &str, method: &str, value: TrainVal
     mean_ci(&runs_of(runs, task, method).iter().map(|r| final_value(r, value)).collect::<Vec<_>>())
 }
 
-type TrainValue = fn(&super::figures::TrainEpisode) -> f64;
+type TrainValue = fn(&super::runs::TrainEpisode) -> f64;
 
 /// Every claim with its verdict.
 #[must_use]
@@ -246,7 +164,7 @@ pub fn claims(inp: &ReportInputs<'_>) -> Vec<Claim> {
     {
         let mut t = Tally::default();
         for task in inp.scenarios {
-            for (what, f) in [("return", ret), ("distance", |e: &super::figures::TrainEpisode| e.distance_m)] {
+            for (what, f) in [("return", ret), ("distance", |e: &super::runs::TrainEpisode| e.distance_m)] {
                 let una = final_over_seeds(&inp.main, task, "una-sac", f);
                 let best = others("una-sac")
                     .iter()
@@ -340,9 +258,9 @@ pub fn claims(inp: &ReportInputs<'_>) -> Vec<Claim> {
     }
     // (e), (f): from the UNA-SAC evaluation steps.
     {
-        let steps: Vec<&super::figures::EvalStep> =
+        let steps: Vec<&super::runs::EvalStep> =
             inp.main.iter().filter(|r| r.spec.method == "una-sac").flat_map(|r| r.steps_log.iter()).collect();
-        let col = |f: fn(&super::figures::EvalStep) -> f64| steps.iter().map(|s| f(s)).collect::<Vec<_>>();
+        let col = |f: fn(&super::runs::EvalStep) -> f64| steps.iter().map(|s| f(s)).collect::<Vec<_>>();
         let sigma = col(|s| s.sigma_h);
         let fmt = |r: Option<(f64, f64, f64)>| r.map_or("n/a".to_owned(), |(r, lo, hi)| format!("{r:.2} [{lo:.2}, {hi:.2}]"));
         let (v_ai, v_h) = (col(|s| s.v_ai), col(|s| s.v_h));
@@ -471,7 +389,7 @@ pub fn render(inp: &ReportInputs<'_>, claims: &[Claim]) -> String {
         );
     }
     // Tables behind the figures.
-    let _ = writeln!(md, "## Success rate (Fig. 7), {}\n", super::figures::success_words(inp.table));
+    let _ = writeln!(md, "## Success rate (Fig. 7), {}\n", success_words(inp.table));
     let mut header = "| method |".to_owned();
     let mut rule = "|---|".to_owned();
     for t in inp.scenarios {
@@ -491,7 +409,7 @@ pub fn render(inp: &ReportInputs<'_>, claims: &[Claim]) -> String {
         }
         let _ = writeln!(md, "{line}");
     }
-    let _ = writeln!(md, "\n## Evaluation return (Fig. 8), {}\n\n{header}\n{rule}", super::figures::spread_words(inp.table));
+    let _ = writeln!(md, "\n## Evaluation return (Fig. 8), {}\n\n{header}\n{rule}", spread_words(inp.table));
     for m in inp.methods {
         let mut line = format!("| {m} |");
         for t in inp.scenarios {
@@ -508,7 +426,7 @@ pub fn render(inp: &ReportInputs<'_>, claims: &[Claim]) -> String {
         let mut line = format!("| {m} |");
         for t in inp.scenarios {
             for n in inp.noises {
-                let eps: Vec<&super::figures::EvalEpisode> =
+                let eps: Vec<&super::runs::EvalEpisode> =
                     runs_of(&inp.main, t, m).into_iter().flat_map(|r| r.episodes.iter().filter(|e| &e.row == m && &e.noise == n)).collect();
                 let surv = mean_std(&eps.iter().filter(|e| e.success).map(|e| f64::from(e.steps)).collect::<Vec<_>>()).0;
                 let smooth = mean_std(&eps.iter().map(|e| e.smoothness).collect::<Vec<_>>()).0;
@@ -675,31 +593,11 @@ fn corrections_section(inp: &ReportInputs<'_>) -> String {
 
 #[cfg(test)]
 mod tests {
-    use super::super::figures::TrainEpisode;
+    use super::super::runs::TrainEpisode;
     use super::*;
 
     #[test]
-    fn intervals_and_rank_correlation() {
-        let (m, h) = mean_ci(&[1.0, 2.0, 3.0]);
-        assert!((m - 2.0).abs() < 1e-12 && (h - 4.303 / 3f64.sqrt()).abs() < 1e-9);
-        let x: Vec<f64> = (0..50).map(f64::from).collect();
-        let y: Vec<f64> = x.iter().map(|v| -v * v).collect();
-        let (rho, lo, hi) = spearman(&x, &y).unwrap();
-        assert!((rho + 1.0).abs() < 1e-5 && lo <= rho && hi >= rho && hi < 0.0);
-        // y falls with x at a given z, though both rise with z: the marginal
-        // correlation is positive, the partial one negative.
-        let noise = |i: f64, k: f64| ((i * k).sin() * 43_758.545).fract() * 5.0;
-        let z: Vec<f64> = (0..300).map(f64::from).collect();
-        let x: Vec<f64> = z.iter().map(|&v| v + noise(v, 12.9898)).collect();
-        let y: Vec<f64> = z.iter().zip(&x).map(|(&v, &xv)| v - (xv - v)).collect();
-        assert!(spearman(&x, &y).unwrap().1 > 0.9);
-        let (p, plo, phi) = partial_spearman(&x, &y, &z).unwrap();
-        assert!(p < -0.5 && plo <= p && p <= phi && phi < 0.0, "{p} [{plo}, {phi}]");
-        // With y's own noise, independent of x's, nothing is left at a given z.
-        let y2: Vec<f64> = z.iter().map(|&v| v + noise(v, 78.233)).collect();
-        let (p2, lo2, hi2) = partial_spearman(&x, &y2, &z).unwrap();
-        assert!(p2.abs() < 0.2 && lo2 < 0.0 && hi2 > 0.0, "{p2} [{lo2}, {hi2}]");
-        assert_eq!(partial_spearman(&x[..4], &y[..4], &z[..4]), None);
+    fn a_verdict_counts_the_parts_that_hold() {
         assert_eq!(Verdict::of(2, 2), Verdict::Reproduced);
         assert_eq!(Verdict::of(1, 2), Verdict::Partly);
         assert_eq!(Verdict::of(0, 2), Verdict::NotReproduced);
@@ -746,7 +644,7 @@ mod tests {
 
     fn report_of(runs: &[RunData]) -> (Vec<Claim>, String) {
         let main: Vec<&RunData> = runs.iter().collect();
-        let table = super::super::figures::eval_table(&main);
+        let table = crate::eval::stats::eval_table(&main);
         let (methods, scenarios) = (["una-sac".to_owned(), "sac".to_owned()], ["t1-straight".to_owned()]);
         let noises = ["none".to_owned()];
         let inp = ReportInputs {
