@@ -92,8 +92,8 @@ fn a_live_takeover_is_recorded_and_trains_the_co_driver_and_the_human_model() {
     assert!(session_dir.join("config.json").is_file() && session_dir.join("checkpoint").is_dir());
     // Its checkpoint (written from a lowered thread) is complete: the
     // session's last step, and the run's updates with the session's.
-    let meta = una::train::checkpoint::read_meta(&session_dir.join("checkpoint")).unwrap();
-    let run_meta = una::train::checkpoint::read_meta(&d.join("run/checkpoint")).unwrap();
+    let meta = una::train::trainer::checkpoint::read_meta(&session_dir.join("checkpoint")).unwrap();
+    let run_meta = una::train::trainer::checkpoint::read_meta(&d.join("run/checkpoint")).unwrap();
     assert_eq!(meta.step, 160);
     assert_eq!(meta.agent.updates, run_meta.agent.updates + status.train_updates);
     let metrics = std::fs::read_to_string(session_dir.join("metrics.csv")).unwrap();

@@ -12,9 +12,9 @@ use una::dataset::Recorder;
 use una::drivers::{PERSONA_NAMES, run_episode};
 use una::env::{DrivingEnv, Outcome, observation_layout_hash};
 use una::session::{dataset_spec, record_demonstration};
-use una::train::checkpoint::reference_policy;
 use una::train::device::training_device;
 use una::train::human::{HumanFitConfig, HumanFrames, HumanModel, read_demonstrations};
+use una::train::trainer::checkpoint::reference_policy;
 
 fn record(dir: &std::path::Path, episodes: u64) {
     let tasks = vec![common::task("t1-straight"), common::task("t2-curve")];

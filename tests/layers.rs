@@ -339,11 +339,9 @@ fn sibling_cycles(files: &[(Vec<String>, String, String)]) -> Vec<Vec<String>> {
     cycles
 }
 
-/// The cycles still to break: each method's module calls back into the
-/// agent it is a rule of, and the checkpoint reads and writes the trainer's
-/// own types. A new cycle fails the test below; so does one of these gone
-/// (then strike it here).
-const REMAINING: [[&str; 2]; 2] = [["train::agent", "train::methods"], ["train::checkpoint", "train::trainer"]];
+/// Cycles known and not broken yet (none). A new cycle fails the test
+/// below; so does one of these gone (then strike it here).
+const REMAINING: [[&str; 2]; 0] = [];
 
 #[test]
 fn no_two_sibling_modules_import_each_other() {

@@ -61,7 +61,7 @@ fn parts(cfg: &TrainConfig, run: &Path, resume: bool) -> RunParts<DrivingEnv> {
     if cfg.corrections.corrector.is_some() {
         let task = common::task("t1-straight");
         let corrector = ScriptedCorrector::new(Box::new(common::driver(&task, "steady")), ComfortEnvelope::default());
-        let keep = resume.then(|| una::train::checkpoint::corrections_in_checkpoint(run).unwrap());
+        let keep = resume.then(|| una::train::trainer::checkpoint::corrections_in_checkpoint(run).unwrap());
         let hook = DrivingCorrections::open(&run.join("corrections"), &task, Box::new(corrector), "scripted:steady", keep).unwrap();
         p.corrections = Some(Box::new(hook));
         p.demos = read_demonstrations(&sample_demos(), &[], 0).unwrap().train;

@@ -274,7 +274,7 @@ fn an_evaluation_whose_action_turns_nan_stops_the_run_with_a_clear_error() {
     let msg = train(&mut t, |_, _| {}).unwrap_err().to_string();
     assert!(msg.contains("at step 250") && msg.contains("NaN or infinite at step 0 of the evaluation episode with seed 1000000"), "{msg}");
     // The last checkpoint before it is kept.
-    assert_eq!(una::train::checkpoint::read_meta(&dir.path().join("checkpoint")).unwrap().step, 200);
+    assert_eq!(una::train::trainer::checkpoint::read_meta(&dir.path().join("checkpoint")).unwrap().step, 200);
 }
 
 #[test]
@@ -290,7 +290,7 @@ fn a_diverging_run_stops_with_a_clear_error_and_keeps_its_last_good_checkpoint()
     assert!(msg.contains("critic") && msg.contains("NaN"), "{msg}");
     let kept = t.last_checkpoint().unwrap();
     assert!((400..=t.steps_done()).contains(&kept) && kept.is_multiple_of(100), "checkpoint at {kept}, stopped at {}", t.steps_done());
-    let meta = una::train::checkpoint::read_meta(&dir.path().join("checkpoint")).unwrap();
+    let meta = una::train::trainer::checkpoint::read_meta(&dir.path().join("checkpoint")).unwrap();
     assert_eq!(meta.step, kept);
     // The kept checkpoint resumes (once the stopped run has let its folder go).
     drop(t);
@@ -391,7 +391,7 @@ fn with_updates_in_the_background_the_trainer_acts_without_waiting_and_takes_eve
     assert!((1..500).contains(&updates), "{updates} updates in 501 steps with updates due");
     // Every finished update was taken in: the checkpoint at the end holds them
     // all, and the metrics their losses.
-    let meta = una::train::checkpoint::read_meta(&dir.path().join("checkpoint")).unwrap();
+    let meta = una::train::trainer::checkpoint::read_meta(&dir.path().join("checkpoint")).unwrap();
     assert_eq!((meta.step, meta.agent.updates), (600, updates));
     let metrics = std::fs::read_to_string(dir.path().join("metrics.csv")).unwrap();
     let critic = metrics.lines().next().unwrap().split(',').position(|h| h == "critic_loss").unwrap();
@@ -416,7 +416,7 @@ fn a_background_update_that_diverges_stops_the_run_with_a_clear_error() {
     assert!(msg.contains("critic") && msg.contains("NaN"), "{msg}");
     let kept = t.last_checkpoint().unwrap();
     assert!((400..=t.steps_done()).contains(&kept), "checkpoint at {kept}, stopped at {}", t.steps_done());
-    assert_eq!(una::train::checkpoint::read_meta(&dir.path().join("checkpoint")).unwrap().step, kept);
+    assert_eq!(una::train::trainer::checkpoint::read_meta(&dir.path().join("checkpoint")).unwrap().step, kept);
 }
 
 #[test]

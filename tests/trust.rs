@@ -183,6 +183,7 @@ fn a_run_at_kappa_zero_writes_no_trust_field_and_resumes_only_as_kappa_zero() {
     let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&meta).unwrap()).unwrap();
     v["config"]["shared"]["trust"] = serde_json::json!(-1.0);
     std::fs::write(&meta, v.to_string()).unwrap();
-    let e = una::train::checkpoint::load_agent(dir.path(), "bandit", &training_device()).expect_err("κ = −1 is refused").to_string();
+    let e =
+        una::train::trainer::checkpoint::load_agent(dir.path(), "bandit", &training_device()).expect_err("κ = −1 is refused").to_string();
     assert!(e.contains("meta.json") && e.contains("trust κ = -1 must be a finite number ≥ 0"), "{e}");
 }

@@ -10,9 +10,9 @@ use crate::dataset::store::{write_atomic, write_atomic_with};
 use crate::drivers::{Policy, ScriptedDriver};
 use crate::env::{DrivingEnv, Pendulum, observation_layout_hash};
 use crate::eval::{EvalSpec, Noise, evaluate, table, write_episodes, write_steps};
-use crate::train::checkpoint::load_agent;
 use crate::train::human::HumanModel;
 use crate::train::trainer::TrainConfig;
+use crate::train::trainer::checkpoint::load_agent;
 
 /// Arguments of `una eval`.
 #[derive(Debug, Clone, Args)]
@@ -57,7 +57,7 @@ pub(super) fn run_config(run: &Path) -> anyhow::Result<TrainConfig> {
     let read = crate::config::read_text_file(&path)
         .map_err(|e| anyhow::anyhow!("{}: {e} (is this a run folder?)", path.display()))
         .and_then(|text| serde_json::from_str(&text).map_err(|e| anyhow::anyhow!("{}: not a run configuration: {e}", path.display())));
-    read.or_else(|e| crate::train::checkpoint::saved_config(run).map_err(|_| e))
+    read.or_else(|e| crate::train::trainer::checkpoint::saved_config(run).map_err(|_| e))
 }
 
 /// Runs `una eval`. The seed of the first test episode is `--seed` (1000
@@ -77,7 +77,7 @@ pub fn run(assets: &Assets, a: &EvalArgs) -> anyhow::Result<()> {
         matches!(n, "steps.csv" | "episodes.csv" | "eval.md" | "eval.json")
     })?;
     let _held = super::args::hold_results_folder(&out, "eval")?;
-    crate::train::checkpoint::locate_inputs(&a.run, &mut cfg);
+    crate::train::trainer::checkpoint::locate_inputs(&a.run, &mut cfg);
     let spec = EvalSpec {
         episodes: a.episodes,
         seed: if a.seed.seed == 1 { 1000 } else { a.seed.seed },

@@ -6,8 +6,8 @@ use clap::Args;
 
 use super::args::{DeviceArgs, JsonArgs, OutArgs, SeedArgs};
 use crate::env::observation_layout_hash;
-use crate::train::checkpoint::reference_policy;
 use crate::train::human::{HumanFitConfig, HumanModel, read_demonstrations};
+use crate::train::trainer::checkpoint::reference_policy;
 
 /// Arguments of `una fit-human`.
 #[derive(Debug, Clone, Args)]

@@ -10,8 +10,8 @@ use crate::config::Assets;
 use crate::drivers::{ScriptedCorrector, ScriptedDriver};
 use crate::env::{DrivingEnv, Env, Pendulum, observation_layout_hash};
 use crate::session::corrections::DrivingCorrections;
-use crate::train::checkpoint::corrections_in_checkpoint;
 use crate::train::human::{HumanModel, read_demonstrations};
+use crate::train::trainer::checkpoint::corrections_in_checkpoint;
 use crate::train::trainer::{EpisodeInfo, EvalRecord, RunParts, TrainConfig, TrainHuman, Trainer, train_until};
 use crate::train::{Method, Uncertainty};
 
@@ -337,13 +337,13 @@ fn plan(a: &TrainArgs) -> anyhow::Result<(PathBuf, TrainConfig)> {
         None if a.given.contains("scenarios") || a.given.contains("env") => a.out.dir(&default_out(&env_name(a)?)),
         None => anyhow::bail!("--resume continues the run in --out DIR: name that folder"),
     };
-    let mut cfg = resumed_config(a, crate::train::checkpoint::saved_config(&out)?)?;
+    let mut cfg = resumed_config(a, crate::train::trainer::checkpoint::saved_config(&out)?)?;
     // The run's own paths (those the command line does not name) where its
     // checkpoint places them beside the run folder, else as they were named
     // where it started. The demonstrations are read only for online
     // corrections (`driving_parts`).
     let mut found = cfg.clone();
-    crate::train::checkpoint::locate_inputs(&out, &mut found);
+    crate::train::trainer::checkpoint::locate_inputs(&out, &mut found);
     if !a.given.contains("human") {
         cfg.human_model = found.human_model;
     }

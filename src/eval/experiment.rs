@@ -516,7 +516,7 @@ pub fn status(dir: &Path, spec: &RunSpec, settings: &RunSettings) -> RunStatus {
             _ => return RunStatus::Broken,
         }
     }
-    match crate::train::checkpoint::read_meta(&dir.join("checkpoint")) {
+    match crate::train::trainer::checkpoint::read_meta(&dir.join("checkpoint")) {
         Ok(meta) if meta.step == settings.steps => RunStatus::Trained,
         Ok(meta) if meta.step < settings.steps => RunStatus::Partial(meta.step),
         _ => RunStatus::Broken,

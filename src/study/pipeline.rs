@@ -21,8 +21,8 @@ pub fn trained_to(run: &Path) -> Result<Option<u64>, StudyError> {
     if !dir.exists() {
         return Ok(None);
     }
-    let meta =
-        crate::train::checkpoint::read_meta(&dir).map_err(|e| StudyError::Checkpoint { run: run.to_owned(), message: e.to_string() })?;
+    let meta = crate::train::trainer::checkpoint::read_meta(&dir)
+        .map_err(|e| StudyError::Checkpoint { run: run.to_owned(), message: e.to_string() })?;
     Ok(Some(meta.step))
 }
 

@@ -14,8 +14,8 @@
 use std::path::{Path, PathBuf};
 use std::thread::JoinHandle;
 
-use super::checkpoint::load_agent;
 use super::human::{HumanModel, read_demonstrations};
+use super::trainer::checkpoint::load_agent;
 use super::trainer::{EvalRecord, RunParts, TrainHuman, Trainer};
 use super::{device::training_device, driving_fingerprint};
 use crate::env::observation_layout_hash;
@@ -52,7 +52,7 @@ fn train(t: &CodriveTraining, link: &LiveLink) -> Result<Option<EvalRecord>, Str
     let (agent, meta) = load_agent(&t.run, &driving_fingerprint(&task), &device).map_err(|e| e.to_string())?;
     let mut cfg = meta.config.clone();
     // Its demonstrations, found from here (see `locate_inputs`).
-    super::checkpoint::locate_inputs(&t.run, &mut cfg);
+    super::trainer::checkpoint::locate_inputs(&t.run, &mut cfg);
     cfg.steps = t.steps;
     cfg.seed = t.seed;
     cfg.eval_every = 0;

@@ -1,6 +1,6 @@
 //! The methods of the paper by name, and their settings (SPEC.md
 //! "Baselines"): which actor, which arbitration, which uncertainty
-//! estimator. What each method does is in [`super::methods`], which also
+//! estimator. What each method does is in [`super::agent::methods`], which also
 //! answers what each one needs (`Method::uses_uncertainty` and the like).
 
 use serde::{Deserialize, Serialize};

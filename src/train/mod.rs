@@ -8,23 +8,22 @@
 //! - [`losses`]: SAC's and UNA-SAC's losses as pure functions, by equation;
 //! - [`estimator`]: the return-variance estimators, σ_h and `V̄_h`;
 //! - [`trust`]: quality-aware arbitration (trust), an opt-in on σ_h;
-//! - [`methods`]: what each method changes in the SAC core, one module each;
-//! - [`agent`]: one agent for every method (acting, the update's schedule);
+//! - [`agent`]: one agent for every method (acting, the update's schedule),
+//!   and in [`agent::methods`] what each method changes in the SAC core, one
+//!   module each;
 //! - `threads`, `ops`: the update's helper thread, small tensor helpers;
-//! - [`replay`], [`trainer`], [`checkpoint`]: the training run;
+//! - [`replay`], [`trainer`] (with its [`trainer::checkpoint`]): the training run;
 //! - [`rollout`]: one evaluation episode (training-time evaluation, `una eval`);
 //! - [`human`]: the learned human model π_φ;
 //! - [`sizes`]: the network sizes a run or a model file may ask for.
 
 pub mod agent;
-pub mod checkpoint;
 pub mod codrive;
 pub mod device;
 pub mod estimator;
 pub mod human;
 pub mod losses;
 pub mod method;
-pub mod methods;
 pub mod mixture;
 pub mod nets;
 mod ops;

@@ -3,12 +3,15 @@
 //! (mixture) actor, per-component temperatures, and — for the methods that
 //! share control — the human's action, a return-variance estimator and σ_h.
 //!
-//! What differs between methods is in [`super::methods`], one module each:
+//! What differs between methods is in [`methods`], one module each:
 //! the executed-action rule when acting and at `s'`, what replay stores,
 //! the state the actor and critics see, and the actor loss. The losses
 //! themselves are pure functions in [`super::losses`]; the update's
-//! schedule on two threads is in [`update`].
+//! schedule on two threads is in [`update`], its building blocks in
+//! `grads.rs`.
 
+pub(in crate::train) mod grads;
+pub mod methods;
 pub mod update;
 
 #[cfg(test)]
@@ -22,10 +25,10 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
+use self::methods::{Acting, Rule, rule};
 use super::device::seeded;
 use super::estimator::{Estimator, next_variance_scale};
 use super::method::{Method, SharedControlConfig};
-use super::methods::{Acting, Rule, rule};
 use super::mixture::{HumanGaussian, Mixture, atanh_clipped, human_variance};
 use super::nets::{Critic, MixtureActor, Temperature, TwinCritic, non_finite_parameters};
 use super::ops::{argmax_rows, choose_components, component_stds, one_hot, pick, sample_with, scalar, to_vec};
@@ -33,9 +36,9 @@ use super::sac::{SacConfig, UpdateStats};
 use super::threads::{Helper, Jobs, WAITED_NS};
 use super::trust::{TrustAt, note_trust, trusted_variance};
 
+pub use self::methods::hil::hil_select;
 pub use super::estimator::VarianceNets;
 pub use super::losses::{UnaObjective, una_actor_objective};
-pub use super::methods::hil::hil_select;
 pub use super::threads::UpdateClock;
 
 /// A source of the human's action for a batch of raw observations (the

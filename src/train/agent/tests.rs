@@ -16,7 +16,7 @@ use super::super::ops::{scalar, to_vec};
 use super::super::replay::Batch;
 use super::super::sac::{SacConfig, UpdateStats};
 use super::super::threads::with_helper;
-use super::update::{ActorPass, AddGradients, Halves, twin_min_for_actor};
+use super::grads::{ActorPass, AddGradients, Halves, twin_min_for_actor};
 use super::{ActOptions, Agent, HumanSource};
 
 /// Every float parameter's gradient in `grads`, in the module's order.

@@ -7,7 +7,7 @@
 //! [`config`], its gradient updates (in line or on a thread of their own)
 //! in `updates.rs`, the episodes' ends with the human model's updates from
 //! corrections in `episodes.rs`, evaluation in `evaluate.rs`, and
-//! checkpoints in [`super::checkpoint`].
+//! checkpoints in [`checkpoint`].
 //!
 //! A run of a method with a human holds the human ([`TrainHuman`]): the
 //! learned model's copy (saved in the run folder and its checkpoints; the
@@ -21,6 +21,7 @@
 //! human act with their (untrained) shared-control rule, so that the first
 //! data already shows the human's driving.
 
+pub mod checkpoint;
 pub mod config;
 mod episodes;
 mod evaluate;
@@ -246,7 +247,7 @@ where
     /// for where the human model and demonstrations are read from. The
     /// checkpoint's copy of the human model replaces the one in `parts`;
     /// the corrections hook must have been opened keeping the checkpoint's
-    /// episodes ([`corrections_in_checkpoint`](crate::train::checkpoint::corrections_in_checkpoint)).
+    /// episodes ([`corrections_in_checkpoint`](crate::train::trainer::checkpoint::corrections_in_checkpoint)).
     ///
     /// # Errors
     /// [`TrainError::Checkpoint`] when there is no checkpoint, it is corrupt,
@@ -260,11 +261,11 @@ where
         parts: RunParts<E>,
     ) -> Result<Self, TrainError> {
         // Checked before the lock, whose file would make a folder there.
-        crate::train::checkpoint::locate(out)?;
+        crate::train::trainer::checkpoint::locate(out)?;
         let lock = lock_run(out)?;
         let mut t = Self::fresh(cfg, env, env_fingerprint, Some(out), device, 1, parts)?;
         t._lock = Some(lock);
-        let step = crate::train::checkpoint::load(&mut t, out, device)?;
+        let step = crate::train::trainer::checkpoint::load(&mut t, out, device)?;
         // The configuration the checkpoint was just checked against, with
         // this invocation's --steps: `config.json` says what the run is now
         // (and is whole again should it have gone bad; `una eval` reads it).
@@ -481,9 +482,9 @@ where
             self.out.clone().ok_or_else(|| TrainError::Checkpoint { path: PathBuf::from("."), message: "the run has no folder".into() })?;
         if self.background_lowered {
             let this = &mut *self;
-            crate::train::in_background(move || crate::train::checkpoint::save(this, &out)).map_err(no_thread)??;
+            crate::train::in_background(move || crate::train::trainer::checkpoint::save(this, &out)).map_err(no_thread)??;
         } else {
-            crate::train::checkpoint::save(self, &out)?;
+            crate::train::trainer::checkpoint::save(self, &out)?;
         }
         self.last_checkpoint = Some(self.step);
         Ok(())

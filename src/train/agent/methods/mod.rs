@@ -1,5 +1,5 @@
 //! What differs between the methods of the paper (SPEC.md "Baselines"), one
-//! module each over the SAC core of [`super::agent`] (critics, targets,
+//! module each over the SAC core of [`super`] (critics, targets,
 //! temperatures, the update's schedule):
 //! - [`sac`]: `a = tanh(u)`, `u ~ π_ai`; SAC's actor loss (Eq. 4).
 //! - [`una`] (`una-sac`, `una-k1`): `u ~ π_NA`, the product of the AI's
@@ -14,7 +14,7 @@
 //! A method is a `Rule`: the executed-action rule when acting and at `s'`
 //! in the TD target, what replay stores, the state the actor and critics
 //! see, and which actor loss it trains. σ_h and the return-variance
-//! estimators, shared by `una-*` and `ula-sac`, are in [`super::estimator`].
+//! estimators, shared by `una-*` and `ula-sac`, are in [`crate::train::estimator`].
 //!
 //! The human's action at `s'` is recomputed at update time from the current
 //! human model for `una-*` and `ula-sac` (their state is the raw
@@ -29,11 +29,11 @@ pub mod una;
 
 use burn::tensor::Tensor;
 
-use super::agent::{ActOptions, Acted, Agent};
-use super::method::{Method, SharedControlConfig};
-use super::mixture::Mixture;
-use super::sac::UpdateStats;
-use super::threads::Jobs;
+use crate::train::agent::{ActOptions, Acted, Agent};
+use crate::train::method::{Method, SharedControlConfig};
+use crate::train::mixture::Mixture;
+use crate::train::sac::UpdateStats;
+use crate::train::threads::Jobs;
 
 /// The actor loss a method trains with.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

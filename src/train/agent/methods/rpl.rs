@@ -4,10 +4,10 @@
 //! corrector's takeover, the residual that gives the corrector's action),
 //! and the agent trains on `r − λ_res‖δ‖²`.
 
-use super::super::agent::{Acted, Agent};
-use super::super::method::SharedControlConfig;
-use super::super::ops::to_vec;
 use super::{Acting, Rule, sac};
+use crate::train::agent::{Acted, Agent};
+use crate::train::method::SharedControlConfig;
+use crate::train::ops::to_vec;
 
 /// RPL-SAC.
 pub(in crate::train) struct Rpl;

@@ -19,12 +19,12 @@ use std::path::{Path, PathBuf};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::agent::{Agent, AgentState};
-use super::human::{HumanModel, HumanModelError};
-use super::nets::GaussianActor;
-use super::replay::ReplayBuffer;
-use super::trainer::{EpisodeInfo, EpisodeSums, EvalRecord, TrainConfig, TrainError, TrainHuman, Trainer, add_interventions, episode_seed};
+use super::{EpisodeInfo, EpisodeSums, EvalRecord, TrainConfig, TrainError, TrainHuman, Trainer, add_interventions, episode_seed};
 use crate::env::{Env, observation_layout_hash};
+use crate::train::agent::{Agent, AgentState};
+use crate::train::human::{HumanModel, HumanModelError};
+use crate::train::nets::GaussianActor;
+use crate::train::replay::ReplayBuffer;
 
 /// Name of this format.
 pub const CHECKPOINT_FORMAT: &str = "una-checkpoint";
@@ -67,7 +67,7 @@ pub struct CheckpointMeta {
     /// Takeover frames so far.
     pub interventions_total: u64,
     /// The human model's last loss.
-    #[serde(deserialize_with = "super::sac::f64_or_nan")]
+    #[serde(deserialize_with = "crate::train::sac::f64_or_nan")]
     pub human_loss: f64,
     /// The last evaluation.
     pub last_eval: Option<EvalRecord>,
@@ -79,7 +79,7 @@ pub struct CheckpointMeta {
     pub inputs_from_run: RunInputs,
     /// The probe episodes' state (runs with `--probe-share` > 0 only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub probe: Option<crate::train::trainer::ProbeState>,
+    pub probe: Option<super::ProbeState>,
 }
 
 /// A run's human model and demonstrations, relative to the run folder.
@@ -158,7 +158,7 @@ where
     // Synced like the networks' files (burn-pack syncs each), so that the
     // renames below never leave a checkpoint whose buffer a power loss cut.
     let replay = tmp.join("replay.bin");
-    crate::dataset::store::write_atomic(&replay, &t.replay.to_bytes()).map_err(|e| super::trainer::dataset_io_err(&replay, e))?;
+    crate::dataset::store::write_atomic(&replay, &t.replay.to_bytes()).map_err(|e| super::dataset_io_err(&replay, e))?;
     let meta = CheckpointMeta {
         format: CHECKPOINT_FORMAT.into(),
         format_version: format!("{}.{}", CHECKPOINT_VERSION.0, CHECKPOINT_VERSION.1),
@@ -189,7 +189,7 @@ where
         std::fs::rename(&final_dir, &old).map_err(|e| ck_err(&final_dir, e.to_string()))?;
     }
     std::fs::rename(&tmp, &final_dir).map_err(|e| ck_err(&final_dir, e.to_string()))?;
-    crate::dataset::store::sync_dir(out).map_err(|e| super::trainer::dataset_io_err(out, e))?;
+    crate::dataset::store::sync_dir(out).map_err(|e| super::dataset_io_err(out, e))?;
     let _ = std::fs::remove_dir_all(&old);
     Ok(())
 }
@@ -242,8 +242,14 @@ pub fn read_meta(dir: &Path) -> Result<CheckpointMeta, TrainError> {
     // Sizes from a file are checked before anything is built on them.
     let c = &meta.config;
     let components = if c.method == crate::train::Method::UnaSac { c.shared.components } else { 1 };
-    super::sizes::check_saved_sizes(c.sac.hidden, c.sac.batch_size, components, c.sac.replay_capacity, super::sizes::memory_total_bytes())
-        .map_err(|m| ck_err(&p, format!("config: {m}")))?;
+    crate::train::sizes::check_saved_sizes(
+        c.sac.hidden,
+        c.sac.batch_size,
+        components,
+        c.sac.replay_capacity,
+        crate::train::sizes::memory_total_bytes(),
+    )
+    .map_err(|m| ck_err(&p, format!("config: {m}")))?;
     if !(1..=4096).contains(&meta.obs_dim) || !(1..=64).contains(&meta.act_dim) {
         return Err(ck_err(&p, format!("obs_dim {} / act_dim {}: outside 1 … 4096 / 1 … 64", meta.obs_dim, meta.act_dim)));
     }
@@ -359,7 +365,7 @@ where
         }
         t.obs = s.obs;
     }
-    t.human_action = t.human.as_ref().map(|h| super::agent::HumanSource::actions(h, &t.obs, 1));
+    t.human_action = t.human.as_ref().map(|h| crate::train::agent::HumanSource::actions(h, &t.obs, 1));
     t.episode_actions = meta.episode_actions;
     t.last_checkpoint = Some(meta.step);
     Ok(meta.step)

@@ -6,12 +6,12 @@
 
 use burn::tensor::Tensor;
 
-use super::super::agent::{Acted, Agent};
-use super::super::estimator::note_sigma;
-use super::super::ops::{component, to_vec};
-use super::super::sac::UpdateStats;
-use super::super::threads::Jobs;
 use super::{Acting, AtNext, Rule, sac};
+use crate::train::agent::{Acted, Agent};
+use crate::train::estimator::note_sigma;
+use crate::train::ops::{component, to_vec};
+use crate::train::sac::UpdateStats;
+use crate::train::threads::Jobs;
 
 /// ULA-SAC.
 pub(in crate::train) struct Ula;

@@ -9,12 +9,12 @@ use burn::tensor::Tensor;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::super::agent::update::twin_forward_on;
-use super::super::agent::{Acted, Agent};
-use super::super::ops::{component, to_vec};
-use super::super::sac::UpdateStats;
-use super::super::threads::Jobs;
 use super::{Acting, AtNext, Rule};
+use crate::train::agent::grads::twin_forward_on;
+use crate::train::agent::{Acted, Agent};
+use crate::train::ops::{component, to_vec};
+use crate::train::sac::UpdateStats;
+use crate::train::threads::Jobs;
 
 /// HIL-SAC.
 pub(in crate::train) struct Hil;

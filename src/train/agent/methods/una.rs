@@ -3,22 +3,22 @@
 //! product of the AI's mixture and the human's Gaussian `π_h` (Eq. 24–29,
 //! 39–41), when acting and at `s'` in the TD target; the actor trains every
 //! component on `log π_NA` of its own sample and the weights on the exact
-//! expectation over components (Eq. 30–33, [`super::super::losses::una_actor_objective`]),
+//! expectation over components (Eq. 30–33, [`crate::train::losses::una_actor_objective`]),
 //! with σ_h at `s` from the networks as they were before the update.
 
 use burn::tensor::Tensor;
 
-use super::super::agent::update::{ActorStep, ActorStepped, loss_and_grads, twin_min_for_actor};
-use super::super::agent::{Acted, Agent};
-use super::super::estimator::{SigmaAi, SigmaJob, note_sigma};
-use super::super::losses::una_actor_objective;
-use super::super::method::SharedControlConfig;
-use super::super::mixture::{HumanGaussian, Mixture, arbitration_log_prob, atanh_clipped, human_variance, tanh_correction};
-use super::super::nets::TwinCritic;
-use super::super::ops::{argmax_rows, component_stds, one_hot, pick, to_vec};
-use super::super::sac::UpdateStats;
-use super::super::threads::{Jobs, Pending};
 use super::{Acting, ActorLoss, AtNext, Rule};
+use crate::train::agent::grads::{ActorStep, ActorStepped, loss_and_grads, twin_min_for_actor};
+use crate::train::agent::{Acted, Agent};
+use crate::train::estimator::{SigmaAi, SigmaJob, note_sigma};
+use crate::train::losses::una_actor_objective;
+use crate::train::method::SharedControlConfig;
+use crate::train::mixture::{HumanGaussian, Mixture, arbitration_log_prob, atanh_clipped, human_variance, tanh_correction};
+use crate::train::nets::TwinCritic;
+use crate::train::ops::{argmax_rows, component_stds, one_hot, pick, to_vec};
+use crate::train::sac::UpdateStats;
+use crate::train::threads::{Jobs, Pending};
 
 /// UNA-SAC, with the configured components or one (`una-k1`).
 pub(in crate::train) struct Una {

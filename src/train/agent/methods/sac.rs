@@ -7,13 +7,13 @@ use burn::module::Module;
 use burn::optim::GradientsParams;
 use burn::tensor::Tensor;
 
-use super::super::agent::update::{ActorPass, ActorStep, ActorStepped, AddGradients, Halves, loss_and_grads};
-use super::super::agent::{ActOptions, Acted, Agent};
-use super::super::losses::{sac_actor_loss, squashed_log_prob, temperature_factor};
-use super::super::mixture::Mixture;
-use super::super::ops::{component, component_stds, to_vec};
-use super::super::sac::UpdateStats;
 use super::{Acting, AtNext, Rule};
+use crate::train::agent::grads::{ActorPass, ActorStep, ActorStepped, AddGradients, Halves, loss_and_grads};
+use crate::train::agent::{ActOptions, Acted, Agent};
+use crate::train::losses::{sac_actor_loss, squashed_log_prob, temperature_factor};
+use crate::train::mixture::Mixture;
+use crate::train::ops::{component, component_stds, to_vec};
+use crate::train::sac::UpdateStats;
 
 /// SAC: the AI drives alone.
 pub(in crate::train) struct Sac;
