@@ -702,7 +702,14 @@ fn una_sac_trains_with_corrections_and_evaluates_with_the_reference_rows() {
     ] {
         assert!(dir.path().join("una").join(f).is_file(), "{f}");
     }
-    let o = una(&["eval", "--run", "una", "--episodes", "2", "--noise", "none,hn", "--json"], dir.path());
+    evaluates_with_the_reference_rows(dir.path());
+    a_moved_study_finds_its_human_model(dir.path());
+    bad_training_and_evaluation_input_is_refused(dir.path(), &train);
+}
+
+/// `una eval` of the una-sac run in `dir/una`: its rows, files and a write cut short.
+fn evaluates_with_the_reference_rows(dir: &Path) {
+    let o = una(&["eval", "--run", "una", "--episodes", "2", "--noise", "none,hn", "--json"], dir);
     assert!(o.status.success(), "{}", stderr(&o));
     let doc: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
     let rows: Vec<(String, String)> = doc["rows"]
@@ -720,41 +727,43 @@ fn una_sac_trains_with_corrections_and_evaluates_with_the_reference_rows() {
     assert!(weight > 0.0 && weight < 1.0, "{weight}");
     assert!(doc["rows"][1]["human_weight"].is_null(), "the human-only row blends nothing");
     for f in ["eval.json", "eval.md", "steps.csv", "episodes.csv"] {
-        assert!(dir.path().join("una/eval").join(f).is_file(), "{f}");
+        assert!(dir.join("una/eval").join(f).is_file(), "{f}");
     }
-    let steps = std::fs::read_to_string(dir.path().join("una/eval/steps.csv")).expect("steps.csv");
+    let steps = std::fs::read_to_string(dir.join("una/eval/steps.csv")).expect("steps.csv");
     assert!(steps.starts_with("row,noise,episode,step,v_ai,v_h,sigma_h,s_human,s_ai,human_weight,x_m,y_m") && steps.lines().count() > 10);
     assert!(steps.lines().any(|l| l.starts_with("una-sac,hn,")), "noise settings by their file names");
-    let episodes = std::fs::read_to_string(dir.path().join("una/eval/episodes.csv")).expect("episodes.csv");
+    let episodes = std::fs::read_to_string(dir.join("una/eval/episodes.csv")).expect("episodes.csv");
     assert!(episodes.starts_with("row,noise,episode,return,success,distance_m,steps,smoothness"));
     // One line per episode: 3 rows × 2 noise settings × the episodes asked for.
     let per_row = doc["rows"][0]["episodes"].as_u64().unwrap() as usize;
     assert_eq!(episodes.lines().count(), 1 + 6 * per_row);
     // A write that fails leaves no file written in part, and no eval.json
     // to say the evaluation is done.
-    assert_clean_error(
-        &una_with_file_limit(20, &["eval", "--run", "una", "--episodes", "2", "--out", "cut"], dir.path()),
-        "File too large",
-    );
+    assert_clean_error(&una_with_file_limit(20, &["eval", "--run", "una", "--episodes", "2", "--out", "cut"], dir), "File too large");
     let left: Vec<_> =
-        std::fs::read_dir(dir.path().join("cut")).map(|d| d.filter_map(Result::ok).map(|e| e.file_name()).collect()).unwrap_or_default();
+        std::fs::read_dir(dir.join("cut")).map(|d| d.filter_map(Result::ok).map(|e| e.file_name()).collect()).unwrap_or_default();
     assert!(left.is_empty(), "{left:?}");
+}
+
+/// The run and its human model moved into a study folder, or the run copied
+/// away from it: evaluation and resume find the model or ask for it.
+fn a_moved_study_finds_its_human_model(dir: &Path) {
     // The run's --human was named relative to where it trained. Its
     // checkpoint also places it beside the run folder: a study folder moved
     // whole, or opened from another folder, still finds it.
-    let study = dir.path().join("study");
+    let study = dir.join("study");
     std::fs::create_dir_all(&study).expect("mkdir");
     for f in ["una", "human"] {
-        std::fs::rename(dir.path().join(f), study.join(f)).expect("move into the study folder");
+        std::fs::rename(dir.join(f), study.join(f)).expect("move into the study folder");
     }
-    let o = una(&["eval", "--run", "study/una", "--episodes", "1", "--noise", "none", "--out", "moved", "--json"], dir.path());
+    let o = una(&["eval", "--run", "study/una", "--episodes", "1", "--noise", "none", "--out", "moved", "--json"], dir);
     assert!(o.status.success(), "{}", stderr(&o));
     let doc: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
     let used = Path::new(doc["human"].as_str().expect("the human evaluated with"));
     assert_eq!(used.canonicalize().ok(), study.join("human").canonicalize().ok(), "the run's own human model");
     let run = study.join("una");
     let run = run.to_str().expect("utf-8 path");
-    let elsewhere = dir.path().join("elsewhere");
+    let elsewhere = dir.join("elsewhere");
     std::fs::create_dir_all(&elsewhere).expect("mkdir");
     // A run folder copied away from its human model: found neither beside
     // it nor as named, the errors say to name it; named, the resume goes on.
@@ -770,11 +779,15 @@ fn una_sac_trains_with_corrections_and_evaluates_with_the_reference_rows() {
     let o = una(&["train", "--resume", "--out", run, "--steps", "280"], &elsewhere);
     assert!(o.status.success(), "a resume from another folder finds the run's human model: {}", stderr(&o));
     for f in ["una", "human"] {
-        std::fs::rename(study.join(f), dir.path().join(f)).expect("move back");
+        std::fs::rename(study.join(f), dir.join(f)).expect("move back");
     }
+}
 
+/// Bad training and evaluation input next to the run in `dir/una`; `train`
+/// is the command that trained it.
+fn bad_training_and_evaluation_input_is_refused(dir: &Path, train: &[&str]) {
     assert_clean_error(
-        &una(&["train", "--method", "una-sac", "--scenario", "t1-straight", "--steps", "10", "--out", "x"], dir.path()),
+        &una(&["train", "--method", "una-sac", "--scenario", "t1-straight", "--steps", "10", "--out", "x"], dir),
         "needs --human",
     );
     let bad = [
@@ -792,37 +805,34 @@ fn una_sac_trains_with_corrections_and_evaluates_with_the_reference_rows() {
         "--out",
         "y",
     ];
-    assert_clean_error(&una(&bad, dir.path()), "expected scripted:<persona>");
+    assert_clean_error(&una(&bad, dir), "expected scripted:<persona>");
     // A --demos that is not a dataset leaves no corrections dataset behind
     // to refuse the corrected command.
     let mut typo = train.to_vec();
     let at = typo.iter().position(|a| *a == "--demos").expect("--demos") + 1;
     typo[at] = "demoz";
     *typo.last_mut().expect("--out's value") = "typo";
-    assert_clean_error(&una(&typo, dir.path()), "demoz: not a dataset");
-    assert!(!dir.path().join("typo/corrections").exists(), "a corrections dataset was left");
-    assert_clean_error(&una(&["eval", "--run", "nowhere"], dir.path()), "is this a run folder");
-    assert_clean_error(&una(&["eval", "--run", "una", "--noise", "loud"], dir.path()), "unknown noise setting");
-    assert_clean_error(&una(&["eval", "--run", "una", "--noise", "hn,none,HN"], dir.path()), "--noise names the HN setting twice");
+    assert_clean_error(&una(&typo, dir), "demoz: not a dataset");
+    assert!(!dir.join("typo/corrections").exists(), "a corrections dataset was left");
+    assert_clean_error(&una(&["eval", "--run", "nowhere"], dir), "is this a run folder");
+    assert_clean_error(&una(&["eval", "--run", "una", "--noise", "loud"], dir), "unknown noise setting");
+    assert_clean_error(&una(&["eval", "--run", "una", "--noise", "hn,none,HN"], dir), "--noise names the HN setting twice");
     for std in ["nan", "-0.1", "inf"] {
         let arg = format!("--noise-std={std}");
-        assert_clean_error(&una(&["eval", "--run", "una", &arg], dir.path()), "--noise-std must be a number at least 0");
+        assert_clean_error(&una(&["eval", "--run", "una", &arg], dir), "--noise-std must be a number at least 0");
     }
     assert_clean_error(
-        &una(
-            &["train", "--method", "una-sac", "--scenario", "t1-straight", "--human", "nowhere", "--steps", "10", "--out", "z"],
-            dir.path(),
-        ),
+        &una(&["train", "--method", "una-sac", "--scenario", "t1-straight", "--human", "nowhere", "--steps", "10", "--out", "z"], dir),
         "nowhere: no such human model folder",
     );
     // A folder that is not a human model (here: a run folder) says so.
-    assert_clean_error(&una(&["eval", "--run", "una", "--human", "una", "--episodes", "1"], dir.path()), "una: not a human model");
+    assert_clean_error(&una(&["eval", "--run", "una", "--human", "una", "--episodes", "1"], dir), "una: not a human model");
     // sac trains without a human, but the one it names is its evaluation's.
     assert_clean_error(
-        &una(&["train", "--method", "sac", "--scenario", "t1-straight", "--human", "nowhere", "--steps", "10", "--out", "w"], dir.path()),
+        &una(&["train", "--method", "sac", "--scenario", "t1-straight", "--human", "nowhere", "--steps", "10", "--out", "w"], dir),
         "nowhere: no such human model folder",
     );
-    assert!(!dir.path().join("w").exists(), "a run folder was left behind");
+    assert!(!dir.join("w").exists(), "a run folder was left behind");
 }
 
 /// The binary re-executes itself once with glibc's malloc settings for

@@ -154,201 +154,210 @@ fn final_over_seeds(runs: &[&RunData], task: &str, method: &str, value: TrainVal
 
 type TrainValue = fn(&super::runs::TrainEpisode) -> f64;
 
+/// The methods of the report other than `m`.
+fn others(inp: &ReportInputs<'_>, m: &str) -> Vec<String> {
+    inp.methods.iter().filter(|x| x.as_str() != m).cloned().collect()
+}
+
+/// A training episode's return.
+const RET: TrainValue = |e| e.ret;
+
 /// Every claim with its verdict.
 #[must_use]
 pub fn claims(inp: &ReportInputs<'_>) -> Vec<Claim> {
-    let mut out = Vec::new();
-    let others = |m: &str| inp.methods.iter().filter(move |x| x.as_str() != m).cloned().collect::<Vec<_>>();
-    let ret: TrainValue = |e| e.ret;
-    // (a) Best final reward and distance on both tasks.
-    {
-        let mut t = Tally::default();
-        for task in inp.scenarios {
-            for (what, f) in [("return", ret), ("distance", |e: &super::runs::TrainEpisode| e.distance_m)] {
-                let una = final_over_seeds(&inp.main, task, "una-sac", f);
-                let best = others("una-sac")
-                    .iter()
-                    .map(|m| (m.clone(), final_over_seeds(&inp.main, task, m, f)))
-                    .filter(|(_, v)| v.0.is_finite())
-                    .max_by(|a, b| a.1.0.total_cmp(&b.1.0));
-                if let Some((bm, bv)) = best
-                    && una.0.is_finite()
-                {
-                    t.check(una.0 > bv.0, format_args!("{task} final {what}: una-sac {} vs best other {bm} {}", fmt_ci(una), fmt_ci(bv)));
-                }
-            }
-        }
-        t.evidence.push_str("(final = mean over the last 10% of training steps; mean ± 95% t-interval over seeds)");
-        out.push(t.claim('a', "UNA-SAC has the best final reward and driving distance on both tasks"));
-    }
-    // (b) K=1 faster early, less stable later.
-    {
-        let mut t = Tally::default();
-        for task in inp.scenarios {
-            let early = |m: &str| {
-                mean_std(
-                    &runs_of(&inp.main, task, m).iter().map(|r| mean_std(&resample(&r.train, r.steps, 4, ret)[..1]).0).collect::<Vec<_>>(),
-                )
-                .0
-            };
-            let late_std = |m: &str| {
-                mean_std(
-                    &runs_of(&inp.main, task, m)
-                        .iter()
-                        .map(|r| {
-                            let from = r.steps - r.steps / 4;
-                            let late: Vec<f64> = r.train.iter().filter(|e| e.step >= from).map(|e| e.ret).collect();
-                            if late.len() >= 2 { mean_std(&late).1 } else { f64::NAN }
-                        })
-                        .collect::<Vec<_>>(),
-                )
-                .0
-            };
-            let (ek, eu, sk, su) = (early("una-k1"), early("una-sac"), late_std("una-k1"), late_std("una-sac"));
-            if ek.is_finite() && eu.is_finite() {
-                t.check(ek > eu, format_args!("{task} first-quarter return: una-k1 {ek:.1} vs una-sac {eu:.1}"));
-            }
-            if sk.is_finite() && su.is_finite() {
-                t.check(sk > su, format_args!("{task} last-quarter return std: una-k1 {sk:.1} vs una-sac {su:.1}"));
-            }
-        }
-        out.push(t.claim('b', "UNA with K = 1 learns faster early but is less stable later"));
-    }
-    // (c) SAC lowest; < 30% success in AN/HAN on T1; failing in AN/HAN on T2.
-    {
-        let mut t = Tally::default();
-        for (ti, task) in inp.scenarios.iter().enumerate() {
-            for noise in ["an", "han"] {
-                let Some(s) = success_rate(inp.table, task, "sac", noise) else { continue };
-                let bar = if ti == 0 { 0.3 } else { 0.1 };
-                t.check(s < bar, format_args!("{task} {}: sac {:.0}% (bar {:.0}%)", noise_label(noise), 100.0 * s, 100.0 * bar));
-            }
-            let sac = final_over_seeds(&inp.main, task, "sac", ret).0;
-            let rest: Vec<f64> =
-                others("sac").iter().map(|m| final_over_seeds(&inp.main, task, m, ret).0).filter(|v| v.is_finite()).collect();
-            if sac.is_finite() && !rest.is_empty() {
-                let lowest = rest.iter().all(|&v| v >= sac);
-                t.check(
-                    lowest,
-                    format_args!("{task}: sac final return {sac:.1} {} of all methods", if lowest { "lowest" } else { "not the lowest" }),
-                );
-            }
-        }
-        out.push(t.claim('c', "SAC is lowest, under 30% success in AN/HAN on T1 and failing (here: under 10%) in AN/HAN on T2"));
-    }
-    // (d) UNA-SAC highest success in every noise setting.
-    {
-        let mut t = Tally::default();
-        for task in inp.scenarios {
-            for noise in inp.noises {
-                let Some(u) = success_rate(inp.table, task, "una-sac", noise) else { continue };
-                // Only against methods that were evaluated here: with none, there is nothing to be highest among.
-                let Some(best_other) = others("una-sac").iter().filter_map(|m| success_rate(inp.table, task, m, noise)).reduce(f64::max)
-                else {
-                    continue;
-                };
-                t.check(
-                    u >= best_other,
-                    format_args!("{task} {}: una-sac {:.0}% vs best other {:.0}%", noise_label(noise), 100.0 * u, 100.0 * best_other),
-                );
-            }
-        }
-        t.evidence.push_str("(ties count as highest)");
-        out.push(t.claim('d', "UNA-SAC has the highest success rate in every noise setting"));
-    }
-    // (e), (f): from the UNA-SAC evaluation steps.
-    {
-        let steps: Vec<&super::runs::EvalStep> =
-            inp.main.iter().filter(|r| r.spec.method == "una-sac").flat_map(|r| r.steps_log.iter()).collect();
-        let col = |f: fn(&super::runs::EvalStep) -> f64| steps.iter().map(|s| f(s)).collect::<Vec<_>>();
-        let sigma = col(|s| s.sigma_h);
-        let fmt = |r: Option<(f64, f64, f64)>| r.map_or("n/a".to_owned(), |(r, lo, hi)| format!("{r:.2} [{lo:.2}, {hi:.2}]"));
-        let (v_ai, v_h) = (col(|s| s.v_ai), col(|s| s.v_h));
-        let e = spearman(&v_ai, &sigma);
-        // Eq. 22 lowers σ_h as V_ai rises at a given V_h; where the two
-        // variances rise and fall together, σ_h (∝ √v_h) can follow them up.
-        let at_v_h = partial_spearman(&v_ai, &sigma, &v_h);
-        let together = spearman(&v_ai, &v_h);
-        let below = |r: Option<(f64, f64, f64)>| r.is_some_and(|r| r.2 < 0.0);
-        out.push(Claim {
-            id: 'e',
-            text: "σ_h shrinks when V_ai is high",
-            verdict: match e {
-                None => Verdict::NoData,
-                Some(_) if below(e) => Verdict::Reproduced,
-                Some(_) if below(at_v_h) => Verdict::Partly,
-                Some(_) => Verdict::NotReproduced,
-            },
-            evidence: format!(
-                "Spearman ρ(V_ai, σ_h) = {} over {} noise-free evaluation steps of una-sac (95% interval, Fisher z; reproduced when below 0); partial ρ(V_ai, σ_h) at a given V_h = {} (partly when only this is below 0); ρ(V_ai, V_h) = {}: Eq. 22's σ_h² = σ_ref²·v_h·exp(−β·v_ai/v_h) grows with v_h, so where the two variances move together σ_h follows them",
-                fmt(e),
-                steps.len(),
-                fmt(at_v_h),
-                fmt(together)
-            ),
-        });
-        let fh = spearman(&sigma, &col(|s| s.s_human));
-        let fa = spearman(&sigma, &col(|s| s.s_ai));
-        let held = usize::from(fh.is_some_and(|r| r.2 < 0.0)) + usize::from(fa.is_some_and(|r| r.1 > 0.0));
-        out.push(Claim {
-            id: 'f',
-            text: "arbitration follows the human when σ_h is small and the AI when it is large",
-            verdict: Verdict::of(held, usize::from(fh.is_some()) + usize::from(fa.is_some())),
-            evidence: format!("Spearman ρ(σ_h, S-Human) = {} (expected < 0), ρ(σ_h, S-AI) = {} (expected > 0)", fmt(fh), fmt(fa)),
-        });
-    }
-    // (g) Fewest steps (successful episodes) and smoothness near 1.
-    {
-        let mut t = Tally::default();
-        for task in inp.scenarios {
-            let surv = |m: &str| {
-                let v: Vec<f64> = runs_of(&inp.main, task, m)
-                    .iter()
-                    .flat_map(|r| r.episodes.iter().filter(|e| e.row == m && e.success).map(|e| f64::from(e.steps)))
-                    .collect();
-                mean_std(&v).0
-            };
-            let u = surv("una-sac");
-            let rest: Vec<f64> = others("una-sac").iter().map(|m| surv(m)).filter(|v| v.is_finite()).collect();
-            if u.is_finite() && !rest.is_empty() {
-                let fewest = rest.iter().all(|&v| v >= u);
-                t.check(
-                    fewest,
-                    format_args!(
-                        "{task}: una-sac {u:.0} steps per successful episode ({})",
-                        if fewest { "fewest" } else { "not the fewest" }
-                    ),
-                );
-            }
-            let smooth: Vec<f64> = runs_of(&inp.main, task, "una-sac")
+    let [e, f] = claims_e_f(inp);
+    vec![claim_a(inp), claim_b(inp), claim_c(inp), claim_d(inp), e, f, claim_g(inp), claim_h(inp)]
+}
+
+/// Claim (a): best final reward and distance on both tasks.
+fn claim_a(inp: &ReportInputs<'_>) -> Claim {
+    let mut t = Tally::default();
+    for task in inp.scenarios {
+        for (what, f) in [("return", RET), ("distance", |e: &super::runs::TrainEpisode| e.distance_m)] {
+            let una = final_over_seeds(&inp.main, task, "una-sac", f);
+            let best = others(inp, "una-sac")
                 .iter()
-                .flat_map(|r| r.episodes.iter().filter(|e| e.row == "una-sac").map(|e| e.smoothness))
-                .collect();
-            let (m, _) = mean_std(&smooth);
-            if m.is_finite() {
-                t.check(m >= 0.95, format_args!("{task}: una-sac smoothness {m:.3} (near 1: ≥ 0.95)"));
+                .map(|m| (m.clone(), final_over_seeds(&inp.main, task, m, f)))
+                .filter(|(_, v)| v.0.is_finite())
+                .max_by(|a, b| a.1.0.total_cmp(&b.1.0));
+            if let Some((bm, bv)) = best
+                && una.0.is_finite()
+            {
+                t.check(una.0 > bv.0, format_args!("{task} final {what}: una-sac {} vs best other {bm} {}", fmt_ci(una), fmt_ci(bv)));
             }
         }
-        out.push(t.claim('g', "UNA-SAC needs the fewest steps and has smoothness near 1.0"));
     }
-    // (h) The advantage holds under the other estimators.
-    {
-        let mut t = Tally::default();
-        for task in inp.scenarios {
-            for est in inp.estimators {
-                let runs: Vec<&RunData> = inp.estimator.iter().copied().filter(|r| &r.spec.uncertainty == est).collect();
-                let u = final_over_seeds(&runs, task, "una-sac", ret);
-                for m in ["una-k1", "ula-sac"] {
-                    let o = final_over_seeds(&runs, task, m, ret);
-                    if u.0.is_finite() && o.0.is_finite() {
-                        t.check(u.0 > o.0, format_args!("{task}, {est}: una-sac {} vs {m} {}", fmt_ci(u), fmt_ci(o)));
-                    }
+    t.evidence.push_str("(final = mean over the last 10% of training steps; mean ± 95% t-interval over seeds)");
+    t.claim('a', "UNA-SAC has the best final reward and driving distance on both tasks")
+}
+
+/// Claim (b): k=1 faster early, less stable later.
+fn claim_b(inp: &ReportInputs<'_>) -> Claim {
+    let mut t = Tally::default();
+    for task in inp.scenarios {
+        let early = |m: &str| {
+            mean_std(&runs_of(&inp.main, task, m).iter().map(|r| mean_std(&resample(&r.train, r.steps, 4, RET)[..1]).0).collect::<Vec<_>>())
+                .0
+        };
+        let late_std = |m: &str| {
+            mean_std(
+                &runs_of(&inp.main, task, m)
+                    .iter()
+                    .map(|r| {
+                        let from = r.steps - r.steps / 4;
+                        let late: Vec<f64> = r.train.iter().filter(|e| e.step >= from).map(|e| e.ret).collect();
+                        if late.len() >= 2 { mean_std(&late).1 } else { f64::NAN }
+                    })
+                    .collect::<Vec<_>>(),
+            )
+            .0
+        };
+        let (ek, eu, sk, su) = (early("una-k1"), early("una-sac"), late_std("una-k1"), late_std("una-sac"));
+        if ek.is_finite() && eu.is_finite() {
+            t.check(ek > eu, format_args!("{task} first-quarter return: una-k1 {ek:.1} vs una-sac {eu:.1}"));
+        }
+        if sk.is_finite() && su.is_finite() {
+            t.check(sk > su, format_args!("{task} last-quarter return std: una-k1 {sk:.1} vs una-sac {su:.1}"));
+        }
+    }
+    t.claim('b', "UNA with K = 1 learns faster early but is less stable later")
+}
+
+/// Claim (c): sAC lowest; < 30% success in AN/HAN on T1; failing in AN/HAN on T2.
+fn claim_c(inp: &ReportInputs<'_>) -> Claim {
+    let mut t = Tally::default();
+    for (ti, task) in inp.scenarios.iter().enumerate() {
+        for noise in ["an", "han"] {
+            let Some(s) = success_rate(inp.table, task, "sac", noise) else { continue };
+            let bar = if ti == 0 { 0.3 } else { 0.1 };
+            t.check(s < bar, format_args!("{task} {}: sac {:.0}% (bar {:.0}%)", noise_label(noise), 100.0 * s, 100.0 * bar));
+        }
+        let sac = final_over_seeds(&inp.main, task, "sac", RET).0;
+        let rest: Vec<f64> =
+            others(inp, "sac").iter().map(|m| final_over_seeds(&inp.main, task, m, RET).0).filter(|v| v.is_finite()).collect();
+        if sac.is_finite() && !rest.is_empty() {
+            let lowest = rest.iter().all(|&v| v >= sac);
+            t.check(
+                lowest,
+                format_args!("{task}: sac final return {sac:.1} {} of all methods", if lowest { "lowest" } else { "not the lowest" }),
+            );
+        }
+    }
+    t.claim('c', "SAC is lowest, under 30% success in AN/HAN on T1 and failing (here: under 10%) in AN/HAN on T2")
+}
+
+/// Claim (d): uNA-SAC highest success in every noise setting.
+fn claim_d(inp: &ReportInputs<'_>) -> Claim {
+    let mut t = Tally::default();
+    for task in inp.scenarios {
+        for noise in inp.noises {
+            let Some(u) = success_rate(inp.table, task, "una-sac", noise) else { continue };
+            // Only against methods that were evaluated here: with none, there is nothing to be highest among.
+            let Some(best_other) = others(inp, "una-sac").iter().filter_map(|m| success_rate(inp.table, task, m, noise)).reduce(f64::max)
+            else {
+                continue;
+            };
+            t.check(
+                u >= best_other,
+                format_args!("{task} {}: una-sac {:.0}% vs best other {:.0}%", noise_label(noise), 100.0 * u, 100.0 * best_other),
+            );
+        }
+    }
+    t.evidence.push_str("(ties count as highest)");
+    t.claim('d', "UNA-SAC has the highest success rate in every noise setting")
+}
+
+/// Claims (e) and (f), from the UNA-SAC evaluation steps.
+fn claims_e_f(inp: &ReportInputs<'_>) -> [Claim; 2] {
+    let steps: Vec<&super::runs::EvalStep> =
+        inp.main.iter().filter(|r| r.spec.method == "una-sac").flat_map(|r| r.steps_log.iter()).collect();
+    let col = |f: fn(&super::runs::EvalStep) -> f64| steps.iter().map(|s| f(s)).collect::<Vec<_>>();
+    let sigma = col(|s| s.sigma_h);
+    let fmt = |r: Option<(f64, f64, f64)>| r.map_or("n/a".to_owned(), |(r, lo, hi)| format!("{r:.2} [{lo:.2}, {hi:.2}]"));
+    let (v_ai, v_h) = (col(|s| s.v_ai), col(|s| s.v_h));
+    let e = spearman(&v_ai, &sigma);
+    // Eq. 22 lowers σ_h as V_ai rises at a given V_h; where the two
+    // variances rise and fall together, σ_h (∝ √v_h) can follow them up.
+    let at_v_h = partial_spearman(&v_ai, &sigma, &v_h);
+    let together = spearman(&v_ai, &v_h);
+    let below = |r: Option<(f64, f64, f64)>| r.is_some_and(|r| r.2 < 0.0);
+    let e = Claim {
+        id: 'e',
+        text: "σ_h shrinks when V_ai is high",
+        verdict: match e {
+            None => Verdict::NoData,
+            Some(_) if below(e) => Verdict::Reproduced,
+            Some(_) if below(at_v_h) => Verdict::Partly,
+            Some(_) => Verdict::NotReproduced,
+        },
+        evidence: format!(
+            "Spearman ρ(V_ai, σ_h) = {} over {} noise-free evaluation steps of una-sac (95% interval, Fisher z; reproduced when below 0); partial ρ(V_ai, σ_h) at a given V_h = {} (partly when only this is below 0); ρ(V_ai, V_h) = {}: Eq. 22's σ_h² = σ_ref²·v_h·exp(−β·v_ai/v_h) grows with v_h, so where the two variances move together σ_h follows them",
+            fmt(e),
+            steps.len(),
+            fmt(at_v_h),
+            fmt(together)
+        ),
+    };
+    let fh = spearman(&sigma, &col(|s| s.s_human));
+    let fa = spearman(&sigma, &col(|s| s.s_ai));
+    let held = usize::from(fh.is_some_and(|r| r.2 < 0.0)) + usize::from(fa.is_some_and(|r| r.1 > 0.0));
+    let f = Claim {
+        id: 'f',
+        text: "arbitration follows the human when σ_h is small and the AI when it is large",
+        verdict: Verdict::of(held, usize::from(fh.is_some()) + usize::from(fa.is_some())),
+        evidence: format!("Spearman ρ(σ_h, S-Human) = {} (expected < 0), ρ(σ_h, S-AI) = {} (expected > 0)", fmt(fh), fmt(fa)),
+    };
+    [e, f]
+}
+
+/// Claim (g): fewest steps (successful episodes) and smoothness near 1.
+fn claim_g(inp: &ReportInputs<'_>) -> Claim {
+    let mut t = Tally::default();
+    for task in inp.scenarios {
+        let surv = |m: &str| {
+            let v: Vec<f64> = runs_of(&inp.main, task, m)
+                .iter()
+                .flat_map(|r| r.episodes.iter().filter(|e| e.row == m && e.success).map(|e| f64::from(e.steps)))
+                .collect();
+            mean_std(&v).0
+        };
+        let u = surv("una-sac");
+        let rest: Vec<f64> = others(inp, "una-sac").iter().map(|m| surv(m)).filter(|v| v.is_finite()).collect();
+        if u.is_finite() && !rest.is_empty() {
+            let fewest = rest.iter().all(|&v| v >= u);
+            t.check(
+                fewest,
+                format_args!("{task}: una-sac {u:.0} steps per successful episode ({})", if fewest { "fewest" } else { "not the fewest" }),
+            );
+        }
+        let smooth: Vec<f64> = runs_of(&inp.main, task, "una-sac")
+            .iter()
+            .flat_map(|r| r.episodes.iter().filter(|e| e.row == "una-sac").map(|e| e.smoothness))
+            .collect();
+        let (m, _) = mean_std(&smooth);
+        if m.is_finite() {
+            t.check(m >= 0.95, format_args!("{task}: una-sac smoothness {m:.3} (near 1: ≥ 0.95)"));
+        }
+    }
+    t.claim('g', "UNA-SAC needs the fewest steps and has smoothness near 1.0")
+}
+
+/// Claim (h): the advantage holds under the other estimators.
+fn claim_h(inp: &ReportInputs<'_>) -> Claim {
+    let mut t = Tally::default();
+    for task in inp.scenarios {
+        for est in inp.estimators {
+            let runs: Vec<&RunData> = inp.estimator.iter().copied().filter(|r| &r.spec.uncertainty == est).collect();
+            let u = final_over_seeds(&runs, task, "una-sac", RET);
+            for m in ["una-k1", "ula-sac"] {
+                let o = final_over_seeds(&runs, task, m, RET);
+                if u.0.is_finite() && o.0.is_finite() {
+                    t.check(u.0 > o.0, format_args!("{task}, {est}: una-sac {} vs {m} {}", fmt_ci(u), fmt_ci(o)));
                 }
             }
         }
-        out.push(t.claim('h', "the advantage holds under the ensemble and double-Q estimators"));
     }
-    out
+    t.claim('h', "the advantage holds under the ensemble and double-Q estimators")
 }
 
 /// The report as Markdown.
