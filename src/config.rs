@@ -109,7 +109,7 @@ pub fn parse_toml<T: DeserializeOwned>(path: &Path, text: &str) -> Result<T, Con
 /// # Errors
 /// [`ConfigError::Read`] or [`ConfigError::Parse`].
 pub fn load_toml<T: DeserializeOwned>(path: &Path) -> Result<T, ConfigError> {
-    let text = read_text_file(path).map_err(|message| ConfigError::Read { path: path.to_owned(), message })?;
+    let text = read_text_file(path).map_err(|e| ConfigError::Read { path: path.to_owned(), message: e.to_string() })?;
     parse_toml(path, &text)
 }
 
@@ -117,28 +117,44 @@ pub fn load_toml<T: DeserializeOwned>(path: &Path) -> Result<T, ConfigError> {
 /// (16 MiB: the largest `una` writes is well under 1 MiB).
 pub const MAX_TEXT_FILE: u64 = 16 << 20;
 
+/// Why [`read_text_file`] read no text (the caller names the file).
+#[derive(Debug, thiserror::Error)]
+pub enum TextFileError {
+    /// The file could not be opened or read.
+    #[error(transparent)]
+    Io(#[from] std::io::Error),
+    /// A device, a FIFO or a folder.
+    #[error("not a regular file (a device, a FIFO or a folder)")]
+    NotAFile,
+    /// More than [`MAX_TEXT_FILE`] bytes.
+    #[error("{bytes} bytes, more than the {} MiB such a file may hold", MAX_TEXT_FILE >> 20)]
+    TooBig {
+        /// The file's length.
+        bytes: u64,
+    },
+}
+
 /// Reads a text file that a user may point anywhere: only a regular file
 /// (a symbolic link to one is fine), of at most [`MAX_TEXT_FILE`] bytes. A
 /// device (`/dev/zero`), a FIFO (which would block until written) or a
 /// folder is refused before it is opened.
 ///
 /// # Errors
-/// What is wrong, in words (the caller names the file).
-pub fn read_text_file(path: &Path) -> Result<String, String> {
+/// [`TextFileError`]: what is wrong, in words (the caller names the file).
+pub fn read_text_file(path: &Path) -> Result<String, TextFileError> {
     use std::io::Read as _;
-    let m = std::fs::metadata(path).map_err(|e| e.to_string())?;
+    let m = std::fs::metadata(path)?;
     if !m.is_file() {
-        return Err("not a regular file (a device, a FIFO or a folder)".to_owned());
+        return Err(TextFileError::NotAFile);
     }
-    let too_big = |n: u64| format!("{n} bytes, more than the {} MiB such a file may hold", MAX_TEXT_FILE >> 20);
     if m.len() > MAX_TEXT_FILE {
-        return Err(too_big(m.len()));
+        return Err(TextFileError::TooBig { bytes: m.len() });
     }
     let mut text = String::new();
-    let file = std::fs::File::open(path).map_err(|e| e.to_string())?;
-    file.take(MAX_TEXT_FILE + 1).read_to_string(&mut text).map_err(|e| e.to_string())?;
+    let file = std::fs::File::open(path)?;
+    file.take(MAX_TEXT_FILE + 1).read_to_string(&mut text)?;
     if text.len() as u64 > MAX_TEXT_FILE {
-        return Err(too_big(text.len() as u64));
+        return Err(TextFileError::TooBig { bytes: text.len() as u64 });
     }
     Ok(text)
 }
@@ -231,7 +247,7 @@ impl Assets {
     pub fn vehicle(&self, name: &str) -> Result<VehicleParams, ConfigError> {
         let path = self.resolve("vehicle", "vehicles", name)?;
         let v: VehicleParams = load_toml(&path)?;
-        v.validate().map_err(|message| ConfigError::Invalid { path, message })?;
+        v.validate().map_err(|e| ConfigError::Invalid { path, message: e.to_string() })?;
         Ok(v)
     }
 
@@ -242,7 +258,7 @@ impl Assets {
     pub fn persona(&self, name: &str) -> Result<Persona, ConfigError> {
         let path = self.resolve("driver", "drivers", name)?;
         let p: Persona = load_toml(&path)?;
-        p.validate().map_err(|message| ConfigError::Invalid { path, message })?;
+        p.validate().map_err(|e| ConfigError::Invalid { path, message: e.to_string() })?;
         Ok(p)
     }
 

@@ -19,7 +19,7 @@ mod rollout;
 
 pub use corrector::{ComfortEnvelope, Corrector, ScriptedCorrector};
 pub use pendulum::{PENDULUM_HUMANS, PendulumHuman, UnknownPendulumHuman};
-pub use persona::{Persona, ScriptedDriver};
+pub use persona::{Persona, PersonaError, ScriptedDriver};
 pub use rollout::{EpisodeSummary, run_episode};
 
 /// Anything that drives: observation in, `[steer, longitudinal]` out.

@@ -84,12 +84,46 @@ impl Default for Persona {
     }
 }
 
+/// A persona trait that is not usable.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PersonaError {
+    /// A trait that must be at least 0 is not (or is not a number).
+    #[error("{name} must be a non-negative number, got {value}")]
+    Negative {
+        /// The trait, as the file names it.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// A trait that must be positive is not (or is not a number).
+    #[error("{name} must be a positive number, got {value}")]
+    NotPositive {
+        /// The trait.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// The reaction delay is over 2 s.
+    #[error("reaction_delay_s must be at most 2")]
+    ReactionDelay,
+    /// A trait is past any driver's.
+    #[error("{name} = {value:e} is more than {max}")]
+    TooLarge {
+        /// The trait.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+        /// The most it may be.
+        max: f64,
+    },
+}
+
 impl Persona {
     /// Checks the traits are usable.
     ///
     /// # Errors
-    /// Names the first trait that is not.
-    pub fn validate(&self) -> Result<(), String> {
+    /// [`PersonaError`] naming the first trait that is not.
+    pub fn validate(&self) -> Result<(), PersonaError> {
         let non_negative = [
             ("reaction_delay_s", self.reaction_delay_s),
             ("lookahead_time_s", self.lookahead_time_s),
@@ -103,7 +137,7 @@ impl Persona {
         ];
         for (n, v) in non_negative {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(format!("{n} must be a non-negative number, got {v}"));
+                return Err(PersonaError::Negative { name: n, value: v });
             }
         }
         let positive = [
@@ -119,11 +153,11 @@ impl Persona {
         ];
         for (n, v) in positive {
             if !(v.is_finite() && v > 0.0) {
-                return Err(format!("{n} must be a positive number, got {v}"));
+                return Err(PersonaError::NotPositive { name: n, value: v });
             }
         }
         if self.reaction_delay_s > 2.0 {
-            return Err("reaction_delay_s must be at most 2".into());
+            return Err(PersonaError::ReactionDelay);
         }
         // Bounds far past any driver's, so that no trait from a file can
         // overflow a drive into infinity or NaN.
@@ -147,7 +181,7 @@ impl Persona {
             ("lapse_s", self.lapse_s, 60.0),
         ];
         if let Some((name, v, max)) = at_most.into_iter().find(|(_, v, max)| *v > *max) {
-            return Err(format!("{name} = {v:e} is more than {max}"));
+            return Err(PersonaError::TooLarge { name, value: v, max });
         }
         Ok(())
     }

@@ -14,5 +14,5 @@ pub use geometry::{OrientedBox, Pose2, wrap_angle};
 pub use road::{CrossSection, LaneId, Road, RoadError, RoadProjection, Town, TownSpec};
 pub use scenario::{Rates, RewardConfig, Scenario};
 pub use traffic::{IdmParams, Traffic, TrafficCar};
-pub use vehicle::{Controls, VehicleParams, VehicleState, step_vehicle};
+pub use vehicle::{Controls, VehicleError, VehicleParams, VehicleState, step_vehicle};
 pub use world::{ProjectionMode, ScenarioError, Task, World, WorldSnapshot};

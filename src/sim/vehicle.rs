@@ -87,6 +87,43 @@ impl Default for VehicleParams {
     }
 }
 
+/// A vehicle parameter that is not physically meaningful.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum VehicleError {
+    /// A parameter that must be positive is not (or is not a number).
+    #[error("{name} must be a positive number, got {value}")]
+    NotPositive {
+        /// The parameter, as the file names it.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// A parameter is past any road vehicle's.
+    #[error("{name} = {value:e} is more than {max:e}")]
+    TooLarge {
+        /// The parameter.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+        /// The most it may be.
+        max: f64,
+    },
+    /// A parameter that must be at least 0 is not (or is not a number).
+    #[error("{name} must be a non-negative number, got {value}")]
+    Negative {
+        /// The parameter.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// The dynamic model would take over below the kinematic one.
+    #[error("dynamic_above_mps must exceed kinematic_below_mps")]
+    DynamicBelowKinematic,
+    /// The road wheels turn 60° or more.
+    #[error("max_wheel_angle_deg must be under 60")]
+    WheelAngle,
+}
+
 impl VehicleParams {
     /// Wheelbase, m.
     #[must_use]
@@ -103,8 +140,8 @@ impl VehicleParams {
     /// Checks that every parameter is physically meaningful.
     ///
     /// # Errors
-    /// Names the first parameter that is not.
-    pub fn validate(&self) -> Result<(), String> {
+    /// [`VehicleError`] naming the first parameter that is not.
+    pub fn validate(&self) -> Result<(), VehicleError> {
         let positive = [
             ("mass_kg", self.mass_kg),
             ("yaw_inertia_kgm2", self.yaw_inertia_kgm2),
@@ -124,7 +161,7 @@ impl VehicleParams {
         ];
         for (name, v) in positive {
             if !(v.is_finite() && v > 0.0) {
-                return Err(format!("{name} must be a positive number, got {v}"));
+                return Err(VehicleError::NotPositive { name, value: v });
             }
         }
         // Bounds far past any road vehicle's, so that no number from a file
@@ -150,7 +187,7 @@ impl VehicleParams {
             ("dynamic_above_mps", self.dynamic_above_mps, 100.0),
         ];
         if let Some((name, v, max)) = at_most.into_iter().find(|(_, v, max)| *v > *max) {
-            return Err(format!("{name} = {v:e} is more than {max:e}"));
+            return Err(VehicleError::TooLarge { name, value: v, max });
         }
         for (name, v) in [
             ("drag_area_m2", self.drag_area_m2),
@@ -158,14 +195,14 @@ impl VehicleParams {
             ("kinematic_below_mps", self.kinematic_below_mps),
         ] {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(format!("{name} must be a non-negative number, got {v}"));
+                return Err(VehicleError::Negative { name, value: v });
             }
         }
         if !(self.dynamic_above_mps.is_finite() && self.dynamic_above_mps > self.kinematic_below_mps) {
-            return Err("dynamic_above_mps must exceed kinematic_below_mps".into());
+            return Err(VehicleError::DynamicBelowKinematic);
         }
         if self.max_wheel_angle_deg >= 60.0 {
-            return Err("max_wheel_angle_deg must be under 60".into());
+            return Err(VehicleError::WheelAngle);
         }
         Ok(())
     }

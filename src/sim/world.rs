@@ -11,7 +11,7 @@ use super::geometry::{OrientedBox, Pose2};
 use super::road::{LaneId, RoadProjection, Town};
 use super::scenario::Scenario;
 use super::traffic::{EgoOnRoad, Traffic, TrafficCar};
-use super::vehicle::{Controls, VehicleParams, VehicleState, step_vehicle};
+use super::vehicle::{Controls, VehicleError, VehicleParams, VehicleState, step_vehicle};
 
 /// Why a scenario does not fit its town or vehicle.
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -47,6 +47,9 @@ pub enum ScenarioError {
     /// A number is out of its range.
     #[error("{0}")]
     Invalid(String),
+    /// The vehicle's parameters are not physically meaningful.
+    #[error(transparent)]
+    Vehicle(#[from] VehicleError),
 }
 
 /// Lane-position distance beyond which a traffic car is not checked for a
@@ -183,7 +186,7 @@ impl Task {
     /// When a road, lane or position of the scenario does not exist in the town,
     /// or a number is out of range.
     pub fn new(scenario: Scenario, town: Arc<Town>, vehicle: VehicleParams) -> Result<Self, ScenarioError> {
-        vehicle.validate().map_err(ScenarioError::Invalid)?;
+        vehicle.validate()?;
         let road_of =
             |name: &str| town.road_index(name).ok_or_else(|| ScenarioError::UnknownRoad { road: name.into(), town: town.name.clone() });
         let lane_ok = |road: usize, lane: i8| {

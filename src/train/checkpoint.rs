@@ -221,7 +221,7 @@ pub fn saved_config(out: &Path) -> Result<TrainConfig, TrainError> {
 /// When it is missing, corrupt or newer than this build.
 pub fn read_meta(dir: &Path) -> Result<CheckpointMeta, TrainError> {
     let p = dir.join("meta.json");
-    let text = crate::config::read_text_file(&p).map_err(|e| ck_err(&p, e))?;
+    let text = crate::config::read_text_file(&p).map_err(|e| ck_err(&p, e.to_string()))?;
     let value: serde_json::Value = serde_json::from_str(&text).map_err(|e| ck_err(&p, format!("corrupt: {e}")))?;
     if value["format"].as_str() != Some(CHECKPOINT_FORMAT) {
         return Err(ck_err(&p, "not a una checkpoint"));

@@ -403,7 +403,7 @@ impl HumanModel {
                 if dir.is_dir() { "not a human model (no meta.json; make one with `una fit-human`)" } else { "no such human model folder" };
             return Err(err(dir, what.into()));
         }
-        let text = crate::config::read_text_file(&meta_path).map_err(|e| err(&meta_path, e))?;
+        let text = crate::config::read_text_file(&meta_path).map_err(|e| err(&meta_path, e.to_string()))?;
         let meta: HumanModelMeta = serde_json::from_str(&text).map_err(|e| err(&meta_path, format!("corrupt: {e}")))?;
         if meta.format != HUMAN_MODEL_FORMAT {
             return Err(err(&meta_path, "not a una human model".into()));
@@ -511,7 +511,7 @@ impl HumanModel {
         let opt = dir.join("opt.bpk");
         m.opt = AdamConfig::new().with_epsilon(1e-8).init().load(&opt).map_err(|e| err(&opt, e.to_string()))?;
         let state = dir.join("state.json");
-        let text = crate::config::read_text_file(&state).map_err(|e| err(&state, e))?;
+        let text = crate::config::read_text_file(&state).map_err(|e| err(&state, e.to_string()))?;
         let s: HumanTrainingState = serde_json::from_str(&text).map_err(|e| err(&state, format!("corrupt: {e}")))?;
         m.rng = s.rng;
         Ok(m)
