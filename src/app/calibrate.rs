@@ -162,7 +162,7 @@ impl CalibrateState {
                     Err(e) => self.message = Some(format!("cannot save: {e}")),
                 }
             }
-            Err(e) => self.message = Some(e),
+            Err(e) => self.message = Some(e.to_string()),
         }
     }
 }
@@ -245,7 +245,7 @@ pub fn calibrate_ui(ui: &mut egui::Ui, st: &mut CalibrateState) {
             if step != Step::Done && ui.button("Confirm").clicked() {
                 match st.calibration.confirm() {
                     Ok(_) => st.message = None,
-                    Err(e) => st.message = Some(e),
+                    Err(e) => st.message = Some(e.to_string()),
                 }
             }
             if matches!(step, Step::Clutch | Step::Takeover) && ui.button("Skip").clicked() {

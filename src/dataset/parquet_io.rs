@@ -180,34 +180,89 @@ fn conform_traffic(a: arrow_array::ListArray, target: &DataType) -> Result<Array
     Ok(Arc::new(arrow_array::ListArray::try_new(Arc::clone(field), offsets, inner, nulls)?))
 }
 
+/// Why an episode could not be encoded as Parquet or decoded from it (the
+/// store names the file).
+#[derive(Debug, thiserror::Error)]
+pub enum CodecError {
+    /// Arrow refused the data.
+    #[error(transparent)]
+    Arrow(#[from] arrow_schema::ArrowError),
+    /// Parquet refused the data or the bytes.
+    #[error(transparent)]
+    Parquet(#[from] parquet::errors::ParquetError),
+    /// A column is missing.
+    #[error("column '{0}' is missing")]
+    Missing(String),
+    /// A column has another type.
+    #[error("column '{column}' is not {expected}")]
+    Type {
+        /// The column.
+        column: String,
+        /// The type it should have (`int64`, `a fixed-size list`, …).
+        expected: &'static str,
+    },
+    /// A list column's width is not a size.
+    #[error("column '{0}' has a bad width")]
+    BadWidth(String),
+    /// A list column has another width.
+    #[error("column '{column}' has width {width}, expected {expected}")]
+    Width {
+        /// The column.
+        column: String,
+        /// Its width.
+        width: usize,
+        /// The schema's.
+        expected: usize,
+    },
+    /// A list column's items have another type.
+    #[error("column '{0}' has the wrong item type")]
+    ItemType(String),
+    /// A column that is never null holds a null.
+    #[error("column '{column}' holds a null at row {row}, and it is never null")]
+    Null {
+        /// The column.
+        column: &'static str,
+        /// The row.
+        row: usize,
+    },
+    /// The items of `traffic.pose` have another type.
+    #[error("traffic.pose items are not {0}")]
+    TrafficItems(&'static str),
+}
+
+/// [`CodecError::Type`] for `column`.
+fn not(column: &str, expected: &'static str) -> CodecError {
+    CodecError::Type { column: column.to_owned(), expected }
+}
+
 /// Encodes an episode as Parquet bytes (Snappy-compressed).
 ///
 /// # Errors
 /// When Arrow or Parquet refuse the data.
-pub fn encode_parquet(frames: &[Frame], ix: EpisodeIndices, record: Option<&str>) -> Result<Vec<u8>, String> {
-    let batch = encode_batch(frames, ix).map_err(|e| e.to_string())?;
+pub fn encode_parquet(frames: &[Frame], ix: EpisodeIndices, record: Option<&str>) -> Result<Vec<u8>, CodecError> {
+    let batch = encode_batch(frames, ix)?;
     let kv = record.map(|r| vec![KeyValue::new(RECORD_KEY.to_owned(), r.to_owned())]);
     let props = WriterProperties::builder().set_compression(Compression::SNAPPY).set_key_value_metadata(kv).build();
     let mut buf = Vec::with_capacity(64 * 1024);
-    let mut w = ArrowWriter::try_new(&mut buf, batch.schema(), Some(props)).map_err(|e| e.to_string())?;
-    w.write(&batch).map_err(|e| e.to_string())?;
-    w.close().map_err(|e| e.to_string())?;
+    let mut w = ArrowWriter::try_new(&mut buf, batch.schema(), Some(props))?;
+    w.write(&batch)?;
+    w.close()?;
     Ok(buf)
 }
 
-fn column<'a>(batch: &'a RecordBatch, name: &str) -> Result<&'a ArrayRef, String> {
-    batch.column_by_name(name).ok_or_else(|| format!("column '{name}' is missing"))
+fn column<'a>(batch: &'a RecordBatch, name: &str) -> Result<&'a ArrayRef, CodecError> {
+    batch.column_by_name(name).ok_or_else(|| CodecError::Missing(name.to_owned()))
 }
 
-fn i64_col(batch: &RecordBatch, name: &str) -> Result<Vec<i64>, String> {
+fn i64_col(batch: &RecordBatch, name: &str) -> Result<Vec<i64>, CodecError> {
     let c = column(batch, name)?;
-    let a = c.as_primitive_opt::<Int64Type>().ok_or_else(|| format!("column '{name}' is not int64"))?;
+    let a = c.as_primitive_opt::<Int64Type>().ok_or_else(|| not(name, "int64"))?;
     Ok(a.values().to_vec())
 }
 
-fn bool_col(batch: &RecordBatch, name: &str) -> Result<Vec<bool>, String> {
+fn bool_col(batch: &RecordBatch, name: &str) -> Result<Vec<bool>, CodecError> {
     let c = column(batch, name)?;
-    let a = c.as_boolean_opt().ok_or_else(|| format!("column '{name}' is not bool"))?;
+    let a = c.as_boolean_opt().ok_or_else(|| not(name, "bool"))?;
     Ok((0..a.len()).map(|i| a.value(i)).collect())
 }
 
@@ -219,16 +274,16 @@ fn fixed_col<T: arrow_array::ArrowPrimitiveType>(
     batch: &RecordBatch,
     name: &str,
     width: Option<usize>,
-) -> Result<FixedColumn<T::Native>, String> {
+) -> Result<FixedColumn<T::Native>, CodecError> {
     let c = column(batch, name)?;
-    let list = c.as_fixed_size_list_opt().ok_or_else(|| format!("column '{name}' is not a fixed-size list"))?;
-    let w = usize::try_from(list.value_length()).map_err(|_| format!("column '{name}' has a bad width"))?;
+    let list = c.as_fixed_size_list_opt().ok_or_else(|| not(name, "a fixed-size list"))?;
+    let w = usize::try_from(list.value_length()).map_err(|_| CodecError::BadWidth(name.to_owned()))?;
     if let Some(expected) = width
         && w != expected
     {
-        return Err(format!("column '{name}' has width {w}, expected {expected}"));
+        return Err(CodecError::Width { column: name.to_owned(), width: w, expected });
     }
-    let values = list.values().as_primitive_opt::<T>().ok_or_else(|| format!("column '{name}' has the wrong item type"))?;
+    let values = list.values().as_primitive_opt::<T>().ok_or_else(|| CodecError::ItemType(name.to_owned()))?;
     let valid = (0..list.len()).map(|i| list.is_valid(i)).collect();
     let offset = list.offset() * w;
     Ok((w, values.values()[offset..offset + list.len() * w].to_vec(), valid))
@@ -258,14 +313,14 @@ const NOT_NULL: [&str; 13] = [
 
 /// Refuses a null in a column that is never null (a row, or a value
 /// inside a row's list), naming the column and the row.
-fn check_not_null(batch: &RecordBatch) -> Result<(), String> {
+fn check_not_null(batch: &RecordBatch) -> Result<(), CodecError> {
     for name in NOT_NULL {
         let c = column(batch, name)?;
         let inner = c.as_fixed_size_list_opt().map(|l| (l.values().clone(), l.value_length().max(1) as usize));
         let row =
             (0..c.len()).find(|&i| c.is_null(i)).or_else(|| inner.and_then(|(v, w)| (0..v.len()).find(|&k| v.is_null(k)).map(|k| k / w)));
         if let Some(row) = row {
-            return Err(format!("column '{name}' holds a null at row {row}, and it is never null"));
+            return Err(CodecError::Null { column: name, row });
         }
     }
     Ok(())
@@ -275,15 +330,15 @@ fn check_not_null(batch: &RecordBatch) -> Result<(), String> {
 ///
 /// # Errors
 /// When a column is missing or has the wrong type or shape.
-pub fn decode_batch(batch: &RecordBatch) -> Result<DecodedEpisode, String> {
+pub fn decode_batch(batch: &RecordBatch) -> Result<DecodedEpisode, CodecError> {
     let n = batch.num_rows();
     check_not_null(batch)?;
     let index = i64_col(batch, "index")?;
     let episode_index = i64_col(batch, "episode_index")?;
     let frame_index = i64_col(batch, "frame_index")?;
     let task_index = i64_col(batch, "task_index")?;
-    let ts = column(batch, "timestamp")?.as_primitive_opt::<Float32Type>().ok_or("column 'timestamp' is not float32")?.values().to_vec();
-    let reward = column(batch, "reward")?.as_primitive_opt::<Float64Type>().ok_or("column 'reward' is not float64")?.values().to_vec();
+    let ts = column(batch, "timestamp")?.as_primitive_opt::<Float32Type>().ok_or_else(|| not("timestamp", "float32"))?.values().to_vec();
+    let reward = column(batch, "reward")?.as_primitive_opt::<Float64Type>().ok_or_else(|| not("reward", "float64"))?.values().to_vec();
     let intervention = bool_col(batch, "intervention")?;
     let terminated = bool_col(batch, "terminated")?;
     let truncated = bool_col(batch, "truncated")?;
@@ -293,12 +348,12 @@ pub fn decode_batch(batch: &RecordBatch) -> Result<DecodedEpisode, String> {
     let (_, ai, ai_ok) = fixed_col::<Float32Type>(batch, "action.ai", Some(2))?;
     let (_, vehicle, _) = fixed_col::<Float64Type>(batch, "vehicle.state", Some(7))?;
     let (_, raw, raw_ok) = fixed_col::<Float32Type>(batch, "input.raw", Some(4))?;
-    let traffic = column(batch, "traffic.pose")?.as_list_opt::<i32>().ok_or("column 'traffic.pose' is not a list")?;
+    let traffic = column(batch, "traffic.pose")?.as_list_opt::<i32>().ok_or_else(|| not("traffic.pose", "a list"))?;
     let mut frames = Vec::with_capacity(n);
     for i in 0..n {
         let cars = traffic.value(i);
-        let cars = cars.as_fixed_size_list_opt().ok_or("traffic.pose items are not fixed-size lists")?;
-        let cv = cars.values().as_primitive_opt::<Float64Type>().ok_or("traffic.pose items are not float64")?;
+        let cars = cars.as_fixed_size_list_opt().ok_or(CodecError::TrafficItems("fixed-size lists"))?;
+        let cv = cars.values().as_primitive_opt::<Float64Type>().ok_or(CodecError::TrafficItems("float64"))?;
         let base = cars.offset() * 3;
         let traffic_poses =
             (0..cars.len()).map(|k| [cv.value(base + 3 * k), cv.value(base + 3 * k + 1), cv.value(base + 3 * k + 2)]).collect();
@@ -326,18 +381,18 @@ pub fn decode_batch(batch: &RecordBatch) -> Result<DecodedEpisode, String> {
 ///
 /// # Errors
 /// When the bytes are not a Parquet file of this schema.
-pub fn decode_parquet(bytes: bytes::Bytes) -> Result<DecodedEpisode, String> {
-    let builder = ParquetRecordBatchReaderBuilder::try_new(bytes).map_err(|e| e.to_string())?;
+pub fn decode_parquet(bytes: bytes::Bytes) -> Result<DecodedEpisode, CodecError> {
+    let builder = ParquetRecordBatchReaderBuilder::try_new(bytes)?;
     let record = builder
         .metadata()
         .file_metadata()
         .key_value_metadata()
         .and_then(|kv| kv.iter().find(|k| k.key == RECORD_KEY))
         .and_then(|k| k.value.clone());
-    let reader = builder.build().map_err(|e| e.to_string())?;
+    let reader = builder.build()?;
     let mut out = DecodedEpisode { index: vec![], episode_index: vec![], frame_index: vec![], task_index: vec![], frames: vec![], record };
     for batch in reader {
-        let batch = batch.map_err(|e| e.to_string())?;
+        let batch = batch?;
         let d = decode_batch(&batch)?;
         out.index.extend(d.index);
         out.episode_index.extend(d.episode_index);
@@ -363,6 +418,6 @@ pub(super) fn decode_parquet_file(path: &Path, bytes: Vec<u8>) -> Result<Decoded
     // a typed error naming the file.
     let decoded = std::panic::catch_unwind(|| decode_parquet(bytes::Bytes::from(bytes)))
         .map_err(|_| corrupt(path, "the Parquet reader failed on this file"))?
-        .map_err(|m| corrupt(path, m))?;
+        .map_err(|e| corrupt(path, e.to_string()))?;
     Ok(decoded)
 }

@@ -557,7 +557,7 @@ impl Store {
         // can rebuild the logs from the files; the log's line adds the
         // file's CRC-32.
         let record = serde_json::to_string(&meta).map_err(|e| corrupt(&path, e.to_string()))?;
-        let bytes = encode_parquet(frames, ix, Some(&record)).map_err(|m| corrupt(&path, m))?;
+        let bytes = encode_parquet(frames, ix, Some(&record)).map_err(|e| corrupt(&path, e.to_string()))?;
         let meta = EpisodeMeta { crc32: Some(crc_hex(&bytes)), ..meta };
         write_atomic(&path, &bytes)?;
         self.stats.truncate(self.episodes.len());

@@ -8,7 +8,46 @@
 use std::collections::BTreeMap;
 
 use super::mapping::RawEvent;
-use super::profile::{AxisCode, AxisMap, ButtonCode, CombinedPedals, DeviceMatch, WheelProfile};
+use super::profile::{AxisCode, AxisMap, ButtonCode, CombinedPedals, DeviceMatch, ProfileError, WheelProfile};
+
+/// Why a step of the walk-through cannot be taken yet, or its profile made.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CalibrationError {
+    /// Nothing turned at the left step.
+    #[error("no axis moved far enough: turn the wheel fully left")]
+    NoSteering,
+    /// The steering axis did not move at the right step.
+    #[error("the steering axis has not moved: turn the wheel fully right")]
+    SteeringStill,
+    /// The wheel turned to the same side as at the left step.
+    #[error("the wheel has not turned the other way: turn it fully right")]
+    SameSide,
+    /// The wheel's driver reports the pedals on one axis.
+    #[error(
+        "the driver combines the {pedal} with the throttle on one axis: switch it off to calibrate the pedals one by one (`echo 0 | sudo tee {file}`, or Oversteer's \"combine pedals\"), then start over"
+    )]
+    CombinedPedals {
+        /// The pedal combined with the throttle.
+        pedal: &'static str,
+        /// The driver's sysfs file that switches it.
+        file: String,
+    },
+    /// No pedal moved at a pedal step.
+    #[error("no pedal moved far enough: press it fully")]
+    NoPedal,
+    /// No button pressed at the takeover step.
+    #[error("no button pressed yet")]
+    NoButton,
+    /// The step cannot be skipped.
+    #[error("the {0:?} step cannot be skipped")]
+    NotSkippable(Step),
+    /// A profile was asked for before the walk-through ended.
+    #[error("calibration is not finished")]
+    Unfinished,
+    /// The profile made is not usable.
+    #[error(transparent)]
+    Profile(#[from] ProfileError),
+}
 
 /// The walk-through's steps, in order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
@@ -201,32 +240,29 @@ impl Calibration {
     ///
     /// # Errors
     /// When the step has nothing to accept yet (say, nothing moved).
-    pub fn confirm(&mut self) -> Result<Step, String> {
+    pub fn confirm(&mut self) -> Result<Step, CalibrationError> {
         match self.step {
             Step::Centre => {
                 // What the device reports now is "at rest".
                 self.rest.clone_from(&self.current);
             }
             Step::Left => {
-                let c = self.candidate().ok_or("no axis moved far enough: turn the wheel fully left")?;
+                let c = self.candidate().ok_or(CalibrationError::NoSteering)?;
                 self.steering = Some((c.code, c.extreme));
             }
             Step::Right => {
-                let c = self.candidate().ok_or("the steering axis has not moved: turn the wheel fully right")?;
+                let c = self.candidate().ok_or(CalibrationError::SteeringStill)?;
                 let left = self.steering.map_or(c.rest, |s| s.1);
                 if (c.extreme - c.rest).signum() == (left - c.rest).signum() || c.share < MIN_SHARE {
-                    return Err("the wheel has not turned the other way: turn it fully right".to_owned());
+                    return Err(CalibrationError::SameSide);
                 }
                 self.right = Some(c.extreme);
             }
             Step::Throttle | Step::Brake | Step::Clutch => {
                 if let Some((c, file)) = &self.combined {
-                    return Err(format!(
-                        "the driver combines the {} with the throttle on one axis: switch it off to calibrate the pedals one by one (`echo 0 | sudo tee {file}`, or Oversteer's \"combine pedals\"), then start over",
-                        c.pedal()
-                    ));
+                    return Err(CalibrationError::CombinedPedals { pedal: c.pedal(), file: file.clone() });
                 }
-                let c = self.candidate().ok_or("no pedal moved far enough: press it fully")?;
+                let c = self.candidate().ok_or(CalibrationError::NoPedal)?;
                 let v = Some((c.code, c.rest, c.extreme));
                 match self.step {
                     Step::Throttle => self.throttle = v,
@@ -235,7 +271,7 @@ impl Calibration {
                 }
             }
             Step::Takeover => {
-                let b = self.pressed.ok_or("no button pressed yet")?;
+                let b = self.pressed.ok_or(CalibrationError::NoButton)?;
                 self.takeover = Some(b);
             }
             Step::Done => return Ok(Step::Done),
@@ -253,14 +289,14 @@ impl Calibration {
     ///
     /// # Errors
     /// At a step that cannot be skipped.
-    pub fn skip(&mut self) -> Result<Step, String> {
+    pub fn skip(&mut self) -> Result<Step, CalibrationError> {
         match self.step {
             Step::Clutch | Step::Takeover => {
                 self.step = self.step.next();
                 self.extreme.clone_from(&self.current);
                 Ok(self.step)
             }
-            s => Err(format!("the {s:?} step cannot be skipped")),
+            s => Err(CalibrationError::NotSkippable(s)),
         }
     }
 
@@ -271,9 +307,15 @@ impl Calibration {
     ///
     /// # Errors
     /// When the walk-through is not finished or the profile is invalid.
-    pub fn profile(&self, name: &str, rotation_deg: f64, device: DeviceMatch, base: Option<&WheelProfile>) -> Result<WheelProfile, String> {
+    pub fn profile(
+        &self,
+        name: &str,
+        rotation_deg: f64,
+        device: DeviceMatch,
+        base: Option<&WheelProfile>,
+    ) -> Result<WheelProfile, CalibrationError> {
         let (Some((sc, left)), Some(right), Some(t), Some(b)) = (self.steering, self.right, self.throttle, self.brake) else {
-            return Err("calibration is not finished".to_owned());
+            return Err(CalibrationError::Unfinished);
         };
         let axis = |code: u16, from: f64, to: f64, deadzone: f64| AxisMap {
             code: AxisCode(code),

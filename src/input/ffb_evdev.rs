@@ -11,11 +11,32 @@
 //! effect, or a device node we may not write, gives an error and the
 //! session runs without force feedback.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use evdev::{Device, EventType, FFEffect, FFEffectCode, FFEffectData, FFEffectKind, FFEnvelope, FFReplay, FFTrigger, InputEvent};
 
 use super::ffb::{ConstantEffect, constant_effect};
+
+/// Why force feedback could not start or stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum ForceError {
+    /// The device node could not be opened or written. (The OS error is
+    /// in the message, so it is not also the `source`: a chain printed
+    /// in full would say it twice.)
+    #[error("{path}: {error}")]
+    Device {
+        /// The event device.
+        path: PathBuf,
+        /// The OS error.
+        error: std::io::Error,
+    },
+    /// The device has no constant-force effect.
+    #[error("{0}: the device has no constant-force effect")]
+    NoConstantForce(PathBuf),
+    /// The device refused an update of the effect (it was unplugged, say).
+    #[error(transparent)]
+    Update(std::io::Error),
+}
 
 /// A wheel's constant-force effect.
 pub struct EvdevForce {
@@ -56,12 +77,12 @@ impl EvdevForce {
     ///
     /// # Errors
     /// When the node cannot be opened or has no constant-force effect.
-    pub fn open(devpath: &Path, autocentre_before: Option<u16>) -> Result<Self, String> {
-        let what = |e: std::io::Error| format!("{}: {e}", devpath.display());
+    pub fn open(devpath: &Path, autocentre_before: Option<u16>) -> Result<Self, ForceError> {
+        let what = |error: std::io::Error| ForceError::Device { path: devpath.to_owned(), error };
         let mut device = Device::open(devpath).map_err(what)?;
         let has = |code: FFEffectCode| device.supported_ff().is_some_and(|ff| ff.contains(code));
         if !has(FFEffectCode::FF_CONSTANT) {
-            return Err(format!("{}: the device has no constant-force effect", devpath.display()));
+            return Err(ForceError::NoConstantForce(devpath.to_owned()));
         }
         let (gain, autocentre) = (has(FFEffectCode::FF_GAIN), has(FFEffectCode::FF_AUTOCENTER));
         if gain {
@@ -80,12 +101,12 @@ impl EvdevForce {
     ///
     /// # Errors
     /// When the device refuses the update (it was unplugged, say).
-    pub fn set(&mut self, force: f64) -> Result<(), String> {
+    pub fn set(&mut self, force: f64) -> Result<(), ForceError> {
         let e = constant_effect(force);
         if e == self.last {
             return Ok(());
         }
-        self.effect.update(effect_data(e)).map_err(|e| e.to_string())?;
+        self.effect.update(effect_data(e)).map_err(ForceError::Update)?;
         self.last = e;
         Ok(())
     }

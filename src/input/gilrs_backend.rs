@@ -203,7 +203,7 @@ impl GilrsDevice {
                 Some(Ok(f)) => self.force = Some(f),
                 Some(Err(e)) => {
                     tracing::warn!("no force feedback: {e}");
-                    self.force_note = Some(e);
+                    self.force_note = Some(e.to_string());
                 }
                 None => self.force_note = Some("the device is gone".to_owned()),
             }

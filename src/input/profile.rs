@@ -37,12 +37,23 @@ enum CodeText {
 #[serde(transparent)]
 struct ButtonText(CodeText);
 
+/// A code name in a profile that is no Linux input code.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum CodeError {
+    /// Not an `ABS_*` name.
+    #[error("unknown axis code '{0}' (ABS_X, ABS_Y, … or a number)")]
+    Axis(String),
+    /// Not a `BTN_*` name.
+    #[error("unknown button code '{0}' (BTN_TRIGGER, … or a number)")]
+    Button(String),
+}
+
 impl TryFrom<CodeText> for AxisCode {
-    type Error = String;
-    fn try_from(t: CodeText) -> Result<Self, String> {
+    type Error = CodeError;
+    fn try_from(t: CodeText) -> Result<Self, CodeError> {
         match t {
             CodeText::Number(n) => Ok(Self(n)),
-            CodeText::Name(s) => abs_code(&s).map(Self).ok_or_else(|| format!("unknown axis code '{s}' (ABS_X, ABS_Y, … or a number)")),
+            CodeText::Name(s) => abs_code(&s).map(Self).ok_or(CodeError::Axis(s)),
         }
     }
 }
@@ -54,11 +65,11 @@ impl From<AxisCode> for CodeText {
 }
 
 impl TryFrom<ButtonText> for ButtonCode {
-    type Error = String;
-    fn try_from(t: ButtonText) -> Result<Self, String> {
+    type Error = CodeError;
+    fn try_from(t: ButtonText) -> Result<Self, CodeError> {
         match t.0 {
             CodeText::Number(n) => Ok(Self(n)),
-            CodeText::Name(s) => btn_code(&s).map(Self).ok_or_else(|| format!("unknown button code '{s}' (BTN_TRIGGER, … or a number)")),
+            CodeText::Name(s) => btn_code(&s).map(Self).ok_or(CodeError::Button(s)),
         }
     }
 }
@@ -266,18 +277,84 @@ pub struct WheelProfile {
 /// the range a driver reports (`hid-lg4ff` allows down to 40°).
 pub const ROTATION_RANGE_DEG: std::ops::RangeInclusive<f64> = 40.0..=3600.0;
 
+/// A wheel-profile value that is not usable; the message names the field.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ProfileError {
+    /// The lock-to-lock rotation is outside [`ROTATION_RANGE_DEG`].
+    #[error("rotation_deg = {0} is outside {lo} … {hi}", lo = ROTATION_RANGE_DEG.start(), hi = ROTATION_RANGE_DEG.end())]
+    Rotation(f64),
+    /// The steering lock is not in 10° … the rotation.
+    #[error("steer_lock_deg = {lock_deg} must be in 10 … rotation_deg ({rotation_deg})")]
+    SteerLock {
+        /// The steering lock.
+        lock_deg: f64,
+        /// The rotation.
+        rotation_deg: f64,
+    },
+    /// An axis's range is not two different finite values.
+    #[error("{axis}.range = {range:?} must be two different finite values")]
+    Range {
+        /// `steering`, `throttle`, `brake` or `clutch`.
+        axis: &'static str,
+        /// The range.
+        range: [f64; 2],
+    },
+    /// An axis's dead zone is outside 0 … 0.5.
+    #[error("{axis}.deadzone = {value} is outside 0 … 0.5")]
+    Deadzone {
+        /// The axis.
+        axis: &'static str,
+        /// The dead zone.
+        value: f64,
+    },
+    /// An axis's response curve is outside 0.2 … 5.
+    #[error("{axis}.gamma = {value} is outside 0.2 … 5")]
+    Gamma {
+        /// The axis.
+        axis: &'static str,
+        /// The exponent.
+        value: f64,
+    },
+    /// Two controls read the same axis.
+    #[error("{first} and {second} use the same axis {}", abs_name(.code.0))]
+    SharedAxis {
+        /// The first control.
+        first: &'static str,
+        /// The second.
+        second: &'static str,
+        /// The axis both read.
+        code: AxisCode,
+    },
+    /// A force-feedback share is outside 0 … 1.
+    #[error("force_feedback.{name} = {value} is outside 0 … 1")]
+    ForceShare {
+        /// `max_force`, `centring_at_rest`, `centring` or `jolt`.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// The speed of full self-centring is not positive.
+    #[error("force_feedback.reference_speed_mps = {0} must be positive")]
+    ReferenceSpeed(f64),
+    /// The jolt's length is outside 0 … 2 s.
+    #[error("force_feedback.jolt_s = {0} is outside 0 … 2")]
+    JoltTime(f64),
+    /// The force's ramp rate is outside (0, 50].
+    #[error("force_feedback.ramp_per_s = {0} must be in (0, 50]")]
+    Ramp(f64),
+}
+
 impl WheelProfile {
     /// Checks every value; the message names the field.
     ///
     /// # Errors
-    /// The first unusable value.
-    pub fn validate(&self) -> Result<(), String> {
+    /// [`ProfileError`]: the first unusable value.
+    pub fn validate(&self) -> Result<(), ProfileError> {
         if !(self.rotation_deg.is_finite() && ROTATION_RANGE_DEG.contains(&self.rotation_deg)) {
-            let (lo, hi) = (ROTATION_RANGE_DEG.start(), ROTATION_RANGE_DEG.end());
-            return Err(format!("rotation_deg = {} is outside {lo} … {hi}", self.rotation_deg));
+            return Err(ProfileError::Rotation(self.rotation_deg));
         }
         if let Some(l) = self.steer_lock_deg.filter(|l| !(l.is_finite() && *l >= 10.0 && *l <= self.rotation_deg)) {
-            return Err(format!("steer_lock_deg = {l} must be in 10 … rotation_deg ({})", self.rotation_deg));
+            return Err(ProfileError::SteerLock { lock_deg: l, rotation_deg: self.rotation_deg });
         }
         let axes = [
             ("steering", Some(&self.steering)),
@@ -288,13 +365,13 @@ impl WheelProfile {
         for (name, a) in axes {
             let Some(a) = a else { continue };
             if !(a.range[0].is_finite() && a.range[1].is_finite()) || a.range[0] == a.range[1] {
-                return Err(format!("{name}.range = {:?} must be two different finite values", a.range));
+                return Err(ProfileError::Range { axis: name, range: a.range });
             }
             if !(a.deadzone.is_finite() && (0.0..0.5).contains(&a.deadzone)) {
-                return Err(format!("{name}.deadzone = {} is outside 0 … 0.5", a.deadzone));
+                return Err(ProfileError::Deadzone { axis: name, value: a.deadzone });
             }
             if !(a.gamma.is_finite() && (0.2..=5.0).contains(&a.gamma)) {
-                return Err(format!("{name}.gamma = {} is outside 0.2 … 5", a.gamma));
+                return Err(ProfileError::Gamma { axis: name, value: a.gamma });
             }
         }
         for (i, (n, a)) in axes.iter().enumerate() {
@@ -302,28 +379,25 @@ impl WheelProfile {
                 if let (Some(a), Some(b)) = (a, b)
                     && a.code == b.code
                 {
-                    return Err(format!("{n} and {m} use the same axis {}", abs_name(a.code.0)));
+                    return Err(ProfileError::SharedAxis { first: n, second: m, code: a.code });
                 }
             }
         }
         let f = &self.force_feedback;
         let unit = |v: f64| v.is_finite() && (0.0..=1.0).contains(&v);
-        if !unit(f.max_force) {
-            return Err(format!("force_feedback.max_force = {} is outside 0 … 1", f.max_force));
-        }
-        for (n, v) in [("centring_at_rest", f.centring_at_rest), ("centring", f.centring), ("jolt", f.jolt)] {
+        for (n, v) in [("max_force", f.max_force), ("centring_at_rest", f.centring_at_rest), ("centring", f.centring), ("jolt", f.jolt)] {
             if !unit(v) {
-                return Err(format!("force_feedback.{n} = {v} is outside 0 … 1"));
+                return Err(ProfileError::ForceShare { name: n, value: v });
             }
         }
         if !(f.reference_speed_mps.is_finite() && f.reference_speed_mps > 0.0) {
-            return Err(format!("force_feedback.reference_speed_mps = {} must be positive", f.reference_speed_mps));
+            return Err(ProfileError::ReferenceSpeed(f.reference_speed_mps));
         }
         if !(f.jolt_s.is_finite() && (0.0..=2.0).contains(&f.jolt_s)) {
-            return Err(format!("force_feedback.jolt_s = {} is outside 0 … 2", f.jolt_s));
+            return Err(ProfileError::JoltTime(f.jolt_s));
         }
         if !(f.ramp_per_s.is_finite() && f.ramp_per_s > 0.0 && f.ramp_per_s <= 50.0) {
-            return Err(format!("force_feedback.ramp_per_s = {} must be in (0, 50]", f.ramp_per_s));
+            return Err(ProfileError::Ramp(f.ramp_per_s));
         }
         Ok(())
     }
@@ -358,7 +432,7 @@ impl WheelProfile {
     /// When the file is missing, malformed or has unusable values.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let p: Self = load_toml(path)?;
-        p.validate().map_err(|message| ConfigError::Invalid { path: path.to_owned(), message })?;
+        p.validate().map_err(|e| ConfigError::Invalid { path: path.to_owned(), message: e.to_string() })?;
         Ok(p)
     }
 
@@ -368,7 +442,7 @@ impl WheelProfile {
     /// When the profile is invalid or the file cannot be written.
     pub fn save(&self, path: &Path) -> Result<(), ConfigError> {
         let invalid = |message: String| ConfigError::Invalid { path: path.to_owned(), message };
-        self.validate().map_err(invalid)?;
+        self.validate().map_err(|e| invalid(e.to_string()))?;
         let text = toml::to_string(self).map_err(|e| invalid(e.to_string()))?;
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir).map_err(|e| ConfigError::Read { path: dir.to_owned(), message: e.to_string() })?;

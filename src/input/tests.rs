@@ -485,7 +485,7 @@ fn calibrating_combined_pedals_says_how_to_switch_them_off() {
     let _ = c.confirm();
     assert_eq!(c.step(), Step::Throttle);
     c.observe(axis(ABS_Z, 0.0));
-    let e = c.confirm().err().unwrap_or_default();
+    let e = c.confirm().err().map(|e| e.to_string()).unwrap_or_default();
     assert!(
         e.contains("combines the brake with the throttle")
             && e.contains("echo 0 | sudo tee /sys/class/input/event7/device/device/combine_pedals"),
@@ -509,7 +509,7 @@ fn every_rotation_a_driver_may_report_is_one_a_profile_may_have() {
     }
     for deg in [39.0, 3601.0, f64::NAN] {
         p.rotation_deg = deg;
-        let e = p.validate().expect_err("refused");
+        let e = p.validate().expect_err("refused").to_string();
         assert!(e.contains("is outside 40 … 3600"), "{e}");
     }
 }
