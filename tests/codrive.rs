@@ -48,7 +48,7 @@ fn a_live_takeover_is_recorded_and_trains_the_co_driver_and_the_human_model() {
     let task = common::task("t1-straight");
     assert_eq!(check_run(&d.join("run"), &task).unwrap(), "una-sac");
     // A bad run folder is refused with its name.
-    assert!(check_run(&d.join("nowhere"), &task).unwrap_err().contains("nowhere"));
+    assert!(check_run(&d.join("nowhere"), &task).unwrap_err().to_string().contains("nowhere"));
 
     // The driver floors it and steers hard right from 1 s to 4 s (G29 raw values).
     let ev = |t: f64, code: u16, value: f64| TimedEvent { t_s: t, event: RawEvent::Axis { code, value } };

@@ -24,6 +24,7 @@ use crate::render::View;
 use crate::render::gpu::is_software_adapter;
 use crate::session::codrive::{CodriveSession, CodriveStatus};
 use crate::sim::Task;
+use crate::train::codrive::CodriveTrainError;
 use crate::train::trainer::EvalRecord;
 
 /// How `una codrive` ended.
@@ -141,7 +142,7 @@ pub struct CodriveWindow {
     /// The session (control thread).
     pub session: CodriveSession,
     /// The training thread.
-    pub worker: JoinHandle<Result<Option<EvalRecord>, String>>,
+    pub worker: JoinHandle<Result<Option<EvalRecord>, CodriveTrainError>>,
     /// The task.
     pub task: Arc<Task>,
     /// The driver's name.
@@ -205,7 +206,7 @@ impl CodriveApp {
     fn finish(&mut self) {
         let Some(w) = self.w.take() else { return };
         w.session.request_stop();
-        let trained = w.worker.join().unwrap_or_else(|_| Err("the training thread panicked".to_owned()));
+        let trained = w.worker.join().unwrap_or(Err(CodriveTrainError::Panicked));
         let status = w.session.status();
         let saved = w.session.stop();
         let mut r = match self.result.lock() {
@@ -216,7 +217,7 @@ impl CodriveApp {
         r.dashboard_redraws = self.plots.as_ref().map_or(0, LayerStack::redraws);
         match trained {
             Ok(e) => r.eval = e,
-            Err(e) => r.error = Some(e),
+            Err(e) => r.error = Some(e.to_string()),
         }
         match saved {
             Ok(s) => r.saved = s,

@@ -203,6 +203,6 @@ mod tests {
         assert_eq!(selected_methods(&[Method::UnaSac]), vec![Method::UnaSac, Method::Sac]);
         assert_eq!(selected_methods(&[Method::Sac, Method::HilSac]), vec![Method::HilSac, Method::Sac]);
         assert!(Method::parse("una-sac").is_ok());
-        assert!(Method::parse("una").unwrap_err().contains("una-sac"));
+        assert!(Method::parse("una").unwrap_err().to_string().contains("una-sac"));
     }
 }

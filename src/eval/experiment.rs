@@ -172,17 +172,17 @@ impl ExperimentConfig {
         let bad = |what: String| Err(ExperimentError::Invalid { path: path.display().to_string(), what });
         for m in self.methods.iter().chain(&self.estimator_methods) {
             if let Err(e) = crate::train::Method::parse(m) {
-                return bad(e);
+                return bad(e.to_string());
             }
         }
         for e in self.estimators.iter().chain(std::iter::once(&self.uncertainty)) {
             if let Err(e) = crate::train::method::Uncertainty::parse(e) {
-                return bad(e);
+                return bad(e.to_string());
             }
         }
         for n in &self.noise {
             if let Err(e) = super::Noise::parse(n) {
-                return bad(e);
+                return bad(e.to_string());
             }
         }
         if self.methods.is_empty() || self.scenarios.is_empty() || self.seeds.is_empty() {

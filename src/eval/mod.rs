@@ -20,6 +20,27 @@ use crate::train::Agent;
 use crate::train::rollout::{Driver, RolloutOptions, RolloutResult, rollout};
 use crate::train::trainer::EpisodeInfo;
 
+/// A noise setting that is not one, or an evaluation that cannot go on.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum EvalError {
+    /// Not `none`, `hn`, `an` or `han`.
+    #[error("unknown noise setting '{0}' (one of none, hn, an, han)")]
+    UnknownNoise(String),
+    /// A row's action is NaN or infinite (a network or a human policy gone
+    /// bad).
+    #[error("{row} ({}): the action is NaN or infinite at step {step} of the evaluation episode with seed {seed}", .noise.as_str())]
+    NonFinite {
+        /// The row: the method, `ai-only` or `human-only`.
+        row: String,
+        /// The noise setting.
+        noise: Noise,
+        /// The control step.
+        step: u32,
+        /// The episode's seed.
+        seed: u64,
+    },
+}
+
 /// A noise setting.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -39,13 +60,13 @@ impl Noise {
     ///
     /// # Errors
     /// On any other name.
-    pub fn parse(name: &str) -> Result<Self, String> {
+    pub fn parse(name: &str) -> Result<Self, EvalError> {
         match name.trim().to_ascii_lowercase().as_str() {
             "none" => Ok(Self::None),
             "hn" => Ok(Self::Hn),
             "an" => Ok(Self::An),
             "han" => Ok(Self::Han),
-            other => Err(format!("unknown noise setting '{other}' (one of none, hn, an, han)")),
+            other => Err(EvalError::UnknownNoise(other.to_owned())),
         }
     }
 
@@ -184,7 +205,7 @@ pub fn evaluate<E: Env>(
     method_name: &str,
     noise: Noise,
     spec: &EvalSpec,
-) -> Result<Vec<Row>, String>
+) -> Result<Vec<Row>, EvalError>
 where
     E::Info: EpisodeInfo,
 {
@@ -200,10 +221,7 @@ where
     let mut ai = Vec::new();
     let mut alone = Vec::new();
     let finite = |row: &str, r: RolloutResult, seed: u64| match r.non_finite_step {
-        Some(step) => Err(format!(
-            "{row} ({}): the action is NaN or infinite at step {step} of the evaluation episode with seed {seed}",
-            noise.as_str()
-        )),
+        Some(step) => Err(EvalError::NonFinite { row: row.to_owned(), noise, step, seed }),
         None => Ok(r),
     };
     for k in 0..spec.episodes {
@@ -356,6 +374,6 @@ mod tests {
         assert!(rows.iter().all(|r| r.results.iter().all(|e| e.non_finite_step.is_none())));
         let mut bad = NanAfter(0);
         let e = evaluate(&mut env, &mut agent, Some(&mut bad), "sac", Noise::None, &spec).expect_err("refused");
-        assert_eq!(e, "human-only (none): the action is NaN or infinite at step 2 of the evaluation episode with seed 1000");
+        assert_eq!(e.to_string(), "human-only (none): the action is NaN or infinite at step 2 of the evaluation episode with seed 1000");
     }
 }

@@ -147,7 +147,7 @@ where
     let old = out.join("checkpoint.old");
     let _ = std::fs::remove_dir_all(&tmp);
     std::fs::create_dir_all(&tmp).map_err(|e| ck_err(&tmp, e.to_string()))?;
-    let agent = t.agent.save(&tmp).map_err(|m| ck_err(&tmp, m))?;
+    let agent = t.agent.save(&tmp).map_err(|e| ck_err(&tmp, e.to_string()))?;
     if let Some(TrainHuman::Model(m)) = &t.human {
         m.save_training_state(&tmp.join("human")).map_err(|e| ck_err(&tmp, e.to_string()))?;
     }
@@ -315,10 +315,11 @@ where
     if meta.step > t.cfg.steps {
         return Err(mismatch(format!("the checkpoint is at step {}, beyond --steps {}", meta.step, t.cfg.steps)));
     }
-    t.agent.load(&dir, meta.agent.clone()).map_err(|m| ck_err(&dir, m))?;
+    t.agent.load(&dir, meta.agent.clone()).map_err(|e| ck_err(&dir, e.to_string()))?;
     let replay_path = dir.join("replay.bin");
     let bytes = std::fs::read(&replay_path).map_err(|e| ck_err(&replay_path, e.to_string()))?;
-    t.replay = ReplayBuffer::from_bytes(&bytes, t.replay.dims(), t.cfg.sac.replay_capacity).map_err(|m| ck_err(&replay_path, m))?;
+    t.replay =
+        ReplayBuffer::from_bytes(&bytes, t.replay.dims(), t.cfg.sac.replay_capacity).map_err(|e| ck_err(&replay_path, e.to_string()))?;
     if let Some(TrainHuman::Model(_)) = &t.human {
         let h = HumanModel::load_training_state(&dir.join("human"), &format!("{:016x}", observation_layout_hash()), device)
             .map_err(|e| ck_err(&dir, e.to_string()))?;
@@ -392,7 +393,7 @@ pub fn load_agent(out: &Path, env_fingerprint: &str, device: &burn::tensor::Devi
     let c = &meta.config;
     c.shared.check_trust(c.method).map_err(|e| ck_err(&dir.join("meta.json"), e.to_string()))?;
     let mut agent = Agent::with_method(c.method, meta.obs_dim, meta.act_dim, c.sac.clone(), c.shared.clone(), c.seed, device);
-    agent.load(&dir, meta.agent.clone()).map_err(|m| ck_err(&dir, m))?;
+    agent.load(&dir, meta.agent.clone()).map_err(|e| ck_err(&dir, e.to_string()))?;
     Ok((agent, meta))
 }
 

@@ -15,9 +15,10 @@ use std::path::{Path, PathBuf};
 use std::thread::JoinHandle;
 
 use super::checkpoint::load_agent;
-use super::human::{HumanModel, read_demonstrations};
-use super::trainer::{EvalRecord, RunParts, TrainHuman, Trainer};
+use super::human::{HumanModel, HumanModelError, read_demonstrations};
+use super::trainer::{EvalRecord, RunParts, TrainError, TrainHuman, Trainer};
 use super::{device::training_device, driving_fingerprint};
+use crate::dataset::DatasetError;
 use crate::env::observation_layout_hash;
 use crate::session::codrive::{EpisodePoint, LiveCorrections, LiveEnv, LiveLink};
 
@@ -36,20 +37,47 @@ pub struct CodriveTraining {
     pub driver: String,
 }
 
+/// Why the training thread of a co-driving session did not start or stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum CodriveTrainError {
+    /// The run's checkpoint, or the session's training.
+    #[error(transparent)]
+    Train(#[from] TrainError),
+    /// The run's human model does not load. (Its error is in the
+    /// message, so it is not also the `source`: a chain printed in full
+    /// would say it twice.)
+    #[error("{dir}: {error}")]
+    HumanModel {
+        /// The model's folder.
+        dir: PathBuf,
+        /// Why it does not load.
+        error: HumanModelError,
+    },
+    /// The run's demonstrations do not read.
+    #[error(transparent)]
+    Demonstrations(#[from] DatasetError),
+    /// No thread could be started.
+    #[error("cannot start the training thread: {0}")]
+    Spawn(std::io::Error),
+    /// The thread panicked.
+    #[error("the training thread panicked")]
+    Panicked,
+}
+
 /// Checks that `run` holds a checkpoint the co-driver can start from for
 /// `task`, and returns its method's name.
 ///
 /// # Errors
 /// No checkpoint, or one for another task or observation layout.
-pub fn check_run(run: &Path, task: &crate::sim::Task) -> Result<String, String> {
-    let (_, meta) = load_agent(run, &driving_fingerprint(task), &training_device()).map_err(|e| e.to_string())?;
+pub fn check_run(run: &Path, task: &crate::sim::Task) -> Result<String, CodriveTrainError> {
+    let (_, meta) = load_agent(run, &driving_fingerprint(task), &training_device())?;
     Ok(meta.config.method.to_string())
 }
 
-fn train(t: &CodriveTraining, link: &LiveLink) -> Result<Option<EvalRecord>, String> {
+fn train(t: &CodriveTraining, link: &LiveLink) -> Result<Option<EvalRecord>, CodriveTrainError> {
     let device = training_device();
     let task = std::sync::Arc::clone(link.task());
-    let (agent, meta) = load_agent(&t.run, &driving_fingerprint(&task), &device).map_err(|e| e.to_string())?;
+    let (agent, meta) = load_agent(&t.run, &driving_fingerprint(&task), &device)?;
     let mut cfg = meta.config.clone();
     // Its demonstrations, found from here (see `locate_inputs`).
     super::checkpoint::locate_inputs(&t.run, &mut cfg);
@@ -68,11 +96,11 @@ fn train(t: &CodriveTraining, link: &LiveLink) -> Result<Option<EvalRecord>, Str
     if cfg.method.has_human() {
         let dir = t.run.join("human");
         let model = HumanModel::load(&dir, &format!("{:016x}", observation_layout_hash()), &device)
-            .map_err(|e| format!("{}: {e}", dir.display()))?;
+            .map_err(|error| CodriveTrainError::HumanModel { dir: dir.clone(), error })?;
         parts.human = Some(TrainHuman::Model(Box::new(model)));
         match cfg.demos.as_ref() {
             Some(demos) if demos.join("meta").is_dir() => {
-                let read = read_demonstrations(demos, &[], 0).map_err(|e| e.to_string())?;
+                let read = read_demonstrations(demos, &[], 0)?;
                 // This session's config says what they held as it read them.
                 cfg.demos_version = Some(read.version);
                 parts.demos = read.train;
@@ -86,8 +114,7 @@ fn train(t: &CodriveTraining, link: &LiveLink) -> Result<Option<EvalRecord>, Str
         }
     }
     parts.corrections = Some(Box::new(LiveCorrections::new(link.clone())));
-    let mut trainer = Trainer::new(cfg, LiveEnv::Live(link.clone()), &driving_fingerprint(&task), Some(&t.out), &device, parts)
-        .map_err(|e| e.to_string())?;
+    let mut trainer = Trainer::new(cfg, LiveEnv::Live(link.clone()), &driving_fingerprint(&task), Some(&t.out), &device, parts)?;
     *trainer.agent_mut() = agent;
     trainer.agent_mut().set_update_threads(super::background_update_threads());
     // This thread acts at normal priority, at once; the updates, the human
@@ -95,7 +122,7 @@ fn train(t: &CodriveTraining, link: &LiveLink) -> Result<Option<EvalRecord>, Str
     trainer.update_in_background(true, true);
     let updates_before = trainer.updates_done();
     while trainer.steps_done() < t.steps && !link.stopping() {
-        let r = trainer.step().map_err(|e| e.to_string())?;
+        let r = trainer.step()?;
         let acted = trainer.last_acted().cloned();
         let step = trainer.steps_done();
         if let Ok(mut s) = link.status().lock() {
@@ -124,7 +151,7 @@ fn train(t: &CodriveTraining, link: &LiveLink) -> Result<Option<EvalRecord>, Str
     // A session stopped early has not written its checkpoint yet; one that
     // ran its steps wrote it in its last step.
     if trainer.last_checkpoint() != Some(trainer.steps_done()) {
-        trainer.save_checkpoint().map_err(|e| e.to_string())?;
+        trainer.save_checkpoint()?;
     }
     if let Ok(mut s) = link.status().lock() {
         s.train_updates = trainer.updates_done() - updates_before;
@@ -137,7 +164,7 @@ fn train(t: &CodriveTraining, link: &LiveLink) -> Result<Option<EvalRecord>, Str
 ///
 /// # Errors
 /// When the thread cannot start.
-pub fn spawn(t: CodriveTraining, link: LiveLink) -> Result<JoinHandle<Result<Option<EvalRecord>, String>>, String> {
+pub fn spawn(t: CodriveTraining, link: LiveLink) -> Result<JoinHandle<Result<Option<EvalRecord>, CodriveTrainError>>, CodriveTrainError> {
     std::thread::Builder::new()
         .name("una-codrive-train".into())
         .spawn(move || {
@@ -145,11 +172,11 @@ pub fn spawn(t: CodriveTraining, link: LiveLink) -> Result<JoinHandle<Result<Opt
             if let Ok(mut s) = link.status().lock() {
                 s.train_done = r.is_ok();
                 if let Err(e) = &r {
-                    s.train_error = Some(e.clone());
+                    s.train_error = Some(e.to_string());
                 }
             }
             link.request_stop();
             r
         })
-        .map_err(|e| format!("cannot start the training thread: {e}"))
+        .map_err(CodriveTrainError::Spawn)
 }

@@ -54,16 +54,33 @@ pub fn training_device() -> Device {
     Device::flex().autodiff()
 }
 
+/// Why a `--device` cannot be trained on.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum DeviceError {
+    /// Not a device name.
+    #[error("unknown device '{0}' (this build supports: {DEVICES})")]
+    Unknown(String),
+    /// The adapter's first tensor came out wrong.
+    #[error("device 'wgpu': the adapter computed a wrong test value")]
+    WrongValue,
+    /// The device panicked on its first tensor (no adapter, say).
+    #[error("device 'wgpu' did not start: {0}")]
+    DidNotStart(String),
+    /// This build has no GPU backend.
+    #[error("device 'wgpu' needs a build with the `gpu` feature (cargo build --release --features gpu)")]
+    NoGpuFeature,
+}
+
 /// Parses a `--device` name.
 ///
 /// # Errors
 /// When the name is not a device this build supports, or (`wgpu`) when no
 /// adapter comes up.
-pub fn parse_device(name: &str) -> Result<Device, String> {
+pub fn parse_device(name: &str) -> Result<Device, DeviceError> {
     match name {
         "cpu" | "flex" => Ok(training_device()),
         "wgpu" | "gpu" => gpu_device(),
-        other => Err(format!("unknown device '{other}' (this build supports: {DEVICES})")),
+        other => Err(DeviceError::Unknown(other.to_owned())),
     }
 }
 
@@ -72,7 +89,7 @@ pub fn parse_device(name: &str) -> Result<Device, String> {
 /// device starts lazily and panics where no adapter exists, so a first
 /// tensor is made here, under a quiet panic hook, to turn that into an error.
 #[cfg(feature = "gpu")]
-fn gpu_device() -> Result<Device, String> {
+fn gpu_device() -> Result<Device, DeviceError> {
     let device = Device::wgpu(burn::tensor::DeviceKind::DefaultDevice).autodiff();
     let probe = device.clone();
     let hook = std::panic::take_hook();
@@ -84,7 +101,7 @@ fn gpu_device() -> Result<Device, String> {
     std::panic::set_hook(hook);
     match ok {
         Ok(Some(v)) if v == [2.0, 4.0] => Ok(device),
-        Ok(_) => Err("device 'wgpu': the adapter computed a wrong test value".to_owned()),
+        Ok(_) => Err(DeviceError::WrongValue),
         Err(e) => {
             let why = e
                 .downcast_ref::<String>()
@@ -95,28 +112,28 @@ fn gpu_device() -> Result<Device, String> {
                 .next()
                 .unwrap_or("no adapter")
                 .to_owned();
-            Err(format!("device 'wgpu' did not start: {why}"))
+            Err(DeviceError::DidNotStart(why))
         }
     }
 }
 
 #[cfg(not(feature = "gpu"))]
-fn gpu_device() -> Result<Device, String> {
-    Err("device 'wgpu' needs a build with the `gpu` feature (cargo build --release --features gpu)".to_owned())
+fn gpu_device() -> Result<Device, DeviceError> {
+    Err(DeviceError::NoGpuFeature)
 }
 
 #[cfg(test)]
 mod tests {
     #[test]
     fn an_unknown_device_is_refused_with_the_names_this_build_knows() {
-        let e = super::parse_device("tpu").err().unwrap_or_default();
+        let e = super::parse_device("tpu").err().map(|e| e.to_string()).unwrap_or_default();
         assert!(e.contains("'tpu'") && e.contains(super::DEVICES), "{e}");
     }
 
     #[cfg(not(feature = "gpu"))]
     #[test]
     fn wgpu_without_the_gpu_feature_says_how_to_build_it() {
-        let e = super::parse_device("wgpu").err().unwrap_or_default();
+        let e = super::parse_device("wgpu").err().map(|e| e.to_string()).unwrap_or_default();
         assert!(e.contains("--features gpu"), "{e}");
     }
 }

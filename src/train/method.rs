@@ -47,11 +47,8 @@ impl Method {
     ///
     /// # Errors
     /// When the name is not a method; the message lists them.
-    pub fn parse(name: &str) -> Result<Self, String> {
-        METHODS.into_iter().find(|m| m.as_str() == name).ok_or_else(|| {
-            let names: Vec<&str> = METHODS.iter().map(|m| m.as_str()).collect();
-            format!("unknown method '{name}' (one of {})", names.join(", "))
-        })
+    pub fn parse(name: &str) -> Result<Self, NameError> {
+        METHODS.into_iter().find(|m| m.as_str() == name).ok_or_else(|| NameError::Method(name.to_owned()))
     }
 
     /// Whether the method shares control with a human.
@@ -65,6 +62,22 @@ impl std::fmt::Display for Method {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(self.as_str())
     }
+}
+
+/// A method or estimator name that is not one.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum NameError {
+    /// Not a method; the message lists them.
+    #[error("unknown method '{0}' (one of {names})", names = method_names())]
+    Method(String),
+    /// Not an uncertainty estimator.
+    #[error("unknown uncertainty estimator '{0}' (one of moment, ensemble, double-q, variance-td)")]
+    Uncertainty(String),
+}
+
+/// The methods' names, in the paper's order, comma-separated.
+fn method_names() -> String {
+    METHODS.map(Method::as_str).join(", ")
 }
 
 /// The return-variance estimator (`--uncertainty`, SPEC.md "Critics and the
@@ -88,13 +101,13 @@ impl Uncertainty {
     ///
     /// # Errors
     /// When the name is not an estimator.
-    pub fn parse(name: &str) -> Result<Self, String> {
+    pub fn parse(name: &str) -> Result<Self, NameError> {
         match name {
             "moment" => Ok(Self::Moment),
             "ensemble" => Ok(Self::Ensemble),
             "double-q" => Ok(Self::DoubleQ),
             "variance-td" => Ok(Self::VarianceTd),
-            _ => Err(format!("unknown uncertainty estimator '{name}' (one of moment, ensemble, double-q, variance-td)")),
+            _ => Err(NameError::Uncertainty(name.to_owned())),
         }
     }
 

@@ -36,9 +36,9 @@ mod threads;
 pub mod trainer;
 pub mod trust;
 
-pub use agent::{ActOptions, Acted, Agent, HumanSource};
-pub use method::{METHODS, Method, SharedControlConfig, Uncertainty};
-pub use replay::{Batch, ReplayBuffer};
+pub use agent::{ActOptions, Acted, Agent, AgentFileError, HumanSource};
+pub use method::{METHODS, Method, NameError, SharedControlConfig, Uncertainty};
+pub use replay::{Batch, ReplayBuffer, ReplayFileError};
 pub use sac::{SacConfig, UpdateError, UpdateStats};
 
 /// The fingerprint of the driving task a run trains on: observation layout

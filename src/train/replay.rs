@@ -43,6 +43,49 @@ impl Batch {
     }
 }
 
+/// Why bytes are not a replay buffer this run can take
+/// ([`ReplayBuffer::from_bytes`]; the checkpoint names the file).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum ReplayFileError {
+    /// No replay buffer's magic bytes.
+    #[error("not a replay buffer")]
+    NotAReplayBuffer,
+    /// The header is cut short.
+    #[error("truncated header")]
+    TruncatedHeader,
+    /// A header word is not a size, or the sizes overflow.
+    #[error("bad header")]
+    BadHeader,
+    /// The header's capacity, length and next slot do not agree.
+    #[error("inconsistent header")]
+    InconsistentHeader,
+    /// More transitions than the run keeps.
+    #[error("a capacity of {capacity} transitions, more than the run's replay_capacity {max_capacity}")]
+    Capacity {
+        /// The file's capacity.
+        capacity: usize,
+        /// The run's.
+        max_capacity: usize,
+    },
+    /// Transitions of other widths than the run's.
+    #[error(
+        "transitions of {} state, {} action and {} extra values, where the run's have {}, {} and {}",
+        .found.0, .found.1, .found.2, .expected.0, .expected.1, .expected.2
+    )]
+    Widths {
+        /// The file's `(state, action, extra)` widths.
+        found: (usize, usize, usize),
+        /// The run's.
+        expected: (usize, usize, usize),
+    },
+    /// The data is shorter than the header says.
+    #[error("truncated data")]
+    TruncatedData,
+    /// The data is longer than the header says.
+    #[error("trailing bytes")]
+    TrailingBytes,
+}
+
 /// A ring of `(s, a, r, s', terminated)` plus `extra_dim` optional floats
 /// per step (a method's human action, uncertainty values, …).
 #[derive(Debug, Clone, PartialEq)]
@@ -168,29 +211,26 @@ impl ReplayBuffer {
     /// # Errors
     /// When the bytes are not a replay buffer (or are truncated), or hold
     /// transitions of another width or more than `max_capacity` of them.
-    pub fn from_bytes(bytes: &[u8], dims: (usize, usize, usize), max_capacity: usize) -> Result<Self, String> {
+    pub fn from_bytes(bytes: &[u8], dims: (usize, usize, usize), max_capacity: usize) -> Result<Self, ReplayFileError> {
         let filled_only = match bytes.get(..8) {
             Some(b"UNARPLY3") => true,
             Some(b"UNARPLY2") => false,
-            _ => return Err("not a replay buffer".into()),
+            _ => return Err(ReplayFileError::NotAReplayBuffer),
         };
-        let word = |i: usize| -> Result<usize, String> {
-            let b = bytes.get(8 + 8 * i..16 + 8 * i).ok_or("truncated header")?;
-            let v = u64::from_le_bytes(b.try_into().map_err(|_| "truncated header")?);
-            usize::try_from(v).map_err(|_| "bad header".to_owned())
+        let word = |i: usize| -> Result<usize, ReplayFileError> {
+            let b = bytes.get(8 + 8 * i..16 + 8 * i).ok_or(ReplayFileError::TruncatedHeader)?;
+            let v = u64::from_le_bytes(b.try_into().map_err(|_| ReplayFileError::TruncatedHeader)?);
+            usize::try_from(v).map_err(|_| ReplayFileError::BadHeader)
         };
         let (obs_dim, act_dim, capacity, len, next, extra_dim) = (word(0)?, word(1)?, word(2)?, word(3)?, word(4)?, word(5)?);
         if capacity == 0 || len > capacity || next >= capacity || (len < capacity && next != len) {
-            return Err("inconsistent header".into());
+            return Err(ReplayFileError::InconsistentHeader);
         }
         if capacity > max_capacity {
-            return Err(format!("a capacity of {capacity} transitions, more than the run's replay_capacity {max_capacity}"));
+            return Err(ReplayFileError::Capacity { capacity, max_capacity });
         }
         if (obs_dim, act_dim, extra_dim) != dims {
-            return Err(format!(
-                "transitions of {obs_dim} state, {act_dim} action and {extra_dim} extra values, where the run's have {}, {} and {}",
-                dims.0, dims.1, dims.2
-            ));
+            return Err(ReplayFileError::Widths { found: (obs_dim, act_dim, extra_dim), expected: dims });
         }
         let widths = [obs_dim, act_dim, 1, obs_dim, 1, extra_dim];
         let rows = if filled_only { len } else { capacity };
@@ -199,17 +239,17 @@ impl ReplayBuffer {
         let expected = widths.iter().try_fold(56usize, |at, w| rows.checked_mul(*w)?.checked_mul(4)?.checked_add(at));
         match expected {
             Some(n) if n == bytes.len() => {}
-            Some(n) if n > bytes.len() => return Err("truncated data".into()),
-            Some(_) => return Err("trailing bytes".into()),
-            None => return Err("bad header".into()),
+            Some(n) if n > bytes.len() => return Err(ReplayFileError::TruncatedData),
+            Some(_) => return Err(ReplayFileError::TrailingBytes),
+            None => return Err(ReplayFileError::BadHeader),
         }
         // The widths are the run's and the capacity at most its own, and
         // the length is the header's: the slices below are in the file.
         let mut at = 56;
         let mut arrays = Vec::with_capacity(6);
         for w in widths {
-            let raw = bytes.get(at..at + 4 * rows * w).ok_or("truncated data")?;
-            let mut arr = vec![0.0_f32; capacity.checked_mul(w).ok_or("bad header")?];
+            let raw = bytes.get(at..at + 4 * rows * w).ok_or(ReplayFileError::TruncatedData)?;
+            let mut arr = vec![0.0_f32; capacity.checked_mul(w).ok_or(ReplayFileError::BadHeader)?];
             for (dst, c) in arr.iter_mut().zip(raw.chunks_exact(4)) {
                 *dst = f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
             }
@@ -289,7 +329,7 @@ mod tests {
         part.push_with_extra(&[1.0; 3], &[0.5, 0.5], 1.0, &[1.0; 3], false, &[0.0, 0.0]);
         let mut bytes = part.to_bytes();
         bytes[24..32].copy_from_slice(&(1u64 << 40).to_le_bytes());
-        let e = ReplayBuffer::from_bytes(&bytes, dims, 100_000).expect_err("refused");
+        let e = ReplayBuffer::from_bytes(&bytes, dims, 100_000).expect_err("refused").to_string();
         assert!(e.contains("a capacity of 1099511627776 transitions, more than the run's replay_capacity 100000"), "{e}");
         assert!(ReplayBuffer::from_bytes(&part.to_bytes(), dims, 5).is_ok());
         assert!(ReplayBuffer::from_bytes(&part.to_bytes(), dims, 4).is_err());
@@ -297,7 +337,7 @@ mod tests {
         // its length matches its header, but not the run's widths.
         let mut wide = ReplayBuffer::with_extra(3, 2, 2, 5).to_bytes();
         wide[8..16].copy_from_slice(&(1u64 << 40).to_le_bytes());
-        let e = ReplayBuffer::from_bytes(&wide, dims, 100_000).expect_err("refused");
+        let e = ReplayBuffer::from_bytes(&wide, dims, 100_000).expect_err("refused").to_string();
         assert!(e.contains("transitions of 1099511627776 state, 2 action and 2 extra values, where the run's have 3, 2 and 2"), "{e}");
     }
 

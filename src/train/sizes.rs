@@ -38,20 +38,51 @@ pub fn gib(bytes: f64) -> f64 {
 ///
 /// # Errors
 /// The first size of 0, or sizes that cannot fit in `total` bytes.
-pub fn check_saved_sizes(hidden: usize, batch: usize, components: usize, replay_capacity: usize, total: Option<u64>) -> Result<(), String> {
+pub fn check_saved_sizes(
+    hidden: usize,
+    batch: usize,
+    components: usize,
+    replay_capacity: usize,
+    total: Option<u64>,
+) -> Result<(), SizeError> {
     for (name, v) in [("hidden", hidden), ("batch_size", batch), ("components", components), ("replay_capacity", replay_capacity)] {
         if v == 0 {
-            return Err(format!("{name} = 0: it must be at least 1"));
+            return Err(SizeError::Zero(name));
         }
     }
     match over_memory(hidden, batch, components, replay_capacity, total) {
-        Some((floor, t)) => Err(format!(
-            "hidden {hidden}, batch_size {batch}, components {components}, replay_capacity {replay_capacity}: the networks need at least {:.0} GiB, more than this machine's {:.0} GiB of memory",
-            gib(floor),
-            gib(t)
-        )),
+        Some((floor, t)) => {
+            Err(SizeError::OverMemory { hidden, batch, components, replay_capacity, floor_gib: gib(floor), total_gib: gib(t) })
+        }
         None => Ok(()),
     }
+}
+
+/// Sizes read from a file that cannot be trained with
+/// ([`check_saved_sizes`]).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SizeError {
+    /// A size is 0.
+    #[error("{0} = 0: it must be at least 1")]
+    Zero(&'static str),
+    /// The networks would not fit in the machine's memory.
+    #[error(
+        "hidden {hidden}, batch_size {batch}, components {components}, replay_capacity {replay_capacity}: the networks need at least {floor_gib:.0} GiB, more than this machine's {total_gib:.0} GiB of memory"
+    )]
+    OverMemory {
+        /// Hidden width.
+        hidden: usize,
+        /// Batch size.
+        batch: usize,
+        /// Mixture components.
+        components: usize,
+        /// Replay capacity.
+        replay_capacity: usize,
+        /// The networks' memory floor, GiB.
+        floor_gib: f64,
+        /// The machine's memory, GiB.
+        total_gib: f64,
+    },
 }
 
 /// `(floor, total)` in bytes where these sizes' [`memory_floor_bytes`] is
@@ -75,12 +106,12 @@ mod tests {
         for (sizes, name) in
             [((0, 1, 1, 1), "hidden"), ((1, 0, 1, 1), "batch_size"), ((1, 1, 0, 1), "components"), ((1, 1, 1, 0), "replay_capacity")]
         {
-            let e = check_saved_sizes(sizes.0, sizes.1, sizes.2, sizes.3, gib24).expect_err(name);
+            let e = check_saved_sizes(sizes.0, sizes.1, sizes.2, sizes.3, gib24).expect_err(name).to_string();
             assert_eq!(e, format!("{name} = 0: it must be at least 1"));
         }
-        let e = check_saved_sizes(1 << 20, 256, 1, 1, gib24).expect_err("huge");
+        let e = check_saved_sizes(1 << 20, 256, 1, 1, gib24).expect_err("huge").to_string();
         assert!(e.contains("hidden 1048576") && e.contains("more than this machine's 24 GiB"), "{e}");
-        let e = check_saved_sizes(16, 16, 1, 1 << 40, gib24).expect_err("a replay of 2^40 transitions");
+        let e = check_saved_sizes(16, 16, 1, 1 << 40, gib24).expect_err("a replay of 2^40 transitions").to_string();
         assert!(e.contains("replay_capacity 1099511627776"), "{e}");
         // Where the machine does not say, only zeros are refused.
         assert!(check_saved_sizes(1 << 20, 256, 1, 1, None).is_ok());

@@ -133,6 +133,27 @@ impl Default for Acted {
     }
 }
 
+/// Why [`Agent::save`] or [`Agent::load`] failed, naming the file.
+#[derive(Debug, thiserror::Error)]
+pub enum AgentFileError {
+    /// A file could not be written or read, or does not fit the networks.
+    #[error("{path}: {message}")]
+    File {
+        /// The file.
+        path: std::path::PathBuf,
+        /// burn's message.
+        message: String,
+    },
+    /// A network's file holds NaN or infinite values.
+    #[error("{path}: holds {count} NaN or infinite parameter value(s)")]
+    NonFinite {
+        /// The file.
+        path: std::path::PathBuf,
+        /// How many values.
+        count: usize,
+    },
+}
+
 /// The agent's state besides its networks and optimisers.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct AgentState {
@@ -601,8 +622,8 @@ impl Agent {
     ///
     /// # Errors
     /// When a file cannot be written.
-    pub fn save(&self, dir: &std::path::Path) -> Result<AgentState, String> {
-        let err = |what: &str, e: &dyn std::fmt::Display| format!("{}: {e}", dir.join(what).display());
+    pub fn save(&self, dir: &std::path::Path) -> Result<AgentState, AgentFileError> {
+        let err = |what: &str, e: &dyn std::fmt::Display| AgentFileError::File { path: dir.join(what), message: e.to_string() };
         self.actor.clone().save_file(dir.join("actor.bpk")).map_err(|e| err("actor.bpk", &e))?;
         self.critic.clone().save_file(dir.join("critic.bpk")).map_err(|e| err("critic.bpk", &e))?;
         self.critic_target.clone().save_file(dir.join("critic_target.bpk")).map_err(|e| err("critic_target.bpk", &e))?;
@@ -629,8 +650,8 @@ impl Agent {
     ///
     /// # Errors
     /// When a file is missing or does not fit the networks.
-    pub fn load(&mut self, dir: &std::path::Path, state: AgentState) -> Result<(), String> {
-        let err = |what: &str, e: &dyn std::fmt::Display| format!("{}: {e}", dir.join(what).display());
+    pub fn load(&mut self, dir: &std::path::Path, state: AgentState) -> Result<(), AgentFileError> {
+        let err = |what: &str, e: &dyn std::fmt::Display| AgentFileError::File { path: dir.join(what), message: e.to_string() };
         self.actor = self.actor.clone().try_load_file(dir.join("actor.bpk")).map_err(|e| err("actor.bpk", &e))?;
         self.critic = self.critic.clone().try_load_file(dir.join("critic.bpk")).map_err(|e| err("critic.bpk", &e))?;
         self.critic_target =
@@ -650,7 +671,7 @@ impl Agent {
         self.temperature_opt = adam.init().load(dir.join("temperature_opt.bpk")).map_err(|e| err("temperature_opt.bpk", &e))?;
         self.variance_opt = adam.init().load(dir.join("variance_opt.bpk")).map_err(|e| err("variance_opt.bpk", &e))?;
         let finite =
-            |what: &str, n: usize| if n == 0 { Ok(()) } else { Err(err(what, &format!("holds {n} NaN or infinite parameter value(s)"))) };
+            |what: &str, count: usize| if count == 0 { Ok(()) } else { Err(AgentFileError::NonFinite { path: dir.join(what), count }) };
         finite("actor.bpk", non_finite_parameters(&self.actor))?;
         finite("critic.bpk", non_finite_parameters(&self.critic))?;
         finite("critic_target.bpk", non_finite_parameters(&self.critic_target))?;

@@ -240,7 +240,7 @@ fn a_checkpoint_whose_network_holds_nan_is_refused_naming_the_file() {
     let poisoned = agent.critic.clone().map(&mut Poison);
     assert_eq!(non_finite_parameters(&poisoned), poisoned.num_params());
     poisoned.save_file(dir.path().join("critic.bpk")).expect("save");
-    let e = Agent::new(4, 2, cfg, 1, &device).load(dir.path(), state).expect_err("refused");
+    let e = Agent::new(4, 2, cfg, 1, &device).load(dir.path(), state).expect_err("refused").to_string();
     assert!(e.contains("critic.bpk") && e.contains("NaN"), "{e}");
 }
 
@@ -262,7 +262,8 @@ fn a_checkpoint_from_before_the_second_critics_optimiser_still_loads() {
     let missing = tempfile::tempdir().expect("temp dir");
     let e = Agent::new(4, 2, SacConfig { hidden: 16, ..SacConfig::default() }, 1, &device)
         .load(missing.path(), agent.save(dir.path()).expect("save"))
-        .expect_err("an empty folder is refused");
+        .expect_err("an empty folder is refused")
+        .to_string();
     assert!(e.contains("actor.bpk"), "{e}");
 }
 

@@ -78,16 +78,17 @@ const NEXT_WEIGHTS: &str = "model.next.bpk";
 /// Finishes a save of a model in `dir` that a crash cut short after its
 /// commit: where `meta.json`'s CRC-32 is `model.next.bpk`'s, that file is
 /// renamed over `model.bpk`. Nothing to do otherwise.
-fn finish_save(dir: &Path) -> Result<(), String> {
+fn finish_save(dir: &Path) -> Result<(), HumanModelError> {
     let next = dir.join(NEXT_WEIGHTS);
+    let err = |e: &dyn std::fmt::Display| HumanModelError::File { path: next.clone(), message: e.to_string() };
     let Ok(weights) = std::fs::read(&next) else { return Ok(()) };
     let crc = crate::config::read_text_file(&dir.join("meta.json"))
         .ok()
         .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
         .and_then(|m| m["model_crc32"].as_u64());
     if crc == Some(u64::from(crc32fast::hash(&weights))) {
-        std::fs::rename(&next, dir.join("model.bpk")).map_err(|e| e.to_string())?;
-        crate::dataset::store::sync_dir(dir).map_err(|e| e.to_string())?;
+        std::fs::rename(&next, dir.join("model.bpk")).map_err(|e| err(&e))?;
+        crate::dataset::store::sync_dir(dir).map_err(|e| err(&e))?;
     }
     Ok(())
 }
@@ -378,7 +379,7 @@ impl HumanModel {
         let (model, next) = (dir.join("model.bpk"), dir.join(NEXT_WEIGHTS));
         // An earlier save cut short after its commit is finished first:
         // its weights are the model until this one's commit.
-        finish_save(dir).map_err(|m| err(&next, m))?;
+        finish_save(dir)?;
         self.net.clone().save_file(&next).map_err(|e| err(&next, e.to_string()))?;
         let weights = std::fs::read(&next).map_err(|e| err(&next, e.to_string()))?;
         std::fs::File::open(&next).and_then(|f| f.sync_all()).map_err(|e| err(&next, e.to_string()))?;
