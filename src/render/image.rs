@@ -41,15 +41,15 @@ impl Image {
     ///
     /// # Errors
     /// When the encoder fails.
-    pub fn to_png(&self) -> Result<Vec<u8>, String> {
+    pub fn to_png(&self) -> Result<Vec<u8>, png::EncodingError> {
         let mut out = Vec::new();
         let mut encoder = png::Encoder::new(&mut out, self.width, self.height);
         encoder.set_color(png::ColorType::Rgba);
         encoder.set_depth(png::BitDepth::Eight);
         encoder.set_source_srgb(png::SrgbRenderingIntent::Perceptual);
-        let mut writer = encoder.write_header().map_err(|e| e.to_string())?;
-        writer.write_image_data(&self.rgba).map_err(|e| e.to_string())?;
-        writer.finish().map_err(|e| e.to_string())?;
+        let mut writer = encoder.write_header()?;
+        writer.write_image_data(&self.rgba)?;
+        writer.finish()?;
         Ok(out)
     }
 
@@ -59,7 +59,7 @@ impl Image {
     /// [`RenderError::Png`] naming the path.
     pub fn save_png(&self, path: &Path) -> Result<(), RenderError> {
         let fail = |message: String| RenderError::Png { path: path.to_path_buf(), message };
-        let bytes = self.to_png().map_err(fail)?;
+        let bytes = self.to_png().map_err(|e| fail(e.to_string()))?;
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir).map_err(|e| fail(e.to_string()))?;
         }
