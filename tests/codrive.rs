@@ -169,7 +169,7 @@ fn a_write_that_fails_ends_the_session_saying_what_is_safe() {
     for _ in 0..steps {
         env.step(&[0.0, 0.4]);
     }
-    let e = session.stop().expect_err("the write failed");
+    let e = session.stop().expect_err("the write failed").to_string();
     assert!(e.contains("chunk-000") && e.contains("recording stopped: 0 episodes saved into"), "{e}");
     assert!(e.contains("the one episode begun after them is recovered from its journal"), "{e}");
     std::fs::remove_file(corrections.join("data/chunk-000")).unwrap();

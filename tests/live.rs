@@ -183,10 +183,10 @@ fn bad_input_gives_errors_and_keeps_what_was_recorded() {
     // A dataset path that is a file.
     let file = dir.path().join("not-a-folder");
     std::fs::write(&file, "x").unwrap();
-    let e = LiveSession::start(config(&task, &file, 1), scripted(Vec::new())).expect_err("refused");
+    let e = LiveSession::start(config(&task, &file, 1), scripted(Vec::new())).expect_err("refused").to_string();
     assert!(e.contains("not-a-folder"), "{e}");
     // No episodes to record.
-    let e = LiveSession::start(config(&task, &dir.path().join("d0"), 0), scripted(Vec::new())).expect_err("refused");
+    let e = LiveSession::start(config(&task, &dir.path().join("d0"), 0), scripted(Vec::new())).expect_err("refused").to_string();
     assert!(e.contains("--episodes"), "{e}");
     // An input device that cannot be opened: a clear error, the dataset intact.
     let data = dir.path().join("demos");
@@ -195,7 +195,7 @@ fn bad_input_gives_errors_and_keeps_what_was_recorded() {
         scripted(vec![TimedEvent { t_s: 0.5, event: RawEvent::Button { code: 0x123, pressed: true } }]),
     );
     assert_eq!(ok.saved, vec![0]);
-    let failing: InputFactory = Box::new(|| Err("no wheel or gamepad is connected".to_owned()));
+    let failing: InputFactory = Box::new(|| Err("no wheel or gamepad is connected".into()));
     let s = LiveSession::start(config(&task, &data, 1), failing).expect("the dataset opens");
     while !s.is_finished() {
         std::thread::sleep(Duration::from_millis(5));
@@ -215,7 +215,7 @@ fn bad_input_gives_errors_and_keeps_what_was_recorded() {
     while !s.is_finished() {
         std::thread::sleep(Duration::from_millis(5));
     }
-    let e = s.stop().expect_err("the write failed");
+    let e = s.stop().expect_err("the write failed").to_string();
     assert!(e.contains("chunk-000") && e.contains("recording stopped: 0 episodes saved into"), "{e}");
     assert!(e.contains("recovered from") && e.contains("journal"), "{e}");
     std::fs::remove_file(blocked.join("data/chunk-000")).unwrap();

@@ -221,7 +221,7 @@ impl CodriveApp {
         }
         match saved {
             Ok(s) => r.saved = s,
-            Err(e) => r.error = r.error.take().or(Some(e)),
+            Err(e) => r.error = r.error.take().or(Some(e.to_string())),
         }
         r.screenshot_saved = self.shot_saved.load(Ordering::SeqCst);
         if let Some(e) = self.shot_error.lock().ok().and_then(|g| g.clone()) {

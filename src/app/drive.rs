@@ -10,6 +10,7 @@ use std::time::Instant;
 
 use eframe::egui_wgpu;
 
+use super::AppError;
 use super::home::{DriverRoster, HomeAction, HomeState, home_ui};
 use super::hud::{HudData, PANEL_OPAQUE_COLOUR, hud_ui};
 use super::inputs::{InputSpec, factory};
@@ -130,7 +131,7 @@ impl DriveApp {
     ///
     /// # Errors
     /// When the session cannot start (bad scenario, dataset, input).
-    pub fn new(opts: DriveOptions, rs: &egui_wgpu::RenderState, result: Arc<Mutex<DriveResult>>) -> Result<Self, String> {
+    pub fn new(opts: DriveOptions, rs: &egui_wgpu::RenderState, result: Arc<Mutex<DriveResult>>) -> Result<Self, AppError> {
         let scenarios = opts.assets.names("scenarios");
         let mut inputs = vec![InputSpec::Keyboard, InputSpec::Wheel(None)];
         if !inputs.contains(&opts.input) {
@@ -167,8 +168,8 @@ impl DriveApp {
         Ok(app)
     }
 
-    fn start(&mut self, rs: &egui_wgpu::RenderState, h: &HomeState) -> Result<(), String> {
-        let task = self.opts.assets.task(&h.scenario).map_err(|e| e.to_string())?;
+    fn start(&mut self, rs: &egui_wgpu::RenderState, h: &HomeState) -> Result<(), AppError> {
+        let task = self.opts.assets.task(&h.scenario)?;
         let spec = h.inputs.get(h.input).cloned().unwrap_or(InputSpec::Keyboard);
         let input = factory(&spec, self.opts.assets.root(), &self.keyboard)?;
         let cfg = LiveConfig {
@@ -215,7 +216,7 @@ impl DriveApp {
                 self.screen = Screen::Done(text);
             }
             Err(e) => {
-                res.error = Some(e.clone());
+                res.error = Some(e.to_string());
                 self.screen = Screen::Done(format!("error: {e}"));
             }
         }
@@ -320,7 +321,7 @@ impl eframe::App for DriveApp {
                             && let Err(e) = self.start(rs, &h)
                             && let Screen::Home(home) = &mut self.screen
                         {
-                            home.error = Some(e);
+                            home.error = Some(e.to_string());
                         }
                     }
                     Some(HomeAction::SaveRoster) => {

@@ -11,6 +11,23 @@ use serde::{Deserialize, Serialize};
 use super::inputs::InputSpec;
 use crate::dataset::Store;
 
+/// Why the roster was not saved.
+#[derive(Debug, thiserror::Error)]
+pub enum RosterError {
+    /// Neither `XDG_CONFIG_HOME` nor `HOME` says where to.
+    #[error("no config directory (set HOME or XDG_CONFIG_HOME)")]
+    NoConfigDir,
+    /// The roster saved before could not be read ([`DriverRoster::unreadable`]).
+    #[error("{0} (the file is kept as it is: fix or remove it to save new drivers)")]
+    Unreadable(String),
+    /// The roster does not serialise.
+    #[error(transparent)]
+    Toml(#[from] toml::ser::Error),
+    /// The file could not be written.
+    #[error(transparent)]
+    Write(#[from] crate::dataset::DatasetError),
+}
+
 /// The named drivers of a study.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct DriverRoster {
@@ -73,8 +90,8 @@ impl DriverRoster {
     ///
     /// # Errors
     /// When there is no config directory or it cannot be written.
-    pub fn save(&self) -> Result<(), String> {
-        self.save_to(&Self::path().ok_or("no config directory (set HOME or XDG_CONFIG_HOME)")?)
+    pub fn save(&self) -> Result<(), RosterError> {
+        self.save_to(&Self::path().ok_or(RosterError::NoConfigDir)?)
     }
 
     /// Saves the roster into `path`, atomically (a temporary file renamed).
@@ -82,12 +99,12 @@ impl DriverRoster {
     /// # Errors
     /// When the file cannot be written, or the roster saved there before
     /// could not be read (it is kept as it is).
-    pub fn save_to(&self, path: &Path) -> Result<(), String> {
+    pub fn save_to(&self, path: &Path) -> Result<(), RosterError> {
         if let Some(why) = &self.unreadable {
-            return Err(format!("{why} (the file is kept as it is: fix or remove it to save new drivers)"));
+            return Err(RosterError::Unreadable(why.clone()));
         }
-        let text = toml::to_string(self).map_err(|e| e.to_string())?;
-        crate::dataset::store::write_atomic(path, text.as_bytes()).map_err(|e| e.to_string())
+        let text = toml::to_string(self)?;
+        Ok(crate::dataset::store::write_atomic(path, text.as_bytes())?)
     }
 }
 
@@ -232,7 +249,7 @@ mod tests {
         let why = r.unreadable.clone().expect("unreadable");
         assert!(why.starts_with(&format!("{}:1:", path.display())) && why.contains("unclosed array"), "{why}");
         assert!(r.drivers.is_empty() && r.add("carla"));
-        let e = r.save_to(&path).expect_err("refused");
+        let e = r.save_to(&path).expect_err("refused").to_string();
         assert!(e.contains("kept as it is") && e.contains("drivers.toml"), "{e}");
         assert_eq!(std::fs::read_to_string(&path).expect("read"), bad);
         assert!(!path.with_extension("toml.tmp").exists());

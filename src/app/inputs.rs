@@ -7,13 +7,47 @@
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 
-use crate::input::gilrs_backend::{DeviceInfo, Devices, GilrsDevice};
+use crate::config::ConfigError;
+use crate::input::gilrs_backend::{DeviceInfo, Devices, GilrsDevice, GilrsError};
 use crate::input::keyboard::{KeyboardInput, KeyboardShared};
 use crate::input::profile::{Profiles, WheelProfile, find_profile};
-use crate::input::script::ScriptedDevice;
+use crate::input::script::{ScriptError, ScriptedDevice};
 use crate::input::wheel_driver::DriverState;
 use crate::input::{DeviceInput, InputSource};
-use crate::session::live::InputFactory;
+use crate::session::live::{InputFactory, InputFactoryError};
+
+/// An input that is not `keyboard`, `wheel[:PROFILE]` or
+/// `script:FILE[:PROFILE]`.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown input '{0}' (keyboard, wheel[:PROFILE] or script:FILE[:PROFILE])")]
+pub struct UnknownInput(pub String);
+
+/// Why an input source could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum InputError {
+    /// A profile does not load.
+    #[error(transparent)]
+    Profile(#[from] ConfigError),
+    /// The script does not read.
+    #[error(transparent)]
+    Script(#[from] ScriptError),
+    /// gilrs could not start.
+    #[error(transparent)]
+    Devices(#[from] GilrsError),
+    /// A profile file among those `--input wheel` picks from does not load.
+    #[error("wheel profile {first}{}: fix it, remove it, or name a profile with --input wheel:NAME", and_more(.others))]
+    Broken {
+        /// The first, with where and what is wrong.
+        first: String,
+        /// How many more.
+        others: usize,
+    },
+}
+
+/// ` (and N more)`, or nothing for none.
+fn and_more(others: &usize) -> String {
+    if *others == 0 { String::new() } else { format!(" (and {others} more)") }
+}
 
 /// An input source as the command line or the home screen names it.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -30,8 +64,8 @@ impl InputSpec {
     /// Parses `keyboard`, `wheel[:PROFILE]` or `script:FILE[:PROFILE]`.
     ///
     /// # Errors
-    /// Anything else.
-    pub fn parse(s: &str) -> Result<Self, String> {
+    /// [`UnknownInput`] for anything else.
+    pub fn parse(s: &str) -> Result<Self, UnknownInput> {
         let (kind, rest) = s.split_once(':').map_or((s, None), |(k, r)| (k, Some(r)));
         match (kind, rest) {
             ("keyboard", None) => Ok(Self::Keyboard),
@@ -44,7 +78,7 @@ impl InputSpec {
                 };
                 Ok(Self::Script(PathBuf::from(file), profile.to_owned()))
             }
-            _ => Err(format!("unknown input '{s}' (keyboard, wheel[:PROFILE] or script:FILE[:PROFILE])")),
+            _ => Err(UnknownInput(s.to_owned())),
         }
     }
 
@@ -72,16 +106,16 @@ pub fn profile_for(
     profiles: &Profiles,
     named: Option<&str>,
     device: Option<&DeviceInfo>,
-) -> Result<(WheelProfile, Option<String>), String> {
+) -> Result<(WheelProfile, Option<String>), InputError> {
     if let Some(n) = named {
-        return find_profile(assets_dir, n).map(|(_, p)| (p, None)).map_err(|e| e.to_string());
+        return Ok((find_profile(assets_dir, n)?.1, None));
     }
     if let Some(d) = device
         && let Some((_, p)) = profiles.matching(d.vendor_id, d.product_id, &d.name)
     {
         return Ok((p.clone(), None));
     }
-    let mut fallback = find_profile(assets_dir, "gamepad").map(|(_, p)| p).map_err(|e| e.to_string())?;
+    let mut fallback = find_profile(assets_dir, "gamepad")?.1;
     if let Some(d) = device {
         fallback = fallback.with_device_ranges(&d.axes);
     }
@@ -121,30 +155,30 @@ pub fn pick_device<'a>(profiles: &Profiles, list: &'a [DeviceInfo]) -> Option<&'
 ///
 /// # Errors
 /// A missing or malformed script or profile.
-pub fn factory(spec: &InputSpec, assets_dir: &Path, keyboard: &Arc<Mutex<KeyboardShared>>) -> Result<InputFactory, String> {
+pub fn factory(spec: &InputSpec, assets_dir: &Path, keyboard: &Arc<Mutex<KeyboardShared>>) -> Result<InputFactory, InputError> {
     match spec {
         InputSpec::Keyboard => {
             let shared = Arc::clone(keyboard);
             Ok(Box::new(move || Ok(Box::new(KeyboardInput::new(shared)) as Box<dyn InputSource>)))
         }
         InputSpec::Script(file, profile) => {
-            let device = ScriptedDevice::open(file).map_err(|e| e.to_string())?;
-            let (_, profile) = find_profile(assets_dir, profile).map_err(|e| e.to_string())?;
+            let device = ScriptedDevice::open(file)?;
+            let (_, profile) = find_profile(assets_dir, profile)?;
             Ok(Box::new(move || Ok(Box::new(DeviceInput::new(device, profile)) as Box<dyn InputSource>)))
         }
         InputSpec::Wheel(named) => {
             let named = named.clone();
             let dir = assets_dir.to_owned();
             let profiles = usable_profiles(assets_dir, named.as_deref())?;
-            Ok(Box::new(move || {
-                let devices = Devices::open().map_err(|e| e.to_string())?;
+            Ok(Box::new(move || -> Result<Box<dyn InputSource>, InputFactoryError> {
+                let devices = Devices::open()?;
                 let list = devices.list();
                 let first = pick_device(&profiles, &list).cloned();
                 let (profile, notice) = profile_for(&dir, &profiles, named.as_deref(), first.as_ref())?;
                 if let Some(n) = notice {
                     eprintln!("note: {n}");
                 }
-                let device = GilrsDevice::open(devices, profile.device.clone()).map_err(|e| e.to_string())?;
+                let device = GilrsDevice::open(devices, profile.device.clone())?;
                 let (device, profile) = with_driver_state(device, profile, Path::new("/sys"));
                 Ok(Box::new(DeviceInput::new(device, profile)) as Box<dyn InputSource>)
             }))
@@ -175,14 +209,18 @@ fn with_driver_state(mut device: GilrsDevice, profile: WheelProfile, sys_root: &
 ///
 /// # Errors
 /// As [`factory`].
-pub fn check(spec: &InputSpec, assets_dir: &Path) -> Result<(), String> {
+pub fn check(spec: &InputSpec, assets_dir: &Path) -> Result<(), InputError> {
     match spec {
         InputSpec::Keyboard => Ok(()),
         InputSpec::Script(file, profile) => {
-            ScriptedDevice::open(file).map_err(|e| e.to_string())?;
-            find_profile(assets_dir, profile).map(|_| ()).map_err(|e| e.to_string())
+            ScriptedDevice::open(file)?;
+            find_profile(assets_dir, profile)?;
+            Ok(())
         }
-        InputSpec::Wheel(Some(named)) => find_profile(assets_dir, named).map(|_| ()).map_err(|e| e.to_string()),
+        InputSpec::Wheel(Some(named)) => {
+            find_profile(assets_dir, named)?;
+            Ok(())
+        }
         InputSpec::Wheel(None) => usable_profiles(assets_dir, None).map(|_| ()),
     }
 }
@@ -193,7 +231,7 @@ pub fn check(spec: &InputSpec, assets_dir: &Path) -> Result<(), String> {
 ///
 /// # Errors
 /// As [`all_usable`].
-fn usable_profiles(assets_dir: &Path, named: Option<&str>) -> Result<Profiles, String> {
+fn usable_profiles(assets_dir: &Path, named: Option<&str>) -> Result<Profiles, InputError> {
     let profiles = Profiles::load(assets_dir);
     if named.is_some() { Ok(profiles) } else { all_usable(profiles) }
 }
@@ -203,13 +241,10 @@ fn usable_profiles(assets_dir: &Path, named: Option<&str>) -> Result<Profiles, S
 /// # Errors
 /// The first profile file that does not load (where and what), and how
 /// many more.
-fn all_usable(profiles: Profiles) -> Result<Profiles, String> {
+fn all_usable(profiles: Profiles) -> Result<Profiles, InputError> {
     match profiles.broken() {
         [] => Ok(profiles),
-        [first, rest @ ..] => {
-            let more = if rest.is_empty() { String::new() } else { format!(" (and {} more)", rest.len()) };
-            Err(format!("wheel profile {first}{more}: fix it, remove it, or name a profile with --input wheel:NAME"))
-        }
+        [first, rest @ ..] => Err(InputError::Broken { first: first.clone(), others: rest.len() }),
     }
 }
 
@@ -265,7 +300,7 @@ mod tests {
         let profiles = Profiles::load_in(Some(user.path()), &assets);
         // The broken calibration is named, with where it breaks …
         assert_eq!(profiles.broken().len(), 1);
-        let e = all_usable(profiles.clone()).expect_err("a broken profile is an error");
+        let e = all_usable(profiles.clone()).expect_err("a broken profile is an error").to_string();
         assert!(e.starts_with(&format!("wheel profile {}:2:", broken.display())) && e.contains("--input wheel:NAME"), "{e}");
         assert!(!e.contains('\n'), "one line: {e}");
         // … while the presets still load (the preset would have read the wheel).
@@ -285,7 +320,7 @@ mod tests {
         assert_eq!(InputSpec::parse("wheel:g920"), Ok(InputSpec::Wheel(Some("g920".into()))));
         assert_eq!(InputSpec::parse("script:a/b.csv"), Ok(InputSpec::Script("a/b.csv".into(), "g29".into())));
         assert_eq!(InputSpec::parse("script:a/b.csv:t300rs"), Ok(InputSpec::Script("a/b.csv".into(), "t300rs".into())));
-        assert!(InputSpec::parse("mouse").unwrap_err().contains("unknown input 'mouse'"));
+        assert!(InputSpec::parse("mouse").unwrap_err().to_string().contains("unknown input 'mouse'"));
         assert!(InputSpec::parse("script:").is_err());
     }
 }

@@ -25,7 +25,44 @@ use std::sync::{Arc, Mutex};
 use eframe::egui_wgpu;
 use serde::Serialize;
 
+use crate::config::ConfigError;
 use crate::render::gpu::{ADAPTER_ENV, pick_adapter};
+use crate::session::SessionError;
+
+/// Why a window did not open, or its session did not start.
+#[derive(Debug, thiserror::Error)]
+pub enum AppError {
+    /// No display to open a window on.
+    #[error(
+        "una {command}: no display to open a window on (DISPLAY is not set): run it in a desktop session or under `xvfb-run`{headless}"
+    )]
+    NoDisplay {
+        /// The window's subcommand.
+        command: String,
+        /// Its headless counterpart, as `, or …`, where it has one.
+        headless: &'static str,
+    },
+    /// The window failed (no graphics adapter, say). (Its error is in the
+    /// message, so it is not also the `source`: a chain printed in full
+    /// would say it twice.)
+    #[error("the window failed: {0}")]
+    Window(eframe::Error),
+    /// The window was made without the wgpu renderer.
+    #[error("the window has no wgpu renderer")]
+    NoRenderer,
+    /// A screenshot could not be written (as the window noted it).
+    #[error("{0}")]
+    Screenshot(String),
+    /// The scenario does not load.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// The input source does not.
+    #[error(transparent)]
+    Input(#[from] inputs::InputError),
+    /// The session could not start.
+    #[error(transparent)]
+    Session(#[from] SessionError),
+}
 
 /// The driving keys held: arrows or WASD, `T` for takeover.
 #[must_use]
@@ -48,7 +85,7 @@ pub fn driving_keys(i: &egui::InputState) -> crate::input::keyboard::Keys {
 ///
 /// # Errors
 /// When neither `DISPLAY` nor `WAYLAND_DISPLAY` is set.
-pub fn check_display(command: &str) -> Result<(), String> {
+pub fn check_display(command: &str) -> Result<(), AppError> {
     let set = |v: &str| std::env::var_os(v).is_some_and(|x| !x.is_empty());
     if set("DISPLAY") || set("WAYLAND_DISPLAY") {
         return Ok(());
@@ -59,9 +96,7 @@ pub fn check_display(command: &str) -> Result<(), String> {
         "replay" => ", or a frame as a PNG with `una render --dataset`",
         _ => "",
     };
-    Err(format!(
-        "una {command}: no display to open a window on (DISPLAY is not set): run it in a desktop session or under `xvfb-run`{headless}"
-    ))
+    Err(AppError::NoDisplay { command: command.to_owned(), headless })
 }
 
 /// Window options: the wgpu renderer on Vulkan or GL, the adapter picked as
@@ -132,7 +167,7 @@ impl Drop for StopWaker {
 
 /// Runs the window `make` creates until it closes, with a [`StopWaker`]
 /// on `stop` meanwhile.
-fn run_window(title: &str, size: [f32; 2], stop: &Arc<AtomicBool>, make: eframe::AppCreator<'_>) -> Result<(), String> {
+fn run_window(title: &str, size: [f32; 2], stop: &Arc<AtomicBool>, make: eframe::AppCreator<'_>) -> Result<(), AppError> {
     let mut waker = None;
     let slot = &mut waker;
     eframe::run_native(
@@ -143,14 +178,14 @@ fn run_window(title: &str, size: [f32; 2], stop: &Arc<AtomicBool>, make: eframe:
             make(cc)
         }),
     )
-    .map_err(|e| format!("the window failed: {e}"))
+    .map_err(AppError::Window)
 }
 
 /// Runs `una drive` until its window closes.
 ///
 /// # Errors
 /// No display, no graphics adapter, or a session that could not start.
-pub fn run_drive(opts: drive::DriveOptions, size: [f32; 2]) -> Result<drive::DriveResult, String> {
+pub fn run_drive(opts: drive::DriveOptions, size: [f32; 2]) -> Result<drive::DriveResult, AppError> {
     check_display("drive")?;
     let result = Arc::new(Mutex::new(drive::DriveResult::default()));
     let r2 = Arc::clone(&result);
@@ -160,7 +195,7 @@ pub fn run_drive(opts: drive::DriveOptions, size: [f32; 2]) -> Result<drive::Dri
         size,
         &stop,
         Box::new(move |cc| {
-            let rs = cc.wgpu_render_state.as_ref().ok_or("the window has no wgpu renderer")?;
+            let rs = cc.wgpu_render_state.as_ref().ok_or(AppError::NoRenderer)?;
             let app = drive::DriveApp::new(opts, rs, r2)?;
             Ok(Box::new(app))
         }),
@@ -176,7 +211,7 @@ pub fn run_drive(opts: drive::DriveOptions, size: [f32; 2]) -> Result<drive::Dri
 ///
 /// # Errors
 /// No display or no graphics adapter.
-pub fn run_calibrate(opts: calibrate::CalibrateOptions) -> Result<Option<std::path::PathBuf>, String> {
+pub fn run_calibrate(opts: calibrate::CalibrateOptions) -> Result<Option<std::path::PathBuf>, AppError> {
     check_display("calibrate")?;
     let saved = Arc::new(Mutex::new(None));
     let s2 = Arc::clone(&saved);
@@ -185,7 +220,7 @@ pub fn run_calibrate(opts: calibrate::CalibrateOptions) -> Result<Option<std::pa
         native_options("una calibrate", [1000.0, 720.0]),
         Box::new(move |_cc| Ok(Box::new(calibrate::CalibrateApp::new(opts, s2)))),
     )
-    .map_err(|e| format!("the window failed: {e}"))?;
+    .map_err(AppError::Window)?;
     let r = match saved.lock() {
         Ok(g) => g.clone(),
         Err(p) => p.into_inner().clone(),
@@ -198,7 +233,7 @@ pub fn run_calibrate(opts: calibrate::CalibrateOptions) -> Result<Option<std::pa
 ///
 /// # Errors
 /// No display, no graphics adapter, or a failed screenshot.
-pub fn run_replay(opts: replay::ReplayOptions) -> Result<bool, String> {
+pub fn run_replay(opts: replay::ReplayOptions) -> Result<bool, AppError> {
     check_display("replay")?;
     let saved = Arc::new(std::sync::atomic::AtomicBool::new(false));
     let error = Arc::new(Mutex::new(None));
@@ -208,9 +243,9 @@ pub fn run_replay(opts: replay::ReplayOptions) -> Result<bool, String> {
         native_options("una replay", [1280.0, 720.0]),
         Box::new(move |_cc| Ok(Box::new(replay::ReplayApp::new(opts, s2, e2)))),
     )
-    .map_err(|e| format!("the window failed: {e}"))?;
+    .map_err(AppError::Window)?;
     if let Some(e) = error.lock().ok().and_then(|g| g.clone()) {
-        return Err(e);
+        return Err(AppError::Screenshot(e));
     }
     Ok(saved.load(std::sync::atomic::Ordering::SeqCst))
 }
@@ -219,7 +254,7 @@ pub fn run_replay(opts: replay::ReplayOptions) -> Result<bool, String> {
 ///
 /// # Errors
 /// No display or no graphics adapter.
-pub fn run_codrive(w: codrive::CodriveWindow) -> Result<codrive::CodriveResult, String> {
+pub fn run_codrive(w: codrive::CodriveWindow) -> Result<codrive::CodriveResult, AppError> {
     check_display("codrive")?;
     let result = Arc::new(Mutex::new(codrive::CodriveResult::default()));
     let r2 = Arc::clone(&result);

@@ -108,7 +108,8 @@ impl DrivingCorrections {
         name: &str,
         keep: Option<u64>,
     ) -> Result<Self, DatasetError> {
-        let spec = dataset_spec(std::slice::from_ref(task)).map_err(|m| DatasetError::Mismatch { path: root.to_owned(), message: m })?;
+        let spec = dataset_spec(std::slice::from_ref(task))
+            .map_err(|e| DatasetError::Mismatch { path: root.to_owned(), message: e.to_string() })?;
         if let Some(n) = keep {
             let gone = || DatasetError::Mismatch {
                 path: root.to_owned(),

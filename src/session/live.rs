@@ -21,7 +21,8 @@ use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use super::{
-    ActionSources, ControlThread, NoInput, dataset_spec, frame_for_step, send_wheel_force, traffic_boxes, wait_for_slot, world_pose,
+    ActionSources, ControlThread, NoInput, SessionError, dataset_spec, frame_for_step, send_wheel_force, traffic_boxes, wait_for_slot,
+    world_pose,
 };
 use crate::dataset::{EpisodeKind, EpisodeStart, Recorder, RecorderEvent};
 use crate::env::{DrivingEnv, Env, Outcome};
@@ -194,19 +195,23 @@ impl std::fmt::Debug for LiveSession {
 
 /// Makes the input source on the session's thread (device handles need not
 /// be `Send`-able across the UI).
-pub type InputFactory = Box<dyn FnOnce() -> Result<Box<dyn InputSource>, String> + Send>;
+pub type InputFactory = Box<dyn FnOnce() -> Result<Box<dyn InputSource>, InputFactoryError> + Send>;
+
+/// Why an [`InputFactory`] made no source: the source's own error (a
+/// device, a profile; the session does not know which kinds there are).
+pub type InputFactoryError = Box<dyn std::error::Error + Send + Sync>;
 
 impl LiveSession {
     /// Opens the dataset and starts the session's thread.
     ///
     /// # Errors
     /// When the dataset cannot be opened for this task.
-    pub fn start(cfg: LiveConfig, input: InputFactory) -> Result<Self, String> {
+    pub fn start(cfg: LiveConfig, input: InputFactory) -> Result<Self, SessionError> {
         if cfg.episodes == 0 {
-            return Err("nothing to record: --episodes is 0".to_owned());
+            return Err(SessionError::NoEpisodes);
         }
         let spec = dataset_spec(std::slice::from_ref(&cfg.task))?;
-        let recorder = Recorder::open(&cfg.dataset, &spec).map_err(|e| e.to_string())?;
+        let recorder = Recorder::open(&cfg.dataset, &spec)?;
         let mut env = DrivingEnv::new(Arc::clone(&cfg.task));
         env.reset(cfg.seed);
         let status = Arc::new(Mutex::new(initial_status(&cfg, env.world_mut())));
@@ -220,9 +225,9 @@ impl LiveSession {
                     let _ = recorder.finish();
                     if let Ok(mut s) = s2.lock() {
                         s.phase = Phase::Finished;
-                        s.error = Some(e.clone());
+                        s.error = Some(e.to_string());
                     }
-                    return Err(e);
+                    return Err(SessionError::Input(e));
                 }
             };
             let mut lp = Loop::new(cfg, env, recorder, input, Arc::clone(&s2), rx, stop2);
@@ -232,7 +237,7 @@ impl LiveSession {
                 s.phase = Phase::Finished;
                 s.recording = false;
                 if let Err(e) = &r {
-                    s.error = Some(e.clone());
+                    s.error = Some(e.to_string());
                 }
             }
             r
@@ -266,7 +271,7 @@ impl LiveSession {
     ///
     /// # Errors
     /// The error that stopped the session, or a failed write.
-    pub fn stop(self) -> Result<LiveSummary, String> {
+    pub fn stop(self) -> Result<LiveSummary, SessionError> {
         self.thread.stop()
     }
 }
@@ -384,7 +389,7 @@ impl Loop {
         self.stop.load(Ordering::SeqCst)
     }
 
-    fn start_episode(&mut self) -> Result<(), String> {
+    fn start_episode(&mut self) -> Result<(), SessionError> {
         let seed = self.cfg.seed.wrapping_add(u64::from(self.k));
         let start = EpisodeStart {
             driver: self.cfg.driver.clone(),
@@ -392,7 +397,7 @@ impl Loop {
             seed,
             kind: EpisodeKind::Demonstration,
         };
-        self.recorder.begin_episode(start).map_err(|e| e.to_string())?;
+        self.recorder.begin_episode(start)?;
         self.episode_step = 0;
         self.phase = Phase::Driving;
         self.note(format!("episode {} of {} started (seed {seed})", self.k + 1, self.cfg.episodes));
@@ -419,20 +424,20 @@ impl Loop {
     }
 
     /// Recorder events become status messages; a write error stops the session.
-    fn drain_recorder(&mut self) -> Result<(), String> {
+    fn drain_recorder(&mut self) -> Result<(), SessionError> {
         for ev in self.recorder.poll_events() {
             let msg = match ev {
                 RecorderEvent::Saved(m) => format!("saved episode {} ({}, {} frames)", m.episode_index, m.outcome, m.length),
                 RecorderEvent::Removed(m) => format!("removed episode {} to drive it again", m.episode_index),
                 RecorderEvent::Discarded(i) => format!("discarded episode {i}"),
-                RecorderEvent::Error(e) => return Err(format!("{e}; {}", self.recorder.stopped_note())),
+                RecorderEvent::Error(error) => return Err(SessionError::Recorder { error, note: self.recorder.stopped_note() }),
             };
             self.note(msg);
         }
         Ok(())
     }
 
-    fn handle(&mut self, cmds: &[Command]) -> Result<(), String> {
+    fn handle(&mut self, cmds: &[Command]) -> Result<(), SessionError> {
         for c in cmds {
             match (c, &self.phase) {
                 (Command::View, _) => self.publish(|s| s.view_presses += 1),
@@ -449,7 +454,7 @@ impl Loop {
                 (Command::End, Phase::Driving | Phase::Paused(PauseReason::Driver)) => self.end_episode("interrupted")?,
                 (Command::Discard, Phase::Driving | Phase::Paused(_) | Phase::Countdown(_)) => {
                     if self.recorder.in_episode() {
-                        self.recorder.discard_episode().map_err(|e| e.to_string())?;
+                        self.recorder.discard_episode()?;
                     }
                     self.note(format!("episode {} discarded: driving it again", self.k + 1));
                     self.countdown();
@@ -459,7 +464,7 @@ impl Loop {
                         self.note("nothing saved in this session to re-record".to_owned());
                         continue;
                     }
-                    let idx = self.recorder.rerecord_last().map_err(|e| e.to_string())?;
+                    let idx = self.recorder.rerecord_last()?;
                     self.saved.retain(|i| *i != idx);
                     self.k = self.k.saturating_sub(1);
                     self.note(format!("re-recording episode {} (dataset episode {idx})", self.k + 1));
@@ -471,8 +476,8 @@ impl Loop {
         Ok(())
     }
 
-    fn end_episode(&mut self, outcome: &str) -> Result<(), String> {
-        let idx = self.recorder.end_episode(outcome).map_err(|e| e.to_string())?;
+    fn end_episode(&mut self, outcome: &str) -> Result<(), SessionError> {
+        let idx = self.recorder.end_episode(outcome)?;
         self.saved.push(idx);
         self.k += 1;
         self.phase = Phase::Outcome(outcome.to_owned(), self.cfg.outcome_s);
@@ -483,7 +488,7 @@ impl Loop {
     }
 
     /// One physics step outside driving (countdown, pause, outcome, ready).
-    fn idle_step(&mut self) -> Result<(), String> {
+    fn idle_step(&mut self) -> Result<(), SessionError> {
         let cmds = self.tick();
         self.handle(&cmds)?;
         let dt = self.dt();
@@ -544,7 +549,7 @@ impl Loop {
 
     /// One control step of driving: each of its physics steps waits for its
     /// slot and applies the newest input.
-    fn drive_step(&mut self) -> Result<(), String> {
+    fn drive_step(&mut self) -> Result<(), SessionError> {
         let pose = world_pose(self.env.world_mut());
         let mut pending: Vec<Command> = Vec::new();
         let mut disconnected = false;
@@ -588,7 +593,7 @@ impl Loop {
         let src = ActionSources { human: Some(action), ai: None, intervention: true, raw_input: Some(raw) };
         let dt_control = self.cfg.task.scenario.rates.control_dt_s();
         let obs = std::mem::replace(&mut self.obs, step.obs.clone());
-        self.recorder.push(frame_for_step(self.episode_step, dt_control, obs, pose, &step, src)).map_err(|e| e.to_string())?;
+        self.recorder.push(frame_for_step(self.episode_step, dt_control, obs, pose, &step, src))?;
         self.episode_step += 1;
         let info = step.info;
         let (ego, traffic) = (self.env.world().ego.pose, traffic_boxes(self.env.world()));
@@ -621,7 +626,7 @@ impl Loop {
         Ok(())
     }
 
-    fn run(&mut self) -> Result<(), String> {
+    fn run(&mut self) -> Result<(), SessionError> {
         self.t0 = Instant::now();
         loop {
             self.drain_recorder()?;
@@ -634,17 +639,17 @@ impl Loop {
 
     /// Zero force, everything to disk (an open episode kept as
     /// `interrupted`), whatever stopped the loop.
-    fn close(mut self, run: Result<(), String>) -> Result<LiveSummary, String> {
+    fn close(mut self, run: Result<(), SessionError>) -> Result<LiveSummary, SessionError> {
         if let Some(f) = self.ffb.as_mut() {
             f.stop();
         }
         self.input.0.set_force(0.0);
         let note = self.recorder.stopped_note();
-        let finished = self.recorder.finish().map_err(|e| format!("{e}; {note}"));
+        let finished = self.recorder.finish().map_err(|error| SessionError::Recorder { error, note: note.clone() });
         run?;
         for ev in finished? {
             match ev {
-                RecorderEvent::Error(e) => return Err(format!("{e}; {note}")),
+                RecorderEvent::Error(error) => return Err(SessionError::Recorder { error, note }),
                 RecorderEvent::Saved(m) if !self.saved.contains(&m.episode_index) => self.saved.push(m.episode_index),
                 _ => {}
             }

@@ -22,12 +22,75 @@ use crate::input::InputSource;
 use crate::input::ffb::{FfbInput, ForceFeedback};
 use crate::sim::{Task, World};
 
+/// Why the tasks cannot be recorded into one dataset ([`dataset_spec`]).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum SpecError {
+    /// No task at all.
+    #[error("no scenario to record")]
+    NoScenario,
+    /// Two tasks run at different rates.
+    #[error("scenario '{scenario}' runs at other rates than '{first}'")]
+    Rates {
+        /// The task whose rates differ.
+        scenario: String,
+        /// The first task.
+        first: String,
+    },
+    /// Two tasks share a task index.
+    #[error("scenarios '{first}' and '{second}' share task_index {task_index}")]
+    TaskIndex {
+        /// The task that has the index already.
+        first: String,
+        /// The task that has it too.
+        second: String,
+        /// The index.
+        task_index: u64,
+    },
+}
+
+/// Why a live or co-driving session (`una drive`, `una codrive`) could not
+/// start, or stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum SessionError {
+    /// A live session asked to record no episode.
+    #[error("nothing to record: --episodes is 0")]
+    NoEpisodes,
+    /// The task cannot be recorded.
+    #[error(transparent)]
+    Spec(#[from] SpecError),
+    /// The dataset could not be opened or written.
+    #[error(transparent)]
+    Dataset(#[from] DatasetError),
+    /// The input source could not be made.
+    #[error(transparent)]
+    Input(live::InputFactoryError),
+    /// The recorder's writer failed; `note` says what is on disk. (The
+    /// error is in the message, so it is not also the `source`: a chain
+    /// printed in full would say it twice.)
+    #[error("{error}; {note}")]
+    Recorder {
+        /// The writer's error.
+        error: DatasetError,
+        /// What the recorder kept ([`Recorder::stopped_note`]).
+        note: String,
+    },
+    /// No control thread could be started.
+    #[error("cannot start the control thread: {0}")]
+    Spawn(std::io::Error),
+    /// The control thread panicked.
+    #[error("the control thread panicked")]
+    Panicked,
+    /// The session was stopped before.
+    #[error("the session was already stopped")]
+    AlreadyStopped,
+}
+
 /// A session's control thread and the flag that asks it to stop, shared by
 /// `una drive`'s and `una codrive`'s sessions; dropping it stops the thread
 /// and waits for it (so that whatever it was writing is on disk).
 pub(crate) struct ControlThread<T> {
     stop: Arc<AtomicBool>,
-    handle: Option<JoinHandle<Result<T, String>>>,
+    handle: Option<JoinHandle<Result<T, SessionError>>>,
 }
 
 impl<T: Send + 'static> ControlThread<T> {
@@ -38,10 +101,9 @@ impl<T: Send + 'static> ControlThread<T> {
     pub(crate) fn spawn(
         name: &str,
         stop: Arc<AtomicBool>,
-        body: impl FnOnce() -> Result<T, String> + Send + 'static,
-    ) -> Result<Self, String> {
-        let handle =
-            std::thread::Builder::new().name(name.into()).spawn(body).map_err(|e| format!("cannot start the control thread: {e}"))?;
+        body: impl FnOnce() -> Result<T, SessionError> + Send + 'static,
+    ) -> Result<Self, SessionError> {
+        let handle = std::thread::Builder::new().name(name.into()).spawn(body).map_err(SessionError::Spawn)?;
         Ok(Self { stop, handle: Some(handle) })
     }
 }
@@ -61,12 +123,12 @@ impl<T> ControlThread<T> {
     ///
     /// # Errors
     /// The thread's own error, or that it panicked.
-    pub(crate) fn stop(mut self) -> Result<T, String> {
+    pub(crate) fn stop(mut self) -> Result<T, SessionError> {
         self.request_stop();
         match self.handle.take().map(JoinHandle::join) {
             Some(Ok(r)) => r,
-            Some(Err(_)) => Err("the control thread panicked".to_owned()),
-            None => Err("the session was already stopped".to_owned()),
+            Some(Err(_)) => Err(SessionError::Panicked),
+            None => Err(SessionError::AlreadyStopped),
         }
     }
 }
@@ -85,19 +147,19 @@ impl<T> Drop for ControlThread<T> {
 /// # Errors
 /// When the tasks run at different rates or share a task index (they cannot
 /// share one dataset).
-pub fn dataset_spec(tasks: &[Arc<Task>]) -> Result<DatasetSpec, String> {
-    let first = tasks.first().ok_or("no scenario to record")?;
+pub fn dataset_spec(tasks: &[Arc<Task>]) -> Result<DatasetSpec, SpecError> {
+    let first = tasks.first().ok_or(SpecError::NoScenario)?;
     let rates = first.scenario.rates;
     let mut scenarios = BTreeMap::new();
     for t in tasks {
         if t.scenario.rates != rates {
-            return Err(format!("scenario '{}' runs at other rates than '{}'", t.scenario.name, first.scenario.name));
+            return Err(SpecError::Rates { scenario: t.scenario.name.clone(), first: first.scenario.name.clone() });
         }
         let entry = ScenarioEntry { task_index: u64::from(t.scenario.task_index), fingerprint: format!("{:016x}", t.fingerprint()) };
         if let Some((other, _)) =
             scenarios.iter().find(|(n, e): &(&String, &ScenarioEntry)| **n != t.scenario.name && e.task_index == entry.task_index)
         {
-            return Err(format!("scenarios '{other}' and '{}' share task_index {}", t.scenario.name, entry.task_index));
+            return Err(SpecError::TaskIndex { first: other.clone(), second: t.scenario.name.clone(), task_index: entry.task_index });
         }
         scenarios.insert(t.scenario.name.clone(), entry);
     }

@@ -34,7 +34,8 @@ pub use self::link::{LiveCorrections, LiveEnv, LiveLink};
 use super::corrections::InterventionFrame;
 use super::live::{InputFactory, LiveStatus, PauseReason, Phase};
 use super::{
-    ActionSources, ControlThread, NoInput, dataset_spec, frame_for_step, send_wheel_force, traffic_boxes, wait_for_slot, world_pose,
+    ActionSources, ControlThread, NoInput, SessionError, dataset_spec, frame_for_step, send_wheel_force, traffic_boxes, wait_for_slot,
+    world_pose,
 };
 use crate::dataset::{EpisodeKind, EpisodeStart, Recorder, RecorderEvent};
 use crate::env::{DrivingEnv, Env, Outcome};
@@ -196,9 +197,9 @@ impl CodriveSession {
     ///
     /// # Errors
     /// When the corrections dataset cannot be opened for this task.
-    pub fn start(cfg: CodriveConfig, input: InputFactory, method: &str, train_steps: u64) -> Result<Self, String> {
+    pub fn start(cfg: CodriveConfig, input: InputFactory, method: &str, train_steps: u64) -> Result<Self, SessionError> {
         let spec = dataset_spec(std::slice::from_ref(&cfg.task))?;
-        let recorder = Recorder::open(&cfg.corrections, &spec).map_err(|e| e.to_string())?;
+        let recorder = Recorder::open(&cfg.corrections, &spec)?;
         let mut env = DrivingEnv::new(Arc::clone(&cfg.task));
         env.reset(0);
         let step_wall_s = cfg.task.scenario.rates.physics_dt_s() / cfg.speed.max(1e-6);
@@ -240,7 +241,7 @@ impl CodriveSession {
                 Err(e) => {
                     stop2.store(true, Ordering::SeqCst);
                     let _ = recorder.finish();
-                    return Err(e);
+                    return Err(SessionError::Input(e));
                 }
             };
             let ffb = input.force_settings().map(ForceFeedback::new);
@@ -275,14 +276,14 @@ impl CodriveSession {
             c.input.set_force(0.0);
             c.stop.store(true, Ordering::SeqCst);
             let note = c.recorder.stopped_note();
-            let fin = c.recorder.finish().map_err(|e| format!("{e}; {note}"));
+            let fin = c.recorder.finish().map_err(|error| SessionError::Recorder { error, note: note.clone() });
             r?;
             let mut saved = c.saved;
             for ev in fin? {
                 match ev {
                     // Episodes ended in the loop are there already.
                     RecorderEvent::Saved(m) if !saved.contains(&m.episode_index) => saved.push(m.episode_index),
-                    RecorderEvent::Error(e) => return Err(format!("{e}; {note}")),
+                    RecorderEvent::Error(error) => return Err(SessionError::Recorder { error, note }),
                     _ => {}
                 }
             }
@@ -327,7 +328,7 @@ impl CodriveSession {
     ///
     /// # Errors
     /// The error that stopped it.
-    pub fn stop(self) -> Result<Vec<u64>, String> {
+    pub fn stop(self) -> Result<Vec<u64>, SessionError> {
         self.thread.stop()
     }
 }
@@ -452,7 +453,7 @@ impl Control {
         });
     }
 
-    fn reset(&mut self, seed: u64) -> Result<(), String> {
+    fn reset(&mut self, seed: u64) -> Result<(), SessionError> {
         self.obs = self.env.reset(seed);
         self.held = Controls::default();
         let start = EpisodeStart {
@@ -461,7 +462,7 @@ impl Control {
             seed,
             kind: EpisodeKind::Correction,
         };
-        self.recorder.begin_episode(start).map_err(|e| e.to_string())?;
+        self.recorder.begin_episode(start)?;
         self.k = 0;
         let (ego, traffic) = (self.env.world().ego.pose, traffic_boxes(self.env.world()));
         let episode = self.saved.len() as u32 + 1;
@@ -486,7 +487,7 @@ impl Control {
 
     /// One control step with the co-driver's `ai` action; the driver's
     /// input overrides it at every physics step they intervene in.
-    fn act(&mut self, ai: [f32; 2]) -> Result<(), String> {
+    fn act(&mut self, ai: [f32; 2]) -> Result<(), SessionError> {
         if let Some(t) = self.waiting_since.take() {
             let ms = t.elapsed().as_secs_f64() * 1e3;
             self.publish(|s| s.worst_wait_ms = s.worst_wait_ms.max(ms));
@@ -548,7 +549,7 @@ impl Control {
             v.push(InterventionFrame { obs: obs.clone(), action: step.info.applied_action });
         }
         let dt_c = self.cfg.task.scenario.rates.control_dt_s();
-        self.recorder.push(frame_for_step(self.k, dt_c, obs, pose, &step, src)).map_err(|e| e.to_string())?;
+        self.recorder.push(frame_for_step(self.k, dt_c, obs, pose, &step, src))?;
         self.k += 1;
         let info = step.info;
         let traffic = traffic_boxes(self.env.world());
@@ -568,7 +569,7 @@ impl Control {
                 send_wheel_force(self.ffb.as_mut(), self.input.as_mut(), dt, info.speed_mps, wheel, true, true);
             }
             let outcome = info.outcome.map_or("timeout", |o| o.as_str());
-            let idx = self.recorder.end_episode(outcome).map_err(|e| e.to_string())?;
+            let idx = self.recorder.end_episode(outcome)?;
             self.saved.push(idx);
             self.publish(|s| {
                 s.live.last_outcome = Some(outcome.to_owned());
@@ -587,10 +588,10 @@ impl Control {
 
     /// After the session's last training step: the episode in progress is
     /// kept as `interrupted` and the car stands until the session stops.
-    fn park(&mut self) -> Result<(), String> {
+    fn park(&mut self) -> Result<(), SessionError> {
         self.parked = true;
         if self.recorder.in_episode() {
-            let idx = self.recorder.end_episode("interrupted").map_err(|e| e.to_string())?;
+            let idx = self.recorder.end_episode("interrupted")?;
             self.saved.push(idx);
         }
         let saved = self.saved.len() as u32;
@@ -603,14 +604,14 @@ impl Control {
         Ok(())
     }
 
-    fn run(&mut self) -> Result<(), String> {
+    fn run(&mut self) -> Result<(), SessionError> {
         self.t0 = Instant::now();
         let name = self.input.describe();
         self.publish(|s| s.live.input = name);
         while !self.stopping() {
             for ev in self.recorder.poll_events() {
-                if let RecorderEvent::Error(e) = ev {
-                    return Err(format!("{e}; {}", self.recorder.stopped_note()));
+                if let RecorderEvent::Error(error) = ev {
+                    return Err(SessionError::Recorder { error, note: self.recorder.stopped_note() });
                 }
             }
             match self.next_order() {
