@@ -385,3 +385,107 @@ fn no_file_in_src_is_over_800_lines() {
         );
     }
 }
+
+/// Files that may still return string errors: `eval/figures.rs`, which is
+/// being split (into `eval/figures*.rs` or `eval/figures/`). Temporary:
+/// strike it once the split has typed errors.
+const STRING_ERRORS_ALLOWED: [&str; 2] = ["eval/figures*.rs", "eval/figures/"];
+
+/// Whether `name` is in [`STRING_ERRORS_ALLOWED`] (`*`: any name within
+/// the folder).
+fn string_errors_allowed(name: &str) -> bool {
+    STRING_ERRORS_ALLOWED.iter().any(|p| match p.split_once('*') {
+        Some((head, tail)) => {
+            name.len() >= head.len() + tail.len() && name.starts_with(head) && name.ends_with(tail) && !name[head.len()..].contains('/')
+        }
+        None => name.starts_with(p),
+    })
+}
+
+/// The lines of `code` with a `Result<…, String>`: a `Result<` whose text up
+/// to the next `;` or `{` has a `,` then `String` (or a path to it) then
+/// `>`, across lines — the regex `Result<[^;{]*,\s*(\w+::)*String\s*,?\s*>`.
+/// (A `HashMap<String, String>` in an `Ok` type would count too.)
+fn string_error_lines(code: &str) -> Vec<usize> {
+    let is_string_error = |after_comma: &str| {
+        let mut rest = after_comma.trim_start();
+        // A path: `std::string::String`.
+        while let Some(i) = rest.find("::").filter(|i| rest[..*i].chars().all(|c| c.is_alphanumeric() || c == '_')) {
+            rest = &rest[i + 2..];
+        }
+        rest.strip_prefix("String")
+            .map(str::trim_start)
+            .map(|r| r.strip_prefix(',').map_or(r, str::trim_start))
+            .is_some_and(|r| r.starts_with('>'))
+    };
+    let mut lines = Vec::new();
+    for (i, _) in code.match_indices("Result<") {
+        let rest = &code[i + "Result<".len()..];
+        let span = &rest[..rest.find([';', '{']).unwrap_or(rest.len())];
+        if span.match_indices(',').any(|(j, _)| is_string_error(&span[j + 1..])) {
+            lines.push(code[..i].matches('\n').count() + 1);
+        }
+    }
+    lines
+}
+
+/// `file:line` of each `Result<…, String>` in the code (comments left out)
+/// of a file outside `cli/` and [`STRING_ERRORS_ALLOWED`].
+fn string_errors(files: &[(Vec<String>, String, String)]) -> Vec<String> {
+    files
+        .iter()
+        .filter(|(path, name, _)| path[0] != "cli" && !string_errors_allowed(name))
+        .flat_map(|(_, name, text)| string_error_lines(&code(text)).into_iter().map(move |l| format!("{name}:{l}")))
+        .collect()
+}
+
+#[test]
+fn no_library_function_returns_a_string_error() {
+    let files = sources();
+    let bad = string_errors(&files);
+    assert!(bad.is_empty(), "library code with a `Result<_, String>` (a thiserror enum instead; anyhow is for cli/):\n{}", bad.join("\n"));
+
+    // A planted one fails the check, in each form it can take.
+    for planted in [
+        "pub fn f() -> Result<(), String> {\n    Ok(())\n}",
+        "pub fn f(\n    x: u8,\n) -> Result<\n    Vec<u8>,\n    String,\n> {\n}",
+        "pub type R<T> = Result<T, String>;",
+        "struct S {\n    h: JoinHandle<Result<u64, String>>,\n}",
+        "fn f() {\n    let (tx, rx) = mpsc::channel::<Result<u8, String>>();\n}",
+        "type Make = Box<dyn FnOnce() -> Result<Box<dyn S>, std::string::String> + Send>;",
+        "fn f() {\n    let c = |i: usize| -> Result<usize, String> { Ok(i) };\n}",
+    ] {
+        let mut with = files.clone();
+        with.push((vec!["sim".into(), "planted".into()], "sim/planted.rs".into(), planted.into()));
+        let line = planted.lines().position(|l| l.contains("Result<")).unwrap() + 1;
+        assert_eq!(string_errors(&with), vec![format!("sim/planted.rs:{line}")], "{planted}");
+    }
+    // Not string errors: a string in the `Ok` type, an error type named
+    // otherwise, a comment.
+    for fine in [
+        "fn f() -> Result<String, ConfigError> {}",
+        "fn f() -> Result<(String, Vec<String>), E> {}",
+        "fn f() -> Result<(), StringError> {}",
+        "fn f() -> Result<Option<String>, E> {}",
+        "/// Was `Result<(), String>`.\nfn f() {} // Result<(), String>",
+    ] {
+        let mut with = files.clone();
+        with.push((vec!["sim".into(), "planted".into()], "sim/planted.rs".into(), fine.into()));
+        assert!(string_errors(&with).is_empty(), "{fine}");
+    }
+    // The CLI (anyhow's edge) and the figures being split may; nothing else in eval.
+    let planted = "fn f() -> Result<(), String> {}";
+    for (name, allowed) in [
+        ("cli/planted.rs", true),
+        ("eval/figures.rs", true),
+        ("eval/figures_data.rs", true),
+        ("eval/figures/plot.rs", true),
+        ("eval/report.rs", false),
+        ("eval/planted/figures.rs", false),
+    ] {
+        let path: Vec<String> = name.trim_end_matches(".rs").split('/').map(str::to_owned).collect();
+        let mut with = files.clone();
+        with.push((path, name.into(), planted.into()));
+        assert_eq!(string_errors(&with).is_empty(), allowed, "{name}");
+    }
+}
