@@ -78,16 +78,17 @@ const NEXT_WEIGHTS: &str = "model.next.bpk";
 /// Finishes a save of a model in `dir` that a crash cut short after its
 /// commit: where `meta.json`'s CRC-32 is `model.next.bpk`'s, that file is
 /// renamed over `model.bpk`. Nothing to do otherwise.
-fn finish_save(dir: &Path) -> Result<(), String> {
+fn finish_save(dir: &Path) -> Result<(), HumanModelError> {
     let next = dir.join(NEXT_WEIGHTS);
+    let err = |e: &dyn std::fmt::Display| HumanModelError::File { path: next.clone(), message: e.to_string() };
     let Ok(weights) = std::fs::read(&next) else { return Ok(()) };
     let crc = crate::config::read_text_file(&dir.join("meta.json"))
         .ok()
         .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
         .and_then(|m| m["model_crc32"].as_u64());
     if crc == Some(u64::from(crc32fast::hash(&weights))) {
-        std::fs::rename(&next, dir.join("model.bpk")).map_err(|e| e.to_string())?;
-        crate::dataset::store::sync_dir(dir).map_err(|e| e.to_string())?;
+        std::fs::rename(&next, dir.join("model.bpk")).map_err(|e| err(&e))?;
+        crate::dataset::store::sync_dir(dir).map_err(|e| err(&e))?;
     }
     Ok(())
 }
@@ -378,7 +379,7 @@ impl HumanModel {
         let (model, next) = (dir.join("model.bpk"), dir.join(NEXT_WEIGHTS));
         // An earlier save cut short after its commit is finished first:
         // its weights are the model until this one's commit.
-        finish_save(dir).map_err(|m| err(&next, m))?;
+        finish_save(dir)?;
         self.net.clone().save_file(&next).map_err(|e| err(&next, e.to_string()))?;
         let weights = std::fs::read(&next).map_err(|e| err(&next, e.to_string()))?;
         std::fs::File::open(&next).and_then(|f| f.sync_all()).map_err(|e| err(&next, e.to_string()))?;
@@ -403,7 +404,7 @@ impl HumanModel {
                 if dir.is_dir() { "not a human model (no meta.json; make one with `una fit-human`)" } else { "no such human model folder" };
             return Err(err(dir, what.into()));
         }
-        let text = crate::config::read_text_file(&meta_path).map_err(|e| err(&meta_path, e))?;
+        let text = crate::config::read_text_file(&meta_path).map_err(|e| err(&meta_path, e.to_string()))?;
         let meta: HumanModelMeta = serde_json::from_str(&text).map_err(|e| err(&meta_path, format!("corrupt: {e}")))?;
         if meta.format != HUMAN_MODEL_FORMAT {
             return Err(err(&meta_path, "not a una human model".into()));
@@ -511,7 +512,7 @@ impl HumanModel {
         let opt = dir.join("opt.bpk");
         m.opt = AdamConfig::new().with_epsilon(1e-8).init().load(&opt).map_err(|e| err(&opt, e.to_string()))?;
         let state = dir.join("state.json");
-        let text = crate::config::read_text_file(&state).map_err(|e| err(&state, e))?;
+        let text = crate::config::read_text_file(&state).map_err(|e| err(&state, e.to_string()))?;
         let s: HumanTrainingState = serde_json::from_str(&text).map_err(|e| err(&state, format!("corrupt: {e}")))?;
         m.rng = s.rng;
         Ok(m)
