@@ -22,6 +22,7 @@
 //! | [`study`] | studies of many `una` processes: the experiment `grid` (scheduler, `timeline`, `slurm` array), its `report` files, the `pipeline`'s settings | `eval`, `train`, `dataset`, `config`, `render` |
 //! | `render` | the wgpu renderer: meshes, cameras, offscreen PNGs (feature `render`) | `sim` (reads snapshots, never mutates), `config`; wgpu (only here) |
 //! | `app` | the interactive windows: `una drive`, `una codrive`, `una calibrate`, replay (feature `app`) | egui/eframe/winit (only here); `render`, `input`, `session`, `train`, `dataset`, `sim`, `config` |
+//! | [`bench`](mod@bench) | the measurements behind `una bench`: `sim`, `record`, `update`, `methods`, `input`, `render` (feature `render`) | `sim`, `env`, `drivers`, `dataset`, `input`, `session`, `train`, `config`, `render` |
 //! | [`config`] | loading TOML configs from `assets/` with file:line:column errors | `sim`, `drivers`, the filesystem |
 //! | [`cli`] | the `una` subcommands | everything above; `anyhow` lives only here |
 //!
@@ -32,6 +33,7 @@
 
 #[cfg(feature = "app")]
 pub mod app;
+pub mod bench;
 pub mod cli;
 pub mod config;
 pub mod dataset;

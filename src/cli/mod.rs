@@ -7,7 +7,6 @@ mod bench_input;
 mod bench_methods;
 #[cfg(feature = "render")]
 mod bench_render;
-mod bench_stats;
 mod dataset;
 #[cfg(feature = "app")]
 mod drive;
