@@ -328,12 +328,16 @@ pub fn run_codrive(assets: &Assets, a: &CodriveArgs) -> anyhow::Result<()> {
     for (name, v) in [("--takeover-steer", a.takeover_steer), ("--takeover-pedal", a.takeover_pedal)] {
         anyhow::ensure!(v.is_finite() && v > 0.0 && v < 1.0, "{name} {v} must be in (0, 1)");
     }
-    let run_cfg = super::eval::run_config(&a.run)?;
+    let run_cfg = crate::train::trainer::checkpoint::run_config(&a.run)?;
     let task = assets.task(&run_cfg.env).with_context(|| format!("the scenario of {}", a.run.display()))?;
     let method = check_run(&a.run, &task).map_err(anyhow::Error::msg)?;
     let out = a.out.clone().unwrap_or_else(|| PathBuf::from(format!("{}-codrive", a.run.display())));
-    anyhow::ensure!(!super::train::holds_a_checkpoint(&out), "{}: a session is already there; choose another --out", out.display());
-    super::args::check_results_folder(&out, "a co-driving session's", super::train::is_run_file)?;
+    anyhow::ensure!(
+        !crate::train::trainer::checkpoint::holds_a_checkpoint(&out),
+        "{}: a session is already there; choose another --out",
+        out.display()
+    );
+    super::args::check_results_folder(&out, "a co-driving session's", crate::train::trainer::checkpoint::is_run_file)?;
     crate::app::inputs::check(&a.input, assets.root()).map_err(anyhow::Error::msg)?;
     crate::app::check_display("codrive").map_err(anyhow::Error::msg)?;
     let keyboard = std::sync::Arc::new(std::sync::Mutex::new(crate::input::keyboard::KeyboardShared::default()));

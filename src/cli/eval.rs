@@ -1,6 +1,6 @@
 //! `una eval`: the paper's evaluation protocol on a trained run.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use clap::Args;
 
@@ -11,7 +11,6 @@ use crate::drivers::{Policy, ScriptedDriver};
 use crate::env::{DrivingEnv, Pendulum, observation_layout_hash};
 use crate::eval::{EvalSpec, Noise, evaluate, table, write_episodes, write_steps};
 use crate::train::human::HumanModel;
-use crate::train::trainer::TrainConfig;
 use crate::train::trainer::checkpoint::load_agent;
 
 /// Arguments of `una eval`.
@@ -49,17 +48,6 @@ pub struct EvalArgs {
     json: JsonArgs,
 }
 
-/// The run's configuration: its `config.json`, or where that is missing or
-/// gone bad, its checkpoint's (the one the evaluation loads, which a resume
-/// also trusts over `config.json`).
-pub(super) fn run_config(run: &Path) -> anyhow::Result<TrainConfig> {
-    let path = run.join("config.json");
-    let read = crate::config::read_text_file(&path)
-        .map_err(|e| anyhow::anyhow!("{}: {e} (is this a run folder?)", path.display()))
-        .and_then(|text| serde_json::from_str(&text).map_err(|e| anyhow::anyhow!("{}: not a run configuration: {e}", path.display())));
-    read.or_else(|e| crate::train::trainer::checkpoint::saved_config(run).map_err(|_| e))
-}
-
 /// Runs `una eval`. The seed of the first test episode is `--seed` (1000
 /// when left at its default of 1, so that test episodes never coincide with
 /// training episodes).
@@ -71,7 +59,7 @@ pub fn run(assets: &Assets, a: &EvalArgs) -> anyhow::Result<()> {
     if let Some((_, n)) = noises.iter().enumerate().find(|(i, n)| noises[..*i].contains(n)) {
         anyhow::bail!("--noise names the {} setting twice", n.as_str());
     }
-    let mut cfg = run_config(&a.run)?;
+    let mut cfg = crate::train::trainer::checkpoint::run_config(&a.run)?;
     let out = a.out.clone().unwrap_or_else(|| a.run.join("eval"));
     super::args::check_results_folder(&out, "an evaluation's results", |n| {
         matches!(n, "steps.csv" | "episodes.csv" | "eval.md" | "eval.json")

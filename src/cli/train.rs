@@ -7,11 +7,9 @@ use clap::Args;
 
 use super::args::{DeviceArgs, JsonArgs, OutArgs, SeedArgs};
 use crate::config::Assets;
-use crate::drivers::{ScriptedCorrector, ScriptedDriver};
-use crate::env::{DrivingEnv, Env, Pendulum, observation_layout_hash};
-use crate::session::corrections::DrivingCorrections;
-use crate::train::human::{HumanModel, read_demonstrations};
-use crate::train::trainer::checkpoint::corrections_in_checkpoint;
+use crate::env::{DrivingEnv, Env, Pendulum};
+use crate::train::trainer::checkpoint::{holds_a_checkpoint, is_run_file};
+use crate::train::trainer::parts::driving_parts;
 use crate::train::trainer::{EpisodeInfo, EvalRecord, RunParts, TrainConfig, TrainHuman, Trainer, train_until};
 use crate::train::{Method, Uncertainty};
 
@@ -157,75 +155,6 @@ fn check_memory(hidden: usize, batch: usize, components: usize, total: Option<u6
     )
 }
 
-/// The human model, demonstrations and corrections hook of a driving run.
-/// It notes in `cfg` what the demonstrations held as it read them
-/// ([`TrainConfig::demos_version`]).
-///
-/// # Errors
-/// When the human model or demonstrations cannot be read, the corrector is
-/// unknown, or a resume finds its demonstrations changed since the run
-/// started.
-pub fn driving_parts(
-    assets: &Assets,
-    cfg: &mut TrainConfig,
-    out: &Path,
-    resume: bool,
-    device: &burn::tensor::Device,
-) -> anyhow::Result<RunParts<DrivingEnv>> {
-    let mut parts = RunParts::default();
-    if !cfg.method.has_human() {
-        anyhow::ensure!(cfg.corrections.corrector.is_none(), "sac has no human: --corrections needs another method");
-        // Not used in training, but the run's config keeps it as the human
-        // that `una eval` pairs with this run: a wrong path fails now.
-        if let Some(path) = &cfg.human_model {
-            HumanModel::load(path, &format!("{:016x}", observation_layout_hash()), device)?;
-        }
-        return Ok(parts);
-    }
-    let path = cfg.human_model.as_deref().ok_or_else(|| anyhow::anyhow!("method {} needs --human MODEL_DIR", cfg.method))?;
-    let model = HumanModel::load(path, &format!("{:016x}", observation_layout_hash()), device)?;
-    parts.human = Some(TrainHuman::Model(Box::new(model)));
-    let Some(spec) = cfg.corrections.corrector.as_deref() else { return Ok(parts) };
-    let persona_name =
-        spec.strip_prefix("scripted:").ok_or_else(|| anyhow::anyhow!("--corrections '{spec}': expected scripted:<persona> or none"))?;
-    let persona = assets.persona(persona_name)?;
-    let task = assets.task(&cfg.env)?;
-    let driver =
-        ScriptedDriver::new(persona, task.scenario.rates.control_dt_s(), task.vehicle.wheelbase_m(), task.vehicle.max_wheel_angle_rad());
-    let corrector = ScriptedCorrector::new(Box::new(driver), cfg.corrections.envelope.clone());
-    let keep = if resume { Some(corrections_in_checkpoint(out)?) } else { None };
-    let root = out.join("corrections");
-    if !resume {
-        // A run with a checkpoint was refused before; this is a start that
-        // ended before its first one, so there is nothing to resume.
-        anyhow::ensure!(
-            !root.exists(),
-            "{}: the corrections of a run that ended before its first checkpoint (nothing to resume): remove them or choose another --out",
-            root.display()
-        );
-    }
-    // The demonstrations first: a bad --demos leaves no corrections dataset
-    // behind to refuse the corrected command.
-    if let Some(demos) = &cfg.demos {
-        let read = read_demonstrations(demos, &[], 0)?;
-        // A resume on demonstrations changed since the run started would
-        // not end where one run in one go would: its corrections'
-        // human-model updates sample them.
-        if let Some(then) = cfg.demos_version.as_ref().filter(|then| resume && **then != read.version) {
-            anyhow::bail!(
-                "--demos {}: the demonstrations changed since this run started (then {then}, now {}); its corrections' human-model updates sample them, so resumed on them it would not end as one run in one go: start a new run in another --out",
-                demos.display(),
-                read.version
-            );
-        }
-        cfg.demos_version = Some(read.version);
-        parts.demos = read.train;
-    }
-    let hook = DrivingCorrections::open(&root, &task, Box::new(corrector), spec, keep)?;
-    parts.corrections = Some(Box::new(hook));
-    Ok(parts)
-}
-
 /// The one environment the arguments name: `pendulum`, or the one scenario.
 fn env_name(a: &TrainArgs) -> anyhow::Result<String> {
     if a.env == "pendulum" {
@@ -284,34 +213,6 @@ fn resumed_config(a: &TrainArgs, saved: TrainConfig) -> anyhow::Result<TrainConf
         }
     }
     Ok(cfg)
-}
-
-/// Whether `out` holds a run's checkpoint: `checkpoint/`, or the
-/// `checkpoint.old/` a save cut short between its renames leaves (which a
-/// resume takes).
-pub(super) fn holds_a_checkpoint(out: &Path) -> bool {
-    ["checkpoint", "checkpoint.old"].iter().any(|c| out.join(c).exists())
-}
-
-/// Whether `name` is one of what a training run's folder holds: the run's
-/// own files (before its first checkpoint, all a start cut short
-/// can have left, with the copy of the human model it started from), its
-/// evaluation (`una eval`'s default `eval/`) and the settings
-/// and marker `una experiment` keeps with each of its runs.
-pub(super) fn is_run_file(name: &str) -> bool {
-    matches!(
-        name,
-        "config.json"
-            | "metrics.csv"
-            | "metrics.jsonl"
-            | "eval.csv"
-            | "checkpoint"
-            | "human"
-            | "corrections"
-            | "eval"
-            | "training.json"
-            | "done.json"
-    )
 }
 
 /// The run's folder and configuration: from the arguments for a new run;

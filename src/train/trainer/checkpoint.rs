@@ -215,6 +215,52 @@ pub fn saved_config(out: &Path) -> Result<TrainConfig, TrainError> {
     Ok(read_meta(&locate(out)?)?.config)
 }
 
+/// The run's configuration: its `config.json`, or where that is missing or
+/// gone bad, its checkpoint's (the one the evaluation loads, which a resume
+/// also trusts over `config.json`).
+///
+/// # Errors
+/// When neither can be read.
+pub fn run_config(run: &Path) -> Result<TrainConfig, TrainError> {
+    let path = run.join("config.json");
+    let read = crate::config::read_text_file(&path)
+        .map_err(|e| TrainError::Io { path: path.clone(), message: format!("{e} (is this a run folder?)") })
+        .and_then(|text| {
+            serde_json::from_str(&text).map_err(|e| TrainError::Io { path: path.clone(), message: format!("not a run configuration: {e}") })
+        });
+    read.or_else(|e| saved_config(run).map_err(|_| e))
+}
+
+/// Whether `out` holds a run's checkpoint: `checkpoint/`, or the
+/// `checkpoint.old/` a save cut short between its renames leaves (which a
+/// resume takes).
+#[must_use]
+pub fn holds_a_checkpoint(out: &Path) -> bool {
+    ["checkpoint", "checkpoint.old"].iter().any(|c| out.join(c).exists())
+}
+
+/// Whether `name` is one of what a training run's folder holds: the run's
+/// own files (before its first checkpoint, all a start cut short
+/// can have left, with the copy of the human model it started from), its
+/// evaluation (`una eval`'s default `eval/`) and the settings
+/// and marker `una experiment` keeps with each of its runs.
+#[must_use]
+pub fn is_run_file(name: &str) -> bool {
+    matches!(
+        name,
+        "config.json"
+            | "metrics.csv"
+            | "metrics.jsonl"
+            | "eval.csv"
+            | "checkpoint"
+            | "human"
+            | "corrections"
+            | "eval"
+            | "training.json"
+            | "done.json"
+    )
+}
+
 /// Reads a checkpoint's metadata, checking its format version.
 ///
 /// # Errors

@@ -26,6 +26,7 @@ pub mod config;
 mod episodes;
 mod evaluate;
 pub mod metrics;
+pub mod parts;
 mod updates;
 
 use std::path::{Path, PathBuf};
