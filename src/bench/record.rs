@@ -57,7 +57,8 @@ pub struct RecordBenchReport {
     pub goal_max_us: f64,
 }
 
-/// Episodes of real frames (steady driver, t1-straight), with the time each env step took.
+/// Episodes of real frames of `task` (the default persona), with the time
+/// each env step took.
 fn bench_frames(task: &Arc<Task>, frames: usize) -> (Vec<Vec<crate::dataset::Frame>>, Vec<u64>) {
     use crate::drivers::{Policy, ScriptedDriver};
     use crate::session::{ActionSources, frame_for_step, scripted_raw_input, world_pose};

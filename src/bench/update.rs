@@ -75,11 +75,12 @@ fn torch_update_rate(python: &str, script: &std::path::Path, updates: usize) -> 
 }
 
 /// Times the update in `s.rounds` rounds (burn, then PyTorch where it
-/// runs), and the training loop on `task`, on `device`.
+/// runs), and the training loop on `task` (skipped without one, or when
+/// `s.loop_steps` is 0), on `device`.
 ///
 /// # Errors
 /// When an update or the training run fails.
-pub fn measure(task: &Arc<Task>, s: &UpdateSettings, device: &burn::tensor::Device) -> Result<UpdateBenchReport, BenchError> {
+pub fn measure(task: Option<&Arc<Task>>, s: &UpdateSettings, device: &burn::tensor::Device) -> Result<UpdateBenchReport, BenchError> {
     use crate::train::{Agent, SacConfig};
     use rand::SeedableRng;
     let (obs_dim, act_dim) = (crate::env::OBS_DIM, 2);
@@ -122,10 +123,10 @@ pub fn measure(task: &Arc<Task>, s: &UpdateSettings, device: &burn::tensor::Devi
     let ratio = (!ratios.is_empty()).then(|| median(ratios));
 
     // The whole loop: acting, environment, one update per step.
-    let loop_rate = if s.loop_steps > 0 {
+    let loop_rate = if let Some(task) = task.filter(|_| s.loop_steps > 0) {
         use crate::train::trainer::{RunParts, TrainConfig, Trainer, train};
         let learning_starts = 256usize;
-        let mut tc = TrainConfig::new("t1-straight", crate::train::Method::Sac, s.loop_steps + learning_starts as u64, 1);
+        let mut tc = TrainConfig::new(&task.scenario.name, crate::train::Method::Sac, s.loop_steps + learning_starts as u64, 1);
         tc.eval_episodes = 1;
         tc.checkpoint_every = 0;
         tc.sac = SacConfig { learning_starts, ..SacConfig::default() };

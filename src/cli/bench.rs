@@ -154,10 +154,11 @@ fn update(assets: &Assets, b: &UpdateBenchArgs) -> anyhow::Result<()> {
     anyhow::ensure!(b.updates > 0, "--updates must be at least 1");
     anyhow::ensure!(b.rounds > 0, "--rounds must be at least 1");
     let device = b.device.device()?;
-    let task = assets.task("t1-straight")?;
+    // The training loop's task, loaded only when it is measured.
+    let task = if b.loop_steps > 0 { Some(assets.task("t1-straight")?) } else { None };
     let settings =
         crate::bench::update::UpdateSettings { updates: b.updates, rounds: b.rounds, loop_steps: b.loop_steps, python: b.python.clone() };
-    let report = crate::bench::update::measure(&task, &settings, &device)?;
+    let report = crate::bench::update::measure(task.as_ref(), &settings, &device)?;
     if b.json.json {
         println!("{}", serde_json::to_string(&report)?);
     } else {

@@ -1,8 +1,9 @@
 //! The paper's study as a grid of runs: the experiment file
 //! (`assets/experiments/*.toml`), the runs it expands to, where each run
-//! lives, and whether it has finished. Running them is the CLI's job (each
-//! run is its own `una train` and `una eval` process); reading the finished
-//! runs back is [`super::figures`] and [`super::report`].
+//! lives, and whether it has finished. Running them is
+//! [`crate::study::grid`]'s (each run is its own `una train` and `una eval`
+//! process); reading the finished runs back is [`super::runs`], and the
+//! figures and report are drawn from them.
 
 use std::path::{Path, PathBuf};
 

@@ -13,8 +13,10 @@
 //! - [`pipeline`]: what a `una pipeline` folder was made with, and its
 //!   comparison and figures.
 //!
-//! The command line (`una experiment`, `una pipeline`) parses the arguments,
-//! catches the signals and prints; everything else is here.
+//! The command line (`una experiment`, `una pipeline`) parses and checks
+//! the arguments, holds the folder's lock, catches the signals, runs the
+//! pipeline's stages and prints; the grid, its record of time, its report
+//! and the pipeline's settings are here.
 
 pub mod grid;
 pub mod pipeline;

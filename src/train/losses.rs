@@ -1,6 +1,6 @@
 //! The losses of SAC and UNA-SAC as pure functions of tensors, each under
 //! the paper's equation number: what a reader checks against the paper. The update's schedule on two threads
-//! (`agent/update.rs`) and the methods (`methods/`) call them; none of them
+//! (`agent/update.rs`) and the methods (`agent/methods/`) call them; none of them
 //! steps a network.
 //!
 //! Shapes: a batch of `B` states, `K` components, `d` action dimensions.

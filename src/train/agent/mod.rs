@@ -432,7 +432,7 @@ impl Agent {
         self.rule().stored_takeover(executed, a_h, self.act_dim)
     }
 
-    /// The method's rule ([`super::methods`]).
+    /// The method's rule ([`methods`]).
     pub(in crate::train) fn rule(&self) -> &'static dyn Rule {
         rule(self.method)
     }

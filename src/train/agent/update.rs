@@ -161,7 +161,7 @@ impl Agent {
 
     /// The executed-action rule at `s'` for a batch and its entropy cost
     /// `c' = α·log π(a'|s')`: `(a', c')`, both constants on the plain
-    /// device ([`super::super::methods::Rule::next_action`]). `human_next`
+    /// device ([`super::methods::Rule::next_action`]). `human_next`
     /// is the human's action at `s'` (`[B, d]`) for `una-*` and `ula-sac`.
     fn next_action(
         &mut self,

@@ -172,12 +172,13 @@ fn default_checkpoint_every() -> u64 {
 #[derive(Debug, thiserror::Error)]
 pub enum TrainError {
     /// An update produced NaN or infinity.
-    #[error("training stopped at step {step}: {source}")]
+    #[error("training stopped at step {step}: {error}")]
     NonFinite {
         /// Environment step.
         step: u64,
-        /// The failing update.
-        source: UpdateError,
+        /// The failing update (in the message, so not also its source:
+        /// `{e:#}` would print it twice).
+        error: UpdateError,
     },
     /// A checkpoint could not be written, read, or does not fit this run.
     #[error("checkpoint {path}: {message}")]

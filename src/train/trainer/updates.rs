@@ -32,7 +32,7 @@ where
         for _ in 0..self.cfg.sac.updates_per_step {
             self.replay.sample_into(self.cfg.sac.batch_size, &mut self.rng, &mut self.batch);
             let human = self.human.as_ref().map(|h| h as &dyn HumanSource);
-            let u = self.agent.update(&self.batch, human).map_err(|source| TrainError::NonFinite { step, source })?;
+            let u = self.agent.update(&self.batch, human).map_err(|error| TrainError::NonFinite { step, error })?;
             add_stats(&mut self.sums.updates, &u);
             self.sums.update_count += 1;
         }
@@ -89,7 +89,7 @@ where
         let learned = h.join().map_err(|_| TrainError::Setup("the background update panicked".to_owned()))?;
         // A failed update's networks are not taken in: the agent keeps the
         // last good ones.
-        let stats = learned.result.map_err(|source| TrainError::NonFinite { step: learned.step, source })?;
+        let stats = learned.result.map_err(|error| TrainError::NonFinite { step: learned.step, error })?;
         self.agent.adopt(*learned.agent);
         for u in stats {
             add_stats(&mut self.sums.updates, &u);
