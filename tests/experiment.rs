@@ -623,6 +623,65 @@ fn emit_slurm_writes_a_valid_array_of_every_run() {
     assert!(!out.join("runs").exists() && !out.join("prep").exists());
 }
 
+/// The job array's script run as Slurm runs it, two tasks side by side: the
+/// shared preparation under its lock, each task its run, the record both
+/// read left as it was; `--collect` then counts every run, and names one
+/// taken away.
+#[test]
+fn a_job_array_s_tasks_run_side_by_side_and_collect_names_a_run_missing() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("tiny.toml");
+    std::fs::write(&cfg, TINY).unwrap();
+    let out = dir.path().join("array");
+    let (cfg_s, out_s) = (cfg.to_str().unwrap(), out.to_str().unwrap());
+    ok(&una(&["experiment", "--config", cfg_s, "--emit", "slurm", "--out", out_s]));
+    let record = out.join("experiment.json");
+    let stamp = |p: &Path| {
+        use std::os::unix::fs::MetadataExt as _;
+        let m = std::fs::metadata(p).unwrap();
+        (m.ino(), m.mtime_nsec(), std::fs::read_to_string(p).unwrap())
+    };
+    let before = stamp(&record);
+    let tasks: Vec<std::process::Child> = (0..2)
+        .map(|k| {
+            Command::new("bash")
+                .arg(out.join("slurm/array.sbatch"))
+                .env("SLURM_ARRAY_TASK_ID", k.to_string())
+                .env("UNA", env!("CARGO_BIN_EXE_una"))
+                .stdout(std::process::Stdio::piped())
+                .stderr(std::process::Stdio::piped())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    for t in tasks {
+        ok(&t.wait_with_output().unwrap());
+    }
+    assert_eq!(stamp(&record), before, "no task replaced the record the others read");
+    assert_eq!(glob_done(&out.join("runs")).len(), 2);
+    let o = una(&["experiment", "--config", cfg_s, "--collect", out_s]);
+    ok(&o);
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(report.contains("2 main-grid runs"), "both runs counted: {report}");
+    assert!(!report.contains("Incomplete"), "{report}");
+    // A run taken away: --collect names it, in the report's first lines and
+    // its error, and fails unless told to accept it.
+    let gone = glob_done(&out.join("runs")).into_iter().find(|r| r.to_string_lossy().contains("una-sac")).unwrap();
+    std::fs::remove_dir_all(&gone).unwrap();
+    let o = una(&["experiment", "--config", cfg_s, "--collect", out_s]);
+    assert_clean_error(&o, "1 of the 2 runs of the experiment file have not finished: t1-straight/una-sac-moment/s1");
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    let head: String = report.lines().take(3).collect::<Vec<_>>().join("\n");
+    assert!(head.contains("**Incomplete: 1 run(s)") && head.contains("t1-straight/una-sac-moment/s1"), "{head}");
+    ok(&una(&["experiment", "--config", cfg_s, "--collect", out_s, "--allow-missing"]));
+    // An array task of an experiment file changed since the array was
+    // emitted refuses to run, the record as it was.
+    std::fs::write(&cfg, TINY.replace("steps = 900", "steps = 1000")).unwrap();
+    let o = una(&["experiment", "--config", cfg_s, "--out", out_s, "--run-index", "0"]);
+    assert_clean_error(&o, "made for other settings than this array task's");
+    assert_eq!(stamp(&record), before);
+}
+
 fn assert_clean_error(o: &Output, needle: &str) {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success(), "expected failure: {err}");

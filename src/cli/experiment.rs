@@ -47,6 +47,10 @@ pub struct ExperimentArgs {
     /// Run only the run with this index of the grid (a Slurm array task).
     #[arg(long, value_name = "K", conflicts_with_all = ["emit", "collect"])]
     run_index: Option<usize>,
+    /// With --collect: write the report, and succeed, even where runs of the
+    /// experiment file have not finished (the report names them).
+    #[arg(long, requires = "collect")]
+    allow_missing: bool,
     /// Only record the demonstrations and fit the human models.
     #[arg(long, conflicts_with_all = ["emit", "collect", "run_index"])]
     prepare_only: bool,
@@ -63,8 +67,9 @@ fn interrupted(what: &str) -> anyhow::Error {
     )
 }
 
-/// Runs `una experiment`.
-pub fn run(assets: &Assets, a: &ExperimentArgs) -> anyhow::Result<()> {
+/// The experiment file `a` names, checked (its datasets, tasks and
+/// corrector), with `--quick`'s settings applied.
+fn load_config(assets: &Assets, a: &ExperimentArgs) -> anyhow::Result<(PathBuf, ExperimentConfig)> {
     let config_path = a.config.clone().unwrap_or_else(|| assets.root().join("experiments/paper.toml"));
     let mut full: ExperimentConfig = crate::config::load_toml(&config_path)?;
     full.validate(&config_path)?;
@@ -89,18 +94,61 @@ pub fn run(assets: &Assets, a: &ExperimentArgs) -> anyhow::Result<()> {
         assets.persona(&full.corrector).with_context(|| format!("{}: corrector", config_path.display()))?;
     }
     anyhow::ensure!(a.jobs >= 1, "--jobs must be at least 1 (runs at once)");
-    let cfg = if a.quick { full.quick() } else { full };
+    Ok((config_path, if a.quick { full.quick() } else { full }))
+}
+
+/// `--collect SRC`: the figures and report from the finished runs under
+/// `src`; an error naming the runs of the file not finished, unless
+/// `--allow-missing`.
+fn collect(assets: &Assets, a: &ExperimentArgs, cfg: &ExperimentConfig, src: &Path) -> anyhow::Result<()> {
+    anyhow::ensure!(src.is_dir(), "{}: not a folder", src.display());
+    let out = a.out.clone().unwrap_or_else(|| src.to_path_buf());
+    // The report goes beside the runs it reads, or into a folder of its own.
+    if out != src && !out.join("experiment.json").is_file() {
+        super::args::check_results_folder(&out, "an experiment's report", |n| matches!(n, "figures" | "report.md" | "claims.json"))?;
+    }
+    let report = build_report(assets, cfg, src, &out, None, &|l| eprintln!("{l}"))?;
+    println!("report: {}", report.path.display());
+    if let Some(first) = report.missing.first().filter(|_| !a.allow_missing) {
+        let more = if report.missing.len() > 1 { format!(" (and {} more)", report.missing.len() - 1) } else { String::new() };
+        bail!(
+            "{} of the {} runs of the experiment file have not finished: {first}{more}; the report ({}) names them; pass --allow-missing to accept it",
+            report.missing.len(),
+            report.grid,
+            report.path.display()
+        );
+    }
+    Ok(())
+}
+
+/// Writes `experiment.json`, the grid's record, unless it holds that
+/// already. A job array's tasks share the folder: none replaces the record
+/// (the file another task may be reading), and none rewrites it for
+/// another experiment.
+fn write_record(st: &Grid, a: &ExperimentArgs, out: &Path) -> anyhow::Result<()> {
+    // The file as an absolute path: the array's tasks name it so.
+    let file = std::path::absolute(&st.config_path).unwrap_or_else(|_| st.config_path.clone());
+    let record = serde_json::json!({ "config": st.cfg, "file": file, "quick": a.quick, "runs": st.cfg.runs() });
+    let record = serde_json::to_string_pretty(&record)?;
+    let record_path = out.join("experiment.json");
+    let before = std::fs::read_to_string(&record_path).ok();
+    if before.as_deref() != Some(record.as_str()) {
+        anyhow::ensure!(
+            before.is_none() || (a.run_index.is_none() && !a.prepare_only),
+            "{}: made for other settings than this array task's (the experiment file or its options changed since `--emit slurm`): emit the array again",
+            record_path.display()
+        );
+        crate::dataset::store::write_atomic(&record_path, record.as_bytes())?;
+    }
+    Ok(())
+}
+
+/// Runs `una experiment`.
+pub fn run(assets: &Assets, a: &ExperimentArgs) -> anyhow::Result<()> {
+    let (config_path, cfg) = load_config(assets, a)?;
     let stem = config_path.file_stem().map_or("experiment".to_owned(), |s| s.to_string_lossy().into_owned());
     if let Some(src) = &a.collect {
-        anyhow::ensure!(src.is_dir(), "{}: not a folder", src.display());
-        let out = a.out.clone().unwrap_or_else(|| src.clone());
-        // The report goes beside the runs it reads, or into a folder of its own.
-        if out != *src && !out.join("experiment.json").is_file() {
-            super::args::check_results_folder(&out, "an experiment's report", |n| matches!(n, "figures" | "report.md" | "claims.json"))?;
-        }
-        let report = build_report(assets, &cfg, src, &out, None, &|l| eprintln!("{l}"))?;
-        println!("report: {}", report.display());
-        return Ok(());
+        return collect(assets, a, &cfg, src);
     }
     let out = a.out.clone().unwrap_or_else(|| PathBuf::from("results").join(if a.quick { format!("{stem}-quick") } else { stem }));
     // The experiment moves what it starts over aside (its own recordings
@@ -139,8 +187,7 @@ pub fn run(assets: &Assets, a: &ExperimentArgs) -> anyhow::Result<()> {
         stop: Arc::default(),
         say: Box::new(|l| eprintln!("{l}")),
     });
-    let record = serde_json::json!({ "config": st.cfg, "file": st.config_path, "quick": a.quick, "runs": st.cfg.runs() });
-    crate::dataset::store::write_atomic(&out.join("experiment.json"), serde_json::to_string_pretty(&record)?.as_bytes())?;
+    write_record(&st, a, &out)?;
     if a.emit.is_some() {
         let path = slurm::emit_slurm(&st, a.quick)?;
         println!("{} array tasks: sbatch {}", st.cfg.runs().len(), path.display());
@@ -178,7 +225,7 @@ pub fn run(assets: &Assets, a: &ExperimentArgs) -> anyhow::Result<()> {
     }
     let failures = end.failures;
     let report = build_report(assets, &st.cfg, &out.join("runs"), &out, Some(&runs), &|l| eprintln!("{l}"))?;
-    println!("report: {}", report.display());
+    println!("report: {}", report.path.display());
     if !failures.is_empty() {
         // Each failure has had its own line (`FAILED`) as it happened.
         let more = if failures.len() > 1 { format!(" (and {} more above)", failures.len() - 1) } else { String::new() };

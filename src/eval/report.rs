@@ -97,6 +97,9 @@ pub struct ReportInputs<'a> {
     /// model is fitted on them, the corrections' updates sample them), one
     /// description each ([`demos_sources`]).
     pub demos: &'a [String],
+    /// The runs of the experiment file that have not finished (no
+    /// `done.json`), by id: named in the report's first lines.
+    pub missing: &'a [String],
 }
 
 /// What the runs with a human were trained on, as their `training.json`
@@ -191,7 +194,7 @@ fn claim_a(inp: &ReportInputs<'_>) -> Claim {
     t.claim('a', "UNA-SAC has the best final reward and driving distance on both tasks")
 }
 
-/// Claim (b): k=1 faster early, less stable later.
+/// Claim (b): K = 1 faster early, less stable later.
 fn claim_b(inp: &ReportInputs<'_>) -> Claim {
     let mut t = Tally::default();
     for task in inp.scenarios {
@@ -223,7 +226,7 @@ fn claim_b(inp: &ReportInputs<'_>) -> Claim {
     t.claim('b', "UNA with K = 1 learns faster early but is less stable later")
 }
 
-/// Claim (c): sAC lowest; < 30% success in AN/HAN on T1; failing in AN/HAN on T2.
+/// Claim (c): SAC lowest; < 30% success in AN/HAN on T1; failing in AN/HAN on T2.
 fn claim_c(inp: &ReportInputs<'_>) -> Claim {
     let mut t = Tally::default();
     for (ti, task) in inp.scenarios.iter().enumerate() {
@@ -246,7 +249,7 @@ fn claim_c(inp: &ReportInputs<'_>) -> Claim {
     t.claim('c', "SAC is lowest, under 30% success in AN/HAN on T1 and failing (here: under 10%) in AN/HAN on T2")
 }
 
-/// Claim (d): uNA-SAC highest success in every noise setting.
+/// Claim (d): UNA-SAC highest success in every noise setting.
 fn claim_d(inp: &ReportInputs<'_>) -> Claim {
     let mut t = Tally::default();
     for task in inp.scenarios {
@@ -360,11 +363,19 @@ fn claim_h(inp: &ReportInputs<'_>) -> Claim {
     t.claim('h', "the advantage holds under the ensemble and double-Q estimators")
 }
 
-/// The report as Markdown.
-#[must_use]
-pub fn render(inp: &ReportInputs<'_>, claims: &[Claim]) -> String {
+/// The report's title and first lines: the runs it has not got, what it
+/// covers, what the human models were fitted on.
+fn head(inp: &ReportInputs<'_>) -> String {
     let mut md = String::new();
     let _ = writeln!(md, "# {}\n", inp.name);
+    if !inp.missing.is_empty() {
+        let _ = writeln!(
+            md,
+            "**Incomplete: {} run(s) of the experiment file have not finished** (no `done.json`), and the tables and verdicts below leave them out: {}.\n",
+            inp.missing.len(),
+            inp.missing.join(", ")
+        );
+    }
     let _ = writeln!(
         md,
         "{} main-grid runs ({} methods × {} tasks × seeds) and {} estimator-study runs. Every run folder under `runs/` keeps its config, seed, metrics, checkpoint and evaluation.\n",
@@ -377,6 +388,13 @@ pub fn render(inp: &ReportInputs<'_>, claims: &[Claim]) -> String {
         let _ =
             writeln!(md, "The human models were fitted on, and the corrections' human-model updates sampled, {}.\n", inp.demos.join("; "));
     }
+    md
+}
+
+/// The report as Markdown.
+#[must_use]
+pub fn render(inp: &ReportInputs<'_>, claims: &[Claim]) -> String {
+    let mut md = head(inp);
     let _ = writeln!(md, "## Claims of Section VII\n\n| claim | verdict | evidence |\n|---|---|---|");
     for c in claims {
         let evidence = c.evidence.trim().trim_end_matches(';');
@@ -666,6 +684,7 @@ mod tests {
             estimators: &[],
             table: &table,
             figures: &[],
+            missing: &[],
             demos: &[],
         };
         let claims = claims(&inp);

@@ -11,12 +11,25 @@ use crate::eval::report::{self, ReportInputs};
 use crate::eval::runs::{RunData, collect_runs};
 use crate::eval::stats::eval_table;
 
+/// What [`build_report`] wrote.
+#[derive(Debug, Clone)]
+pub struct Report {
+    /// `report.md`.
+    pub path: PathBuf,
+    /// The ids of the experiment file's runs that have not finished.
+    pub missing: Vec<String>,
+    /// The runs the experiment file names.
+    pub grid: usize,
+}
+
 /// Builds every figure and `report.md` in `out` from the runs under
 /// `runs_root`: all of them for `--collect`, only those of the grid (`only`)
 /// after running it, so that runs a changed experiment file no longer names
 /// (a seed, method or task taken out) stay out of its report.
 ///
-/// Returns `report.md`. `say` gets a line about runs left out.
+/// The runs of the experiment file (`cfg`'s grid) that have not finished
+/// are named in the report's first lines and in what it returns. `say`
+/// gets a line about runs left out.
 ///
 /// # Errors
 /// When no run has finished, a run folder cannot be read, or a file
@@ -28,7 +41,7 @@ pub fn build_report(
     out: &Path,
     only: Option<&[RunSpec]>,
     say: &dyn Fn(&str),
-) -> Result<PathBuf, StudyError> {
+) -> Result<Report, StudyError> {
     #[cfg(not(feature = "render"))]
     let _ = assets;
     let mut runs = collect_runs(runs_root)?;
@@ -46,6 +59,8 @@ pub fn build_report(
     if runs.is_empty() {
         return Err(StudyError::NoRuns(runs_root.to_owned()));
     }
+    let grid = cfg.runs();
+    let missing: Vec<String> = grid.iter().filter(|spec| !runs.iter().any(|r| r.spec == **spec)).map(|spec| spec.id.clone()).collect();
     let main: Vec<&RunData> = runs.iter().filter(|r| !r.spec.estimator_study).collect();
     let estimator: Vec<&RunData> = runs.iter().filter(|r| r.spec.estimator_study).collect();
     let table = eval_table(&main);
@@ -86,13 +101,14 @@ pub fn build_report(
         table: &table,
         figures: &rel,
         demos: &report::demos_sources(&runs.iter().collect::<Vec<_>>()),
+        missing: &missing,
     };
     let claims = report::claims(&inputs);
     let md = report::render(&inputs, &claims);
     let path = out.join("report.md");
     crate::dataset::store::write_atomic(&path, md.as_bytes())?;
     crate::dataset::store::write_atomic(&out.join("claims.json"), serde_json::to_string_pretty(&claims)?.as_bytes())?;
-    Ok(path)
+    Ok(Report { path, missing, grid: grid.len() })
 }
 
 /// Bird's-eye pictures of each task with every method's first noise-free
