@@ -118,12 +118,7 @@ fn round_trip_is_bit_identical_for_every_column() {
     assert_eq!(store.info().total_frames, store.episodes().iter().map(|e| e.length).sum::<u64>());
 }
 
-/// The Python with pyarrow: scripts/test sets UNA_PYTHON to its private
-/// environment.
-fn python() -> String {
-    let default_venv = std::env::var("HOME").map(|h| format!("{h}/.cache/una/venv/bin/python")).unwrap_or_default();
-    std::env::var("UNA_PYTHON").unwrap_or_else(|_| if Path::new(&default_venv).is_file() { default_venv } else { "python3".into() })
-}
+use common::python;
 
 #[test]
 fn python_pyarrow_reads_the_dataset() {

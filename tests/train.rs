@@ -7,6 +7,8 @@
 
 #![allow(clippy::expect_used, clippy::unwrap_used)] // test code: a failed expect is a failed test
 
+mod common;
+
 use una::env::{Env, Pendulum};
 use una::train::device::training_device;
 use una::train::trainer::{RunParts, TrainConfig, Trainer, train};
@@ -176,6 +178,59 @@ fn training_in_two_halves_with_a_resume_matches_one_go() {
         std::fs::read_to_string(whole.path().join("eval.csv")).unwrap(),
         std::fs::read_to_string(halves.path().join("eval.csv")).unwrap()
     );
+    assert_eq!(scalars(whole.path()), scalars(halves.path()), "TensorBoard's scalars too");
+}
+
+/// A run's TensorBoard scalars without the wall-clock one.
+fn scalars(dir: &std::path::Path) -> Vec<una::train::trainer::events::Scalar> {
+    let bytes = std::fs::read(dir.join(una::train::trainer::events::EVENTS_FILE)).unwrap();
+    let all = una::train::trainer::events::read_scalars(&bytes);
+    assert!(all.len() > 20, "{} scalars", all.len());
+    all.into_iter().filter(|s| s.tag != "train/steps_per_s").collect()
+}
+
+/// TensorBoard's own reader (its `EventAccumulator`, as `tensorboard
+/// --logdir` uses it) finds a run's scalars: each episode's return, as in
+/// `metrics.csv`, and each evaluation's.
+#[test]
+fn tensorboard_s_own_reader_shows_a_run_s_scalars() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = config(500, 3, small_sac());
+    cfg.eval_every = 250;
+    let mut t = Trainer::new(cfg, Pendulum::new(), "pendulum-v1", Some(dir.path()), &training_device(), RunParts::default()).unwrap();
+    train(&mut t, |_, _| {}).unwrap();
+    drop(t);
+    let script = r#"
+import json, sys
+from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+ea = EventAccumulator(sys.argv[1], size_guidance={"scalars": 0})
+ea.Reload()
+tags = ea.Tags()["scalars"]
+print(json.dumps({"tags": tags, **{t: [[e.step, e.value] for e in ea.Scalars(t)] for t in ("train/return", "eval/mean_return", "loss/critic")}}))
+"#;
+    let o = std::process::Command::new(common::python()).arg("-c").arg(script).arg(dir.path()).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let metrics = std::fs::read_to_string(dir.path().join("metrics.csv")).unwrap();
+    let rows: Vec<(u64, f64)> = metrics
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let c: Vec<&str> = l.split(',').collect();
+            (c[0].parse().unwrap(), c[2].parse().unwrap())
+        })
+        .collect();
+    let returns: Vec<(u64, f64)> =
+        v["train/return"].as_array().unwrap().iter().map(|p| (p[0].as_u64().unwrap(), p[1].as_f64().unwrap())).collect();
+    assert_eq!(returns.len(), rows.len(), "one return per episode");
+    for ((s, r), (ms, mr)) in returns.iter().zip(&rows) {
+        assert!(s == ms && (r - mr).abs() < 1e-3 * mr.abs().max(1.0), "step {s}: {r} against {ms}: {mr}");
+    }
+    let evals: Vec<u64> = v["eval/mean_return"].as_array().unwrap().iter().map(|p| p[0].as_u64().unwrap()).collect();
+    assert_eq!(evals, [250, 500]);
+    assert!(!v["loss/critic"].as_array().unwrap().is_empty(), "losses once learning started");
+    let tags: Vec<&str> = v["tags"].as_array().unwrap().iter().filter_map(|t| t.as_str()).collect();
+    assert!(["policy/alpha", "policy/entropy", "loss/actor", "train/length"].iter().all(|t| tags.contains(t)), "{tags:?}");
 }
 
 #[test]

@@ -237,3 +237,11 @@ pub fn forget_crcs(dataset: &Path) {
         .collect();
     std::fs::write(&log, lines.join("\n") + "\n").expect("write the log");
 }
+
+/// The Python with pyarrow and TensorBoard: scripts/test sets UNA_PYTHON to
+/// its private environment.
+#[allow(dead_code)] // not every test file reads with Python
+pub fn python() -> String {
+    let default_venv = std::env::var("HOME").map(|h| format!("{h}/.cache/una/venv/bin/python")).unwrap_or_default();
+    std::env::var("UNA_PYTHON").unwrap_or_else(|_| if Path::new(&default_venv).is_file() { default_venv } else { "python3".into() })
+}

@@ -258,6 +258,7 @@ pub fn is_run_file(name: &str) -> bool {
             | "eval"
             | "training.json"
             | "done.json"
+            | super::events::EVENTS_FILE
     )
 }
 

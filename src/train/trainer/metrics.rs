@@ -1,6 +1,7 @@
 //! What a run writes as it goes: one row per finished episode in
 //! `metrics.csv` and `metrics.jsonl`, one per evaluation in `eval.csv`,
-//! and the sums of the episode in progress that become its row.
+//! the same scalars for TensorBoard ([`super::events`]), and the sums of
+//! the episode in progress that become its row.
 
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
@@ -8,6 +9,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::config::{TrainConfig, TrainError};
+use super::events::{EVENTS_FILE, EventWriter};
 use crate::session::corrections::SharedStep;
 use crate::train::sac::UpdateStats;
 
@@ -254,6 +256,46 @@ pub(in crate::train) struct Metrics {
     csv: std::io::BufWriter<std::fs::File>,
     jsonl: std::io::BufWriter<std::fs::File>,
     eval: std::io::BufWriter<std::fs::File>,
+    /// TensorBoard's copy of the same scalars.
+    events: EventWriter,
+}
+
+/// An episode's scalars as TensorBoard shows them: by tag, grouped by the
+/// part before the `/`, with one tag per component of a list. A probe
+/// episode's return and length go under `probe/`, apart from training's.
+fn episode_scalars(r: &EpisodeRecord) -> Vec<(String, f64)> {
+    let u = &r.updates;
+    let run = if r.probe { "probe" } else { "train" };
+    let mut out: Vec<(String, f64)> = vec![
+        (format!("{run}/return"), r.episode_return),
+        (format!("{run}/length"), f64::from(r.length)),
+        ("train/success".into(), r.success.map_or(f64::NAN, |s| f64::from(u8::from(s)))),
+        ("train/distance_m".into(), r.distance_m.unwrap_or(f64::NAN)),
+        ("train/intervention_rate".into(), if r.probe { f64::NAN } else { r.intervention_rate }),
+        ("train/steps_per_s".into(), r.steps_per_s),
+        ("loss/critic".into(), u.critic_loss),
+        ("loss/actor".into(), u.actor_loss),
+        ("loss/variance".into(), u.variance_loss),
+        ("loss/human".into(), r.human_loss),
+        ("policy/entropy".into(), u.entropy),
+        ("policy/alpha".into(), u.alpha),
+        ("shared/sigma_h".into(), r.sigma_h),
+        ("shared/sigma_h_at_min".into(), r.sigma_h_at_min),
+        ("shared/sigma_h_at_max".into(), r.sigma_h_at_max),
+        ("shared/v_ai".into(), r.v_ai),
+        ("shared/v_h".into(), r.v_h),
+        ("shared/v_ai_zero".into(), u.v_ai_zero),
+        ("shared/v_h_zero".into(), u.v_h_zero),
+        ("shared/lambda".into(), r.lambda),
+        ("trust/delta".into(), u.trust_delta.unwrap_or(f64::NAN)),
+        ("trust/d".into(), u.trust_d.unwrap_or(f64::NAN)),
+    ];
+    for (name, v) in [("alpha", &u.alphas), ("weight", &u.weights), ("fused_weight", &r.fused_weights), ("sigma_k", &u.sigma_k)] {
+        if v.len() > 1 || name == "sigma_k" {
+            out.extend(v.iter().enumerate().map(|(k, x)| (format!("components/{name}_{k}"), *x)));
+        }
+    }
+    out
 }
 
 /// Writes the run's `config.json` in `dir` (atomically: a resume rewrites it).
@@ -307,6 +349,7 @@ impl Metrics {
             csv: open("metrics.csv", Some(METRICS_HEADER))?,
             jsonl: open("metrics.jsonl", None)?,
             eval: open("eval.csv", Some("step,mean_return,std_return,success_rate"))?,
+            events: EventWriter::create(dir, resume_at).map_err(io_err(&dir.join(EVENTS_FILE)))?,
         })
     }
 
@@ -351,7 +394,11 @@ impl Metrics {
         .and_then(|()| self.csv.flush())
         .map_err(io_err(&p))?;
         let line = serde_json::to_string(&serde_json::json!({ "kind": "episode", "record": r })).unwrap_or_default();
-        writeln!(self.jsonl, "{line}").and_then(|()| self.jsonl.flush()).map_err(io_err(&self.dir.join("metrics.jsonl")))
+        writeln!(self.jsonl, "{line}").and_then(|()| self.jsonl.flush()).map_err(io_err(&self.dir.join("metrics.jsonl")))?;
+        let scalars = episode_scalars(r);
+        let tagged: Vec<(&str, f64)> = scalars.iter().map(|(t, v)| (t.as_str(), *v)).collect();
+        let p = self.events.path().to_owned();
+        self.events.write(r.step, &tagged).map_err(io_err(&p))
     }
 
     pub(super) fn evaluation(&mut self, r: &EvalRecord) -> Result<(), TrainError> {
@@ -361,7 +408,15 @@ impl Metrics {
             .and_then(|()| self.eval.flush())
             .map_err(io_err(&p))?;
         let line = serde_json::to_string(&serde_json::json!({ "kind": "eval", "record": r })).unwrap_or_default();
-        writeln!(self.jsonl, "{line}").and_then(|()| self.jsonl.flush()).map_err(io_err(&self.dir.join("metrics.jsonl")))
+        writeln!(self.jsonl, "{line}").and_then(|()| self.jsonl.flush()).map_err(io_err(&self.dir.join("metrics.jsonl")))?;
+        let scalars = [
+            ("eval/mean_return", r.mean_return),
+            ("eval/std_return", r.std_return),
+            ("eval/success_rate", r.success_rate.unwrap_or(f64::NAN)),
+            ("eval/human_weight", r.human_weight.unwrap_or(f64::NAN)),
+        ];
+        let p = self.events.path().to_owned();
+        self.events.write(r.step, &scalars).map_err(io_err(&p))
     }
 }
 

@@ -25,6 +25,7 @@ pub mod checkpoint;
 pub mod config;
 mod episodes;
 mod evaluate;
+pub mod events;
 pub mod metrics;
 pub mod parts;
 mod updates;
