@@ -87,6 +87,12 @@ fn metrics_rows(dir: &Path) -> Vec<String> {
     text.lines().map(|l| l.rsplit_once(',').map_or(l, |(a, _)| a).to_owned()).collect()
 }
 
+/// The columns of a run's `metrics.csv`.
+fn header(dir: &Path) -> Vec<String> {
+    let text = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    text.lines().next().unwrap().split(',').map(str::to_owned).collect()
+}
+
 fn column(dir: &Path, name: &str) -> Vec<String> {
     let text = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
     let mut lines = text.lines();
@@ -125,7 +131,10 @@ fn every_method_trains_on_t1_without_nan_and_its_checkpoint_resumes() {
         // clamped at 0 (methods with σ_h only), σ_k of every component.
         let k = method.components(&cfg.shared);
         let steps = column(&dir, "step");
-        let (zero_ai, zero_h, sigma_k) = (column(&dir, "v_ai_zero"), column(&dir, "v_h_zero"), column(&dir, "sigma_k"));
+        let (zero_ai, zero_h) = (column(&dir, "v_ai_zero"), column(&dir, "v_h_zero"));
+        // One column per component, and no more.
+        let sigma_k: Vec<Vec<String>> = (0..k).map(|c| column(&dir, &format!("sigma_k_{c}"))).collect();
+        assert!(!header(&dir).contains(&format!("sigma_k_{k}")), "{method}: {k} σ_k columns");
         for (i, step) in steps.iter().enumerate() {
             if step.parse::<u64>().unwrap() < 200 {
                 continue;
@@ -136,7 +145,7 @@ fn every_method_trains_on_t1_without_nan_and_its_checkpoint_resumes() {
             } else {
                 assert!(zero_ai[i].is_empty() && zero_h[i].is_empty(), "{method} has no Var, yet {} {}", zero_ai[i], zero_h[i]);
             }
-            let s: Vec<f64> = sigma_k[i].split(';').map(|x| x.parse().unwrap()).collect();
+            let s: Vec<f64> = sigma_k.iter().map(|c| c[i].parse().unwrap()).collect();
             assert!(s.len() == k && s.iter().all(|x| *x > 0.0 && x.is_finite()), "{method}: σ_k {s:?} for {k} components");
         }
         let mut longer = cfg.clone();

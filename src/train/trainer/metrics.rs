@@ -193,16 +193,30 @@ pub(super) fn ratio(sum: f64, n: u32) -> f64 {
     if n == 0 { f64::NAN } else { sum / f64::from(n) }
 }
 
-fn join(v: &[f64]) -> String {
-    v.iter().map(|x| format!("{x:.5}")).collect::<Vec<_>>().join(";")
+/// A list as `k` cells, one per component (blank past the list's end).
+fn cells(v: &[f64], k: usize) -> String {
+    (0..k).map(|i| v.get(i).map_or(String::new(), |x| format!("{x:.5}"))).collect::<Vec<_>>().join(",")
 }
 
 fn opt_num(x: f64) -> String {
     if x.is_finite() { format!("{x:.6}") } else { String::new() }
 }
 
-/// The header of `metrics.csv` (the wall-clock column last).
-pub const METRICS_HEADER: &str = "step,episode,return,length,success,distance_m,critic_loss,actor_loss,variance_loss,entropy,alpha,alphas,weights,fused_weights,sigma_h,sigma_h_at_min,sigma_h_at_max,v_ai,v_h,lambda,intervention_rate,interventions_total,human_loss,v_ai_zero,v_h_zero,sigma_k,trust_delta,trust_d,probe,steps_per_s";
+/// The header of `metrics.csv` of a run whose actor has `k` components
+/// (the wall-clock column last): each list — α_k, the mixture weights w_k,
+/// the fused weights w̃_k, σ_k — as `k` columns (`alpha_0`, …), blank where
+/// a method has no such list.
+#[must_use]
+pub fn metrics_header(k: usize) -> String {
+    let list = |name: &str| (0..k).map(|i| format!("{name}_{i}")).collect::<Vec<_>>().join(",");
+    format!(
+        "step,episode,return,length,success,distance_m,critic_loss,actor_loss,variance_loss,entropy,alpha,{},{},{},sigma_h,sigma_h_at_min,sigma_h_at_max,v_ai,v_h,lambda,intervention_rate,interventions_total,human_loss,v_ai_zero,v_h_zero,{},trust_delta,trust_d,probe,steps_per_s",
+        list("alpha"),
+        list("weight"),
+        list("fused_weight"),
+        list("sigma_k")
+    )
+}
 
 /// The rows of a metrics file whose step (first CSV field, or the JSON
 /// record's `step`) is at most `step`, without the header. A CSV file
@@ -253,6 +267,8 @@ fn keep_rows_up_to(path: &Path, step: u64, header: Option<&str>) -> Result<Strin
 
 pub(in crate::train) struct Metrics {
     dir: PathBuf,
+    /// The actor's components: the columns of each list.
+    components: usize,
     csv: std::io::BufWriter<std::fs::File>,
     jsonl: std::io::BufWriter<std::fs::File>,
     eval: std::io::BufWriter<std::fs::File>,
@@ -325,7 +341,9 @@ impl Metrics {
     /// to that step (written before the checkpoint) and appends after them.
     /// The kept rows are written aside and renamed over the file, so that a
     /// resume that fails or is killed there leaves the run's history whole.
-    pub(super) fn create(dir: &Path, resume_at: Option<u64>) -> Result<Self, TrainError> {
+    /// `components`: the actor's, one column each in the lists.
+    pub(super) fn create(dir: &Path, resume_at: Option<u64>, components: usize) -> Result<Self, TrainError> {
+        let header = metrics_header(components.max(1));
         std::fs::create_dir_all(dir).map_err(io_err(dir))?;
         let open = |name: &str, header: Option<&str>| -> Result<std::io::BufWriter<std::fs::File>, TrainError> {
             let p = dir.join(name);
@@ -346,7 +364,8 @@ impl Metrics {
         };
         Ok(Self {
             dir: dir.to_owned(),
-            csv: open("metrics.csv", Some(METRICS_HEADER))?,
+            components: components.max(1),
+            csv: open("metrics.csv", Some(&header))?,
             jsonl: open("metrics.jsonl", None)?,
             eval: open("eval.csv", Some("step,mean_return,std_return,success_rate"))?,
             events: EventWriter::create(dir, resume_at).map_err(io_err(&dir.join(EVENTS_FILE)))?,
@@ -371,9 +390,9 @@ impl Metrics {
             opt_num(u.variance_loss),
             opt_num(u.entropy),
             opt_num(u.alpha),
-            join(&u.alphas),
-            join(&u.weights),
-            join(&r.fused_weights),
+            cells(&u.alphas, self.components),
+            cells(&u.weights, self.components),
+            cells(&r.fused_weights, self.components),
             opt_num(r.sigma_h),
             opt_num(r.sigma_h_at_min),
             opt_num(r.sigma_h_at_max),
@@ -385,7 +404,7 @@ impl Metrics {
             opt_num(r.human_loss),
             opt_num(u.v_ai_zero),
             opt_num(u.v_h_zero),
-            join(&u.sigma_k),
+            cells(&u.sigma_k, self.components),
             opt_num(u.trust_delta.unwrap_or(f64::NAN)),
             opt_num(u.trust_d.unwrap_or(f64::NAN)),
             u8::from(r.probe),
@@ -424,7 +443,20 @@ impl Metrics {
 mod tests {
     #![allow(clippy::expect_used, clippy::unwrap_used)]
 
-    use super::keep_rows_up_to;
+    use super::{cells, keep_rows_up_to, metrics_header};
+
+    #[test]
+    fn each_list_is_one_column_per_component() {
+        let h = metrics_header(3);
+        for list in ["alpha", "weight", "fused_weight", "sigma_k"] {
+            let cols: Vec<&str> = h.split(',').filter(|c| c.strip_prefix(list).is_some_and(|r| r.starts_with('_'))).collect();
+            assert_eq!(cols, ["0", "1", "2"].map(|i| format!("{list}_{i}")), "{h}");
+        }
+        assert!(h.ends_with(",steps_per_s") && !h.contains(';'));
+        // A shorter list (a method without fused weights) leaves its cells blank.
+        assert_eq!(cells(&[0.5, 0.25], 3), "0.50000,0.25000,");
+        assert_eq!(cells(&[], 2), ",");
+    }
 
     #[test]
     fn a_resume_keeps_the_whole_rows_up_to_its_checkpoint() {

@@ -42,7 +42,7 @@ pub use self::episodes::ProbeState;
 pub(super) use self::episodes::add_interventions;
 pub use self::evaluate::EVAL_SEED_BASE;
 pub(super) use self::metrics::dataset_io_err;
-pub use self::metrics::{EpisodeRecord, EpisodeSums, EvalRecord, METRICS_HEADER, StepReport};
+pub use self::metrics::{EpisodeRecord, EpisodeSums, EvalRecord, StepReport, metrics_header};
 use self::metrics::{Metrics, io_err, write_config};
 use self::updates::Learned;
 use crate::env::Env;
@@ -169,7 +169,7 @@ where
                     let h = dir.join("human");
                     m.save(&h).map_err(|e| TrainError::Io { path: h.clone(), message: e.to_string() })?;
                 }
-                Some(Metrics::create(dir, None)?)
+                Some(Metrics::create(dir, None, cfg.method.components(&cfg.shared))?)
             }
             None => None,
         };
@@ -272,7 +272,7 @@ where
         // this invocation's --steps: `config.json` says what the run is now
         // (and is whole again should it have gone bad; `una eval` reads it).
         write_config(out, &t.cfg)?;
-        t.metrics = Some(Metrics::create(out, Some(step))?);
+        t.metrics = Some(Metrics::create(out, Some(step), t.cfg.method.components(&t.cfg.shared))?);
         t.started = (Instant::now(), step);
         Ok(t)
     }
