@@ -179,6 +179,8 @@ fn training_in_two_halves_with_a_resume_matches_one_go() {
         std::fs::read_to_string(halves.path().join("eval.csv")).unwrap()
     );
     assert_eq!(scalars(whole.path()), scalars(halves.path()), "TensorBoard's scalars too");
+    let updates = |d: &std::path::Path| std::fs::read_to_string(d.join("updates.csv")).unwrap();
+    assert_eq!(updates(whole.path()), updates(halves.path()), "and the rows of 100 updates");
 }
 
 /// A run's TensorBoard scalars without the wall-clock one.
@@ -231,6 +233,16 @@ print(json.dumps({"tags": tags, **{t: [[e.step, e.value] for e in ea.Scalars(t)]
     assert!(!v["loss/critic"].as_array().unwrap().is_empty(), "losses once learning started");
     let tags: Vec<&str> = v["tags"].as_array().unwrap().iter().filter_map(|t| t.as_str()).collect();
     assert!(["policy/alpha", "policy/entropy", "loss/actor", "train/length"].iter().all(|t| tags.contains(t)), "{tags:?}");
+    // A row of `updates.csv` every 100 updates (one a step from step 100 on).
+    let updates = std::fs::read_to_string(dir.path().join("updates.csv")).unwrap();
+    let mut lines = updates.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert!(rows.iter().all(|r| r.len() == header.len()), "{updates}");
+    let counts: Vec<&str> = rows.iter().map(|r| r[1]).collect();
+    assert_eq!(counts, ["100", "200", "300", "400"], "{updates}");
+    let critic = header.iter().position(|h| *h == "critic_loss").unwrap();
+    assert!(rows.iter().all(|r| r[critic].parse::<f64>().is_ok_and(f64::is_finite)), "{updates}");
 }
 
 #[test]

@@ -80,6 +80,10 @@ pub struct CheckpointMeta {
     /// The probe episodes' state (runs with `--probe-share` > 0 only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub probe: Option<super::ProbeState>,
+    /// The updates since the last row of `updates.csv` (none in a
+    /// checkpoint of an older build: its resume starts a new window).
+    #[serde(default)]
+    pub update_window: super::UpdateWindow,
 }
 
 /// A run's human model and demonstrations, relative to the run folder.
@@ -180,6 +184,7 @@ where
         last_eval: t.last_eval,
         inputs_from_run: RunInputs::of(&t.cfg, out),
         probe: t.probe.clone(),
+        update_window: t.window.clone(),
     };
     let meta_path = tmp.join("meta.json");
     let json = serde_json::to_vec_pretty(&meta).map_err(|e| ck_err(&meta_path, e.to_string()))?;
@@ -251,6 +256,7 @@ pub fn is_run_file(name: &str) -> bool {
         "config.json"
             | "metrics.csv"
             | "metrics.jsonl"
+            | "updates.csv"
             | "eval.csv"
             | "checkpoint"
             | "human"
@@ -392,6 +398,7 @@ where
     t.human_loss = meta.human_loss;
     t.last_eval = meta.last_eval;
     t.probe = meta.probe.or(t.probe.take());
+    t.window = meta.update_window;
     let probing = t.probing();
     // Restore the environment (and the corrector, and the recording of the
     // episode) mid-episode by replaying the episode's actions.

@@ -108,6 +108,32 @@ pub struct EpisodeSums {
     pub steps: Vec<SharedStep>,
 }
 
+/// Updates to a row of `updates.csv`.
+pub const UPDATE_ROW_EVERY: u32 = 100;
+
+/// The updates since the last row of `updates.csv`: their summed
+/// statistics and their number (kept in checkpoints, so that a resumed run
+/// writes the rows one run in one go would).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct UpdateWindow {
+    /// Summed statistics.
+    pub sums: UpdateStats,
+    /// Updates summed.
+    pub count: u32,
+}
+
+/// The header of `updates.csv` of a run whose actor has `k` components.
+#[must_use]
+pub fn updates_header(k: usize) -> String {
+    let list = |name: &str| (0..k).map(|i| format!("{name}_{i}")).collect::<Vec<_>>().join(",");
+    format!(
+        "step,updates,critic_loss,actor_loss,alpha_loss,variance_loss,entropy,alpha,{},{},sigma_h,sigma_h_at_min,sigma_h_at_max,v_ai,v_h,v_ai_zero,v_h_zero,{},trust_delta,trust_d",
+        list("alpha"),
+        list("weight"),
+        list("sigma_k")
+    )
+}
+
 pub(super) fn add_stats(acc: &mut UpdateStats, u: &UpdateStats) {
     acc.critic_loss += u.critic_loss;
     acc.actor_loss += u.actor_loss;
@@ -270,6 +296,8 @@ pub(in crate::train) struct Metrics {
     /// The actor's components: the columns of each list.
     components: usize,
     csv: std::io::BufWriter<std::fs::File>,
+    /// A row every [`UPDATE_ROW_EVERY`] updates.
+    updates: std::io::BufWriter<std::fs::File>,
     jsonl: std::io::BufWriter<std::fs::File>,
     eval: std::io::BufWriter<std::fs::File>,
     /// TensorBoard's copy of the same scalars.
@@ -366,6 +394,7 @@ impl Metrics {
             dir: dir.to_owned(),
             components: components.max(1),
             csv: open("metrics.csv", Some(&header))?,
+            updates: open("updates.csv", Some(&updates_header(components.max(1))))?,
             jsonl: open("metrics.jsonl", None)?,
             eval: open("eval.csv", Some("step,mean_return,std_return,success_rate"))?,
             events: EventWriter::create(dir, resume_at).map_err(io_err(&dir.join(EVENTS_FILE)))?,
@@ -418,6 +447,49 @@ impl Metrics {
         let tagged: Vec<(&str, f64)> = scalars.iter().map(|(t, v)| (t.as_str(), *v)).collect();
         let p = self.events.path().to_owned();
         self.events.write(r.step, &tagged).map_err(io_err(&p))
+    }
+
+    /// The row of `UPDATE_ROW_EVERY` updates ending at update `updates`, in
+    /// environment step `step`: their means (`u`).
+    pub(super) fn updates(&mut self, step: u64, updates: u64, u: &UpdateStats) -> Result<(), TrainError> {
+        let p = self.dir.join("updates.csv");
+        let k = self.components;
+        let opt = |x: Option<f64>| opt_num(x.unwrap_or(f64::NAN));
+        writeln!(
+            self.updates,
+            "{step},{updates},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            opt_num(u.critic_loss),
+            opt_num(u.actor_loss),
+            opt_num(u.alpha_loss),
+            opt_num(u.variance_loss),
+            opt_num(u.entropy),
+            opt_num(u.alpha),
+            cells(&u.alphas, k),
+            cells(&u.weights, k),
+            opt_num(u.sigma_h),
+            opt_num(u.sigma_h_at_min),
+            opt_num(u.sigma_h_at_max),
+            opt_num(u.v_ai),
+            opt_num(u.v_h),
+            opt_num(u.v_ai_zero),
+            opt_num(u.v_h_zero),
+            cells(&u.sigma_k, k),
+            opt(u.trust_delta),
+            opt(u.trust_d)
+        )
+        .and_then(|()| self.updates.flush())
+        .map_err(io_err(&p))?;
+        let scalars = [
+            ("updates/critic_loss", u.critic_loss),
+            ("updates/actor_loss", u.actor_loss),
+            ("updates/alpha_loss", u.alpha_loss),
+            ("updates/variance_loss", u.variance_loss),
+            ("updates/entropy", u.entropy),
+            ("updates/alpha", u.alpha),
+            ("updates/sigma_h", u.sigma_h),
+        ];
+        let p = self.events.path().to_owned();
+        self.events.write(step, &scalars).map_err(io_err(&p))
     }
 
     pub(super) fn evaluation(&mut self, r: &EvalRecord) -> Result<(), TrainError> {

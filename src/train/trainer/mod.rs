@@ -42,7 +42,7 @@ pub use self::episodes::ProbeState;
 pub(super) use self::episodes::add_interventions;
 pub use self::evaluate::EVAL_SEED_BASE;
 pub(super) use self::metrics::dataset_io_err;
-pub use self::metrics::{EpisodeRecord, EpisodeSums, EvalRecord, StepReport, metrics_header};
+pub use self::metrics::{EpisodeRecord, EpisodeSums, EvalRecord, StepReport, UpdateWindow, metrics_header};
 use self::metrics::{Metrics, io_err, write_config};
 use self::updates::Learned;
 use crate::env::Env;
@@ -81,6 +81,9 @@ where
     /// them on a reset environment to restore its state exactly.
     pub(super) episode_actions: Vec<f32>,
     pub(super) sums: EpisodeSums,
+    /// The updates since the last row of `updates.csv`
+    /// ([`metrics::UPDATE_ROW_EVERY`] to a row).
+    pub(super) window: UpdateWindow,
     pub(super) started: (Instant, u64),
     pub(super) out: Option<PathBuf>,
     pub(super) metrics: Option<Metrics>,
@@ -229,6 +232,7 @@ where
             episode_len: 0,
             episode_actions: Vec::new(),
             sums: EpisodeSums::default(),
+            window: UpdateWindow::default(),
             started: (Instant::now(), 0),
             out: out.map(Path::to_owned),
             metrics: None,

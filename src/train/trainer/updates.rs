@@ -9,7 +9,7 @@ use crate::train::sac::{UpdateError, UpdateStats};
 
 use super::Trainer;
 use super::config::{EpisodeInfo, TrainError, TrainHuman};
-use super::metrics::add_stats;
+use super::metrics::{UPDATE_ROW_EVERY, add_stats, mean_stats};
 
 /// What a background update hands back.
 pub(in crate::train) struct Learned {
@@ -33,8 +33,7 @@ where
             self.replay.sample_into(self.cfg.sac.batch_size, &mut self.rng, &mut self.batch);
             let human = self.human.as_ref().map(|h| h as &dyn HumanSource);
             let u = self.agent.update(&self.batch, human).map_err(|error| TrainError::NonFinite { step, error })?;
-            add_stats(&mut self.sums.updates, &u);
-            self.sums.update_count += 1;
+            self.note_update(step, &u)?;
         }
         Ok(())
     }
@@ -92,8 +91,23 @@ where
         let stats = learned.result.map_err(|error| TrainError::NonFinite { step: learned.step, error })?;
         self.agent.adopt(*learned.agent);
         for u in stats {
-            add_stats(&mut self.sums.updates, &u);
-            self.sums.update_count += 1;
+            self.note_update(learned.step, &u)?;
+        }
+        Ok(())
+    }
+
+    /// Adds an update's statistics to the episode's sums and to the window
+    /// of `updates.csv`, writing the window's row when it is full.
+    fn note_update(&mut self, step: u64, u: &UpdateStats) -> Result<(), TrainError> {
+        add_stats(&mut self.sums.updates, u);
+        self.sums.update_count += 1;
+        add_stats(&mut self.window.sums, u);
+        self.window.count += 1;
+        if self.window.count >= UPDATE_ROW_EVERY {
+            let window = std::mem::take(&mut self.window);
+            if let Some(m) = self.metrics.as_mut() {
+                m.updates(step, self.agent.updates(), &mean_stats(&window.sums, window.count))?;
+            }
         }
         Ok(())
     }
