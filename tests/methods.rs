@@ -108,11 +108,31 @@ fn every_method_trains_on_t1_without_nan_and_its_checkpoint_resumes() {
     for method in METHODS {
         let dir = tmp.path().join(method.as_str());
         let cfg = config(method, 500, &human);
-        let t = run(&cfg, &dir, false);
+        let mut t = run(&cfg, &dir, false);
         assert_eq!(t.steps_done(), 500);
         assert!(t.updates_done() > 0, "{method} updated");
         assert!(t.last_eval().is_some_and(|e| e.mean_return.is_finite()), "{method}: evaluated");
+        // The checkpoint's portable actor, read by numpy alone, acts as
+        // the agent does (its AI alone, deterministic).
+        let obs: Vec<f32> = (0..una::env::OBS_DIM).map(|i| (i as f32 * 0.37).sin() * 0.5).collect();
+        let a_h = [0.2f32, -0.1];
+        let opts = una::train::ActOptions { deterministic: true, ai_only: true, ..una::train::ActOptions::default() };
+        let ours = t.agent_mut().act(&obs, Some(&a_h), opts).action;
         drop(t);
+        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/python/actor_action.py");
+        let o = std::process::Command::new(common::python())
+            .arg(&script)
+            .arg(&dir)
+            .arg(serde_json::to_string(&obs).unwrap())
+            .arg(serde_json::to_string(&a_h).unwrap())
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{method}: {}", String::from_utf8_lossy(&o.stderr));
+        let theirs: Vec<f32> = serde_json::from_slice(&o.stdout).unwrap();
+        assert_eq!(theirs.len(), ours.len(), "{method}");
+        for (x, y) in theirs.iter().zip(&ours) {
+            assert!((x - y).abs() < 1e-5, "{method}: numpy {theirs:?}, una {ours:?}");
+        }
         // Blank for an episode that ended before learning started (no
         // update, no loss), finite for every episode with updates.
         for (step, l) in column(&dir, "step").iter().zip(column(&dir, "critic_loss")) {

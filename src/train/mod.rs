@@ -30,6 +30,7 @@ mod ops;
 pub mod replay;
 pub mod rollout;
 pub mod sac;
+pub mod safetensors;
 pub mod sizes;
 mod threads;
 pub mod trainer;

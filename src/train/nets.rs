@@ -138,6 +138,31 @@ impl MixtureActor {
         }
     }
 
+    /// The actor's parameters by name (`trunk.l1.weight`, `trunk.l1.bias`,
+    /// …, `mean.*`, `log_std.*`, `logits.*` with `K > 1`), for a portable
+    /// copy ([`crate::train::safetensors`]). A weight is `[inputs,
+    /// outputs]`: a layer is `x @ weight + bias`.
+    #[must_use]
+    pub fn named_tensors(&self) -> Vec<crate::train::safetensors::NamedTensor> {
+        let mut out = Vec::new();
+        let mut add = |name: &str, l: &Linear| {
+            let w = l.weight.val();
+            out.push((format!("{name}.weight"), w.dims().to_vec(), w.into_data().try_to_vec::<f32>().unwrap_or_default()));
+            if let Some(b) = &l.bias {
+                let b = b.val();
+                out.push((format!("{name}.bias"), b.dims().to_vec(), b.into_data().try_to_vec::<f32>().unwrap_or_default()));
+            }
+        };
+        add("trunk.l1", &self.trunk.l1);
+        add("trunk.l2", &self.trunk.l2);
+        add("mean", &self.mean);
+        add("log_std", &self.log_std);
+        if let Some(l) = &self.logits {
+            add("logits", l);
+        }
+        out
+    }
+
     /// Components `K`.
     #[must_use]
     pub fn components(&self) -> usize {

@@ -620,14 +620,16 @@ impl Agent {
     }
 
     /// Writes every learnable piece (networks, target networks,
-    /// temperatures, optimiser states) into `dir`, and returns the agent's
-    /// small state for the checkpoint's metadata.
+    /// temperatures, optimiser states) into `dir`, and the actor once more
+    /// as `actor.safetensors` for other tools ([`Self::save_portable_actor`]),
+    /// and returns the agent's small state for the checkpoint's metadata.
     ///
     /// # Errors
     /// When a file cannot be written.
     pub fn save(&self, dir: &std::path::Path) -> Result<AgentState, AgentFileError> {
         let err = |what: &str, e: &dyn std::fmt::Display| AgentFileError::File { path: dir.join(what), message: e.to_string() };
         self.actor.clone().save_file(dir.join("actor.bpk")).map_err(|e| err("actor.bpk", &e))?;
+        self.save_portable_actor(&dir.join("actor.safetensors")).map_err(|e| err("actor.safetensors", &e))?;
         self.critic.clone().save_file(dir.join("critic.bpk")).map_err(|e| err("critic.bpk", &e))?;
         self.critic_target.clone().save_file(dir.join("critic_target.bpk")).map_err(|e| err("critic_target.bpk", &e))?;
         self.temperature.clone().save_file(dir.join("temperature.bpk")).map_err(|e| err("temperature.bpk", &e))?;
@@ -647,6 +649,31 @@ impl Agent {
             variance_scale: self.variance_scale,
             trust_scale: self.trust_scale,
         })
+    }
+
+    /// Writes the actor as `safetensors` ([`MixtureActor::named_tensors`]),
+    /// with what a reader needs in its metadata: the method, `K`, the
+    /// dimensions, what the actor reads (`state`) and how its
+    /// deterministic action is made (`action`).
+    ///
+    /// # Errors
+    /// When the file cannot be written.
+    pub fn save_portable_actor(&self, path: &std::path::Path) -> Result<(), crate::dataset::DatasetError> {
+        let state = if self.rule().augments_state() { "the observation, then the human's action" } else { "the observation" };
+        let meta = std::collections::BTreeMap::from([
+            ("format".to_owned(), "una-actor".to_owned()),
+            ("method".to_owned(), self.method.to_string()),
+            ("components".to_owned(), self.actor.components().to_string()),
+            ("obs_dim".to_owned(), self.obs_dim.to_string()),
+            ("act_dim".to_owned(), self.act_dim.to_string()),
+            ("state_dim".to_owned(), self.state_dim.to_string()),
+            ("state".to_owned(), state.to_owned()),
+            (
+                "action".to_owned(),
+                "h = relu(relu(state @ trunk.l1 + b) @ trunk.l2 + b); the K means of mean(h), K x act_dim; tanh of the mean of the component with the largest logits(h) (the only one with K = 1)".to_owned(),
+            ),
+        ]);
+        crate::train::safetensors::write(path, &self.actor.named_tensors(), &meta)
     }
 
     /// Loads what [`Agent::save`] wrote into this (freshly built) agent.
