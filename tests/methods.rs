@@ -118,7 +118,36 @@ fn every_method_trains_on_t1_without_nan_and_its_checkpoint_resumes() {
         let a_h = [0.2f32, -0.1];
         let opts = una::train::ActOptions { deterministic: true, ai_only: true, ..una::train::ActOptions::default() };
         let ours = t.agent_mut().act(&obs, Some(&a_h), opts).action;
+        let state = t.agent_mut().state(&obs, Some(&a_h));
+        let (q1, q2) = t.agent_mut().twin_q_values(&state, &ours);
         drop(t);
+        // Every network is in networks.safetensors: the critics' Q(s, a) from it.
+        let critic = r#"
+import json, sys
+import numpy as np
+from safetensors.numpy import load_file
+w = load_file(sys.argv[1])
+x = np.asarray(json.loads(sys.argv[2]), dtype=np.float32)
+def layer(n, x): return x @ w[n + ".weight"] + w[n + ".bias"]
+def q(p): return float(layer(p + ".out", np.maximum(layer(p + ".trunk.l2", np.maximum(layer(p + ".trunk.l1", x), 0)), 0))[0])
+print(json.dumps([q("critic.q1"), q("critic.q2"), "temperature.log_alpha" in w, "critic_target.q2.out.bias" in w]))
+"#;
+        let input: Vec<f32> = state.iter().chain(&ours).copied().collect();
+        let o = std::process::Command::new(common::python())
+            .arg("-c")
+            .arg(critic)
+            .arg(dir.join("checkpoint/networks.safetensors"))
+            .arg(serde_json::to_string(&input).unwrap())
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{method}: {}", String::from_utf8_lossy(&o.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        let (n1, n2) = (v[0].as_f64().unwrap(), v[1].as_f64().unwrap());
+        assert!(
+            (n1 - q1).abs() < 1e-4 * q1.abs().max(1.0) && (n2 - q2).abs() < 1e-4 * q2.abs().max(1.0),
+            "{method}: {v} against {q1}, {q2}"
+        );
+        assert!(v[2] == true && v[3] == true, "{method}: {v}");
         let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/python/actor_action.py");
         let o = std::process::Command::new(common::python())
             .arg(&script)

@@ -8,6 +8,19 @@ use burn::tensor::{Device, Tensor};
 
 /// A linear layer whose parameters are drawn now, not on first use (see
 /// [`super::device::seeded`]).
+use crate::train::safetensors::NamedTensor;
+
+/// Adds a layer's weight (`[inputs, outputs]`) and bias as `{name}.weight`
+/// and `{name}.bias`.
+fn add_linear(out: &mut Vec<NamedTensor>, name: &str, l: &Linear) {
+    let w = l.weight.val();
+    out.push((format!("{name}.weight"), w.dims().to_vec(), w.into_data().try_to_vec::<f32>().unwrap_or_default()));
+    if let Some(b) = &l.bias {
+        let b = b.val();
+        out.push((format!("{name}.bias"), b.dims().to_vec(), b.into_data().try_to_vec::<f32>().unwrap_or_default()));
+    }
+}
+
 fn linear(inputs: usize, outputs: usize, device: &Device) -> Linear {
     super::device::materialize(LinearConfig::new(inputs, outputs).init(device))
 }
@@ -143,22 +156,14 @@ impl MixtureActor {
     /// copy ([`crate::train::safetensors`]). A weight is `[inputs,
     /// outputs]`: a layer is `x @ weight + bias`.
     #[must_use]
-    pub fn named_tensors(&self) -> Vec<crate::train::safetensors::NamedTensor> {
+    pub fn named_tensors(&self) -> Vec<NamedTensor> {
         let mut out = Vec::new();
-        let mut add = |name: &str, l: &Linear| {
-            let w = l.weight.val();
-            out.push((format!("{name}.weight"), w.dims().to_vec(), w.into_data().try_to_vec::<f32>().unwrap_or_default()));
-            if let Some(b) = &l.bias {
-                let b = b.val();
-                out.push((format!("{name}.bias"), b.dims().to_vec(), b.into_data().try_to_vec::<f32>().unwrap_or_default()));
-            }
-        };
-        add("trunk.l1", &self.trunk.l1);
-        add("trunk.l2", &self.trunk.l2);
-        add("mean", &self.mean);
-        add("log_std", &self.log_std);
+        add_linear(&mut out, "trunk.l1", &self.trunk.l1);
+        add_linear(&mut out, "trunk.l2", &self.trunk.l2);
+        add_linear(&mut out, "mean", &self.mean);
+        add_linear(&mut out, "log_std", &self.log_std);
         if let Some(l) = &self.logits {
-            add("logits", l);
+            add_linear(&mut out, "logits", l);
         }
         out
     }
@@ -200,6 +205,14 @@ pub struct Critic {
 }
 
 impl Critic {
+    /// The critic's parameters by name under `prefix` (`{prefix}.trunk.l1.weight`,
+    /// …, `{prefix}.out.bias`): `Q(s, a)` is `out` of the trunk of `[s, a]`.
+    pub fn add_named_tensors(&self, prefix: &str, out: &mut Vec<NamedTensor>) {
+        add_linear(out, &format!("{prefix}.trunk.l1"), &self.trunk.l1);
+        add_linear(out, &format!("{prefix}.trunk.l2"), &self.trunk.l2);
+        add_linear(out, &format!("{prefix}.out"), &self.out);
+    }
+
     /// A critic for the given sizes.
     #[must_use]
     pub fn new(obs_dim: usize, act_dim: usize, hidden: usize, device: &Device) -> Self {

@@ -630,6 +630,7 @@ impl Agent {
         let err = |what: &str, e: &dyn std::fmt::Display| AgentFileError::File { path: dir.join(what), message: e.to_string() };
         self.actor.clone().save_file(dir.join("actor.bpk")).map_err(|e| err("actor.bpk", &e))?;
         self.save_portable_actor(&dir.join("actor.safetensors")).map_err(|e| err("actor.safetensors", &e))?;
+        self.save_portable_networks(&dir.join("networks.safetensors")).map_err(|e| err("networks.safetensors", &e))?;
         self.critic.clone().save_file(dir.join("critic.bpk")).map_err(|e| err("critic.bpk", &e))?;
         self.critic_target.clone().save_file(dir.join("critic_target.bpk")).map_err(|e| err("critic_target.bpk", &e))?;
         self.temperature.clone().save_file(dir.join("temperature.bpk")).map_err(|e| err("temperature.bpk", &e))?;
@@ -674,6 +675,42 @@ impl Agent {
             ),
         ]);
         crate::train::safetensors::write(path, &self.actor.named_tensors(), &meta)
+    }
+
+    /// Writes every network as `safetensors`, each under its name: `actor.*`
+    /// (as [`Self::save_portable_actor`]), `critic.q1.*`, `critic.q2.*`,
+    /// `critic_target.q1.*`, …, `temperature.log_alpha` (`[K]`), and the
+    /// variance estimator's `variance.net.*`, `variance.ensemble.{i}.*` and
+    /// its target network's `variance_target.*` where it has them.
+    ///
+    /// # Errors
+    /// When the file cannot be written.
+    pub fn save_portable_networks(&self, path: &std::path::Path) -> Result<(), crate::dataset::DatasetError> {
+        let mut t: Vec<crate::train::safetensors::NamedTensor> =
+            self.actor.named_tensors().into_iter().map(|(n, s, v)| (format!("actor.{n}"), s, v)).collect();
+        for (name, twin) in [("critic", &self.critic), ("critic_target", &self.critic_target)] {
+            twin.q1.add_named_tensors(&format!("{name}.q1"), &mut t);
+            twin.q2.add_named_tensors(&format!("{name}.q2"), &mut t);
+        }
+        let log_alpha = self.temperature.log_alpha.val();
+        t.push(("temperature.log_alpha".into(), log_alpha.dims().to_vec(), log_alpha.into_data().try_to_vec::<f32>().unwrap_or_default()));
+        if let Some(net) = &self.variance.net {
+            net.add_named_tensors("variance.net", &mut t);
+        }
+        for (i, c) in self.variance.ensemble.iter().enumerate() {
+            c.add_named_tensors(&format!("variance.ensemble.{i}"), &mut t);
+        }
+        if let Some(target) = &self.variance_target {
+            target.add_named_tensors("variance_target", &mut t);
+        }
+        let meta = std::collections::BTreeMap::from([
+            ("format".to_owned(), "una-networks".to_owned()),
+            ("method".to_owned(), self.method.to_string()),
+            ("state_dim".to_owned(), self.state_dim.to_string()),
+            ("act_dim".to_owned(), self.act_dim.to_string()),
+            ("layers".to_owned(), "x @ weight + bias; a trunk is relu(l2(relu(l1(x)))); a critic reads [state, action]".to_owned()),
+        ]);
+        crate::train::safetensors::write(path, &t, &meta)
     }
 
     /// Loads what [`Agent::save`] wrote into this (freshly built) agent.
