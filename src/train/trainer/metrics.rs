@@ -122,10 +122,15 @@ pub struct UpdateWindow {
     pub count: u32,
 }
 
+/// `name_0,…,name_{k-1}`: a list's columns.
+fn list_columns(name: &str, k: usize) -> String {
+    (0..k).map(|i| format!("{name}_{i}")).collect::<Vec<_>>().join(",")
+}
+
 /// The header of `updates.csv` of a run whose actor has `k` components.
 #[must_use]
 pub fn updates_header(k: usize) -> String {
-    let list = |name: &str| (0..k).map(|i| format!("{name}_{i}")).collect::<Vec<_>>().join(",");
+    let list = |name: &str| list_columns(name, k);
     format!(
         "step,updates,critic_loss,actor_loss,alpha_loss,variance_loss,entropy,alpha,{},{},sigma_h,sigma_h_at_min,sigma_h_at_max,v_ai,v_h,v_ai_zero,v_h_zero,{},trust_delta,trust_d",
         list("alpha"),
@@ -234,7 +239,7 @@ fn opt_num(x: f64) -> String {
 /// a method has no such list.
 #[must_use]
 pub fn metrics_header(k: usize) -> String {
-    let list = |name: &str| (0..k).map(|i| format!("{name}_{i}")).collect::<Vec<_>>().join(",");
+    let list = |name: &str| list_columns(name, k);
     format!(
         "step,episode,return,length,success,distance_m,critic_loss,actor_loss,variance_loss,entropy,alpha,{},{},{},sigma_h,sigma_h_at_min,sigma_h_at_max,v_ai,v_h,lambda,intervention_rate,interventions_total,human_loss,v_ai_zero,v_h_zero,{},trust_delta,trust_d,probe,steps_per_s",
         list("alpha"),
