@@ -732,6 +732,9 @@ fn evaluates_with_the_reference_rows(dir: &Path) {
     let steps = std::fs::read_to_string(dir.join("una/eval/steps.csv")).expect("steps.csv");
     assert!(steps.starts_with("row,noise,episode,step,v_ai,v_h,sigma_h,s_human,s_ai,human_weight,x_m,y_m") && steps.lines().count() > 10);
     assert!(steps.lines().any(|l| l.starts_with("una-sac,hn,")), "noise settings by their file names");
+    // σ_k one column per component (una-sac's three), no list in a cell.
+    let header = steps.lines().next().unwrap_or("");
+    assert!(header.contains(",sigma_k_0,sigma_k_1,sigma_k_2,trust_delta,") && !steps.contains(';'), "{header}");
     let episodes = std::fs::read_to_string(dir.join("una/eval/episodes.csv")).expect("episodes.csv");
     assert!(episodes.starts_with("row,noise,episode,return,success,distance_m,steps,smoothness"));
     // One line per episode: 3 rows × 2 noise settings × the episodes asked for.

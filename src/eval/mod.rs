@@ -278,13 +278,17 @@ pub fn table(rows: &[Row]) -> String {
     s
 }
 
-/// Writes the per-step log of every row (`row,noise,episode,step,v_ai,v_h,sigma_h,s_human,s_ai,human_weight,x_m,y_m,sigma_k`)
-/// as CSV to `w`.
+/// Writes the per-step log of every row (`row,noise,episode,step,v_ai,v_h,sigma_h,s_human,s_ai,human_weight,x_m,y_m`,
+/// the AI's σ_k as one column per component `sigma_k_0, …`, then
+/// `trust_delta,trust_d`) as CSV to `w`. A row without σ_k (the human
+/// alone) leaves those cells blank.
 ///
 /// # Errors
 /// When `w` cannot be written.
 pub fn write_steps(w: &mut dyn Write, rows: &[Row]) -> std::io::Result<()> {
-    writeln!(w, "row,noise,episode,step,v_ai,v_h,sigma_h,s_human,s_ai,human_weight,x_m,y_m,sigma_k,trust_delta,trust_d")?;
+    let k = rows.iter().flat_map(|r| &r.results).flat_map(|res| &res.log).map(|s| s.sigma_k.len()).max().unwrap_or(0).max(1);
+    let sigma_k: Vec<String> = (0..k).map(|i| format!("sigma_k_{i}")).collect();
+    writeln!(w, "row,noise,episode,step,v_ai,v_h,sigma_h,s_human,s_ai,human_weight,x_m,y_m,{},trust_delta,trust_d", sigma_k.join(","))?;
     let f = |x: f32| if x.is_finite() { format!("{x:.6}") } else { String::new() };
     let m = |x: f32| if x.is_finite() { format!("{x:.3}") } else { String::new() };
     for r in rows {
@@ -303,7 +307,7 @@ pub fn write_steps(w: &mut dyn Write, rows: &[Row]) -> std::io::Result<()> {
                     f(s.human_weight),
                     m(s.x_m),
                     m(s.y_m),
-                    s.sigma_k.iter().map(|x| format!("{x:.5}")).collect::<Vec<_>>().join(";"),
+                    (0..k).map(|i| s.sigma_k.get(i).map_or(String::new(), |x| format!("{x:.5}"))).collect::<Vec<_>>().join(","),
                     f(s.trust_delta),
                     f(s.trust_d)
                 )?;
