@@ -75,7 +75,7 @@ fn grouped_chart<'a, DB: DrawingBackend>(
     let mut c = t!(ChartBuilder::on(area)
         .caption(title, ("sans-serif", 16))
         .margin(8)
-        .x_label_area_size(32)
+        .x_label_area_size(40)
         .y_label_area_size(56)
         .build_cartesian_2d(0.0..noises.len() as f64, lo..hi));
     t!(c.configure_mesh()
@@ -85,6 +85,7 @@ fn grouped_chart<'a, DB: DrawingBackend>(
             let k = x.floor() as usize;
             if (x - x.floor() - 0.5).abs() < 0.26 && k < noises.len() { noise_label(&noises[k]).to_owned() } else { String::new() }
         })
+        .x_desc("noise setting")
         .y_desc(y_label)
         .label_style(("sans-serif", 12))
         .draw());

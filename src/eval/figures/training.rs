@@ -33,10 +33,18 @@ fn draw_curves<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, title: &str, y
     let mut chart = t!(ChartBuilder::on(area)
         .caption(title, ("sans-serif", 16))
         .margin(8)
+        // Room for the last step tick's label.
+        .margin_right(28)
         .x_label_area_size(32)
         .y_label_area_size(56)
         .build_cartesian_2d(0.0..steps.max(1) as f64, lo..hi));
-    t!(chart.configure_mesh().x_desc("environment steps").y_desc(y_label).label_style(("sans-serif", 12)).draw());
+    t!(chart
+        .configure_mesh()
+        .x_desc("environment steps")
+        .y_desc(y_label)
+        .x_label_formatter(&|x| format!("{x:.0}"))
+        .label_style(("sans-serif", 12))
+        .draw());
     for (label, v) in c {
         let color = method_color(label);
         let pts: Vec<(f64, f64, f64)> =
@@ -151,14 +159,19 @@ impl Figure for Fig6<'_> {
             // (a) V_ai, V_h.
             let (lo, hi) = range_of(ep.iter().flat_map(|s| [s.v_ai, s.v_h]));
             let mut c = t!(ChartBuilder::on(&cells[3 * i])
-                .caption(format!("{task}: V_ai and V_h (episode 0)"), ("sans-serif", 16))
+                .caption(format!("{task}: V_AI and V_h (episode 0)"), ("sans-serif", 16))
                 .margin(8)
                 .x_label_area_size(32)
                 .y_label_area_size(56)
                 .build_cartesian_2d(0.0..n, lo..hi));
-            t!(c.configure_mesh().x_desc("step").y_desc("value").label_style(("sans-serif", 12)).draw());
+            t!(c.configure_mesh()
+                .x_desc("step")
+                .y_desc("value")
+                .x_label_formatter(&|x| format!("{x:.0}"))
+                .label_style(("sans-serif", 12))
+                .draw());
             for (label, color, f) in [
-                ("V_ai", method_color("sac"), (|s: &EvalStep| s.v_ai) as fn(&EvalStep) -> f64),
+                ("V_AI", method_color("sac"), (|s: &EvalStep| s.v_ai) as fn(&EvalStep) -> f64),
                 ("V_h", method_color("human-only"), |s: &EvalStep| s.v_h),
             ] {
                 t!(c.draw_series(LineSeries::new(
@@ -171,12 +184,17 @@ impl Figure for Fig6<'_> {
             // (b) σ_h.
             let (lo, hi) = range_of(ep.iter().map(|s| s.sigma_h));
             let mut c = t!(ChartBuilder::on(&cells[3 * i + 1])
-                .caption(format!("{task}: sigma_h (episode 0)"), ("sans-serif", 16))
+                .caption(format!("{task}: σ_h (episode 0)"), ("sans-serif", 16))
                 .margin(8)
                 .x_label_area_size(32)
                 .y_label_area_size(56)
                 .build_cartesian_2d(0.0..n, lo..hi));
-            t!(c.configure_mesh().x_desc("step").y_desc("sigma_h").label_style(("sans-serif", 12)).draw());
+            t!(c.configure_mesh()
+                .x_desc("step")
+                .y_desc("σ_h")
+                .x_label_formatter(&|x| format!("{x:.0}"))
+                .label_style(("sans-serif", 12))
+                .draw());
             let red = method_color("una-sac");
             t!(c.draw_series(LineSeries::new(
                 ep.iter().map(|s| (f64::from(s.step), s.sigma_h)).filter(|p| p.1.is_finite()),
@@ -186,18 +204,18 @@ impl Figure for Fig6<'_> {
             let all = &run.steps_log;
             let (xlo, xhi) = range_of(all.iter().map(|s| s.sigma_h));
             let mut c = t!(ChartBuilder::on(&cells[3 * i + 2])
-                .caption(format!("{task}: similarity vs sigma_h"), ("sans-serif", 16))
+                .caption(format!("{task}: similarity against σ_h"), ("sans-serif", 16))
                 .margin(8)
                 .x_label_area_size(32)
                 .y_label_area_size(56)
                 .build_cartesian_2d(xlo..xhi, 0.0..1.05));
-            t!(c.configure_mesh().x_desc("sigma_h").y_desc("similarity").label_style(("sans-serif", 12)).draw());
+            t!(c.configure_mesh().x_desc("σ_h").y_desc("similarity").label_style(("sans-serif", 12)).draw());
             let grid: Vec<f64> = (0..40).map(|k| xlo + (xhi - xlo) * (f64::from(k) + 0.5) / 40.0).collect();
             // At most 1500 points per series, evenly strided (deterministic).
             let stride = (all.len() / 1500).max(1);
             for (label, trend, color, f) in [
-                ("S-Human", "T-Human", method_color("human-only"), (|s: &EvalStep| s.s_human) as fn(&EvalStep) -> f64),
-                ("S-AI", "T-AI", method_color("sac"), |s: &EvalStep| s.s_ai),
+                ("S-Human", "S-Human LOWESS, 95% band", method_color("human-only"), (|s: &EvalStep| s.s_human) as fn(&EvalStep) -> f64),
+                ("S-AI", "S-AI LOWESS, 95% band", method_color("sac"), |s: &EvalStep| s.s_ai),
             ] {
                 let pts: Vec<(f64, f64)> =
                     all.iter().step_by(stride).map(|s| (s.sigma_h, f(s))).filter(|p| p.0.is_finite() && p.1.is_finite()).collect();
