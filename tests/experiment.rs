@@ -664,6 +664,23 @@ fn a_job_array_s_tasks_run_side_by_side_and_collect_names_a_run_missing() {
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(report.contains("2 main-grid runs"), "both runs counted: {report}");
     assert!(!report.contains("Incomplete"), "{report}");
+    // Without --config, the folder's own experiment file; a run set aside
+    // in replaced/ is no run of it, and a second copy of a run is refused.
+    let sac = glob_done(&out.join("runs")).into_iter().find(|r| r.to_string_lossy().contains("/sac-")).unwrap();
+    common::copy_dir(&sac, &out.join("replaced/runs/t1-straight/sac-moment/s1/1"));
+    let o = una(&["experiment", "--collect", out_s]);
+    ok(&o);
+    assert!(String::from_utf8_lossy(&o.stderr).contains("tiny.toml (from experiment.json)"), "{o:?}");
+    assert!(std::fs::read_to_string(out.join("report.md")).unwrap().contains("2 main-grid runs"));
+    common::copy_dir(&sac, &out.join("runs-copy/sac"));
+    assert_clean_error(&una(&["experiment", "--collect", out_s]), "is in two folders");
+    std::fs::remove_dir_all(out.join("runs-copy")).unwrap();
+    // A metrics row with a field too many is refused, naming its line.
+    let metrics = sac.join("metrics.csv");
+    let good = std::fs::read_to_string(&metrics).unwrap();
+    std::fs::write(&metrics, format!("{}1,\n", good)).unwrap();
+    assert_clean_error(&una(&["experiment", "--collect", out_s]), "metrics.csv:");
+    std::fs::write(&metrics, good).unwrap();
     // A run taken away: --collect names it, in the report's first lines and
     // its error, and fails unless told to accept it.
     let gone = glob_done(&out.join("runs")).into_iter().find(|r| r.to_string_lossy().contains("una-sac")).unwrap();

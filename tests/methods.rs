@@ -149,13 +149,13 @@ print(json.dumps([q("critic.q1"), q("critic.q2"), "temperature.log_alpha" in w, 
         );
         assert!(v[2] == true && v[3] == true, "{method}: {v}");
         let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/python/actor_action.py");
-        let o = std::process::Command::new(common::python())
-            .arg(&script)
-            .arg(&dir)
-            .arg(serde_json::to_string(&obs).unwrap())
-            .arg(serde_json::to_string(&a_h).unwrap())
-            .output()
-            .unwrap();
+        let mut example = std::process::Command::new(common::python());
+        example.arg(&script).arg(&dir).arg(serde_json::to_string(&obs).unwrap());
+        // The human's action, for the actors that read it (hil-sac, rpl-sac).
+        if state.len() > obs.len() {
+            example.arg(serde_json::to_string(&a_h).unwrap());
+        }
+        let o = example.output().unwrap();
         assert!(o.status.success(), "{method}: {}", String::from_utf8_lossy(&o.stderr));
         let theirs: Vec<f32> = serde_json::from_slice(&o.stdout).unwrap();
         assert_eq!(theirs.len(), ours.len(), "{method}");

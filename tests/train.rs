@@ -243,6 +243,10 @@ print(json.dumps({"tags": tags, **{t: [[e.step, e.value] for e in ea.Scalars(t)]
     assert_eq!(counts, ["100", "200", "300", "400"], "{updates}");
     let critic = header.iter().position(|h| *h == "critic_loss").unwrap();
     assert!(rows.iter().all(|r| r[critic].parse::<f64>().is_ok_and(f64::is_finite)), "{updates}");
+    // sac has no σ_h: blank, not 0, and no such curve.
+    let sigma = header.iter().position(|h| *h == "sigma_h").unwrap();
+    assert!(rows.iter().all(|r| r[sigma].is_empty()), "{updates}");
+    assert!(!tags.iter().any(|t| t.contains("sigma_h") || *t == "loss/variance"), "{tags:?}");
 }
 
 #[test]

@@ -23,18 +23,31 @@ def load(path):
     path = Path(path)
     for candidate in (path, path / "actor.safetensors", path / "checkpoint" / "actor.safetensors"):
         if candidate.is_file():
-            with safe_open(str(candidate), framework="numpy") as f:
-                return {k: f.get_tensor(k) for k in f.keys()}, f.metadata()
+            try:
+                with safe_open(str(candidate), framework="numpy") as f:
+                    weights, meta = {k: f.get_tensor(k) for k in f.keys()}, f.metadata() or {}
+            except Exception as e:
+                raise SystemExit(f"{candidate}: not a safetensors file ({e})")
+            if meta.get("format") != "una-actor":
+                raise SystemExit(f"{candidate}: not a una actor (give the run folder, or its checkpoint's actor.safetensors)")
+            return weights, meta
     raise SystemExit(f"{path}: no actor.safetensors (is this a run folder?)")
 
 
 def action(weights, meta, observation, human=None):
     """The actor's deterministic action: tanh of the mean of its heaviest
     component, as the file's `action` metadata says."""
-    act_dim, k = int(meta["act_dim"]), int(meta["components"])
+    act_dim, k, obs_dim = int(meta["act_dim"]), int(meta["components"]), int(meta["obs_dim"])
     state = np.asarray(observation, dtype=np.float32)
-    if meta["state"] != "the observation":
+    if state.shape != (obs_dim,) or not np.all(np.isfinite(state)):
+        raise SystemExit(f"the observation must be {obs_dim} finite numbers (this actor's obs_dim), not {observation!r}")
+    reads_human = meta["state"] != "the observation"
+    if human is not None and not reads_human:
+        raise SystemExit(f"{meta['method']}'s actor does not read the human's action: leave it out")
+    if reads_human:
         h = np.zeros(act_dim, dtype=np.float32) if human is None else np.asarray(human, dtype=np.float32)
+        if h.shape != (act_dim,) or not np.all(np.isfinite(h)):
+            raise SystemExit(f"the human's action must be {act_dim} finite numbers, not {human!r}")
         state = np.concatenate([state, h])
 
     def layer(name, x):

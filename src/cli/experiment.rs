@@ -67,10 +67,30 @@ fn interrupted(what: &str) -> anyhow::Error {
     )
 }
 
-/// The experiment file `a` names, checked (its datasets, tasks and
+/// For `--collect DIR` without `--config`: the experiment file and
+/// `--quick` that `DIR/experiment.json` records, where the file is still
+/// there.
+fn recorded_file(a: &ExperimentArgs) -> Option<(PathBuf, bool)> {
+    let dir = a.collect.as_ref().filter(|_| a.config.is_none())?;
+    let record: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("experiment.json")).ok()?).ok()?;
+    let file = PathBuf::from(record["file"].as_str()?);
+    file.is_file().then(|| (file, record["quick"].as_bool().unwrap_or(false)))
+}
+
+/// The experiment file `a` names (or the one a collected folder records), checked (its datasets, tasks and
 /// corrector), with `--quick`'s settings applied.
 fn load_config(assets: &Assets, a: &ExperimentArgs) -> anyhow::Result<(PathBuf, ExperimentConfig)> {
-    let config_path = a.config.clone().unwrap_or_else(|| assets.root().join("experiments/paper.toml"));
+    let (config_path, quick) = match recorded_file(a) {
+        Some((file, quick)) => {
+            eprintln!(
+                "--collect: the experiment file {}{} (from experiment.json)",
+                file.display(),
+                if quick { " with --quick" } else { "" }
+            );
+            (file, quick || a.quick)
+        }
+        None => (a.config.clone().unwrap_or_else(|| assets.root().join("experiments/paper.toml")), a.quick),
+    };
     let mut full: ExperimentConfig = crate::config::load_toml(&config_path)?;
     full.validate(&config_path)?;
     // The dataset given, as an absolute path (the file's is relative to the
@@ -94,7 +114,7 @@ fn load_config(assets: &Assets, a: &ExperimentArgs) -> anyhow::Result<(PathBuf, 
         assets.persona(&full.corrector).with_context(|| format!("{}: corrector", config_path.display()))?;
     }
     anyhow::ensure!(a.jobs >= 1, "--jobs must be at least 1 (runs at once)");
-    Ok((config_path, if a.quick { full.quick() } else { full }))
+    Ok((config_path, if quick { full.quick() } else { full }))
 }
 
 /// `--collect SRC`: the figures and report from the finished runs under
@@ -126,8 +146,10 @@ fn collect(assets: &Assets, a: &ExperimentArgs, cfg: &ExperimentConfig, src: &Pa
 /// (the file another task may be reading), and none rewrites it for
 /// another experiment.
 fn write_record(st: &Grid, a: &ExperimentArgs, out: &Path) -> anyhow::Result<()> {
-    // The file as an absolute path: the array's tasks name it so.
-    let file = std::path::absolute(&st.config_path).unwrap_or_else(|_| st.config_path.clone());
+    // The file as its canonical path: the array's tasks name it however
+    // they were started.
+    let file =
+        std::fs::canonicalize(&st.config_path).or_else(|_| std::path::absolute(&st.config_path)).unwrap_or_else(|_| st.config_path.clone());
     let record = serde_json::json!({ "config": st.cfg, "file": file, "quick": a.quick, "runs": st.cfg.runs() });
     let record = serde_json::to_string_pretty(&record)?;
     let record_path = out.join("experiment.json");
@@ -135,12 +157,29 @@ fn write_record(st: &Grid, a: &ExperimentArgs, out: &Path) -> anyhow::Result<()>
     if before.as_deref() != Some(record.as_str()) {
         anyhow::ensure!(
             before.is_none() || (a.run_index.is_none() && !a.prepare_only),
-            "{}: made for other settings than this array task's (the experiment file or its options changed since `--emit slurm`): emit the array again",
-            record_path.display()
+            "{}: made for other settings than this array task's ({} changed since `--emit slurm`): emit the array again",
+            record_path.display(),
+            first_difference(before.as_deref().unwrap_or(""), &record)
         );
         crate::dataset::store::write_atomic(&record_path, record.as_bytes())?;
     }
     Ok(())
+}
+
+/// What differs first between two records of `experiment.json`: the
+/// experiment file's path, `--quick`, or a setting of the file (by name).
+fn first_difference(before: &str, now: &str) -> String {
+    let (Ok(a), Ok(b)) = (serde_json::from_str::<serde_json::Value>(before), serde_json::from_str::<serde_json::Value>(now)) else {
+        return "the record".to_owned();
+    };
+    if a["file"] != b["file"] {
+        return format!("the experiment file ({} then, {} now)", a["file"], b["file"]);
+    }
+    if a["quick"] != b["quick"] {
+        return "--quick".to_owned();
+    }
+    let (Some(x), Some(y)) = (a["config"].as_object(), b["config"].as_object()) else { return "the experiment's settings".to_owned() };
+    x.keys().chain(y.keys()).find(|k| x.get(*k) != y.get(*k)).map_or_else(|| "the grid's runs".to_owned(), |k| format!("its setting `{k}`"))
 }
 
 /// Runs `una experiment`.

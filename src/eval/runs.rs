@@ -22,6 +22,28 @@ pub enum RunReadError {
     /// A CSV file has no header.
     #[error("{0}: empty")]
     Empty(PathBuf),
+    /// A CSV row has another number of fields than the header.
+    #[error("{path}:{line}: {fields} fields, where the header has {header}")]
+    Ragged {
+        /// The file.
+        path: PathBuf,
+        /// The row's line number.
+        line: usize,
+        /// Its fields.
+        fields: usize,
+        /// The header's.
+        header: usize,
+    },
+    /// Two finished runs of the same id (copies of one run).
+    #[error("run {id} is in two folders, {} and {}: keep one", first.display(), second.display())]
+    Duplicate {
+        /// The run's id.
+        id: String,
+        /// One folder.
+        first: PathBuf,
+        /// The other.
+        second: PathBuf,
+    },
     /// A CSV file lacks a column.
     #[error("{path}: no column '{column}'")]
     NoColumn {
@@ -117,7 +139,14 @@ fn csv(path: &Path) -> Result<(Vec<String>, Vec<Vec<String>>), RunReadError> {
     let text = read(path)?;
     let mut lines = text.lines();
     let header: Vec<String> = lines.next().ok_or_else(|| RunReadError::Empty(path.to_owned()))?.split(',').map(str::to_owned).collect();
-    let rows = lines.filter(|l| !l.is_empty()).map(|l| l.split(',').map(str::to_owned).collect()).collect();
+    let mut rows = Vec::new();
+    for (i, l) in lines.enumerate().filter(|(_, l)| !l.is_empty()) {
+        let row: Vec<String> = l.split(',').map(str::to_owned).collect();
+        if row.len() != header.len() {
+            return Err(RunReadError::Ragged { path: path.to_owned(), line: i + 2, fields: row.len(), header: header.len() });
+        }
+        rows.push(row);
+    }
     Ok((header, rows))
 }
 
@@ -220,10 +249,12 @@ impl RunData {
     }
 }
 
-/// Every finished run under `root` (found by their `done.json`), sorted by id.
+/// Every finished run under `root` (found by their `done.json`), sorted by
+/// id. Runs an experiment set aside (`replaced/`, trained with other
+/// settings) are not its runs and are left out.
 ///
 /// # Errors
-/// When a finished run cannot be read.
+/// When a finished run cannot be read, or two folders hold the same run.
 pub fn collect_runs(root: &Path) -> Result<Vec<RunData>, RunReadError> {
     let mut dirs = Vec::new();
     let mut stack = vec![root.to_path_buf()];
@@ -232,13 +263,18 @@ pub fn collect_runs(root: &Path) -> Result<Vec<RunData>, RunReadError> {
         for e in entries.flatten() {
             let p = e.path();
             if p.is_dir() {
-                stack.push(p);
+                if p.file_name().is_none_or(|n| n != "replaced") {
+                    stack.push(p);
+                }
             } else if p.file_name().is_some_and(|n| n == "done.json") {
                 dirs.push(d.clone());
             }
         }
     }
     let mut runs = dirs.iter().map(|d| RunData::load(d)).collect::<Result<Vec<_>, _>>()?;
-    runs.sort_by(|a, b| a.spec.id.cmp(&b.spec.id));
+    runs.sort_by(|a, b| a.spec.id.cmp(&b.spec.id).then_with(|| a.dir.cmp(&b.dir)));
+    if let Some(w) = runs.windows(2).find(|w| w[0].spec.id == w[1].spec.id) {
+        return Err(RunReadError::Duplicate { id: w[0].spec.id.clone(), first: w[0].dir.clone(), second: w[1].dir.clone() });
+    }
     Ok(runs)
 }

@@ -37,10 +37,11 @@ pub fn emit_slurm(st: &Grid, quick: bool) -> Result<PathBuf, StudyError> {
     let script = format!(
         "#!/usr/bin/env bash\n\
          # {name}: {n} runs, one per array task. Submit with `sbatch {path}`;\n\
-         # afterwards `una experiment --config ... --collect {root}` builds the figures and report.\n\
+         # afterwards `una experiment --collect {root}` builds the figures and report (with the file experiment.json names).\n\
          #SBATCH --job-name=una-experiment\n\
          #SBATCH --array=0-{last}\n\
-         #SBATCH --cpus-per-task=1\n\
+         # A run's updates use two threads.\n\
+         #SBATCH --cpus-per-task=2\n\
          #SBATCH --mem=4G\n\
          #SBATCH --output={logs}/%A_%a.out\n\
          set -euo pipefail\n\

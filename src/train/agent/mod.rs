@@ -670,6 +670,15 @@ impl Agent {
             ("state_dim".to_owned(), self.state_dim.to_string()),
             ("state".to_owned(), state.to_owned()),
             (
+                "output".to_owned(),
+                if self.method == Method::RplSac {
+                    "a residual δ in [-1, 1] per action dimension: the executed action is clip(a_h + δ, -1, 1)"
+                } else {
+                    "the action in [-1, 1] per action dimension of the task (the environment scales it)"
+                }
+                .to_owned(),
+            ),
+            (
                 "action".to_owned(),
                 "h = relu(relu(state @ trunk.l1 + b) @ trunk.l2 + b); the K means of mean(h), K x act_dim; tanh of the mean of the component with the largest logits(h) (the only one with K = 1)".to_owned(),
             ),

@@ -300,6 +300,9 @@ pub(in crate::train) struct Metrics {
     dir: PathBuf,
     /// The actor's components: the columns of each list.
     components: usize,
+    /// Whether the method has σ_h (and a variance estimator): without, its
+    /// σ_h, V_ai, V_h and variance loss are blank, not 0.
+    uncertain: bool,
     csv: std::io::BufWriter<std::fs::File>,
     /// A row every [`UPDATE_ROW_EVERY`] updates.
     updates: std::io::BufWriter<std::fs::File>,
@@ -311,15 +314,16 @@ pub(in crate::train) struct Metrics {
 
 /// An episode's scalars as TensorBoard shows them: by tag, grouped by the
 /// part before the `/`, with one tag per component of a list. A probe
-/// episode's return and length go under `probe/`, apart from training's.
+/// episode's return, length, success and distance go under `probe/`,
+/// apart from training's.
 fn episode_scalars(r: &EpisodeRecord) -> Vec<(String, f64)> {
     let u = &r.updates;
     let run = if r.probe { "probe" } else { "train" };
     let mut out: Vec<(String, f64)> = vec![
         (format!("{run}/return"), r.episode_return),
         (format!("{run}/length"), f64::from(r.length)),
-        ("train/success".into(), r.success.map_or(f64::NAN, |s| f64::from(u8::from(s)))),
-        ("train/distance_m".into(), r.distance_m.unwrap_or(f64::NAN)),
+        (format!("{run}/success"), r.success.map_or(f64::NAN, |s| f64::from(u8::from(s)))),
+        (format!("{run}/distance_m"), r.distance_m.unwrap_or(f64::NAN)),
         ("train/intervention_rate".into(), if r.probe { f64::NAN } else { r.intervention_rate }),
         ("train/steps_per_s".into(), r.steps_per_s),
         ("loss/critic".into(), u.critic_loss),
@@ -374,8 +378,10 @@ impl Metrics {
     /// to that step (written before the checkpoint) and appends after them.
     /// The kept rows are written aside and renamed over the file, so that a
     /// resume that fails or is killed there leaves the run's history whole.
-    /// `components`: the actor's, one column each in the lists.
-    pub(super) fn create(dir: &Path, resume_at: Option<u64>, components: usize) -> Result<Self, TrainError> {
+    /// `cfg`: the run's, for the actor's components (one column each in
+    /// the lists) and whether the method has σ_h.
+    pub(super) fn create(dir: &Path, resume_at: Option<u64>, cfg: &TrainConfig) -> Result<Self, TrainError> {
+        let components = cfg.method.components(&cfg.shared);
         let header = metrics_header(components.max(1));
         std::fs::create_dir_all(dir).map_err(io_err(dir))?;
         let open = |name: &str, header: Option<&str>| -> Result<std::io::BufWriter<std::fs::File>, TrainError> {
@@ -398,6 +404,7 @@ impl Metrics {
         Ok(Self {
             dir: dir.to_owned(),
             components: components.max(1),
+            uncertain: cfg.method.uses_uncertainty(),
             csv: open("metrics.csv", Some(&header))?,
             updates: open("updates.csv", Some(&updates_header(components.max(1))))?,
             jsonl: open("metrics.jsonl", None)?,
@@ -407,6 +414,13 @@ impl Metrics {
     }
 
     pub(super) fn episode(&mut self, r: &EpisodeRecord) -> Result<(), TrainError> {
+        let blanked;
+        let r = if self.uncertain {
+            r
+        } else {
+            blanked = EpisodeRecord { updates: self.without_sigma(&r.updates), ..r.clone() };
+            &blanked
+        };
         let p = self.dir.join("metrics.csv");
         let success = r.success.map_or(String::new(), |s| u8::from(s).to_string());
         let u = &r.updates;
@@ -457,6 +471,7 @@ impl Metrics {
     /// The row of `UPDATE_ROW_EVERY` updates ending at update `updates`, in
     /// environment step `step`: their means (`u`).
     pub(super) fn updates(&mut self, step: u64, updates: u64, u: &UpdateStats) -> Result<(), TrainError> {
+        let u = &self.without_sigma(u);
         let p = self.dir.join("updates.csv");
         let k = self.components;
         let opt = |x: Option<f64>| opt_num(x.unwrap_or(f64::NAN));
@@ -484,17 +499,52 @@ impl Metrics {
         )
         .and_then(|()| self.updates.flush())
         .map_err(io_err(&p))?;
-        let scalars = [
-            ("updates/critic_loss", u.critic_loss),
-            ("updates/actor_loss", u.actor_loss),
-            ("updates/alpha_loss", u.alpha_loss),
-            ("updates/variance_loss", u.variance_loss),
-            ("updates/entropy", u.entropy),
-            ("updates/alpha", u.alpha),
-            ("updates/sigma_h", u.sigma_h),
-        ];
+        let mut scalars: Vec<(String, f64)> = [
+            ("critic_loss", u.critic_loss),
+            ("actor_loss", u.actor_loss),
+            ("alpha_loss", u.alpha_loss),
+            ("variance_loss", u.variance_loss),
+            ("entropy", u.entropy),
+            ("alpha", u.alpha),
+            ("sigma_h", u.sigma_h),
+            ("sigma_h_at_min", u.sigma_h_at_min),
+            ("sigma_h_at_max", u.sigma_h_at_max),
+            ("v_ai", u.v_ai),
+            ("v_h", u.v_h),
+            ("v_ai_zero", u.v_ai_zero),
+            ("v_h_zero", u.v_h_zero),
+            ("trust_delta", u.trust_delta.unwrap_or(f64::NAN)),
+            ("trust_d", u.trust_d.unwrap_or(f64::NAN)),
+        ]
+        .into_iter()
+        .map(|(t, v)| (format!("updates/{t}"), v))
+        .collect();
+        for (name, v) in [("alpha", &u.alphas), ("weight", &u.weights), ("sigma_k", &u.sigma_k)] {
+            scalars.extend(v.iter().enumerate().map(|(i, x)| (format!("updates/{name}_{i}"), *x)));
+        }
+        let tagged: Vec<(&str, f64)> = scalars.iter().map(|(t, v)| (t.as_str(), *v)).collect();
         let p = self.events.path().to_owned();
-        self.events.write(step, &scalars).map_err(io_err(&p))
+        self.events.write(step, &tagged).map_err(io_err(&p))
+    }
+
+    /// `u` with σ_h, its clamp shares, V_ai, V_h, their Var-at-0 shares and
+    /// the variance loss blank (NaN) for a method without σ_h.
+    fn without_sigma(&self, u: &UpdateStats) -> UpdateStats {
+        if self.uncertain {
+            return u.clone();
+        }
+        let nan = f64::NAN;
+        UpdateStats {
+            variance_loss: nan,
+            sigma_h: nan,
+            sigma_h_at_min: nan,
+            sigma_h_at_max: nan,
+            v_ai: nan,
+            v_h: nan,
+            v_ai_zero: nan,
+            v_h_zero: nan,
+            ..u.clone()
+        }
     }
 
     pub(super) fn evaluation(&mut self, r: &EvalRecord) -> Result<(), TrainError> {

@@ -172,7 +172,7 @@ where
                     let h = dir.join("human");
                     m.save(&h).map_err(|e| TrainError::Io { path: h.clone(), message: e.to_string() })?;
                 }
-                Some(Metrics::create(dir, None, cfg.method.components(&cfg.shared))?)
+                Some(Metrics::create(dir, None, &cfg)?)
             }
             None => None,
         };
@@ -276,7 +276,7 @@ where
         // this invocation's --steps: `config.json` says what the run is now
         // (and is whole again should it have gone bad; `una eval` reads it).
         write_config(out, &t.cfg)?;
-        t.metrics = Some(Metrics::create(out, Some(step), t.cfg.method.components(&t.cfg.shared))?);
+        t.metrics = Some(Metrics::create(out, Some(step), &t.cfg)?);
         t.started = (Instant::now(), step);
         Ok(t)
     }
