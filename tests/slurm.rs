@@ -17,8 +17,17 @@ use std::time::{Duration, Instant};
 struct Cluster(Vec<Child>);
 
 impl Drop for Cluster {
+    /// SIGTERM first, so that slurmctld ends its helper (slurmscriptd)
+    /// too; SIGKILL for a daemon still there after 10 s.
     fn drop(&mut self) {
         for c in &mut self.0 {
+            let _ = Command::new("kill").arg("-TERM").arg(c.id().to_string()).status();
+        }
+        let start = Instant::now();
+        for c in &mut self.0 {
+            while c.try_wait().ok().flatten().is_none() && start.elapsed() < Duration::from_secs(10) {
+                std::thread::sleep(Duration::from_millis(100));
+            }
             let _ = c.kill();
             let _ = c.wait();
         }
