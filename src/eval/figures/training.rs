@@ -2,6 +2,7 @@
 //! (UNA-SAC's values and similarities over σ_h).
 
 use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 use super::{DrawResult, Figure, method_color, range_of};
@@ -26,6 +27,16 @@ fn curves(runs: &[&RunData], methods: &[String], bins: usize, value: fn(&TrainEp
         .collect()
 }
 
+/// The mesh of a chart over steps: its axis titles, integer step labels.
+fn step_mesh<DB: DrawingBackend>(
+    chart: &mut ChartContext<'_, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+    x: &str,
+    y: &str,
+) -> DrawResult {
+    t!(chart.configure_mesh().x_desc(x).y_desc(y).x_label_formatter(&|x| format!("{x:.0}")).label_style(("sans-serif", 12)).draw());
+    Ok(())
+}
+
 fn draw_curves<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, title: &str, y_label: &str, steps: u64, c: &Curves) -> DrawResult {
     let bins = c.first().map_or(1, |x| x.1.len()).max(1);
     let x_of = |b: usize| (b as f64 + 0.5) * steps as f64 / bins as f64;
@@ -38,13 +49,7 @@ fn draw_curves<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, title: &str, y
         .x_label_area_size(32)
         .y_label_area_size(56)
         .build_cartesian_2d(0.0..steps.max(1) as f64, lo..hi));
-    t!(chart
-        .configure_mesh()
-        .x_desc("environment steps")
-        .y_desc(y_label)
-        .x_label_formatter(&|x| format!("{x:.0}"))
-        .label_style(("sans-serif", 12))
-        .draw());
+    step_mesh(&mut chart, "environment steps", y_label)?;
     for (label, v) in c {
         let color = method_color(label);
         let pts: Vec<(f64, f64, f64)> =
@@ -164,12 +169,7 @@ impl Figure for Fig6<'_> {
                 .x_label_area_size(32)
                 .y_label_area_size(56)
                 .build_cartesian_2d(0.0..n, lo..hi));
-            t!(c.configure_mesh()
-                .x_desc("step")
-                .y_desc("value")
-                .x_label_formatter(&|x| format!("{x:.0}"))
-                .label_style(("sans-serif", 12))
-                .draw());
+            step_mesh(&mut c, "step", "value")?;
             for (label, color, f) in [
                 ("V_AI", method_color("sac"), (|s: &EvalStep| s.v_ai) as fn(&EvalStep) -> f64),
                 ("V_h", method_color("human-only"), |s: &EvalStep| s.v_h),
@@ -189,12 +189,7 @@ impl Figure for Fig6<'_> {
                 .x_label_area_size(32)
                 .y_label_area_size(56)
                 .build_cartesian_2d(0.0..n, lo..hi));
-            t!(c.configure_mesh()
-                .x_desc("step")
-                .y_desc("σ_h")
-                .x_label_formatter(&|x| format!("{x:.0}"))
-                .label_style(("sans-serif", 12))
-                .draw());
+            step_mesh(&mut c, "step", "σ_h")?;
             let red = method_color("una-sac");
             t!(c.draw_series(LineSeries::new(
                 ep.iter().map(|s| (f64::from(s.step), s.sigma_h)).filter(|p| p.1.is_finite()),

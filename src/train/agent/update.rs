@@ -63,10 +63,22 @@ impl Agent {
         let next_obs = self.matrix(&batch.next_obs, b, sd);
         let not_done = self.matrix(&batch.terminated, b, 1).neg().add_scalar(1.0);
         self.updates += 1;
-        // Blank (NaN) for the methods without σ_h, which never set them.
-        let mut stats = UpdateStats { v_ai_zero: f64::NAN, v_h_zero: f64::NAN, ..UpdateStats::default() };
-
         let rule = self.rule();
+        // Blank (NaN) for the methods without σ_h, which never set them
+        // (`note_sigma` does), and their variance loss.
+        let nan = f64::NAN;
+        let mut stats = UpdateStats {
+            sigma_h: nan,
+            sigma_h_at_min: nan,
+            sigma_h_at_max: nan,
+            v_ai: nan,
+            v_h: nan,
+            v_ai_zero: nan,
+            v_h_zero: nan,
+            variance_loss: if rule.uses_uncertainty() { 0.0 } else { nan },
+            ..UpdateStats::default()
+        };
+
         let una_loss = rule.actor_loss() == ActorLoss::Una;
         let variance_wanted = rule.uses_uncertainty() && self.shared.uncertainty != Uncertainty::DoubleQ;
         let lr = self.cfg.learning_rate;

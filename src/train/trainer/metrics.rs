@@ -300,9 +300,6 @@ pub(in crate::train) struct Metrics {
     dir: PathBuf,
     /// The actor's components: the columns of each list.
     components: usize,
-    /// Whether the method has σ_h (and a variance estimator): without, its
-    /// σ_h, V_ai, V_h and variance loss are blank, not 0.
-    uncertain: bool,
     csv: std::io::BufWriter<std::fs::File>,
     /// A row every [`UPDATE_ROW_EVERY`] updates.
     updates: std::io::BufWriter<std::fs::File>,
@@ -379,7 +376,7 @@ impl Metrics {
     /// The kept rows are written aside and renamed over the file, so that a
     /// resume that fails or is killed there leaves the run's history whole.
     /// `cfg`: the run's, for the actor's components (one column each in
-    /// the lists) and whether the method has σ_h.
+    /// the lists).
     pub(super) fn create(dir: &Path, resume_at: Option<u64>, cfg: &TrainConfig) -> Result<Self, TrainError> {
         let components = cfg.method.components(&cfg.shared);
         let header = metrics_header(components.max(1));
@@ -404,7 +401,6 @@ impl Metrics {
         Ok(Self {
             dir: dir.to_owned(),
             components: components.max(1),
-            uncertain: cfg.method.uses_uncertainty(),
             csv: open("metrics.csv", Some(&header))?,
             updates: open("updates.csv", Some(&updates_header(components.max(1))))?,
             jsonl: open("metrics.jsonl", None)?,
@@ -414,13 +410,6 @@ impl Metrics {
     }
 
     pub(super) fn episode(&mut self, r: &EpisodeRecord) -> Result<(), TrainError> {
-        let blanked;
-        let r = if self.uncertain {
-            r
-        } else {
-            blanked = EpisodeRecord { updates: self.without_sigma(&r.updates), ..r.clone() };
-            &blanked
-        };
         let p = self.dir.join("metrics.csv");
         let success = r.success.map_or(String::new(), |s| u8::from(s).to_string());
         let u = &r.updates;
@@ -471,7 +460,6 @@ impl Metrics {
     /// The row of `UPDATE_ROW_EVERY` updates ending at update `updates`, in
     /// environment step `step`: their means (`u`).
     pub(super) fn updates(&mut self, step: u64, updates: u64, u: &UpdateStats) -> Result<(), TrainError> {
-        let u = &self.without_sigma(u);
         let p = self.dir.join("updates.csv");
         let k = self.components;
         let opt = |x: Option<f64>| opt_num(x.unwrap_or(f64::NAN));
@@ -525,26 +513,6 @@ impl Metrics {
         let tagged: Vec<(&str, f64)> = scalars.iter().map(|(t, v)| (t.as_str(), *v)).collect();
         let p = self.events.path().to_owned();
         self.events.write(step, &tagged).map_err(io_err(&p))
-    }
-
-    /// `u` with σ_h, its clamp shares, V_ai, V_h, their Var-at-0 shares and
-    /// the variance loss blank (NaN) for a method without σ_h.
-    fn without_sigma(&self, u: &UpdateStats) -> UpdateStats {
-        if self.uncertain {
-            return u.clone();
-        }
-        let nan = f64::NAN;
-        UpdateStats {
-            variance_loss: nan,
-            sigma_h: nan,
-            sigma_h_at_min: nan,
-            sigma_h_at_max: nan,
-            v_ai: nan,
-            v_h: nan,
-            v_ai_zero: nan,
-            v_h_zero: nan,
-            ..u.clone()
-        }
     }
 
     pub(super) fn evaluation(&mut self, r: &EvalRecord) -> Result<(), TrainError> {
